@@ -1,0 +1,117 @@
+//! Error types of the library. `anyhow` is used only in `main.rs`.
+
+use thiserror::Error;
+
+/// A physical parameter outside its allowed range. `key` is the scenario-file key.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("{key} = {value}: {rule}")]
+pub struct ParamError {
+    /// Scenario-file key of the offending value (e.g. `J_r`, `T_c`).
+    pub key: String,
+    /// The offending value.
+    pub value: f64,
+    /// The rule it breaks, in words.
+    pub rule: String,
+}
+
+impl ParamError {
+    /// Returns an error for `key` unless `value` is finite and `ok` holds.
+    pub fn check(key: &str, value: f64, ok: bool, rule: &str) -> Result<(), ParamError> {
+        if value.is_finite() && ok {
+            Ok(())
+        } else {
+            Err(ParamError { key: key.to_string(), value, rule: rule.to_string() })
+        }
+    }
+
+    /// Prefixes the key with a table path, e.g. `plant` + `J_r` -> `plant.J_r`.
+    pub fn within(mut self, table: &str) -> Self {
+        self.key = format!("{table}.{}", self.key);
+        self
+    }
+}
+
+/// Bad input: a file that cannot be read, parsed or validated. Exit code 2.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("{file}: {}{message}", key.as_ref().map(|k| format!("key `{k}`{}: ", line.map(|l| format!(" (line {l})")).unwrap_or_default())).unwrap_or_default())]
+pub struct InputError {
+    /// The file (or `--set` / command-line argument) the problem is in.
+    pub file: String,
+    /// Dotted key path, when the problem is tied to one key.
+    pub key: Option<String>,
+    /// 1-based line number, where the parser knows it.
+    pub line: Option<usize>,
+    /// What is wrong and what is allowed.
+    pub message: String,
+}
+
+impl InputError {
+    /// An error tied to a key.
+    pub fn key(file: impl Into<String>, key: impl Into<String>, message: impl Into<String>) -> Self {
+        Self { file: file.into(), key: Some(key.into()), line: None, message: message.into() }
+    }
+    /// An error not tied to one key.
+    pub fn file(file: impl Into<String>, message: impl Into<String>) -> Self {
+        Self { file: file.into(), key: None, line: None, message: message.into() }
+    }
+}
+
+/// A simulation that could not be completed. Exit code 1.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SimError {
+    /// More mode switches than allowed within one sample interval (chattering / Zeno).
+    #[error("more than {limit} mode switches within one sample at t = {t} s (state {state:?}): chattering")]
+    TooManySwitches {
+        /// Time, s.
+        t: f64,
+        /// Limit in force.
+        limit: usize,
+        /// State (phi_r, w_r, phi_b, w_b).
+        state: [f64; 4],
+    },
+    /// The state or a derivative became non-finite.
+    #[error("state became non-finite at t = {t} s (state {state:?})")]
+    NonFinite {
+        /// Time, s.
+        t: f64,
+        /// State (phi_r, w_r, phi_b, w_b).
+        state: [f64; 4],
+    },
+    /// The adaptive step size fell below its floor.
+    #[error("step size underflow at t = {t} s (h = {h} s, state {state:?})")]
+    StepUnderflow {
+        /// Time, s.
+        t: f64,
+        /// Step size, s.
+        h: f64,
+        /// State (phi_r, w_r, phi_b, w_b).
+        state: [f64; 4],
+    },
+    /// A controller produced a non-finite command.
+    #[error("controller `{controller}` returned a non-finite command at t = {t} s")]
+    BadCommand {
+        /// Controller name.
+        controller: String,
+        /// Time, s.
+        t: f64,
+    },
+}
+
+/// Any library error.
+#[derive(Debug, Error)]
+pub enum Error {
+    /// Bad input (exit code 2).
+    #[error(transparent)]
+    Input(#[from] InputError),
+    /// Failed run (exit code 1).
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// I/O while writing outputs (exit code 1).
+    #[error("{path}: {source}")]
+    Io {
+        /// Path being written or read.
+        path: String,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+}

@@ -1,0 +1,134 @@
+//! Recorded trajectory, columnar. Rows are written at every sample instant and at
+//! every mode switch (event), so piecewise quantities (stuck time) are exact between
+//! rows: the modes of a row hold until the next row.
+
+use crate::plant::drillstring::ix;
+use crate::plant::{Mode, Modes, NY};
+
+/// One recorded row, as handed to [`Trace::push`].
+#[derive(Debug, Clone, Copy)]
+pub struct Row {
+    /// Time, s.
+    pub t: f64,
+    /// Integrated vector (phi_r, w_r, phi_b, w_b, E_in, E_visc, E_fric).
+    pub y: [f64; NY],
+    /// Motor input u held from this row on (N·m when k_m = 1).
+    pub u: f64,
+    /// Weight on bit in force, N.
+    pub wob: f64,
+    /// String torque k(phi_r - phi_b) + c(w_r - w_b), N·m.
+    pub string_torque: f64,
+    /// Modes from this row on.
+    pub modes: Modes,
+}
+
+/// Columnar trajectory. All columns have the same length.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Trace {
+    /// Time, s (non-decreasing; an event row may share its time with a sample row).
+    pub t: Vec<f64>,
+    /// Rotary-table angle, rad.
+    pub phi_r: Vec<f64>,
+    /// Rotary-table speed, rad/s.
+    pub w_r: Vec<f64>,
+    /// Bit angle, rad.
+    pub phi_b: Vec<f64>,
+    /// Bit speed, rad/s.
+    pub w_b: Vec<f64>,
+    /// Motor input u held from this row on.
+    pub u: Vec<f64>,
+    /// Motor torque T_m = k_m u held from this row on, N·m.
+    pub t_m: Vec<f64>,
+    /// Weight on bit, N.
+    pub wob: Vec<f64>,
+    /// String torque, N·m.
+    pub string_torque: Vec<f64>,
+    /// Rotary mode code (1 forward, -1 backward, 0 stuck) from this row on.
+    pub mode_r: Vec<i8>,
+    /// Bit mode code from this row on.
+    pub mode_b: Vec<i8>,
+    /// Input work ∫ T_m w_r dt since t0, J.
+    pub e_in: Vec<f64>,
+    /// Viscous dissipation since t0, J.
+    pub e_visc: Vec<f64>,
+    /// Friction dissipation since t0, J.
+    pub e_fric: Vec<f64>,
+    /// True for rows written at a mode switch (not a sample instant).
+    pub is_event: Vec<bool>,
+}
+
+impl Trace {
+    /// An empty trace with room for `n` rows.
+    pub fn with_capacity(n: usize) -> Self {
+        let v = || Vec::with_capacity(n);
+        Trace {
+            t: v(),
+            phi_r: v(),
+            w_r: v(),
+            phi_b: v(),
+            w_b: v(),
+            u: v(),
+            t_m: v(),
+            wob: v(),
+            string_torque: v(),
+            mode_r: Vec::with_capacity(n),
+            mode_b: Vec::with_capacity(n),
+            e_in: v(),
+            e_visc: v(),
+            e_fric: v(),
+            is_event: Vec::with_capacity(n),
+        }
+    }
+
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    /// True when no row was recorded.
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    /// Appends a row. `k_m` converts u to motor torque.
+    #[inline]
+    pub fn push(&mut self, row: &Row, k_m: f64, is_event: bool) {
+        let y = &row.y;
+        self.t.push(row.t);
+        self.phi_r.push(y[ix::PHI_R]);
+        self.w_r.push(y[ix::W_R]);
+        self.phi_b.push(y[ix::PHI_B]);
+        self.w_b.push(y[ix::W_B]);
+        self.u.push(row.u);
+        self.t_m.push(k_m * row.u);
+        self.wob.push(row.wob);
+        self.string_torque.push(row.string_torque);
+        self.mode_r.push(row.modes.r.code());
+        self.mode_b.push(row.modes.b.code());
+        self.e_in.push(y[ix::E_IN]);
+        self.e_visc.push(y[ix::E_VISC]);
+        self.e_fric.push(y[ix::E_FRIC]);
+        self.is_event.push(is_event);
+    }
+
+    /// Bit mode of row `i`.
+    pub fn bit_mode(&self, i: usize) -> Mode {
+        match self.mode_b[i] {
+            0 => Mode::Stuck,
+            1 => Mode::Forward,
+            _ => Mode::Backward,
+        }
+    }
+
+    /// Indices of the sample rows (not events) with t in [t0, t1], every `every`-th one:
+    /// the decimation used for CSV output and plots.
+    pub fn sample_rows(&self, t0: f64, t1: f64, every: usize) -> Vec<usize> {
+        let every = every.max(1);
+        (0..self.len())
+            .filter(|&i| !self.is_event[i] && self.t[i] >= t0 && self.t[i] <= t1)
+            .enumerate()
+            .filter(|(n, _)| n % every == 0)
+            .map(|(_, i)| i)
+            .collect()
+    }
+}
