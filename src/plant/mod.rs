@@ -2,6 +2,7 @@
 
 pub mod drillstring;
 pub mod friction;
+pub mod linear;
 pub mod params;
 
 pub use drillstring::{Drillstring, HeldInput, Mode, Modes, NY};

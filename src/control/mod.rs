@@ -1,0 +1,153 @@
+//! Controllers: the [`Controller`] trait, the data it sees ([`ControlContext`],
+//! [`Tick`], [`Measurement`]) and returns ([`Command`]), and the serde-tagged
+//! registry [`ControllerSpec`].
+//!
+//! # Adding a controller
+//! 1. Write `src/control/my_law.rs` with a spec struct (`#[serde(deny_unknown_fields)]`,
+//!    documented fields with units and defaults, a `validate()`), and a type that
+//!    implements [`Controller`].
+//! 2. Add one variant to [`ControllerSpec`] (`MyLaw(my_law::MyLawSpec)`, serde renames it
+//!    to `kind = "my-law"`).
+//! 3. Add one arm to [`ControllerSpec::build`] (and to `validate`/`requires`).
+
+pub mod open_loop;
+
+use serde::Deserialize;
+
+use crate::error::ParamError;
+use crate::plant::PlantParams;
+
+/// What a controller knows about the plant and the loop when it is (re)started.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ControlContext {
+    /// Nominal plant parameters (what the controller was designed on; the simulated
+    /// plant may differ in mismatch scenarios).
+    pub plant: PlantParams,
+    /// Nominal rotary-table friction levels (T_s,r, T_c,r), N·m.
+    pub rotary_friction: (f64, f64),
+    /// Nominal bit friction levels (T_s,b, T_c,b) at the initial WOB, N·m.
+    pub bit_friction: (f64, f64),
+    /// Sample time Ts, s.
+    pub sample_time: f64,
+    /// Surface speed reference at start, rad/s (None when the scenario sets none).
+    pub speed_ref: Option<f64>,
+    /// Weight on bit at start, N.
+    pub wob: f64,
+    /// Actuator torque range (u_min, u_max) in input units.
+    pub u_range: (f64, f64),
+    /// Actuator rate limit |du/dt| <= du_max, input units per second (infinite when none).
+    pub du_max: f64,
+}
+
+/// The sample being processed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tick {
+    /// Sample index k (t = t0 + k·Ts).
+    pub k: u64,
+    /// Sample time t_k, s.
+    pub t: f64,
+    /// Speed reference in force, rad/s (None when the scenario sets none).
+    pub speed_ref: Option<f64>,
+}
+
+/// What the sensors deliver at a sample. Only physically measured quantities.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measurement {
+    /// Surface (rotary-table) speed w_r, rad/s.
+    pub surface_speed: f64,
+    /// Surface angle phi_r, rad.
+    pub surface_angle: f64,
+    /// Surface string torque k(phi_r - phi_b) + c(w_r - w_b), N·m.
+    pub surface_torque: f64,
+    /// Motor torque applied during the last interval, N·m.
+    pub motor_torque: f64,
+    /// Weight on bit, N.
+    pub wob: f64,
+    /// Downhole bit speed (delayed, noisy), rad/s; None without a downhole sensor.
+    pub bit_speed: Option<f64>,
+}
+
+/// A controller's output for the next interval.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    /// Motor input u (T_m = k_m·u) requested; the loop applies actuator limits.
+    pub u: f64,
+    /// Optional weight-on-bit set-point, N (only where the scenario has a WOB actuator).
+    pub wob: Option<f64>,
+}
+
+impl Command {
+    /// Torque-only command.
+    pub fn torque(u: f64) -> Self {
+        Self { u, wob: None }
+    }
+}
+
+/// A sampled-data controller. The loop calls [`Controller::reset`] once before the
+/// first sample and [`Controller::update`] exactly once per sample; the returned
+/// command is held (zero-order hold) until the next sample.
+pub trait Controller: Send {
+    /// Human-readable name (the controller file's stem in benchmarks).
+    fn name(&self) -> &str;
+    /// Restart with a fresh context (nominal plant, sample time, references).
+    fn reset(&mut self, ctx: &ControlContext);
+    /// Compute the command for the interval [t_k, t_k + Ts).
+    fn update(&mut self, tick: Tick, y: &Measurement) -> Command;
+    /// Number of times the controller fell back to a safe command (e.g. failed QP).
+    fn fallbacks(&self) -> u64 {
+        0
+    }
+}
+
+/// Signals a controller may need from the scenario's sensors and actuators.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Requirements {
+    /// Needs the downhole bit-speed sensor.
+    pub bit_speed: bool,
+    /// Needs a speed reference (`operation.speed_ref`).
+    pub speed_ref: bool,
+    /// Needs the WOB actuator.
+    pub wob_actuator: bool,
+}
+
+/// Controller specification as written in a controller file or a scenario's
+/// `[controller]` table: `kind = "..."` selects the variant.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum ControllerSpec {
+    /// Constant input u.
+    OpenLoop(open_loop::OpenLoopSpec),
+}
+
+impl ControllerSpec {
+    /// The kinds known, as written in files.
+    pub const KINDS: &'static [&'static str] = &["open-loop"];
+
+    /// The `kind` string of this spec.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            ControllerSpec::OpenLoop(_) => "open-loop",
+        }
+    }
+
+    /// Checks the spec's values; the error key is the field name.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        match self {
+            ControllerSpec::OpenLoop(s) => s.validate(),
+        }
+    }
+
+    /// Signals this controller needs.
+    pub fn requires(&self) -> Requirements {
+        match self {
+            ControllerSpec::OpenLoop(_) => Requirements::default(),
+        }
+    }
+
+    /// Builds the controller. `name` is how it is reported.
+    pub fn build(&self, name: &str) -> Box<dyn Controller> {
+        match self {
+            ControllerSpec::OpenLoop(s) => Box::new(open_loop::OpenLoop::new(name, s.clone())),
+        }
+    }
+}

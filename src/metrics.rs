@@ -1,0 +1,1 @@
+//! Metrics over the scenario window (in progress).

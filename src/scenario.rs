@@ -1,0 +1,1 @@
+//! Scenario and controller files (in progress).
