@@ -5,5 +5,7 @@ pub mod control;
 pub mod error;
 pub mod metrics;
 pub mod plant;
+pub mod report;
+pub mod runner;
 pub mod scenario;
 pub mod sim;

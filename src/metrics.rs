@@ -1,1 +1,411 @@
-//! Metrics over the scenario window (in progress).
+//! Metrics over the scenario's metrics window `[t0, t1]`, computed from a recorded
+//! [`Trace`]. Every metric of DESIGN.md "Metrics" that can be derived from the
+//! trajectory is computed here, and only here (controller cost such as update times
+//! and fallbacks is measured by the runner, not from the trace).
+//!
+//! # Units
+//! Angles rad, speeds rad/s, torques N·m, energies J, times s.
+//!
+//! # Trace semantics and exactness
+//! Rows are written at every sample instant and at every mode switch (event rows; an
+//! event row may share its time with another row). The modes (`mode_r`, `mode_b`) and
+//! the motor torque `t_m` of a row hold from that row until the next row, so they are
+//! piecewise constant and integrals of them (stuck time, ∫T_m² dt) are **exact**.
+//! `phi_r`, `phi_b`, `e_in`, `e_visc`, `e_fric` are integrated by the solver, so
+//! means and energies taken as differences of them are exact to solver accuracy, not
+//! sampled. Only the extrema (`*_max`, `*_min`, hence `speed_ratio` and `ssi`) are
+//! sampled: they are taken over the recorded rows (samples and events).
+//!
+//! # Window edges
+//! The window edges normally coincide with sample rows. An edge within
+//! `1e-9·max(1, |t|)` s of a row time is snapped to it (absorbs round-off in
+//! `k·sample_time`). Otherwise the window is *clipped*: piecewise-constant intervals
+//! are cut at the edge (exact), and the continuous columns (angles, speeds, cumulative
+//! energies) are interpolated linearly between the two rows bracketing the edge (an
+//! approximation of order dt²; the interpolated edge speeds also take part in the
+//! extrema). The window must lie inside the trace's time span.
+//!
+//! # Interval conventions
+//! Durations are measured on `[t0, t1]`. Counted things (mode switches, stick onsets)
+//! are the rows with `t0 < t <= t1`, compared with the row before each: the state in
+//! effect at `t0` is the starting state, so a switch exactly at `t0` belongs to the
+//! window before. This makes counts and durations additive over adjacent windows.
+//! A torque set by a row at exactly `t1` is not in effect inside the window and does
+//! not count for `torque_peak`.
+
+use serde::Serialize;
+use thiserror::Error;
+
+use crate::plant::{Drillstring, PlantParams};
+use crate::sim::trace::Trace;
+
+/// Suppression threshold on [`Metrics::ssi`]: a controller suppresses stick-slip on a
+/// scenario when the bit never sticks in the window and `ssi <= SUPPRESSION_SSI`.
+pub const SUPPRESSION_SSI: f64 = 0.1;
+
+/// Why metrics could not be computed.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum MetricsError {
+    /// Window edges not finite or `t1 <= t0`.
+    #[error("invalid metrics window [{t0}, {t1}]: need finite t0 < t1")]
+    InvalidWindow {
+        /// Window start, s.
+        t0: f64,
+        /// Window end, s.
+        t1: f64,
+    },
+    /// The window is not inside the recorded time span (or the trace is empty).
+    #[error("metrics window [{t0}, {t1}] is outside the recorded trace [{start}, {end}]")]
+    OutsideTrace {
+        /// Window start, s.
+        t0: f64,
+        /// Window end, s.
+        t1: f64,
+        /// First recorded time, s (NaN for an empty trace).
+        start: f64,
+        /// Last recorded time, s (NaN for an empty trace).
+        end: f64,
+    },
+    /// Fewer than two recorded rows with t in `[t0, t1]`.
+    #[error("metrics window [{t0}, {t1}] holds {rows} recorded row(s); need at least 2")]
+    TooFewRows {
+        /// Window start, s.
+        t0: f64,
+        /// Window end, s.
+        t1: f64,
+        /// Rows found in the window.
+        rows: usize,
+    },
+}
+
+/// Metrics of one run over its metrics window. Field names are the contract of
+/// `run --json` and of the benchmark rows (DESIGN.md "Metrics"); `None` and
+/// non-finite values serialize as JSON `null`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Metrics {
+    /// max w_b / min w_b over the window (sampled extrema). `None` (JSON `null`,
+    /// "infinite") when min w_b <= 0 or the bit is stuck at any time in the window.
+    pub speed_ratio: Option<f64>,
+    /// True when the bit is stuck (mode_b == 0) at any instant of `[t0, t1]`.
+    pub bit_sticks: bool,
+    /// Stick-slip index, industry convention: (max w_b - min w_b) / (2·mean w_b),
+    /// with mean w_b = [`Metrics::bit_speed_mean`]. Note that some codes use
+    /// (max - min)/mean, twice this value. `+inf` (JSON `null`) when mean w_b <= 0.
+    pub ssi: f64,
+    /// Share of the window time with the bit stuck, in [0, 1] (exact: modes are
+    /// piecewise constant between rows).
+    pub stick_fraction: f64,
+    /// Input work ∫ T_m w_r dt over the window = e_in(t1) - e_in(t0), J (exact to
+    /// solver accuracy).
+    pub energy: f64,
+    /// Specific torsional energy of drilling: energy / (phi_b(t1) - phi_b(t0)), J/rad.
+    /// `None` when the bit did not advance (angle advanced <= 0).
+    pub energy_per_rad: Option<f64>,
+    /// Largest bit speed over the window's rows, rad/s (sampled).
+    pub bit_speed_max: f64,
+    /// Smallest bit speed over the window's rows, rad/s (sampled).
+    pub bit_speed_min: f64,
+    /// Mean bit speed (phi_b(t1) - phi_b(t0)) / (t1 - t0), rad/s (exact).
+    pub bit_speed_mean: f64,
+    /// Mean rotary-table speed (phi_r(t1) - phi_r(t0)) / (t1 - t0), rad/s (exact).
+    pub surface_speed_mean: f64,
+    /// max |T_m| over the torque levels in effect during the window, N·m.
+    pub torque_peak: f64,
+    /// sqrt(∫ T_m² dt / (t1 - t0)), N·m (exact: T_m is piecewise constant).
+    pub torque_rms: f64,
+    /// Number of rows with t0 < t <= t1 whose (mode_r, mode_b) differ from the
+    /// previous row's.
+    pub mode_switches: u64,
+    /// Mean interval between successive bit stick onsets (rows with t0 < t <= t1 where
+    /// mode_b becomes 0), s: (last onset - first onset) / (onsets - 1). `None` with
+    /// fewer than 2 onsets.
+    pub stick_slip_period: Option<f64>,
+    /// 1 / stick_slip_period, Hz. `None` when the period is `None` (or zero).
+    pub stick_slip_frequency: Option<f64>,
+    /// Largest rotary-table speed over the window's rows, rad/s (sampled).
+    pub surface_speed_max: f64,
+    /// Smallest rotary-table speed over the window's rows, rad/s (sampled).
+    pub surface_speed_min: f64,
+    /// Stick-slip suppressed: the bit never sticks in the window and
+    /// `ssi <= SUPPRESSION_SSI` (0.1).
+    pub suppressed: bool,
+}
+
+/// Mechanical energy balance over a window, J:
+/// `input = stored_change + viscous + friction + residual`, with stored energy
+/// ½J_r w_r² + ½J_b w_b² + ½k(phi_r - phi_b)².
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EnergyBalance {
+    /// Input work ∫ T_m w_r dt = Δe_in, J.
+    pub input: f64,
+    /// Change of stored (kinetic + elastic) energy, J.
+    pub stored_change: f64,
+    /// Viscous dissipation Δe_visc, J.
+    pub viscous: f64,
+    /// Dry-friction dissipation Δe_fric, J.
+    pub friction: f64,
+    /// input - stored_change - viscous - friction, J (solver error; 0 ideally).
+    pub residual: f64,
+    /// |residual| / max(|input|, 1e-300).
+    pub relative: f64,
+}
+
+/// Tolerance for snapping a window edge onto a row time, s.
+fn snap_tol(t: f64) -> f64 {
+    1e-9 * t.abs().max(1.0)
+}
+
+/// Resolved window on a trace.
+struct Span {
+    t0: f64,
+    t1: f64,
+    /// Last row with t <= t0: its modes / torque are in effect at t0+.
+    s: usize,
+    /// First row with t >= t0.
+    first: usize,
+    /// Last row with t <= t1.
+    last: usize,
+}
+
+/// Snaps `t` onto the nearest row time when within tolerance.
+fn snap(times: &[f64], t: f64) -> f64 {
+    let i = times.partition_point(|&x| x < t);
+    let tol = snap_tol(t);
+    let mut best = t;
+    let mut dist = f64::INFINITY;
+    for j in [i.wrapping_sub(1), i] {
+        if let Some(&x) = times.get(j) {
+            let d = (x - t).abs();
+            if d <= tol && d < dist {
+                best = x;
+                dist = d;
+            }
+        }
+    }
+    best
+}
+
+/// Validates the window and locates it; `min_rows` rows must lie in `[t0, t1]`.
+fn resolve(trace: &Trace, window: (f64, f64), min_rows: usize) -> Result<Span, MetricsError> {
+    let (t0, t1) = window;
+    if !(t0.is_finite() && t1.is_finite() && t1 > t0) {
+        return Err(MetricsError::InvalidWindow { t0, t1 });
+    }
+    let ts = &trace.t;
+    let (start, end) = match (ts.first(), ts.last()) {
+        (Some(&a), Some(&b)) => (a, b),
+        _ => return Err(MetricsError::OutsideTrace { t0, t1, start: f64::NAN, end: f64::NAN }),
+    };
+    let (s0, s1) = (snap(ts, t0), snap(ts, t1));
+    if s1 <= s0 {
+        return Err(MetricsError::InvalidWindow { t0, t1 });
+    }
+    if s0 < start || s1 > end {
+        return Err(MetricsError::OutsideTrace { t0, t1, start, end });
+    }
+    let first = ts.partition_point(|&x| x < s0);
+    let after_t0 = ts.partition_point(|&x| x <= s0); // >= 1 since start <= s0
+    let after_t1 = ts.partition_point(|&x| x <= s1);
+    let rows = after_t1.saturating_sub(first);
+    if rows < min_rows {
+        return Err(MetricsError::TooFewRows { t0, t1, rows });
+    }
+    Ok(Span { t0: s0, t1: s1, s: after_t0 - 1, first, last: after_t1 - 1 })
+}
+
+/// Value of a continuous column at time `t` (inside the trace span): the row value
+/// at a row time (the last such row), else linear interpolation between the
+/// bracketing rows.
+fn at(times: &[f64], col: &[f64], t: f64) -> f64 {
+    let j = times.partition_point(|&x| x <= t).saturating_sub(1);
+    if times[j] == t || j + 1 >= times.len() {
+        return col[j];
+    }
+    let (ta, tb) = (times[j], times[j + 1]);
+    col[j] + (col[j + 1] - col[j]) * (t - ta) / (tb - ta)
+}
+
+/// Max and min of a continuous column over the window's rows plus the interpolated
+/// edge values when an edge is not a row time.
+fn extrema(trace: &Trace, col: &[f64], sp: &Span) -> (f64, f64) {
+    let mut hi = f64::NEG_INFINITY;
+    let mut lo = f64::INFINITY;
+    let mut take = |v: f64| {
+        hi = hi.max(v);
+        lo = lo.min(v);
+    };
+    for &v in &col[sp.first..=sp.last] {
+        take(v);
+    }
+    for t in [sp.t0, sp.t1] {
+        if trace.t.binary_search_by(|x| x.total_cmp(&t)).is_err() {
+            take(at(&trace.t, col, t));
+        }
+    }
+    (hi, lo)
+}
+
+/// Computes the [`Metrics`] of `trace` over `window = (t0, t1)` (s).
+///
+/// Errors: non-finite window or `t1 <= t0`; window outside the trace's time span
+/// (after snapping edges within 1e-9 s·max(1,|t|) onto rows); fewer than 2 rows with
+/// t in `[t0, t1]`.
+pub fn compute(trace: &Trace, window: (f64, f64)) -> Result<Metrics, MetricsError> {
+    let sp = resolve(trace, window, 2)?;
+    let ts = &trace.t;
+    let (t0, t1) = (sp.t0, sp.t1);
+    let dur = t1 - t0;
+
+    // Piecewise-constant pieces: row i in effect on [max(t_i, t0), min(t_{i+1}, t1)].
+    let mut stuck = 0.0;
+    let mut t_m_sq = 0.0;
+    let mut torque_peak = 0.0_f64;
+    for i in sp.s..ts.len() {
+        if ts[i] >= t1 {
+            break;
+        }
+        let a = ts[i].max(t0);
+        let b = ts[i + 1].min(t1); // exists: ts.last() >= t1 > ts[i]
+        let d = b - a;
+        if d <= 0.0 {
+            continue;
+        }
+        if trace.mode_b[i] == 0 {
+            stuck += d;
+        }
+        let tm = trace.t_m[i];
+        t_m_sq += tm * tm * d;
+        torque_peak = torque_peak.max(tm.abs());
+    }
+
+    // Instants: stuck at any time of [t0, t1] (incl. zero-length sticks and t1).
+    let lo_row = sp.s.min(sp.first);
+    let bit_sticks = trace.mode_b[lo_row..=sp.last].contains(&0);
+
+    // Counts over rows with t0 < t <= t1, i.e. indices s+1 ..= last.
+    let mut mode_switches = 0u64;
+    let mut onsets: Vec<f64> = Vec::new();
+    #[allow(clippy::needless_range_loop)]
+    for i in (sp.s + 1)..=sp.last {
+        if (trace.mode_r[i], trace.mode_b[i]) != (trace.mode_r[i - 1], trace.mode_b[i - 1]) {
+            mode_switches += 1;
+        }
+        if trace.mode_b[i] == 0 && trace.mode_b[i - 1] != 0 {
+            onsets.push(ts[i]);
+        }
+    }
+    let stick_slip_period = if onsets.len() >= 2 {
+        Some((onsets[onsets.len() - 1] - onsets[0]) / (onsets.len() - 1) as f64)
+    } else {
+        None
+    };
+    let stick_slip_frequency = stick_slip_period.filter(|&p| p > 0.0).map(|p| 1.0 / p);
+
+    // Exact differences of integrated columns.
+    let d_phi_b = at(ts, &trace.phi_b, t1) - at(ts, &trace.phi_b, t0);
+    let d_phi_r = at(ts, &trace.phi_r, t1) - at(ts, &trace.phi_r, t0);
+    let energy = at(ts, &trace.e_in, t1) - at(ts, &trace.e_in, t0);
+    let bit_speed_mean = d_phi_b / dur;
+    let surface_speed_mean = d_phi_r / dur;
+    let energy_per_rad = if d_phi_b > 0.0 { Some(energy / d_phi_b) } else { None };
+
+    let (bit_speed_max, bit_speed_min) = extrema(trace, &trace.w_b, &sp);
+    let (surface_speed_max, surface_speed_min) = extrema(trace, &trace.w_r, &sp);
+
+    let speed_ratio =
+        if bit_sticks || bit_speed_min <= 0.0 { None } else { Some(bit_speed_max / bit_speed_min) };
+    let ssi = if bit_speed_mean > 0.0 {
+        (bit_speed_max - bit_speed_min) / (2.0 * bit_speed_mean)
+    } else {
+        f64::INFINITY
+    };
+    let suppressed = !bit_sticks && ssi <= SUPPRESSION_SSI;
+
+    Ok(Metrics {
+        speed_ratio,
+        bit_sticks,
+        ssi,
+        stick_fraction: (stuck / dur).clamp(0.0, 1.0),
+        energy,
+        energy_per_rad,
+        bit_speed_max,
+        bit_speed_min,
+        bit_speed_mean,
+        surface_speed_mean,
+        torque_peak,
+        torque_rms: (t_m_sq / dur).sqrt(),
+        mode_switches,
+        stick_slip_period,
+        stick_slip_frequency,
+        surface_speed_max,
+        surface_speed_min,
+        suppressed,
+    })
+}
+
+/// Energy balance of `trace` over `window` (s), strict version: same window rules as
+/// [`compute`] except that no minimum number of rows is required (only the values at
+/// the edges are used, interpolated linearly when an edge is not a row time).
+pub fn try_energy_balance(
+    trace: &Trace,
+    params: &PlantParams,
+    window: (f64, f64),
+) -> Result<EnergyBalance, MetricsError> {
+    let sp = resolve(trace, window, 0)?;
+    Ok(balance_between(trace, params, sp.t0, sp.t1))
+}
+
+/// Energy balance of `trace` over `window` (s): input work, change of stored energy
+/// ½J_r w_r² + ½J_b w_b² + ½k(phi_r - phi_b)², viscous and friction dissipation from
+/// the cumulative columns, and the residual. Never fails: the window is clipped to
+/// the trace's time span (edges snapped as in [`compute`]; an inverted window after
+/// clipping gives a zero balance); an empty trace gives NaN fields. Use
+/// [`try_energy_balance`] to reject bad windows instead.
+pub fn energy_balance(trace: &Trace, params: &PlantParams, window: (f64, f64)) -> EnergyBalance {
+    let ts = &trace.t;
+    let (start, end) = match (ts.first(), ts.last()) {
+        (Some(&a), Some(&b)) => (a, b),
+        _ => {
+            let n = f64::NAN;
+            return EnergyBalance {
+                input: n,
+                stored_change: n,
+                viscous: n,
+                friction: n,
+                residual: n,
+                relative: n,
+            };
+        }
+    };
+    let clip = |t: f64| snap(ts, t).clamp(start, end);
+    let (t0, t1) = (clip(window.0), clip(window.1));
+    let t1 = if t1 >= t0 { t1 } else { t0 };
+    balance_between(trace, params, t0, t1)
+}
+
+fn balance_between(trace: &Trace, params: &PlantParams, t0: f64, t1: f64) -> EnergyBalance {
+    let ts = &trace.t;
+    let diff = |col: &[f64]| at(ts, col, t1) - at(ts, col, t0);
+    let state = |t: f64| {
+        [
+            at(ts, &trace.phi_r, t),
+            at(ts, &trace.w_r, t),
+            at(ts, &trace.phi_b, t),
+            at(ts, &trace.w_b, t),
+        ]
+    };
+    let stored_change = Drillstring::stored_energy(params, &state(t1))
+        - Drillstring::stored_energy(params, &state(t0));
+    let input = diff(&trace.e_in);
+    let viscous = diff(&trace.e_visc);
+    let friction = diff(&trace.e_fric);
+    let residual = input - stored_change - viscous - friction;
+    EnergyBalance {
+        input,
+        stored_change,
+        viscous,
+        friction,
+        residual,
+        relative: residual.abs() / input.abs().max(1e-300),
+    }
+}

@@ -1,0 +1,522 @@
+//! Plant solvers behind one interface: the exact event-driven solver (default) and
+//! the paper's literal fixed-step Karnopp scheme (cross-check).
+//!
+//! Both advance the plant under a held input and say why they stopped
+//! ([`Stop::Reached`] the requested time, or [`Stop::Event`] at a mode switch), in the
+//! manner of diffsol's `TstopReached` / `RootFound`. The closed loop is written once
+//! against [`PlantSolver`].
+
+use super::events::{first_crossing, GuardKind, GuardSet};
+use super::integrator::{Counters, Dopri5, Rhs, Settings, Step, StepFailure};
+use crate::error::SimError;
+use crate::plant::drillstring::ix;
+use crate::plant::{Drillstring, HeldInput, Mode, Modes, PlantParams, NY};
+
+/// Why an advance returned.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Stop {
+    /// The requested time was reached.
+    Reached,
+    /// A mode switch happened at time `t` (the solver's time is now `t`).
+    Event {
+        /// Time of the switch, s.
+        t: f64,
+        /// Modes before.
+        before: Modes,
+        /// Modes after.
+        after: Modes,
+    },
+}
+
+/// Work done by a solver.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SolverStats {
+    /// Integration steps taken (accepted steps; fixed steps for RK4).
+    pub steps: u64,
+    /// Rejected adaptive steps.
+    pub rejected: u64,
+    /// Right-hand-side evaluations.
+    pub rhs: u64,
+    /// Mode switches.
+    pub events: u64,
+    /// Integrator restarts (held input changed, or an event).
+    pub restarts: u64,
+}
+
+/// A solver of the hybrid plant under a piecewise-constant held input.
+pub trait PlantSolver {
+    /// Starts at (t0, y0) under `input`; the run will not go beyond `t_end`.
+    /// Returns the initial modes (stuck where |T_e| <= T_s at rest).
+    fn reset(&mut self, t0: f64, t_end: f64, y0: [f64; NY], input: HeldInput) -> Modes;
+    /// Changes the held input at the current time. Returns true when the modes
+    /// changed as a result (e.g. a stuck table released by a torque step).
+    fn set_input(&mut self, input: HeldInput) -> bool;
+    /// Advances towards `t_stop`, stopping early at a mode switch.
+    fn advance(&mut self, t_stop: f64) -> Result<Stop, SimError>;
+    /// Current time, s.
+    fn time(&self) -> f64;
+    /// Current integrated vector.
+    fn state(&self) -> [f64; NY];
+    /// Current modes.
+    fn modes(&self) -> Modes;
+    /// Work counters.
+    fn stats(&self) -> SolverStats;
+    /// The held input in force.
+    fn input(&self) -> HeldInput;
+}
+
+/// The plant in fixed modes, as an [`Rhs`] for the integrator.
+struct ModeRhs<'a> {
+    plant: &'a Drillstring,
+    modes: Modes,
+}
+
+impl Rhs<NY> for ModeRhs<'_> {
+    #[inline(always)]
+    fn eval(&self, y: &[f64; NY], dy: &mut [f64; NY]) {
+        self.plant.rhs(self.modes, y, dy)
+    }
+}
+
+fn state4(y: &[f64; NY]) -> [f64; 4] {
+    [y[0], y[1], y[2], y[3]]
+}
+
+/// Consistent modes at a state: a slipping inertia keeps its direction while w != 0;
+/// at w = 0 an inertia is stuck if |T_e| <= T_s and otherwise slips towards T_e.
+pub fn consistent_modes(plant: &Drillstring, y: &[f64], prev: Option<Modes>) -> Modes {
+    let te = plant.external_torques(y);
+    let pick = |w: f64, t_e: f64, t_s: f64, prev: Option<Mode>| {
+        if w != 0.0 {
+            return Mode::slip_towards(w);
+        }
+        match prev {
+            // A stuck inertia stays stuck until |T_e| exceeds T_s.
+            Some(Mode::Stuck) | None => {
+                if t_e.abs() > t_s {
+                    Mode::slip_towards(t_e)
+                } else {
+                    Mode::Stuck
+                }
+            }
+            // A slipping inertia at exactly w = 0 (start of a slip) keeps slipping.
+            Some(m) => m,
+        }
+    };
+    Modes {
+        r: pick(y[ix::W_R], te.0, plant.input.rotary.t_s, prev.map(|m| m.r)),
+        b: pick(y[ix::W_B], te.1, plant.input.bit.t_s, prev.map(|m| m.b)),
+    }
+}
+
+/// The exact event-driven solver: DOPRI5 within a mode, guards located on the dense
+/// output and polished with exact partial steps, modes switched at the events.
+///
+/// Sample instants where the held input does not change do not restart the
+/// integrator: the state there comes from the dense output and integration goes on
+/// with the same step. When the input does change, the state at that instant is
+/// recomputed with an exact (5th-order) partial step from the start of the current
+/// step, and integration restarts there.
+#[derive(Debug, Clone)]
+pub struct EventSolver {
+    params: PlantParams,
+    plant: Drillstring,
+    modes: Modes,
+    t: f64,
+    t_end: f64,
+    y: [f64; NY],
+    /// Current accepted step covering t, and the earliest guard crossing in it.
+    step: Option<(Step<NY>, Option<(f64, usize)>)>,
+    guards: GuardSet,
+    integ: Dopri5,
+    k1: Option<[f64; NY]>,
+    events: u64,
+    restarts: u64,
+    switches_since_reached: usize,
+    /// Largest number of mode switches allowed between two reached stops.
+    pub max_switches: usize,
+}
+
+impl EventSolver {
+    /// A solver for `params` with integrator settings.
+    pub fn new(params: PlantParams, settings: Settings) -> Self {
+        let input = HeldInput {
+            t_m: 0.0,
+            rotary: crate::plant::Friction::none(),
+            bit: crate::plant::Friction::none(),
+        };
+        let plant = Drillstring { p: params, input };
+        let modes = Modes { r: Mode::Stuck, b: Mode::Stuck };
+        EventSolver {
+            params,
+            plant,
+            modes,
+            t: 0.0,
+            t_end: f64::INFINITY,
+            y: [0.0; NY],
+            step: None,
+            guards: GuardSet::for_modes(&plant, modes),
+            integ: Dopri5::new(settings),
+            k1: None,
+            events: 0,
+            restarts: 0,
+            switches_since_reached: 0,
+            max_switches: 1000,
+        }
+    }
+
+    fn rhs(&self) -> ModeRhs<'_> {
+        ModeRhs { plant: &self.plant, modes: self.modes }
+    }
+
+    /// Drops the current step, committing the exact state at self.t.
+    fn commit_exact(&mut self) {
+        if let Some((s, _)) = self.step.take() {
+            if self.t > s.t0 && self.t < s.t1() {
+                let f = ModeRhs { plant: &self.plant, modes: self.modes };
+                self.y = self.integ.partial_step(&f, &s.y0, &s.k1, self.t - s.t0);
+            } else if self.t >= s.t1() {
+                self.y = s.y1;
+            } else {
+                self.y = s.y0;
+            }
+        }
+        self.k1 = None;
+    }
+
+    fn set_modes(&mut self, modes: Modes) {
+        self.modes = modes;
+        self.guards = GuardSet::for_modes(&self.plant, modes);
+        self.k1 = None;
+    }
+
+    fn earliest_crossing(&self, s: &Step<NY>, theta_lo: f64) -> Option<(f64, usize)> {
+        let mut best: Option<(f64, usize)> = None;
+        for (i, g) in self.guards.active().iter().enumerate() {
+            let p = s.functional_poly(&g.a, g.b);
+            if let Some(th) = first_crossing(&p, theta_lo, g.eps) {
+                if best.is_none_or(|(b, _)| th < b) {
+                    best = Some((th, i));
+                }
+            }
+        }
+        best.map(|(th, i)| (s.t0 + th * s.h, i))
+    }
+
+    /// State at an event time inside step `s`, polished by Newton on exact partial steps.
+    fn locate(&mut self, s: &Step<NY>, mut tau: f64, gi: usize) -> (f64, [f64; NY]) {
+        let g = self.guards.g[gi];
+        let plant = self.plant;
+        let f = ModeRhs { plant: &plant, modes: self.modes };
+        let mut y = self.integ.partial_step(&f, &s.y0, &s.k1, tau - s.t0);
+        for _ in 0..3 {
+            let mut dy = [0.0; NY];
+            f.eval(&y, &mut dy);
+            self.integ.counters.rhs += 1;
+            let rate = g.rate(&dy);
+            if rate == 0.0 {
+                break;
+            }
+            let dt = -g.value(&y) / rate;
+            let new_tau = (tau + dt).clamp(self.t.max(s.t0), s.t1());
+            if (new_tau - tau).abs() < 1e-15 * tau.abs().max(1.0) {
+                break;
+            }
+            tau = new_tau;
+            y = self.integ.partial_step(&f, &s.y0, &s.k1, tau - s.t0);
+        }
+        (tau, y)
+    }
+
+    /// Applies the transition of guard `kind` at state y; returns the new modes.
+    fn transition(&self, kind: GuardKind, y: &mut [f64; NY]) -> Modes {
+        use super::events::Body;
+        let mut m = self.modes;
+        match kind {
+            GuardKind::ZeroSpeed(body) => {
+                let wi = if body == Body::Rotary { ix::W_R } else { ix::W_B };
+                y[wi] = 0.0;
+                let te = self.plant.external_torques(y);
+                let (t_e, t_s) = match body {
+                    Body::Rotary => (te.0, self.plant.input.rotary.t_s),
+                    Body::Bit => (te.1, self.plant.input.bit.t_s),
+                };
+                let new = if t_e.abs() <= t_s { Mode::Stuck } else { Mode::slip_towards(t_e) };
+                match body {
+                    Body::Rotary => m.r = new,
+                    Body::Bit => m.b = new,
+                }
+            }
+            GuardKind::Release(body, dir) => match body {
+                Body::Rotary => m.r = dir,
+                Body::Bit => m.b = dir,
+            },
+        }
+        m
+    }
+
+    fn failure(&self, e: StepFailure) -> SimError {
+        match e {
+            StepFailure::Underflow { h } => SimError::StepUnderflow { t: self.t, h, state: state4(&self.y) },
+            StepFailure::NonFinite => SimError::NonFinite { t: self.t, state: state4(&self.y) },
+        }
+    }
+}
+
+impl PlantSolver for EventSolver {
+    fn reset(&mut self, t0: f64, t_end: f64, y0: [f64; NY], input: HeldInput) -> Modes {
+        self.plant = Drillstring { p: self.params, input };
+        self.t = t0;
+        self.t_end = t_end;
+        self.y = y0;
+        self.step = None;
+        self.integ.h_next = None;
+        self.integ.counters = Counters::default();
+        self.events = 0;
+        self.restarts = 0;
+        self.switches_since_reached = 0;
+        let modes = consistent_modes(&self.plant, &y0, None);
+        self.set_modes(modes);
+        modes
+    }
+
+    fn set_input(&mut self, input: HeldInput) -> bool {
+        if input == self.plant.input {
+            return false;
+        }
+        self.commit_exact();
+        self.restarts += 1;
+        self.plant.input = input;
+        let modes = consistent_modes(&self.plant, &self.y, Some(self.modes));
+        let changed = modes != self.modes;
+        if changed {
+            self.events += 1;
+        }
+        self.set_modes(modes);
+        changed
+    }
+
+    fn advance(&mut self, t_stop: f64) -> Result<Stop, SimError> {
+        loop {
+            // Consume the current step, if any.
+            if let Some((s, ev)) = self.step {
+                if let Some((tau, gi)) = ev {
+                    if tau <= t_stop {
+                        let (tau, mut y) = self.locate(&s, tau, gi);
+                        let before = self.modes;
+                        let after = self.transition(self.guards.g[gi].kind, &mut y);
+                        self.t = tau;
+                        self.y = y;
+                        self.step = None;
+                        self.restarts += 1;
+                        self.events += 1;
+                        self.switches_since_reached += 1;
+                        if self.switches_since_reached > self.max_switches {
+                            return Err(SimError::TooManySwitches {
+                                t: tau,
+                                limit: self.max_switches,
+                                state: state4(&y),
+                            });
+                        }
+                        // The other inertia's mode is unaffected (T_e is continuous).
+                        self.set_modes(after);
+                        return Ok(Stop::Event { t: tau, before, after });
+                    }
+                }
+                if t_stop <= s.t1() {
+                    if t_stop > self.t {
+                        self.t = t_stop;
+                        self.y = if t_stop == s.t1() { s.y1 } else { s.interpolate(t_stop) };
+                    }
+                    self.switches_since_reached = 0;
+                    return Ok(Stop::Reached);
+                }
+                // Step fully consumed: continue from its end with FSAL.
+                self.t = s.t1();
+                self.y = s.y1;
+                self.k1 = Some(s.f1);
+                self.step = None;
+            }
+            if t_stop <= self.t {
+                self.switches_since_reached = 0;
+                return Ok(Stop::Reached);
+            }
+            // Take a new step.
+            let k1 = match self.k1 {
+                Some(k) => k,
+                None => {
+                    let mut k = [0.0; NY];
+                    self.rhs().eval(&self.y, &mut k);
+                    self.integ.counters.rhs += 1;
+                    k
+                }
+            };
+            let limit = (self.t_end - self.t).max(t_stop - self.t);
+            let plant = self.plant;
+            let f = ModeRhs { plant: &plant, modes: self.modes };
+            let s = self.integ.step(&f, self.t, &self.y, &k1, limit).map_err(|e| self.failure(e))?;
+            if !s.y1.iter().all(|v| v.is_finite()) {
+                return Err(SimError::NonFinite { t: s.t1(), state: state4(&s.y1) });
+            }
+            let ev = self.earliest_crossing(&s, 0.0);
+            self.step = Some((s, ev));
+            self.k1 = None;
+        }
+    }
+
+    fn time(&self) -> f64 {
+        self.t
+    }
+    fn state(&self) -> [f64; NY] {
+        self.y
+    }
+    fn modes(&self) -> Modes {
+        self.modes
+    }
+    fn stats(&self) -> SolverStats {
+        let c = self.integ.counters;
+        SolverStats { steps: c.accepted, rejected: c.rejected, rhs: c.rhs, events: self.events, restarts: self.restarts }
+    }
+    fn input(&self) -> HeldInput {
+        self.plant.input
+    }
+}
+
+/// The paper's literal scheme: classical RK4 at a fixed step on model (4) with the
+/// Karnopp friction (5)/(7) and its zero-velocity band D_v.
+///
+/// An explicit step changes a speed by about (torque/J)·h, so the band |w| < D_v is
+/// only resolved when h·a_max < 2·D_v, with a_max <= (|T_e| + f_max)/J <= 2·T_s/J near
+/// a stick: h <= D_v·J/T_s ([`FixedStepSolver::max_resolving_step`]). With D_v = 1e-6
+/// and the laboratory bit (J_b = 0.0318, T_s,b = 8 N·m) that is h <= 4e-9 s; a larger
+/// step jumps the band and the bit never sticks (a silently wrong answer), which is
+/// why the loop warns.
+#[derive(Debug, Clone)]
+pub struct FixedStepSolver {
+    params: PlantParams,
+    plant: Drillstring,
+    h: f64,
+    t: f64,
+    y: [f64; NY],
+    modes: Modes,
+    steps: u64,
+    events: u64,
+}
+
+impl FixedStepSolver {
+    /// RK4 at step `h` (s).
+    pub fn new(params: PlantParams, h: f64) -> Self {
+        let input = HeldInput {
+            t_m: 0.0,
+            rotary: crate::plant::Friction::none(),
+            bit: crate::plant::Friction::none(),
+        };
+        FixedStepSolver {
+            params,
+            plant: Drillstring { p: params, input },
+            h,
+            t: 0.0,
+            y: [0.0; NY],
+            modes: Modes { r: Mode::Stuck, b: Mode::Stuck },
+            steps: 0,
+            events: 0,
+        }
+    }
+
+    /// Largest step that resolves the Karnopp band at both ends: min over ends of
+    /// D_v·J/T_s (infinite for a frictionless end).
+    pub fn max_resolving_step(params: &PlantParams, input: &HeldInput) -> f64 {
+        let end = |d_v: f64, j: f64, t_s: f64| if t_s > 0.0 { d_v * j / t_s } else { f64::INFINITY };
+        end(input.rotary.d_v, params.j_r, input.rotary.t_s).min(end(input.bit.d_v, params.j_b, input.bit.t_s))
+    }
+
+    fn rk4(&self, y: &[f64; NY], h: f64) -> [f64; NY] {
+        let f = |y: &[f64; NY]| {
+            let mut d = [0.0; NY];
+            self.plant.rhs_karnopp(y, &mut d);
+            d
+        };
+        let k1 = f(y);
+        let mut t = [0.0; NY];
+        for i in 0..NY {
+            t[i] = y[i] + 0.5 * h * k1[i];
+        }
+        let k2 = f(&t);
+        for i in 0..NY {
+            t[i] = y[i] + 0.5 * h * k2[i];
+        }
+        let k3 = f(&t);
+        for i in 0..NY {
+            t[i] = y[i] + h * k3[i];
+        }
+        let k4 = f(&t);
+        let mut out = [0.0; NY];
+        for i in 0..NY {
+            out[i] = y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+        out
+    }
+}
+
+impl PlantSolver for FixedStepSolver {
+    fn reset(&mut self, t0: f64, _t_end: f64, y0: [f64; NY], input: HeldInput) -> Modes {
+        self.plant = Drillstring { p: self.params, input };
+        self.t = t0;
+        self.y = y0;
+        self.steps = 0;
+        self.events = 0;
+        self.modes = self.plant.karnopp_modes(&y0);
+        self.modes
+    }
+
+    fn set_input(&mut self, input: HeldInput) -> bool {
+        self.plant.input = input;
+        let m = self.plant.karnopp_modes(&self.y);
+        let changed = m != self.modes;
+        if changed {
+            self.events += 1;
+        }
+        self.modes = m;
+        changed
+    }
+
+    fn advance(&mut self, t_stop: f64) -> Result<Stop, SimError> {
+        while self.t < t_stop {
+            // Land exactly on t_stop (sample instants are multiples of h by validation;
+            // the guard absorbs round-off).
+            let remaining = t_stop - self.t;
+            let h = if remaining < self.h * (1.0 + 1e-9) { remaining } else { self.h };
+            let y = self.rk4(&self.y, h);
+            self.steps += 1;
+            if !y.iter().all(|v| v.is_finite()) {
+                return Err(SimError::NonFinite { t: self.t + h, state: state4(&y) });
+            }
+            self.t = if h == remaining { t_stop } else { self.t + h };
+            self.y = y;
+            let m = self.plant.karnopp_modes(&self.y);
+            if m != self.modes {
+                let before = self.modes;
+                self.modes = m;
+                self.events += 1;
+                return Ok(Stop::Event { t: self.t, before, after: m });
+            }
+        }
+        Ok(Stop::Reached)
+    }
+
+    fn time(&self) -> f64 {
+        self.t
+    }
+    fn state(&self) -> [f64; NY] {
+        self.y
+    }
+    fn modes(&self) -> Modes {
+        self.modes
+    }
+    fn stats(&self) -> SolverStats {
+        SolverStats { steps: self.steps, rejected: 0, rhs: 4 * self.steps, events: self.events, restarts: 0 }
+    }
+    fn input(&self) -> HeldInput {
+        self.plant.input
+    }
+}
