@@ -283,11 +283,18 @@ impl ScenarioSpec {
     pub fn from_toml_str(text: &str, file: &str, overrides: &[String]) -> Result<ScenarioSpec, InputError> {
         let mut root = parse_table(text, file)?;
         let index = LineIndex::build(text);
+        let original = (!overrides.is_empty()).then(|| root.clone());
         let mut set_paths = Vec::new();
         for o in overrides {
             set_paths.push(apply_override(&mut root, o)?);
         }
-        let finish = |e: InputError| locate(e, file, &index, &set_paths);
+        let finish = |e: InputError| {
+            let e = locate(e, file, &index, &set_paths);
+            match &original {
+                Some(orig) if e.file != SET_ORIGIN => blame_new_tables(e, orig, &set_paths),
+                _ => e,
+            }
+        };
         let spec = build_scenario(&root, file).map_err(finish)?;
         spec.validate().map_err(finish)?;
         spec.check_requirements(&spec.controller, file).map_err(finish)?;
@@ -641,6 +648,41 @@ fn locate(mut e: InputError, file: &str, index: &LineIndex, set_paths: &[String]
         }
     }
     e
+}
+
+/// An error on a table that exists only because a `--set` created it (e.g. the unknown
+/// table `plantx` of `--set plantx.J_r=1`) is blamed on `--set`.
+fn blame_new_tables(mut e: InputError, original: &Table, set_paths: &[String]) -> InputError {
+    let Some(key) = e.key.as_deref() else { return e };
+    let created_by_set = set_paths.iter().any(|p| p.starts_with(&format!("{key}.")) || p.starts_with(&format!("{key}[")));
+    if created_by_set && !path_exists(original, key) {
+        e.file = SET_ORIGIN.to_string();
+        e.line = None;
+    }
+    e
+}
+
+fn path_exists(root: &Table, key: &str) -> bool {
+    let Ok(segs) = parse_key_path(key) else { return false };
+    let mut cur = match segs.first() {
+        Some(Seg::Key(k)) => match root.get(k) {
+            Some(v) => v,
+            None => return false,
+        },
+        _ => return false,
+    };
+    for seg in &segs[1..] {
+        let next = match (seg, cur) {
+            (Seg::Key(k), Value::Table(t)) => t.get(k),
+            (Seg::Index(i), Value::Array(a)) => a.get(*i),
+            _ => None,
+        };
+        match next {
+            Some(v) => cur = v,
+            None => return false,
+        }
+    }
+    true
 }
 
 fn type_name(v: &Value) -> &'static str {

@@ -79,6 +79,14 @@ fn bad(r: Result<ScenarioSpec, InputError>, key: &str, needle: &str) -> InputErr
     e
 }
 
+#[allow(unreachable_patterns)]
+fn open_loop_u(c: &ControllerSpec) -> f64 {
+    match c {
+        ControllerSpec::OpenLoop(o) => o.u,
+        other => panic!("expected open-loop, got {other:?}"),
+    }
+}
+
 fn line_of(text: &str, starts: &str) -> usize {
     text.lines().position(|l| l.trim_start().starts_with(starts)).unwrap() + 1
 }
@@ -106,11 +114,7 @@ fn contract_scenario_loads_with_expected_values() {
     let tb = s.bit_friction_at(0.0);
     assert_relative_eq!(tb.t_s, 8.0, max_relative = 1e-12);
     assert_relative_eq!(tb.t_c, 5.0, max_relative = 1e-12);
-    match &s.controller {
-        ControllerSpec::OpenLoop(o) => assert_eq!(o.u, 7.4),
-        #[allow(unreachable_patterns)]
-        other => panic!("wrong controller {other:?}"),
-    }
+    assert_eq!(open_loop_u(&s.controller), 7.4);
     assert_eq!(s.controller.kind(), "open-loop");
     assert_eq!(s.initial, [0.0; 4]);
     assert!(s.wob_actuator.is_none());
@@ -144,8 +148,7 @@ fn integers_are_accepted_where_floats_are_expected() {
     assert_eq!(s.operation.wob, 100.0);
     assert_eq!(s.sim.duration, 60.0);
     assert_eq!(s.sim.window, (30.0, 60.0));
-    let ControllerSpec::OpenLoop(o) = &s.controller;
-    assert_eq!(o.u, 7.0);
+    assert_eq!(open_loop_u(&s.controller), 7.0);
 }
 
 #[test]
@@ -199,8 +202,7 @@ fn set_overrides_nested_keys() {
     let s = load(CONTRACT, &["friction.bit.mu_s=0.7", "operation.wob=50", "controller.u=8.3", "sim.window=[10,20]"]).unwrap();
     assert_eq!(s.bit.mu_s, 0.7);
     assert_eq!(s.operation.wob, 50.0);
-    let ControllerSpec::OpenLoop(o) = &s.controller;
-    assert_eq!(o.u, 8.3);
+    assert_eq!(open_loop_u(&s.controller), 8.3);
     assert_eq!(s.sim.window, (10.0, 20.0));
     // later overrides win; whitespace around = is fine
     let s = load(CONTRACT, &["operation.wob = 50", "operation.wob=60"]).unwrap();
@@ -459,7 +461,8 @@ fn controller_errors_list_kinds_and_name_fields() {
     assert_eq!(e.line, Some(line_of(CONTRACT, "kind")));
     bad(load(&edit("u = 7.4", "u = nan"), &[]), "controller.u", "finite");
     bad(load(&edit("u = 7.4", "u = -inf"), &[]), "controller.u", "finite");
-    bad(load(&CONTRACT.replace("[controller]", "controller = 3\n[x]"), &[]), "controller", "");
+    let text = format!("controller = 3\n{}", CONTRACT.split("[controller]").next().unwrap());
+    bad(load(&text, &[]), "controller", "must be a table");
     // Negative u is a valid open-loop command (reverse torque): accepted.
     assert!(load(&edit("u = 7.4", "u = -1"), &[]).is_ok());
 }
@@ -497,8 +500,7 @@ fn load_reads_files_and_reports_missing_ones() {
     std::fs::write(&cpath, "kind = \"open-loop\"\nu = 7\n").unwrap();
     let (stem, spec) = load_controller(&cpath).unwrap();
     assert_eq!(stem, "open-7");
-    let ControllerSpec::OpenLoop(o) = spec;
-    assert_eq!(o.u, 7.0);
+    assert_eq!(open_loop_u(&spec), 7.0);
     std::fs::write(&cpath, "kind = \"open-loop\"\nu = 7\nbias = 1\n").unwrap();
     let e = load_controller(&cpath).unwrap_err();
     assert_eq!(e.key.as_deref(), Some("bias"));
