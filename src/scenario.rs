@@ -146,7 +146,8 @@ impl SimSpec {
 
     /// Number of fixed steps per sample interval (fixed-step solver), >= 1.
     pub fn steps_per_sample(&self) -> Option<u64> {
-        self.step.map(|h| ((self.sample_time / h).round() as u64).max(1))
+        self.step
+            .map(|h| ((self.sample_time / h).round() as u64).max(1))
     }
 }
 
@@ -163,7 +164,11 @@ pub struct ActuatorLimits {
 
 impl Default for ActuatorLimits {
     fn default() -> Self {
-        Self { u_min: f64::NEG_INFINITY, u_max: f64::INFINITY, du_max: f64::INFINITY }
+        Self {
+            u_min: f64::NEG_INFINITY,
+            u_max: f64::INFINITY,
+            du_max: f64::INFINITY,
+        }
     }
 }
 
@@ -221,7 +226,12 @@ pub struct SensorSpec {
 
 impl Default for SensorSpec {
     fn default() -> Self {
-        Self { bit_speed: None, surface_speed_noise_std: 0.0, surface_torque_noise_std: 0.0, seed: 0 }
+        Self {
+            bit_speed: None,
+            surface_speed_noise_std: 0.0,
+            surface_torque_noise_std: 0.0,
+            seed: 0,
+        }
     }
 }
 
@@ -250,16 +260,41 @@ pub struct WobActuatorSpec {
 // ---------------------------------------------------------------------------------
 // Allowed keys per table (also the text of "allowed keys" messages).
 
-const TOP_KEYS: &[&str] =
-    &["name", "description", "sim", "plant", "friction", "operation", "sensors", "actuators", "controller", "initial"];
-const SIM_KEYS: &[&str] = &["duration", "sample_time", "window", "solver", "step", "rtol", "atol"];
-const PLANT_KEYS: &[&str] = &["J_r", "J_b", "k", "c", "c_r", "c_b", "k_m", "u_min", "u_max", "du_max"];
+const TOP_KEYS: &[&str] = &[
+    "name",
+    "description",
+    "sim",
+    "plant",
+    "friction",
+    "operation",
+    "sensors",
+    "actuators",
+    "controller",
+    "initial",
+];
+const SIM_KEYS: &[&str] = &[
+    "duration",
+    "sample_time",
+    "window",
+    "solver",
+    "step",
+    "rtol",
+    "atol",
+];
+const PLANT_KEYS: &[&str] = &[
+    "J_r", "J_b", "k", "c", "c_r", "c_b", "k_m", "u_min", "u_max", "du_max",
+];
 const FRICTION_KEYS: &[&str] = &["rotary", "bit"];
 const ROTARY_KEYS: &[&str] = &["law", "T_s", "T_c", "gamma", "D_v"];
 const BIT_KEYS: &[&str] = &["law", "mu_s", "mu_c", "R_b", "gamma", "D_v"];
 const OPERATION_KEYS: &[&str] = &["wob", "speed_ref", "steps"];
 const STEP_KEYS: &[&str] = &["at", "wob", "mu_s", "mu_c", "speed_ref"];
-const SENSOR_KEYS: &[&str] = &["bit_speed", "surface_speed_noise_std", "surface_torque_noise_std", "seed"];
+const SENSOR_KEYS: &[&str] = &[
+    "bit_speed",
+    "surface_speed_noise_std",
+    "surface_torque_noise_std",
+    "seed",
+];
 const BIT_SENSOR_KEYS: &[&str] = &["delay", "noise_std"];
 const ACTUATORS_KEYS: &[&str] = &["wob"];
 const WOB_ACT_KEYS: &[&str] = &["time_constant", "rate_limit", "min", "max"];
@@ -274,13 +309,18 @@ impl ScenarioSpec {
     /// Reads, parses and validates a scenario file, applying `--set KEY=VALUE` overrides.
     pub fn load(path: &Path, overrides: &[String]) -> Result<ScenarioSpec, InputError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| InputError::file(file.clone(), format!("cannot read scenario file: {e}")))?;
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            InputError::file(file.clone(), format!("cannot read scenario file: {e}"))
+        })?;
         Self::from_toml_str(&text, &file, overrides)
     }
 
     /// Parses and validates scenario text; `file` is used in messages and stored in the spec.
-    pub fn from_toml_str(text: &str, file: &str, overrides: &[String]) -> Result<ScenarioSpec, InputError> {
+    pub fn from_toml_str(
+        text: &str,
+        file: &str,
+        overrides: &[String],
+    ) -> Result<ScenarioSpec, InputError> {
         let mut root = parse_table(text, file)?;
         let index = LineIndex::build(text);
         let original = (!overrides.is_empty()).then(|| root.clone());
@@ -297,7 +337,8 @@ impl ScenarioSpec {
         };
         let spec = build_scenario(&root, file).map_err(finish)?;
         spec.validate().map_err(finish)?;
-        spec.check_requirements(&spec.controller, file).map_err(finish)?;
+        spec.check_requirements(&spec.controller, file)
+            .map_err(finish)?;
         Ok(spec)
     }
 
@@ -314,7 +355,13 @@ impl ScenarioSpec {
 
         // [sim]
         let s = &self.sim;
-        ParamError::check("duration", s.duration, s.duration > 0.0, "must be finite and > 0").map_err(|e| pe(e, "sim"))?;
+        ParamError::check(
+            "duration",
+            s.duration,
+            s.duration > 0.0,
+            "must be finite and > 0",
+        )
+        .map_err(|e| pe(e, "sim"))?;
         ParamError::check(
             "sample_time",
             s.sample_time,
@@ -325,14 +372,20 @@ impl ScenarioSpec {
         if s.duration / s.sample_time > MAX_SAMPLES {
             return Err(ke(
                 "sim.sample_time",
-                format!("duration / sample_time = {:e} samples; at most {MAX_SAMPLES:e} allowed", s.duration / s.sample_time),
+                format!(
+                    "duration / sample_time = {:e} samples; at most {MAX_SAMPLES:e} allowed",
+                    s.duration / s.sample_time
+                ),
             ));
         }
         let (t0, t1) = s.window;
         if !(t0.is_finite() && t1.is_finite() && t0 >= 0.0 && t0 < t1 && t1 <= s.duration) {
             return Err(ke(
                 "sim.window",
-                format!("[{t0}, {t1}] must satisfy 0 <= t_start < t_end <= sim.duration = {}", s.duration),
+                format!(
+                    "[{t0}, {t1}] must satisfy 0 <= t_start < t_end <= sim.duration = {}",
+                    s.duration
+                ),
             ));
         }
         let k0 = (t0 / s.sample_time - 1e-9).ceil();
@@ -340,19 +393,31 @@ impl ScenarioSpec {
         if k1 - k0 < 1.0 {
             return Err(ke(
                 "sim.window",
-                format!("[{t0}, {t1}] must contain at least 2 sample instants (sample_time = {})", s.sample_time),
+                format!(
+                    "[{t0}, {t1}] must contain at least 2 sample instants (sample_time = {})",
+                    s.sample_time
+                ),
             ));
         }
         for (key, v) in [("rtol", s.rtol), ("atol", s.atol)] {
-            ParamError::check(key, v, v > 0.0 && v <= 1e-2, "must be in (0, 1e-2]").map_err(|e| pe(e, "sim"))?;
+            ParamError::check(key, v, v > 0.0 && v <= 1e-2, "must be in (0, 1e-2]")
+                .map_err(|e| pe(e, "sim"))?;
         }
         if let Some(h) = s.step {
-            ParamError::check("step", h, h > 0.0 && h <= s.sample_time, "must be finite, > 0 and <= sim.sample_time")
-                .map_err(|e| pe(e, "sim"))?;
+            ParamError::check(
+                "step",
+                h,
+                h > 0.0 && h <= s.sample_time,
+                "must be finite, > 0 and <= sim.sample_time",
+            )
+            .map_err(|e| pe(e, "sim"))?;
         }
         if s.solver == SolverKind::FixedStep {
             let Some(h) = s.step else {
-                return Err(ke("sim.step", "missing required key: solver = \"fixed-step\" needs a step (s)".into()));
+                return Err(ke(
+                    "sim.step",
+                    "missing required key: solver = \"fixed-step\" needs a step (s)".into(),
+                ));
             };
             let ratio = s.sample_time / h;
             if (ratio - ratio.round()).abs() > 1e-9 * ratio {
@@ -364,7 +429,10 @@ impl ScenarioSpec {
             if s.duration / h > MAX_FIXED_STEPS {
                 return Err(ke(
                     "sim.step",
-                    format!("duration / step = {:e} steps; at most {MAX_FIXED_STEPS:e} allowed", s.duration / h),
+                    format!(
+                        "duration / step = {:e} steps; at most {MAX_FIXED_STEPS:e} allowed",
+                        s.duration / h
+                    ),
                 ));
             }
         }
@@ -373,46 +441,86 @@ impl ScenarioSpec {
         self.plant.validate().map_err(|e| pe(e, "plant"))?;
         let a = &self.actuator;
         if a.u_min.is_nan() || a.u_min == f64::INFINITY {
-            return Err(ke("plant.u_min", format!("= {}: must be a finite number", a.u_min)));
+            return Err(ke(
+                "plant.u_min",
+                format!(
+                    "must be a finite number (got {}); omit it for no limit",
+                    a.u_min
+                ),
+            ));
         }
         if a.u_max.is_nan() || a.u_max == f64::NEG_INFINITY {
-            return Err(ke("plant.u_max", format!("= {}: must be a finite number", a.u_max)));
+            return Err(ke(
+                "plant.u_max",
+                format!(
+                    "must be a finite number (got {}); omit it for no limit",
+                    a.u_max
+                ),
+            ));
         }
-        if !(a.u_min < a.u_max) {
-            return Err(ke("plant.u_max", format!("= {}: must be > plant.u_min = {}", a.u_max, a.u_min)));
+        if a.u_min >= a.u_max {
+            return Err(ke(
+                "plant.u_max",
+                format!("must be > plant.u_min = {} (got {})", a.u_min, a.u_max),
+            ));
         }
-        if !(a.du_max > 0.0) {
-            return Err(ke("plant.du_max", format!("= {}: must be > 0 (input units per second)", a.du_max)));
+        if a.du_max.is_nan() || a.du_max <= 0.0 {
+            return Err(ke(
+                "plant.du_max",
+                format!("must be > 0, input units per second (got {})", a.du_max),
+            ));
         }
 
         // [friction]
-        self.rotary.validate().map_err(|e| pe(e, "friction.rotary"))?;
+        self.rotary
+            .validate()
+            .map_err(|e| pe(e, "friction.rotary"))?;
         self.bit.validate().map_err(|e| pe(e, "friction.bit"))?;
 
         // [operation]
         let op = &self.operation;
-        ParamError::check("wob", op.wob, op.wob > 0.0, "must be finite and > 0 (N)").map_err(|e| pe(e, "operation"))?;
+        ParamError::check("wob", op.wob, op.wob > 0.0, "must be finite and > 0 (N)")
+            .map_err(|e| pe(e, "operation"))?;
         if let Some(r) = op.speed_ref {
-            ParamError::check("speed_ref", r, r > 0.0, "must be finite and > 0 (rad/s)").map_err(|e| pe(e, "operation"))?;
+            ParamError::check("speed_ref", r, r > 0.0, "must be finite and > 0 (rad/s)")
+                .map_err(|e| pe(e, "operation"))?;
         }
         let mut bit = self.bit;
         let mut prev_at = f64::NEG_INFINITY;
         for (i, st) in op.steps.iter().enumerate() {
             let table = format!("operation.steps[{i}]");
-            ParamError::check("at", st.at, st.at >= 0.0 && st.at < s.duration, "must be in [0, sim.duration)")
-                .map_err(|e| pe(e, &table))?;
-            if !(st.at > prev_at) {
-                return Err(ke(&format!("{table}.at"), format!("= {}: steps must be strictly increasing in `at` (previous at = {prev_at})", st.at)));
+            ParamError::check(
+                "at",
+                st.at,
+                st.at >= 0.0 && st.at < s.duration,
+                "must be in [0, sim.duration)",
+            )
+            .map_err(|e| pe(e, &table))?;
+            if st.at <= prev_at {
+                return Err(ke(
+                    &format!("{table}.at"),
+                    format!(
+                        "steps must be strictly increasing in `at` (got {} after {prev_at})",
+                        st.at
+                    ),
+                ));
             }
             prev_at = st.at;
-            if st.wob.is_none() && st.mu_s.is_none() && st.mu_c.is_none() && st.speed_ref.is_none() {
-                return Err(ke(&table, "a step must set at least one of wob, mu_s, mu_c, speed_ref besides `at`".into()));
+            if st.wob.is_none() && st.mu_s.is_none() && st.mu_c.is_none() && st.speed_ref.is_none()
+            {
+                return Err(ke(
+                    &table,
+                    "a step must set at least one of wob, mu_s, mu_c, speed_ref besides `at`"
+                        .into(),
+                ));
             }
             if let Some(w) = st.wob {
-                ParamError::check("wob", w, w > 0.0, "must be finite and > 0 (N)").map_err(|e| pe(e, &table))?;
+                ParamError::check("wob", w, w > 0.0, "must be finite and > 0 (N)")
+                    .map_err(|e| pe(e, &table))?;
             }
             if let Some(r) = st.speed_ref {
-                ParamError::check("speed_ref", r, r > 0.0, "must be finite and > 0 (rad/s)").map_err(|e| pe(e, &table))?;
+                ParamError::check("speed_ref", r, r > 0.0, "must be finite and > 0 (rad/s)")
+                    .map_err(|e| pe(e, &table))?;
             }
             if let Some(m) = st.mu_s {
                 bit.mu_s = m;
@@ -429,7 +537,10 @@ impl ScenarioSpec {
                 };
                 return Err(ke(
                     &format!("{table}.{key}"),
-                    format!("after this step mu_s = {}, mu_c = {}: {} {}", bit.mu_s, bit.mu_c, e.key, e.rule),
+                    format!(
+                        "after this step mu_s = {}, mu_c = {}: {} {}",
+                        bit.mu_s, bit.mu_c, e.key, e.rule
+                    ),
                 ));
             }
         }
@@ -437,35 +548,75 @@ impl ScenarioSpec {
         // [sensors]
         let sn = &self.sensors;
         if let Some(b) = sn.bit_speed {
-            ParamError::check("delay", b.delay, b.delay >= 0.0, "must be finite and >= 0 (s)").map_err(|e| pe(e, "sensors.bit_speed"))?;
-            ParamError::check("noise_std", b.noise_std, b.noise_std >= 0.0, "must be finite and >= 0 (rad/s)")
-                .map_err(|e| pe(e, "sensors.bit_speed"))?;
+            ParamError::check(
+                "delay",
+                b.delay,
+                b.delay >= 0.0,
+                "must be finite and >= 0 (s)",
+            )
+            .map_err(|e| pe(e, "sensors.bit_speed"))?;
+            ParamError::check(
+                "noise_std",
+                b.noise_std,
+                b.noise_std >= 0.0,
+                "must be finite and >= 0 (rad/s)",
+            )
+            .map_err(|e| pe(e, "sensors.bit_speed"))?;
         }
-        for (key, v) in [("surface_speed_noise_std", sn.surface_speed_noise_std), ("surface_torque_noise_std", sn.surface_torque_noise_std)] {
-            ParamError::check(key, v, v >= 0.0, "must be finite and >= 0").map_err(|e| pe(e, "sensors"))?;
+        for (key, v) in [
+            ("surface_speed_noise_std", sn.surface_speed_noise_std),
+            ("surface_torque_noise_std", sn.surface_torque_noise_std),
+        ] {
+            ParamError::check(key, v, v >= 0.0, "must be finite and >= 0")
+                .map_err(|e| pe(e, "sensors"))?;
         }
 
         // [actuators.wob]
         if let Some(w) = &self.wob_actuator {
             let t = "actuators.wob";
-            ParamError::check("time_constant", w.time_constant, w.time_constant > 0.0, "must be finite and > 0 (s)").map_err(|e| pe(e, t))?;
-            ParamError::check("rate_limit", w.rate_limit, w.rate_limit > 0.0, "must be finite and > 0 (N/s)").map_err(|e| pe(e, t))?;
-            ParamError::check("min", w.min, w.min > 0.0, "must be finite and > 0 (N)").map_err(|e| pe(e, t))?;
-            ParamError::check("max", w.max, w.max > w.min, "must be finite and > actuators.wob.min").map_err(|e| pe(e, t))?;
+            ParamError::check(
+                "time_constant",
+                w.time_constant,
+                w.time_constant > 0.0,
+                "must be finite and > 0 (s)",
+            )
+            .map_err(|e| pe(e, t))?;
+            ParamError::check(
+                "rate_limit",
+                w.rate_limit,
+                w.rate_limit > 0.0,
+                "must be finite and > 0 (N/s)",
+            )
+            .map_err(|e| pe(e, t))?;
+            ParamError::check("min", w.min, w.min > 0.0, "must be finite and > 0 (N)")
+                .map_err(|e| pe(e, t))?;
+            ParamError::check(
+                "max",
+                w.max,
+                w.max > w.min,
+                "must be finite and > actuators.wob.min",
+            )
+            .map_err(|e| pe(e, t))?;
             if !(op.wob >= w.min && op.wob <= w.max) {
                 return Err(ke(
                     "operation.wob",
-                    format!("= {}: must lie within the WOB actuator band [{}, {}]", op.wob, w.min, w.max),
+                    format!(
+                        "must lie within the WOB actuator band [{}, {}] (got {})",
+                        w.min, w.max, op.wob
+                    ),
                 ));
             }
         }
 
         // [controller]
-        self.controller.validate().map_err(|e| pe(e, "controller"))?;
+        self.controller
+            .validate()
+            .map_err(|e| pe(e, "controller"))?;
 
         // [initial]
         for (key, v) in INITIAL_KEYS.iter().zip(self.initial) {
-            ParamError::check(key, v, true, "must be a finite number").map_err(|e| pe(e, "initial"))?;
+            ParamError::check(key, v, true, "must be a finite number")
+                .map_err(|e| pe(e, "initial"))?;
         }
         Ok(())
     }
@@ -473,7 +624,11 @@ impl ScenarioSpec {
     /// Checks that the scenario provides every signal `controller` needs (bit-speed
     /// sensor, speed reference, WOB actuator). `file` is the file to blame (the
     /// scenario, or the controller file given with `--controller`).
-    pub fn check_requirements(&self, controller: &ControllerSpec, file: &str) -> Result<(), InputError> {
+    pub fn check_requirements(
+        &self,
+        controller: &ControllerSpec,
+        file: &str,
+    ) -> Result<(), InputError> {
         let r = controller.requires();
         let kind = controller.kind();
         if r.bit_speed && self.sensors.bit_speed.is_none() {
@@ -529,7 +684,11 @@ impl ScenarioSpec {
     /// Bit friction coefficients in force at time `t` (mu_s, mu_c after the steps).
     pub fn bit_coefficients_at(&self, t: f64) -> BitFriction {
         let p = self.operating_point_at(t);
-        BitFriction { mu_s: p.mu_s, mu_c: p.mu_c, ..self.bit }
+        BitFriction {
+            mu_s: p.mu_s,
+            mu_c: p.mu_c,
+            ..self.bit
+        }
     }
 
     /// Bit friction torques at time `t` at the *scheduled* WOB (T_s = mu_s·Wob·R_b, ...).
@@ -544,22 +703,78 @@ impl ScenarioSpec {
 /// Reads a controller file (a TOML table with `kind` plus that kind's fields, the same
 /// as a scenario's `[controller]`) and returns (file stem, validated spec).
 pub fn load_controller(path: &Path) -> Result<(String, ControllerSpec), InputError> {
+    load_controller_with(path, &[])
+}
+
+/// [`load_controller`] with `--set` overrides of the controller, written as for a
+/// scenario: `controller.u=8.3` (every key must start with `controller.`; see
+/// [`split_controller_overrides`] to separate them from the scenario's).
+pub fn load_controller_with(
+    path: &Path,
+    overrides: &[String],
+) -> Result<(String, ControllerSpec), InputError> {
     let file = path.display().to_string();
     let text = std::fs::read_to_string(path)
         .map_err(|e| InputError::file(file.clone(), format!("cannot read controller file: {e}")))?;
-    let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| file.clone());
-    let spec = controller_from_toml_str(&text, &file)?;
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| file.clone());
+    let spec = controller_from_toml_str_with(&text, &file, overrides)?;
     Ok((stem, spec))
 }
 
 /// Parses and validates controller-file text (see [`load_controller`]).
 pub fn controller_from_toml_str(text: &str, file: &str) -> Result<ControllerSpec, InputError> {
-    let root = parse_table(text, file)?;
+    controller_from_toml_str_with(text, file, &[])
+}
+
+/// Parses and validates controller-file text with `controller.KEY=VALUE` overrides.
+/// Keys in errors are relative to the file (`u`); on an overridden key the error names
+/// `--set` and the full key (`controller.u`).
+pub fn controller_from_toml_str_with(
+    text: &str,
+    file: &str,
+    overrides: &[String],
+) -> Result<ControllerSpec, InputError> {
+    let mut root = parse_table(text, file)?;
     let index = LineIndex::build(text);
-    let finish = |e: InputError| locate(e, file, &index, &[]);
+    let mut set_paths = Vec::new();
+    for o in overrides {
+        let rel = o.trim_start().strip_prefix("controller.").ok_or_else(|| {
+            InputError::file(
+                SET_ORIGIN,
+                format!("`{o}`: a controller file takes only controller.KEY=VALUE overrides"),
+            )
+        })?;
+        let key = apply_override(&mut root, rel).map_err(|mut e| {
+            e.key = e.key.map(|k| join("controller", &k));
+            e
+        })?;
+        set_paths.push(key);
+    }
+    let finish = |e: InputError| {
+        let mut e = locate(e, file, &index, &set_paths);
+        if e.file == SET_ORIGIN {
+            e.key = e.key.map(|k| join("controller", &k));
+        }
+        e
+    };
     let spec = parse_controller(&Value::Table(root), "").map_err(finish)?;
-    spec.validate().map_err(|e| finish(param_error(file, e, "")))?;
+    spec.validate()
+        .map_err(|e| finish(param_error(file, e, "")))?;
     Ok(spec)
+}
+
+/// Splits `--set` arguments into (scenario overrides, controller overrides): those whose
+/// key starts with `controller.` go to the second list. Use it with `--controller FILE`:
+/// the controller overrides then apply to the file's controller
+/// ([`load_controller_with`]), not to the scenario's inline one.
+pub fn split_controller_overrides(overrides: &[String]) -> (Vec<String>, Vec<String>) {
+    overrides
+        .iter()
+        .cloned()
+        .partition(|o| !o.trim_start().starts_with("controller."))
 }
 
 /// Parses one `--set` argument `KEY=VALUE` into (dotted key, TOML value). VALUE is a
@@ -567,9 +782,18 @@ pub fn controller_from_toml_str(text: &str, file: &str) -> Result<ControllerSpec
 /// is not a number is taken as a string (`sim.solver=fixed-step`).
 pub fn parse_override(arg: &str) -> Result<(String, Value), InputError> {
     let Some((k, v)) = arg.split_once('=') else {
-        return Err(InputError::file(SET_ORIGIN, format!("`{arg}`: expected KEY=VALUE (e.g. friction.bit.mu_s=0.7)")));
+        return Err(InputError::file(
+            SET_ORIGIN,
+            format!("`{arg}`: expected KEY=VALUE (e.g. friction.bit.mu_s=0.7)"),
+        ));
     };
     let key = k.trim();
+    if key.is_empty() {
+        return Err(InputError::file(
+            SET_ORIGIN,
+            format!("`{arg}`: empty KEY before `=` (expected KEY=VALUE)"),
+        ));
+    }
     let segs = parse_key_path(key).map_err(|m| InputError::key(SET_ORIGIN, key, m))?;
     let key = path_string(&segs);
     let v = v.trim();
@@ -577,11 +801,16 @@ pub fn parse_override(arg: &str) -> Result<(String, Value), InputError> {
         return Err(InputError::key(SET_ORIGIN, key, "missing VALUE after `=`"));
     }
     match toml::from_str::<Table>(&format!("v = {v}")) {
-        Ok(mut t) if t.len() == 1 && t.contains_key("v") => Ok((key, t.remove("v").unwrap_or(Value::Boolean(false)))),
+        Ok(mut t) if t.len() == 1 && t.contains_key("v") => {
+            Ok((key, t.remove("v").unwrap_or(Value::Boolean(false))))
+        }
         _ => {
-            let numeric_looking = v.starts_with(|c: char| c.is_ascii_digit() || c == '+' || c == '-' || c == '.');
+            let numeric_looking =
+                v.starts_with(|c: char| c.is_ascii_digit() || c == '+' || c == '-' || c == '.');
             let structured = v.starts_with(['[', '{', '"', '\'']);
-            let word = v.chars().all(|c| c.is_alphanumeric() || matches!(c, '-' | '_' | '.' | '+' | '/' | ':'));
+            let word = v
+                .chars()
+                .all(|c| c.is_alphanumeric() || matches!(c, '-' | '_' | '.' | '+' | '/' | ':'));
             if !numeric_looking && !structured && word {
                 Ok((key, Value::String(v.to_string())))
             } else {
@@ -602,12 +831,21 @@ type R<T> = Result<T, InputError>;
 
 /// An error tied to `key`; the file and line are filled in by [`locate`].
 fn kerr(key: &str, message: impl Into<String>) -> InputError {
-    InputError { file: String::new(), key: Some(key.to_string()), line: None, message: message.into() }
+    InputError {
+        file: String::new(),
+        key: Some(key.to_string()),
+        line: None,
+        message: message.into(),
+    }
 }
 
 fn param_error(file: &str, e: ParamError, table: &str) -> InputError {
-    let key = if table.is_empty() { e.key.clone() } else { format!("{table}.{}", e.key) };
-    InputError::key(file, key, format!("= {}: {}", e.value, e.rule))
+    let key = if table.is_empty() {
+        e.key.clone()
+    } else {
+        format!("{table}.{}", e.key)
+    };
+    InputError::key(file, key, format!("{} (got {})", e.rule, e.value))
 }
 
 fn join(prefix: &str, key: &str) -> String {
@@ -620,7 +858,11 @@ fn join(prefix: &str, key: &str) -> String {
 
 fn line_of(text: &str, offset: usize) -> usize {
     let end = offset.min(text.len());
-    text.as_bytes()[..end].iter().filter(|&&b| b == b'\n').count() + 1
+    text.as_bytes()[..end]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
 }
 
 fn parse_table(text: &str, file: &str) -> R<Table> {
@@ -628,7 +870,13 @@ fn parse_table(text: &str, file: &str) -> R<Table> {
         file: file.to_string(),
         key: None,
         line: e.span().map(|s| line_of(text, s.start)),
-        message: format!("invalid TOML: {}", e.message().trim()),
+        message: format!(
+            "{}invalid TOML: {}",
+            e.span()
+                .map(|s| format!("line {}: ", line_of(text, s.start)))
+                .unwrap_or_default(),
+            e.message().trim().replace('\n', "; ")
+        ),
     })
 }
 
@@ -636,7 +884,9 @@ fn parse_table(text: &str, file: &str) -> R<Table> {
 /// blamed on `--set`; others on `file`, with the key's line from the source.
 fn locate(mut e: InputError, file: &str, index: &LineIndex, set_paths: &[String]) -> InputError {
     let from_set = e.key.as_deref().is_some_and(|k| {
-        set_paths.iter().any(|p| k == p || k.starts_with(&format!("{p}.")) || k.starts_with(&format!("{p}[")))
+        set_paths
+            .iter()
+            .any(|p| k == p || k.starts_with(&format!("{p}.")) || k.starts_with(&format!("{p}[")))
     });
     if from_set {
         e.file = SET_ORIGIN.to_string();
@@ -653,8 +903,12 @@ fn locate(mut e: InputError, file: &str, index: &LineIndex, set_paths: &[String]
 /// An error on a table that exists only because a `--set` created it (e.g. the unknown
 /// table `plantx` of `--set plantx.J_r=1`) is blamed on `--set`.
 fn blame_new_tables(mut e: InputError, original: &Table, set_paths: &[String]) -> InputError {
-    let Some(key) = e.key.as_deref() else { return e };
-    let created_by_set = set_paths.iter().any(|p| p.starts_with(&format!("{key}.")) || p.starts_with(&format!("{key}[")));
+    let Some(key) = e.key.as_deref() else {
+        return e;
+    };
+    let created_by_set = set_paths
+        .iter()
+        .any(|p| p.starts_with(&format!("{key}.")) || p.starts_with(&format!("{key}[")));
     if created_by_set && !path_exists(original, key) {
         e.file = SET_ORIGIN.to_string();
         e.line = None;
@@ -663,7 +917,9 @@ fn blame_new_tables(mut e: InputError, original: &Table, set_paths: &[String]) -
 }
 
 fn path_exists(root: &Table, key: &str) -> bool {
-    let Ok(segs) = parse_key_path(key) else { return false };
+    let Ok(segs) = parse_key_path(key) else {
+        return false;
+    };
     let mut cur = match segs.first() {
         Some(Seg::Key(k)) => match root.get(k) {
             Some(v) => v,
@@ -707,12 +963,21 @@ impl<'a> Node<'a> {
     /// Opens `v` as the table at `path`, rejecting keys outside `allowed`.
     fn open(path: &str, v: &'a Value, allowed: &[&str]) -> R<Node<'a>> {
         let Value::Table(table) = v else {
-            return Err(kerr(path, format!("must be a table, found {}", type_name(v))));
+            return Err(kerr(
+                path,
+                format!("must be a table, found {}", type_name(v)),
+            ));
         };
-        let node = Node { path: path.to_string(), table };
+        let node = Node {
+            path: path.to_string(),
+            table,
+        };
         for k in table.keys() {
             if !allowed.contains(&k.as_str()) {
-                return Err(kerr(&node.key(k), format!("unknown key; allowed keys: {}", allowed.join(", "))));
+                return Err(kerr(
+                    &node.key(k),
+                    format!("unknown key; allowed keys: {}", allowed.join(", ")),
+                ));
             }
         }
         Ok(node)
@@ -725,7 +990,10 @@ impl<'a> Node<'a> {
     fn table(&self, k: &str, allowed: &[&str], required: bool) -> R<Option<Node<'a>>> {
         match self.table.get(k) {
             Some(v) => Node::open(&self.key(k), v, allowed).map(Some),
-            None if required => Err(kerr(&self.key(k), format!("missing required table; keys: {}", allowed.join(", ")))),
+            None if required => Err(kerr(
+                &self.key(k),
+                format!("missing required table; keys: {}", allowed.join(", ")),
+            )),
             None => Ok(None),
         }
     }
@@ -738,14 +1006,18 @@ impl<'a> Node<'a> {
     }
 
     fn f64_req(&self, k: &str, what: &str) -> R<f64> {
-        self.f64_opt(k)?.ok_or_else(|| kerr(&self.key(k), format!("missing required key: {what}")))
+        self.f64_opt(k)?
+            .ok_or_else(|| kerr(&self.key(k), format!("missing required key: {what}")))
     }
 
     fn str_opt(&self, k: &str) -> R<Option<&'a str>> {
         match self.table.get(k) {
             None => Ok(None),
             Some(Value::String(s)) => Ok(Some(s.as_str())),
-            Some(v) => Err(kerr(&self.key(k), format!("expected a string, found {}", type_name(v)))),
+            Some(v) => Err(kerr(
+                &self.key(k),
+                format!("expected a string, found {}", type_name(v)),
+            )),
         }
     }
 
@@ -753,8 +1025,14 @@ impl<'a> Node<'a> {
         match self.str_opt(k) {
             Ok(None) => Ok(None),
             Ok(Some(s)) if allowed.contains(&s) => Ok(Some(s)),
-            Ok(Some(s)) => Err(kerr(&self.key(k), format!("`{s}` is not allowed; one of: {}", allowed.join(", ")))),
-            Err(e) => Err(InputError { message: format!("{}; one of: {}", e.message, allowed.join(", ")), ..e }),
+            Ok(Some(s)) => Err(kerr(
+                &self.key(k),
+                format!("`{s}` is not allowed; one of: {}", allowed.join(", ")),
+            )),
+            Err(e) => Err(InputError {
+                message: format!("{}; one of: {}", e.message, allowed.join(", ")),
+                ..e
+            }),
         }
     }
 }
@@ -763,19 +1041,32 @@ fn number(key: &str, v: &Value) -> R<f64> {
     let x = match v {
         Value::Float(x) => *x,
         Value::Integer(i) => *i as f64,
-        other => return Err(kerr(key, format!("expected a number, found {}", type_name(other)))),
+        other => {
+            return Err(kerr(
+                key,
+                format!("expected a number, found {}", type_name(other)),
+            ))
+        }
     };
     if x.is_finite() {
         Ok(x)
     } else {
-        Err(kerr(key, format!("= {x}: must be a finite number (nan and inf are not allowed)")))
+        Err(kerr(
+            key,
+            format!("must be a finite number; nan and inf are not allowed (got {x})"),
+        ))
     }
 }
 
 fn build_scenario(root: &Table, file: &str) -> R<ScenarioSpec> {
     let top_value = Value::Table(root.clone());
     let top = Node::open("", &top_value, TOP_KEYS)?;
-    let name = top.str_opt("name")?.ok_or_else(|| kerr("name", "missing required key: the scenario's name (a string)"))?;
+    let name = top.str_opt("name")?.ok_or_else(|| {
+        kerr(
+            "name",
+            "missing required key: the scenario's name (a string)",
+        )
+    })?;
     let description = top.str_opt("description")?.unwrap_or("");
 
     // [sim]
@@ -791,7 +1082,10 @@ fn build_scenario(root: &Table, file: &str) -> R<ScenarioSpec> {
         Some(v) => {
             return Err(kerr(
                 &sim_t.key("window"),
-                format!("expected an array of two numbers [t_start, t_end], found {}", describe(v)),
+                format!(
+                    "expected an array of two numbers [t_start, t_end], found {}",
+                    describe(v)
+                ),
             ))
         }
     };
@@ -828,7 +1122,9 @@ fn build_scenario(root: &Table, file: &str) -> R<ScenarioSpec> {
     };
 
     // [friction]
-    let fr = top.table("friction", FRICTION_KEYS, true)?.expect("required");
+    let fr = top
+        .table("friction", FRICTION_KEYS, true)?
+        .expect("required");
     let rt = fr.table("rotary", ROTARY_KEYS, true)?.expect("required");
     let rotary = Friction {
         t_s: rt.f64_req("T_s", "static (break-away) torque, N·m (>= T_c)")?,
@@ -846,7 +1142,9 @@ fn build_scenario(root: &Table, file: &str) -> R<ScenarioSpec> {
     };
 
     // [operation]
-    let op = top.table("operation", OPERATION_KEYS, true)?.expect("required");
+    let op = top
+        .table("operation", OPERATION_KEYS, true)?
+        .expect("required");
     let mut steps = Vec::new();
     match op.table.get("steps") {
         None => {}
@@ -863,7 +1161,13 @@ fn build_scenario(root: &Table, file: &str) -> R<ScenarioSpec> {
             }
         }
         Some(v) => {
-            return Err(kerr("operation.steps", format!("expected an array of tables [[operation.steps]], found {}", type_name(v))))
+            return Err(kerr(
+                "operation.steps",
+                format!(
+                    "expected an array of tables [[operation.steps]], found {}",
+                    type_name(v)
+                ),
+            ))
         }
     }
     let operation = OperationSpec {
@@ -886,7 +1190,12 @@ fn build_scenario(root: &Table, file: &str) -> R<ScenarioSpec> {
         sensors.seed = match sn.table.get("seed") {
             None => 0,
             Some(Value::Integer(i)) if *i >= 0 => *i as u64,
-            Some(v) => return Err(kerr("sensors.seed", format!("expected an integer >= 0, found {}", describe(v)))),
+            Some(v) => {
+                return Err(kerr(
+                    "sensors.seed",
+                    format!("expected an integer >= 0, found {}", describe(v)),
+                ))
+            }
         };
     }
 
@@ -909,7 +1218,10 @@ fn build_scenario(root: &Table, file: &str) -> R<ScenarioSpec> {
         None => {
             return Err(kerr(
                 "controller",
-                format!("missing required table: the default controller, `kind` = one of {}", ControllerSpec::KINDS.join(", ")),
+                format!(
+                    "missing required table: the default controller, `kind` = one of {}",
+                    ControllerSpec::KINDS.join(", ")
+                ),
             ))
         }
     };
@@ -949,14 +1261,25 @@ fn describe(v: &Value) -> String {
 }
 
 fn slip_law(t: &Node) -> R<SlipLaw> {
-    let law = t
-        .choice("law", LAWS)?
-        .ok_or_else(|| kerr(&t.key("law"), format!("missing required key; one of: {}", LAWS.join(", "))))?;
+    let law = t.choice("law", LAWS)?.ok_or_else(|| {
+        kerr(
+            &t.key("law"),
+            format!("missing required key; one of: {}", LAWS.join(", ")),
+        )
+    })?;
     let gamma = t.f64_opt("gamma")?;
     match (law, gamma) {
         ("coulomb", None) => Ok(SlipLaw::Coulomb),
-        ("coulomb", Some(_)) => Err(kerr(&t.key("gamma"), "only allowed with law = \"quotient\" or \"exponential\" (remove it for coulomb)")),
-        (_, None) => Err(kerr(&t.key("gamma"), format!("missing required key: law = \"{law}\" needs the decay rate gamma, s/rad (> 0)"))),
+        ("coulomb", Some(_)) => Err(kerr(
+            &t.key("gamma"),
+            "only allowed with law = \"quotient\" or \"exponential\" (remove it for coulomb)",
+        )),
+        (_, None) => Err(kerr(
+            &t.key("gamma"),
+            format!(
+                "missing required key: law = \"{law}\" needs the decay rate gamma, s/rad (> 0)"
+            ),
+        )),
         ("quotient", Some(g)) => Ok(SlipLaw::Quotient { gamma: g }),
         (_, Some(g)) => Ok(SlipLaw::Exponential { gamma: g }),
     }
@@ -966,23 +1289,48 @@ fn slip_law(t: &Node) -> R<SlipLaw> {
 /// controller file). Value rules (validate) are left to the caller.
 fn parse_controller(v: &Value, prefix: &str) -> R<ControllerSpec> {
     let Value::Table(t) = v else {
-        return Err(kerr(if prefix.is_empty() { "kind" } else { prefix }, format!("must be a table, found {}", type_name(v))));
+        return Err(kerr(
+            if prefix.is_empty() { "kind" } else { prefix },
+            format!("must be a table, found {}", type_name(v)),
+        ));
     };
     let kinds = ControllerSpec::KINDS.join(", ");
     let kind_key = join(prefix, "kind");
     let kind = match t.get("kind") {
-        None => return Err(kerr(&kind_key, format!("missing required key: the controller kind, one of {kinds}"))),
+        None => {
+            return Err(kerr(
+                &kind_key,
+                format!("missing required key: the controller kind, one of {kinds}"),
+            ))
+        }
         Some(Value::String(s)) => s.as_str(),
-        Some(v) => return Err(kerr(&kind_key, format!("expected a string, found {}; known kinds: {kinds}", type_name(v)))),
+        Some(v) => {
+            return Err(kerr(
+                &kind_key,
+                format!(
+                    "expected a string, found {}; known kinds: {kinds}",
+                    type_name(v)
+                ),
+            ))
+        }
     };
     if !ControllerSpec::KINDS.contains(&kind) {
-        return Err(kerr(&kind_key, format!("unknown controller kind `{kind}`; known kinds: {kinds}")));
+        return Err(kerr(
+            &kind_key,
+            format!("unknown controller kind `{kind}`; known kinds: {kinds}"),
+        ));
     }
     // Non-finite numbers anywhere in the table.
     fn finite(v: &Value, key: &str) -> R<()> {
         match v {
-            Value::Float(x) if !x.is_finite() => Err(kerr(key, format!("= {x}: must be a finite number (nan and inf are not allowed)"))),
-            Value::Array(a) => a.iter().enumerate().try_for_each(|(i, x)| finite(x, &format!("{key}[{i}]"))),
+            Value::Float(x) if !x.is_finite() => Err(kerr(
+                key,
+                format!("must be a finite number; nan and inf are not allowed (got {x})"),
+            )),
+            Value::Array(a) => a
+                .iter()
+                .enumerate()
+                .try_for_each(|(i, x)| finite(x, &format!("{key}[{i}]"))),
             Value::Table(t) => t.iter().try_for_each(|(k, x)| finite(x, &join(key, k))),
             _ => Ok(()),
         }
@@ -1004,10 +1352,16 @@ fn parse_controller(v: &Value, prefix: &str) -> R<ControllerSpec> {
         } else {
             format!("kind, {allowed}")
         };
-        return Err(kerr(&join(prefix, &f), format!("unknown key for kind `{kind}`; allowed keys: {allowed}")));
+        return Err(kerr(
+            &join(prefix, &f),
+            format!("unknown key for kind `{kind}`; allowed keys: {allowed}"),
+        ));
     }
     if let Some(f) = backticked_after(&first, "missing field `") {
-        return Err(kerr(&join(prefix, &f), format!("missing required key for controller kind `{kind}`")));
+        return Err(kerr(
+            &join(prefix, &f),
+            format!("missing required key for controller kind `{kind}`"),
+        ));
     }
     // A wrong type or value: the message does not name the field. Find it by removing one
     // field at a time; the culprit is the field whose removal changes the error.
@@ -1019,7 +1373,10 @@ fn parse_controller(v: &Value, prefix: &str) -> R<ControllerSpec> {
             Err(e) => e.message().trim() != first,
         };
         if changed {
-            return Err(kerr(&join(prefix, k), format!("wrong type or value: {first}")));
+            return Err(kerr(
+                &join(prefix, k),
+                format!("wrong type or value: {first}"),
+            ));
         }
     }
     Err(kerr(if prefix.is_empty() { "kind" } else { prefix }, first))
@@ -1042,7 +1399,9 @@ enum Seg {
 
 /// `a.b[0].c` or `a.b.0.c` -> segments.
 fn parse_key_path(key: &str) -> Result<Vec<Seg>, String> {
-    let bad = || format!("`{key}` is not a dotted key (e.g. friction.bit.mu_s or operation.steps[0].wob)");
+    let bad = || {
+        format!("`{key}` is not a dotted key (e.g. friction.bit.mu_s or operation.steps[0].wob)")
+    };
     if key.is_empty() {
         return Err("empty KEY before `=`".into());
     }
@@ -1057,7 +1416,10 @@ fn parse_key_path(key: &str) -> Result<Vec<Seg>, String> {
             return Err(bad());
         }
         if !name.is_empty() {
-            if !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+            if !name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+            {
                 return Err(bad());
             }
             if name.chars().all(|c| c.is_ascii_digit()) && !segs.is_empty() {
@@ -1115,16 +1477,24 @@ fn set_in(cur: &mut Value, segs: &[Seg], value: Value, done: &mut Vec<Seg>) -> R
         *cur = value;
         return Ok(());
     };
-    let here = if done.is_empty() { "the scenario".to_string() } else { format!("`{}`", path_string(done)) };
+    let here = if done.is_empty() {
+        "the scenario".to_string()
+    } else {
+        format!("`{}`", path_string(done))
+    };
     match (seg, cur) {
         (Seg::Key(k), Value::Table(t)) => {
-            let child = t.entry(k.clone()).or_insert_with(|| Value::Table(Table::new()));
+            let child = t
+                .entry(k.clone())
+                .or_insert_with(|| Value::Table(Table::new()));
             done.push(seg.clone());
             set_in(child, rest, value, done)
         }
         (Seg::Index(i), Value::Array(a)) => {
             let n = a.len();
-            let child = a.get_mut(*i).ok_or_else(|| format!("index {i} out of range: {here} has {n} elements"))?;
+            let child = a
+                .get_mut(*i)
+                .ok_or_else(|| format!("index {i} out of range: {here} has {n} elements"))?;
             done.push(seg.clone());
             set_in(child, rest, value, done)
         }
@@ -1179,7 +1549,9 @@ impl LineIndex {
         for part in split_top(s) {
             let Some(eq) = part.find('=') else { continue };
             let raw_key = &part[..eq];
-            if !raw_key.chars().all(|c| c.is_alphanumeric() || matches!(c, '_' | '-' | '.' | ' ' | '\t' | '"' | '\'')) {
+            if !raw_key.chars().all(|c| {
+                c.is_alphanumeric() || matches!(c, '_' | '-' | '.' | ' ' | '\t' | '"' | '\'')
+            }) {
                 continue;
             }
             let k = norm_key(raw_key);
@@ -1236,7 +1608,10 @@ fn split_top(s: &str) -> Vec<&str> {
 }
 
 fn norm_key(k: &str) -> String {
-    k.split('.').map(|p| p.trim().trim_matches(|c| c == '"' || c == '\'')).collect::<Vec<_>>().join(".")
+    k.split('.')
+        .map(|p| p.trim().trim_matches(|c| c == '"' || c == '\''))
+        .collect::<Vec<_>>()
+        .join(".")
 }
 
 #[cfg(test)]
@@ -1258,8 +1633,14 @@ mod tests {
 
     #[test]
     fn key_paths() {
-        assert_eq!(path_string(&parse_key_path("operation.steps.1.wob").unwrap()), "operation.steps[1].wob");
-        assert_eq!(path_string(&parse_key_path("operation.steps[1].wob").unwrap()), "operation.steps[1].wob");
+        assert_eq!(
+            path_string(&parse_key_path("operation.steps.1.wob").unwrap()),
+            "operation.steps[1].wob"
+        );
+        assert_eq!(
+            path_string(&parse_key_path("operation.steps[1].wob").unwrap()),
+            "operation.steps[1].wob"
+        );
         assert!(parse_key_path("a..b").is_err());
         assert!(parse_key_path("a b").is_err());
         assert!(parse_key_path("[0]").is_err());
@@ -1267,9 +1648,15 @@ mod tests {
 
     #[test]
     fn override_values() {
-        assert_eq!(parse_override("sim.solver=fixed-step").unwrap().1, Value::String("fixed-step".into()));
+        assert_eq!(
+            parse_override("sim.solver=fixed-step").unwrap().1,
+            Value::String("fixed-step".into())
+        );
         assert_eq!(parse_override("a=1").unwrap().1, Value::Integer(1));
-        assert_eq!(parse_override("a = \"x y\"").unwrap().1, Value::String("x y".into()));
+        assert_eq!(
+            parse_override("a = \"x y\"").unwrap().1,
+            Value::String("x y".into())
+        );
         assert!(parse_override("a=1e").is_err());
         assert!(parse_override("a=[1,").is_err());
         assert!(parse_override("a").is_err());

@@ -10,7 +10,12 @@
 //!    to `kind = "my-law"`).
 //! 3. Add one arm to [`ControllerSpec::build`] (and to `validate`/`requires`).
 
+pub mod mpc;
 pub mod open_loop;
+pub mod pid;
+pub mod soft_speed;
+pub mod soft_torque;
+pub mod z_torque;
 
 use serde::Deserialize;
 
@@ -117,16 +122,31 @@ pub struct Requirements {
 pub enum ControllerSpec {
     /// Constant input u.
     OpenLoop(open_loop::OpenLoopSpec),
+    /// PID on rotary speed.
+    Pid(pid::PidSpec),
+    /// Soft-torque rotary system (Jansen & van den Steen 1995).
+    SoftTorque(soft_torque::SoftTorqueSpec),
+    /// Impedance-tuned PI (Kyllingstad & Nessjøen 2009).
+    SoftSpeed(soft_speed::SoftSpeedSpec),
+    /// Pipe-torque corrected speed loop (Dwars 2015).
+    ZTorque(z_torque::ZTorqueSpec),
+    /// Model predictive control on Clarabel with Kalman estimation.
+    Mpc(mpc::MpcSpec),
 }
 
 impl ControllerSpec {
     /// The kinds known, as written in files.
-    pub const KINDS: &'static [&'static str] = &["open-loop"];
+    pub const KINDS: &'static [&'static str] = &["open-loop", "pid", "soft-torque", "soft-speed", "z-torque", "mpc"];
 
     /// The `kind` string of this spec.
     pub fn kind(&self) -> &'static str {
         match self {
             ControllerSpec::OpenLoop(_) => "open-loop",
+            ControllerSpec::Pid(_) => "pid",
+            ControllerSpec::SoftTorque(_) => "soft-torque",
+            ControllerSpec::SoftSpeed(_) => "soft-speed",
+            ControllerSpec::ZTorque(_) => "z-torque",
+            ControllerSpec::Mpc(_) => "mpc",
         }
     }
 
@@ -134,6 +154,11 @@ impl ControllerSpec {
     pub fn validate(&self) -> Result<(), ParamError> {
         match self {
             ControllerSpec::OpenLoop(s) => s.validate(),
+            ControllerSpec::Pid(s) => s.validate(),
+            ControllerSpec::SoftTorque(s) => s.validate(),
+            ControllerSpec::SoftSpeed(s) => s.validate(),
+            ControllerSpec::ZTorque(s) => s.validate(),
+            ControllerSpec::Mpc(s) => s.validate(),
         }
     }
 
@@ -141,6 +166,11 @@ impl ControllerSpec {
     pub fn requires(&self) -> Requirements {
         match self {
             ControllerSpec::OpenLoop(_) => Requirements::default(),
+            ControllerSpec::Mpc(s) => s.requires(),
+            ControllerSpec::Pid(_)
+            | ControllerSpec::SoftTorque(_)
+            | ControllerSpec::SoftSpeed(_)
+            | ControllerSpec::ZTorque(_) => Requirements { speed_ref: true, ..Requirements::default() },
         }
     }
 
@@ -148,6 +178,11 @@ impl ControllerSpec {
     pub fn build(&self, name: &str) -> Box<dyn Controller> {
         match self {
             ControllerSpec::OpenLoop(s) => Box::new(open_loop::OpenLoop::new(name, s.clone())),
+            ControllerSpec::Pid(s) => Box::new(pid::Pid::new(name, s.clone())),
+            ControllerSpec::SoftTorque(s) => Box::new(soft_torque::SoftTorque::new(name, s.clone())),
+            ControllerSpec::SoftSpeed(s) => Box::new(soft_speed::SoftSpeed::new(name, s.clone())),
+            ControllerSpec::ZTorque(s) => Box::new(z_torque::ZTorque::new(name, s.clone())),
+            ControllerSpec::Mpc(s) => Box::new(mpc::Mpc::new(name, s.clone())),
         }
     }
 }

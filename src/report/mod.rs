@@ -2,6 +2,9 @@
 //! Every file is written to a temporary name and renamed, so an interrupted run
 //! never leaves a truncated output.
 
+pub mod bench;
+pub mod plot;
+
 use std::io::Write;
 use std::path::Path;
 

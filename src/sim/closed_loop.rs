@@ -171,7 +171,7 @@ impl LoopState<'_> {
         loop {
             match s.advance(t)? {
                 Stop::Reached => return Ok(()),
-                Stop::Event { .. } => self.record(s, true),
+                Stop::Event { .. } | Stop::Extremum => self.record(s, true),
             }
         }
     }

@@ -6,7 +6,7 @@
 //! manner of diffsol's `TstopReached` / `RootFound`. The closed loop is written once
 //! against [`PlantSolver`].
 
-use super::events::{first_crossing, GuardKind, GuardSet};
+use super::events::{first_crossing, real_roots, GuardKind, GuardSet};
 use super::integrator::{Counters, Dopri5, Rhs, Settings, Step, StepFailure};
 use crate::error::SimError;
 use crate::plant::drillstring::ix;
@@ -17,6 +17,9 @@ use crate::plant::{Drillstring, HeldInput, Mode, Modes, PlantParams, NY};
 pub enum Stop {
     /// The requested time was reached.
     Reached,
+    /// The bit speed has a local extremum at the solver's time (no mode change, no
+    /// restart): reported so that the trace records exact speed extrema.
+    Extremum,
     /// A mode switch happened at time `t` (the solver's time is now `t`).
     Event {
         /// Time of the switch, s.
@@ -127,6 +130,11 @@ pub struct EventSolver {
     y: [f64; NY],
     /// Current accepted step covering t, and the earliest guard crossing in it.
     step: Option<(Step<NY>, Option<(f64, usize)>)>,
+    /// Times of bit-speed extrema inside the current step, ascending; `ext_next` is
+    /// the first not yet reported.
+    ext: [f64; 3],
+    ext_n: usize,
+    ext_next: usize,
     guards: GuardSet,
     integ: Dopri5,
     k1: Option<[f64; NY]>,
@@ -155,6 +163,9 @@ impl EventSolver {
             t_end: f64::INFINITY,
             y: [0.0; NY],
             step: None,
+            ext: [0.0; 3],
+            ext_n: 0,
+            ext_next: 0,
             guards: GuardSet::for_modes(&plant, modes),
             integ: Dopri5::new(settings),
             k1: None,
@@ -201,6 +212,37 @@ impl EventSolver {
             }
         }
         best.map(|(th, i)| (s.t0 + th * s.h, i))
+    }
+
+    /// Interior local extrema of the bit speed on the dense output of `s`
+    /// (sign changes of dw_b/dθ, a cubic), for exact speed extrema in the trace.
+    fn find_extrema(&mut self, s: &Step<NY>) {
+        self.ext_n = 0;
+        self.ext_next = 0;
+        if self.modes.b == Mode::Stuck {
+            return;
+        }
+        let p = s.functional_poly(&[0.0, 0.0, 0.0, 1.0], 0.0);
+        let dp = [p[1], 2.0 * p[2], 3.0 * p[3], 4.0 * p[4], 0.0];
+        // Cheap rejection: the derivative keeps one sign on [0, 1].
+        let lo = super::events::bernstein_max(&[-dp[0], -dp[1], -dp[2], -dp[3], 0.0]);
+        let hi = super::events::bernstein_max(&dp);
+        if lo < 0.0 || hi < 0.0 {
+            return;
+        }
+        let mut r = [0.0; 4];
+        let n = real_roots(&dp, 3, 0.0, 1.0, &mut r);
+        let d = |x: f64| dp[0] + x * (dp[1] + x * (dp[2] + x * dp[3]));
+        for &th in &r[..n] {
+            if th <= 0.0 || th >= 1.0 || self.ext_n >= 3 {
+                continue;
+            }
+            let e = 1e-7;
+            if (d((th - e).max(0.0)) < 0.0) != (d((th + e).min(1.0)) < 0.0) {
+                self.ext[self.ext_n] = s.t0 + th * s.h;
+                self.ext_n += 1;
+            }
+        }
     }
 
     /// State at an event time inside step `s`, polished by Newton on exact partial steps.
@@ -300,6 +342,19 @@ impl PlantSolver for EventSolver {
         loop {
             // Consume the current step, if any.
             if let Some((s, ev)) = self.step {
+                let horizon = ev.map_or(t_stop, |(tau, _)| tau.min(t_stop));
+                while self.ext_next < self.ext_n {
+                    let te = self.ext[self.ext_next];
+                    if te > horizon || te > s.t1() {
+                        break;
+                    }
+                    self.ext_next += 1;
+                    if te > self.t {
+                        self.t = te;
+                        self.y = s.interpolate(te);
+                        return Ok(Stop::Extremum);
+                    }
+                }
                 if let Some((tau, gi)) = ev {
                     if tau <= t_stop {
                         let (tau, mut y) = self.locate(&s, tau, gi);
@@ -359,6 +414,7 @@ impl PlantSolver for EventSolver {
                 return Err(SimError::NonFinite { t: s.t1(), state: state4(&s.y1) });
             }
             let ev = self.earliest_crossing(&s, 0.0);
+            self.find_extrema(&s);
             self.step = Some((s, ev));
             self.k1 = None;
         }
@@ -401,6 +457,7 @@ pub struct FixedStepSolver {
     modes: Modes,
     steps: u64,
     events: u64,
+    last_dw: f64,
 }
 
 impl FixedStepSolver {
@@ -420,6 +477,7 @@ impl FixedStepSolver {
             modes: Modes { r: Mode::Stuck, b: Mode::Stuck },
             steps: 0,
             events: 0,
+            last_dw: 0.0,
         }
     }
 
@@ -492,6 +550,12 @@ impl PlantSolver for FixedStepSolver {
                 return Err(SimError::NonFinite { t: self.t + h, state: state4(&y) });
             }
             self.t = if h == remaining { t_stop } else { self.t + h };
+            let dw = y[ix::W_B] - self.y[ix::W_B];
+            let turned = dw != 0.0 && self.last_dw != 0.0 && (dw < 0.0) != (self.last_dw < 0.0);
+            if dw != 0.0 {
+                self.last_dw = dw;
+            }
+            let prev = self.y;
             self.y = y;
             let m = self.plant.karnopp_modes(&self.y);
             if m != self.modes {
@@ -499,6 +563,11 @@ impl PlantSolver for FixedStepSolver {
                 self.modes = m;
                 self.events += 1;
                 return Ok(Stop::Event { t: self.t, before, after: m });
+            }
+            if turned && m.b != Mode::Stuck {
+                // Report the extremum at the first step end after the turn (late by < h).
+                let _ = prev;
+                return Ok(Stop::Extremum);
             }
         }
         Ok(Stop::Reached)

@@ -53,7 +53,8 @@ pub struct Trace {
     pub e_visc: Vec<f64>,
     /// Friction dissipation since t0, J.
     pub e_fric: Vec<f64>,
-    /// True for rows written at a mode switch (not a sample instant).
+    /// True for rows written between sample instants: at a mode switch, or at a local
+    /// extremum of the bit speed (so that speed extrema are exact, not sampled).
     pub is_event: Vec<bool>,
 }
 

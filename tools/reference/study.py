@@ -96,17 +96,20 @@ def fig4():
         c, m = cls_fig4((name, {}, 1e-10))
         print(name, c, json.dumps({k: m[k] for k in ("max_wb", "min_wb", "mean_wb", "stick_frac", "period", "n_switches", "mean_wr")}))
     # c_b threshold for case (4)
+    cbs = [0.03, 0.035, 0.04, 0.045, 0.05, 0.06, 0.08, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 1.0]
+    with Pool(2) as pool:
+        res = pool.map(cls_fig4, [("fig4-1", {"cb": cb}, 1e-10) for cb in cbs])
+    for cb, (c, m) in zip(cbs, res):
+        print(f"  cb={cb}: {c} stick_frac={m['stick_frac']:.4f} mean_wb={m['mean_wb']:.4f} last_switch={m['last_switch']:.3f}")
     for rtol in (1e-10, 1e-12):
-        f = lambda cb: cls_fig4(("fig4-1", {"cb": cb}, rtol))[1]["stick_frac"] > 0
-        # coarse scan first
-        if rtol == 1e-10:
-            for cb in (0.03, 0.05, 0.1, 0.15, 0.2, 0.3, 0.5, 1.0):
-                c, m = cls_fig4(("fig4-1", {"cb": cb}, rtol))
-                print(f"  cb={cb}: {c} stick_frac={m['stick_frac']:.4f} mean_wb={m['mean_wb']:.4f}")
-        lo, hi = 0.03, 1.0
-        # find the first cb in the coarse list without sticking
-        lo, hi = bisect(f, lo, hi, 1e-6)
-        print(f"rtol={rtol}: c_b threshold in [{lo:.7f}, {hi:.7f}]")
+        f = lambda cb: cls_fig4(("fig4-1", {"cb": cb}, rtol))[0]
+        lo, hi = bisect(f, 0.03, 0.05, 1e-6)
+        print(f"rtol={rtol}: stick-slip -> slip c_b threshold in [{lo:.7f}, {hi:.7f}]")
+        for cb in (lo, hi):
+            c, m = cls_fig4(("fig4-1", {"cb": cb}, rtol))
+            print(f"   cb={cb:.7f} {c} stick_frac={m['stick_frac']:.6f} last_switch={m['last_switch']}")
+        lo, hi = bisect(f, 0.3, 0.5, 1e-6)
+        print(f"rtol={rtol}: slip -> stop c_b threshold in [{lo:.7f}, {hi:.7f}]")
         for cb in (lo, hi):
             c, m = cls_fig4(("fig4-1", {"cb": cb}, rtol))
             print(f"   cb={cb:.7f} {c} stick_frac={m['stick_frac']:.6f} last_switch={m['last_switch']}")

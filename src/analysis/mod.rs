@@ -1,0 +1,453 @@
+//! Analyses over grids of operating conditions: the analytic stability map of Fig. 5
+//! ([`stability`]) and simulated parameter sweeps that scale out on a scheduler
+//! ([`sweep`]).
+//!
+//! # Grids
+//! A grid axis is written `KEY=START:STOP:N` (`--grid`) or `START:STOP:N` (`--omega`,
+//! `--wob`): N equally spaced values from START to STOP inclusive (the last value is
+//! STOP exactly); N = 1 means the single value START (STOP is then ignored but must
+//! still be >= START). Rules, each an [`InputError`] naming the argument:
+//! N must be a positive integer, START and STOP finite numbers, START <= STOP, and
+//! START < STOP when N > 1 (repeated values would make merged shards ambiguous).
+//! Whether KEY exists and takes a number is checked against the scenario (or the
+//! controller file) by [`sweep::sweep`] before any run starts.
+//!
+//! # Sharding
+//! A multi-axis grid is flattened in row-major order (the first axis varies slowest);
+//! point i (0-based) belongs to shard `i mod N`. Shard indices are **0-based**, K in
+//! 0..N, so that scheduler indices can be passed through unchanged: Slurm's
+//! `SLURM_ARRAY_TASK_ID` (with `--array=0-(N-1)`) and Kubernetes Indexed Jobs'
+//! `JOB_COMPLETION_INDEX` both start at 0. See [`shard_from_env`].
+
+pub mod stability;
+pub mod sweep;
+
+use std::fmt::Write as _;
+
+use thiserror::Error;
+
+use crate::error::{Error, InputError};
+use crate::plant::linear::LinearError;
+
+pub use stability::{stability_map, StabilityMap, StabilityRow};
+pub use sweep::{merge, sweep, SweepRow, SweepTable};
+
+/// Errors of the analyses.
+#[derive(Debug, Error)]
+pub enum AnalysisError {
+    /// Bad input: grid specification, scenario, controller file, shard file (exit code 2).
+    #[error(transparent)]
+    Input(#[from] InputError),
+    /// Any other library error (I/O while writing, ...). Exit code 2 for its `Input`
+    /// variant, 1 otherwise.
+    #[error(transparent)]
+    Lib(#[from] Error),
+    /// The Routh-Hurwitz conditions (17) and the eigenvalues of (16) disagree at a grid
+    /// point of a stability map, outside the marginal band (exit code 1).
+    #[error("stability map point omega = {omega} rad/s, wob = {wob} N: {source}")]
+    VerdictMismatch {
+        /// Equilibrium speed of the point, rad/s.
+        omega: f64,
+        /// Weight on bit of the point, N.
+        wob: f64,
+        /// The disagreement (both verdicts, a1..a3, max Re lambda).
+        #[source]
+        source: LinearError,
+    },
+}
+
+impl AnalysisError {
+    /// Process exit code of DESIGN.md: 2 for bad input, 1 otherwise.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            AnalysisError::Input(_) | AnalysisError::Lib(Error::Input(_)) => 2,
+            _ => 1,
+        }
+    }
+}
+
+/// One axis of a grid: `n` equally spaced values of `key` from `start` to `stop`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GridAxis {
+    /// Dotted scenario key (`operation.wob`, `controller.u`, ...), or the axis name
+    /// (`omega`, `wob`) for a stability map.
+    pub key: String,
+    /// First value.
+    pub start: f64,
+    /// Last value (ignored when n = 1).
+    pub stop: f64,
+    /// Number of values (>= 1).
+    pub n: usize,
+}
+
+impl GridAxis {
+    /// Builds and checks an axis (the rules of the module docs); `arg` names the
+    /// argument in errors.
+    pub fn new(key: &str, start: f64, stop: f64, n: usize, arg: &str) -> Result<GridAxis, InputError> {
+        let bad = |m: String| InputError::key(arg, key, m);
+        if n == 0 {
+            return Err(bad("N = 0: a grid axis needs at least one value (N >= 1)".into()));
+        }
+        if !start.is_finite() || !stop.is_finite() {
+            return Err(bad(format!("START = {start} and STOP = {stop} must be finite numbers")));
+        }
+        if start > stop {
+            return Err(bad(format!("START = {start} > STOP = {stop}: write the range in increasing order")));
+        }
+        if n > 1 && start == stop {
+            return Err(bad(format!("START = STOP = {start} with N = {n} repeats one value: use N = 1")));
+        }
+        Ok(GridAxis { key: key.to_string(), start, stop, n })
+    }
+
+    /// Parses `START:STOP:N` for the axis `key` (e.g. `--omega 0.1:10:1000`).
+    pub fn parse_range(key: &str, range: &str) -> Result<GridAxis, InputError> {
+        let arg = format!("--{key}");
+        let parts: Vec<&str> = range.split(':').map(str::trim).collect();
+        if parts.len() != 3 {
+            return Err(InputError::key(
+                arg,
+                key,
+                format!("`{range}`: expected START:STOP:N (e.g. 0.5:10:200)"),
+            ));
+        }
+        let num = |what: &str, s: &str| -> Result<f64, InputError> {
+            s.parse::<f64>().map_err(|_| InputError::key(arg.clone(), key, format!("{what} `{s}` is not a number")))
+        };
+        let start = num("START", parts[0])?;
+        let stop = num("STOP", parts[1])?;
+        let n = parts[2].parse::<usize>().map_err(|_| {
+            InputError::key(arg.clone(), key, format!("N `{}` is not a non-negative integer", parts[2]))
+        })?;
+        GridAxis::new(key, start, stop, n, &arg)
+    }
+
+    /// The i-th value (i < n): start + i (stop - start)/(n - 1), the last exactly `stop`.
+    #[inline]
+    pub fn value(&self, i: usize) -> f64 {
+        if self.n <= 1 || i == 0 {
+            self.start
+        } else if i + 1 == self.n {
+            self.stop
+        } else {
+            self.start + (self.stop - self.start) * (i as f64 / (self.n - 1) as f64)
+        }
+    }
+
+    /// All values, in order.
+    pub fn values(&self) -> Vec<f64> {
+        (0..self.n).map(|i| self.value(i)).collect()
+    }
+}
+
+/// Parses a `--grid` argument `KEY=START:STOP:N` (see the module docs). The key's
+/// syntax is checked here (letters, digits, `_`, `.`, `[i]`); whether the scenario has
+/// it is checked by [`sweep::sweep`].
+pub fn parse_grid(arg: &str) -> Result<GridAxis, InputError> {
+    let Some((key, range)) = arg.split_once('=') else {
+        return Err(InputError::file(
+            "--grid",
+            format!("`{arg}`: expected KEY=START:STOP:N (e.g. operation.wob=50:150:11)"),
+        ));
+    };
+    let key = key.trim();
+    let key_ok = !key.is_empty()
+        && !key.starts_with('.')
+        && !key.ends_with('.')
+        && !key.contains("..")
+        && key.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '.' | '[' | ']' | '-'));
+    if !key_ok {
+        return Err(InputError::file("--grid", format!("`{key}` is not a dotted key (e.g. friction.bit.mu_s)")));
+    }
+    let mut axis = GridAxis::parse_range(key, range).map_err(|mut e| {
+        e.file = "--grid".into();
+        e
+    })?;
+    axis.key = key.to_string();
+    Ok(axis)
+}
+
+/// A deterministic part of a grid: point i belongs to shard `k` of `n` when i mod n = k.
+/// `k` is 0-based (0..n).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    /// Index of this shard, 0-based.
+    pub k: usize,
+    /// Number of shards (>= 1).
+    pub n: usize,
+}
+
+impl Shard {
+    /// Checks n >= 1 and k < n.
+    pub fn new(k: usize, n: usize) -> Result<Shard, InputError> {
+        if n == 0 {
+            return Err(InputError::file("--shard", "N = 0: the number of shards must be >= 1"));
+        }
+        if k >= n {
+            return Err(InputError::file(
+                "--shard",
+                format!("K = {k} is not in 0..{n}: shard indices are 0-based (0 to N-1), like SLURM_ARRAY_TASK_ID and JOB_COMPLETION_INDEX"),
+            ));
+        }
+        Ok(Shard { k, n })
+    }
+
+    /// True when grid point `i` belongs to this shard.
+    #[inline]
+    pub fn contains(&self, i: usize) -> bool {
+        i % self.n == self.k
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.k, self.n)
+    }
+}
+
+/// Parses `--shard K/N` (K 0-based, 0 <= K < N).
+pub fn parse_shard(arg: &str) -> Result<Shard, InputError> {
+    let Some((k, n)) = arg.split_once('/') else {
+        return Err(InputError::file("--shard", format!("`{arg}`: expected K/N with 0 <= K < N (e.g. 0/4)")));
+    };
+    let int = |what: &str, s: &str| {
+        s.trim()
+            .parse::<usize>()
+            .map_err(|_| InputError::file("--shard", format!("`{arg}`: {what} `{s}` is not a non-negative integer")))
+    };
+    Shard::new(int("K", k)?, int("N", n)?)
+}
+
+/// Environment variables read by [`shard_from_env`], in order of precedence.
+pub const SHARD_ENV: [(&str, &str); 2] =
+    [("SLURM_ARRAY_TASK_ID", "SLURM_ARRAY_TASK_COUNT"), ("JOB_COMPLETION_INDEX", "STICKSLIP_SHARD_COUNT")];
+
+/// The shard given by a scheduler, if any:
+/// - Slurm job arrays: `SLURM_ARRAY_TASK_ID` (K) and `SLURM_ARRAY_TASK_COUNT` (N);
+///   the array must be `--array=0-(N-1)` (IDs 0-based and contiguous);
+/// - Kubernetes Indexed Jobs: `JOB_COMPLETION_INDEX` (K, set by Kubernetes) and
+///   `STICKSLIP_SHARD_COUNT` (N: set it in the pod template to the Job's `completions`;
+///   Kubernetes does not export the count itself).
+///
+/// Returns `None` when neither pair is fully present; an explicit `--shard` takes
+/// precedence (the caller's choice). A present but invalid pair is an error.
+pub fn shard_from_env() -> Result<Option<Shard>, InputError> {
+    shard_from_lookup(|k| std::env::var(k).ok())
+}
+
+/// [`shard_from_env`] with an explicit variable lookup (for tests).
+pub fn shard_from_lookup(get: impl Fn(&str) -> Option<String>) -> Result<Option<Shard>, InputError> {
+    for (kv, nv) in SHARD_ENV {
+        if let (Some(k), Some(n)) = (get(kv), get(nv)) {
+            let int = |name: &str, s: &str| {
+                s.trim().parse::<usize>().map_err(|_| InputError::file(name, format!("`{s}` is not a non-negative integer")))
+            };
+            let (k, n) = (int(kv, &k)?, int(nv, &n)?);
+            return Shard::new(k, n).map(Some).map_err(|mut e| {
+                e.file = format!("{kv}/{nv}");
+                e
+            });
+        }
+    }
+    Ok(None)
+}
+
+// ---------------------------------------------------------------------------------
+// Plain-text SVG helpers (no fonts, no external crates): a plot frame with linear axes.
+// ---------------------------------------------------------------------------------
+
+/// Formats a number for CSV: Rust's shortest round-trip representation; `inf`, `-inf`,
+/// `NaN` for non-finite values.
+#[inline]
+pub(crate) fn fmt_num(x: f64) -> String {
+    format!("{x}")
+}
+
+/// "Nice" tick positions covering [lo, hi] (about `target` of them).
+pub(crate) fn nice_ticks(lo: f64, hi: f64, target: usize) -> Vec<f64> {
+    if !(lo.is_finite() && hi.is_finite()) || hi <= lo {
+        return vec![lo];
+    }
+    let raw = (hi - lo) / target.max(1) as f64;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 2.5, 5.0, 10.0].iter().map(|m| m * mag).find(|s| *s >= raw).unwrap_or(10.0 * mag);
+    let first = (lo / step).ceil() as i64;
+    let last = (hi / step).floor() as i64;
+    (first..=last).map(|i| i as f64 * step).collect()
+}
+
+fn fmt_tick(x: f64) -> String {
+    if x == 0.0 {
+        return "0".into();
+    }
+    let a = x.abs();
+    if !(1e-3..1e5).contains(&a) {
+        format!("{x:.3e}")
+    } else {
+        let s = format!("{x:.4}");
+        let s = s.trim_end_matches('0').trim_end_matches('.');
+        s.to_string()
+    }
+}
+
+pub(crate) fn xml_escape(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+}
+
+/// A rectangular plot area mapping data (x, y) to SVG pixels.
+pub(crate) struct Frame {
+    pub x0: f64,
+    pub x1: f64,
+    pub y0: f64,
+    pub y1: f64,
+    pub left: f64,
+    pub top: f64,
+    pub width: f64,
+    pub height: f64,
+}
+
+impl Frame {
+    pub fn px(&self, x: f64) -> f64 {
+        let span = if self.x1 > self.x0 { self.x1 - self.x0 } else { 1.0 };
+        self.left + (x - self.x0) / span * self.width
+    }
+    pub fn py(&self, y: f64) -> f64 {
+        let span = if self.y1 > self.y0 { self.y1 - self.y0 } else { 1.0 };
+        self.top + self.height - (y - self.y0) / span * self.height
+    }
+
+    /// SVG header, title, clip path `plot`.
+    pub fn open(&self, total_w: f64, total_h: f64, title: &str, subtitle: &str) -> String {
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{total_w}" height="{total_h}" viewBox="0 0 {total_w} {total_h}" font-family="sans-serif" font-size="12">"#
+        );
+        let _ = writeln!(s, r#"<rect x="0" y="0" width="{total_w}" height="{total_h}" fill="white"/>"#);
+        let _ = writeln!(
+            s,
+            r#"<defs><clipPath id="plot"><rect x="{:.2}" y="{:.2}" width="{:.2}" height="{:.2}"/></clipPath></defs>"#,
+            self.left, self.top, self.width, self.height
+        );
+        let _ = writeln!(s, r#"<text x="{:.1}" y="20" text-anchor="middle" font-size="15">{}</text>"#, total_w / 2.0, xml_escape(title));
+        if !subtitle.is_empty() {
+            let _ = writeln!(s, r##"<text x="{:.1}" y="38" text-anchor="middle" font-size="11" fill="#444">{}</text>"##, total_w / 2.0, xml_escape(subtitle));
+        }
+        s
+    }
+
+    /// Axes box, ticks, tick labels and axis labels.
+    pub fn axes(&self, xlabel: &str, ylabel: &str) -> String {
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            r#"<rect x="{:.2}" y="{:.2}" width="{:.2}" height="{:.2}" fill="none" stroke="black"/>"#,
+            self.left, self.top, self.width, self.height
+        );
+        let bottom = self.top + self.height;
+        for t in nice_ticks(self.x0, self.x1, 8) {
+            let x = self.px(t);
+            let _ = writeln!(s, r#"<line x1="{x:.2}" y1="{bottom:.2}" x2="{x:.2}" y2="{:.2}" stroke="black"/>"#, bottom + 5.0);
+            let _ = writeln!(s, r#"<text x="{x:.2}" y="{:.2}" text-anchor="middle">{}</text>"#, bottom + 18.0, fmt_tick(t));
+        }
+        for t in nice_ticks(self.y0, self.y1, 8) {
+            let y = self.py(t);
+            let _ = writeln!(s, r#"<line x1="{:.2}" y1="{y:.2}" x2="{:.2}" y2="{y:.2}" stroke="black"/>"#, self.left - 5.0, self.left);
+            let _ = writeln!(s, r#"<text x="{:.2}" y="{:.2}" text-anchor="end">{}</text>"#, self.left - 8.0, y + 4.0, fmt_tick(t));
+        }
+        let _ = writeln!(
+            s,
+            r#"<text x="{:.2}" y="{:.2}" text-anchor="middle">{}</text>"#,
+            self.left + self.width / 2.0,
+            bottom + 38.0,
+            xml_escape(xlabel)
+        );
+        let (lx, ly) = (self.left - 62.0, self.top + self.height / 2.0);
+        let _ = writeln!(
+            s,
+            r#"<text x="{lx:.2}" y="{ly:.2}" text-anchor="middle" transform="rotate(-90 {lx:.2} {ly:.2})">{}</text>"#,
+            xml_escape(ylabel)
+        );
+        s
+    }
+
+    /// A polyline through the points (NaN breaks the line), clipped to the plot.
+    pub fn polyline(&self, pts: &[(f64, f64)], style: &str) -> String {
+        let mut s = String::new();
+        let mut cur: Vec<String> = Vec::new();
+        let flush = |cur: &mut Vec<String>, s: &mut String| {
+            if cur.len() >= 2 {
+                let _ = writeln!(s, r#"<polyline clip-path="url(#plot)" fill="none" {style} points="{}"/>"#, cur.join(" "));
+            }
+            cur.clear();
+        };
+        for &(x, y) in pts {
+            if x.is_finite() && y.is_finite() {
+                cur.push(format!("{:.2},{:.2}", self.px(x), self.py(y)));
+            } else {
+                flush(&mut cur, &mut s);
+            }
+        }
+        flush(&mut cur, &mut s);
+        s
+    }
+}
+
+/// Sequential colour map (dark blue -> teal -> yellow), t in [0, 1].
+pub(crate) fn colormap(t: f64) -> String {
+    let stops = [(0.0, (68.0, 1.0, 84.0)), (0.25, (59.0, 82.0, 139.0)), (0.5, (33.0, 145.0, 140.0)), (0.75, (94.0, 201.0, 98.0)), (1.0, (253.0, 231.0, 37.0))];
+    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+    let mut k = 0;
+    while k + 2 < stops.len() && t > stops[k + 1].0 {
+        k += 1;
+    }
+    let (ta, a) = stops[k];
+    let (tb, b) = stops[k + 1];
+    let f = if tb > ta { (t - ta) / (tb - ta) } else { 0.0 };
+    let c = |x: f64, y: f64| (x + f * (y - x)).round() as u8;
+    format!("#{:02x}{:02x}{:02x}", c(a.0, b.0), c(a.1, b.1), c(a.2, b.2))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn axis_values() {
+        let a = GridAxis::new("x", 0.0, 1.0, 11, "t").unwrap();
+        let v = a.values();
+        assert_eq!(v.len(), 11);
+        assert_eq!(v[0], 0.0);
+        assert_eq!(v[10], 1.0);
+        assert!((v[3] - 0.3).abs() < 1e-15);
+        assert_eq!(GridAxis::new("x", 2.0, 5.0, 1, "t").unwrap().values(), vec![2.0]);
+    }
+
+    #[test]
+    fn shards() {
+        assert_eq!(parse_shard("0/4").unwrap(), Shard { k: 0, n: 4 });
+        assert!(parse_shard("4/4").is_err());
+        assert!(parse_shard("1/0").is_err());
+        assert!(parse_shard("a/2").is_err());
+        let env = |pairs: &'static [(&'static str, &'static str)]| {
+            move |k: &str| pairs.iter().find(|(a, _)| *a == k).map(|(_, v)| v.to_string())
+        };
+        assert_eq!(shard_from_lookup(env(&[])).unwrap(), None);
+        assert_eq!(
+            shard_from_lookup(env(&[("SLURM_ARRAY_TASK_ID", "2"), ("SLURM_ARRAY_TASK_COUNT", "3")])).unwrap(),
+            Some(Shard { k: 2, n: 3 })
+        );
+        assert_eq!(
+            shard_from_lookup(env(&[("JOB_COMPLETION_INDEX", "1"), ("STICKSLIP_SHARD_COUNT", "5")])).unwrap(),
+            Some(Shard { k: 1, n: 5 })
+        );
+        assert!(shard_from_lookup(env(&[("JOB_COMPLETION_INDEX", "5"), ("STICKSLIP_SHARD_COUNT", "5")])).is_err());
+        assert_eq!(shard_from_lookup(env(&[("JOB_COMPLETION_INDEX", "1")])).unwrap(), None);
+    }
+
+    #[test]
+    fn ticks() {
+        assert_eq!(nice_ticks(0.0, 10.0, 5), vec![0.0, 2.0, 4.0, 6.0, 8.0, 10.0]);
+        assert!(colormap(0.0).starts_with('#') && colormap(1.0) == "#fde725");
+    }
+}

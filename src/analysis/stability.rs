@@ -1,0 +1,306 @@
+//! The analytic stability map of Fig. 5: on a grid of equilibrium speeds Omega (rad/s)
+//! and weights on bit Wob (N), the Routh-Hurwitz conditions (17) of the reduced slip
+//! model (11) with the decaying friction (15), with the corrected coefficients a1, a2,
+//! a3 and Jacobian (16) of [`crate::plant::linear`], each point cross-checked against
+//! the eigenvalues of (16) computed numerically (nalgebra's Schur decomposition).
+//!
+//! At a point (Omega, Wob) the equilibrium is the slip equilibrium of speed Omega; the
+//! input holding it is u = k_m^{-1} [(c_r + c_b) Omega + f_r(Omega) + f_b(Omega)]
+//! ([`crate::plant::linear::SlipModel::holding_input`]), so every point with Omega > 0
+//! is an equilibrium of (11). The friction slopes are d_r = f_r'(Omega) and
+//! d_b = Wob R_b mu_b'(Omega) with the scenario's laws: (15) when both laws are
+//! `exponential`; any other law is used through its slope (Coulomb: 0), and the map's
+//! [`StabilityMap::notes`] say so.
+//!
+//! Verdicts: `stable` is true when both tests say asymptotically stable. A point within
+//! the marginal band of either test ([`crate::plant::linear::MARGINAL_REL_TOL`]) is
+//! reported `stable = false` (not shown to be asymptotically stable). A point where one
+//! test says stable and the other unstable is a [`AnalysisError::VerdictMismatch`]: the
+//! map fails loudly, naming the point.
+//!
+//! Grid order: Omega is the first (slowest) axis, Wob the second.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+
+use super::{fmt_num, AnalysisError, Frame, GridAxis};
+use crate::error::InputError;
+use crate::plant::linear::{critical_wob, Stability, StabilityCheck};
+use crate::plant::{BitFriction, Friction, PlantParams, SlipLaw};
+use crate::report::write_atomic;
+use crate::scenario::ScenarioSpec;
+
+/// CSV header of a stability map (a user contract).
+pub const STABILITY_CSV_HEADER: &str = "omega,wob,stable,a1,a2,a3,max_real_eigenvalue";
+
+/// One grid point of a stability map.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StabilityRow {
+    /// Equilibrium speed Omega, rad/s.
+    pub omega: f64,
+    /// Weight on bit, N.
+    pub wob: f64,
+    /// Common verdict of the two tests (`Marginal` when either is marginal).
+    pub verdict: Stability,
+    /// a1 of (17), corrected, 1/s.
+    pub a1: f64,
+    /// a2 of (17), corrected, 1/s².
+    pub a2: f64,
+    /// a3 of (17), 1/s³.
+    pub a3: f64,
+    /// Largest real part of the eigenvalues of (16), corrected, 1/s.
+    pub max_real: f64,
+}
+
+impl StabilityRow {
+    /// True when the equilibrium is asymptotically stable by both tests.
+    pub fn stable(&self) -> bool {
+        self.verdict == Stability::Stable
+    }
+}
+
+/// A stability map over (Omega, Wob).
+#[derive(Debug, Clone)]
+pub struct StabilityMap {
+    /// Scenario name.
+    pub scenario: String,
+    /// Mechanical parameters used.
+    pub params: PlantParams,
+    /// Rotary-table friction used (slip law and levels).
+    pub rotary: Friction,
+    /// Bit friction coefficients used.
+    pub bit: BitFriction,
+    /// Omega axis (rad/s), the first (slowest) grid axis.
+    pub omega: GridAxis,
+    /// Wob axis (N), the second grid axis.
+    pub wob: GridAxis,
+    /// Rows in grid order: index = i_omega * wob.n + i_wob.
+    pub rows: Vec<StabilityRow>,
+    /// Remarks for the user (e.g. non-exponential friction laws used through their slopes).
+    pub notes: Vec<String>,
+}
+
+/// Computes the map for the scenario's plant and friction (its `operation.wob` is
+/// replaced by the grid's Wob). Omega must be > 0 (both inertias slipping forward) and
+/// Wob >= 0. Parallel (rayon, over Omega rows).
+pub fn stability_map(spec: &ScenarioSpec, omega: GridAxis, wob: GridAxis) -> Result<StabilityMap, AnalysisError> {
+    if omega.start <= 0.0 {
+        return Err(InputError::key(
+            "--omega",
+            "omega",
+            format!("START = {} must be > 0: the slip equilibrium of (11) has Omega > 0", omega.start),
+        )
+        .into());
+    }
+    if wob.start < 0.0 {
+        return Err(InputError::key("--wob", "wob", format!("START = {} must be >= 0 (weight on bit, N)", wob.start)).into());
+    }
+    let params = spec.plant;
+    let rotary = spec.rotary;
+    let bit = spec.bit;
+    let mut notes = Vec::new();
+    let law_note = |end: &str, law: SlipLaw| match law {
+        SlipLaw::Exponential { .. } => None,
+        SlipLaw::Coulomb => Some(format!(
+            "{end} friction law is `coulomb`, not the exponential (15): used through its slope d = 0 (no negative damping)"
+        )),
+        SlipLaw::Quotient { .. } => Some(format!(
+            "{end} friction law is `quotient` (8), not the exponential (15): used through its slope df/dw"
+        )),
+    };
+    notes.extend(law_note("rotary-table", rotary.law));
+    notes.extend(law_note("bit", bit.law));
+    if !spec.operation.steps.is_empty() {
+        notes.push("the scenario's [[operation.steps]] are ignored: the map uses its base friction coefficients".into());
+    }
+
+    let n_w = wob.n;
+    let rows: Vec<Result<Vec<StabilityRow>, AnalysisError>> = (0..omega.n)
+        .into_par_iter()
+        .map(|i| {
+            let om = omega.value(i);
+            let d_r = rotary.slip_slope(om);
+            let mut out = Vec::with_capacity(n_w);
+            for j in 0..n_w {
+                let w = wob.value(j);
+                let d_b = bit.at_wob(w).slip_slope(om);
+                let chk = StabilityCheck::at_slopes(&params, d_r, d_b);
+                let verdict = chk
+                    .verdict()
+                    .map_err(|source| AnalysisError::VerdictMismatch { omega: om, wob: w, source })?;
+                out.push(StabilityRow {
+                    omega: om,
+                    wob: w,
+                    verdict,
+                    a1: chk.poly.a1,
+                    a2: chk.poly.a2,
+                    a3: chk.poly.a3,
+                    max_real: chk.max_real,
+                });
+            }
+            Ok(out)
+        })
+        .collect();
+    let mut flat = Vec::with_capacity(omega.n * n_w);
+    for r in rows {
+        flat.extend(r?);
+    }
+    Ok(StabilityMap { scenario: spec.name.clone(), params, rotary, bit, omega, wob, rows: flat, notes })
+}
+
+impl StabilityMap {
+    /// The row at grid indices (i_omega, i_wob).
+    pub fn at(&self, i_omega: usize, i_wob: usize) -> &StabilityRow {
+        &self.rows[i_omega * self.wob.n + i_wob]
+    }
+
+    /// Number of stable points.
+    pub fn stable_count(&self) -> usize {
+        self.rows.iter().filter(|r| r.stable()).count()
+    }
+
+    /// The analytic boundary Wob_crit(Omega) of [`critical_wob`] at `samples` speeds
+    /// across the Omega range: (Omega, Wob_crit) with `None` where the equilibrium is
+    /// stable for every Wob >= 0.
+    pub fn boundary(&self, samples: usize) -> Vec<(f64, Option<f64>)> {
+        let ax = GridAxis { key: "omega".into(), start: self.omega.start, stop: self.omega.stop, n: samples.max(2) };
+        let ax = if self.omega.n == 1 { GridAxis { n: 1, ..ax } } else { ax };
+        ax.values()
+            .into_iter()
+            .map(|om| (om, critical_wob(&self.params, &self.rotary, &self.bit, om).critical))
+            .collect()
+    }
+
+    /// CSV: header [`STABILITY_CSV_HEADER`], one row per grid point in grid order
+    /// (numbers in shortest round-trip form). Formatted in parallel.
+    pub fn to_csv(&self) -> String {
+        let chunks: Vec<String> = self
+            .rows
+            .par_chunks(4096)
+            .map(|rows| {
+                let mut s = String::with_capacity(rows.len() * 96);
+                for r in rows {
+                    let _ = writeln!(
+                        s,
+                        "{},{},{},{},{},{},{}",
+                        fmt_num(r.omega),
+                        fmt_num(r.wob),
+                        r.stable(),
+                        fmt_num(r.a1),
+                        fmt_num(r.a2),
+                        fmt_num(r.a3),
+                        fmt_num(r.max_real)
+                    );
+                }
+                s
+            })
+            .collect();
+        let mut out = String::with_capacity(chunks.iter().map(String::len).sum::<usize>() + 64);
+        out.push_str(STABILITY_CSV_HEADER);
+        out.push('\n');
+        for c in chunks {
+            out.push_str(&c);
+        }
+        out
+    }
+
+    /// SVG map in the style of Fig. 5: Omega (x) against Wob (y), stable region light,
+    /// unstable region dark (marginal points in grey), and the analytic boundary
+    /// Wob_crit(Omega) as a red curve. Cells are merged along Wob runs, so the file
+    /// stays small for fine grids.
+    pub fn to_svg(&self) -> String {
+        let (tw, th) = (760.0, 560.0);
+        let f = Frame {
+            x0: self.omega.start,
+            x1: if self.omega.n > 1 { self.omega.stop } else { self.omega.start + 1.0 },
+            y0: self.wob.start,
+            y1: if self.wob.n > 1 { self.wob.stop } else { self.wob.start + 1.0 },
+            left: 90.0,
+            top: 50.0,
+            width: 520.0,
+            height: 430.0,
+        };
+        let subtitle = format!(
+            "model (11), friction laws {} (table) / {} (bit); corrected (16)-(17); {} x {} points, {} stable",
+            self.rotary.law.name(),
+            self.bit.law.name(),
+            self.omega.n,
+            self.wob.n,
+            self.stable_count()
+        );
+        let mut s = f.open(tw, th, &format!("Stability of the slip equilibrium: {} (Fig. 5)", self.scenario), &subtitle);
+        // Cell edges: midpoints between grid values.
+        let edges = |ax: &GridAxis, lo: f64, hi: f64| -> Vec<f64> {
+            let v = ax.values();
+            let mut e = Vec::with_capacity(v.len() + 1);
+            e.push(lo);
+            for k in 1..v.len() {
+                e.push(0.5 * (v[k - 1] + v[k]));
+            }
+            e.push(hi);
+            e
+        };
+        let hx = if self.omega.n > 1 { 0.5 * (self.omega.stop - self.omega.start) / (self.omega.n - 1) as f64 } else { 0.5 };
+        let hy = if self.wob.n > 1 { 0.5 * (self.wob.stop - self.wob.start) / (self.wob.n - 1) as f64 } else { 0.5 };
+        let xe = edges(&self.omega, f.x0 - hx, f.x1 + hx);
+        let ye = edges(&self.wob, f.y0 - hy, f.y1 + hy);
+        let color = |v: Stability| match v {
+            Stability::Stable => "#cfe8cf",
+            Stability::Marginal => "#9a9a9a",
+            Stability::Unstable => "#d9534f",
+        };
+        let _ = writeln!(s, r#"<g clip-path="url(#plot)" shape-rendering="crispEdges">"#);
+        for i in 0..self.omega.n {
+            let (xa, xb) = (f.px(xe[i]), f.px(xe[i + 1]));
+            let mut j = 0;
+            while j < self.wob.n {
+                let v = self.at(i, j).verdict;
+                let mut k = j + 1;
+                while k < self.wob.n && self.at(i, k).verdict == v {
+                    k += 1;
+                }
+                let (ya, yb) = (f.py(ye[k]), f.py(ye[j]));
+                let _ = writeln!(
+                    s,
+                    r#"<rect x="{:.2}" y="{:.2}" width="{:.2}" height="{:.2}" fill="{}"/>"#,
+                    xa,
+                    ya,
+                    (xb - xa).max(0.01),
+                    (yb - ya).max(0.01),
+                    color(v)
+                );
+                j = k;
+            }
+        }
+        let _ = writeln!(s, "</g>");
+        let pts: Vec<(f64, f64)> = self.boundary(400).into_iter().map(|(o, c)| (o, c.unwrap_or(f64::NAN))).collect();
+        s.push_str(&f.polyline(&pts, r##"stroke="#1f3a93" stroke-width="2""##));
+        s.push_str(&f.axes("equilibrium speed Omega (rad/s)", "weight on bit Wob (N)"));
+        // Legend.
+        let lx = f.left + f.width + 16.0;
+        let mut ly = f.top + 10.0;
+        for (c, label) in [("#cfe8cf", "stable (17)"), ("#d9534f", "unstable"), ("#9a9a9a", "marginal")] {
+            let _ = writeln!(s, r#"<rect x="{lx:.1}" y="{ly:.1}" width="14" height="14" fill="{c}" stroke="black" stroke-width="0.5"/>"#);
+            let _ = writeln!(s, r#"<text x="{:.1}" y="{:.1}">{label}</text>"#, lx + 20.0, ly + 11.0);
+            ly += 22.0;
+        }
+        let _ = writeln!(s, r##"<line x1="{lx:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="#1f3a93" stroke-width="2"/>"##, ly + 7.0, lx + 14.0, ly + 7.0);
+        let _ = writeln!(s, r#"<text x="{:.1}" y="{:.1}">Wob_crit(Omega)</text>"#, lx + 20.0, ly + 11.0);
+        for (k, n) in self.notes.iter().enumerate() {
+            let _ = writeln!(s, r##"<text x="10" y="{:.1}" font-size="10" fill="#444">note: {}</text>"##, th - 28.0 + 12.0 * k as f64, super::xml_escape(n));
+        }
+        s.push_str("</svg>\n");
+        s
+    }
+
+    /// Writes `stability.csv` and `stability.svg` into `dir` (atomically); returns their paths.
+    pub fn write(&self, dir: &Path) -> Result<(PathBuf, PathBuf), AnalysisError> {
+        let csv = dir.join("stability.csv");
+        let svg = dir.join("stability.svg");
+        write_atomic(&csv, self.to_csv().as_bytes())?;
+        write_atomic(&svg, self.to_svg().as_bytes())?;
+        Ok((csv, svg))
+    }
+}

@@ -1,0 +1,898 @@
+//! Parameter sweeps: a scenario run at every point of a grid of scenario or controller
+//! keys, in parallel, with sharding for scheduler job arrays and a merge that rebuilds
+//! the unsharded table byte for byte.
+//!
+//! # Grid keys
+//! Any dotted scenario key (`operation.wob`, `friction.bit.mu_s`, `plant.c_b`,
+//! `controller.u` for the scenario's inline controller), applied exactly like
+//! `--set KEY=VALUE`. With `--controller FILE`, keys `controller.<field>` (dotted for
+//! nested tables) set fields of that file's table instead, which is then parsed and
+//! validated like the file itself. Values are written as TOML integers when integral
+//! (so integer fields such as `sensors.seed` work) and as floats otherwise; float fields
+//! accept both. Before any run, the grid's corner points are built: an unknown key, a
+//! key whose value is not a number, or a value outside its allowed range is an
+//! [`InputError`] (file `--grid`) and nothing runs. A point that fails validation in
+//! the interior of the grid also aborts the sweep (after the runs, first in grid order).
+//!
+//! # Output (CSV)
+//! Columns: `point` (0-based index in the full grid, row-major, first key slowest),
+//! one column per grid key (its value), `status` (`ok` or `failed`), every field of
+//! the run summary ([`crate::report::RunSummary`], flattened, in declaration order:
+//! `scenario`, `controller`, the metrics, solver counts, ...; `None` -> empty;
+//! non-finite -> `inf`/`NaN`; `warnings` joined by ` | `), and `error` last (the
+//! [`crate::error::SimError`] text of a failed run, empty otherwise). A failed run is a
+//! row with `status = failed` and empty metric cells, not an abort.
+//!
+//! The wall-clock columns of the summary (`wall_seconds`, `update_time_median_us`,
+//! `update_time_p99_us`, `update_time_max_us`, see [`TIMING_COLUMNS`]) are **omitted**:
+//! they vary between runs and machines, and without them the CSV is a pure function of
+//! the inputs, identical whatever the thread count, and merged shards are byte-identical
+//! to the unsharded run. (Controller updates are not timed in sweeps.)
+//!
+//! # Sharding and merging
+//! Shard K/N runs the points with `point mod N = K` (0-based, see [`super::Shard`]) and
+//! writes the same columns with only its rows. [`merge`] checks that the headers agree,
+//! that no point is duplicated, that the points are 0..M-1 without gaps, and that M is
+//! the product of the numbers of distinct values of the key columns (a complete grid),
+//! then writes the rows sorted by point with the same CSV writer.
+
+use std::collections::BTreeSet;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use rayon::prelude::*;
+use serde::ser::{self, Impossible, Serialize};
+use toml::{Table, Value};
+
+use super::{colormap, fmt_num, AnalysisError, Frame, GridAxis, Shard};
+use crate::control::ControllerSpec;
+use crate::error::{Error, InputError};
+use crate::plant::linear::{critical_wob, SlipModel};
+use crate::report::{write_atomic, RunSummary};
+use crate::runner::{self, ControllerChoice};
+use crate::scenario::{self, ScenarioSpec, SET_ORIGIN};
+use crate::sim::LoopOptions;
+
+/// Run-summary fields omitted from sweep CSVs (wall-clock dependent).
+pub const TIMING_COLUMNS: [&str; 4] = ["wall_seconds", "update_time_median_us", "update_time_p99_us", "update_time_max_us"];
+
+/// File name used in errors about grid values.
+const GRID_ORIGIN: &str = "--grid";
+
+/// One grid point's result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepRow {
+    /// Index in the full grid (row-major, first axis slowest), 0-based.
+    pub point: usize,
+    /// Values of the grid keys at this point.
+    pub values: Vec<f64>,
+    /// True when the run completed.
+    pub ok: bool,
+    /// Metric cells, aligned with [`SweepTable::metric_columns`] (empty strings when failed).
+    pub cells: Vec<String>,
+    /// Error of a failed run (empty when ok).
+    pub error: String,
+}
+
+/// A sweep's results (one shard's rows when sharded).
+#[derive(Debug, Clone)]
+pub struct SweepTable {
+    /// The base scenario as loaded (no grid override).
+    pub base: ScenarioSpec,
+    /// Grid axes, in order.
+    pub axes: Vec<GridAxis>,
+    /// Shard run, if any.
+    pub shard: Option<Shard>,
+    /// Controller kind in use (for the analytic overlay).
+    pub controller_kind: String,
+    /// Summary columns after `status` (timing columns omitted).
+    pub metric_columns: Vec<String>,
+    /// Rows in grid order.
+    pub rows: Vec<SweepRow>,
+    /// Wall time of the whole sweep, s (not written to the CSV).
+    pub wall_seconds: f64,
+}
+
+/// Total number of points of a grid (product of the axis sizes).
+pub fn grid_len(axes: &[GridAxis]) -> usize {
+    axes.iter().map(|a| a.n).product()
+}
+
+/// Values of the grid keys at flat index `i` (row-major, first axis slowest).
+pub fn grid_point(axes: &[GridAxis], mut i: usize) -> Vec<f64> {
+    let mut idx = vec![0; axes.len()];
+    for (d, a) in axes.iter().enumerate().rev() {
+        idx[d] = i % a.n;
+        i /= a.n;
+    }
+    axes.iter().zip(idx).map(|(a, j)| a.value(j)).collect()
+}
+
+/// TOML text of a grid value: an integer when integral (|v| < 1e15), a float otherwise.
+fn toml_number(v: f64) -> String {
+    if v.fract() == 0.0 && v.abs() < 1e15 {
+        format!("{}", v as i64)
+    } else {
+        format!("{v:?}")
+    }
+}
+
+fn toml_value(v: f64) -> Value {
+    if v.fract() == 0.0 && v.abs() < 1e15 {
+        Value::Integer(v as i64)
+    } else {
+        Value::Float(v)
+    }
+}
+
+/// What the sweep needs to build the run of one point.
+struct Builder {
+    text: String,
+    file: String,
+    /// Controller file: (stem, file name, parsed table).
+    controller: Option<(String, String, Table)>,
+    axes: Vec<GridAxis>,
+}
+
+fn regrid(mut e: InputError) -> InputError {
+    if e.file == SET_ORIGIN {
+        e.file = GRID_ORIGIN.to_string();
+    }
+    e
+}
+
+impl Builder {
+    fn is_controller_key(&self, key: &str) -> bool {
+        self.controller.is_some() && key.starts_with("controller.")
+    }
+
+    fn build(&self, values: &[f64]) -> Result<(ScenarioSpec, Option<ControllerChoice>), InputError> {
+        let overrides: Vec<String> = self
+            .axes
+            .iter()
+            .zip(values)
+            .filter(|(a, _)| !self.is_controller_key(&a.key))
+            .map(|(a, v)| format!("{}={}", a.key, toml_number(*v)))
+            .collect();
+        let spec = ScenarioSpec::from_toml_str(&self.text, &self.file, &overrides).map_err(regrid)?;
+        let choice = match &self.controller {
+            None => None,
+            Some((stem, file, table)) => {
+                let mut t = table.clone();
+                for (a, v) in self.axes.iter().zip(values) {
+                    if let Some(field) = a.key.strip_prefix("controller.") {
+                        set_path(&mut t, field, toml_value(*v))
+                            .map_err(|m| InputError::key(GRID_ORIGIN, a.key.clone(), m))?;
+                    }
+                }
+                let text = toml::to_string(&t)
+                    .map_err(|e| InputError::key(GRID_ORIGIN, "controller", format!("cannot write the controller table: {e}")))?;
+                let spec: ControllerSpec = scenario::controller_from_toml_str(&text, file).map_err(|mut e| {
+                    if let Some(k) = &e.key {
+                        if self.axes.iter().any(|a| a.key.strip_prefix("controller.") == Some(k.as_str())) {
+                            e.file = GRID_ORIGIN.into();
+                            e.key = Some(format!("controller.{k}"));
+                            e.line = None;
+                        }
+                    }
+                    e
+                })?;
+                spec.validate().map_err(|e| InputError::key(GRID_ORIGIN, format!("controller.{}", e.key), format!("{} (got {})", e.rule, e.value)))?;
+                Some(ControllerChoice { name: stem.clone(), spec })
+            }
+        };
+        if let Some(c) = &choice {
+            spec.check_requirements(&c.spec, file_of(&self.controller))?;
+        }
+        Ok((spec, choice))
+    }
+}
+
+fn file_of(c: &Option<(String, String, Table)>) -> &str {
+    c.as_ref().map(|c| c.1.as_str()).unwrap_or("")
+}
+
+/// Sets `path` (dotted) in `t` to `v`, creating tables on the way.
+fn set_path(t: &mut Table, path: &str, v: Value) -> Result<(), String> {
+    let mut segs = path.split('.').peekable();
+    let mut cur = t;
+    while let Some(seg) = segs.next() {
+        if seg.is_empty() {
+            return Err(format!("`{path}` is not a dotted key"));
+        }
+        if segs.peek().is_none() {
+            cur.insert(seg.to_string(), v);
+            return Ok(());
+        }
+        let next = cur.entry(seg.to_string()).or_insert_with(|| Value::Table(Table::new()));
+        cur = match next {
+            Value::Table(t) => t,
+            _ => return Err(format!("`{seg}` is not a table")),
+        };
+    }
+    Ok(())
+}
+
+/// Runs `base` at every grid point (or at the points of `shard`), in parallel.
+///
+/// `controller`: a controller file to use instead of the scenario's `[controller]`
+/// (reported under its stem). `jobs`: number of worker threads (None: rayon's default,
+/// i.e. `RAYON_NUM_THREADS` or the number of cores). A progress bar is drawn on stderr
+/// when it is a terminal. Rows are in grid order whatever the thread count.
+pub fn sweep(
+    base: &Path,
+    axes: &[GridAxis],
+    controller: Option<&Path>,
+    shard: Option<Shard>,
+    jobs: Option<usize>,
+) -> Result<SweepTable, AnalysisError> {
+    let t0 = std::time::Instant::now();
+    let file = base.display().to_string();
+    let text = std::fs::read_to_string(base)
+        .map_err(|e| InputError::file(file.clone(), format!("cannot read scenario file: {e}")))?;
+    let base_spec = ScenarioSpec::from_toml_str(&text, &file, &[])?;
+    if axes.is_empty() {
+        return Err(InputError::file(GRID_ORIGIN, "no --grid axis given (need at least one KEY=START:STOP:N)").into());
+    }
+    let mut seen = BTreeSet::new();
+    for a in axes {
+        if !seen.insert(a.key.as_str()) {
+            return Err(InputError::key(GRID_ORIGIN, a.key.clone(), "given twice: each key may appear in one --grid only").into());
+        }
+    }
+    let controller = match controller {
+        None => None,
+        Some(p) => {
+            let (stem, _) = scenario::load_controller(p)?;
+            let cfile = p.display().to_string();
+            let ctext = std::fs::read_to_string(p)
+                .map_err(|e| InputError::file(cfile.clone(), format!("cannot read controller file: {e}")))?;
+            let table: Table = ctext
+                .parse()
+                .map_err(|e: toml::de::Error| InputError::file(cfile.clone(), format!("invalid TOML: {}", e.message())))?;
+            Some((stem, cfile, table))
+        }
+    };
+    let builder = Builder { text, file, controller, axes: axes.to_vec() };
+
+    // Corners first: bad keys or values fail before anything runs.
+    let d = axes.len();
+    for mask in 0..(1usize << d.min(16)) {
+        let values: Vec<f64> =
+            axes.iter().enumerate().map(|(k, a)| if (mask >> k) & 1 == 1 { a.stop } else { a.start }).collect();
+        builder.build(&values)?;
+    }
+    let (first_spec, first_choice) = builder.build(&grid_point(axes, 0))?;
+    let controller_kind = first_choice.as_ref().map(|c| c.spec.kind()).unwrap_or(first_spec.controller.kind()).to_string();
+
+    let total = grid_len(axes);
+    let points: Vec<usize> = (0..total).filter(|&i| shard.is_none_or(|s| s.contains(i))).collect();
+    let bar = ProgressBar::with_draw_target(Some(points.len() as u64), ProgressDrawTarget::stderr());
+    if let Ok(style) = ProgressStyle::with_template("sweep {bar:40} {pos}/{len} points  {elapsed_precise} elapsed, ETA {eta}") {
+        bar.set_style(style);
+    }
+    let opts = LoopOptions { time_updates: false };
+    let run_point = |i: usize| -> Result<(SweepRow, Option<Vec<(String, String)>>), InputError> {
+        let values = grid_point(axes, i);
+        let (spec, choice) = builder.build(&values)?;
+        let res = runner::run(&spec, choice.as_ref(), &opts);
+        bar.inc(1);
+        match res {
+            Ok(f) => {
+                let cols = flatten_summary(&f.summary);
+                Ok((SweepRow { point: i, values, ok: true, cells: Vec::new(), error: String::new() }, Some(cols)))
+            }
+            Err(Error::Input(e)) => Err(e),
+            Err(e) => Ok((
+                SweepRow { point: i, values, ok: false, cells: Vec::new(), error: one_line(&e.to_string()) },
+                None,
+            )),
+        }
+    };
+    let results: Vec<Result<(SweepRow, Option<Vec<(String, String)>>), InputError>> = match jobs {
+        None => points.par_iter().map(|&i| run_point(i)).collect(),
+        Some(n) => {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(n.max(1))
+                .build()
+                .map_err(|e| InputError::file("--jobs", format!("cannot start {n} threads: {e}")))?;
+            pool.install(|| points.par_iter().map(|&i| run_point(i)).collect())
+        }
+    };
+    bar.finish_and_clear();
+
+    let mut rows = Vec::with_capacity(results.len());
+    let mut metric_columns: Option<Vec<String>> = None;
+    let mut pending: Vec<(SweepRow, Option<Vec<(String, String)>>)> = Vec::with_capacity(results.len());
+    for r in results {
+        let r = r?;
+        if metric_columns.is_none() {
+            if let Some(cols) = &r.1 {
+                metric_columns = Some(cols.iter().map(|(k, _)| k.clone()).collect());
+            }
+        }
+        pending.push(r);
+    }
+    let metric_columns = match metric_columns {
+        Some(c) => c,
+        None => template_columns(&first_spec, first_choice.as_ref()),
+    };
+    for (mut row, cols) in pending {
+        row.cells = match cols {
+            Some(cols) => {
+                // Align by name (identical order in practice).
+                metric_columns
+                    .iter()
+                    .map(|name| cols.iter().find(|(k, _)| k == name).map(|(_, v)| v.clone()).unwrap_or_default())
+                    .collect()
+            }
+            None => vec![String::new(); metric_columns.len()],
+        };
+        rows.push(row);
+    }
+    Ok(SweepTable {
+        base: base_spec,
+        axes: axes.to_vec(),
+        shard,
+        controller_kind,
+        metric_columns,
+        rows,
+        wall_seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// Column names of a run summary when no point of this sweep (shard) succeeded: from a
+/// very short run of the first point (4 samples, steps removed). Empty if even that fails.
+fn template_columns(spec: &ScenarioSpec, choice: Option<&ControllerChoice>) -> Vec<String> {
+    let mut s = spec.clone();
+    let d = 4.0 * s.sim.sample_time;
+    s.sim.duration = d;
+    s.sim.window = (0.0, d);
+    s.operation.steps.clear();
+    match runner::run(&s, choice, &LoopOptions { time_updates: false }) {
+        Ok(f) => flatten_summary(&f.summary).into_iter().map(|(k, _)| k).collect(),
+        Err(_) => Vec::new(),
+    }
+}
+
+fn one_line(s: &str) -> String {
+    s.replace(['\n', '\r'], " ")
+}
+
+impl SweepTable {
+    /// CSV header fields.
+    pub fn header(&self) -> Vec<String> {
+        let mut h = vec!["point".to_string()];
+        h.extend(self.axes.iter().map(|a| a.key.clone()));
+        h.push("status".into());
+        h.extend(self.metric_columns.iter().cloned());
+        h.push("error".into());
+        h
+    }
+
+    fn record(&self, r: &SweepRow) -> Vec<String> {
+        let mut v = vec![r.point.to_string()];
+        v.extend(r.values.iter().map(|x| fmt_num(*x)));
+        v.push(if r.ok { "ok" } else { "failed" }.into());
+        v.extend(r.cells.iter().cloned());
+        v.push(r.error.clone());
+        v
+    }
+
+    /// The CSV text (see the module docs for the columns).
+    pub fn to_csv(&self) -> String {
+        let recs: Vec<Vec<String>> = self.rows.iter().map(|r| self.record(r)).collect();
+        write_csv(&self.header(), &recs)
+    }
+
+    /// Number of failed points.
+    pub fn failed(&self) -> usize {
+        self.rows.iter().filter(|r| !r.ok).count()
+    }
+
+    /// SVG heat map of `metric` (any metric column, e.g. `ssi`; booleans as 0/1) over
+    /// the first two grid keys (further keys at their first value; one key: a single
+    /// strip), with the analytic boundary of the scenario drawn on top where it applies
+    /// (see [`heat_map_from_csv`]).
+    pub fn heat_map_svg(&self, metric: &str) -> Result<String, InputError> {
+        heat_map_from_csv(&self.to_csv(), metric, Some(&self.base), Some(&self.controller_kind))
+    }
+
+    /// Writes the CSV to `out` and, unless `metric` is None, the heat map next to it
+    /// (`out` with extension `svg`). Returns the paths written.
+    pub fn write(&self, out: &Path, metric: Option<&str>) -> Result<Vec<PathBuf>, AnalysisError> {
+        // Check the metric before writing anything.
+        let svg = match metric {
+            Some(m) => Some(self.heat_map_svg(m)?),
+            None => None,
+        };
+        write_atomic(out, self.to_csv().as_bytes())?;
+        let mut paths = vec![out.to_path_buf()];
+        if let Some(svg) = svg {
+            let p = out.with_extension("svg");
+            write_atomic(&p, svg.as_bytes())?;
+            paths.push(p);
+        }
+        Ok(paths)
+    }
+}
+
+fn write_csv(header: &[String], recs: &[Vec<String>]) -> String {
+    let mut w = csv::WriterBuilder::new().terminator(csv::Terminator::Any(b'\n')).from_writer(Vec::new());
+    // Writing to a Vec cannot fail.
+    let _ = w.write_record(header);
+    for r in recs {
+        let _ = w.write_record(r);
+    }
+    let bytes = w.into_inner().unwrap_or_default();
+    String::from_utf8(bytes).unwrap_or_default()
+}
+
+/// Joins shard CSVs (any order) into the unsharded CSV, byte-identical to a single run.
+/// Errors (bad input, naming the file): unreadable or malformed file, headers that differ,
+/// a point index that is not an integer, duplicated points, missing points (gaps in
+/// 0..M-1, or M not the full grid size as given by the distinct key values).
+pub fn merge(parts: &[PathBuf]) -> Result<String, AnalysisError> {
+    if parts.is_empty() {
+        return Err(InputError::file("merge", "no part files given").into());
+    }
+    let mut header: Option<(Vec<String>, String)> = None;
+    let mut recs: Vec<(usize, Vec<String>, String)> = Vec::new();
+    for p in parts {
+        let file = p.display().to_string();
+        let text =
+            std::fs::read_to_string(p).map_err(|e| InputError::file(file.clone(), format!("cannot read part file: {e}")))?;
+        let mut rd = csv::ReaderBuilder::new().has_headers(true).from_reader(text.as_bytes());
+        let h: Vec<String> = rd
+            .headers()
+            .map_err(|e| InputError::file(file.clone(), format!("not a CSV file: {e}")))?
+            .iter()
+            .map(str::to_string)
+            .collect();
+        if h.first().map(String::as_str) != Some("point") || !h.iter().any(|c| c == "status") {
+            return Err(InputError::file(file, "not a sweep CSV: the header must start with `point` and contain `status`").into());
+        }
+        match &header {
+            None => header = Some((h, file.clone())),
+            Some((h0, f0)) if *h0 != h => {
+                return Err(InputError::file(
+                    file,
+                    format!("header differs from that of {f0}: parts must come from the same sweep (same scenario, grid and version)"),
+                )
+                .into())
+            }
+            _ => {}
+        }
+        for (n, rec) in rd.records().enumerate() {
+            let rec = rec.map_err(|e| InputError::file(file.clone(), format!("record {}: {e}", n + 1)))?;
+            let point = rec
+                .get(0)
+                .and_then(|s| s.parse::<usize>().ok())
+                .ok_or_else(|| InputError::file(file.clone(), format!("record {}: `point` is not a non-negative integer", n + 1)))?;
+            recs.push((point, rec.iter().map(str::to_string).collect(), file.clone()));
+        }
+    }
+    let (header, _) = header.unwrap_or_default();
+    recs.sort_by_key(|r| r.0);
+    for w in recs.windows(2) {
+        if w[0].0 == w[1].0 {
+            return Err(InputError::file(
+                w[1].2.clone(),
+                format!("point {} appears twice (also in {}): overlapping shards", w[1].0, w[0].2),
+            )
+            .into());
+        }
+    }
+    for (i, r) in recs.iter().enumerate() {
+        if r.0 != i {
+            return Err(InputError::file("merge", format!("point {i} is missing (a shard file is missing or incomplete)")).into());
+        }
+    }
+    let status = header.iter().position(|c| c == "status").unwrap_or(1);
+    let mut expected: usize = 1;
+    for c in 1..status {
+        let distinct: BTreeSet<&str> = recs.iter().map(|r| r.1[c].as_str()).collect();
+        expected = expected.saturating_mul(distinct.len());
+    }
+    if status > 1 && expected != recs.len() {
+        return Err(InputError::file(
+            "merge",
+            format!(
+                "the parts hold {} points but the grid has {expected} (product of the distinct key values): points {}..{} are missing",
+                recs.len(),
+                recs.len(),
+                expected.saturating_sub(1)
+            ),
+        )
+        .into());
+    }
+    let rows: Vec<Vec<String>> = recs.into_iter().map(|r| r.1).collect();
+    Ok(write_csv(&header, &rows))
+}
+
+// ---------------------------------------------------------------------------------
+// Heat map
+// ---------------------------------------------------------------------------------
+
+/// SVG heat map of `metric` from sweep CSV text over its first two key columns (further
+/// keys: rows at their first value). With `spec`, the analytic stability boundary of
+/// the reduced model (11) (Wob_crit(Omega), [`critical_wob`]) is drawn on top when the
+/// two keys are `operation.wob` and `operation.speed_ref` (the equilibrium speed of a
+/// speed-controlled loop is the reference; the overlay is the open-loop analysis, for
+/// reference), or `operation.wob` and `controller.u` with an open-loop controller
+/// (`controller_kind = "open-loop"`; the curve is (u(Omega, Wob_crit), Wob_crit), u the
+/// input holding the equilibrium of speed Omega). Otherwise no overlay.
+pub fn heat_map_from_csv(csv: &str, metric: &str, spec: Option<&ScenarioSpec>, controller_kind: Option<&str>) -> Result<String, InputError> {
+    let mut rd = csv::ReaderBuilder::new().has_headers(true).from_reader(csv.as_bytes());
+    let header: Vec<String> = rd
+        .headers()
+        .map_err(|e| InputError::file("sweep CSV", e.to_string()))?
+        .iter()
+        .map(str::to_string)
+        .collect();
+    let status = header.iter().position(|c| c == "status").ok_or_else(|| InputError::file("sweep CSV", "no `status` column"))?;
+    let keys: Vec<String> = header[1..status].to_vec();
+    let mcol = header
+        .iter()
+        .position(|c| c == metric)
+        .filter(|&c| c > status && header[c] != "error" && header[c] != "scenario" && header[c] != "controller")
+        .ok_or_else(|| {
+            InputError::key(
+                "--metric",
+                metric,
+                format!("not a metric column of this sweep; choose one of: {}", header[status + 1..header.len().saturating_sub(1)].join(", ")),
+            )
+        })?;
+    if keys.is_empty() {
+        return Err(InputError::file("sweep CSV", "no grid key columns"));
+    }
+    let recs: Vec<Vec<String>> = rd
+        .records()
+        .filter_map(|r| r.ok())
+        .map(|r| r.iter().map(str::to_string).collect())
+        .collect();
+    let num = |s: &str| -> f64 {
+        match s {
+            "true" => 1.0,
+            "false" => 0.0,
+            _ => s.parse::<f64>().unwrap_or(f64::NAN),
+        }
+    };
+    // Distinct values of the first two keys; other keys at their smallest value.
+    let distinct = |c: usize| -> Vec<f64> {
+        let mut v: Vec<f64> = recs.iter().map(|r| num(&r[c])).filter(|x| x.is_finite()).collect();
+        v.sort_by(f64::total_cmp);
+        v.dedup();
+        v
+    };
+    let xs = distinct(1);
+    let ys = if keys.len() >= 2 { distinct(2) } else { vec![0.0] };
+    let fixed: Vec<(usize, f64)> = (3..status).map(|c| (c, distinct(c).first().copied().unwrap_or(f64::NAN))).collect();
+    let mut z = vec![f64::NAN; xs.len() * ys.len()];
+    for r in &recs {
+        if fixed.iter().any(|&(c, v)| num(&r[c]) != v) {
+            continue;
+        }
+        let xi = xs.binary_search_by(|a| a.total_cmp(&num(&r[1])));
+        let yi = if keys.len() >= 2 { ys.binary_search_by(|a| a.total_cmp(&num(&r[2]))) } else { Ok(0) };
+        if let (Ok(xi), Ok(yi)) = (xi, yi) {
+            z[yi * xs.len() + xi] = num(&r[mcol]);
+        }
+    }
+    let finite: Vec<f64> = z.iter().copied().filter(|v| v.is_finite()).collect();
+    let (zmin, zmax) = finite.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+
+    let span = |v: &[f64]| -> (f64, f64, f64) {
+        let h = if v.len() > 1 { 0.5 * (v[v.len() - 1] - v[0]) / (v.len() - 1) as f64 } else { 0.5 };
+        (v[0] - h, v[v.len() - 1] + h, h)
+    };
+    if xs.is_empty() || ys.is_empty() {
+        return Err(InputError::file("sweep CSV", "no rows"));
+    }
+    let (x0, x1, _) = span(&xs);
+    let (y0, y1, _) = span(&ys);
+    let f = Frame { x0, x1, y0, y1, left: 90.0, top: 50.0, width: 520.0, height: 430.0 };
+    let (tw, th) = (780.0, 560.0);
+    let scen = recs.first().and_then(|r| header.iter().position(|c| c == "scenario").map(|c| r[c].clone())).unwrap_or_default();
+    let mut sub = format!("{} x {} points", xs.len(), ys.len());
+    if !fixed.is_empty() {
+        for (c, v) in &fixed {
+            let _ = write!(sub, ", {} = {}", header[*c], fmt_num(*v));
+        }
+    }
+    let mut s = f.open(tw, th, &format!("{metric} over {} ({scen})", keys[..keys.len().min(2)].join(" x ")), &sub);
+    let edges = |v: &[f64], lo: f64, hi: f64| -> Vec<f64> {
+        let mut e = vec![lo];
+        for k in 1..v.len() {
+            e.push(0.5 * (v[k - 1] + v[k]));
+        }
+        e.push(hi);
+        e
+    };
+    let xe = edges(&xs, x0, x1);
+    let ye = edges(&ys, y0, y1);
+    let _ = writeln!(s, r#"<g clip-path="url(#plot)" shape-rendering="crispEdges">"#);
+    for yi in 0..ys.len() {
+        for xi in 0..xs.len() {
+            let v = z[yi * xs.len() + xi];
+            let fill = if v.is_finite() {
+                colormap(if zmax > zmin { (v - zmin) / (zmax - zmin) } else { 0.5 })
+            } else {
+                "#bbbbbb".to_string()
+            };
+            let (xa, xb) = (f.px(xe[xi]), f.px(xe[xi + 1]));
+            let (ya, yb) = (f.py(ye[yi + 1]), f.py(ye[yi]));
+            let _ = writeln!(
+                s,
+                r#"<rect x="{xa:.2}" y="{ya:.2}" width="{:.2}" height="{:.2}" fill="{fill}"/>"#,
+                (xb - xa).max(0.01),
+                (yb - ya).max(0.01)
+            );
+        }
+    }
+    let _ = writeln!(s, "</g>");
+    let mut overlay = false;
+    if let (Some(spec), true) = (spec, keys.len() >= 2) {
+        if let Some(pts) = boundary_overlay(spec, &keys[0], &keys[1], controller_kind, (x0, x1), (y0, y1)) {
+            s.push_str(&f.polyline(&pts, r#"stroke="white" stroke-width="3.5""#));
+            s.push_str(&f.polyline(&pts, r#"stroke="black" stroke-width="1.8" stroke-dasharray="6 3""#));
+            overlay = true;
+        }
+    }
+    s.push_str(&f.axes(&keys[0], if keys.len() >= 2 { &keys[1] } else { "" }));
+    // Colour bar.
+    let (bx, by, bh) = (f.left + f.width + 20.0, f.top, f.height);
+    for k in 0..50 {
+        let t = 1.0 - k as f64 / 49.0;
+        let _ = writeln!(
+            s,
+            r#"<rect x="{bx:.1}" y="{:.2}" width="16" height="{:.2}" fill="{}"/>"#,
+            by + bh * k as f64 / 50.0,
+            bh / 50.0 + 0.5,
+            colormap(t)
+        );
+    }
+    let lab = |v: f64| if v.is_finite() { format!("{v:.4}") } else { "-".into() };
+    let _ = writeln!(s, r#"<text x="{:.1}" y="{:.1}">{}</text>"#, bx + 22.0, by + 10.0, lab(zmax));
+    let _ = writeln!(s, r#"<text x="{:.1}" y="{:.1}">{}</text>"#, bx + 22.0, by + bh, lab(zmin));
+    let _ = writeln!(s, r#"<text x="{:.1}" y="{:.1}">{}</text>"#, bx, by + bh + 20.0, super::xml_escape(metric));
+    let _ = writeln!(s, r##"<text x="10" y="{:.1}" font-size="10" fill="#444">grey: failed run or non-finite value{}</text>"##, th - 14.0,
+        if overlay { "; dashed: analytic boundary Wob_crit(Omega) of the slip equilibrium, model (11), corrected (16)-(17)" } else { "" });
+    s.push_str("</svg>\n");
+    Ok(s)
+}
+
+/// The analytic overlay (in plot coordinates), if the keys allow one.
+fn boundary_overlay(
+    spec: &ScenarioSpec,
+    kx: &str,
+    ky: &str,
+    controller_kind: Option<&str>,
+    xr: (f64, f64),
+    yr: (f64, f64),
+) -> Option<Vec<(f64, f64)>> {
+    let (p, rot, bit) = (&spec.plant, &spec.rotary, &spec.bit);
+    let wob_is_y = ky == "operation.wob";
+    let other = if wob_is_y { kx } else if kx == "operation.wob" { ky } else { return None };
+    let (or, _) = if wob_is_y { (xr, yr) } else { (yr, xr) };
+    let pts: Vec<(f64, f64)> = match other {
+        "operation.speed_ref" => {
+            let lo = or.0.max(1e-9);
+            (0..=400)
+                .map(|i| {
+                    let om = lo + (or.1 - lo) * i as f64 / 400.0;
+                    (om, critical_wob(p, rot, bit, om).critical.unwrap_or(f64::NAN))
+                })
+                .collect()
+        }
+        "controller.u" if controller_kind == Some("open-loop") => (0..=2000)
+            .map(|i| {
+                let om = 1e-3 * 10f64.powf(6.0 * i as f64 / 2000.0);
+                match critical_wob(p, rot, bit, om).critical {
+                    Some(w) if w > 0.0 => {
+                        let u = SlipModel::new(p, rot, &bit.at_wob(w)).holding_input(om);
+                        (u, w)
+                    }
+                    _ => (f64::NAN, f64::NAN),
+                }
+            })
+            .collect(),
+        _ => return None,
+    };
+    if pts.iter().all(|(a, b)| !a.is_finite() || !b.is_finite()) {
+        return None;
+    }
+    Some(if wob_is_y { pts } else { pts.into_iter().map(|(a, b)| (b, a)).collect() })
+}
+
+// ---------------------------------------------------------------------------------
+// Flattening a run summary into (name, cell) pairs, in declaration order.
+// ---------------------------------------------------------------------------------
+
+/// The run summary as (column, cell) pairs in declaration order, without the timing
+/// columns ([`TIMING_COLUMNS`]).
+pub fn flatten_summary(s: &RunSummary) -> Vec<(String, String)> {
+    let mut c = Collect { out: Vec::new(), key: None };
+    if s.serialize(&mut c).is_err() {
+        return Vec::new();
+    }
+    c.out.retain(|(k, _)| !TIMING_COLUMNS.contains(&k.as_str()));
+    c.out
+}
+
+#[derive(Debug)]
+struct SerErr(String);
+impl std::fmt::Display for SerErr {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+impl std::error::Error for SerErr {}
+impl ser::Error for SerErr {
+    fn custom<T: std::fmt::Display>(msg: T) -> Self {
+        SerErr(msg.to_string())
+    }
+}
+
+struct Collect {
+    out: Vec<(String, String)>,
+    key: Option<String>,
+}
+
+fn unsupported<T>(what: &str) -> Result<T, SerErr> {
+    Err(SerErr(format!("flatten: unsupported {what}")))
+}
+
+impl<'a> ser::Serializer for &'a mut Collect {
+    type Ok = ();
+    type Error = SerErr;
+    type SerializeSeq = Impossible<(), SerErr>;
+    type SerializeTuple = Impossible<(), SerErr>;
+    type SerializeTupleStruct = Impossible<(), SerErr>;
+    type SerializeTupleVariant = Impossible<(), SerErr>;
+    type SerializeMap = Self;
+    type SerializeStruct = Self;
+    type SerializeStructVariant = Impossible<(), SerErr>;
+
+    fn serialize_bool(self, _: bool) -> Result<(), SerErr> { unsupported("top-level value") }
+    fn serialize_i8(self, _: i8) -> Result<(), SerErr> { unsupported("top-level value") }
+    fn serialize_i16(self, _: i16) -> Result<(), SerErr> { unsupported("top-level value") }
+    fn serialize_i32(self, _: i32) -> Result<(), SerErr> { unsupported("top-level value") }
+    fn serialize_i64(self, _: i64) -> Result<(), SerErr> { unsupported("top-level value") }
+    fn serialize_u8(self, _: u8) -> Result<(), SerErr> { unsupported("top-level value") }
+    fn serialize_u16(self, _: u16) -> Result<(), SerErr> { unsupported("top-level value") }
+    fn serialize_u32(self, _: u32) -> Result<(), SerErr> { unsupported("top-level value") }
+    fn serialize_u64(self, _: u64) -> Result<(), SerErr> { unsupported("top-level value") }
+    fn serialize_f32(self, _: f32) -> Result<(), SerErr> { unsupported("top-level value") }
+    fn serialize_f64(self, _: f64) -> Result<(), SerErr> { unsupported("top-level value") }
+    fn serialize_char(self, _: char) -> Result<(), SerErr> { unsupported("top-level value") }
+    fn serialize_str(self, _: &str) -> Result<(), SerErr> { unsupported("top-level value") }
+    fn serialize_bytes(self, _: &[u8]) -> Result<(), SerErr> { unsupported("top-level value") }
+    fn serialize_none(self) -> Result<(), SerErr> { unsupported("top-level value") }
+    fn serialize_some<T: ?Sized + Serialize>(self, v: &T) -> Result<(), SerErr> { v.serialize(self) }
+    fn serialize_unit(self) -> Result<(), SerErr> { unsupported("top-level value") }
+    fn serialize_unit_struct(self, _: &'static str) -> Result<(), SerErr> { unsupported("top-level value") }
+    fn serialize_unit_variant(self, _: &'static str, _: u32, _: &'static str) -> Result<(), SerErr> { unsupported("top-level value") }
+    fn serialize_newtype_struct<T: ?Sized + Serialize>(self, _: &'static str, v: &T) -> Result<(), SerErr> { v.serialize(self) }
+    fn serialize_newtype_variant<T: ?Sized + Serialize>(self, _: &'static str, _: u32, _: &'static str, _: &T) -> Result<(), SerErr> { unsupported("variant") }
+    fn serialize_seq(self, _: Option<usize>) -> Result<Self::SerializeSeq, SerErr> { unsupported("sequence") }
+    fn serialize_tuple(self, _: usize) -> Result<Self::SerializeTuple, SerErr> { unsupported("tuple") }
+    fn serialize_tuple_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeTupleStruct, SerErr> { unsupported("tuple") }
+    fn serialize_tuple_variant(self, _: &'static str, _: u32, _: &'static str, _: usize) -> Result<Self::SerializeTupleVariant, SerErr> { unsupported("variant") }
+    fn serialize_map(self, _: Option<usize>) -> Result<Self::SerializeMap, SerErr> { Ok(self) }
+    fn serialize_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeStruct, SerErr> { Ok(self) }
+    fn serialize_struct_variant(self, _: &'static str, _: u32, _: &'static str, _: usize) -> Result<Self::SerializeStructVariant, SerErr> { unsupported("variant") }
+}
+
+impl<'a> ser::SerializeStruct for &'a mut Collect {
+    type Ok = ();
+    type Error = SerErr;
+    fn serialize_field<T: ?Sized + Serialize>(&mut self, key: &'static str, value: &T) -> Result<(), SerErr> {
+        self.out.push((key.to_string(), value.serialize(Cell)?));
+        Ok(())
+    }
+    fn end(self) -> Result<(), SerErr> {
+        Ok(())
+    }
+}
+
+impl<'a> ser::SerializeMap for &'a mut Collect {
+    type Ok = ();
+    type Error = SerErr;
+    fn serialize_key<T: ?Sized + Serialize>(&mut self, key: &T) -> Result<(), SerErr> {
+        self.key = Some(key.serialize(Cell)?);
+        Ok(())
+    }
+    fn serialize_value<T: ?Sized + Serialize>(&mut self, value: &T) -> Result<(), SerErr> {
+        let k = self.key.take().ok_or_else(|| SerErr("value without key".into()))?;
+        self.out.push((k, value.serialize(Cell)?));
+        Ok(())
+    }
+    fn end(self) -> Result<(), SerErr> {
+        Ok(())
+    }
+}
+
+/// Serializes one value into a CSV cell.
+struct Cell;
+
+struct CellSeq(Vec<String>);
+
+impl ser::SerializeSeq for CellSeq {
+    type Ok = String;
+    type Error = SerErr;
+    fn serialize_element<T: ?Sized + Serialize>(&mut self, v: &T) -> Result<(), SerErr> {
+        self.0.push(v.serialize(Cell)?);
+        Ok(())
+    }
+    fn end(self) -> Result<String, SerErr> {
+        Ok(one_line(&self.0.join(" | ")))
+    }
+}
+
+impl ser::Serializer for Cell {
+    type Ok = String;
+    type Error = SerErr;
+    type SerializeSeq = CellSeq;
+    type SerializeTuple = Impossible<String, SerErr>;
+    type SerializeTupleStruct = Impossible<String, SerErr>;
+    type SerializeTupleVariant = Impossible<String, SerErr>;
+    type SerializeMap = Impossible<String, SerErr>;
+    type SerializeStruct = Impossible<String, SerErr>;
+    type SerializeStructVariant = Impossible<String, SerErr>;
+
+    fn serialize_bool(self, v: bool) -> Result<String, SerErr> { Ok(v.to_string()) }
+    fn serialize_i8(self, v: i8) -> Result<String, SerErr> { Ok(v.to_string()) }
+    fn serialize_i16(self, v: i16) -> Result<String, SerErr> { Ok(v.to_string()) }
+    fn serialize_i32(self, v: i32) -> Result<String, SerErr> { Ok(v.to_string()) }
+    fn serialize_i64(self, v: i64) -> Result<String, SerErr> { Ok(v.to_string()) }
+    fn serialize_u8(self, v: u8) -> Result<String, SerErr> { Ok(v.to_string()) }
+    fn serialize_u16(self, v: u16) -> Result<String, SerErr> { Ok(v.to_string()) }
+    fn serialize_u32(self, v: u32) -> Result<String, SerErr> { Ok(v.to_string()) }
+    fn serialize_u64(self, v: u64) -> Result<String, SerErr> { Ok(v.to_string()) }
+    fn serialize_f32(self, v: f32) -> Result<String, SerErr> { Ok(fmt_num(v as f64)) }
+    fn serialize_f64(self, v: f64) -> Result<String, SerErr> { Ok(fmt_num(v)) }
+    fn serialize_char(self, v: char) -> Result<String, SerErr> { Ok(v.to_string()) }
+    fn serialize_str(self, v: &str) -> Result<String, SerErr> { Ok(one_line(v)) }
+    fn serialize_bytes(self, _: &[u8]) -> Result<String, SerErr> { unsupported("bytes") }
+    fn serialize_none(self) -> Result<String, SerErr> { Ok(String::new()) }
+    fn serialize_some<T: ?Sized + Serialize>(self, v: &T) -> Result<String, SerErr> { v.serialize(self) }
+    fn serialize_unit(self) -> Result<String, SerErr> { Ok(String::new()) }
+    fn serialize_unit_struct(self, _: &'static str) -> Result<String, SerErr> { Ok(String::new()) }
+    fn serialize_unit_variant(self, _: &'static str, _: u32, variant: &'static str) -> Result<String, SerErr> { Ok(variant.to_string()) }
+    fn serialize_newtype_struct<T: ?Sized + Serialize>(self, _: &'static str, v: &T) -> Result<String, SerErr> { v.serialize(self) }
+    fn serialize_newtype_variant<T: ?Sized + Serialize>(self, _: &'static str, _: u32, _: &'static str, v: &T) -> Result<String, SerErr> { v.serialize(self) }
+    fn serialize_seq(self, n: Option<usize>) -> Result<CellSeq, SerErr> { Ok(CellSeq(Vec::with_capacity(n.unwrap_or(0)))) }
+    fn serialize_tuple(self, _: usize) -> Result<Self::SerializeTuple, SerErr> { unsupported("tuple cell") }
+    fn serialize_tuple_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeTupleStruct, SerErr> { unsupported("tuple cell") }
+    fn serialize_tuple_variant(self, _: &'static str, _: u32, _: &'static str, _: usize) -> Result<Self::SerializeTupleVariant, SerErr> { unsupported("variant cell") }
+    fn serialize_map(self, _: Option<usize>) -> Result<Self::SerializeMap, SerErr> { unsupported("map cell") }
+    fn serialize_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeStruct, SerErr> { unsupported("struct cell") }
+    fn serialize_struct_variant(self, _: &'static str, _: u32, _: &'static str, _: usize) -> Result<Self::SerializeStructVariant, SerErr> { unsupported("variant cell") }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_points_row_major() {
+        let a = GridAxis::new("a", 0.0, 1.0, 2, "t").unwrap();
+        let b = GridAxis::new("b", 10.0, 30.0, 3, "t").unwrap();
+        let axes = [a, b];
+        assert_eq!(grid_len(&axes), 6);
+        assert_eq!(grid_point(&axes, 0), vec![0.0, 10.0]);
+        assert_eq!(grid_point(&axes, 1), vec![0.0, 20.0]);
+        assert_eq!(grid_point(&axes, 3), vec![1.0, 10.0]);
+        assert_eq!(grid_point(&axes, 5), vec![1.0, 30.0]);
+    }
+
+    #[test]
+    fn toml_numbers() {
+        assert_eq!(toml_number(3.0), "3");
+        assert_eq!(toml_number(0.25), "0.25");
+        assert_eq!(toml_number(1e-7), "1e-7");
+        assert!(toml_number(1e300).parse::<f64>().is_ok());
+    }
+}

@@ -1,0 +1,399 @@
+//! The condensed MPC quadratic programme, built once per run and solved by Clarabel
+//! every sample with only q and b updated.
+//!
+//! # Decision variables
+//! v = (Delta_1 .. Delta_M, s): the input moves at the M block starts (move blocking:
+//! the input is held within a block) and one slack s >= 0 of the soft bit-speed bound.
+//! The input at prediction step i is u_i = u_prev + sum_{j : start_j <= i} Delta_j.
+//!
+//! # Cost (dimensionless; w_s = speed scale, u_s = torque scale)
+//! ```text
+//! J = (1/N) sum_{i=1..N} [ q_b ((w_b,i - r)/w_s)^2 + q_r ((w_r,i - r)/w_s)^2 ]
+//!     + r_du sum_j (Delta_j/u_s)^2 + rho_1 s/w_s + rho_2 (s/w_s)^2
+//! ```
+//! # Constraints (A v + slack = b, slack in the nonnegative cone)
+//! - hard: u_min <= u_j <= u_max for every block, |Delta_j| <= du_max Ts;
+//! - soft: w_b,i + s >= w_min at the selected prediction steps; s >= 0.
+//!
+//! Predictions are affine in theta = (x_0 (4), u_prev, 1, r), so q = G theta and
+//! b = b_0 + K theta with G, K, b_0 precomputed.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use nalgebra::{DMatrix, DVector, RowDVector, SMatrix, Vector4};
+
+use super::model::{PredictionModel, WB, WR};
+
+/// Number of entries of theta = (x_0 (4), u_prev, 1, r).
+pub const NTHETA: usize = 7;
+const TH_U: usize = 4;
+const TH_ONE: usize = 5;
+const TH_R: usize = 6;
+
+/// Clarabel settings exposed to controller files.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolverOptions {
+    /// Absolute duality-gap tolerance.
+    pub tol_gap_abs: f64,
+    /// Relative duality-gap tolerance.
+    pub tol_gap_rel: f64,
+    /// Feasibility tolerance.
+    pub tol_feas: f64,
+    /// Iteration limit.
+    pub max_iter: u32,
+    /// Time limit per solve, s.
+    pub time_limit: f64,
+}
+
+impl Default for SolverOptions {
+    fn default() -> Self {
+        Self { tol_gap_abs: 1e-8, tol_gap_rel: 1e-8, tol_feas: 1e-8, max_iter: 50, time_limit: 0.01 }
+    }
+}
+
+/// Everything that defines the QP except the per-sample data.
+#[derive(Debug, Clone, PartialEq)]
+pub struct QpDesign {
+    /// Block lengths in samples (sum = horizon N, one move per block).
+    pub blocks: Vec<usize>,
+    /// Weight on bit-speed tracking q_b.
+    pub q_bit: f64,
+    /// Weight on surface-speed tracking q_r.
+    pub q_surface: f64,
+    /// Weight on input moves r_du.
+    pub r_move: f64,
+    /// Linear slack penalty rho_1.
+    pub slack_linear: f64,
+    /// Quadratic slack penalty rho_2.
+    pub slack_quadratic: f64,
+    /// Soft lower bound on the bit speed as a fraction of the reference (w_min = f r).
+    pub bit_speed_min_frac: f64,
+    /// Number of prediction steps carrying the soft bound (evenly spaced, last = N).
+    pub soft_points: usize,
+    /// Input range.
+    pub u_min: f64,
+    /// Input range.
+    pub u_max: f64,
+    /// Move bound per sample, du_max Ts (input units).
+    pub du_step: f64,
+    /// Speed scale w_s, rad/s.
+    pub speed_scale: f64,
+    /// Torque scale u_s, input units.
+    pub input_scale: f64,
+    /// Solver options.
+    pub solver: SolverOptions,
+}
+
+impl QpDesign {
+    /// Horizon N in samples.
+    pub fn horizon(&self) -> usize {
+        self.blocks.iter().sum()
+    }
+}
+
+/// Geometric block lengths: `moves` blocks covering `horizon` samples, the first of
+/// length 1 and growing by a constant ratio (all ones when moves = horizon).
+pub fn geometric_blocks(horizon: usize, moves: usize) -> Vec<usize> {
+    let m = moves.clamp(1, horizon.max(1));
+    if m >= horizon {
+        return vec![1; horizon];
+    }
+    // find ratio rho with sum_{j<m} rho^j = horizon
+    let f = |rho: f64| (0..m).map(|j| rho.powi(j as i32)).sum::<f64>() - horizon as f64;
+    let (mut lo, mut hi) = (1.0_f64, 2.0_f64);
+    while f(hi) < 0.0 {
+        hi *= 2.0;
+    }
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if f(mid) < 0.0 {
+            lo = mid
+        } else {
+            hi = mid
+        }
+    }
+    let rho = 0.5 * (lo + hi);
+    // cumulative rounding keeps the sum exact and every block >= 1
+    let mut blocks = Vec::with_capacity(m);
+    let mut acc = 0.0;
+    let mut prev = 0usize;
+    for j in 0..m {
+        acc += rho.powi(j as i32);
+        let remaining = m - j - 1;
+        let mut end = (acc.round() as usize).max(prev + 1);
+        end = end.min(horizon - remaining);
+        if j == m - 1 {
+            end = horizon;
+        }
+        blocks.push(end - prev);
+        prev = end;
+    }
+    blocks
+}
+
+/// Result of one solve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolveInfo {
+    /// Clarabel status.
+    pub status: SolverStatus,
+    /// Interior-point iterations.
+    pub iterations: u32,
+    /// Slack of the soft constraint, rad/s (0 when inactive).
+    pub slack: f64,
+}
+
+/// The condensed QP with its Clarabel solver.
+pub struct Qp {
+    design: QpDesign,
+    n_moves: usize,
+    /// Block start indices.
+    starts: Vec<usize>,
+    /// Hessian of the moves, 2 (Theta' W Theta + R) (M x M) (for tests).
+    pub hessian: DMatrix<f64>,
+    /// q = G theta (rows 0..M; the slack entry is constant).
+    pub g: DMatrix<f64>,
+    k_b: DMatrix<f64>,
+    b0: DVector<f64>,
+    q_buf: Vec<f64>,
+    b_buf: Vec<f64>,
+    theta: SMatrix<f64, NTHETA, 1>,
+    solver: Option<DefaultSolver<f64>>,
+    /// Prediction of (w_r, w_b) at each step: rows 2i, 2i+1 = F theta + Theta Delta.
+    pub pred_f: DMatrix<f64>,
+    /// Dependence of the predictions on the moves.
+    pub pred_theta: DMatrix<f64>,
+    /// Error building the solver, if any.
+    pub build_error: Option<String>,
+}
+
+impl std::fmt::Debug for Qp {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Qp").field("design", &self.design).field("moves", &self.n_moves).finish()
+    }
+}
+
+fn settings(o: &SolverOptions) -> DefaultSettings<f64> {
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .input_sparse_dropzeros(false)
+        .tol_gap_abs(o.tol_gap_abs)
+        .tol_gap_rel(o.tol_gap_rel)
+        .tol_feas(o.tol_feas)
+        .max_iter(o.max_iter)
+        .time_limit(o.time_limit)
+        .build()
+        .expect("valid clarabel settings")
+}
+
+/// Dense -> CSC (all entries kept, including zeros, so the sparsity never changes);
+/// `upper` keeps only the upper triangle.
+fn to_csc(m: &DMatrix<f64>, upper: bool) -> CscMatrix<f64> {
+    let (nr, nc) = m.shape();
+    let mut colptr = Vec::with_capacity(nc + 1);
+    let mut rowval = Vec::new();
+    let mut nzval = Vec::new();
+    colptr.push(0);
+    for j in 0..nc {
+        let rows = if upper { j + 1 } else { nr };
+        for i in 0..rows {
+            rowval.push(i);
+            nzval.push(m[(i, j)]);
+        }
+        colptr.push(rowval.len());
+    }
+    CscMatrix::new(nr, nc, colptr, rowval, nzval)
+}
+
+impl Qp {
+    /// Builds the QP for `model` and `design` (matrices and the Clarabel solver, once).
+    pub fn new(model: &PredictionModel, design: QpDesign) -> Self {
+        let n = design.horizon();
+        let m = design.blocks.len();
+        let mut starts = Vec::with_capacity(m);
+        let mut acc = 0;
+        for &b in &design.blocks {
+            starts.push(acc);
+            acc += b;
+        }
+        // Predictions: x_i = S_i theta + T_i Delta, i = 1..N.
+        let mut s_th = SMatrix::<f64, 4, NTHETA>::zeros();
+        s_th.fixed_view_mut::<4, 4>(0, 0).copy_from(&nalgebra::Matrix4::identity());
+        let mut s_dl = DMatrix::<f64>::zeros(4, m);
+        let mut pred_f = DMatrix::zeros(2 * n, NTHETA);
+        let mut pred_theta = DMatrix::zeros(2 * n, m);
+        let mut active = RowDVector::<f64>::zeros(m);
+        let mut blk = 0;
+        let bv: Vector4<f64> = model.b;
+        for i in 0..n {
+            while blk < m && starts[blk] <= i {
+                active[blk] = 1.0;
+                blk += 1;
+            }
+            // x_{i+1} = A x_i + B u_i + e, u_i = u_prev + active . Delta
+            let mut next_th = model.a * s_th;
+            for r in 0..4 {
+                next_th[(r, TH_U)] += bv[r];
+                next_th[(r, TH_ONE)] += model.e[r];
+            }
+            s_th = next_th;
+            let mut next_dl = DMatrix::<f64>::zeros(4, m);
+            next_dl.gemm(1.0, &DMatrix::from_column_slice(4, 4, model.a.as_slice()), &s_dl, 0.0);
+            for r in 0..4 {
+                for j in 0..m {
+                    next_dl[(r, j)] += bv[r] * active[j];
+                }
+            }
+            s_dl = next_dl;
+            for (o, row) in [(0usize, WR), (1usize, WB)] {
+                for c in 0..NTHETA {
+                    pred_f[(2 * i + o, c)] = s_th[(row, c)];
+                }
+                pred_f[(2 * i + o, TH_R)] = 0.0;
+                for j in 0..m {
+                    pred_theta[(2 * i + o, j)] = s_dl[(row, j)];
+                }
+            }
+        }
+        // Cost.
+        let ws2 = design.speed_scale.powi(2);
+        let us2 = design.input_scale.powi(2);
+        let mut wdiag = DVector::zeros(2 * n);
+        for i in 0..n {
+            wdiag[2 * i] = design.q_surface / (n as f64 * ws2);
+            wdiag[2 * i + 1] = design.q_bit / (n as f64 * ws2);
+        }
+        // tracking error = F' theta + Theta Delta with F' = F - e_r (reference column -1)
+        let mut f_err = pred_f.clone();
+        for i in 0..2 * n {
+            f_err[(i, TH_R)] = -1.0;
+        }
+        let wt = DMatrix::from_diagonal(&wdiag) * &pred_theta;
+        let mut hessian = pred_theta.transpose() * &wt * 2.0;
+        for j in 0..m {
+            hessian[(j, j)] += 2.0 * design.r_move / us2;
+        }
+        let hessian = (&hessian + hessian.transpose()) * 0.5;
+        let g = wt.transpose() * &f_err * 2.0;
+
+        // Constraints.
+        let soft: Vec<usize> = (1..=design.soft_points.max(1))
+            .map(|j| ((j as f64 * n as f64 / design.soft_points.max(1) as f64).round() as usize).clamp(1, n))
+            .collect();
+        let rows = 4 * m + soft.len() + 1;
+        let nv = m + 1;
+        let mut a = DMatrix::<f64>::zeros(rows, nv);
+        let mut k_b = DMatrix::<f64>::zeros(rows, NTHETA);
+        let mut b0 = DVector::<f64>::zeros(rows);
+        for j in 0..m {
+            for l in 0..=j {
+                a[(j, l)] = 1.0; // u_j <= u_max
+                a[(m + j, l)] = -1.0; // -u_j <= -u_min
+            }
+            b0[j] = design.u_max;
+            k_b[(j, TH_U)] = -1.0;
+            b0[m + j] = -design.u_min;
+            k_b[(m + j, TH_U)] = 1.0;
+            a[(2 * m + j, j)] = 1.0;
+            b0[2 * m + j] = design.du_step;
+            a[(3 * m + j, j)] = -1.0;
+            b0[3 * m + j] = design.du_step;
+        }
+        for (r, &i) in soft.iter().enumerate() {
+            let row = 4 * m + r;
+            let pr = 2 * (i - 1) + 1;
+            for j in 0..m {
+                a[(row, j)] = -pred_theta[(pr, j)];
+            }
+            a[(row, m)] = -1.0;
+            for c in 0..NTHETA {
+                k_b[(row, c)] = pred_f[(pr, c)];
+            }
+            k_b[(row, TH_R)] = -design.bit_speed_min_frac;
+        }
+        a[(rows - 1, m)] = -1.0;
+
+        let mut p = DMatrix::<f64>::zeros(nv, nv);
+        p.view_mut((0, 0), (m, m)).copy_from(&hessian);
+        p[(m, m)] = 2.0 * design.slack_quadratic / ws2;
+        let mut q_buf = vec![0.0; nv];
+        q_buf[m] = design.slack_linear / design.speed_scale;
+        let b_buf: Vec<f64> = b0.iter().copied().collect();
+        let cones = [SupportedConeT::NonnegativeConeT(rows)];
+        let (solver, build_error) =
+            match DefaultSolver::new(&to_csc(&p, true), &q_buf, &to_csc(&a, false), &b_buf, &cones, settings(&design.solver)) {
+                Ok(s) => (Some(s), None),
+                Err(e) => (None, Some(e.to_string())),
+            };
+        Self {
+            design,
+            n_moves: m,
+            starts,
+            hessian,
+            g,
+            k_b,
+            b0,
+            q_buf,
+            b_buf,
+            theta: SMatrix::zeros(),
+            solver,
+            pred_f,
+            pred_theta,
+            build_error,
+        }
+    }
+
+    /// The design.
+    pub fn design(&self) -> &QpDesign {
+        &self.design
+    }
+
+    /// Number of moves M.
+    pub fn moves(&self) -> usize {
+        self.n_moves
+    }
+
+    /// Block start indices.
+    pub fn starts(&self) -> &[usize] {
+        &self.starts
+    }
+
+    /// Solves for state estimate `x0`, previous input `u_prev`, reference `r`.
+    /// On return `moves` holds Delta_1..Delta_M (undefined unless status is Solved).
+    pub fn solve(&mut self, x0: &Vector4<f64>, u_prev: f64, r: f64, moves: &mut [f64]) -> SolveInfo {
+        let th = &mut self.theta;
+        th.fixed_view_mut::<4, 1>(0, 0).copy_from(x0);
+        th[TH_U] = u_prev;
+        th[TH_ONE] = 1.0;
+        th[TH_R] = r;
+        let m = self.n_moves;
+        for j in 0..m {
+            let mut acc = 0.0;
+            for c in 0..NTHETA {
+                acc += self.g[(j, c)] * th[c];
+            }
+            self.q_buf[j] = acc;
+        }
+        for i in 0..self.b_buf.len() {
+            let mut acc = self.b0[i];
+            for c in 0..NTHETA {
+                acc += self.k_b[(i, c)] * th[c];
+            }
+            self.b_buf[i] = acc;
+        }
+        let fail = SolveInfo { status: SolverStatus::NumericalError, iterations: 0, slack: 0.0 };
+        let Some(solver) = self.solver.as_mut() else { return fail };
+        if !self.q_buf.iter().chain(self.b_buf.iter()).all(|v| v.is_finite()) {
+            return fail;
+        }
+        if solver.update_q(&self.q_buf).is_err() || solver.update_b(&self.b_buf).is_err() {
+            return fail;
+        }
+        solver.solve();
+        let sol = &solver.solution;
+        for j in 0..m.min(moves.len()) {
+            moves[j] = sol.x[j];
+        }
+        SolveInfo { status: sol.status, iterations: sol.iterations, slack: sol.x[m].max(0.0) }
+    }
+}

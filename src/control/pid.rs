@@ -1,0 +1,292 @@
+//! `pid`: PID control of the rotary (surface) speed, plus the building blocks the
+//! other classical controllers reuse ([`PlantScales`], [`slip_torque`],
+//! [`FilteredDerivative`], [`PidCore`]).
+//!
+//! # Control law
+//! With e = Ω − ω_r (Ω = `tick.speed_ref`, ω_r = measured surface speed):
+//!
+//! ```text
+//! v   = T_ff + Kp·e + I − Kd·d          (torque, N·m)
+//! d   = filtered dω_r/dt                (derivative on measurement: no kick on Ω steps)
+//! u   = sat(v / k_m)                    (rate limit du_max·Ts around the applied u, then u_range)
+//! I  += Ts·( Ki·e + (k_m·u − v)/T_t )   (integral with back-calculation anti-windup)
+//! ```
+//! T_ff (optional) is the torque that holds the slip equilibrium (12) of the nominal
+//! plant at Ω: T_ff = (c_r + c_b)·Ω + T_c,r + T_c,b (both ends slipping forward, the
+//! string twisted by (T_c,b + c_b·Ω)/k). The saturation mirrors the loop's actuator
+//! model exactly (rate limit against the previously *applied* input, read from
+//! `motor_torque`, then the range), so the back-calculation sees what the plant got.
+//!
+//! Signals: surface speed, motor torque (to know the applied input). Needs a speed
+//! reference.
+//!
+//! # Discretisation (sample time Ts)
+//! - Integral: forward Euler, updated after the output is formed (I_k is used at k).
+//! - Derivative: first-order filtered derivative D(s) = s/(1 + T_f s), pole matched
+//!   (z-pole a = exp(−Ts/T_f)) and gain fixed so a ramp of slope r gives exactly r in
+//!   steady state: d_k = a·d_{k−1} + (1 − a)·(ω_k − ω_{k−1})/Ts. A unit step in ω gives
+//!   d = (1 − a)/Ts at the step and then decays by a per sample.
+//!
+//! # Default tuning from the nominal plant
+//! ω_t = sqrt(k (J_r + J_b)/(J_r J_b)) is the torsional (free-free) frequency and
+//! J = J_r + J_b the rigid-body inertia. With ω_c = `bandwidth`·ω_t:
+//! Kp = ω_c·J, Ki = Kp·ω_c/4 (T_i = 4/ω_c), Kd = `derivative`·Kp/ω_c,
+//! T_f = max(T_d/10, Ts) with T_d = Kd/Kp, T_t = T_i/2. A large bandwidth (≫ 1,
+//! `controllers/pid-stiff.toml`) makes the table a fixed-speed end that reflects the
+//! torsional wave back to the bit: stick-slip persists. A small one (≪ 1,
+//! `controllers/pid-soft.toml`) only regulates the mean speed.
+
+use serde::Deserialize;
+
+use super::{Command, ControlContext, Controller, Measurement, Tick};
+use crate::error::ParamError;
+
+/// Plant quantities every default tuning rule is scaled by (nominal plant).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantScales {
+    /// Torsional (free-free) frequency ω_t = sqrt(k (J_r + J_b)/(J_r J_b)), rad/s.
+    pub omega_t: f64,
+    /// Pendulum frequency ω_p = sqrt(k/J_b) (bit on the string, table held), rad/s.
+    pub omega_p: f64,
+    /// Characteristic impedance of the lumped string ζ = sqrt(k·J_b), N·m·s/rad.
+    pub impedance: f64,
+    /// Rigid-body inertia J_r + J_b, kg·m².
+    pub j_total: f64,
+}
+
+impl PlantScales {
+    /// Scales of the nominal plant in `ctx`.
+    pub fn of(ctx: &ControlContext) -> Self {
+        let p = &ctx.plant;
+        Self {
+            omega_t: p.torsional_frequency(),
+            omega_p: p.pendulum_frequency(),
+            impedance: (p.k * p.j_b).sqrt(),
+            j_total: p.j_r + p.j_b,
+        }
+    }
+}
+
+/// Motor torque (N·m) that holds the nominal slip equilibrium (12) at surface speed
+/// `omega`: (c_r + c_b)·Ω + sign(Ω)·(T_c,r + T_c,b).
+pub fn slip_torque(ctx: &ControlContext, omega: f64) -> f64 {
+    let p = &ctx.plant;
+    let coulomb = ctx.rotary_friction.1 + ctx.bit_friction.1;
+    (p.c_r + p.c_b) * omega + if omega > 0.0 { coulomb } else if omega < 0.0 { -coulomb } else { 0.0 }
+}
+
+/// First-order filtered derivative s/(1 + T_f s), pole-matched and ramp-exact:
+/// d_k = a·d_{k−1} + (1 − a)·(x_k − x_{k−1})/Ts, a = exp(−Ts/T_f).
+/// The first sample only stores x (d = 0).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FilteredDerivative {
+    a: f64,
+    ts: f64,
+    prev: Option<f64>,
+    d: f64,
+}
+
+impl FilteredDerivative {
+    /// Filter for sample time `ts` (s) and filter time constant `tf` (s, > 0).
+    pub fn new(ts: f64, tf: f64) -> Self {
+        Self { a: (-ts / tf).exp(), ts, prev: None, d: 0.0 }
+    }
+    /// The z-pole a = exp(−Ts/T_f).
+    pub fn pole(&self) -> f64 {
+        self.a
+    }
+    /// Feeds x_k, returns d_k.
+    pub fn update(&mut self, x: f64) -> f64 {
+        if let Some(p) = self.prev {
+            self.d = self.a * self.d + (1.0 - self.a) * (x - p) / self.ts;
+        }
+        self.prev = Some(x);
+        self.d
+    }
+    /// Forgets the history.
+    pub fn reset(&mut self) {
+        self.prev = None;
+        self.d = 0.0;
+    }
+}
+
+/// The discrete PID core shared by the speed loops of `pid`, `soft-torque`,
+/// `soft-speed` and `z-torque` (law and discretisation in the module docs).
+/// Gains are in torque units (N·m per rad/s, ...); the output is the input u.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PidCore {
+    /// Proportional gain Kp, N·m·s/rad.
+    pub kp: f64,
+    /// Integral gain Ki, N·m/rad.
+    pub ki: f64,
+    /// Derivative gain Kd, N·m·s²/rad (on the measurement).
+    pub kd: f64,
+    /// Back-calculation tracking time T_t, s; None disables anti-windup.
+    pub tracking_time: Option<f64>,
+    ts: f64,
+    k_m: f64,
+    u_range: (f64, f64),
+    du_max: f64,
+    integral: f64,
+    deriv: FilteredDerivative,
+    last_unsat: f64,
+}
+
+impl PidCore {
+    /// A core for the loop described by `ctx` (Ts, k_m, actuator limits); `tf` is
+    /// the derivative filter time constant, s.
+    pub fn new(ctx: &ControlContext, kp: f64, ki: f64, kd: f64, tf: f64, tracking_time: Option<f64>) -> Self {
+        Self {
+            kp,
+            ki,
+            kd,
+            tracking_time,
+            ts: ctx.sample_time,
+            k_m: ctx.plant.k_m,
+            u_range: ctx.u_range,
+            du_max: ctx.du_max,
+            integral: 0.0,
+            deriv: FilteredDerivative::new(ctx.sample_time, tf),
+            last_unsat: 0.0,
+        }
+    }
+
+    /// Integral state I, N·m.
+    pub fn integral(&self) -> f64 {
+        self.integral
+    }
+
+    /// Unsaturated torque v of the last step, N·m.
+    pub fn last_unsaturated(&self) -> f64 {
+        self.last_unsat
+    }
+
+    /// One sample: error `e` (rad/s), measured speed `w` (for the derivative), extra
+    /// torque `extra` added to v (feed-forward, compensations; N·m), and the input
+    /// applied during the last interval `u_applied` (for the rate limit). Returns u.
+    pub fn step(&mut self, e: f64, w: f64, extra: f64, u_applied: f64) -> f64 {
+        let d = if self.kd != 0.0 { self.deriv.update(w) } else { 0.0 };
+        let v = extra + self.kp * e + self.integral - self.kd * d;
+        self.last_unsat = v;
+        let mut u = v / self.k_m;
+        if self.du_max.is_finite() {
+            let du = self.du_max * self.ts;
+            u = u.clamp(u_applied - du, u_applied + du);
+        }
+        u = u.clamp(self.u_range.0, self.u_range.1);
+        let track = match self.tracking_time {
+            Some(tt) => (self.k_m * u - v) / tt,
+            None => 0.0,
+        };
+        self.integral += self.ts * (self.ki * e + track);
+        u
+    }
+}
+
+/// `kind = "pid"`. Every field is optional; absent gains are derived from the
+/// nominal plant (module docs).
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct PidSpec {
+    /// Closed-loop bandwidth ω_c as a multiple of the torsional frequency ω_t
+    /// (dimensionless, > 0). Default 5. Used for every gain not given explicitly.
+    pub bandwidth: Option<f64>,
+    /// Proportional gain Kp, N·m·s/rad (>= 0). Default ω_c·(J_r + J_b).
+    pub kp: Option<f64>,
+    /// Integral gain Ki, N·m/rad (>= 0). Default Kp·ω_c/4.
+    pub ki: Option<f64>,
+    /// Derivative gain Kd, N·m·s²/rad (>= 0), on the measured speed. Default
+    /// `derivative`·Kp/ω_c.
+    pub kd: Option<f64>,
+    /// Derivative time relative to 1/ω_c (dimensionless, >= 0), used when `kd` is
+    /// absent. Default 0.1.
+    pub derivative: Option<f64>,
+    /// Derivative filter time constant T_f, s (> 0). Default max(T_d/10, Ts).
+    pub filter_time: Option<f64>,
+    /// Back-calculation anti-windup on (default true).
+    pub anti_windup: Option<bool>,
+    /// Anti-windup tracking time T_t, s (> 0). Default T_i/2 = Kp/(2 Ki).
+    pub tracking_time: Option<f64>,
+    /// Add the nominal slip-equilibrium torque (c_r + c_b)·Ω + T_c,r + T_c,b
+    /// (default true).
+    pub feed_forward: Option<bool>,
+}
+
+/// Checks an optional field: finite and (>= 0, or > 0 when `positive`).
+pub(crate) fn check_opt(key: &str, v: Option<f64>, positive: bool) -> Result<(), ParamError> {
+    match v {
+        None => Ok(()),
+        Some(x) if positive => ParamError::check(key, x, x > 0.0, "must be finite and > 0"),
+        Some(x) => ParamError::check(key, x, x >= 0.0, "must be finite and >= 0"),
+    }
+}
+
+impl PidSpec {
+    /// Gains finite and >= 0; bandwidth, filter and tracking times finite and > 0.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        check_opt("bandwidth", self.bandwidth, true)?;
+        check_opt("kp", self.kp, false)?;
+        check_opt("ki", self.ki, false)?;
+        check_opt("kd", self.kd, false)?;
+        check_opt("derivative", self.derivative, false)?;
+        check_opt("filter_time", self.filter_time, true)?;
+        check_opt("tracking_time", self.tracking_time, true)?;
+        Ok(())
+    }
+
+    /// The PID core these settings give on the nominal plant of `ctx`.
+    pub fn core(&self, ctx: &ControlContext) -> PidCore {
+        let s = PlantScales::of(ctx);
+        let wc = self.bandwidth.unwrap_or(5.0) * s.omega_t;
+        let kp = self.kp.unwrap_or(wc * s.j_total);
+        let ki = self.ki.unwrap_or(kp * wc / 4.0);
+        let kd = self.kd.unwrap_or(self.derivative.unwrap_or(0.1) * kp / wc);
+        let td = if kp > 0.0 { kd / kp } else { 0.0 };
+        let tf = self.filter_time.unwrap_or((td / 10.0).max(ctx.sample_time));
+        let tt = if self.anti_windup.unwrap_or(true) {
+            Some(self.tracking_time.unwrap_or(if ki > 0.0 && kp > 0.0 { 0.5 * kp / ki } else { ctx.sample_time }))
+        } else {
+            None
+        };
+        PidCore::new(ctx, kp, ki, kd, tf, tt)
+    }
+}
+
+/// PID speed controller.
+#[derive(Debug, Clone)]
+pub struct Pid {
+    name: String,
+    spec: PidSpec,
+    core: Option<PidCore>,
+    ctx: Option<ControlContext>,
+}
+
+impl Pid {
+    /// A PID controller; gains are fixed at [`Controller::reset`].
+    pub fn new(name: &str, spec: PidSpec) -> Self {
+        Self { name: name.to_string(), spec, core: None, ctx: None }
+    }
+    /// The core in use (after reset).
+    pub fn core(&self) -> Option<&PidCore> {
+        self.core.as_ref()
+    }
+}
+
+impl Controller for Pid {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn reset(&mut self, ctx: &ControlContext) {
+        self.core = Some(self.spec.core(ctx));
+        self.ctx = Some(ctx.clone());
+    }
+    fn update(&mut self, tick: Tick, y: &Measurement) -> Command {
+        let (Some(core), Some(ctx)) = (self.core.as_mut(), self.ctx.as_ref()) else {
+            return Command::torque(0.0);
+        };
+        let r = tick.speed_ref.or(ctx.speed_ref).unwrap_or(0.0);
+        let ff = if self.spec.feed_forward.unwrap_or(true) { slip_torque(ctx, r) } else { 0.0 };
+        let u = core.step(r - y.surface_speed, y.surface_speed, ff, y.motor_torque / ctx.plant.k_m);
+        Command::torque(u)
+    }
+}

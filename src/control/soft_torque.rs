@@ -1,0 +1,188 @@
+//! `soft-torque`: the soft-torque rotary system (Jansen & van den Steen 1995): the
+//! speed set-point is lowered by band-pass filtered surface string torque, so the
+//! top drive yields to torque fluctuations near the stick-slip frequency and absorbs
+//! the torsional wave instead of reflecting it; an inner stiff PI tracks the
+//! modified set-point.
+//!
+//! # Control law
+//! ```text
+//! ω_sp = Ω − H(T_s)/R                   (T_s = measured surface string torque)
+//! u    = PI(ω_sp − ω_r) + T_ff          (stiff PI, back-calculation anti-windup)
+//! H(s) = 2ζ_f ω_0 s / (s² + 2ζ_f ω_0 s + ω_0²)   (unit gain, zero phase at ω_0)
+//! ```
+//! With a tight inner loop the table moves as ω_r ≈ Ω − H(T_s)/R, i.e. near ω_0 it
+//! looks to the string like a damper of impedance R; at DC H = 0 so the mean speed is
+//! Ω (no droop), and above the band the loop is stiff again. In the lumped model a
+//! pure damper R at the top turns the bit mode into s² + (c_b/J_b + k/R)s +
+//! (k/J_b)(1 + c_b/R) = 0: R = ζ/2 (ζ = sqrt(k J_b)) makes it about critically
+//! damped, while a stiff top (R → ∞) leaves only the bit's own damping.
+//!
+//! Signals: surface speed, surface string torque, motor torque (applied input, for
+//! the rate limit). Needs a speed reference.
+//!
+//! # Discretisation
+//! H is discretised by Tustin with frequency pre-warping at ω_0 (K = ω_0/tan(ω_0 Ts/2)),
+//! so the sampled filter has exactly unit gain and zero phase at ω_0:
+//! ```text
+//! H(z) = b0 (1 − z⁻²) / (1 + a1 z⁻¹ + a2 z⁻²),  with  D = K² + 2ζ_f ω_0 K + ω_0²,
+//! b0 = 2ζ_f ω_0 K / D,  a1 = 2(ω_0² − K²)/D,  a2 = (K² − 2ζ_f ω_0 K + ω_0²)/D.
+//! ```
+//! The filter starts in steady state on the first torque sample (output 0).
+//! The inner PI is [`PidCore`] (forward-Euler integral).
+//!
+//! # Default tuning from the nominal plant
+//! ω_0 = `center`·ω_t (default 1, the torsional frequency), ζ_f = `filter_damping`
+//! (default 1: a wide band, −3 dB at about 0.41 ω_0 and 2.41 ω_0), R = `impedance`·ζ
+//! (default 0.5). Inner PI: ω_c = `bandwidth`·ω_t (default 5), Kp = ω_c(J_r + J_b),
+//! Ki = Kp ω_c/4, T_t = T_i/2; feed-forward of the nominal slip torque.
+
+use serde::Deserialize;
+
+use super::pid::{check_opt, slip_torque, PidCore, PlantScales};
+use super::{Command, ControlContext, Controller, Measurement, Tick};
+use crate::error::ParamError;
+
+/// Second-order band-pass, Tustin with pre-warping at its centre (module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BandPass {
+    /// Numerator coefficient b0 (b1 = 0, b2 = −b0).
+    pub b0: f64,
+    /// Denominator coefficient a1.
+    pub a1: f64,
+    /// Denominator coefficient a2.
+    pub a2: f64,
+    x: [f64; 2],
+    y: [f64; 2],
+    started: bool,
+}
+
+impl BandPass {
+    /// Band-pass centred at `omega0` (rad/s) with damping `zeta` for sample time `ts`.
+    pub fn new(omega0: f64, zeta: f64, ts: f64) -> Self {
+        let kw = omega0 / (omega0 * ts / 2.0).tan();
+        let den = kw * kw + 2.0 * zeta * omega0 * kw + omega0 * omega0;
+        Self {
+            b0: 2.0 * zeta * omega0 * kw / den,
+            a1: 2.0 * (omega0 * omega0 - kw * kw) / den,
+            a2: (kw * kw - 2.0 * zeta * omega0 * kw + omega0 * omega0) / den,
+            x: [0.0; 2],
+            y: [0.0; 2],
+            started: false,
+        }
+    }
+
+    /// Feeds x_k, returns y_k. The first call initialises the filter in steady state
+    /// on x_0 (output 0).
+    pub fn update(&mut self, x: f64) -> f64 {
+        if !self.started {
+            self.x = [x, x];
+            self.y = [0.0, 0.0];
+            self.started = true;
+        }
+        let y = self.b0 * (x - self.x[1]) - self.a1 * self.y[0] - self.a2 * self.y[1];
+        self.x = [x, self.x[0]];
+        self.y = [y, self.y[0]];
+        y
+    }
+}
+
+/// `kind = "soft-torque"`. Every field is optional (defaults from the nominal plant).
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct SoftTorqueSpec {
+    /// Apparent top impedance R in the band, as a multiple of the characteristic
+    /// impedance ζ = sqrt(k J_b) (dimensionless, > 0). Default 0.5.
+    pub impedance: Option<f64>,
+    /// Band-pass centre ω_0 as a multiple of the torsional frequency ω_t
+    /// (dimensionless, > 0). Default 1.
+    pub center: Option<f64>,
+    /// Band-pass damping ζ_f (dimensionless, > 0; bandwidth 2ζ_f ω_0). Default 1.
+    pub filter_damping: Option<f64>,
+    /// Inner speed-loop bandwidth as a multiple of ω_t (dimensionless, > 0). Default 5.
+    pub bandwidth: Option<f64>,
+    /// Inner-loop proportional gain, N·m·s/rad (>= 0). Default ω_c(J_r + J_b).
+    pub kp: Option<f64>,
+    /// Inner-loop integral gain, N·m/rad (>= 0). Default Kp ω_c/4.
+    pub ki: Option<f64>,
+    /// Add the nominal slip-equilibrium torque (default true).
+    pub feed_forward: Option<bool>,
+}
+
+impl SoftTorqueSpec {
+    /// Every value finite; gains >= 0, ratios > 0.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        check_opt("impedance", self.impedance, true)?;
+        check_opt("center", self.center, true)?;
+        check_opt("filter_damping", self.filter_damping, true)?;
+        check_opt("bandwidth", self.bandwidth, true)?;
+        check_opt("kp", self.kp, false)?;
+        check_opt("ki", self.ki, false)?;
+        Ok(())
+    }
+}
+
+/// Soft-torque controller.
+#[derive(Debug, Clone)]
+pub struct SoftTorque {
+    name: String,
+    spec: SoftTorqueSpec,
+    state: Option<State>,
+}
+
+#[derive(Debug, Clone)]
+struct State {
+    ctx: ControlContext,
+    filter: BandPass,
+    r: f64,
+    core: PidCore,
+    setpoint: f64,
+}
+
+impl SoftTorque {
+    /// A soft-torque controller; the design is fixed at [`Controller::reset`].
+    pub fn new(name: &str, spec: SoftTorqueSpec) -> Self {
+        Self { name: name.to_string(), spec, state: None }
+    }
+    /// Speed set-point ω_sp of the last update, rad/s.
+    pub fn setpoint(&self) -> f64 {
+        self.state.as_ref().map_or(0.0, |s| s.setpoint)
+    }
+    /// Apparent impedance R, N·m·s/rad (after reset).
+    pub fn impedance(&self) -> Option<f64> {
+        self.state.as_ref().map(|s| s.r)
+    }
+    /// The torque filter in use (after reset).
+    pub fn filter(&self) -> Option<&BandPass> {
+        self.state.as_ref().map(|s| &s.filter)
+    }
+}
+
+impl Controller for SoftTorque {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn reset(&mut self, ctx: &ControlContext) {
+        let s = PlantScales::of(ctx);
+        let sp = &self.spec;
+        let w0 = sp.center.unwrap_or(1.0) * s.omega_t;
+        let filter = BandPass::new(w0, sp.filter_damping.unwrap_or(1.0), ctx.sample_time);
+        let wc = sp.bandwidth.unwrap_or(5.0) * s.omega_t;
+        let kp = sp.kp.unwrap_or(wc * s.j_total);
+        let ki = sp.ki.unwrap_or(kp * wc / 4.0);
+        let tt = if ki > 0.0 && kp > 0.0 { 0.5 * kp / ki } else { ctx.sample_time };
+        let core = PidCore::new(ctx, kp, ki, 0.0, ctx.sample_time, Some(tt));
+        let r = sp.impedance.unwrap_or(0.5) * s.impedance;
+        self.state = Some(State { ctx: ctx.clone(), filter, r, core, setpoint: 0.0 });
+    }
+    fn update(&mut self, tick: Tick, y: &Measurement) -> Command {
+        let Some(st) = self.state.as_mut() else {
+            return Command::torque(0.0);
+        };
+        let omega = tick.speed_ref.or(st.ctx.speed_ref).unwrap_or(0.0);
+        let h = st.filter.update(y.surface_torque);
+        st.setpoint = omega - h / st.r;
+        let ff = if self.spec.feed_forward.unwrap_or(true) { slip_torque(&st.ctx, omega) } else { 0.0 };
+        let u = st.core.step(st.setpoint - y.surface_speed, y.surface_speed, ff, y.motor_torque / st.ctx.plant.k_m);
+        Command::torque(u)
+    }
+}

@@ -1,0 +1,176 @@
+//! `z-torque`: speed set-point corrected by the estimated pipe torque (Dwars 2015,
+//! SPE-173037, "Z-Torque"), into a stiff PI speed loop.
+//!
+//! # Control law
+//! ```text
+//! τ̂_p = T_m − J_r·dω_r/dt − c_sub·ω_r          (pipe-torque estimate)
+//! τ_p  = LP(τ̂_p)                               (first-order low-pass, T_f)
+//! e    = Ω − ω_r − a·H(τ_p)/ζ                   (H: band-pass of `soft-torque`)
+//! u    = PI(e) + T_ff                           (stiff PI, back-calculation anti-windup)
+//! ```
+//! The motor torque is the one applied during the last interval (`motor_torque`), so
+//! the estimate needs no torque sensor on the string. With a tight PI the table moves
+//! as ω_r ≈ Ω − a·H(τ_p)/ζ and looks to the string like a damper of impedance ζ/a in
+//! the band (plus the part of c_r not subtracted: c_r − c_sub); H removes the mean
+//! pipe torque so the mean speed is Ω. See `soft-torque` for the lumped-model damping
+//! this buys: a ≈ 2 (R = ζ/2) is about critical for the bit mode.
+//!
+//! Signals: surface speed, motor torque. Needs a speed reference.
+//!
+//! # Discretisation
+//! The input is held over each interval, so J_r(ω_k − ω_{k−1}) = ∫(T_m − load)dt
+//! exactly; the estimate uses the interval-mean acceleration and speed,
+//! τ̂_p,k = T_m,k − J_r(ω_k − ω_{k−1})/Ts − c_sub(ω_k + ω_{k−1})/2, i.e. the mean pipe
+//! load over the last interval (exact for the nominal J_r and a linear speed profile).
+//! LP is step-invariant (ZOH): τ_p,k = α τ_p,k−1 + (1 − α) τ̂_p,k, α = exp(−Ts/T_f), so
+//! LP(T_m) − J_r·LP(Δω/Ts) is the filtered-derivative form. H is the pre-warped
+//! Tustin band-pass [`super::soft_torque::BandPass`].
+//!
+//! # Default tuning from the nominal plant
+//! ζ = sqrt(k J_b); `gain` a (default 2, see the module docs of the crate's benchmark
+//! note: Dwars' a ≈ 0.25 is for a continuous string and leaves the lumped bit mode
+//! under-damped); c_sub = `damping_subtraction`·c_r (default 1); T_f =
+//! `filter_time` (default 0.02·2π/ω_t); band-pass centre `center`·ω_t (default 1),
+//! damping `filter_damping` (default 1); PI bandwidth `bandwidth`·ω_t (default 5),
+//! Kp = ω_c(J_r + J_b), Ki = Kp ω_c/4.
+
+use serde::Deserialize;
+
+use super::pid::{check_opt, slip_torque, PidCore, PlantScales};
+use super::soft_torque::BandPass;
+use super::{Command, ControlContext, Controller, Measurement, Tick};
+use crate::error::ParamError;
+
+/// `kind = "z-torque"`. Every field is optional (defaults from the nominal plant).
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ZTorqueSpec {
+    /// Correction gain a (dimensionless, > 0): the table yields a·τ_p/ζ rad/s. Default 2.
+    pub gain: Option<f64>,
+    /// Share of the nominal table loss c_r subtracted from the estimate
+    /// (dimensionless, in [0, 1]). Default 1.
+    pub damping_subtraction: Option<f64>,
+    /// Low-pass time constant T_f of the pipe-torque estimate, s (> 0).
+    /// Default 0.02·2π/ω_t.
+    pub filter_time: Option<f64>,
+    /// Band-pass centre as a multiple of ω_t (dimensionless, > 0). Default 1.
+    pub center: Option<f64>,
+    /// Band-pass damping ζ_f (dimensionless, > 0). Default 1.
+    pub filter_damping: Option<f64>,
+    /// PI bandwidth as a multiple of ω_t (dimensionless, > 0). Default 5.
+    pub bandwidth: Option<f64>,
+    /// PI proportional gain, N·m·s/rad (>= 0). Default ω_c(J_r + J_b).
+    pub kp: Option<f64>,
+    /// PI integral gain, N·m/rad (>= 0). Default Kp ω_c/4.
+    pub ki: Option<f64>,
+    /// Add the nominal slip-equilibrium torque (default true).
+    pub feed_forward: Option<bool>,
+}
+
+impl ZTorqueSpec {
+    /// Every value finite; gains >= 0, ratios > 0, fractions in range.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        check_opt("gain", self.gain, true)?;
+        check_opt("damping_subtraction", self.damping_subtraction, false)?;
+        if let Some(x) = self.damping_subtraction {
+            ParamError::check("damping_subtraction", x, x <= 1.0, "must be in [0, 1] (fraction of c_r)")?;
+        }
+        check_opt("filter_time", self.filter_time, true)?;
+        check_opt("center", self.center, true)?;
+        check_opt("filter_damping", self.filter_damping, true)?;
+        check_opt("bandwidth", self.bandwidth, true)?;
+        check_opt("kp", self.kp, false)?;
+        check_opt("ki", self.ki, false)?;
+        Ok(())
+    }
+}
+
+/// Z-torque controller.
+#[derive(Debug, Clone)]
+pub struct ZTorque {
+    name: String,
+    spec: ZTorqueSpec,
+    state: Option<State>,
+}
+
+#[derive(Debug, Clone)]
+struct State {
+    ctx: ControlContext,
+    core: PidCore,
+    filter: BandPass,
+    alpha: f64,
+    gain_over_z: f64,
+    c_sub: f64,
+    prev_w: Option<f64>,
+    raw: f64,
+    tau_p: Option<f64>,
+}
+
+impl ZTorque {
+    /// A z-torque controller; the design is fixed at [`Controller::reset`].
+    pub fn new(name: &str, spec: ZTorqueSpec) -> Self {
+        Self { name: name.to_string(), spec, state: None }
+    }
+    /// Unfiltered pipe-torque estimate τ̂_p of the last update, N·m (0 before the
+    /// second sample).
+    pub fn raw_pipe_torque(&self) -> f64 {
+        self.state.as_ref().map_or(0.0, |s| s.raw)
+    }
+    /// Low-passed pipe-torque estimate τ_p of the last update, N·m.
+    pub fn pipe_torque(&self) -> f64 {
+        self.state.as_ref().and_then(|s| s.tau_p).unwrap_or(0.0)
+    }
+}
+
+impl Controller for ZTorque {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn reset(&mut self, ctx: &ControlContext) {
+        let s = PlantScales::of(ctx);
+        let sp = &self.spec;
+        let wc = sp.bandwidth.unwrap_or(5.0) * s.omega_t;
+        let kp = sp.kp.unwrap_or(wc * s.j_total);
+        let ki = sp.ki.unwrap_or(kp * wc / 4.0);
+        let tt = if ki > 0.0 && kp > 0.0 { 0.5 * kp / ki } else { ctx.sample_time };
+        let tf = sp.filter_time.unwrap_or(0.02 * std::f64::consts::TAU / s.omega_t);
+        self.state = Some(State {
+            ctx: ctx.clone(),
+            core: PidCore::new(ctx, kp, ki, 0.0, ctx.sample_time, Some(tt)),
+            filter: BandPass::new(
+                sp.center.unwrap_or(1.0) * s.omega_t,
+                sp.filter_damping.unwrap_or(1.0),
+                ctx.sample_time,
+            ),
+            alpha: (-ctx.sample_time / tf).exp(),
+            gain_over_z: sp.gain.unwrap_or(2.0) / s.impedance,
+            c_sub: sp.damping_subtraction.unwrap_or(1.0) * ctx.plant.c_r,
+            prev_w: None,
+            raw: 0.0,
+            tau_p: None,
+        });
+    }
+    fn update(&mut self, tick: Tick, y: &Measurement) -> Command {
+        let Some(st) = self.state.as_mut() else {
+            return Command::torque(0.0);
+        };
+        let omega = tick.speed_ref.or(st.ctx.speed_ref).unwrap_or(0.0);
+        let w = y.surface_speed;
+        let ts = st.ctx.sample_time;
+        let correction = if let Some(wp) = st.prev_w {
+            st.raw = y.motor_torque - st.ctx.plant.j_r * (w - wp) / ts - st.c_sub * 0.5 * (w + wp);
+            let tp = match st.tau_p {
+                Some(t) => st.alpha * t + (1.0 - st.alpha) * st.raw,
+                None => st.raw,
+            };
+            st.tau_p = Some(tp);
+            st.gain_over_z * st.filter.update(tp)
+        } else {
+            0.0
+        };
+        st.prev_w = Some(w);
+        let ff = if self.spec.feed_forward.unwrap_or(true) { slip_torque(&st.ctx, omega) } else { 0.0 };
+        let u = st.core.step(omega - w - correction, w, ff, y.motor_torque / st.ctx.plant.k_m);
+        Command::torque(u)
+    }
+}

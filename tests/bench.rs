@@ -1,0 +1,397 @@
+//! The benchmark runner: determinism across job counts, the contract keys of
+//! benchmark.json, n/a rows, the Markdown layout, and well-formed SVG plots.
+
+use std::path::{Path, PathBuf};
+
+use serde_json::Value;
+use stickslip::control::ControllerSpec;
+use stickslip::error::Error;
+use stickslip::report::bench::{self, bench, BenchConfig, TIMING_KEYS};
+use stickslip::report::plot::{self, HeatGrid, Series};
+use stickslip::scenario::controller_from_toml_str;
+use stickslip::sim::Trace;
+
+const LAB: &str = r#"
+[plant]
+J_r = 0.518
+J_b = 0.0318
+k = 0.073
+c = 0.0001
+c_r = 0.18
+c_b = 0.03
+k_m = 1.0
+[friction.rotary]
+law = "coulomb"
+T_s = 0.3
+T_c = 0.05
+[friction.bit]
+law = "coulomb"
+mu_s = 0.8
+mu_c = 0.5
+R_b = 0.1
+[controller]
+kind = "open-loop"
+u = 7.4
+"#;
+
+/// A fresh temporary directory under the target dir (no extra dev-dependency).
+fn temp_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("stickslip-bench-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A controller kind whose minimal file (`kind = "..."` alone) parses and needs a
+/// signal the bare scenario lacks (speed reference or downhole sensor), if the crate
+/// has one yet.
+fn demanding_kind() -> Option<&'static str> {
+    ControllerSpec::KINDS.iter().copied().find(|k| {
+        controller_from_toml_str(&format!("kind = \"{k}\"\n"), "probe.toml")
+            .map(|s| {
+                let r = s.requires();
+                (r.speed_ref || r.bit_speed) && !r.wob_actuator
+            })
+            .unwrap_or(false)
+    })
+}
+
+/// Two small scenarios and two (or three) controllers in `dir`.
+fn inputs(dir: &Path) -> (PathBuf, PathBuf, Option<&'static str>) {
+    let sd = dir.join("scenarios");
+    let cd = dir.join("controllers");
+    std::fs::create_dir_all(&sd).unwrap();
+    std::fs::create_dir_all(&cd).unwrap();
+    // Bare: no speed reference, no downhole sensor.
+    std::fs::write(
+        sd.join("a-bare.toml"),
+        format!(
+            "name = \"bare\"\n[sim]\nduration = 12.0\nsample_time = 0.01\nwindow = [6.0, 12.0]\n[operation]\nwob = 100.0\n{LAB}"
+        ),
+    )
+    .unwrap();
+    // Instrumented: speed reference and a downhole bit-speed sensor with a delay.
+    std::fs::write(
+        sd.join("b-instrumented.toml"),
+        format!(
+            "name = \"instrumented\"\n[sim]\nduration = 10.0\nsample_time = 0.01\nwindow = [5.0, 10.0]\n\
+             [operation]\nwob = 100.0\nspeed_ref = 5.0\n[sensors]\nbit_speed = {{ delay = 0.5, noise_std = 0.01 }}\nseed = 3\n{LAB}"
+        ),
+    )
+    .unwrap();
+    std::fs::write(cd.join("ol-7.4.toml"), "kind = \"open-loop\"\nu = 7.4\n").unwrap();
+    std::fs::write(cd.join("ol-9.toml"), "kind = \"open-loop\"\nu = 9.0\n").unwrap();
+    let demanding = demanding_kind();
+    if let Some(k) = demanding {
+        std::fs::write(cd.join("needs.toml"), format!("kind = \"{k}\"\n")).unwrap();
+    }
+    (sd, cd, demanding)
+}
+
+fn cfg(sd: &Path, cd: &Path, out: &Path, jobs: usize) -> BenchConfig {
+    BenchConfig {
+        scenarios: vec![sd.to_path_buf()],
+        controllers: vec![cd.to_path_buf()],
+        out: out.to_path_buf(),
+        jobs: Some(jobs),
+        progress: false,
+    }
+}
+
+fn masked_json(path: &Path) -> Value {
+    let mut j: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    for row in j["rows"].as_array_mut().unwrap() {
+        for k in TIMING_KEYS {
+            row[*k] = Value::Null;
+        }
+    }
+    j
+}
+
+fn masked_csv(path: &Path) -> Vec<Vec<String>> {
+    let mut r = csv::Reader::from_path(path).unwrap();
+    let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    let mask: Vec<bool> = header.iter().map(|h| TIMING_KEYS.contains(&h.as_str())).collect();
+    let mut out = vec![header];
+    for rec in r.records() {
+        let rec = rec.unwrap();
+        out.push(rec.iter().zip(&mask).map(|(v, m)| if *m { String::new() } else { v.to_string() }).collect());
+    }
+    out
+}
+
+/// The Markdown with the update-time columns and the wall-time lines blanked.
+fn masked_md(path: &Path) -> String {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut timing_cols: Vec<usize> = Vec::new();
+    let mut out = String::new();
+    for line in text.lines() {
+        if line.starts_with("| # |") {
+            timing_cols = line.split('|').enumerate().filter(|(_, c)| c.contains("µs")).map(|(i, _)| i).collect();
+        }
+        let masked = if line.contains("wall time") {
+            "<wall time>".to_string()
+        } else if line.starts_with('|') && !timing_cols.is_empty() {
+            line.split('|')
+                .enumerate()
+                .map(|(i, c)| if timing_cols.contains(&i) { " t " } else { c })
+                .collect::<Vec<_>>()
+                .join("|")
+        } else {
+            line.to_string()
+        };
+        out.push_str(&masked);
+        out.push('\n');
+    }
+    out
+}
+
+#[test]
+fn bench_outputs_are_identical_for_one_and_two_jobs() {
+    let dir = temp_dir("jobs");
+    let (sd, cd, demanding) = inputs(&dir);
+    let (o1, o2) = (dir.join("out1"), dir.join("out2"));
+    let r1 = bench(&cfg(&sd, &cd, &o1, 1)).unwrap();
+    let r2 = bench(&cfg(&sd, &cd, &o2, 2)).unwrap();
+    assert_eq!(r1.jobs, 1);
+    assert_eq!(r2.jobs, 2);
+    let n_ctrl = 2 + usize::from(demanding.is_some());
+    assert_eq!(r1.rows.len(), 2 * n_ctrl);
+
+    assert_eq!(masked_json(&o1.join("benchmark.json")), masked_json(&o2.join("benchmark.json")));
+    assert_eq!(masked_csv(&o1.join("benchmark.csv")), masked_csv(&o2.join("benchmark.csv")));
+    assert_eq!(masked_md(&o1.join("benchmark.md")), masked_md(&o2.join("benchmark.md")));
+    // And the masking is not hiding everything: the physics columns are there.
+    assert!(masked_md(&o1.join("benchmark.md")).contains("stick-slip"));
+    // The plots do not depend on timing at all.
+    for f in ["plots/bench-ssi.svg", "plots/bench-speeds-bare.svg", "plots/bench-speeds-instrumented.svg"] {
+        assert_eq!(std::fs::read(o1.join(f)).unwrap(), std::fs::read(o2.join(f)).unwrap(), "{f}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn benchmark_json_has_contract_keys_and_matrix_order() {
+    let dir = temp_dir("keys");
+    let (sd, cd, demanding) = inputs(&dir);
+    let out = dir.join("out");
+    bench(&cfg(&sd, &cd, &out, 2)).unwrap();
+    let j: Value = serde_json::from_str(&std::fs::read_to_string(out.join("benchmark.json")).unwrap()).unwrap();
+    let rows = j["rows"].as_array().unwrap();
+    let need = [
+        "scenario",
+        "controller",
+        "status",
+        "suppressed",
+        "speed_ratio",
+        "bit_sticks",
+        "ssi",
+        "stick_fraction",
+        "energy",
+        "energy_per_rad",
+        "bit_speed_max",
+        "bit_speed_min",
+        "bit_speed_mean",
+        "surface_speed_mean",
+        "torque_peak",
+        "torque_rms",
+        "mode_switches",
+        "update_time_median_us",
+        "update_time_max_us",
+        "fallbacks",
+    ];
+    for row in rows {
+        for k in need {
+            assert!(row.get(k).is_some(), "row lacks {k}: {row}");
+        }
+    }
+    // Matrix order: scenarios by file, then controllers by file.
+    let order: Vec<(String, String)> = rows
+        .iter()
+        .map(|r| (r["scenario"].as_str().unwrap().to_string(), r["controller"].as_str().unwrap().to_string()))
+        .collect();
+    let mut ctrls = vec!["needs", "ol-7.4", "ol-9"];
+    if demanding.is_none() {
+        ctrls.remove(0);
+    }
+    let want: Vec<(String, String)> = ["bare", "instrumented"]
+        .iter()
+        .flat_map(|s| ctrls.iter().map(move |c| (s.to_string(), c.to_string())))
+        .collect();
+    assert_eq!(order, want);
+    // Open loop at 7.4 N·m sticks (Fig. 3 (2)): speed_ratio is null, status ok.
+    let r = rows.iter().find(|r| r["scenario"] == "bare" && r["controller"] == "ol-7.4").unwrap();
+    assert_eq!(r["status"], "ok");
+    assert_eq!(r["bit_sticks"], true);
+    assert!(r["speed_ratio"].is_null());
+    assert_eq!(r["suppressed"], false);
+    // CSV: same rows, same columns (header = JSON keys in order).
+    let mut rd = csv::Reader::from_path(out.join("benchmark.csv")).unwrap();
+    let header: Vec<String> = rd.headers().unwrap().iter().map(String::from).collect();
+    let json_keys: Vec<String> = rows[0].as_object().unwrap().keys().cloned().collect();
+    let mut h_sorted = header.clone();
+    h_sorted.sort();
+    let mut j_sorted = json_keys.clone();
+    j_sorted.sort();
+    assert_eq!(h_sorted, j_sorted);
+    assert_eq!(rd.records().count(), rows.len());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn unmet_requirements_give_na_rows_not_errors() {
+    let dir = temp_dir("na");
+    let (sd, cd, demanding) = inputs(&dir);
+    let Some(kind) = demanding else {
+        eprintln!("no controller kind with requirements registered yet: n/a path not exercised");
+        return;
+    };
+    let out = dir.join("out");
+    let rep = bench(&cfg(&sd, &cd, &out, 2)).unwrap();
+    let row = rep.rows.iter().find(|r| r.scenario == "bare" && r.controller == "needs").unwrap();
+    assert_eq!(row.outcome.status(), "n/a", "{kind} on a bare scenario");
+    let j: Value = serde_json::from_str(&std::fs::read_to_string(out.join("benchmark.json")).unwrap()).unwrap();
+    let r = j["rows"].as_array().unwrap().iter().find(|r| r["scenario"] == "bare" && r["controller"] == "needs").unwrap();
+    assert_eq!(r["status"], "n/a");
+    assert!(r["reason"].as_str().unwrap().contains(kind), "{r}");
+    assert!(r["ssi"].is_null());
+    assert_eq!(r["suppressed"], false);
+    let md = std::fs::read_to_string(out.join("benchmark.md")).unwrap();
+    assert!(md.contains("| needs | n/a: "), "{md}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn markdown_has_one_ranked_table_per_scenario_and_the_summary() {
+    let dir = temp_dir("md");
+    let (sd, cd, _) = inputs(&dir);
+    let out = dir.join("out");
+    let rep = bench(&cfg(&sd, &cd, &out, 2)).unwrap();
+    let md = std::fs::read_to_string(out.join("benchmark.md")).unwrap();
+    assert!(md.lines().nth(2).unwrap().contains("Timing columns vary run to run"));
+    assert_eq!(md.matches("\n| # | controller | verdict | ssi |").count(), 2);
+    assert!(md.contains("\n## bare\n") && md.contains("\n## instrumented\n"));
+    assert!(md.contains("(max w_b − min w_b) / (2·mean w_b)"));
+    assert!(md.contains("\n## Wins\n"));
+    assert!(md.contains("Slowest pair"));
+    // Each scenario says which controllers suppress stick-slip, or that none does.
+    let verdict_lines =
+        md.lines().filter(|l| l.starts_with("Suppress stick-slip here: ") || *l == "No controller suppresses stick-slip here.").count();
+    assert_eq!(verdict_lines, 2);
+    // Ranking: within each table, ok rows are ordered suppressed first, then by ssi.
+    for sc in &rep.scenarios {
+        let ranked = bench::ranked(&rep, sc);
+        let keys: Vec<(bool, f64)> = ranked
+            .iter()
+            .filter_map(|r| r.summary())
+            .map(|s| (!s.metrics.suppressed, if s.metrics.ssi.is_finite() { s.metrics.ssi } else { f64::INFINITY }))
+            .collect();
+        assert!(keys.windows(2).all(|w| w[0].0 < w[1].0 || (w[0].0 == w[1].0 && w[0].1 <= w[1].1)), "{keys:?}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn well_formed(svg: &str) {
+    assert!(svg.trim_start().starts_with("<svg"), "{}", &svg[..svg.len().min(80)]);
+    assert!(svg.trim_end().ends_with("</svg>"));
+    assert!(svg.contains("<polyline") || svg.contains("<path"));
+}
+
+#[test]
+fn bench_plots_are_well_formed_svg() {
+    let dir = temp_dir("svg");
+    let (sd, cd, _) = inputs(&dir);
+    let out = dir.join("out");
+    let rep = bench(&cfg(&sd, &cd, &out, 2)).unwrap();
+    let svgs: Vec<&PathBuf> = rep.files.iter().filter(|f| f.extension().is_some_and(|x| x == "svg")).collect();
+    assert_eq!(svgs.len(), 3, "{svgs:?}");
+    for f in svgs {
+        let s = std::fs::read_to_string(f).unwrap();
+        well_formed(&s);
+    }
+    let speeds = std::fs::read_to_string(out.join("plots/bench-speeds-bare.svg")).unwrap();
+    assert!(speeds.contains("stroke-dasharray"), "surface speed is dashed");
+    assert!(speeds.contains("ol-7.4") && speeds.contains("time (s)") && speeds.contains("rad/s"));
+    let bars = std::fs::read_to_string(out.join("plots/bench-ssi.svg")).unwrap();
+    assert!(bars.contains("<rect") && bars.contains("instrumented"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn generic_line_plot_and_heat_map() {
+    let dir = temp_dir("generic");
+    let sine: Vec<(f64, f64)> = (0..500).map(|i| (i as f64 * 0.01, (i as f64 * 0.01).sin())).collect();
+    let p = dir.join("line.svg");
+    plot::line_plot(
+        &p,
+        "sine",
+        "t (s)",
+        "y",
+        &[Series::line("sin", sine.clone()).color(plot::palette(0)), Series::line("dashed", sine).dashed()],
+    )
+    .unwrap();
+    let s = std::fs::read_to_string(&p).unwrap();
+    well_formed(&s);
+    assert_eq!(s.matches("stroke-dasharray").count(), 2, "one dashed polyline plus its legend sample");
+
+    let (x, y): (Vec<f64>, Vec<f64>) = ((0..20).map(|i| i as f64).collect(), (0..10).map(|j| j as f64 * 0.5).collect());
+    let values: Vec<f64> = y.iter().flat_map(|yy| x.iter().map(move |xx| xx * yy)).collect();
+    let grid = HeatGrid { x: x.clone(), y: y.clone(), values, value_label: "x·y".into(), range: None, classes: vec![] };
+    let boundary = Series::line("boundary", x.iter().map(|&v| (v, 4.5 - v * 0.2)).collect()).width(2);
+    let hp = dir.join("heat.svg");
+    plot::heat_map(&hp, "product", "x", "y", &grid, &[boundary]).unwrap();
+    let h = std::fs::read_to_string(&hp).unwrap();
+    well_formed(&h);
+    assert!(h.matches("<rect").count() >= 200);
+    // Discrete classes.
+    let classes = HeatGrid {
+        values: (0..200).map(|k| (k % 3) as f64).collect(),
+        classes: vec![("stable".into(), (200, 230, 200)), ("stick-slip".into(), (230, 120, 120)), ("stuck".into(), (120, 120, 230))],
+        ..grid.clone()
+    };
+    plot::heat_map(&hp, "classes", "x", "y", &classes, &[]).unwrap();
+    let h = std::fs::read_to_string(&hp).unwrap();
+    assert!(h.contains("stick-slip"));
+    // A wrong value count is an error, not a panic.
+    let bad = HeatGrid { values: vec![1.0; 3], ..grid };
+    assert!(plot::heat_map(&hp, "bad", "x", "y", &bad, &[]).is_err());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn decimation_keeps_extremes_and_bounds_points() {
+    let mut tr = Trace::default();
+    let n = 100_000;
+    for i in 0..n {
+        let t = i as f64 * 1e-3;
+        tr.t.push(t);
+        tr.w_b.push(if i == 54_321 { 9.0 } else if i == 77_777 { -2.0 } else { t.sin() });
+        tr.w_r.push(1.0);
+    }
+    let d = bench::decimate(&tr, 3000);
+    assert!(d.t.len() <= 3002, "{}", d.t.len());
+    assert!(d.w_b.contains(&9.0) && d.w_b.contains(&-2.0));
+    assert!(d.t.windows(2).all(|w| w[0] < w[1]));
+    assert_eq!(d.t.first(), tr.t.first());
+    assert_eq!(d.t.last(), tr.t.last());
+}
+
+#[test]
+fn bad_inputs_are_input_errors() {
+    let dir = temp_dir("bad");
+    let (sd, cd, _) = inputs(&dir);
+    let out = dir.join("out");
+    let missing = BenchConfig { scenarios: vec![dir.join("nope")], ..cfg(&sd, &cd, &out, 1) };
+    assert!(matches!(bench(&missing), Err(Error::Input(_))));
+    let bad = dir.join("bad-controllers");
+    std::fs::create_dir_all(&bad).unwrap();
+    std::fs::write(bad.join("x.toml"), "kind = \"no-such-kind\"\n").unwrap();
+    let e = bench(&BenchConfig { controllers: vec![bad.clone()], ..cfg(&sd, &cd, &out, 1) }).unwrap_err();
+    assert!(matches!(e, Error::Input(_)), "{e}");
+    assert!(e.to_string().contains("open-loop"), "lists the known kinds: {e}");
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    assert!(matches!(bench(&BenchConfig { scenarios: vec![empty], ..cfg(&sd, &cd, &out, 1) }), Err(Error::Input(_))));
+    assert!(!out.join("benchmark.json").exists(), "nothing written on bad input");
+    let _ = std::fs::remove_dir_all(&dir);
+}
