@@ -159,35 +159,209 @@ fn first_move_equals_finite_horizon_lq_when_constraints_are_inactive() {
         (Vector4::new(4.6, 71.5, 5.9, -0.2), 6.4),
         (Vector4::new(5.0, 70.55, 5.0, 0.0), 6.1),
     ];
-    let qp = mpc.qp().unwrap();
-    let mut qp_moves = vec![0.0; qp.moves()];
-    let _ = qp;
+    let mut qp_moves = vec![0.0; mpc.qp().unwrap().moves()];
+    let mut max_move = 0.0_f64;
     for (x0, u_prev) in cases {
         let xi = DVector::from_column_slice(&[x0[0], x0[1], x0[2], x0[3], u_prev, 1.0]);
         let du_lq = -(&k0 * &xi)[0];
-        let mut qp = Qp2::take(&mut mpc);
-        let info = qp.solve(&x0, u_prev, r, &mut qp_moves);
+        let info = mpc.qp_mut().unwrap().solve(&x0, u_prev, r, &mut qp_moves);
         assert_eq!(info.status, clarabel::solver::SolverStatus::Solved);
         assert!(info.slack < 1e-8, "soft constraint inactive: slack {}", info.slack);
         let err = (qp_moves[0] - du_lq).abs();
+        println!("LQ {du_lq:.9} QP {:.9} error {err:.2e}", qp_moves[0]);
         assert!(err < 1e-6, "first move: QP {} vs LQ {du_lq} (error {err:e})", qp_moves[0]);
-        assert!(du_lq.abs() > 1e-3, "the case must move the input ({du_lq})");
-        Qp2::give(&mut mpc, qp);
+        max_move = max_move.max(du_lq.abs());
     }
+    assert!(max_move > 1e-2, "the cases must move the input ({max_move})");
 }
+/// Update-time measurement (estimation + QP), release build: `cargo test --release
+/// --test mpc -- --ignored --nocapture`. Not a pass/fail test (timing depends on load).
 #[test]
 #[ignore]
-fn explore_lab() {
-    let spec = lab_scenario(5.0, "");
+fn update_time_lab() {
     let text = std::env::var("MPC_TOML").map(|p| std::fs::read_to_string(p).unwrap()).unwrap_or(MPC_TOML.to_string());
-    let mut mpc = Mpc::new("mpc", mpc_spec(&text));
-    let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).unwrap();
-    let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();
-    let d = &out.diagnostics;
-    println!("{m:#?}");
-    println!("stats {:?}", mpc.stats());
-    println!("median {} p99 {} max {}", d.update_time_median_us(), d.update_time_p99_us(), d.update_time_max_us());
-    println!("blocks {:?} bounds {:?}", mpc.qp().unwrap().design().blocks, mpc.bounds());
+    for ts in [0.01, 0.1] {
+        let (mpc, out, m) = run_lab(ts, &text);
+        let d = &out.diagnostics;
+        println!(
+            "Ts = {ts}: horizon {} blocks {:?}; median {:.1} us, p99 {:.1} us, max {:.1} us; ssi {:.2e} sticks {}; {:?}",
+            mpc.qp().unwrap().design().horizon(),
+            mpc.qp().unwrap().design().blocks,
+            d.update_time_median_us(),
+            d.update_time_p99_us(),
+            d.update_time_max_us(),
+            m.ssi,
+            m.bit_sticks,
+            mpc.stats()
+        );
+    }
+}
+
+/// Kalman filter on the linear model with the noise it was designed for: the estimation
+/// error is unbiased and its covariance matches the DARE's a-posteriori covariance.
+fn kalman_statistics(delay: Option<usize>, seed: u64) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let ctx = lab_ctx(0.01, 5.0);
+    let model = PredictionModel::from_context(&ctx, 5.0);
+    let noise = NoiseModel { speed: 0.05, torque: 0.08, bit_speed: 0.1, process_torque: 0.05, disturbance_rate: 0.5 };
+    let mut est = Estimator::new(&model, &noise, delay);
+    assert!(dare_residual(&est.a, &est.c, &est.q, &est.r, &est.p_pred) < 1e-9, "DARE residual");
+    let n = est.a.nrows();
+    let ny = est.outputs();
+    let chol = Cholesky::new(&est.q + DMatrix::identity(n, n) * 1e-18).expect("Q PSD").l();
+    let mut g = Gaussian::new(seed);
+    let mut x = DVector::zeros(n);
+    let xe = model.equilibrium(5.0, 0.0);
+    for i in 0..4 {
+        x[i] = xe[i];
+    }
+    for i in 4..n {
+        x[i] = xe[WB];
+    }
+    let u = model.holding_input(5.0, 0.0);
+    // Wrong initial estimate: d off by 1 N·m, twist off by 5 rad.
+    let mut x_hat = x.clone();
+    x_hat[3] += 1.0;
+    x_hat[1] -= 5.0;
+    est.set_state(&x_hat);
+    let r_std = [noise.speed, noise.torque, noise.bit_speed];
+    let steps = 120_000;
+    let burn = 20_000;
+    let mut sum = vec![0.0; 4];
+    let mut sum2 = vec![0.0; 4];
+    for k in 0..steps {
+        let w = &chol * DVector::from_fn(n, |_, _| g.sample(1.0));
+        x = &est.a * &x + &est.b * u + &est.e + w;
+        let y: Vec<f64> = (0..ny).map(|i| (est.c.row(i) * &x)[0] + g.sample(r_std[i])).collect();
+        est.update(u, &y);
+        if k >= burn {
+            let e = est.augmented_state() - &x;
+            for i in 0..4 {
+                sum[i] += e[i];
+                sum2[i] += e[i] * e[i];
+            }
+        }
+    }
+    let m = (steps - burn) as f64;
+    let mean: Vec<f64> = sum.iter().map(|s| s / m).collect();
+    let var: Vec<f64> = (0..4).map(|i| sum2[i] / m - mean[i] * mean[i]).collect();
+    let theory: Vec<f64> = (0..4).map(|i| est.p_filt[(i, i)]).collect();
+    (mean, var, theory)
+}
+
+#[test]
+fn kalman_filter_converges_with_the_designed_error_statistics() {
+    for (delay, seed) in [(None, 7_u64), (Some(0), 11), (Some(20), 13)] {
+        let (mean, var, theory) = kalman_statistics(delay, seed);
+        for i in 0..4 {
+            let ratio = var[i] / theory[i];
+            assert!((0.8..1.25).contains(&ratio), "delay {delay:?}, state {i}: var {} vs P {} (ratio {ratio})", var[i], theory[i]);
+            // mean error small against the std (errors are correlated: generous bound)
+            assert!(mean[i].abs() < 0.2 * theory[i].sqrt(), "delay {delay:?}, state {i}: bias {} vs std {}", mean[i], theory[i].sqrt());
+        }
+    }
+    // The downhole channel helps: smaller bit-speed error variance than surface only,
+    // and less help when it is older.
+    let (_, _, p_surface) = kalman_statistics(None, 1);
+    let (_, _, p_now) = kalman_statistics(Some(0), 1);
+    let (_, _, p_late) = kalman_statistics(Some(20), 1);
+    assert!(p_now[WB] < p_late[WB] && p_late[WB] <= p_surface[WB] * (1.0 + 1e-9), "{p_now:?} {p_late:?} {p_surface:?}");
+}
+
+#[test]
+fn closed_loop_respects_hard_constraints_and_reports_slack() {
+    let text = format!("{MPC_TOML}").replace("use_bit_speed = false", "use_bit_speed = false\nu_max = 11.0\ndu_max = 4.0");
+    let (mpc, out, _m) = run_lab(0.01, &text);
+    let (lo, hi, du) = mpc.bounds();
+    assert_eq!((lo, hi), (0.0, 11.0));
+    assert!((du - 0.04).abs() < 1e-12);
     let tr = &out.trace;
-    let _ = tr;
+    let mut prev = 0.0;
+    let mut n = 0;
+    for i in 0..tr.len() {
+        if tr.is_event[i] || i + 1 == tr.len() {
+            continue;
+        }
+        let u = tr.u[i];
+        assert!(u.is_finite() && u >= lo - 1e-12 && u <= hi + 1e-12, "u = {u} at t = {}", tr.t[i]);
+        assert!((u - prev).abs() <= du + 1e-12, "du = {} at t = {}", u - prev, tr.t[i]);
+        prev = u;
+        n += 1;
+    }
+    assert_eq!(n as u64, out.diagnostics.updates);
+    let st = mpc.stats();
+    assert!(st.max_slack.is_finite() && st.max_slack >= 0.0);
+    println!("constrained run: stats {st:?}, fallbacks {}", out.diagnostics.fallbacks);
+    assert_eq!(out.diagnostics.fallbacks, st.fallbacks);
+}
+
+#[test]
+fn forced_solver_failure_uses_the_fallback_and_counts_it() {
+    let text = MPC_TOML.replace("time_limit = 0.01", "time_limit = 1e-12");
+    let spec = lab_scenario(0.1, 5.0);
+    let mut mpc = Mpc::new("mpc", mpc_spec(&text));
+    let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).expect("run completes without NaN");
+    let st = mpc.stats();
+    assert_eq!(st.solves, out.diagnostics.updates);
+    assert_eq!(st.fallbacks, st.solves, "every solve times out: {st:?}");
+    assert_eq!(out.diagnostics.fallbacks, st.fallbacks);
+    assert_eq!(st.safe_fallbacks, st.fallbacks, "no plan was ever solved");
+    assert!(out.trace.u.iter().all(|u| u.is_finite()));
+    // The safe fallback holds the reference speed on the model: the bit ends up turning.
+    let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();
+    assert!(m.surface_speed_mean > 0.0);
+
+    // A solve that fails once in a while: the previous plan's next move is used.
+    let mut mpc = Mpc::new("mpc", mpc_spec(MPC_TOML));
+    let ctx = lab_ctx(0.1, 5.0);
+    mpc.reset(&ctx);
+    let y = stickslip::control::Measurement {
+        surface_speed: 5.0,
+        surface_angle: 0.0,
+        surface_torque: 5.15,
+        motor_torque: 6.0,
+        wob: 100.0,
+        bit_speed: None,
+    };
+    let tick = |k: u64| stickslip::control::Tick { k, t: k as f64 * 0.1, speed_ref: Some(5.0) };
+    let c0 = mpc.update(tick(0), &y);
+    assert_eq!(mpc.fallbacks(), 0);
+    assert!(mpc.plan().len() > 2);
+    let expected = mpc.plan()[1];
+    // Break the solver from now on: the next move of the previous plan is applied.
+    mpc.qp_mut().unwrap().set_time_limit(1e-12);
+    let y1 = stickslip::control::Measurement { motor_torque: c0.u, ..y };
+    let c1 = mpc.update(tick(1), &y1);
+    assert_eq!(mpc.fallbacks(), 1);
+    assert_eq!(mpc.stats().plan_fallbacks, 1);
+    assert!((c1.u - expected).abs() < 1e-12, "plan move {expected}, applied {}", c1.u);
+    // A non-finite reading never produces a non-finite command.
+    let bad = stickslip::control::Measurement { motor_torque: f64::NAN, surface_torque: f64::NAN, ..y };
+    let c2 = mpc.update(tick(2), &bad);
+    assert!(c0.u.is_finite() && c2.u.is_finite());
+    assert_eq!(mpc.fallbacks(), 2);
+}
+
+#[test]
+fn mpc_suppresses_lab_stick_slip_with_surface_sensing_only() {
+    // Open loop at 7.4 sticks periodically (the paper's Fig. 3 (2)); with a speed
+    // reference of 5 rad/s the MPC (surface speed + surface torque only) reaches steady
+    // slip. Checked at the scenario's Ts = 0.01 s and at a coarse Ts = 0.1 s.
+    for ts in [0.01, 0.1] {
+        let (mpc, out, m) = run_lab(ts, MPC_TOML);
+        println!(
+            "Ts = {ts}: sticks {} ssi {:.3e} w_b in [{:.4}, {:.4}] energy/rad {:?} fallbacks {} stats {:?} update median {:.1} us p99 {:.1} us",
+            m.bit_sticks,
+            m.ssi,
+            m.bit_speed_min,
+            m.bit_speed_max,
+            m.energy_per_rad,
+            out.diagnostics.fallbacks,
+            mpc.stats(),
+            out.diagnostics.update_time_median_us(),
+            out.diagnostics.update_time_p99_us()
+        );
+        assert!(!m.bit_sticks, "Ts = {ts}: bit sticks in the window");
+        assert!(m.ssi <= 0.1, "Ts = {ts}: ssi = {}", m.ssi);
+        assert!((m.bit_speed_mean - 5.0).abs() < 0.05, "offset-free: mean bit speed {}", m.bit_speed_mean);
+    }
 }

@@ -257,3 +257,46 @@ fn speed_of_a_million_point_map() {
         rayon::current_num_threads()
     );
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(2000))]
+
+    /// The map's fast per-point check (cubic roots of the numeric matrix's invariants,
+    /// Schur near the boundary) gives the same verdicts and max Re lambda as the
+    /// reference `StabilityCheck` (nalgebra Schur at every point).
+    #[test]
+    fn fast_check_matches_schur_eigenvalues(
+        lj_r in -2.0f64..4.0, lj_b in -2.0f64..3.0, lk in -2.0f64..3.0, lc in -5.0f64..2.0,
+        lc_r in -3.0f64..3.0, lc_b in -3.0f64..2.0, fr in 0.0f64..2.0, fb in 0.0f64..3.0,
+    ) {
+        let p = PlantParams {
+            j_r: 10f64.powf(lj_r), j_b: 10f64.powf(lj_b), k: 10f64.powf(lk), c: 10f64.powf(lc),
+            c_r: 10f64.powf(lc_r), c_b: 10f64.powf(lc_b), k_m: 1.0,
+        };
+        let (d_r, d_b) = (-fr * p.c_r, -fb * p.c_b);
+        let slow = StabilityCheck::at_slopes(&p, d_r, d_b);
+        let fast = stickslip::analysis::stability::check_point(&p, d_r, d_b).unwrap();
+        prop_assert_eq!(fast.poly, slow.poly);
+        prop_assert_eq!(fast.routh, slow.routh);
+        prop_assert_eq!(fast.verdict, slow.verdict().unwrap());
+        let norm = stickslip::plant::linear::slip_jacobian(&p, d_r, d_b).norm();
+        prop_assert!((fast.max_real - slow.max_real).abs() <= 1e-7 * norm, "{} vs {} (|J| {})", fast.max_real, slow.max_real, norm);
+    }
+}
+
+#[test]
+fn cubic_roots() {
+    use stickslip::analysis::stability::max_real_root;
+    // (x + 1)(x + 2)(x + 3) = x^3 + 6x^2 + 11x + 6
+    assert!((max_real_root(6.0, 11.0, 6.0) + 1.0).abs() < 1e-14);
+    // (x - 0.5)(x^2 + 2x + 5): roots 0.5, -1 ± 2i
+    assert!((max_real_root(1.5, 4.0, -2.5) - 0.5).abs() < 1e-14);
+    // (x + 3)(x^2 - 0.2x + 1): complex pair with Re = 0.1
+    assert!((max_real_root(2.8, 0.4, 3.0) - 0.1).abs() < 1e-14);
+    // Root at zero: x (x + 1)(x + 2)
+    assert!(max_real_root(3.0, 2.0, 0.0).abs() < 1e-15);
+    // Widely separated: (x + 1e-4)(x + 1)(x + 1e4)
+    let (r1, r2, r3) = (1e-4, 1.0, 1e4);
+    let m = max_real_root(r1 + r2 + r3, r1 * r2 + r1 * r3 + r2 * r3, r1 * r2 * r3);
+    assert!((m + 1e-4).abs() < 1e-12, "{m}");
+}

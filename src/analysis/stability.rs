@@ -27,7 +27,7 @@ use rayon::prelude::*;
 
 use super::{fmt_num, AnalysisError, Frame, GridAxis};
 use crate::error::InputError;
-use crate::plant::linear::{critical_wob, Stability, StabilityCheck};
+use crate::plant::linear::{critical_wob, slip_jacobian, CharPoly, LinearError, Stability, StabilityCheck, MARGINAL_REL_TOL};
 use crate::plant::{BitFriction, Friction, PlantParams, SlipLaw};
 use crate::report::write_atomic;
 use crate::scenario::ScenarioSpec;
@@ -126,18 +126,16 @@ pub fn stability_map(spec: &ScenarioSpec, omega: GridAxis, wob: GridAxis) -> Res
             for j in 0..n_w {
                 let w = wob.value(j);
                 let d_b = bit.at_wob(w).slip_slope(om);
-                let chk = StabilityCheck::at_slopes(&params, d_r, d_b);
-                let verdict = chk
-                    .verdict()
+                let pt = check_point(&params, d_r, d_b)
                     .map_err(|source| AnalysisError::VerdictMismatch { omega: om, wob: w, source })?;
                 out.push(StabilityRow {
                     omega: om,
                     wob: w,
-                    verdict,
-                    a1: chk.poly.a1,
-                    a2: chk.poly.a2,
-                    a3: chk.poly.a3,
-                    max_real: chk.max_real,
+                    verdict: pt.verdict,
+                    a1: pt.poly.a1,
+                    a2: pt.poly.a2,
+                    a3: pt.poly.a3,
+                    max_real: pt.max_real,
                 });
             }
             Ok(out)
@@ -303,4 +301,132 @@ impl StabilityMap {
         write_atomic(&svg, self.to_svg().as_bytes())?;
         Ok((csv, svg))
     }
+}
+
+// ---------------------------------------------------------------------------------
+// The per-point check
+// ---------------------------------------------------------------------------------
+
+/// Both stability tests at one point, as used by [`stability_map`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointCheck {
+    /// Corrected (17) from the parameters and slopes.
+    pub poly: CharPoly,
+    /// Largest real part of the eigenvalues of (16), 1/s.
+    pub max_real: f64,
+    /// Verdict of (17).
+    pub routh: Stability,
+    /// Verdict of the eigenvalues.
+    pub eigen: Stability,
+    /// Common verdict (`Marginal` if either is marginal).
+    pub verdict: Stability,
+    /// True when the eigenvalues came from nalgebra's Schur decomposition (points near
+    /// the boundary, see [`check_point`]), false for the fast cubic path.
+    pub schur: bool,
+}
+
+/// Band (relative to the Frobenius norm of (16)) inside which [`check_point`] recomputes
+/// the eigenvalues with nalgebra's Schur decomposition instead of the fast cubic path.
+pub const SCHUR_BAND: f64 = 1e-5;
+
+/// Routh-Hurwitz (17) and eigenvalues of (16) at friction slopes (d_r, d_b) (N·m·s/rad),
+/// with the same tolerances and verdict rules as
+/// [`StabilityCheck`](crate::plant::linear::StabilityCheck), but fast enough for 10^6
+/// points:
+///
+/// - (17): a1, a2, a3 by the corrected closed forms ([`CharPoly::from_slopes`]), verdict
+///   with the margins relative to the term magnitudes of the numeric matrix;
+/// - eigenvalues: the numeric matrix (16) ([`slip_jacobian`]) is reduced to its own
+///   characteristic polynomial through its invariants (trace, principal minors and
+///   determinant computed from the matrix entries, [`CharPoly::from_matrix`], not from the
+///   closed forms), whose roots are found by the trigonometric/Cardano formula for the
+///   real root, two Newton polishing steps and deflation to a quadratic. Where the
+///   largest real part is within [`SCHUR_BAND`]·|J|_F of zero (the only place where
+///   the two tests could plausibly disagree through rounding), the eigenvalues are
+///   recomputed by nalgebra's Schur decomposition ([`StabilityCheck::new`]).
+///
+/// Errors: the two verdicts disagree outside the marginal band.
+pub fn check_point(params: &PlantParams, d_r: f64, d_b: f64) -> Result<PointCheck, LinearError> {
+    let jac = slip_jacobian(params, d_r, d_b);
+    let poly = CharPoly::from_slopes(params, d_r, d_b);
+    let norm = jac.norm();
+    let inv = CharPoly::from_matrix(&jac);
+    let fast = max_real_root(inv.a1, inv.a2, inv.a3);
+    let (max_real, routh, eigen, schur) = if fast.is_finite() && fast.abs() > SCHUR_BAND * norm {
+        let tol = MARGINAL_REL_TOL * norm;
+        let eigen = if fast > tol {
+            Stability::Unstable
+        } else if fast < -tol {
+            Stability::Stable
+        } else {
+            Stability::Marginal
+        };
+        (fast, poly.verdict(CharPoly::term_magnitudes(&jac), MARGINAL_REL_TOL), eigen, false)
+    } else {
+        let chk = StabilityCheck::new(&jac, poly);
+        (chk.max_real, chk.routh, chk.eigen, true)
+    };
+    let disagree = matches!(
+        (routh, eigen),
+        (Stability::Stable, Stability::Unstable) | (Stability::Unstable, Stability::Stable)
+    );
+    if disagree {
+        return Err(LinearError::VerdictMismatch { routh, eigen, a1: poly.a1, a2: poly.a2, a3: poly.a3, max_real });
+    }
+    let verdict = if routh == eigen { routh } else { Stability::Marginal };
+    Ok(PointCheck { poly, max_real, routh, eigen, verdict, schur })
+}
+
+/// Largest real part of the roots of x^3 + a x^2 + b x + c (NaN for non-finite input).
+pub fn max_real_root(a: f64, b: f64, c: f64) -> f64 {
+    if !(a.is_finite() && b.is_finite() && c.is_finite()) {
+        return f64::NAN;
+    }
+    let p = |x: f64| ((x + a) * x + b) * x + c;
+    let dp = |x: f64| (3.0 * x + 2.0 * a) * x + b;
+    // A real root from the depressed cubic t^3 + P t + Q = 0, x = t - a/3.
+    let s = a / 3.0;
+    let pp = b - a * s;
+    let qq = (2.0 * s * s - b) * s + c;
+    let disc = (qq * 0.5) * (qq * 0.5) + (pp / 3.0) * (pp / 3.0) * (pp / 3.0);
+    let t = if disc >= 0.0 {
+        // One real root (or a repeated one): Cardano, cancellation-free form.
+        let u = (-(qq * 0.5) - qq.signum() * disc.sqrt()).cbrt();
+        if u != 0.0 {
+            u - pp / (3.0 * u)
+        } else {
+            0.0
+        }
+    } else {
+        // Three real roots: the largest by the trigonometric form.
+        let m = 2.0 * (-pp / 3.0).sqrt();
+        let arg = (3.0 * qq / (pp * m)).clamp(-1.0, 1.0);
+        m * (arg.acos() / 3.0).cos()
+    };
+    let mut r = t - s;
+    for _ in 0..2 {
+        let d = dp(r);
+        if d != 0.0 {
+            let step = p(r) / d;
+            if step.is_finite() {
+                r -= step;
+            }
+        }
+    }
+    // Deflate: (x - r)(x^2 + B x + C), B = a + r, and C = -c / r (product of the roots)
+    // when r is not the smallest root (|r|^3 >= |c|), else C = b + r B (no cancellation
+    // for small r).
+    let bq = a + r;
+    let cq = if r != 0.0 && (r * r * r).abs() >= c.abs() { -c / r } else { b + r * bq };
+    let dq = bq * bq - 4.0 * cq;
+    let quad_max = if dq < 0.0 {
+        -0.5 * bq
+    } else {
+        // Largest real root of x^2 + B x + C, stable formula.
+        let sq = dq.sqrt();
+        let q = -0.5 * (bq + bq.signum() * sq);
+        let (x1, x2) = if q != 0.0 { (q, cq / q) } else { (0.0, 0.0) };
+        x1.max(x2)
+    };
+    r.max(quad_max)
 }

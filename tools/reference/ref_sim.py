@@ -155,6 +155,14 @@ class Sim:
             a.append(0.0 if m == 0 else (Te - self.fric(i, w, m)) / J)
         return a
 
+    def dTe_stuck(self, y, modes, i):
+        """dT_e,i/dt for a stuck inertia i (w_i = 0, dw_i/dt = 0)."""
+        p = self.p
+        a = self.accel(y, modes)
+        if i == 1:   # T_e,b = k(phr-phb) + c(wr-wb) - cb wb
+            return p.k * y[1] + p.c * a[0]
+        return p.k * y[3] + p.c * a[1]   # T_e,r = Tm - c(wr-wb) - k(phr-phb) - cr wr
+
     # ---------------------------------------------------------------- events
     def make_events(self, modes):
         evs = []  # list of (callable, kind, inertia)
@@ -179,15 +187,24 @@ class Sim:
                     return s * y[widx]
                 gz.terminal, gz.direction = True, -1.0
                 evs.append((gz, "zero", i))
-        if modes[1] != 0:
-            # non-terminal: bit acceleration zero -> bit speed extrema
-            mb = modes[1]
-
-            def ga(t, y, mb=mb):
-                Teb = self.Te(y)[1]
-                return Teb - self.fric(1, y[3], mb)
-            ga.terminal, ga.direction = False, 0.0
-            evs.append((ga, "extremum", 1))
+        # Non-terminal guard events (grazing protection).  A zero-speed crossing
+        # or a threshold crossing that goes out and back within ONE integrator
+        # step is invisible to sign-change event detection.  We therefore also
+        # locate (i) speed extrema of each slipping inertia (acceleration = 0)
+        # and (ii) extrema of T_e of each stuck inertia (dT_e/dt = 0) while the
+        # other inertia moves; run() checks them after every segment and
+        # restarts at the missed crossing if an extremum lies beyond it.
+        for i in (0, 1):
+            if modes[i] != 0:
+                def ga(t, y, i=i, m=tuple(modes)):
+                    return self.accel(y, m)[i]
+                ga.terminal, ga.direction = False, 0.0
+                evs.append((ga, "ext", i))
+            elif modes[1 - i] != 0:
+                def gd(t, y, i=i, m=tuple(modes)):
+                    return self.dTe_stuck(y, m, i)
+                gd.terminal, gd.direction = False, 0.0
+                evs.append((gd, "teext", i))
         return evs
 
     # ---------------------------------------------------------------- driver
@@ -245,6 +262,7 @@ class Sim:
         t = t0
         modes = list(modes0)
         self.nfev = 0
+        self.missed = 0
         # initial consistency: stuck inertias with |Te| > Ts release at once
         modes, y4, sw = self.decide(t, y[:4], modes, None)
         y[:4] = y4
@@ -267,31 +285,37 @@ class Sim:
                             events=[e[0] for e in evs], dense_output=record_dense)
             if sol.status < 0:
                 raise RuntimeError(sol.message)
-            # extrema events
-            for j, e in enumerate(evs):
-                if e[1] == "extremum":
-                    for te, ye in zip(sol.t_events[j], sol.y_events[j]):
-                        extrema.append((te, ye[3]))
             t_end = sol.t[-1]
-            segments.append(dict(t0=t, t1=t_end, modes=tuple(modes), sol=sol.sol,
-                                 y0=y.copy(), y1=sol.y[:, -1].copy(), fired=None))
-            if sol.status == 0:
+            seg = dict(t0=t, t1=t_end, modes=tuple(modes), sol=sol.sol,
+                       y0=y.copy(), y1=sol.y[:, -1].copy(), fired=None)
+            fired, tf, yf = None, None, None
+            if sol.status == 1:
+                for j, e in enumerate(evs):
+                    if e[0].terminal and len(sol.t_events[j]) > 0:
+                        te = sol.t_events[j][-1]
+                        if tf is None or te < tf:
+                            tf, fired, yf = te, (e[1], e[2]), sol.y_events[j][-1]
+            # grazing check: missed zero-speed / threshold crossings
+            miss = self.check_missed(t, seg, evs, sol, tf if tf is not None else t_end)
+            if miss is not None:
+                tf, fired = miss
+                yf = sol.sol(tf)
+                self.missed += 1
+            for j, e in enumerate(evs):
+                if e[1] == "ext" and e[2] == 1:
+                    for te, ye in zip(sol.t_events[j], sol.y_events[j]):
+                        if tf is None or te <= tf:
+                            extrema.append((te, ye[3]))
+            segments.append(seg)
+            if tf is None:
                 t = t_end
                 y = sol.y[:, -1]
                 break
-            # terminal event: find which (earliest)
-            fired = None
-            tf = None
-            for j, e in enumerate(evs):
-                if e[0].terminal and len(sol.t_events[j]) > 0:
-                    te = sol.t_events[j][-1]
-                    if tf is None or te < tf:
-                        tf, fired, yf = te, (e[1], e[2]), sol.y_events[j][-1]
             t = tf
             y = np.array(yf, dtype=float)
-            segments[-1]["t1"] = tf
-            segments[-1]["y1"] = y.copy()
-            segments[-1]["fired"] = fired
+            seg["t1"] = tf
+            seg["y1"] = y.copy()
+            seg["fired"] = fired
             modes_new, y4, sw = self.decide(t, y[:4], modes, fired)
             for s in sw:
                 if s[2] == s[3]:
@@ -301,7 +325,46 @@ class Sim:
             y[:4] = y4
             modes = modes_new
         self.result = Result(self, segments, switches, extrema, y, modes, spurious, T)
+        self.result.missed = self.missed
         return self.result
+
+    def check_missed(self, t0, seg, evs, sol, t_stop):
+        """Return (t, fired) of the earliest crossing missed inside one step, or None."""
+        from scipy.optimize import brentq
+        best = None
+        for j, e in enumerate(evs):
+            if e[1] not in ("ext", "teext"):
+                continue
+            i = e[2]
+            widx = 1 if i == 0 else 3
+            tl = t0
+            for te, ye in zip(sol.t_events[j], sol.y_events[j]):
+                if te > t_stop:
+                    break
+                if e[1] == "ext":
+                    s = seg["modes"][i]
+                    g = lambda tt: s * sol.sol(tt)[widx]
+                    if g(te) < 0.0 and g(tl) > 0.0:
+                        tr = brentq(g, tl, te, xtol=1e-15, rtol=4 * np.finfo(float).eps)
+                        cand = (tr, ("zero", i))
+                    else:
+                        cand = None
+                else:
+                    Te = self.Te(ye)[i]
+                    if abs(Te) > self.Ts[i]:
+                        sg = 1.0 if Te > 0 else -1.0
+                        g = lambda tt: sg * self.Te(sol.sol(tt))[i] - self.Ts[i]
+                        if g(tl) < 0.0:
+                            tr = brentq(g, tl, te, xtol=1e-15, rtol=4 * np.finfo(float).eps)
+                            cand = (tr, ("release+" if sg > 0 else "release-", i))
+                        else:
+                            cand = None
+                    else:
+                        cand = None
+                if cand is not None and (best is None or cand[0] < best[0]):
+                    best = cand
+                tl = te
+        return best
 
     # single inertia (bit only, no spring) for the analytic test
     def single_rhs_factory(self, modes):

@@ -269,6 +269,7 @@ pub struct Mpc {
     last_info: Option<SolveInfo>,
     speed_ref: f64,
     bounds: (f64, f64, f64),
+    last_u: f64,
 }
 
 impl std::fmt::Debug for Mpc {
@@ -294,6 +295,7 @@ impl Mpc {
             last_info: None,
             speed_ref: 1.0,
             bounds: (0.0, 1.0, 1.0),
+            last_u: 0.0,
         }
     }
 
@@ -315,6 +317,16 @@ impl Mpc {
     /// The QP (after reset).
     pub fn qp(&self) -> Option<&Qp> {
         self.qp.as_ref()
+    }
+
+    /// The QP, mutable (tests solve it directly).
+    pub fn qp_mut(&mut self) -> Option<&mut Qp> {
+        self.qp.as_mut()
+    }
+
+    /// The per-sample input plan of the last solved QP.
+    pub fn plan(&self) -> &[f64] {
+        &self.plan
     }
 
     /// Info of the last solve.
@@ -414,6 +426,7 @@ impl Controller for Mpc {
         self.plan_pos = 0;
         self.stats = MpcStats::default();
         self.last_info = None;
+        self.last_u = 0.0;
         self.model = Some(model);
         self.estimator = Some(est);
         self.qp = Some(qp);
@@ -423,20 +436,35 @@ impl Controller for Mpc {
         let (Some(model), Some(est), Some(_)) = (&self.model, &mut self.estimator, &self.qp) else {
             return Command::torque(0.0);
         };
-        let u_prev = y.motor_torque / model.params.k_m;
+        // The input applied over the last interval (after the actuator's limits); a
+        // non-finite reading is replaced by the last command.
+        let u_meas = y.motor_torque / model.params.k_m;
+        let u_prev = if u_meas.is_finite() { u_meas } else { self.last_u };
         self.y[0] = y.surface_speed;
         self.y[1] = y.surface_torque;
         let ny = est.outputs();
         if ny == 3 {
             self.y[2] = y.bit_speed.unwrap_or(y.surface_speed);
         }
+        let finite = self.y[..ny].iter().all(|v| v.is_finite());
         if est.is_initialised() {
-            est.update(u_prev, &self.y[..ny]);
-        } else {
+            if finite {
+                est.update(u_prev, &self.y[..ny]);
+            } else {
+                est.predict(u_prev); // a bad reading: model prediction only
+            }
+        } else if finite {
             est.initialise(model, &self.y[..ny]);
         }
         if let Some(r) = tick.speed_ref.filter(|r| *r > 0.0 && r.is_finite()) {
             self.speed_ref = r;
+        }
+        if !est.is_initialised() {
+            self.stats.fallbacks += 1;
+            self.stats.safe_fallbacks += 1;
+            let u = self.safe_input(u_prev);
+            self.last_u = u;
+            return Command::torque(u);
         }
         let x0 = est.state();
         let qp = self.qp.as_mut().expect("qp built");
@@ -469,6 +497,7 @@ impl Controller for Mpc {
             self.plan_pos = 0;
             // Guard the solver's tolerance: never command outside the hard bounds.
             let u0 = self.plan[0].clamp(u_prev - du, u_prev + du).clamp(lo, hi);
+            self.last_u = u0;
             return Command::torque(u0);
         }
         self.stats.fallbacks += 1;
@@ -481,6 +510,7 @@ impl Controller for Mpc {
             self.safe_input(u_prev)
         };
         let u = if u.is_finite() { u } else { lo.max(0.0).min(hi) };
+        self.last_u = u;
         Command::torque(u)
     }
 

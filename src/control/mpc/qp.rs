@@ -164,6 +164,8 @@ pub struct Qp {
     pub pred_theta: DMatrix<f64>,
     /// Error building the solver, if any.
     pub build_error: Option<String>,
+    p_csc: CscMatrix<f64>,
+    a_csc: CscMatrix<f64>,
 }
 
 impl std::fmt::Debug for Qp {
@@ -320,8 +322,10 @@ impl Qp {
         q_buf[m] = design.slack_linear / design.speed_scale;
         let b_buf: Vec<f64> = b0.iter().copied().collect();
         let cones = [SupportedConeT::NonnegativeConeT(rows)];
+        let p_csc = to_csc(&p, true);
+        let a_csc = to_csc(&a, false);
         let (solver, build_error) =
-            match DefaultSolver::new(&to_csc(&p, true), &q_buf, &to_csc(&a, false), &b_buf, &cones, settings(&design.solver)) {
+            match DefaultSolver::new(&p_csc, &q_buf, &a_csc, &b_buf, &cones, settings(&design.solver)) {
                 Ok(s) => (Some(s), None),
                 Err(e) => (None, Some(e.to_string())),
             };
@@ -340,12 +344,31 @@ impl Qp {
             pred_f,
             pred_theta,
             build_error,
+            p_csc,
+            a_csc,
         }
     }
 
     /// The design.
     pub fn design(&self) -> &QpDesign {
         &self.design
+    }
+
+    /// Changes the solver's time limit per solve, s (e.g. to force a failure in tests).
+    pub fn set_time_limit(&mut self, seconds: f64) {
+        // Clarabel's settings are private after setup: rebuild the solver (same data).
+        self.design.solver.time_limit = seconds;
+        let cones = [SupportedConeT::NonnegativeConeT(self.b_buf.len())];
+        match DefaultSolver::new(&self.p_csc, &self.q_buf, &self.a_csc, &self.b_buf, &cones, settings(&self.design.solver)) {
+            Ok(s) => {
+                self.solver = Some(s);
+                self.build_error = None;
+            }
+            Err(e) => {
+                self.solver = None;
+                self.build_error = Some(e.to_string());
+            }
+        }
     }
 
     /// Number of moves M.
