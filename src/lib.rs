@@ -1,6 +1,41 @@
-//! stickslip: a workbench for stick-slip controllers on the 2-DOF torsional
-//! drillstring of Navarro-López & Suárez (seed paper, eqs. (1)-(17)).
+//! # stickslip
+//!
+//! A workbench for controllers that suppress stick-slip vibration in oilwell
+//! drillstrings, built on the 2-DOF torsional model of Navarro-López & Suárez
+//! (the seed paper; equation numbers (N) refer to it).
+//!
+//! ## The model
+//! State x = (phi_r, w_r, phi_b, w_b). The rotary table J_r and the bit J_b are
+//! coupled by a string of stiffness k and damping c (eq. (1)/(4)):
+//! J_r w_r' = T_m - c(w_r - w_b) - k(phi_r - phi_b) - c_r w_r - T_f,r and
+//! J_b w_b' = c(w_r - w_b) + k(phi_r - phi_b) - c_b w_b - T_f,b, with T_m = k_m·u.
+//! Dry friction at each end has a static limit T_s and a slip law f(|w|):
+//! Coulomb (5), quotient (8) or exponential (9); at the bit T_s = mu_s·Wob·R_b and
+//! T_c = mu_c·Wob·R_b. Each inertia is stuck (w = 0 exactly, friction balancing the
+//! external torque (6)), or slipping forward/backward; switches are located as events
+//! ([`sim::events`]) on the dense output of an adaptive DOPRI5 ([`sim::integrator`]).
+//!
+//! ## Example
+//! ```
+//! use stickslip::runner;
+//! use stickslip::scenario::ScenarioSpec;
+//! use stickslip::sim::LoopOptions;
+//!
+//! let text = std::fs::read_to_string("scenarios/paper-fig3-u7.4.toml").unwrap();
+//! // Fig. 3 (2) of the paper, shortened to 60 s with the window at [30, 60] s.
+//! let sets = ["sim.duration=60".to_string(), "sim.window=[30,60]".to_string()];
+//! let spec = ScenarioSpec::from_toml_str(&text, "paper-fig3-u7.4.toml", &sets).unwrap();
+//! let run = runner::run(&spec, None, &LoopOptions::default()).unwrap();
+//! let m = &run.summary.metrics;
+//! assert!(m.bit_sticks);                       // stick-slip at the bit
+//! assert!(m.speed_ratio.is_none());            // max/min is infinite when the bit sticks
+//! assert!(m.bit_speed_max > 5.0 * m.bit_speed_mean);
+//! // Energy in = stored + dissipated, to solver accuracy.
+//! assert!(run.summary.energy_balance_relative < 1e-8);
+//! println!("stick-slip period {:.3} s", m.stick_slip_period.unwrap());
+//! ```
 
+pub mod analysis;
 pub mod control;
 pub mod error;
 pub mod metrics;
@@ -9,4 +44,3 @@ pub mod report;
 pub mod runner;
 pub mod scenario;
 pub mod sim;
-pub mod analysis;

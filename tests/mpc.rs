@@ -117,7 +117,7 @@ fn first_move_equals_finite_horizon_lq_when_constraints_are_inactive() {
     let ctx = lab_ctx(0.01, 5.0);
     let text = format!(
         "kind = \"mpc\"\nhorizon = 40\nmoves = 40\nq_bit = 1.0\nq_surface = 0.3\nr_move = 0.05\nbit_speed_min = 0.0\n\
-         u_min = -1000.0\nu_max = 1000.0\ndu_max = 1e6\n[solver]\ntol_gap_abs = 1e-12\ntol_gap_rel = 1e-12\ntol_feas = 1e-12\nmax_iter = 100\n"
+         u_min = -1000.0\nu_max = 1000.0\ndu_max = 1e6\n[solver]\ntol_gap_abs = 1e-12\ntol_gap_rel = 1e-12\ntol_feas = 1e-12\nmax_iter = 100\ntime_limit = 10.0\n"
     );
     let mut mpc = Mpc::new("mpc", mpc_spec(&text));
     mpc.reset(&ctx);

@@ -139,7 +139,7 @@ fn csv_and_svg_writers() {
     assert_eq!(first.len(), 7);
     assert_eq!(first[0], "0.2");
     assert_eq!(second[0], "0.2");
-    assert_eq!(first[1], "0");
+    assert_eq!(first[1], "0.0");
     assert!(first[2] == "true" || first[2] == "false");
     for (r, line) in map.rows.iter().zip(&rows) {
         let f: Vec<&str> = line.split(',').collect();

@@ -256,11 +256,24 @@ pub fn shard_from_lookup(get: impl Fn(&str) -> Option<String>) -> Result<Option<
 // Plain-text SVG helpers (no fonts, no external crates): a plot frame with linear axes.
 // ---------------------------------------------------------------------------------
 
-/// Formats a number for CSV: Rust's shortest round-trip representation; `inf`, `-inf`,
-/// `NaN` for non-finite values.
+/// Formats a number for CSV: the shortest representation that reads back to the same
+/// f64 (ryu, as in JSON: `0.0`, `0.25`, `1e-7`); `inf`, `-inf`, `NaN` for non-finite values.
 #[inline]
 pub(crate) fn fmt_num(x: f64) -> String {
-    format!("{x}")
+    let mut b = Vec::with_capacity(24);
+    push_num(&mut b, x);
+    String::from_utf8(b).unwrap_or_default()
+}
+
+/// Appends [`fmt_num`]`(x)` to a byte buffer.
+#[inline]
+pub(crate) fn push_num(buf: &mut Vec<u8>, x: f64) {
+    if x.is_finite() {
+        // serde_json formats finite floats with ryu (writing to a Vec cannot fail).
+        let _ = serde_json::to_writer(&mut *buf, &x);
+    } else {
+        let _ = std::io::Write::write_fmt(buf, format_args!("{x}"));
+    }
 }
 
 /// "Nice" tick positions covering [lo, hi] (about `target` of them).

@@ -25,7 +25,7 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
-use super::{fmt_num, AnalysisError, Frame, GridAxis};
+use super::{push_num, AnalysisError, Frame, GridAxis};
 use crate::error::InputError;
 use crate::plant::linear::{critical_wob, slip_jacobian, CharPoly, LinearError, Stability, StabilityCheck, MARGINAL_REL_TOL};
 use crate::plant::{BitFriction, Friction, PlantParams, SlipLaw};
@@ -174,34 +174,42 @@ impl StabilityMap {
     /// CSV: header [`STABILITY_CSV_HEADER`], one row per grid point in grid order
     /// (numbers in shortest round-trip form). Formatted in parallel.
     pub fn to_csv(&self) -> String {
-        let chunks: Vec<String> = self
-            .rows
-            .par_chunks(4096)
-            .map(|rows| {
-                let mut s = String::with_capacity(rows.len() * 96);
-                for r in rows {
-                    let _ = writeln!(
-                        s,
-                        "{},{},{},{},{},{},{}",
-                        fmt_num(r.omega),
-                        fmt_num(r.wob),
-                        r.stable(),
-                        fmt_num(r.a1),
-                        fmt_num(r.a2),
-                        fmt_num(r.a3),
-                        fmt_num(r.max_real)
-                    );
+        let num = |x: f64| {
+            let mut b = Vec::new();
+            push_num(&mut b, x);
+            b
+        };
+        let omegas: Vec<Vec<u8>> = self.omega.values().into_iter().map(num).collect();
+        let wobs: Vec<Vec<u8>> = self.wob.values().into_iter().map(num).collect();
+        let n_w = self.wob.n;
+        let chunks: Vec<Vec<u8>> = (0..self.omega.n)
+            .into_par_iter()
+            .map(|i| {
+                let mut b = Vec::with_capacity(n_w * 96);
+                for (j, r) in self.rows[i * n_w..(i + 1) * n_w].iter().enumerate() {
+                    b.extend_from_slice(&omegas[i]);
+                    b.push(b',');
+                    b.extend_from_slice(&wobs[j]);
+                    b.extend_from_slice(if r.stable() { b",true," } else { b",false," });
+                    push_num(&mut b, r.a1);
+                    b.push(b',');
+                    push_num(&mut b, r.a2);
+                    b.push(b',');
+                    push_num(&mut b, r.a3);
+                    b.push(b',');
+                    push_num(&mut b, r.max_real);
+                    b.push(b'\n');
                 }
-                s
+                b
             })
             .collect();
-        let mut out = String::with_capacity(chunks.iter().map(String::len).sum::<usize>() + 64);
-        out.push_str(STABILITY_CSV_HEADER);
-        out.push('\n');
+        let mut out = Vec::with_capacity(chunks.iter().map(Vec::len).sum::<usize>() + 64);
+        out.extend_from_slice(STABILITY_CSV_HEADER.as_bytes());
+        out.push(b'\n');
         for c in chunks {
-            out.push_str(&c);
+            out.extend_from_slice(&c);
         }
-        out
+        String::from_utf8(out).unwrap_or_default()
     }
 
     /// SVG map in the style of Fig. 5: Omega (x) against Wob (y), stable region light,

@@ -755,12 +755,13 @@ pub fn write_plots(report: &BenchReport, out: &Path) -> Result<Vec<PathBuf>, Err
         })
         .collect();
     let chart = BarChart {
-        title: "Stick-slip index per controller: ssi = (max − min)/(2·mean) of the bit speed".into(),
+        title: "Stick-slip index per scenario and controller: ssi = (max − min)/(2·mean) of the bit speed (log scale)".into(),
         value_label: "ssi".into(),
         groups: report.scenarios.clone(),
         series: bars,
         threshold: Some((SUPPRESSION_SSI, format!("suppression threshold {SUPPRESSION_SSI}"))),
         value_max: None,
+        log_floor: Some(1e-3),
     };
     let p = out.join(SSI_PLOT_NAME);
     plot::bar_chart(&p, &chart)?;

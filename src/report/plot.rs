@@ -18,6 +18,7 @@
 
 use std::path::Path;
 
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
@@ -463,9 +464,13 @@ pub struct BarChart {
     pub series: Vec<BarSeries>,
     /// A reference value drawn as a dashed vertical line, with its legend text.
     pub threshold: Option<(f64, String)>,
-    /// Axis maximum; `None`: 1.1 x the largest finite value (and the threshold).
-    /// Larger or infinite values are clipped and marked "▶" / "∞".
+    /// Axis maximum; `None`: a little above the largest finite value (and the
+    /// threshold). Larger or infinite values are clipped, drawn pale and marked
+    /// "▶" / "∞".
     pub value_max: Option<f64>,
+    /// Logarithmic value axis starting at this floor (> 0); values below it get no
+    /// visible bar and the mark "≈0". `None`: linear axis from 0.
+    pub log_floor: Option<f64>,
 }
 
 /// Writes a grouped horizontal bar chart to `path` (SVG).
@@ -478,99 +483,147 @@ pub fn bar_chart(path: &Path, chart: &BarChart) -> Result<(), Error> {
 pub fn bar_chart_svg(c: &BarChart) -> Result<String, Error> {
     let n = c.groups.len().max(1);
     let m = c.series.len().max(1);
+    let width = 960u32;
     let row_px = (m as u32 * 11 + 12).max(26);
-    let longest = c.groups.iter().map(|g| g.chars().count()).max().unwrap_or(4) as u32;
-    let label_w = (longest * 7 + 20).clamp(60, 360);
-    let size = (960u32, 140 + n as u32 * row_px);
-    let finite_max = c
-        .series
-        .iter()
-        .flat_map(|s| s.values.iter().flatten().copied())
-        .filter(|v| v.is_finite())
-        .chain(c.threshold.as_ref().map(|t| t.0))
-        .fold(0.0_f64, f64::max);
-    let vmax = c.value_max.unwrap_or(finite_max * 1.1);
-    let vmax = if vmax.is_finite() && vmax > 0.0 { vmax } else { 1.0 };
-    let nf = n as f64;
+    // Legend above the chart: items laid out left to right, wrapped (text widths
+    // estimated at 7 px per character: no font metrics are available).
+    let mut items: Vec<(String, Option<Rgb>)> = c.series.iter().map(|s| (s.label.clone(), Some(s.color))).collect();
+    if let Some((_, label)) = &c.threshold {
+        items.push((label.clone(), None));
+    }
+    let mut placed = Vec::new();
+    let (mut x, mut line) = (14i32, 0i32);
+    for (label, color) in items {
+        let w = 30 + 7 * label.chars().count() as i32 + 14;
+        if x + w > width as i32 - 14 && x > 14 {
+            x = 14;
+            line += 1;
+        }
+        placed.push((x, line, label, color));
+        x += w;
+    }
+    let legend_h = 12 + 18 * (line as u32 + 1);
+    let size = (width, 130 + legend_h + n as u32 * row_px);
+    let finite = || {
+        c.series
+            .iter()
+            .flat_map(|s| s.values.iter().flatten().copied())
+            .filter(|v| v.is_finite())
+            .chain(c.threshold.as_ref().map(|t| t.0))
+    };
+    let top = finite().fold(0.0_f64, f64::max);
     let pe = |e: &dyn std::fmt::Display| plot_err(&c.title, e);
     let mut buf = String::new();
     {
         let root = SVGBackend::with_string(&mut buf, size).into_drawing_area();
         root.fill(&WHITE).map_err(|e| pe(&e))?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(&c.title, (FONT, 17))
-            .margin(14)
-            .x_label_area_size(45)
-            .y_label_area_size(label_w)
-            .build_cartesian_2d(0.0..vmax, 0.0..nf)
-            .map_err(|e| pe(&e))?;
-        chart
-            .configure_mesh()
-            .disable_y_mesh()
-            .light_line_style(RGBColor(238, 238, 238))
-            .y_labels(0)
-            .x_desc(c.value_label.as_str())
-            .label_style((FONT, 12))
-            .draw()
-            .map_err(|e| pe(&e))?;
-        // Group names left of the axis, centred on their rows (drawn in pixels: the
-        // category axis has no numeric ticks).
-        let name_style = TextStyle::from((FONT, 12).into_font()).pos(Pos::new(HPos::Right, VPos::Center));
-        for (g, name) in c.groups.iter().enumerate() {
-            let (px, py) = chart.backend_coord(&(0.0, nf - g as f64 - 0.5));
-            root.draw(&Text::new(name.clone(), (px - 8, py), name_style.clone())).map_err(|e| pe(&e))?;
+        let body = root.titled(&c.title, (FONT, 17)).map_err(|e| pe(&e))?;
+        let (legend, area) = body.split_vertically(legend_h);
+        let text = TextStyle::from((FONT, 12).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
+        for (x, line, label, color) in placed {
+            let y = 12 + 18 * line;
+            match color {
+                Some((r, g, b)) => legend
+                    .draw(&Rectangle::new([(x, y - 5), (x + 22, y + 5)], RGBColor(r, g, b).filled()))
+                    .map_err(|e| pe(&e))?,
+                None => legend
+                    .draw(&PathElement::new(
+                        vec![(x, y), (x + 22, y)],
+                        ShapeStyle { color: RGBAColor(0, 0, 0, DASH_ALPHA), filled: false, stroke_width: 1 },
+                    ))
+                    .map_err(|e| pe(&e))?,
+            }
+            legend.draw(&Text::new(label, (x + 28, y), text.clone())).map_err(|e| pe(&e))?;
         }
-        let h = 0.8 / m as f64;
-        let note = TextStyle::from((FONT, 10).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
-        for (k, s) in c.series.iter().enumerate() {
-            let (r, g, b) = s.color;
-            let fill = RGBColor(r, g, b).filled();
-            let bar_y = |gi: usize| {
-                let top = nf - gi as f64 - 0.1 - h * k as f64;
-                (top - h, top)
-            };
-            let anno = chart
-                .draw_series(s.values.iter().enumerate().filter_map(|(gi, v)| {
-                    let v = (*v)?;
-                    let (lo, hi) = bar_y(gi);
-                    let len = if v.is_nan() { 0.0 } else { v.clamp(0.0, vmax) };
-                    Some(Rectangle::new([(0.0, lo), (len, hi)], fill))
-                }))
-                .map_err(|e| pe(&e))?;
-            anno.label(s.label.clone()).legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], fill));
-            chart
-                .draw_series(s.values.iter().enumerate().filter_map(|(gi, v)| {
-                    let (lo, hi) = bar_y(gi);
-                    let mark = match v {
-                        None => "n/a",
-                        Some(x) if x.is_infinite() && *x > 0.0 => "∞",
-                        Some(x) if *x > vmax => "▶",
-                        _ => return None,
-                    };
-                    let at = if v.is_none() { 0.005 * vmax } else { 0.985 * vmax };
-                    Some(Text::new(mark.to_string(), (at, (lo + hi) / 2.0), note.clone()))
-                }))
-                .map_err(|e| pe(&e))?;
-        }
-        if let Some((t, label)) = &c.threshold {
-            if *t > 0.0 && *t <= vmax {
-                let style = ShapeStyle { color: RGBAColor(0, 0, 0, DASH_ALPHA), filled: false, stroke_width: 1 };
-                chart
-                    .draw_series(std::iter::once(PathElement::new(vec![(*t, 0.0), (*t, nf)], style)))
-                    .map_err(|e| pe(&e))?
-                    .label(label.clone())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
+        match c.log_floor.filter(|f| f.is_finite() && *f > 0.0) {
+            Some(floor) => {
+                let vmax = c.value_max.unwrap_or(top * 1.6).max(floor * 10.0);
+                draw_bars(&area, c, (floor..vmax).log_scale(), floor, vmax).map_err(|e| pe(&e))?;
+            }
+            None => {
+                let vmax = c.value_max.unwrap_or(top * 1.1);
+                let vmax = if vmax.is_finite() && vmax > 0.0 { vmax } else { 1.0 };
+                draw_bars(&area, c, 0.0..vmax, 0.0, vmax).map_err(|e| pe(&e))?;
             }
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .label_font((FONT, 12))
-            .draw()
-            .map_err(|e| pe(&e))?;
         root.present().map_err(|e| pe(&e))?;
     }
     Ok(finish(buf))
+}
+
+type Area<'a> = DrawingArea<SVGBackend<'a>, plotters::coord::Shift>;
+
+/// The bars of [`bar_chart_svg`] on a value axis `x` from `lo` to `vmax`.
+fn draw_bars<X>(area: &Area<'_>, c: &BarChart, x: X, lo: f64, vmax: f64) -> Result<(), DrawingAreaErrorKind<std::io::Error>>
+where
+    X: AsRangedCoord<Value = f64>,
+    X::CoordDescType: ValueFormatter<f64>,
+{
+    let n = c.groups.len().max(1);
+    let m = c.series.len().max(1);
+    let nf = n as f64;
+    let longest = c.groups.iter().map(|g| g.chars().count()).max().unwrap_or(4) as u32;
+    let label_w = (longest * 7 + 20).clamp(60, 360);
+    let mut chart = ChartBuilder::on(area)
+        .margin(14)
+        .margin_top(4)
+        .x_label_area_size(45)
+        .y_label_area_size(label_w)
+        .build_cartesian_2d(x, 0.0..nf)?;
+    chart
+        .configure_mesh()
+        .disable_y_mesh()
+        .light_line_style(RGBColor(238, 238, 238))
+        .y_labels(0)
+        .x_desc(c.value_label.as_str())
+        .label_style((FONT, 12))
+        .draw()?;
+    // Group names left of the axis, centred on their rows (drawn in pixels: the
+    // category axis has no numeric ticks). Thin separators between groups.
+    let name_style = TextStyle::from((FONT, 12).into_font()).pos(Pos::new(HPos::Right, VPos::Center));
+    for (g, name) in c.groups.iter().enumerate() {
+        let (px, py) = chart.backend_coord(&(lo, nf - g as f64 - 0.5));
+        area.draw(&Text::new(name.clone(), (px - 8 - area.get_base_pixel().0, py - area.get_base_pixel().1), name_style.clone()))?;
+    }
+    chart.draw_series((1..n).map(|g| {
+        PathElement::new(vec![(lo, g as f64), (vmax, g as f64)], ShapeStyle::from(RGBColor(220, 220, 220)))
+    }))?;
+    let h = 0.8 / m as f64;
+    let note = TextStyle::from((FONT, 10).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
+    let note_r = TextStyle::from((FONT, 12).into_font()).pos(Pos::new(HPos::Right, VPos::Center));
+    for (k, s) in c.series.iter().enumerate() {
+        let (r, g, b) = s.color;
+        let bar_y = |gi: usize| {
+            let top = nf - gi as f64 - 0.1 - h * k as f64;
+            (top - h, top)
+        };
+        chart.draw_series(s.values.iter().enumerate().filter_map(|(gi, v)| {
+            let v = (*v)?;
+            let (y0, y1) = bar_y(gi);
+            if v.is_nan() || v <= lo {
+                return None;
+            }
+            let clipped = v > vmax;
+            let color = if clipped { RGBColor(r, g, b).mix(0.35) } else { RGBColor(r, g, b).mix(1.0) };
+            Some(Rectangle::new([(lo, y0), (v.min(vmax), y1)], color.filled()))
+        }))?;
+        chart.draw_series(s.values.iter().enumerate().filter_map(|(gi, v)| {
+            let (y0, y1) = bar_y(gi);
+            let ym = (y0 + y1) / 2.0;
+            match v {
+                None => Some(Text::new("n/a".to_string(), (lo, ym), note.clone())),
+                Some(x) if x.is_nan() || *x <= lo => Some(Text::new("≈0".to_string(), (lo, ym), note.clone())),
+                Some(x) if x.is_infinite() => Some(Text::new("∞".to_string(), (vmax, ym), note_r.clone())),
+                Some(x) if *x > vmax => Some(Text::new("▶".to_string(), (vmax, ym), note_r.clone())),
+                _ => None,
+            }
+        }))?;
+    }
+    if let Some((t, _)) = &c.threshold {
+        if *t > lo && *t <= vmax {
+            let style = ShapeStyle { color: RGBAColor(0, 0, 0, DASH_ALPHA), filled: false, stroke_width: 1 };
+            chart.draw_series(std::iter::once(PathElement::new(vec![(*t, 0.0), (*t, nf)], style)))?;
+        }
+    }
+    Ok(())
 }

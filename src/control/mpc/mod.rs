@@ -250,6 +250,9 @@ pub struct MpcStats {
     pub slack_active: u64,
     /// Slack of the last solved plan, rad/s.
     pub last_slack: f64,
+    /// Failed solves by Clarabel status code (`SolverStatus as usize`: 4 AlmostSolved, 7 MaxIterations,
+    /// 8 MaxTime, 9 NumericalError, 10 InsufficientProgress).
+    pub failures_by_status: [u64; 13],
 }
 
 /// The MPC controller.
@@ -501,6 +504,7 @@ impl Controller for Mpc {
             return Command::torque(u0);
         }
         self.stats.fallbacks += 1;
+        self.stats.failures_by_status[(info.status as usize).min(12)] += 1;
         self.plan_pos += 1;
         let u = if self.plan_pos < self.plan.len() {
             self.stats.plan_fallbacks += 1;

@@ -1,0 +1,123 @@
+//! The command-line contract: exit codes, messages naming file and key, outputs.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_stickslip"))
+}
+
+fn repo(p: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
+}
+
+fn tmpdir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("stickslip-cli-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+const GOOD: &str = r#"name = "cli"
+[sim]
+duration = 20.0
+sample_time = 0.1
+window = [10.0, 20.0]
+[plant]
+J_r = 0.518
+J_b = 0.0318
+k = 0.073
+c = 0.0001
+c_r = 0.18
+c_b = 0.03
+[friction.rotary]
+law = "coulomb"
+T_s = 0.3
+T_c = 0.05
+[friction.bit]
+law = "coulomb"
+mu_s = 0.8
+mu_c = 0.5
+R_b = 0.1
+[operation]
+wob = 100.0
+[controller]
+kind = "open-loop"
+u = 7.4
+"#;
+
+#[test]
+fn run_json_and_out() {
+    let out = bin().args(["run", repo("scenarios/paper-fig3-u7.4.toml").to_str().unwrap(), "--json"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["scenario"], "paper-fig3-u7.4");
+    assert!(j["bit_sticks"].as_bool().unwrap() && j["speed_ratio"].is_null());
+    let d = tmpdir("out");
+    let st = bin().args(["run", repo("scenarios/paper-fig3-u7.4.toml").to_str().unwrap(), "--out", d.to_str().unwrap()]).output().unwrap();
+    assert!(st.status.success());
+    let names: Vec<String> = std::fs::read_dir(&d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().to_string()).collect();
+    assert!(names.iter().any(|n| n.ends_with(".csv")) && names.iter().any(|n| n.ends_with(".json")), "{names:?}");
+    let csv = std::fs::read_to_string(d.join(names.iter().find(|n| n.ends_with(".csv")).unwrap())).unwrap();
+    assert!(csv.starts_with("t,phi_r,w_r,phi_b,w_b,u,string_torque,mode_r,mode_b"));
+}
+
+/// Each bad input gives exit code 2, a message naming the file and the key, and no
+/// output file.
+#[test]
+fn bad_input_exit_code_2_names_file_and_key_and_writes_nothing() {
+    let cases: &[(&str, &str, &str)] = &[
+        ("unknown key", "J_r = 0.518", "J_rx = 0.518"),
+        ("missing key", "J_b = 0.0318\n", ""),
+        ("wrong type", "k = 0.073", "k = \"stiff\""),
+        ("non-finite", "c_b = 0.03", "c_b = nan"),
+        ("J <= 0", "J_r = 0.518", "J_r = -1.0"),
+        ("k <= 0", "k = 0.073", "k = 0.0"),
+        ("T_c > T_s", "T_c = 0.05", "T_c = 0.5"),
+        ("mu outside (0,1)", "mu_s = 0.8", "mu_s = 1.3"),
+        ("window outside run", "window = [10.0, 20.0]", "window = [10.0, 25.0]"),
+        ("sample_time <= 0", "sample_time = 0.1", "sample_time = 0.0"),
+    ];
+    let keys = ["J_rx", "J_b", "plant.k", "c_b", "J_r", "plant.k", "T_c", "mu_s", "window", "sample_time"];
+    for ((label, from, to), key) in cases.iter().zip(keys) {
+        let d = tmpdir("bad");
+        let file = d.join("bad.toml");
+        assert!(GOOD.contains(from), "{label}");
+        std::fs::write(&file, GOOD.replacen(from, to, 1)).unwrap();
+        let outdir = d.join("out");
+        let out = bin().args(["run", file.to_str().unwrap(), "--out", outdir.to_str().unwrap(), "--json"]).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{label}: {err}");
+        assert!(err.contains("bad.toml"), "{label}: message must name the file: {err}");
+        assert!(err.contains(key), "{label}: message must name `{key}`: {err}");
+        assert!(out.stdout.is_empty(), "{label}");
+        assert!(!outdir.exists() || std::fs::read_dir(&outdir).unwrap().next().is_none(), "{label}: output left behind");
+        assert!(!err.contains("panicked"), "{label}");
+    }
+}
+
+#[test]
+fn bad_set_and_usage_give_exit_code_2() {
+    let s = repo("scenarios/paper-fig3-u7.4.toml");
+    let out = bin().args(["run", s.to_str().unwrap(), "--set", "friction.bit.mu_s=1.5"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("friction.bit.mu_s"));
+    let out = bin().args(["run", s.to_str().unwrap(), "--set", "plant.nonsense=1"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nonsense"));
+    let out = bin().args(["run"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let out = bin().args(["run", "/nonexistent/file.toml"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/file.toml"));
+}
+
+#[test]
+fn equilibrium_prints_the_corrected_equilibrium_and_verdict() {
+    let out = bin().args(["equilibrium", repo("scenarios/paper-fig3-u8.3.toml").to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success());
+    let s = String::from_utf8_lossy(&out.stdout);
+    // Ω = 3.25/0.21 = 15.476190 rad/s, stable (Coulomb friction).
+    assert!(s.contains("15.4761"), "{s}");
+    assert!(s.to_lowercase().contains("stable"), "{s}");
+}
