@@ -97,6 +97,49 @@ pub struct ScenarioSpec {
     pub controller: ControllerSpec,
     /// `[initial]` phi_r, w_r, phi_b, w_b (each optional, default 0: rest, no twist).
     pub initial: [f64; 4],
+    /// `[nominal]` (optional): the plant values the controller is told (designed on);
+    /// each key omitted defaults to the true value of `[plant]`/`[friction]`. See
+    /// [`ScenarioSpec::nominal_plant`], [`ScenarioSpec::nominal_rotary`],
+    /// [`ScenarioSpec::nominal_bit`].
+    pub nominal: NominalSpec,
+}
+
+/// `[nominal]`: plant-model mismatch. The simulated plant is `[plant]`/`[friction]`;
+/// the controller's [`ControlContext`](crate::control::ControlContext) is built from
+/// these values where given (`None` = the true value). Keys: J_r, J_b, k, c, c_r, c_b,
+/// k_m (as in `[plant]`), T_s_r, T_c_r (rotary static/Coulomb levels, N·m), mu_s, mu_c
+/// (bit coefficients at the initial WOB). Validated by the same rules as the true values.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct NominalSpec {
+    /// `J_r`, kg·m² (> 0).
+    pub j_r: Option<f64>,
+    /// `J_b`, kg·m² (> 0).
+    pub j_b: Option<f64>,
+    /// `k`, N·m/rad (> 0).
+    pub k: Option<f64>,
+    /// `c`, N·m·s/rad (>= 0).
+    pub c: Option<f64>,
+    /// `c_r`, N·m·s/rad (>= 0).
+    pub c_r: Option<f64>,
+    /// `c_b`, N·m·s/rad (>= 0).
+    pub c_b: Option<f64>,
+    /// `k_m` (> 0).
+    pub k_m: Option<f64>,
+    /// `T_s_r`: rotary static limit, N·m (>= T_c_r).
+    pub t_s_r: Option<f64>,
+    /// `T_c_r`: rotary Coulomb level, N·m (>= 0).
+    pub t_c_r: Option<f64>,
+    /// `mu_s`: bit static coefficient, in (0, 1), >= mu_c.
+    pub mu_s: Option<f64>,
+    /// `mu_c`: bit Coulomb coefficient, in (0, 1).
+    pub mu_c: Option<f64>,
+}
+
+impl NominalSpec {
+    /// True when no nominal value is given (the controller sees the true plant).
+    pub fn is_empty(&self) -> bool {
+        *self == NominalSpec::default()
+    }
 }
 
 /// `sim.solver`.
@@ -271,6 +314,7 @@ const TOP_KEYS: &[&str] = &[
     "actuators",
     "controller",
     "initial",
+    "nominal",
 ];
 const SIM_KEYS: &[&str] = &[
     "duration",
@@ -299,6 +343,9 @@ const BIT_SENSOR_KEYS: &[&str] = &["delay", "noise_std"];
 const ACTUATORS_KEYS: &[&str] = &["wob"];
 const WOB_ACT_KEYS: &[&str] = &["time_constant", "rate_limit", "min", "max"];
 const INITIAL_KEYS: &[&str] = &["phi_r", "w_r", "phi_b", "w_b"];
+const NOMINAL_KEYS: &[&str] = &[
+    "J_r", "J_b", "k", "c", "c_r", "c_b", "k_m", "T_s_r", "T_c_r", "mu_s", "mu_c",
+];
 const LAWS: &[&str] = &["coulomb", "quotient", "exponential"];
 const SOLVERS: &[&str] = &["event", "fixed-step"];
 
@@ -477,6 +524,46 @@ impl ScenarioSpec {
             .map_err(|e| pe(e, "friction.rotary"))?;
         self.bit.validate().map_err(|e| pe(e, "friction.bit"))?;
 
+        // [nominal] (true values already valid, so a failure involves a nominal key)
+        let n = &self.nominal;
+        self.nominal_plant()
+            .validate()
+            .map_err(|e| pe(e, "nominal"))?;
+        if let Err(e) = self.nominal_rotary().validate() {
+            // Friction names T_s / T_c; blame the nominal key that was given.
+            let key = match (e.key.as_str(), n.t_s_r.is_some(), n.t_c_r.is_some()) {
+                ("T_s", false, true) | ("T_c", _, true) => "T_c_r",
+                _ => "T_s_r",
+            };
+            return Err(ke(
+                &format!("nominal.{key}"),
+                format!(
+                    "nominal T_s_r = {}, T_c_r = {}: {} {}",
+                    self.nominal_rotary().t_s,
+                    self.nominal_rotary().t_c,
+                    e.key,
+                    e.rule
+                ),
+            ));
+        }
+        if let Err(e) = self.nominal_bit().validate() {
+            let key = match (e.key.as_str(), n.mu_s.is_some(), n.mu_c.is_some()) {
+                ("mu_s", false, true) => "mu_c",
+                ("mu_c", true, false) => "mu_s",
+                (k, _, _) => k,
+            };
+            return Err(ke(
+                &format!("nominal.{key}"),
+                format!(
+                    "nominal mu_s = {}, mu_c = {}: {} {}",
+                    self.nominal_bit().mu_s,
+                    self.nominal_bit().mu_c,
+                    e.key,
+                    e.rule
+                ),
+            ));
+        }
+
         // [operation]
         let op = &self.operation;
         ParamError::check("wob", op.wob, op.wob > 0.0, "must be finite and > 0 (N)")
@@ -653,6 +740,40 @@ impl ScenarioSpec {
             ));
         }
         Ok(())
+    }
+
+    /// Plant parameters the controller is told (`[nominal]` where given, else `[plant]`).
+    pub fn nominal_plant(&self) -> PlantParams {
+        let (n, p) = (&self.nominal, &self.plant);
+        PlantParams {
+            j_r: n.j_r.unwrap_or(p.j_r),
+            j_b: n.j_b.unwrap_or(p.j_b),
+            k: n.k.unwrap_or(p.k),
+            c: n.c.unwrap_or(p.c),
+            c_r: n.c_r.unwrap_or(p.c_r),
+            c_b: n.c_b.unwrap_or(p.c_b),
+            k_m: n.k_m.unwrap_or(p.k_m),
+        }
+    }
+
+    /// Rotary friction the controller is told: `[friction.rotary]` with T_s, T_c replaced
+    /// by `nominal.T_s_r`, `nominal.T_c_r` where given.
+    pub fn nominal_rotary(&self) -> Friction {
+        Friction {
+            t_s: self.nominal.t_s_r.unwrap_or(self.rotary.t_s),
+            t_c: self.nominal.t_c_r.unwrap_or(self.rotary.t_c),
+            ..self.rotary
+        }
+    }
+
+    /// Bit friction coefficients the controller is told: `[friction.bit]` with mu_s, mu_c
+    /// replaced by `nominal.mu_s`, `nominal.mu_c` where given.
+    pub fn nominal_bit(&self) -> BitFriction {
+        BitFriction {
+            mu_s: self.nominal.mu_s.unwrap_or(self.bit.mu_s),
+            mu_c: self.nominal.mu_c.unwrap_or(self.bit.mu_c),
+            ..self.bit
+        }
     }
 
     /// Operating values scheduled at time `t`: the `[operation]` values with every step
@@ -1234,6 +1355,27 @@ fn build_scenario(root: &Table, file: &str) -> R<ScenarioSpec> {
         }
     }
 
+    // [nominal]
+    let mut nominal = NominalSpec::default();
+    if let Some(nt) = top.table("nominal", NOMINAL_KEYS, false)? {
+        let slots: [(&str, &mut Option<f64>); 11] = [
+            ("J_r", &mut nominal.j_r),
+            ("J_b", &mut nominal.j_b),
+            ("k", &mut nominal.k),
+            ("c", &mut nominal.c),
+            ("c_r", &mut nominal.c_r),
+            ("c_b", &mut nominal.c_b),
+            ("k_m", &mut nominal.k_m),
+            ("T_s_r", &mut nominal.t_s_r),
+            ("T_c_r", &mut nominal.t_c_r),
+            ("mu_s", &mut nominal.mu_s),
+            ("mu_c", &mut nominal.mu_c),
+        ];
+        for (k, slot) in slots {
+            *slot = nt.f64_opt(k)?;
+        }
+    }
+
     Ok(ScenarioSpec {
         name: name.to_string(),
         description: description.to_string(),
@@ -1248,6 +1390,7 @@ fn build_scenario(root: &Table, file: &str) -> R<ScenarioSpec> {
         wob_actuator,
         controller,
         initial,
+        nominal,
     })
 }
 

@@ -395,12 +395,3 @@ fn bad_inputs_are_input_errors() {
     assert!(!out.join("benchmark.json").exists(), "nothing written on bad input");
     let _ = std::fs::remove_dir_all(&dir);
 }
-
-#[test]
-#[ignore]
-fn tmp_inspect() {
-    let out = PathBuf::from("/tmp/inspect");
-    let c = BenchConfig { scenarios: vec!["/tmp/insp/s".into()], controllers: vec!["/tmp/insp/c".into()], out, jobs: Some(2), progress: true };
-    let r = bench(&c).unwrap();
-    eprintln!("wall {}", r.wall_seconds);
-}

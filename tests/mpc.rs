@@ -117,7 +117,7 @@ fn first_move_equals_finite_horizon_lq_when_constraints_are_inactive() {
     let ctx = lab_ctx(0.01, 5.0);
     let text = format!(
         "kind = \"mpc\"\nhorizon = 40\nmoves = 40\nq_bit = 1.0\nq_surface = 0.3\nr_move = 0.05\nbit_speed_min = 0.0\n\
-         u_min = -1000.0\nu_max = 1000.0\ndu_max = 1e6\n[solver]\ntol_gap_abs = 1e-12\ntol_gap_rel = 1e-12\ntol_feas = 1e-12\nmax_iter = 100\ntime_limit = 10.0\n"
+         u_min = -1000.0\nu_max = 1000.0\ndu_max = 1e6\n[solver]\ntol_gap_abs = 1e-10\ntol_gap_rel = 1e-10\ntol_feas = 1e-10\nmax_iter = 100\ntime_limit = 10.0\n"
     );
     let mut mpc = Mpc::new("mpc", mpc_spec(&text));
     mpc.reset(&ctx);
@@ -311,7 +311,8 @@ fn forced_solver_failure_uses_the_fallback_and_counts_it() {
     assert!(m.surface_speed_mean > 0.0);
 
     // A solve that fails once in a while: the previous plan's next move is used.
-    let mut mpc = Mpc::new("mpc", mpc_spec(MPC_TOML));
+    // (time limit 1 s here so that a loaded machine cannot fail the first solve)
+    let mut mpc = Mpc::new("mpc", mpc_spec(&MPC_TOML.replace("time_limit = 0.01", "time_limit = 1.0")));
     let ctx = lab_ctx(0.1, 5.0);
     mpc.reset(&ctx);
     let y = stickslip::control::Measurement {
@@ -364,4 +365,59 @@ fn mpc_suppresses_lab_stick_slip_with_surface_sensing_only() {
         assert!(m.ssi <= 0.1, "Ts = {ts}: ssi = {}", m.ssi);
         assert!((m.bit_speed_mean - 5.0).abs() < 0.05, "offset-free: mean bit speed {}", m.bit_speed_mean);
     }
+}
+
+/// The lab scenario at Ts = 0.1 s with a downhole sensor (`delay`, `noise_std`) and
+/// surface noise `surface_noise` (speed rad/s and torque N·m).
+fn run_downhole(file: &str, delay: f64, bit_noise: f64, surface_noise: f64) -> (Mpc, stickslip::metrics::Metrics) {
+    let text = LAB.replace("{TS}", "0.1").replace("{SPEED_REF}", "5.0").replace(
+        "[controller]",
+        &format!(
+            "[sensors]\nbit_speed = {{ delay = {delay:?}, noise_std = {bit_noise:?} }}\nsurface_speed_noise_std = {surface_noise:?}\n\
+             surface_torque_noise_std = {surface_noise:?}\nseed = 3\n[controller]"
+        ),
+    );
+    let spec = ScenarioSpec::from_toml_str(&text, "lab-downhole.toml", &[]).expect("scenario parses");
+    let mut mpc = Mpc::new("mpc", mpc_spec(file));
+    let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).expect("run completes");
+    let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();
+    (mpc, m)
+}
+
+#[test]
+fn mpc_downhole_with_a_delayed_bit_speed() {
+    // The delay (0.5 s = 5 samples at Ts = 0.1) is stated in the controller file: the
+    // controller context does not carry it.
+    let file = include_str!("../controllers/mpc-downhole.toml").replace("bit_speed_delay = 0.0", "bit_speed_delay = 0.5");
+    assert!(ControllerSpec::Mpc(mpc_spec(&file)).requires().bit_speed);
+    for (bit_noise, surface_noise) in [(0.0, 0.0), (0.05, 0.0), (0.05, 0.02)] {
+        let (mpc, m) = run_downhole(&file, 0.5, bit_noise, surface_noise);
+        assert_eq!(mpc.estimator().unwrap().delay, Some(5));
+        assert_eq!(mpc.estimator().unwrap().a.nrows(), 9);
+        println!("downhole noise ({bit_noise}, {surface_noise}): sticks {} ssi {:.3e} stats {:?}", m.bit_sticks, m.ssi, mpc.stats());
+        // Achieved without surface noise only (see the report: with surface noise
+        // 0.02 both files lose the bit; an open problem).
+        if surface_noise == 0.0 {
+            assert!(!m.bit_sticks && m.ssi <= 0.1, "downhole, noise {bit_noise}: ssi {}", m.ssi);
+        }
+        let (mpc, m) = run_downhole(MPC_TOML, 0.5, bit_noise, surface_noise);
+        println!("surface-only noise ({bit_noise}, {surface_noise}): sticks {} ssi {:.3e} stats {:?}", m.bit_sticks, m.ssi, mpc.stats());
+        if surface_noise == 0.0 {
+            assert!(!m.bit_sticks && m.ssi <= 0.1, "surface only, noise {bit_noise}: ssi {}", m.ssi);
+        }
+    }
+}
+
+#[test]
+fn controller_files_parse_and_validate() {
+    for (name, text) in [("mpc.toml", MPC_TOML), ("mpc-downhole.toml", include_str!("../controllers/mpc-downhole.toml"))] {
+        let spec = controller_from_toml_str(text, name).expect("parses");
+        assert_eq!(spec.kind(), "mpc");
+        spec.validate().expect("valid");
+        assert!(spec.requires().speed_ref);
+    }
+    assert!(ControllerSpec::KINDS.contains(&"mpc"));
+    assert!(controller_from_toml_str("kind = \"mpc\"\nhorizon_perods = 1.0\n", "typo.toml").is_err(), "unknown keys rejected");
+    let bad = controller_from_toml_str("kind = \"mpc\"\nbit_speed_min = 1.5\n", "bad.toml");
+    assert!(bad.is_err() || bad.unwrap().validate().is_err());
 }

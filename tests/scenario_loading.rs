@@ -986,3 +986,81 @@ fn controller_file_overrides() {
     let e = controller_from_toml_str_with(text, "c.toml", &["operation.wob=1".into()]).unwrap_err();
     assert_eq!(e.file, "--set");
 }
+
+// ---------------------------------------------------------------------------------
+// [nominal]: plant-model mismatch (the controller's context vs the simulated plant).
+
+#[test]
+fn nominal_defaults_to_the_true_plant() {
+    use stickslip::sim::closed_loop::control_context;
+    let s = load(CONTRACT, &[]).unwrap();
+    assert!(s.nominal.is_empty());
+    assert_eq!(s.nominal_plant(), s.plant);
+    let ctx = control_context(&s);
+    assert_eq!(ctx.plant, s.plant);
+    assert_eq!(ctx.rotary_friction, (0.3, 0.05));
+    assert_relative_eq!(ctx.bit_friction.0, 8.0, max_relative = 1e-12);
+    assert_relative_eq!(ctx.bit_friction.1, 5.0, max_relative = 1e-12);
+}
+
+#[test]
+fn nominal_values_reach_the_control_context_not_the_plant() {
+    use stickslip::sim::closed_loop::control_context;
+    let text = format!(
+        "{CONTRACT}[nominal]\nJ_r = 0.4\nJ_b = 0.04\nk = 0.09\nc = 0.0002\nc_r = 0.2\nc_b = 0.02\nk_m = 1.1\nT_s_r = 0.4\nT_c_r = 0.1\nmu_s = 0.7\nmu_c = 0.4\n"
+    );
+    let s = load(&text, &[]).unwrap();
+    // The simulated plant is untouched.
+    assert_eq!(s.plant.j_r, 0.518);
+    assert_eq!(s.rotary.t_s, 0.3);
+    assert_eq!(s.bit.mu_s, 0.8);
+    let ctx = control_context(&s);
+    let p = ctx.plant;
+    assert_eq!(
+        (p.j_r, p.j_b, p.k, p.c, p.c_r, p.c_b, p.k_m),
+        (0.4, 0.04, 0.09, 0.0002, 0.2, 0.02, 1.1)
+    );
+    assert_eq!(ctx.rotary_friction, (0.4, 0.1));
+    // Bit levels at the initial WOB with the nominal coefficients: 0.7·100·0.1, 0.4·100·0.1.
+    assert_relative_eq!(ctx.bit_friction.0, 7.0, max_relative = 1e-12);
+    assert_relative_eq!(ctx.bit_friction.1, 4.0, max_relative = 1e-12);
+    // Partial table: only the given keys change; --set reaches nominal keys too.
+    let s = load(&format!("{CONTRACT}[nominal]\nk = 0.0584\n"), &["nominal.mu_c=0.45"]).unwrap();
+    let ctx = control_context(&s);
+    assert_eq!(ctx.plant, stickslip::plant::PlantParams { k: 0.0584, ..s.plant });
+    assert_eq!(ctx.rotary_friction, (0.3, 0.05));
+    assert_relative_eq!(ctx.bit_friction.0, 8.0, max_relative = 1e-12);
+    assert_relative_eq!(ctx.bit_friction.1, 4.5, max_relative = 1e-12);
+    let s = load(CONTRACT, &["nominal.J_r=0.6"]).unwrap();
+    assert_eq!(control_context(&s).plant.j_r, 0.6);
+}
+
+#[test]
+fn bad_nominal_values_are_rejected_with_the_key() {
+    let with = |body: &str| format!("{CONTRACT}[nominal]\n{body}\n");
+    bad(load(&with("J_r = 0"), &[]), "nominal.J_r", "> 0");
+    bad(load(&with("J_b = -1"), &[]), "nominal.J_b", "> 0");
+    bad(load(&with("k = 0"), &[]), "nominal.k", "> 0");
+    bad(load(&with("c_r = -0.1"), &[]), "nominal.c_r", ">= 0");
+    bad(load(&with("k_m = 0"), &[]), "nominal.k_m", "> 0");
+    bad(load(&with("J_r = nan"), &[]), "nominal.J_r", "finite");
+    bad(load(&with("k = \"stiff\""), &[]), "nominal.k", "expected a number");
+    bad(load(&with("J = 1"), &[]), "nominal.J", "allowed keys");
+    bad(load(&with("T_s = 1"), &[]), "nominal.T_s", "T_s_r");
+    bad(load(&with("mu_s = 1.2"), &[]), "nominal.mu_s", "(0, 1)");
+    bad(load(&with("mu_c = 0"), &[]), "nominal.mu_c", "(0, 1)");
+    // Cross-field rules against the true values the table leaves alone.
+    bad(load(&with("mu_c = 0.85"), &[]), "nominal.mu_c", ">= mu_c");
+    bad(load(&with("mu_s = 0.4"), &[]), "nominal.mu_s", ">= mu_c");
+    bad(load(&with("T_c_r = 0.5"), &[]), "nominal.T_c_r", ">= T_c");
+    bad(load(&with("T_s_r = 0.01"), &[]), "nominal.T_s_r", ">= T_c");
+    bad(load(&with("T_c_r = -1"), &[]), "nominal.T_c_r", ">= 0");
+    bad(load(&format!("nominal = 3\n{CONTRACT}"), &[]), "nominal", "must be a table");
+    // The line is known for keys in the file.
+    let text = with("k = -2");
+    let e = load(&text, &[]).unwrap_err();
+    assert_eq!(e.line, Some(line_of(&text, "k = -2")));
+    // Through --set, blamed on --set.
+    let e = load(CONTRACT, &["nominal.J_b=0"]).unwrap_err();
+    assert_eq!((e.file.as_str(), e.key.as_deref()), ("--set", Some("nominal.J_b")));
+}

@@ -87,7 +87,8 @@ pub struct FilteredDerivative {
 }
 
 impl FilteredDerivative {
-    /// Filter for sample time `ts` (s) and filter time constant `tf` (s, > 0).
+    /// Filter for sample time `ts` (s) and filter time constant `tf` (s, >= 0; 0 gives
+    /// the plain difference (x_k − x_{k−1})/Ts).
     pub fn new(ts: f64, tf: f64) -> Self {
         Self { a: (-ts / tf).exp(), ts, prev: None, d: 0.0 }
     }

@@ -28,17 +28,32 @@
 //! The physical loss c_r is part of R, so the rule used is
 //! Kp = max(`impedance`·ζ − (c_r − c_comp), 0).
 //!
+//! Inertia compensation matters in the lumped model: with J_td = J_r ≫ J_b the top is
+//! a sharp resonator (quality J_td ω_s / R) and absorbs only in a narrow band, so the
+//! default cancels 90% of J_r. It must not be filtered: a filtered acceleration
+//! J_c·s/(1 + T_f s) fed back positively adds a negative resistance
+//! J_c ω² T_f/(1 + ω² T_f²), larger than ζ on the laboratory set for any useful T_f
+//! (measured: the loop diverges with T_f = 0.05·2π/ω_s). The default uses the
+//! interval-mean acceleration (ω_k − ω_{k−1})/Ts (T_f = 0), whose discrete pole is
+//! J_c/J_r: stable for J_c < J_r, but a plant whose true J_r is more than 10% below
+//! nominal makes the default unstable. Closed-loop sweeps from rest
+//! (tests/controllers.rs): J_c = 0.9 J_r with `impedance` 2 … 4 suppresses on every
+//! test case (laboratory Ω = 3, 5, 8 rad/s; field (3 rad/s, 50 kN), (5 rad/s, 100 kN));
+//! J_c = 0.8 J_r fails at the laboratory Ω = 3, and so does 0.9 with `impedance` 6.
+//! On the laboratory set c_r = 3.7ζ already exceeds the target, so Kp = 0 there.
+//!
 //! Signals: surface speed, motor torque (applied input, for the rate limit). Needs a
 //! speed reference.
 //!
 //! # Discretisation
 //! Integral: forward Euler ([`PidCore`]); acceleration: the pole-matched, ramp-exact
-//! filtered derivative [`super::pid::FilteredDerivative`] with time constant T_f.
+//! filtered derivative [`super::pid::FilteredDerivative`] with time constant T_f
+//! (T_f = 0: the plain interval-mean difference (ω_k − ω_{k−1})/Ts).
 //!
 //! # Default tuning from the nominal plant
 //! ζ = sqrt(k J_b), ω_s = `frequency`·ω_p (default 1), J_c = `inertia_compensation`·J_r
-//! (default 0.5), c_comp = `damping_compensation`·c_r (default 0), Kp as above with
-//! `impedance` = 1, Ki = ω_s²·(J_r − J_c), T_f = `filter_time` (default 0.05·2π/ω_s),
+//! (default 0.9), c_comp = `damping_compensation`·c_r (default 0), Kp as above with
+//! `impedance` = 3, Ki = ω_s²·(J_r − J_c), T_f = `filter_time` (default 0),
 //! feed-forward of the nominal slip torque.
 
 use serde::Deserialize;
@@ -52,13 +67,13 @@ use crate::error::ParamError;
 #[serde(deny_unknown_fields)]
 pub struct SoftSpeedSpec {
     /// Target resistive top impedance at ω_s, as a multiple of ζ = sqrt(k J_b)
-    /// (dimensionless, > 0). Default 1 (Kyllingstad & Nessjøen's Kp ≈ ζ).
+    /// (dimensionless, > 0), the table's own loss c_r − c_comp included. Default 3.
     pub impedance: Option<f64>,
     /// Stick-slip frequency ω_s as a multiple of the pendulum frequency sqrt(k/J_b)
     /// (dimensionless, > 0). Default 1.
     pub frequency: Option<f64>,
     /// Inertia compensation J_c as a fraction of J_r (dimensionless, in [0, 1)).
-    /// Default 0.5.
+    /// Default 0.9.
     pub inertia_compensation: Option<f64>,
     /// Share of the nominal table loss c_r cancelled by feedback (dimensionless, in
     /// [0, 1]). Default 0.
@@ -67,7 +82,8 @@ pub struct SoftSpeedSpec {
     pub kp: Option<f64>,
     /// Integral gain Ki, N·m/rad (>= 0); overrides ω_s²·J_td.
     pub ki: Option<f64>,
-    /// Acceleration filter time constant T_f, s (> 0). Default 0.05·2π/ω_s.
+    /// Acceleration filter time constant T_f, s (>= 0; 0 = interval-mean difference).
+    /// Default 0.
     pub filter_time: Option<f64>,
     /// Add the nominal slip-equilibrium torque (default true).
     pub feed_forward: Option<bool>,
@@ -88,7 +104,7 @@ impl SoftSpeedSpec {
         }
         check_opt("kp", self.kp, false)?;
         check_opt("ki", self.ki, false)?;
-        check_opt("filter_time", self.filter_time, true)?;
+        check_opt("filter_time", self.filter_time, false)?;
         Ok(())
     }
 
@@ -96,13 +112,13 @@ impl SoftSpeedSpec {
     pub fn gains(&self, ctx: &ControlContext) -> SoftSpeedGains {
         let s = PlantScales::of(ctx);
         let ws = self.frequency.unwrap_or(1.0) * s.omega_p;
-        let j_c = self.inertia_compensation.unwrap_or(0.5) * ctx.plant.j_r;
+        let j_c = self.inertia_compensation.unwrap_or(0.9) * ctx.plant.j_r;
         let c_comp = self.damping_compensation.unwrap_or(0.0) * ctx.plant.c_r;
         let kp = self
             .kp
-            .unwrap_or((self.impedance.unwrap_or(1.0) * s.impedance - (ctx.plant.c_r - c_comp)).max(0.0));
+              .unwrap_or((self.impedance.unwrap_or(3.0) * s.impedance - (ctx.plant.c_r - c_comp)).max(0.0));
         let ki = self.ki.unwrap_or(ws * ws * (ctx.plant.j_r - j_c));
-        let tf = self.filter_time.unwrap_or(0.05 * std::f64::consts::TAU / ws);
+        let tf = self.filter_time.unwrap_or(0.0);
         SoftSpeedGains { kp, ki, j_c, c_comp, omega_s: ws, filter_time: tf }
     }
 }

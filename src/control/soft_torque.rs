@@ -16,6 +16,12 @@
 //! pure damper R at the top turns the bit mode into s² + (c_b/J_b + k/R)s +
 //! (k/J_b)(1 + c_b/R) = 0: R = ζ/2 (ζ = sqrt(k J_b)) makes it about critically
 //! damped, while a stiff top (R → ∞) leaves only the bit's own damping.
+//! That linear estimate ignores the breakaway: the softer the top, the further its
+//! speed swings (about ΔT/R for a torque drop ΔT = T_s,b − T_c,b), and with R ≤ ζ the
+//! table speed itself runs away and the cycle re-forms. Closed-loop sweeps from rest
+//! (tests/controllers.rs) give suppression for R = 1.5ζ … 3ζ on every test case
+//! (laboratory set (10) at Ω = 3, 5, 8 rad/s; field set of Remark 2 at
+//! (3 rad/s, 50 kN) and (5 rad/s, 100 kN)); R ≤ ζ fails at the laboratory Ω = 3.
 //!
 //! Signals: surface speed, surface string torque, motor torque (applied input, for
 //! the rate limit). Needs a speed reference.
@@ -33,7 +39,7 @@
 //! # Default tuning from the nominal plant
 //! ω_0 = `center`·ω_t (default 1, the torsional frequency), ζ_f = `filter_damping`
 //! (default 1: a wide band, −3 dB at about 0.41 ω_0 and 2.41 ω_0), R = `impedance`·ζ
-//! (default 0.5). Inner PI: ω_c = `bandwidth`·ω_t (default 5), Kp = ω_c(J_r + J_b),
+//! (default 2). Inner PI: ω_c = `bandwidth`·ω_t (default 5), Kp = ω_c(J_r + J_b),
 //! Ki = Kp ω_c/4, T_t = T_i/2; feed-forward of the nominal slip torque.
 
 use serde::Deserialize;
@@ -91,7 +97,7 @@ impl BandPass {
 #[serde(deny_unknown_fields)]
 pub struct SoftTorqueSpec {
     /// Apparent top impedance R in the band, as a multiple of the characteristic
-    /// impedance ζ = sqrt(k J_b) (dimensionless, > 0). Default 0.5.
+    /// impedance ζ = sqrt(k J_b) (dimensionless, > 0). Default 2.
     pub impedance: Option<f64>,
     /// Band-pass centre ω_0 as a multiple of the torsional frequency ω_t
     /// (dimensionless, > 0). Default 1.
@@ -171,7 +177,7 @@ impl Controller for SoftTorque {
         let ki = sp.ki.unwrap_or(kp * wc / 4.0);
         let tt = if ki > 0.0 && kp > 0.0 { 0.5 * kp / ki } else { ctx.sample_time };
         let core = PidCore::new(ctx, kp, ki, 0.0, ctx.sample_time, Some(tt));
-        let r = sp.impedance.unwrap_or(0.5) * s.impedance;
+        let r = sp.impedance.unwrap_or(2.0) * s.impedance;
         self.state = Some(State { ctx: ctx.clone(), filter, r, core, setpoint: 0.0 });
     }
     fn update(&mut self, tick: Tick, y: &Measurement) -> Command {

@@ -13,7 +13,11 @@
 //! as ω_r ≈ Ω − a·H(τ_p)/ζ and looks to the string like a damper of impedance ζ/a in
 //! the band (plus the part of c_r not subtracted: c_r − c_sub); H removes the mean
 //! pipe torque so the mean speed is Ω. See `soft-torque` for the lumped-model damping
-//! this buys: a ≈ 2 (R = ζ/2) is about critical for the bit mode.
+//! this buys. The default a = 0.5 gives R = 2ζ, the apparent impedance of the
+//! `soft-torque` default. Closed-loop sweeps from rest (tests/controllers.rs):
+//! a = 0.25 (Dwars' value) and 0.5 suppress on every test case (laboratory set (10)
+//! at Ω = 3, 5, 8 rad/s; field set of Remark 2 at (3 rad/s, 50 kN), (5 rad/s, 100 kN));
+//! a = 0.15 fails at the laboratory Ω = 5, a ≥ 1 at the laboratory Ω = 3.
 //!
 //! Signals: surface speed, motor torque. Needs a speed reference.
 //!
@@ -27,9 +31,7 @@
 //! Tustin band-pass [`super::soft_torque::BandPass`].
 //!
 //! # Default tuning from the nominal plant
-//! ζ = sqrt(k J_b); `gain` a (default 2, see the module docs of the crate's benchmark
-//! note: Dwars' a ≈ 0.25 is for a continuous string and leaves the lumped bit mode
-//! under-damped); c_sub = `damping_subtraction`·c_r (default 1); T_f =
+//! ζ = sqrt(k J_b); `gain` a (default 0.5); c_sub = `damping_subtraction`·c_r (default 1); T_f =
 //! `filter_time` (default 0.02·2π/ω_t); band-pass centre `center`·ω_t (default 1),
 //! damping `filter_damping` (default 1); PI bandwidth `bandwidth`·ω_t (default 5),
 //! Kp = ω_c(J_r + J_b), Ki = Kp ω_c/4.
@@ -45,7 +47,7 @@ use crate::error::ParamError;
 #[derive(Debug, Clone, PartialEq, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct ZTorqueSpec {
-    /// Correction gain a (dimensionless, > 0): the table yields a·τ_p/ζ rad/s. Default 2.
+    /// Correction gain a (dimensionless, > 0): the table yields a·τ_p/ζ rad/s. Default 0.5.
     pub gain: Option<f64>,
     /// Share of the nominal table loss c_r subtracted from the estimate
     /// (dimensionless, in [0, 1]). Default 1.
@@ -143,7 +145,7 @@ impl Controller for ZTorque {
                 ctx.sample_time,
             ),
             alpha: (-ctx.sample_time / tf).exp(),
-            gain_over_z: sp.gain.unwrap_or(2.0) / s.impedance,
+            gain_over_z: sp.gain.unwrap_or(0.5) / s.impedance,
             c_sub: sp.damping_subtraction.unwrap_or(1.0) * ctx.plant.c_r,
             prev_w: None,
             raw: 0.0,

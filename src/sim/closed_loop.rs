@@ -86,12 +86,14 @@ pub struct RunOutput {
     pub warnings: Vec<String>,
 }
 
-/// The nominal context handed to controllers, from the scenario.
+/// The nominal context handed to controllers, from the scenario: the `[nominal]` values
+/// where the scenario gives them (plant-model mismatch), else the true plant's.
 pub fn control_context(spec: &ScenarioSpec) -> ControlContext {
-    let bit0 = spec.bit.at_wob(spec.operation.wob);
+    let bit0 = spec.nominal_bit().at_wob(spec.operation.wob);
+    let rotary = spec.nominal_rotary();
     ControlContext {
-        plant: spec.plant,
-        rotary_friction: (spec.rotary.t_s, spec.rotary.t_c),
+        plant: spec.nominal_plant(),
+        rotary_friction: (rotary.t_s, rotary.t_c),
         bit_friction: (bit0.t_s, bit0.t_c),
         sample_time: spec.sim.sample_time,
         speed_ref: spec.operation.speed_ref,

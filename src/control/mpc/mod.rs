@@ -56,7 +56,7 @@ fn d_bit_speed_min() -> f64 {
     0.3
 }
 fn d_soft_points() -> usize {
-    10
+    5
 }
 fn d_u_max_factor() -> f64 {
     2.5
@@ -92,11 +92,11 @@ impl Default for EstimatorSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SolverSpec {
-    /// Absolute gap tolerance. Default 1e-8.
+    /// Absolute gap tolerance. Default 1e-6.
     pub tol_gap_abs: f64,
-    /// Relative gap tolerance. Default 1e-8.
+    /// Relative gap tolerance. Default 1e-6.
     pub tol_gap_rel: f64,
-    /// Feasibility tolerance. Default 1e-8.
+    /// Feasibility tolerance. Default 1e-6.
     pub tol_feas: f64,
     /// Iteration limit. Default 50.
     pub max_iter: u32,
@@ -145,7 +145,7 @@ pub struct MpcSpec {
     /// Quadratic slack penalty [100].
     #[serde(default = "d_slack_quadratic")]
     pub slack_quadratic: f64,
-    /// Prediction steps carrying the soft bound (evenly spaced) [10].
+    /// Prediction steps carrying the soft bound (evenly spaced) [5].
     #[serde(default = "d_soft_points")]
     pub soft_points: usize,
     /// Lower input bound (intersected with the actuator's) [max(actuator u_min, 0)].

@@ -47,7 +47,7 @@ pub struct SolverOptions {
 
 impl Default for SolverOptions {
     fn default() -> Self {
-        Self { tol_gap_abs: 1e-8, tol_gap_rel: 1e-8, tol_feas: 1e-8, max_iter: 50, time_limit: 0.01 }
+        Self { tol_gap_abs: 1e-6, tol_gap_rel: 1e-6, tol_feas: 1e-6, max_iter: 50, time_limit: 0.01 }
     }
 }
 
