@@ -6,7 +6,10 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
+use stickslip::analysis::{self, AnalysisError, GridAxis};
 use stickslip::error::{Error, InputError};
+use stickslip::report::bench::{self, BenchConfig};
+use stickslip::report::paper::{self, PaperConfig};
 use stickslip::plant::linear;
 use stickslip::report::{self, write_atomic};
 use stickslip::runner::{self, ControllerChoice};
@@ -38,6 +41,76 @@ enum Cmd {
         /// Print one JSON object instead of the table.
         #[arg(long)]
         json: bool,
+    },
+    /// Run every controller on every scenario; write benchmark.md/.csv/.json and SVG plots.
+    Bench {
+        /// Scenario files or directories (default: scenarios/).
+        #[arg(long, num_args = 1..)]
+        scenarios: Vec<PathBuf>,
+        /// Controller files or directories (default: controllers/).
+        #[arg(long, num_args = 1..)]
+        controllers: Vec<PathBuf>,
+        /// Output directory (default: reports/).
+        #[arg(long, default_value = "reports")]
+        out: PathBuf,
+        /// Worker threads (default: one per core). Results do not depend on it.
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
+    /// Routh-Hurwitz stability map (17) of model (11) over (Omega, Wob), cross-checked by eigenvalues.
+    Stability {
+        /// Scenario file (plant and friction laws).
+        scenario: PathBuf,
+        /// Equilibrium speed axis START:STOP:N, rad/s.
+        #[arg(long)]
+        omega: String,
+        /// Weight-on-bit axis START:STOP:N, N.
+        #[arg(long)]
+        wob: String,
+        /// Output directory for stability.csv and stability.svg.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Run a scenario over a grid of any keys; one CSV row per point.
+    Sweep {
+        /// Scenario file.
+        scenario: PathBuf,
+        /// KEY=START:STOP:N (repeatable; the first varies slowest).
+        #[arg(long = "grid", required = true)]
+        grid: Vec<String>,
+        /// Controller file to use instead of the scenario's [controller].
+        #[arg(long)]
+        controller: Option<PathBuf>,
+        /// Output CSV file (an SVG heat map is written beside it for two or more keys).
+        #[arg(long)]
+        out: PathBuf,
+        /// Metric of the heat map (default: ssi).
+        #[arg(long, default_value = "ssi")]
+        metric: String,
+        /// Run only shard K of N (0-based K): K/N. Also read from SLURM_ARRAY_TASK_ID / JOB_COMPLETION_INDEX.
+        #[arg(long)]
+        shard: Option<String>,
+        /// Worker threads (default: one per core).
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
+    /// Join sweep shard CSVs into the unsharded CSV (byte-identical to a single run).
+    Merge {
+        /// Shard CSV files.
+        #[arg(required = true)]
+        parts: Vec<PathBuf>,
+        /// Output CSV file.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Regenerate reports/: the benchmark and the paper reproduction (paper.md).
+    Report {
+        /// Output directory (default: reports/).
+        #[arg(long, default_value = "reports")]
+        out: PathBuf,
+        /// Only the paper reproduction (skip the benchmark).
+        #[arg(long)]
+        paper_only: bool,
     },
     /// Print the slip equilibria (12)-(14) and the eigenvalues of (16) with the verdict.
     Equilibrium {
@@ -74,6 +147,12 @@ impl From<InputError> for Failure {
     }
 }
 
+impl From<AnalysisError> for Failure {
+    fn from(e: AnalysisError) -> Self {
+        Failure { code: e.exit_code() as u8, err: e.into() }
+    }
+}
+
 impl From<anyhow::Error> for Failure {
     fn from(err: anyhow::Error) -> Self {
         Failure { code: 1, err }
@@ -102,6 +181,13 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
     match cli.cmd {
         Cmd::Run { scenario, controller, set, out, json } => cmd_run(&scenario, controller.as_deref(), &set, out.as_deref(), json),
         Cmd::Equilibrium { scenario, set, u } => cmd_equilibrium(&scenario, &set, u),
+        Cmd::Bench { scenarios, controllers, out, jobs } => cmd_bench(scenarios, controllers, out, jobs),
+        Cmd::Stability { scenario, omega, wob, out } => cmd_stability(&scenario, &omega, &wob, &out),
+        Cmd::Sweep { scenario, grid, controller, out, metric, shard, jobs } => {
+            cmd_sweep(&scenario, &grid, controller.as_deref(), (&out, &metric), shard.as_deref(), jobs)
+        }
+        Cmd::Merge { parts, out } => cmd_merge(&parts, &out),
+        Cmd::Report { out, paper_only } => cmd_report(&out, paper_only),
     }
 }
 
@@ -152,4 +238,97 @@ fn cmd_equilibrium(scenario: &Path, set: &[String], u: Option<f64>) -> Result<()
     println!("scenario {} ({}), Wob = {} N", spec.name, spec.file, spec.operation.wob);
     print!("{a}");
     Ok(())
+}
+
+fn cmd_bench(scenarios: Vec<PathBuf>, controllers: Vec<PathBuf>, out: PathBuf, jobs: Option<usize>) -> Result<(), Failure> {
+    if jobs == Some(0) {
+        return Err(InputError::key("--jobs", "jobs", "must be >= 1").into());
+    }
+    let mut cfg = BenchConfig { out, jobs, ..BenchConfig::default() };
+    if !scenarios.is_empty() {
+        cfg.scenarios = scenarios;
+    }
+    if !controllers.is_empty() {
+        cfg.controllers = controllers;
+    }
+    let r = bench::bench(&cfg)?;
+    print_bench(&r, &cfg.out);
+    Ok(())
+}
+
+fn cmd_stability(scenario: &Path, omega: &str, wob: &str, out: &Path) -> Result<(), Failure> {
+    let spec = ScenarioSpec::load(scenario, &[])?;
+    let om = GridAxis::parse_range("omega", omega)?;
+    let wb = GridAxis::parse_range("wob", wob)?;
+    let t0 = std::time::Instant::now();
+    let map = analysis::stability_map(&spec, om, wb)?;
+    let secs = t0.elapsed().as_secs_f64();
+    let (csv, svg) = map.write(out)?;
+    println!(
+        "{} points ({} stable), checked by Routh-Hurwitz and eigenvalues in {secs:.3} s; wrote {} and {}",
+        map.rows.len(),
+        map.stable_count(),
+        csv.display(),
+        svg.display()
+    );
+    Ok(())
+}
+
+fn cmd_sweep(
+    scenario: &Path,
+    grid: &[String],
+    controller: Option<&Path>,
+    (out, metric): (&Path, &str),
+    shard: Option<&str>,
+    jobs: Option<usize>,
+) -> Result<(), Failure> {
+    let axes = grid.iter().map(|g| analysis::parse_grid(g)).collect::<Result<Vec<_>, _>>()?;
+    let shard = match shard {
+        Some(s) => Some(analysis::parse_shard(s)?),
+        None => analysis::shard_from_env()?,
+    };
+    if jobs == Some(0) {
+        return Err(InputError::key("--jobs", "jobs", "must be >= 1").into());
+    }
+    let table = analysis::sweep(scenario, &axes, controller, shard, jobs)?;
+    let csv = table.to_csv();
+    write_atomic(out, csv.as_bytes())?;
+    if axes.len() >= 2 && shard.is_none() {
+        let svg = analysis::sweep::heat_map_from_csv(&csv, metric, Some(&table.base), Some(&table.controller_kind))?;
+        write_atomic(&out.with_extension("svg"), svg.as_bytes())?;
+    }
+    eprintln!(
+        "{} points ({} failed) in {:.3} s; wrote {}",
+        table.rows.len(),
+        table.failed(),
+        table.wall_seconds,
+        out.display()
+    );
+    Ok(())
+}
+
+fn cmd_merge(parts: &[PathBuf], out: &Path) -> Result<(), Failure> {
+    let csv = analysis::merge(parts)?;
+    write_atomic(out, csv.as_bytes())?;
+    Ok(())
+}
+
+fn cmd_report(out: &Path, paper_only: bool) -> Result<(), Failure> {
+    if !paper_only {
+        let cfg = BenchConfig { out: out.to_path_buf(), ..BenchConfig::default() };
+        let r = bench::bench(&cfg)?;
+        print_bench(&r, &cfg.out);
+    }
+    let cfg = PaperConfig { out: out.to_path_buf(), ..PaperConfig::default() };
+    paper::paper_report(&cfg)?;
+    println!("wrote {}", out.join("paper.md").display());
+    Ok(())
+}
+
+fn print_bench(r: &bench::BenchReport, out: &Path) {
+    let suppressed = r.rows.iter().filter(|row| matches!(&row.outcome, bench::Outcome::Ok(s) if s.metrics.suppressed)).count();
+    println!("{} runs ({} suppress stick-slip) in {:.2} s wall; wrote {}", r.rows.len(), suppressed, r.wall_seconds, out.display());
+    if let Some((s, c, w)) = r.slowest() {
+        println!("slowest pair: {s} x {c}, {w:.3} s");
+    }
 }

@@ -286,7 +286,7 @@ fn markdown_has_one_ranked_table_per_scenario_and_the_summary() {
             .filter_map(|r| r.summary())
             .map(|s| (!s.metrics.suppressed, if s.metrics.ssi.is_finite() { s.metrics.ssi } else { f64::INFINITY }))
             .collect();
-        assert!(keys.windows(2).all(|w| w[0].0 < w[1].0 || (w[0].0 == w[1].0 && w[0].1 <= w[1].1)), "{keys:?}");
+        assert!(keys.windows(2).all(|w| w[0].0.cmp(&w[1].0).then(w[0].1.total_cmp(&w[1].1)).is_le()), "{keys:?}");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

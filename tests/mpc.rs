@@ -115,7 +115,7 @@ fn zoh_matches_integration_of_the_continuous_model() {
 #[test]
 fn first_move_equals_finite_horizon_lq_when_constraints_are_inactive() {
     let ctx = lab_ctx(0.01, 5.0);
-    let text = format!(
+    let text = String::from(
         "kind = \"mpc\"\nhorizon = 40\nmoves = 40\nq_bit = 1.0\nq_surface = 0.3\nr_move = 0.05\nbit_speed_min = 0.0\n\
          u_min = -1000.0\nu_max = 1000.0\ndu_max = 1e6\n[solver]\ntol_gap_abs = 1e-10\ntol_gap_rel = 1e-10\ntol_feas = 1e-10\nmax_iter = 100\ntime_limit = 10.0\n"
     );
@@ -226,8 +226,8 @@ fn kalman_statistics(delay: Option<usize>, seed: u64) -> (Vec<f64>, Vec<f64>, Ve
     let r_std = [noise.speed, noise.torque, noise.bit_speed];
     let steps = 120_000;
     let burn = 20_000;
-    let mut sum = vec![0.0; 4];
-    let mut sum2 = vec![0.0; 4];
+    let mut sum = [0.0; 4];
+    let mut sum2 = [0.0; 4];
     for k in 0..steps {
         let w = &chol * DVector::from_fn(n, |_, _| g.sample(1.0));
         x = &est.a * &x + &est.b * u + &est.e + w;
@@ -269,7 +269,7 @@ fn kalman_filter_converges_with_the_designed_error_statistics() {
 
 #[test]
 fn closed_loop_respects_hard_constraints_and_reports_slack() {
-    let text = format!("{MPC_TOML}").replace("use_bit_speed = false", "use_bit_speed = false\nu_max = 11.0\ndu_max = 4.0");
+    let text = MPC_TOML.replace("use_bit_speed = false", "use_bit_speed = false\nu_max = 11.0\ndu_max = 4.0");
     let (mpc, out, _m) = run_lab(0.01, &text);
     let (lo, hi, du) = mpc.bounds();
     assert_eq!((lo, hi), (0.0, 11.0));

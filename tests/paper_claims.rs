@@ -51,8 +51,22 @@ fn fig4_claims() {
 #[test]
 fn fig4_case1_matches_the_independent_reference() {
     let m = run(&scenario("paper-fig4-1", &[])).summary.metrics;
-    assert!((m.bit_speed_max - 46.1027782).abs() < 1e-4, "{}", m.bit_speed_max);
-    assert!((m.stick_fraction - 0.6156170).abs() < 1e-5, "{}", m.stick_fraction);
-    assert!((m.stick_slip_period.unwrap() - 6.8011902).abs() < 1e-4);
-    assert!((m.bit_speed_mean - 10.4060837).abs() < 1e-5);
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-8 * b.abs();
+    assert!(close(m.bit_speed_max, 46.10277822288848), "{}", m.bit_speed_max);
+    assert!(close(m.stick_fraction, 0.6156170438835922), "{}", m.stick_fraction);
+    assert!(close(m.stick_slip_period.unwrap(), 6.8011902441545065));
+    assert!(close(m.bit_speed_mean, 10.40608365831435));
+    assert_eq!(m.mode_switches, 30);
+}
+
+/// Fig. 3 (2) against the same independent reference (rtol 1e-12 there), window [100, 200] s.
+#[test]
+fn fig3_u74_matches_the_independent_reference() {
+    let m = run(&scenario("paper-fig3-u7.4", &[])).summary.metrics;
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-8 * b.abs();
+    assert!(close(m.bit_speed_max, 41.58648280209612), "{}", m.bit_speed_max);
+    assert!(close(m.stick_slip_period.unwrap(), 9.91411610458476));
+    assert!(close(m.stick_fraction, 0.7719292756478175), "{}", m.stick_fraction);
+    assert!(close(m.bit_speed_mean, 5.749600183178041), "{}", m.bit_speed_mean);
+    assert_eq!(m.mode_switches, 20);
 }

@@ -284,3 +284,40 @@ fn speed_of_a_100_by_100_sweep() {
         rayon::current_num_threads()
     );
 }
+
+/// Benchmark, not a test: cost of building one point's scenario from text + overrides.
+#[test]
+#[ignore]
+fn speed_of_building_points() {
+    let t0 = std::time::Instant::now();
+    for i in 0..10_000 {
+        let o = vec![format!("controller.u={}", 6.0 + i as f64 * 1e-4), "operation.wob=100".to_string()];
+        stickslip::scenario::ScenarioSpec::from_toml_str(LAB, "lab.toml", &o).unwrap();
+    }
+    println!("10^4 scenario builds: {:.3} s (one thread)", t0.elapsed().as_secs_f64());
+}
+
+#[test]
+fn a_failed_run_is_a_row_not_an_abort() {
+    // atol = 1e-300 makes the step size underflow (SimError) at the first point only.
+    let t = Tmp::new("fail");
+    let base = t.file("lab.toml", LAB);
+    let axes = grids(&["sim.atol=1e-300:1e-8:2", "operation.wob=90:110:2"]);
+    let table = sweep(&base, &axes, None, None, Some(2)).unwrap();
+    assert_eq!(table.failed(), 2, "{:?}", table.rows);
+    let csv = table.to_csv();
+    assert_eq!(col(&csv, "status"), ["failed", "failed", "ok", "ok"]);
+    let err = col(&csv, "error");
+    assert!(err[0].contains("underflow") && err[2].is_empty(), "{err:?}");
+    assert_eq!(col(&csv, "ssi")[0], "");
+    // A shard whose every point failed still has the full header (template run).
+    let s0 = sweep(&base, &grids(&["sim.atol=1e-300:1e-8:2"]), None, Some(Shard::new(0, 2).unwrap()), Some(1)).unwrap();
+    let s1 = sweep(&base, &grids(&["sim.atol=1e-300:1e-8:2"]), None, Some(Shard::new(1, 2).unwrap()), Some(1)).unwrap();
+    assert_eq!(s0.failed(), 1);
+    assert_eq!(s0.header(), s1.header());
+    let (p0, p1) = (t.0.join("p0.csv"), t.0.join("p1.csv"));
+    s0.write(&p0, None).unwrap();
+    s1.write(&p1, None).unwrap();
+    let whole = sweep(&base, &grids(&["sim.atol=1e-300:1e-8:2"]), None, None, Some(2)).unwrap();
+    assert_eq!(merge(&[p1, p0]).unwrap(), whole.to_csv());
+}

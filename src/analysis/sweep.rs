@@ -316,7 +316,14 @@ pub fn sweep(
     }
     let metric_columns = match metric_columns {
         Some(c) => c,
-        None => template_columns(&first_spec, first_choice.as_ref()),
+        None => {
+            let c = template_columns(&first_spec, first_choice.as_ref());
+            if c.is_empty() {
+                template_columns(&base_spec, first_choice.as_ref())
+            } else {
+                c
+            }
+        }
     };
     for (mut row, cols) in pending {
         row.cells = match cols {
@@ -343,7 +350,9 @@ pub fn sweep(
 }
 
 /// Column names of a run summary when no point of this sweep (shard) succeeded: from a
-/// very short run of the first point (4 samples, steps removed). Empty if even that fails.
+/// very short run (4 samples, steps removed) of the first point, else of the base
+/// scenario. Empty if both fail (the CSV then has no metric columns, and [`merge`]
+/// reports a header mismatch with shards that have them).
 fn template_columns(spec: &ScenarioSpec, choice: Option<&ControllerChoice>) -> Vec<String> {
     let mut s = spec.clone();
     let d = 4.0 * s.sim.sample_time;

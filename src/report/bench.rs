@@ -56,7 +56,7 @@ pub const PLOT_POINTS: usize = 3000;
 
 /// Column order of the rows: identification, then the metrics of DESIGN.md, then run
 /// cost. Keys a newer [`RunSummary`] adds are appended after these, sorted.
-const COLUMNS: &[&str] = &[
+pub const COLUMNS: &[&str] = &[
     "scenario",
     "controller",
     "status",
@@ -194,7 +194,7 @@ pub struct BenchReport {
     pub wall_seconds: f64,
     /// Worker threads used.
     pub jobs: usize,
-    /// Files written by [`bench`] (empty from [`run_matrix`]).
+    /// Files written by [`bench()`] (empty from [`run_matrix`]).
     pub files: Vec<PathBuf>,
 }
 

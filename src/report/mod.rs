@@ -3,6 +3,7 @@
 //! never leaves a truncated output.
 
 pub mod bench;
+pub mod paper;
 pub mod plot;
 
 use std::io::Write;

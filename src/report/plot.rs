@@ -264,7 +264,7 @@ pub struct HeatGrid {
     pub x: Vec<f64>,
     /// Cell centres along y (increasing), ny.
     pub y: Vec<f64>,
-    /// Values, row-major in y: `values[j * nx + i]` at (x[i], y[j]). NaN: no data (grey).
+    /// Values, row-major in y: `values[j * nx + i]` at `(x[i], y[j])`. NaN: no data (grey).
     pub values: Vec<f64>,
     /// Name of the value (colour-bar title).
     pub value_label: String,

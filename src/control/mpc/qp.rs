@@ -414,9 +414,8 @@ impl Qp {
         }
         solver.solve();
         let sol = &solver.solution;
-        for j in 0..m.min(moves.len()) {
-            moves[j] = sol.x[j];
-        }
+        let k = m.min(moves.len());
+        moves[..k].copy_from_slice(&sol.x[..k]);
         SolveInfo { status: sol.status, iterations: sol.iterations, slack: sol.x[m].max(0.0) }
     }
 }
