@@ -182,6 +182,7 @@ fn bad_grid_specifications_are_input_errors() {
         ("operation.wob=50:50:3", "N = 1"),
     ] {
         let e = parse_grid(arg).unwrap_err();
+        println!("{arg}: {e}");
         assert!(e.to_string().contains(needle), "{arg}: {e}");
         assert_eq!(e.file, "--grid");
     }
@@ -189,7 +190,11 @@ fn bad_grid_specifications_are_input_errors() {
 
     let t = Tmp::new("bad");
     let base = t.file("lab.toml", LAB);
-    let run = |g: &str| sweep(&base, &grids(&[g]), None, None, Some(1)).unwrap_err();
+    let run = |g: &str| {
+        let e = sweep(&base, &grids(&[g]), None, None, Some(1)).unwrap_err();
+        println!("{g}: {e}");
+        e
+    };
     // Unknown key.
     let e = run("plant.J_x=1:2:2");
     assert_eq!(e.exit_code(), 2);

@@ -294,7 +294,7 @@ fn fmt_tick(x: f64) -> String {
         return "0".into();
     }
     let a = x.abs();
-    if !(1e-3..1e5).contains(&a) {
+    if !(1e-3..=1e6).contains(&a) {
         format!("{x:.3e}")
     } else {
         let s = format!("{x:.4}");
@@ -384,26 +384,85 @@ impl Frame {
         s
     }
 
-    /// A polyline through the points (NaN breaks the line), clipped to the plot.
+    /// A filled cell between pixel coordinates (xa, ya) and (xb, yb), corners rounded to
+    /// 0.01 px.
+    pub fn cell(&self, xa: f64, ya: f64, xb: f64, yb: f64, fill: &str) -> String {
+        let r = |v: f64| (v * 100.0).round() / 100.0;
+        // 0.4 px overlap on the right and top hides anti-aliasing seams between cells.
+        let (x0, x1) = (r(xa.min(xb)), r(xa.max(xb) + 0.4));
+        let (y0, y1) = (r(ya.min(yb) - 0.4), r(ya.max(yb)));
+        format!(
+            "<rect x=\"{x0}\" y=\"{y0}\" width=\"{}\" height=\"{}\" fill=\"{fill}\"/>\n",
+            r((x1 - x0).max(0.01)),
+            r((y1 - y0).max(0.01))
+        )
+    }
+
+    /// A polyline through the data points (a non-finite point breaks the line). Segments
+    /// are clipped (Liang-Barsky) to the plot area enlarged by 2% before conversion to
+    /// pixels, so far-away points never produce huge coordinates (which some renderers
+    /// cannot draw), and the SVG clip path trims the rest.
     pub fn polyline(&self, pts: &[(f64, f64)], style: &str) -> String {
+        let (mx, my) = (0.02 * (self.x1 - self.x0).abs(), 0.02 * (self.y1 - self.y0).abs());
+        let bx = (self.x0.min(self.x1) - mx, self.x0.max(self.x1) + mx);
+        let by = (self.y0.min(self.y1) - my, self.y0.max(self.y1) + my);
         let mut s = String::new();
-        let mut cur: Vec<String> = Vec::new();
-        let flush = |cur: &mut Vec<String>, s: &mut String| {
+        let mut cur: Vec<(f64, f64)> = Vec::new();
+        let flush = |cur: &mut Vec<(f64, f64)>, s: &mut String| {
             if cur.len() >= 2 {
-                let _ = writeln!(s, r#"<polyline clip-path="url(#plot)" fill="none" {style} points="{}"/>"#, cur.join(" "));
+                let p: Vec<String> = cur.iter().map(|&(x, y)| format!("{:.2},{:.2}", self.px(x), self.py(y))).collect();
+                let _ = writeln!(s, r#"<polyline clip-path="url(#plot)" fill="none" {style} points="{}"/>"#, p.join(" "));
             }
             cur.clear();
         };
-        for &(x, y) in pts {
-            if x.is_finite() && y.is_finite() {
-                cur.push(format!("{:.2},{:.2}", self.px(x), self.py(y)));
-            } else {
+        for w in pts.windows(2) {
+            let ((xa, ya), (xb, yb)) = (w[0], w[1]);
+            if !(xa.is_finite() && ya.is_finite() && xb.is_finite() && yb.is_finite()) {
                 flush(&mut cur, &mut s);
+                continue;
+            }
+            match clip_segment((xa, ya), (xb, yb), bx, by) {
+                Some((a, b)) => {
+                    if cur.last().is_none_or(|&l| l != a) {
+                        flush(&mut cur, &mut s);
+                        cur.push(a);
+                    }
+                    cur.push(b);
+                    if b != (xb, yb) {
+                        flush(&mut cur, &mut s);
+                    }
+                }
+                None => flush(&mut cur, &mut s),
             }
         }
         flush(&mut cur, &mut s);
         s
     }
+}
+
+/// Liang-Barsky clipping of the segment a-b to the box [bx.0, bx.1] x [by.0, by.1].
+fn clip_segment(a: (f64, f64), b: (f64, f64), bx: (f64, f64), by: (f64, f64)) -> Option<((f64, f64), (f64, f64))> {
+    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for (p, q) in [(-dx, a.0 - bx.0), (dx, bx.1 - a.0), (-dy, a.1 - by.0), (dy, by.1 - a.1)] {
+        if p == 0.0 {
+            if q < 0.0 {
+                return None;
+            }
+        } else {
+            let r = q / p;
+            if p < 0.0 {
+                t0 = t0.max(r);
+            } else {
+                t1 = t1.min(r);
+            }
+        }
+    }
+    if t0 > t1 {
+        return None;
+    }
+    let at = |t: f64| if t == 0.0 { a } else if t == 1.0 { b } else { (a.0 + t * dx, a.1 + t * dy) };
+    Some((at(t0), at(t1)))
 }
 
 /// Sequential colour map (dark blue -> teal -> yellow), t in [0, 1].

@@ -257,7 +257,7 @@ impl StabilityMap {
             Stability::Marginal => "#9a9a9a",
             Stability::Unstable => "#d9534f",
         };
-        let _ = writeln!(s, r#"<g clip-path="url(#plot)" shape-rendering="crispEdges">"#);
+        let _ = writeln!(s, r#"<g clip-path="url(#plot)">"#);
         for i in 0..self.omega.n {
             let (xa, xb) = (f.px(xe[i]), f.px(xe[i + 1]));
             let mut j = 0;
@@ -267,16 +267,7 @@ impl StabilityMap {
                 while k < self.wob.n && self.at(i, k).verdict == v {
                     k += 1;
                 }
-                let (ya, yb) = (f.py(ye[k]), f.py(ye[j]));
-                let _ = writeln!(
-                    s,
-                    r#"<rect x="{:.2}" y="{:.2}" width="{:.2}" height="{:.2}" fill="{}"/>"#,
-                    xa,
-                    ya,
-                    (xb - xa).max(0.01),
-                    (yb - ya).max(0.01),
-                    color(v)
-                );
+                s.push_str(&f.cell(xa, f.py(ye[k]), xb, f.py(ye[j]), color(v)));
                 j = k;
             }
         }

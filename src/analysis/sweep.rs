@@ -178,7 +178,6 @@ impl Builder {
                     }
                     e
                 })?;
-                spec.validate().map_err(|e| InputError::key(GRID_ORIGIN, format!("controller.{}", e.key), format!("{} (got {})", e.rule, e.value)))?;
                 Some(ControllerChoice { name: stem.clone(), spec })
             }
         };
@@ -217,8 +216,8 @@ fn set_path(t: &mut Table, path: &str, v: Value) -> Result<(), String> {
 /// Runs `base` at every grid point (or at the points of `shard`), in parallel.
 ///
 /// `controller`: a controller file to use instead of the scenario's `[controller]`
-/// (reported under its stem). `jobs`: number of worker threads (None: rayon's default,
-/// i.e. `RAYON_NUM_THREADS` or the number of cores). A progress bar is drawn on stderr
+/// (reported under its stem). `jobs`: number of worker threads (None or Some(0): rayon's
+/// default, i.e. `RAYON_NUM_THREADS` or the number of cores). A progress bar is drawn on stderr
 /// when it is a terminal. Rows are in grid order whatever the thread count.
 pub fn sweep(
     base: &Path,
@@ -294,7 +293,7 @@ pub fn sweep(
         None => points.par_iter().map(|&i| run_point(i)).collect(),
         Some(n) => {
             let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(n.max(1))
+                .num_threads(n)
                 .build()
                 .map_err(|e| InputError::file("--jobs", format!("cannot start {n} threads: {e}")))?;
             pool.install(|| points.par_iter().map(|&i| run_point(i)).collect())
@@ -621,7 +620,7 @@ pub fn heat_map_from_csv(csv: &str, metric: &str, spec: Option<&ScenarioSpec>, c
     };
     let xe = edges(&xs, x0, x1);
     let ye = edges(&ys, y0, y1);
-    let _ = writeln!(s, r#"<g clip-path="url(#plot)" shape-rendering="crispEdges">"#);
+    let _ = writeln!(s, r#"<g clip-path="url(#plot)">"#);
     for yi in 0..ys.len() {
         for xi in 0..xs.len() {
             let v = z[yi * xs.len() + xi];
@@ -630,14 +629,7 @@ pub fn heat_map_from_csv(csv: &str, metric: &str, spec: Option<&ScenarioSpec>, c
             } else {
                 "#bbbbbb".to_string()
             };
-            let (xa, xb) = (f.px(xe[xi]), f.px(xe[xi + 1]));
-            let (ya, yb) = (f.py(ye[yi + 1]), f.py(ye[yi]));
-            let _ = writeln!(
-                s,
-                r#"<rect x="{xa:.2}" y="{ya:.2}" width="{:.2}" height="{:.2}" fill="{fill}"/>"#,
-                (xb - xa).max(0.01),
-                (yb - ya).max(0.01)
-            );
+            s.push_str(&f.cell(f.px(xe[xi]), f.py(ye[yi + 1]), f.px(xe[xi + 1]), f.py(ye[yi]), &fill));
         }
     }
     let _ = writeln!(s, "</g>");
@@ -684,7 +676,7 @@ fn boundary_overlay(
     let (p, rot, bit) = (&spec.plant, &spec.rotary, &spec.bit);
     let wob_is_y = ky == "operation.wob";
     let other = if wob_is_y { kx } else if kx == "operation.wob" { ky } else { return None };
-    let (or, _) = if wob_is_y { (xr, yr) } else { (yr, xr) };
+    let or = if wob_is_y { xr } else { yr };
     let pts: Vec<(f64, f64)> = match other {
         "operation.speed_ref" => {
             let lo = or.0.max(1e-9);
@@ -709,10 +701,10 @@ fn boundary_overlay(
             .collect(),
         _ => return None,
     };
-    if pts.iter().all(|(a, b)| !a.is_finite() || !b.is_finite()) {
-        return None;
-    }
-    Some(if wob_is_y { pts } else { pts.into_iter().map(|(a, b)| (b, a)).collect() })
+    let pts: Vec<(f64, f64)> = if wob_is_y { pts } else { pts.into_iter().map(|(a, b)| (b, a)).collect() };
+    // Only when some of the curve is inside the plot.
+    let inside = |(x, y): &(f64, f64)| *x >= xr.0 && *x <= xr.1 && *y >= yr.0 && *y <= yr.1;
+    pts.iter().any(inside).then_some(pts)
 }
 
 // ---------------------------------------------------------------------------------

@@ -141,6 +141,10 @@ pub struct EventSolver {
     events: u64,
     restarts: u64,
     switches_since_reached: usize,
+    /// True after the held input changed: the next steps are cut to land exactly on
+    /// the next stop, where the input is likely to change again (closed loop), so that
+    /// no partial step is needed to restart there.
+    land_on_stops: bool,
     /// Largest number of mode switches allowed between two reached stops.
     pub max_switches: usize,
 }
@@ -172,6 +176,7 @@ impl EventSolver {
             events: 0,
             restarts: 0,
             switches_since_reached: 0,
+            land_on_stops: false,
             max_switches: 1000,
         }
     }
@@ -317,6 +322,7 @@ impl PlantSolver for EventSolver {
         self.events = 0;
         self.restarts = 0;
         self.switches_since_reached = 0;
+        self.land_on_stops = false;
         let modes = consistent_modes(&self.plant, &y0, None);
         self.set_modes(modes);
         modes
@@ -324,10 +330,13 @@ impl PlantSolver for EventSolver {
 
     fn set_input(&mut self, input: HeldInput) -> bool {
         if input == self.plant.input {
+            // The input held: let steps run past the stops again (dense output there).
+            self.land_on_stops = false;
             return false;
         }
         self.commit_exact();
         self.restarts += 1;
+        self.land_on_stops = true;
         self.plant.input = input;
         let modes = consistent_modes(&self.plant, &self.y, Some(self.modes));
         let changed = modes != self.modes;
@@ -406,7 +415,7 @@ impl PlantSolver for EventSolver {
                     k
                 }
             };
-            let limit = (self.t_end - self.t).max(t_stop - self.t);
+            let limit = if self.land_on_stops { t_stop - self.t } else { (self.t_end - self.t).max(t_stop - self.t) };
             let plant = self.plant;
             let f = ModeRhs { plant: &plant, modes: self.modes };
             let s = self.integ.step(&f, self.t, &self.y, &k1, limit).map_err(|e| self.failure(e))?;
