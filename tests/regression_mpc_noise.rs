@@ -55,3 +55,14 @@ fn probe() {
     let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();
     println!("{:?}\n{:?}\nmedian {} p99 {}", mpc.stats(), m, out.diagnostics.update_time_median_us(), out.diagnostics.update_time_p99_us());
 }
+
+#[test]
+fn probe_constrained() {
+    let text = LAB.replace("sample_time = 0.1", "sample_time = 0.01").replace("surface_speed_noise_std = 0.02", "surface_speed_noise_std = 0.0").replace("surface_torque_noise_std = 0.02", "surface_torque_noise_std = 0.0");
+    let spec = ScenarioSpec::from_toml_str(&text, "lab.toml", &[]).unwrap();
+    let ctl = include_str!("../controllers/mpc.toml").replace("use_bit_speed = false", "use_bit_speed = false\nu_max = 11.0\ndu_max = 4.0");
+    let mut mpc = Mpc::new("mpc", mpc_spec(&ctl));
+    let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).unwrap();
+    let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();
+    println!("{:?}\n{:?}\nmedian {} p99 {}", mpc.stats(), m, out.diagnostics.update_time_median_us(), out.diagnostics.update_time_p99_us());
+}

@@ -300,18 +300,3 @@ fn cubic_roots() {
     let m = max_real_root(r1 + r2 + r3, r1 * r2 + r1 * r3 + r2 * r3, r1 * r2 * r3);
     assert!((m + 1e-4).abs() < 1e-12, "{m}");
 }
-
-#[test]
-#[ignore]
-fn debug_lab_boundary() {
-    let spec = ScenarioSpec::load(std::path::Path::new("scenarios/lab-exp-speed5.toml"), &[]).unwrap();
-    for om in [5.0, 10.0, 16.0, 17.0, 17.5, 18.0, 18.8, 19.0, 19.5, 20.0] {
-        let b = critical_wob(&spec.plant, &spec.rotary, &spec.bit, om);
-        let c = b.critical;
-        let chk = c.map(|w| {
-            let r = stickslip::plant::linear::analyse_at(&spec.plant, &spec.rotary, &spec.bit, om, w * 1.01);
-            (r.max_real(), r.a1(), r.a3(), r.check.poly.hurwitz())
-        });
-        println!("om {om}: beta {:e} a1 {:?} a3 {:?} hur {:?} crit {:?} -> at 1.01 crit {:?}", b.beta, b.wob_a1, b.wob_a3, b.wob_hurwitz, c, chk);
-    }
-}

@@ -257,7 +257,7 @@ impl StabilityMap {
             Stability::Marginal => "#9a9a9a",
             Stability::Unstable => "#d9534f",
         };
-        let _ = writeln!(s, r#"<g clip-path="url(#plot)">"#);
+        let _ = writeln!(s, r#"<g clip-path="url(#plot)" shape-rendering="crispEdges">"#);
         for i in 0..self.omega.n {
             let (xa, xb) = (f.px(xe[i]), f.px(xe[i + 1]));
             let mut j = 0;

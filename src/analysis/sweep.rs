@@ -126,6 +126,9 @@ fn toml_value(v: f64) -> Value {
     }
 }
 
+/// A point's row and, for a completed run, its summary cells.
+type Outcome = (SweepRow, Option<Vec<(String, String)>>);
+
 /// What the sweep needs to build the run of one point.
 struct Builder {
     text: String,
@@ -272,7 +275,7 @@ pub fn sweep(
         bar.set_style(style);
     }
     let opts = LoopOptions { time_updates: false };
-    let run_point = |i: usize| -> Result<(SweepRow, Option<Vec<(String, String)>>), InputError> {
+    let run_point = |i: usize| -> Result<Outcome, InputError> {
         let values = grid_point(axes, i);
         let (spec, choice) = builder.build(&values)?;
         let res = runner::run(&spec, choice.as_ref(), &opts);
@@ -289,7 +292,7 @@ pub fn sweep(
             )),
         }
     };
-    let results: Vec<Result<(SweepRow, Option<Vec<(String, String)>>), InputError>> = match jobs {
+    let results: Vec<Result<Outcome, InputError>> = match jobs {
         None => points.par_iter().map(|&i| run_point(i)).collect(),
         Some(n) => {
             let pool = rayon::ThreadPoolBuilder::new()
@@ -303,7 +306,7 @@ pub fn sweep(
 
     let mut rows = Vec::with_capacity(results.len());
     let mut metric_columns: Option<Vec<String>> = None;
-    let mut pending: Vec<(SweepRow, Option<Vec<(String, String)>>)> = Vec::with_capacity(results.len());
+    let mut pending: Vec<Outcome> = Vec::with_capacity(results.len());
     for r in results {
         let r = r?;
         if metric_columns.is_none() {
@@ -620,7 +623,7 @@ pub fn heat_map_from_csv(csv: &str, metric: &str, spec: Option<&ScenarioSpec>, c
     };
     let xe = edges(&xs, x0, x1);
     let ye = edges(&ys, y0, y1);
-    let _ = writeln!(s, r#"<g clip-path="url(#plot)">"#);
+    let _ = writeln!(s, r#"<g clip-path="url(#plot)" shape-rendering="crispEdges">"#);
     for yi in 0..ys.len() {
         for xi in 0..xs.len() {
             let v = z[yi * xs.len() + xi];
@@ -745,7 +748,7 @@ fn unsupported<T>(what: &str) -> Result<T, SerErr> {
     Err(SerErr(format!("flatten: unsupported {what}")))
 }
 
-impl<'a> ser::Serializer for &'a mut Collect {
+impl ser::Serializer for &mut Collect {
     type Ok = ();
     type Error = SerErr;
     type SerializeSeq = Impossible<(), SerErr>;
@@ -786,7 +789,7 @@ impl<'a> ser::Serializer for &'a mut Collect {
     fn serialize_struct_variant(self, _: &'static str, _: u32, _: &'static str, _: usize) -> Result<Self::SerializeStructVariant, SerErr> { unsupported("variant") }
 }
 
-impl<'a> ser::SerializeStruct for &'a mut Collect {
+impl ser::SerializeStruct for &mut Collect {
     type Ok = ();
     type Error = SerErr;
     fn serialize_field<T: ?Sized + Serialize>(&mut self, key: &'static str, value: &T) -> Result<(), SerErr> {
@@ -798,7 +801,7 @@ impl<'a> ser::SerializeStruct for &'a mut Collect {
     }
 }
 
-impl<'a> ser::SerializeMap for &'a mut Collect {
+impl ser::SerializeMap for &mut Collect {
     type Ok = ();
     type Error = SerErr;
     fn serialize_key<T: ?Sized + Serialize>(&mut self, key: &T) -> Result<(), SerErr> {

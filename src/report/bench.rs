@@ -49,6 +49,9 @@ pub const DEFAULT_SCENARIOS: &str = "scenarios";
 pub const DEFAULT_CONTROLLERS: &str = "controllers";
 /// Default output directory.
 pub const DEFAULT_OUT: &str = "reports";
+/// Name of the baseline row of every scenario: the scenario's own `[controller]`
+/// (open loop at the set-point torque in the shipped scenarios). Listed first.
+pub const BASELINE: &str = "baseline";
 /// Keys of the JSON/CSV rows whose values vary run to run (wall-clock measurements).
 pub const TIMING_KEYS: &[&str] = &["wall_seconds", "update_time_median_us", "update_time_p99_us", "update_time_max_us"];
 /// Points per plotted trace, at most (min/max decimation keeps the peaks).
@@ -273,8 +276,14 @@ pub fn load_inputs(cfg: &BenchConfig) -> Result<(Vec<ScenarioSpec>, Vec<Controll
         }
         scenarios.push(s);
     }
-    let mut controllers = Vec::with_capacity(cfiles.len());
+    let mut controllers = Vec::with_capacity(cfiles.len() + 1);
     let mut seen: HashMap<String, String> = HashMap::new();
+    // The baseline: each scenario's own controller (the spec here is a placeholder;
+    // `run_pair` uses the scenario's).
+    if let Some(s) = scenarios.first() {
+        controllers.push(ControllerChoice { name: BASELINE.to_string(), spec: s.controller.clone() });
+        seen.insert(BASELINE.to_string(), "the scenarios' own [controller]".to_string());
+    }
     for f in &cfiles {
         let (stem, spec) = load_controller(f)?;
         let file = f.display().to_string();
@@ -340,11 +349,14 @@ pub fn run_matrix(
 fn run_pair(spec: &ScenarioSpec, choice: &ControllerChoice) -> BenchRow {
     let mut row =
         BenchRow { scenario: spec.name.clone(), controller: choice.name.clone(), outcome: Outcome::Failed(String::new()), trace: None };
-    if let Err(e) = spec.check_requirements(&choice.spec, &spec.file) {
+    let own = choice.name == BASELINE;
+    let ctrl = if own { &spec.controller } else { &choice.spec };
+    if let Err(e) = spec.check_requirements(ctrl, &spec.file) {
         row.outcome = Outcome::NotApplicable(e.message);
         return row;
     }
-    match runner::run(spec, Some(choice), &LoopOptions::default()) {
+    let choice = (!own).then_some(choice);
+    match runner::run(spec, choice, &LoopOptions::default()) {
         Ok(fin) => {
             row.trace = Some(decimate(&fin.output.trace, PLOT_POINTS));
             row.outcome = Outcome::Ok(Box::new(fin.summary));

@@ -282,8 +282,9 @@ impl Dopri5 {
             let fac = if e == 0.0 { 5.0 } else { (s.safety * e.powf(-0.2)).clamp(0.2, 5.0) };
             if e <= 1.0 {
                 self.counters.accepted += 1;
-                // Do not let a short step (cut by h_limit) shrink the proposal.
-                let proposal = (h * fac).max(self.h_next.unwrap_or(0.0).min(h * 5.0));
+                // A step cut short by h_limit (landing on a stop) says nothing about the
+                // step the solution allows: keep the earlier proposal if it is larger.
+                let proposal = (h * fac).max(self.h_next.unwrap_or(0.0));
                 self.h_next = Some(if h < h_limit { h * fac } else { proposal }.min(s.h_max));
                 let mut r = [[0.0; N]; 4];
                 for i in 0..N {

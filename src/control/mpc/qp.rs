@@ -413,6 +413,9 @@ impl Qp {
             return fail;
         }
         solver.solve();
+        if std::env::var("QPDBG").is_ok() {
+            eprintln!("DBG {} status {:?} it {} time {:e} total {:?} q {:?} b {:?}", std::thread::current().name().unwrap_or("?"), solver.solution.status, solver.solution.iterations, solver.solution.solve_time, solver.timers.as_ref().map(|t| t.total_time()), &self.q_buf, &self.b_buf);
+        }
         let sol = &solver.solution;
         let k = m.min(moves.len());
         moves[..k].copy_from_slice(&sol.x[..k]);
