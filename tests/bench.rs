@@ -155,7 +155,8 @@ fn bench_outputs_are_identical_for_one_and_two_jobs() {
     let r2 = bench(&cfg(&sd, &cd, &o2, 2)).unwrap();
     assert_eq!(r1.jobs, 1);
     assert_eq!(r2.jobs, 2);
-    let n_ctrl = 2 + usize::from(demanding.is_some());
+    // + 1: the baseline row (each scenario's own [controller]).
+    let n_ctrl = 3 + usize::from(demanding.is_some());
     assert_eq!(r1.rows.len(), 2 * n_ctrl);
 
     assert_eq!(masked_json(&o1.join("benchmark.json")), masked_json(&o2.join("benchmark.json")));
@@ -210,9 +211,9 @@ fn benchmark_json_has_contract_keys_and_matrix_order() {
         .iter()
         .map(|r| (r["scenario"].as_str().unwrap().to_string(), r["controller"].as_str().unwrap().to_string()))
         .collect();
-    let mut ctrls = vec!["needs", "ol-7.4", "ol-9"];
+    let mut ctrls = vec!["baseline", "needs", "ol-7.4", "ol-9"];
     if demanding.is_none() {
-        ctrls.remove(0);
+        ctrls.remove(1);
     }
     let want: Vec<(String, String)> = ["bare", "instrumented"]
         .iter()

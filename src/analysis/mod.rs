@@ -1,6 +1,6 @@
 //! Analyses over grids of operating conditions: the analytic stability map of Fig. 5
 //! ([`stability`]) and simulated parameter sweeps that scale out on a scheduler
-//! ([`sweep`]).
+//! ([`mod@sweep`]).
 //!
 //! # Grids
 //! A grid axis is written `KEY=START:STOP:N` (`--grid`) or `START:STOP:N` (`--omega`,

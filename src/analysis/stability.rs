@@ -330,7 +330,7 @@ pub const SCHUR_BAND: f64 = 1e-5;
 
 /// Routh-Hurwitz (17) and eigenvalues of (16) at friction slopes (d_r, d_b) (N·m·s/rad),
 /// with the same tolerances and verdict rules as
-/// [`StabilityCheck`](crate::plant::linear::StabilityCheck), but fast enough for 10^6
+/// [`StabilityCheck`], but fast enough for 10^6
 /// points:
 ///
 /// - (17): a1, a2, a3 by the corrected closed forms ([`CharPoly::from_slopes`]), verdict

@@ -413,7 +413,7 @@ impl Qp {
             return fail;
         }
         solver.solve();
-        if std::env::var("QPDBG").is_ok() {
+        if std::env::var("QPDBG").is_ok() && solver.solution.status != SolverStatus::Solved {
             eprintln!("DBG {} status {:?} it {} time {:e} total {:?} q {:?} b {:?}", std::thread::current().name().unwrap_or("?"), solver.solution.status, solver.solution.iterations, solver.solution.solve_time, solver.timers.as_ref().map(|t| t.total_time()), &self.q_buf, &self.b_buf);
         }
         let sol = &solver.solution;
