@@ -474,7 +474,7 @@ impl Controller for Mpc {
         let info = if x0.iter().all(|v| v.is_finite()) && u_prev.is_finite() {
             qp.solve(&x0, u_prev, self.speed_ref, &mut self.moves)
         } else {
-            SolveInfo { status: SolverStatus::NumericalError, iterations: 0, slack: 0.0 }
+            SolveInfo::not_attempted()
         };
         self.stats.solves += 1;
         self.stats.iterations += info.iterations as u64;

@@ -140,6 +140,33 @@ pub struct SolveInfo {
     pub iterations: u32,
     /// Slack of the soft constraint, rad/s (0 when inactive).
     pub slack: f64,
+    /// Clarabel's solve time of this solve, s (0 when the solver was not called).
+    pub solve_time: f64,
+}
+
+impl SolveInfo {
+    /// A solve that could not be attempted (non-finite data, no solver).
+    pub fn not_attempted() -> Self {
+        Self { status: SolverStatus::NumericalError, iterations: 0, slack: 0.0, solve_time: 0.0 }
+    }
+}
+
+/// Makes Clarabel's `time_limit` a limit on *this* solve.
+///
+/// Clarabel 0.11 checks `time_limit` against `timers.total_time()`, the sum of its root
+/// timers: "setup" (the one-off `DefaultSolver::new`), "solve" (reset at each solve) and
+/// "post-process", which is started but never reset, so it accumulates over every solve
+/// of a reused solver (Clarabel.rs issue #233: "solve time included the initial setup
+/// time and all previous solve times"). With one solve per sample the sum passes the
+/// 10 ms limit after some 10^4 solves (sooner when a descheduled thread inflates one
+/// post-process or the setup), and from then on *every* solve stops at iteration 0 with
+/// `MaxTime` and the MPC runs on its fallback for the rest of the run. Resetting the two
+/// one-off/accumulating timers before each solve leaves exactly this solve's time.
+fn reset_accumulating_timers(solver: &mut DefaultSolver<f64>) {
+    if let Some(t) = solver.timers.as_mut() {
+        t.reset_timer("setup");
+        t.reset_timer("post-process");
+    }
 }
 
 /// The condensed QP with its Clarabel solver.
@@ -404,7 +431,7 @@ impl Qp {
             }
             self.b_buf[i] = acc;
         }
-        let fail = SolveInfo { status: SolverStatus::NumericalError, iterations: 0, slack: 0.0 };
+        let fail = SolveInfo::not_attempted();
         let Some(solver) = self.solver.as_mut() else { return fail };
         if !self.q_buf.iter().chain(self.b_buf.iter()).all(|v| v.is_finite()) {
             return fail;
@@ -412,13 +439,11 @@ impl Qp {
         if solver.update_q(&self.q_buf).is_err() || solver.update_b(&self.b_buf).is_err() {
             return fail;
         }
+        reset_accumulating_timers(solver);
         solver.solve();
-        if std::env::var("QPDBG").is_ok() && solver.solution.status != SolverStatus::Solved {
-            eprintln!("DBG {} status {:?} it {} time {:e} total {:?} q {:?} b {:?}", std::thread::current().name().unwrap_or("?"), solver.solution.status, solver.solution.iterations, solver.solution.solve_time, solver.timers.as_ref().map(|t| t.total_time()), &self.q_buf, &self.b_buf);
-        }
         let sol = &solver.solution;
         let k = m.min(moves.len());
         moves[..k].copy_from_slice(&sol.x[..k]);
-        SolveInfo { status: sol.status, iterations: sol.iterations, slack: sol.x[m].max(0.0) }
+        SolveInfo { status: sol.status, iterations: sol.iterations, slack: sol.x[m].max(0.0), solve_time: sol.solve_time }
     }
 }
