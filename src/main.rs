@@ -264,6 +264,9 @@ fn cmd_stability(scenario: &Path, omega: &str, wob: &str, out: &Path) -> Result<
     let map = analysis::stability_map(&spec, om, wb)?;
     let secs = t0.elapsed().as_secs_f64();
     let (csv, svg) = map.write(out)?;
+    for n in &map.notes {
+        eprintln!("note: {n}");
+    }
     println!(
         "{} points ({} stable), checked by Routh-Hurwitz and eigenvalues in {secs:.3} s; wrote {} and {}",
         map.rows.len(),
@@ -283,6 +286,14 @@ fn cmd_sweep(
     jobs: Option<usize>,
 ) -> Result<(), Failure> {
     let axes = grid.iter().map(|g| analysis::parse_grid(g)).collect::<Result<Vec<_>, _>>()?;
+    if !bench::COLUMNS.contains(&metric) || bench::TIMING_KEYS.contains(&metric) || ["scenario", "controller", "status", "reason", "warnings"].contains(&metric) {
+        let allowed: Vec<&str> = bench::COLUMNS
+            .iter()
+            .copied()
+            .filter(|c| !["scenario", "controller", "status", "reason", "warnings"].contains(c) && !bench::TIMING_KEYS.contains(c))
+            .collect();
+        return Err(InputError::key("--metric", metric, format!("unknown metric; allowed: {}", allowed.join(", "))).into());
+    }
     let shard = match shard {
         Some(s) => Some(analysis::parse_shard(s)?),
         None => analysis::shard_from_env()?,

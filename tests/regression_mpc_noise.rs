@@ -66,3 +66,17 @@ fn probe_constrained() {
     let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();
     println!("{:?}\n{:?}\nmedian {} p99 {}", mpc.stats(), m, out.diagnostics.update_time_median_us(), out.diagnostics.update_time_p99_us());
 }
+
+#[test]
+fn probe_underflow() {
+    for (bn, sn) in [(0.0, 0.0), (0.05, 0.0), (0.05, 0.02)] {
+        let text = LAB.replace("surface_speed_noise_std = 0.02\nsurface_torque_noise_std = 0.02", &format!("bit_speed = {{ delay = 0.5, noise_std = {bn:?} }}\nsurface_speed_noise_std = {sn:?}\nsurface_torque_noise_std = {sn:?}"));
+        let spec = ScenarioSpec::from_toml_str(&text, "lab.toml", &[]).unwrap();
+        for f in [include_str!("../controllers/mpc.toml"), include_str!("../controllers/mpc-downhole.toml")] {
+            let ctl = f.replace("time_limit = 0.01", "time_limit = 1e-12");
+            let mut mpc = Mpc::new("mpc", mpc_spec(&ctl));
+            let r = sim::run(&spec, &mut mpc, &LoopOptions::default());
+            println!("{bn} {sn}: {:?}", r.err());
+        }
+    }
+}

@@ -215,8 +215,9 @@ fn settings(o: &SolverOptions) -> DefaultSettings<f64> {
         .expect("valid clarabel settings")
 }
 
-/// Dense -> CSC (all entries kept, including zeros, so the sparsity never changes);
-/// `upper` keeps only the upper triangle.
+/// Dense -> CSC without the exact zeros (structural: P and A are never updated, only
+/// q and b, so the pattern is fixed for the run); `upper` keeps only the upper triangle.
+/// The diagonal of a square upper-triangular matrix is always kept (regularisation).
 fn to_csc(m: &DMatrix<f64>, upper: bool) -> CscMatrix<f64> {
     let (nr, nc) = m.shape();
     let mut colptr = Vec::with_capacity(nc + 1);
@@ -226,8 +227,11 @@ fn to_csc(m: &DMatrix<f64>, upper: bool) -> CscMatrix<f64> {
     for j in 0..nc {
         let rows = if upper { j + 1 } else { nr };
         for i in 0..rows {
-            rowval.push(i);
-            nzval.push(m[(i, j)]);
+            let v = m[(i, j)];
+            if v != 0.0 || (upper && i == j) {
+                rowval.push(i);
+                nzval.push(v);
+            }
         }
         colptr.push(rowval.len());
     }
