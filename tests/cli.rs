@@ -121,3 +121,71 @@ fn equilibrium_prints_the_corrected_equilibrium_and_verdict() {
     assert!(s.contains("15.4761"), "{s}");
     assert!(s.to_lowercase().contains("stable"), "{s}");
 }
+
+#[test]
+fn bad_grid_specifications_give_exit_code_2_naming_the_problem() {
+    let s = repo("scenarios/paper-fig3-u7.4.toml");
+    let d = tmpdir("grid");
+    let out = d.join("g.csv");
+    for (grid, needle) in [
+        ("controller.u=7:8:0", "N"),
+        ("controller.u=8:7:5", "START"),
+        ("plant.nonsense=1:2:3", "nonsense"),
+        ("name=1:2:3", "name"),
+        ("controller.u=a:b:3", "a"),
+    ] {
+        let o = bin().args(["sweep", s.to_str().unwrap(), "--grid", grid, "--out", out.to_str().unwrap()]).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{grid}: {err}");
+        assert!(err.contains(needle), "{grid}: {err}");
+        assert!(!out.exists(), "{grid}: output written");
+    }
+}
+
+#[test]
+fn sweep_shards_merge_to_the_unsharded_file() {
+    let s = repo("scenarios/paper-fig3-u7.4.toml");
+    let d = tmpdir("shards");
+    let sweep = |extra: &[&str], out: &Path| {
+        let mut args = vec!["sweep", s.to_str().unwrap(), "--grid", "controller.u=7.3:8.3:4", "--grid", "operation.wob=90:110:2"];
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["--out", out.to_str().unwrap()]);
+        let o = bin().args(&args).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    sweep(&["--jobs", "1"], &d.join("all.csv"));
+    sweep(&["--shard", "0/3"], &d.join("p0.csv"));
+    sweep(&["--shard", "1/3"], &d.join("p1.csv"));
+    sweep(&["--shard", "2/3"], &d.join("p2.csv"));
+    let o = bin()
+        .args(["merge", d.join("p2.csv").to_str().unwrap(), d.join("p0.csv").to_str().unwrap(), d.join("p1.csv").to_str().unwrap()])
+        .args(["--out", d.join("merged.csv").to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read(d.join("all.csv")).unwrap(), std::fs::read(d.join("merged.csv")).unwrap());
+    // A missing shard is an error, not a silently short file.
+    let o = bin()
+        .args(["merge", d.join("p0.csv").to_str().unwrap(), d.join("p1.csv").to_str().unwrap(), "--out", d.join("bad.csv").to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_ne!(o.status.code(), Some(0));
+    assert!(!d.join("bad.csv").exists());
+}
+
+#[test]
+fn stability_command_writes_csv_and_svg() {
+    let d = tmpdir("stab");
+    let o = bin()
+        .args(["stability", repo("scenarios/field-exp-speed3.toml").to_str().unwrap(), "--omega", "0.1:6:30", "--wob", "0:80000:30"])
+        .args(["--out", d.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(d.join("stability.csv")).unwrap();
+    assert!(csv.starts_with("omega,wob,stable,a1,a2,a3,max_real_eigenvalue\n"));
+    assert_eq!(csv.lines().count(), 1 + 900);
+    assert!(csv.contains(",true,") && csv.contains(",false,"), "both regions present");
+    let o = bin().args(["stability", repo("scenarios/field-exp-speed3.toml").to_str().unwrap(), "--omega", "1:0:3", "--wob", "0:1:2", "--out", d.to_str().unwrap()]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+}
