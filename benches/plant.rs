@@ -20,9 +20,9 @@ fn bench(c: &mut Criterion) {
     let opts = LoopOptions { time_updates: false };
     let mut g = c.benchmark_group("paper-fig3-u7.4, 100 s");
     for (label, sets) in [
-        ("event rtol=1e-10 Ts=0.01", vec![]),
-        ("event rtol=1e-8 Ts=0.01", vec!["sim.rtol=1e-8"]),
-        ("event rtol=1e-8 Ts=0.1", vec!["sim.rtol=1e-8", "sim.sample_time=0.1"]),
+        ("event rtol=1e-10 (scenario file, Ts=0.1)", vec![]),
+        ("event rtol=1e-8 Ts=0.1", vec!["sim.rtol=1e-8"]),
+        ("event rtol=1e-10 Ts=0.01", vec!["sim.sample_time=0.01"]),
     ] {
         let spec = load(&sets);
         g.bench_function(label, |b| {

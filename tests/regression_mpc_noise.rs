@@ -1,14 +1,30 @@
-//! probe (to be replaced)
+//! Regression: with surface-sensor noise the MPC's QP returned `MaxTime` after 0
+//! iterations on every sample and the controller ran on its fallback.
+//!
+//! Root cause: Clarabel 0.11 checks `time_limit` against the sum of its root timers, which
+//! for a reused solver includes the one-off setup time and a "post-process" timer that is
+//! never reset, so it accumulates over every previous solve (Clarabel.rs issue #233). After
+//! some 10^4 solves (one per sample: 20 000 in a 200 s run at Ts = 0.01 s; fewer when a
+//! loaded machine stretches one post-process) the accumulated time passes the limit and
+//! from then on every solve stops at iteration 0. Noise made the solves longer, so the
+//! noisy runs failed first. Fix: `qp::reset_accumulating_timers` before each solve.
+
+use std::time::Instant;
+
+use clarabel::solver::SolverStatus;
 use stickslip::control::mpc::{Mpc, MpcSpec};
-use stickslip::control::ControllerSpec;
+use stickslip::control::{ControlContext, Controller, ControllerSpec};
 use stickslip::scenario::{controller_from_toml_str, ScenarioSpec};
+use stickslip::sim::closed_loop::control_context;
 use stickslip::sim::{self, LoopOptions};
 
+/// The laboratory stick-slip case (parameters (10), Coulomb friction, open loop 7.4
+/// sticks) with a 5 rad/s reference and noisy surface sensors, Ts = 0.01 s.
 const LAB: &str = r#"
 name = "lab-noise"
 [sim]
 duration = 200.0
-sample_time = 0.1
+sample_time = 0.01
 window = [100.0, 200.0]
 solver = "event"
 [plant]
@@ -40,6 +56,8 @@ kind = "open-loop"
 u = 7.4
 "#;
 
+const MPC_TOML: &str = include_str!("../controllers/mpc.toml");
+
 fn mpc_spec(text: &str) -> MpcSpec {
     match controller_from_toml_str(text, "mpc.toml").expect("controller parses") {
         ControllerSpec::Mpc(s) => s,
@@ -47,36 +65,66 @@ fn mpc_spec(text: &str) -> MpcSpec {
     }
 }
 
-#[test]
-fn probe() {
-    let spec = ScenarioSpec::from_toml_str(LAB, "lab.toml", &[]).unwrap();
-    let mut mpc = Mpc::new("mpc", mpc_spec(include_str!("../controllers/mpc.toml")));
-    let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).unwrap();
-    let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();
-    println!("{:?}\n{:?}\nmedian {} p99 {}", mpc.stats(), m, out.diagnostics.update_time_median_us(), out.diagnostics.update_time_p99_us());
+fn ctx() -> ControlContext {
+    control_context(&ScenarioSpec::from_toml_str(LAB, "lab-noise.toml", &[]).unwrap())
 }
 
+/// Clarabel's reported solve time is the time of *this* solve: never more than the wall
+/// time measured around the call. Before the fix it included the setup and every earlier
+/// post-process, so it exceeded the wall time from the first solve on and grew.
+/// Deterministic: both clocks measure the same interval, load only stretches both.
 #[test]
-fn probe_constrained() {
-    let text = LAB.replace("sample_time = 0.1", "sample_time = 0.01").replace("surface_speed_noise_std = 0.02", "surface_speed_noise_std = 0.0").replace("surface_torque_noise_std = 0.02", "surface_torque_noise_std = 0.0");
-    let spec = ScenarioSpec::from_toml_str(&text, "lab.toml", &[]).unwrap();
-    let ctl = include_str!("../controllers/mpc.toml").replace("use_bit_speed = false", "use_bit_speed = false\nu_max = 11.0\ndu_max = 4.0");
-    let mut mpc = Mpc::new("mpc", mpc_spec(&ctl));
-    let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).unwrap();
-    let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();
-    println!("{:?}\n{:?}\nmedian {} p99 {}", mpc.stats(), m, out.diagnostics.update_time_median_us(), out.diagnostics.update_time_p99_us());
+fn reported_solve_time_is_this_solves_time() {
+    let mut mpc = Mpc::new("mpc", mpc_spec(&MPC_TOML.replace("time_limit = 0.01", "time_limit = 1.0")));
+    mpc.reset(&ctx());
+    let x0 = mpc.model().unwrap().equilibrium(5.0, 0.0);
+    let u0 = mpc.model().unwrap().holding_input(5.0, 0.0);
+    let qp = mpc.qp_mut().unwrap();
+    let mut moves = vec![0.0; qp.moves()];
+    let mut worst_excess = f64::NEG_INFINITY;
+    for k in 0..3000 {
+        // a realistic spread of states: the equilibrium with an oscillating bit
+        let mut x = x0;
+        let s = (k as f64 * 0.37).sin();
+        x[0] += 0.5 * s;
+        x[2] -= 3.0 * s;
+        let t0 = Instant::now();
+        let info = qp.solve(&x, u0, 5.0, &mut moves);
+        let wall = t0.elapsed().as_secs_f64();
+        assert_eq!(info.status, SolverStatus::Solved, "solve {k}: {info:?}");
+        assert!(info.iterations > 0);
+        worst_excess = worst_excess.max(info.solve_time - wall);
+    }
+    assert!(worst_excess <= 0.0, "Clarabel's solve time exceeds the wall time of the solve by {worst_excess:e} s");
 }
 
+/// The closed loop of the bug report: 20 000 samples with surface noise. Before the fix
+/// thousands of solves stopped at iteration 0 with MaxTime (with a 2 ms limit the
+/// accumulated time passes it within the first few thousand solves). A solve stopped by
+/// time before its first iteration means the limit was consumed before the solve
+/// started; only a thread descheduled in that short window can still do it (a handful
+/// at most on a loaded machine, against thousands before the fix).
 #[test]
-fn probe_underflow() {
-    for (bn, sn) in [(0.0, 0.0), (0.05, 0.0), (0.05, 0.02)] {
-        let text = LAB.replace("surface_speed_noise_std = 0.02\nsurface_torque_noise_std = 0.02", &format!("bit_speed = {{ delay = 0.5, noise_std = {bn:?} }}\nsurface_speed_noise_std = {sn:?}\nsurface_torque_noise_std = {sn:?}"));
-        let spec = ScenarioSpec::from_toml_str(&text, "lab.toml", &[]).unwrap();
-        for f in [include_str!("../controllers/mpc.toml"), include_str!("../controllers/mpc-downhole.toml")] {
-            let ctl = f.replace("time_limit = 0.01", "time_limit = 1e-12");
-            let mut mpc = Mpc::new("mpc", mpc_spec(&ctl));
-            let r = sim::run(&spec, &mut mpc, &LoopOptions::default());
-            println!("{bn} {sn}: {:?}", r.err());
+fn noisy_closed_loop_solves_every_sample() {
+    let spec = ScenarioSpec::from_toml_str(LAB, "lab-noise.toml", &[]).unwrap();
+    for limit in ["0.01", "0.002"] {
+        let mut mpc = Mpc::new("mpc", mpc_spec(&MPC_TOML.replace("time_limit = 0.01", &format!("time_limit = {limit}"))));
+        let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).expect("run completes");
+        let st = mpc.stats();
+        let d = &out.diagnostics;
+        println!(
+            "time_limit {limit}: {st:?}; update median {:.1} us p99 {:.1} us max {:.1} us",
+            d.update_time_median_us(),
+            d.update_time_p99_us(),
+            d.update_time_max_us()
+        );
+        assert_eq!(st.solves, 20_000);
+        assert!(st.zero_iteration_failures <= 10, "solves stopped before their first iteration: {st:?}");
+        // Fallbacks are rare: only a descheduled thread (a loaded machine) can still
+        // stretch one solve past the limit (a solve takes about 0.1 ms).
+        if limit == "0.01" {
+            assert!(st.fallbacks * 100 <= st.solves, "fallbacks {} of {} solves: {st:?}", st.fallbacks, st.solves);
         }
+        assert!(out.trace.u.iter().all(|u| u.is_finite()));
     }
 }

@@ -253,6 +253,13 @@ pub struct MpcStats {
     /// Failed solves by Clarabel status code (`SolverStatus as usize`: 4 AlmostSolved, 7 MaxIterations,
     /// 8 MaxTime, 9 NumericalError, 10 InsufficientProgress).
     pub failures_by_status: [u64; 13],
+    /// Failed solves that stopped before their first iteration (time or data problems
+    /// before the solve started; see `qp::reset_accumulating_timers`).
+    pub zero_iteration_failures: u64,
+    /// Clarabel solve time summed over the solves, s.
+    pub solve_time_total: f64,
+    /// Largest Clarabel solve time of one solve, s.
+    pub solve_time_max: f64,
 }
 
 /// The MPC controller.
@@ -478,6 +485,8 @@ impl Controller for Mpc {
         };
         self.stats.solves += 1;
         self.stats.iterations += info.iterations as u64;
+        self.stats.solve_time_total += info.solve_time;
+        self.stats.solve_time_max = self.stats.solve_time_max.max(info.solve_time);
         self.last_info = Some(info);
         let ok = info.status == SolverStatus::Solved && self.moves.iter().all(|v| v.is_finite());
         let (lo, hi, du) = self.bounds;
@@ -505,6 +514,9 @@ impl Controller for Mpc {
         }
         self.stats.fallbacks += 1;
         self.stats.failures_by_status[(info.status as usize).min(12)] += 1;
+        if info.iterations == 0 {
+            self.stats.zero_iteration_failures += 1;
+        }
         self.plan_pos += 1;
         let u = if self.plan_pos < self.plan.len() {
             self.stats.plan_fallbacks += 1;
