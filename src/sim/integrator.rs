@@ -106,10 +106,10 @@ impl<const N: usize> Step<N> {
     }
 
     /// Monomial coefficients p0..p4 in θ of the dense output of the linear functional
-    /// a·y + b (only the first `a.len()` components): g(θ) = Σ p_j θ^j.
+    /// a·y + b on the first four components: g(θ) = Σ p_j θ^j. Needs N >= 4.
     #[inline]
-    pub fn functional_poly(&self, a: &[f64], b: f64) -> [f64; 5] {
-        let dot = |v: &[f64; N]| a.iter().zip(v.iter()).map(|(x, y)| x * y).sum::<f64>();
+    pub fn functional_poly(&self, a: &[f64; 4], b: f64) -> [f64; 5] {
+        let dot = |v: &[f64; N]| a[0] * v[0] + a[1] * v[1] + a[2] * v[2] + a[3] * v[3];
         let g1 = dot(&self.y0) + b;
         let g2 = dot(&self.r[0]);
         let g3 = dot(&self.r[1]);
@@ -279,7 +279,8 @@ impl Dopri5 {
                 h *= 0.2;
                 continue;
             }
-            let fac = if e == 0.0 { 5.0 } else { (s.safety * e.powf(-0.2)).clamp(0.2, 5.0) };
+            // e^(-1/5) in single precision: the controller needs no more.
+            let fac = if e == 0.0 { 5.0 } else { (s.safety * f64::from((e as f32).powf(-0.2))).clamp(0.2, 5.0) };
             if e <= 1.0 {
                 self.counters.accepted += 1;
                 // A step cut short by h_limit (landing on a stop) says nothing about the
@@ -309,10 +310,12 @@ mod tests {
     use super::*;
 
     struct Osc(f64);
-    impl Rhs<2> for Osc {
-        fn eval(&self, y: &[f64; 2], dy: &mut [f64; 2]) {
+    impl Rhs<4> for Osc {
+        fn eval(&self, y: &[f64; 4], dy: &mut [f64; 4]) {
             dy[0] = y[1];
             dy[1] = -self.0 * self.0 * y[0];
+            dy[2] = 0.0;
+            dy[3] = 0.0;
         }
     }
 
@@ -321,8 +324,8 @@ mod tests {
         let w = 1.7;
         let f = Osc(w);
         let mut integ = Dopri5::new(Settings { rtol: 1e-11, atol: 1e-13, ..Default::default() });
-        let (mut t, mut y) = (0.0, [1.0, 0.0]);
-        let mut k1 = [0.0; 2];
+        let (mut t, mut y) = (0.0, [1.0, 0.0, 0.0, 0.0]);
+        let mut k1 = [0.0; 4];
         f.eval(&y, &mut k1);
         let mut worst_dense: f64 = 0.0;
         while t < 10.0 {
@@ -331,7 +334,7 @@ mod tests {
                 let tm = s.t0 + s.h * j as f64 / 4.0;
                 worst_dense = worst_dense.max((s.interpolate(tm)[0] - (w * tm).cos()).abs());
                 // the polynomial form of a functional agrees with the interpolant
-                let p = s.functional_poly(&[2.0, -1.0], 0.5);
+                let p = s.functional_poly(&[2.0, -1.0, 0.0, 0.0], 0.5);
                 let th = j as f64 / 4.0;
                 let g = p[0] + th * (p[1] + th * (p[2] + th * (p[3] + th * p[4])));
                 let yi = s.interpolate(tm);

@@ -350,7 +350,8 @@ impl PlantSolver for EventSolver {
     fn advance(&mut self, t_stop: f64) -> Result<Stop, SimError> {
         loop {
             // Consume the current step, if any.
-            if let Some((s, ev)) = self.step {
+            if let Some((s, ev)) = &self.step {
+                let ev = *ev;
                 let horizon = ev.map_or(t_stop, |(tau, _)| tau.min(t_stop));
                 while self.ext_next < self.ext_n {
                     let te = self.ext[self.ext_next];
@@ -364,28 +365,23 @@ impl PlantSolver for EventSolver {
                         return Ok(Stop::Extremum);
                     }
                 }
-                if let Some((tau, gi)) = ev {
-                    if tau <= t_stop {
-                        let (tau, mut y) = self.locate(&s, tau, gi);
-                        let before = self.modes;
-                        let after = self.transition(self.guards.g[gi].kind, &mut y);
-                        self.t = tau;
-                        self.y = y;
-                        self.step = None;
-                        self.restarts += 1;
-                        self.events += 1;
-                        self.switches_since_reached += 1;
-                        if self.switches_since_reached > self.max_switches {
-                            return Err(SimError::TooManySwitches {
-                                t: tau,
-                                limit: self.max_switches,
-                                state: state4(&y),
-                            });
-                        }
-                        // The other inertia's mode is unaffected (T_e is continuous).
-                        self.set_modes(after);
-                        return Ok(Stop::Event { t: tau, before, after });
+                if let Some((tau, gi)) = ev.filter(|&(tau, _)| tau <= t_stop) {
+                    let s = *s;
+                    let (tau, mut y) = self.locate(&s, tau, gi);
+                    let before = self.modes;
+                    let after = self.transition(self.guards.g[gi].kind, &mut y);
+                    self.t = tau;
+                    self.y = y;
+                    self.step = None;
+                    self.restarts += 1;
+                    self.events += 1;
+                    self.switches_since_reached += 1;
+                    if self.switches_since_reached > self.max_switches {
+                        return Err(SimError::TooManySwitches { t: tau, limit: self.max_switches, state: state4(&y) });
                     }
+                    // The other inertia's mode is unaffected (T_e is continuous).
+                    self.set_modes(after);
+                    return Ok(Stop::Event { t: tau, before, after });
                 }
                 if t_stop <= s.t1() {
                     if t_stop > self.t {
