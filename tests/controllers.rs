@@ -25,6 +25,8 @@ fn ctx(plant: PlantParams, speed_ref: f64) -> ControlContext {
         wob: 100.0,
         u_range: (f64::NEG_INFINITY, f64::INFINITY),
         du_max: f64::INFINITY,
+        bit_speed_delay: None,
+        wob_actuator: None,
     }
 }
 

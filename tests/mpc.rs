@@ -70,6 +70,8 @@ fn lab_ctx(ts: f64, speed_ref: f64) -> ControlContext {
         wob: 100.0,
         u_range: (f64::NEG_INFINITY, f64::INFINITY),
         du_max: f64::INFINITY,
+        bit_speed_delay: None,
+        wob_actuator: None,
     }
 }
 
@@ -296,7 +298,7 @@ fn closed_loop_respects_hard_constraints_and_reports_slack() {
 
 #[test]
 fn forced_solver_failure_uses_the_fallback_and_counts_it() {
-    let text = MPC_TOML.replace("time_limit = 0.01", "time_limit = 1e-12");
+    let text = set_line(&MPC_TOML, "time_limit", "time_limit = 1e-12");
     let spec = lab_scenario(0.1, 5.0);
     let mut mpc = Mpc::new("mpc", mpc_spec(&text));
     let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).expect("run completes without NaN");
@@ -312,7 +314,7 @@ fn forced_solver_failure_uses_the_fallback_and_counts_it() {
 
     // A solve that fails once in a while: the previous plan's next move is used.
     // (time limit 1 s here so that a loaded machine cannot fail the first solve)
-    let mut mpc = Mpc::new("mpc", mpc_spec(&MPC_TOML.replace("time_limit = 0.01", "time_limit = 1.0")));
+    let mut mpc = Mpc::new("mpc", mpc_spec(&set_line(&MPC_TOML, "time_limit", "time_limit = 1.0")));
     let ctx = lab_ctx(0.1, 5.0);
     mpc.reset(&ctx);
     let y = stickslip::control::Measurement {
@@ -386,12 +388,16 @@ fn run_downhole(file: &str, delay: f64, bit_noise: f64, surface_noise: f64) -> (
 
 #[test]
 fn mpc_downhole_with_a_delayed_bit_speed() {
-    // The delay (0.5 s = 5 samples at Ts = 0.1) is stated in the controller file: the
-    // controller context does not carry it.
-    let file = include_str!("../controllers/mpc-downhole.toml").replace("bit_speed_delay = 0.0", "bit_speed_delay = 0.5");
-    assert!(ControllerSpec::Mpc(mpc_spec(&file)).requires().bit_speed);
+    // The delay (0.5 s = 5 samples at Ts = 0.1) comes from the scenario's sensor through
+    // the controller context: the controller file is scenario-independent.
+    let file = include_str!("../controllers/mpc-downhole.toml");
+    assert!(!file.lines().any(|l| l.trim_start().starts_with("bit_speed_delay")), "no scenario-specific delay in the file");
+    assert!(ControllerSpec::Mpc(mpc_spec(file)).requires().bit_speed);
+    // An explicit override still wins over the context.
+    let (mpc, _) = run_downhole(&file.replace("use_bit_speed = true", "use_bit_speed = true\nbit_speed_delay = 0.3"), 0.5, 0.0, 0.0);
+    assert_eq!(mpc.estimator().unwrap().delay, Some(3));
     for (bit_noise, surface_noise) in [(0.0, 0.0), (0.05, 0.0), (0.05, 0.02)] {
-        let (mpc, m) = run_downhole(&file, 0.5, bit_noise, surface_noise);
+        let (mpc, m) = run_downhole(file, 0.5, bit_noise, surface_noise);
         assert_eq!(mpc.estimator().unwrap().delay, Some(5));
         assert_eq!(mpc.estimator().unwrap().a.nrows(), 9);
         println!("downhole noise ({bit_noise}, {surface_noise}): sticks {} ssi {:.3e} stats {:?}", m.bit_sticks, m.ssi, mpc.stats());
@@ -420,4 +426,73 @@ fn controller_files_parse_and_validate() {
     assert!(controller_from_toml_str("kind = \"mpc\"\nhorizon_perods = 1.0\n", "typo.toml").is_err(), "unknown keys rejected");
     let bad = controller_from_toml_str("kind = \"mpc\"\nbit_speed_min = 1.5\n", "bad.toml");
     assert!(bad.is_err() || bad.unwrap().validate().is_err());
+}
+
+/// `controllers/mpc-wob.toml` (issue 4 item 6): the MPC moves torque and WOB. On the WOB
+/// scenarios it suppresses stick-slip where the torque-only MPC does not, the WOB stays
+/// in the band and within the hoist's rate, and the torque within its bounds.
+#[test]
+fn mpc_wob_suppresses_where_torque_only_mpc_does_not() {
+    let wob_file = include_str!("../controllers/mpc-wob.toml");
+    let spec_w = mpc_spec(wob_file);
+    assert!(ControllerSpec::Mpc(spec_w.clone()).requires().wob_actuator);
+    for name in ["lab-wob-actuator", "field-wob-actuator"] {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(format!("{name}.toml"));
+        let spec = ScenarioSpec::load(&path, &[]).unwrap();
+        let act = spec.wob_actuator.unwrap();
+        let run = |s: MpcSpec| {
+            let mut mpc = Mpc::new("mpc", s);
+            let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).expect("run completes");
+            let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();
+            (mpc, out, m)
+        };
+        let (mpc, out, m) = run(spec_w.clone());
+        let design = mpc.qp().unwrap().design().clone();
+        let w = design.wob.expect("WOB input in the QP");
+        assert_eq!((w.min, w.max), (act.min, act.max));
+        assert!((w.step - act.rate_limit * spec.sim.sample_time).abs() < 1e-9);
+        assert!(mpc.model().unwrap().wob_gain > 0.0);
+        let (lo, hi, _) = mpc.bounds();
+        let tr = &out.trace;
+        let lowest = tr.wob.iter().copied().fold(f64::INFINITY, f64::min);
+        println!(
+            "{name} mpc-wob: sticks {} ssi {:.3e} mean {:.4} lowest WOB {lowest:.1} fallbacks {} median {:.1} us p99 {:.1} us",
+            m.bit_sticks,
+            m.ssi,
+            m.bit_speed_mean,
+            out.diagnostics.fallbacks,
+            out.diagnostics.update_time_median_us(),
+            out.diagnostics.update_time_p99_us()
+        );
+        assert!(!m.bit_sticks && m.ssi <= 0.1, "{name}: ssi {}", m.ssi);
+        assert!(tr.wob.iter().all(|&x| x >= act.min - 1e-9 && x <= act.max + 1e-9));
+        let mut prev_w = spec.operation.wob;
+        for i in 0..tr.len() {
+            if tr.is_event[i] || i + 1 == tr.len() {
+                continue;
+            }
+            assert!(tr.u[i] >= lo - 1e-9 && tr.u[i] <= hi + 1e-9);
+            assert!((tr.wob[i] - prev_w).abs() <= act.rate_limit * spec.sim.sample_time * (1.0 + 1e-9) + 1e-9);
+            prev_w = tr.wob[i];
+        }
+        assert!(out.diagnostics.fallbacks * 100 <= mpc.stats().solves, "{:?}", mpc.stats());
+        // torque only on the same scenario: on the field case (1 rad/s, unstable slip
+        // equilibrium) stick-slip stays; on the lab case the torque-only file suppresses too
+        let (_, _, m0) = run(mpc_spec(MPC_TOML));
+        println!("{name} mpc: sticks {} ssi {:.3}", m0.bit_sticks, m0.ssi);
+        if name == "field-wob-actuator" {
+            assert!(m0.bit_sticks, "{name}: the torque-only MPC was expected to fail here");
+        }
+    }
+}
+
+/// Replaces the line starting with `key` (a TOML key) by `line`.
+fn set_line(text: &str, key: &str, line: &str) -> String {
+    let mut hit = false;
+    let out: Vec<&str> = text
+        .lines()
+        .map(|l| if l.trim_start().starts_with(key) { hit = true; line } else { l })
+        .collect();
+    assert!(hit, "no `{key}` line to replace");
+    out.join("\n")
 }

@@ -10,6 +10,7 @@
 //!    to `kind = "my-law"`).
 //! 3. Add one arm to [`ControllerSpec::build`] (and to `validate`/`requires`).
 
+pub mod d_oskil;
 pub mod mpc;
 pub mod open_loop;
 pub mod pid;
@@ -42,6 +43,24 @@ pub struct ControlContext {
     pub u_range: (f64, f64),
     /// Actuator rate limit |du/dt| <= du_max, input units per second (infinite when none).
     pub du_max: f64,
+    /// Delay of the downhole bit-speed sensor, s (None when the scenario installs none).
+    pub bit_speed_delay: Option<f64>,
+    /// The WOB actuator (None when the scenario has no `[actuators.wob]`).
+    pub wob_actuator: Option<WobLimits>,
+}
+
+/// Limits of the WOB actuator (`[actuators.wob]`): the hoist follows the set-point with a
+/// first-order lag, rate-limited and clipped to the band, advanced once per sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WobLimits {
+    /// Time constant of the lag, s.
+    pub time_constant: f64,
+    /// Rate limit, N/s.
+    pub rate_limit: f64,
+    /// Lowest WOB, N.
+    pub min: f64,
+    /// Highest WOB, N.
+    pub max: f64,
 }
 
 /// The sample being processed.
@@ -132,11 +151,13 @@ pub enum ControllerSpec {
     ZTorque(z_torque::ZTorqueSpec),
     /// Model predictive control on Clarabel with Kalman estimation.
     Mpc(mpc::MpcSpec),
+    /// WOB modulation on a bit-speed observer (Canudas-de-Wit et al. 2008).
+    DOskil(d_oskil::DOskilSpec),
 }
 
 impl ControllerSpec {
     /// The kinds known, as written in files.
-    pub const KINDS: &'static [&'static str] = &["open-loop", "pid", "soft-torque", "soft-speed", "z-torque", "mpc"];
+    pub const KINDS: &'static [&'static str] = &["open-loop", "pid", "soft-torque", "soft-speed", "z-torque", "mpc", "d-oskil"];
 
     /// The `kind` string of this spec.
     pub fn kind(&self) -> &'static str {
@@ -147,6 +168,7 @@ impl ControllerSpec {
             ControllerSpec::SoftSpeed(_) => "soft-speed",
             ControllerSpec::ZTorque(_) => "z-torque",
             ControllerSpec::Mpc(_) => "mpc",
+            ControllerSpec::DOskil(_) => "d-oskil",
         }
     }
 
@@ -159,6 +181,7 @@ impl ControllerSpec {
             ControllerSpec::SoftSpeed(s) => s.validate(),
             ControllerSpec::ZTorque(s) => s.validate(),
             ControllerSpec::Mpc(s) => s.validate(),
+            ControllerSpec::DOskil(s) => s.validate(),
         }
     }
 
@@ -167,6 +190,7 @@ impl ControllerSpec {
         match self {
             ControllerSpec::OpenLoop(_) => Requirements::default(),
             ControllerSpec::Mpc(s) => s.requires(),
+            ControllerSpec::DOskil(s) => s.requires(),
             ControllerSpec::Pid(_)
             | ControllerSpec::SoftTorque(_)
             | ControllerSpec::SoftSpeed(_)
@@ -183,6 +207,7 @@ impl ControllerSpec {
             ControllerSpec::SoftSpeed(s) => Box::new(soft_speed::SoftSpeed::new(name, s.clone())),
             ControllerSpec::ZTorque(s) => Box::new(z_torque::ZTorque::new(name, s.clone())),
             ControllerSpec::Mpc(s) => Box::new(mpc::Mpc::new(name, s.clone())),
+            ControllerSpec::DOskil(s) => Box::new(d_oskil::DOskil::new(name, s.clone())),
         }
     }
 }

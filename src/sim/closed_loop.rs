@@ -100,6 +100,13 @@ pub fn control_context(spec: &ScenarioSpec) -> ControlContext {
         wob: spec.operation.wob,
         u_range: (spec.actuator.u_min, spec.actuator.u_max),
         du_max: spec.actuator.du_max,
+        bit_speed_delay: spec.sensors.bit_speed.map(|b| b.delay),
+        wob_actuator: spec.wob_actuator.map(|w| crate::control::WobLimits {
+            time_constant: w.time_constant,
+            rate_limit: w.rate_limit,
+            min: w.min,
+            max: w.max,
+        }),
     }
 }
 

@@ -49,6 +49,8 @@ pub struct Estimator {
     pub b: DVector<f64>,
     /// Augmented affine term.
     pub e: DVector<f64>,
+    /// Augmented WOB-deviation input column (zero unless the model has a WOB input).
+    pub b_wob: DVector<f64>,
     /// Output matrix (ny x n): rows surface speed, surface torque[, bit speed].
     pub c: DMatrix<f64>,
     /// Discrete process-noise covariance Q (n x n).
@@ -158,6 +160,8 @@ impl Estimator {
         b.rows_mut(0, 4).copy_from(&model.b);
         let mut e = DVector::zeros(n);
         e.rows_mut(0, 4).copy_from(&model.e);
+        let mut b_wob = DVector::zeros(n);
+        b_wob.rows_mut(0, 4).copy_from(&model.bw);
         let mut c = DMatrix::zeros(ny, n);
         c.view_mut((0, 0), (1, 4)).copy_from(&model.c_surface_speed());
         c.view_mut((1, 0), (1, 4)).copy_from(&model.c_surface_torque());
@@ -199,6 +203,7 @@ impl Estimator {
             a,
             b,
             e,
+            b_wob,
             c,
             q,
             r,
@@ -268,9 +273,18 @@ impl Estimator {
     /// One filter step: predict with the input `u_prev` applied over the last interval,
     /// then correct with the measurement `y` (length [`Self::outputs`]).
     pub fn update(&mut self, u_prev: f64, y: &[f64]) {
-        // x[k|k-1] = A x[k-1|k-1] + B u + e
+        self.update_wob(u_prev, 0.0, y);
+    }
+
+    /// [`Self::update`] with the WOB deviation `v_prev` (Wob - Wob_0, N) held over the
+    /// last interval (no effect unless the model has a WOB input).
+    pub fn update_wob(&mut self, u_prev: f64, v_prev: f64, y: &[f64]) {
+        // x[k|k-1] = A x[k-1|k-1] + B u + B_w v + e
         self.tmp.gemv(1.0, &self.a, &self.x, 0.0);
         self.tmp.axpy(u_prev, &self.b, 1.0);
+        if v_prev != 0.0 {
+            self.tmp.axpy(v_prev, &self.b_wob, 1.0);
+        }
         self.tmp += &self.e;
         // innovation y - C x[k|k-1]
         for (i, v) in y.iter().enumerate() {
@@ -283,8 +297,16 @@ impl Estimator {
 
     /// Advances the estimate one sample with the model only (no measurement).
     pub fn predict(&mut self, u: f64) {
+        self.predict_wob(u, 0.0);
+    }
+
+    /// [`Self::predict`] with a WOB deviation `v` held over the interval.
+    pub fn predict_wob(&mut self, u: f64, v: f64) {
         self.tmp.gemv(1.0, &self.a, &self.x, 0.0);
         self.tmp.axpy(u, &self.b, 1.0);
+        if v != 0.0 {
+            self.tmp.axpy(v, &self.b_wob, 1.0);
+        }
         self.tmp += &self.e;
         self.x.copy_from(&self.tmp);
     }

@@ -26,7 +26,7 @@ use serde::Deserialize;
 
 use self::estimator::{Estimator, NoiseModel};
 use self::model::{torsional_period, PredictionModel, DIST};
-use self::qp::{geometric_blocks, Qp, QpDesign, SolveInfo, SolverOptions};
+use self::qp::{geometric_blocks, Qp, QpDesign, SolveInfo, SolverOptions, WobDesign};
 use super::{Command, ControlContext, Controller, Measurement, Requirements, Tick};
 use crate::error::ParamError;
 use clarabel::solver::SolverStatus;
@@ -64,6 +64,12 @@ fn d_u_max_factor() -> f64 {
 fn d_du_max_factor() -> f64 {
     1.0
 }
+fn d_q_wob() -> f64 {
+    0.1
+}
+fn d_r_wob() -> f64 {
+    1e-3
+}
 
 /// Kalman-filter noise levels, relative to the plant's scales (speed scale w_s = the
 /// speed reference, torque scale T_s = T_s,r + T_s,b), all optional.
@@ -100,7 +106,9 @@ pub struct SolverSpec {
     pub tol_feas: f64,
     /// Iteration limit. Default 50.
     pub max_iter: u32,
-    /// Time limit per solve, s. Default 0.01.
+    /// Time limit per solve, s. Default 1.0: a safety net only; the budget that shapes
+    /// results is `max_iter`, because a wall-clock limit that binds makes a run depend
+    /// on machine load (same input, same output).
     pub time_limit: f64,
 }
 
@@ -166,10 +174,21 @@ pub struct MpcSpec {
     /// Use the downhole bit-speed sensor [false].
     #[serde(default)]
     pub use_bit_speed: bool,
-    /// Assumed delay of the bit-speed channel, s (rounded to whole samples) [0]. The
-    /// controller context does not carry the sensor delay, so state it here.
+    /// Override of the bit-speed channel's delay, s (rounded to whole samples) [the
+    /// scenario's sensor delay, `ControlContext::bit_speed_delay`, 0 when it has none].
     #[serde(default)]
-    pub bit_speed_delay: f64,
+    pub bit_speed_delay: Option<f64>,
+    /// Move the WOB too, within the scenario's `[actuators.wob]` band and rate (needs a
+    /// WOB actuator) [false]. The model gains the bit friction beta·(Wob - Wob_0) with
+    /// beta = T_c,b/Wob_0 from the context.
+    #[serde(default)]
+    pub use_wob: bool,
+    /// Weight on the WOB deviation from the nominal (scale: the nominal WOB) [0.1].
+    #[serde(default = "d_q_wob")]
+    pub q_wob: f64,
+    /// Weight on WOB moves (scale: the nominal WOB) [1e-3].
+    #[serde(default = "d_r_wob")]
+    pub r_wob: f64,
     /// Kalman filter noise levels.
     #[serde(default)]
     pub estimator: EstimatorSpec,
@@ -209,7 +228,11 @@ impl MpcSpec {
             pos("du_max", v)?;
         }
         pos("du_max_factor", self.du_max_factor)?;
-        nonneg("bit_speed_delay", self.bit_speed_delay)?;
+        nonneg("q_wob", self.q_wob)?;
+        pos("r_wob", self.r_wob)?;
+        if let Some(v) = self.bit_speed_delay {
+            nonneg("bit_speed_delay", v)?;
+        }
         let e = &self.estimator;
         pos("estimator.speed_noise", e.speed_noise)?;
         pos("estimator.torque_noise", e.torque_noise)?;
@@ -227,7 +250,7 @@ impl MpcSpec {
 
     /// Needs a speed reference; the bit-speed sensor when `use_bit_speed`.
     pub fn requires(&self) -> Requirements {
-        Requirements { bit_speed: self.use_bit_speed, speed_ref: true, wob_actuator: false }
+        Requirements { bit_speed: self.use_bit_speed, speed_ref: true, wob_actuator: self.use_wob }
     }
 }
 
@@ -280,6 +303,10 @@ pub struct Mpc {
     speed_ref: f64,
     bounds: (f64, f64, f64),
     last_u: f64,
+    /// WOB input: (nominal Wob_0, lag factor alpha = 1 - exp(-Ts/tau)) when in use.
+    wob: Option<(f64, f64)>,
+    /// Per-sample plan of the applied WOB deviation (with `plan`).
+    wob_plan: Vec<f64>,
 }
 
 impl std::fmt::Debug for Mpc {
@@ -306,6 +333,8 @@ impl Mpc {
             speed_ref: 1.0,
             bounds: (0.0, 1.0, 1.0),
             last_u: 0.0,
+            wob: None,
+            wob_plan: Vec::new(),
         }
     }
 
@@ -388,14 +417,42 @@ impl Mpc {
                 max_iter: spec.solver.max_iter,
                 time_limit: spec.solver.time_limit,
             },
+            wob: match (spec.use_wob, &ctx.wob_actuator) {
+                (true, Some(w)) => Some(WobDesign {
+                    nominal: ctx.wob,
+                    min: w.min,
+                    max: w.max,
+                    step: w.rate_limit * ts,
+                    q_wob: spec.q_wob,
+                    r_wob: spec.r_wob,
+                }),
+                _ => None,
+            },
         }
     }
 
     /// The estimator noise model the spec gives on `ctx`.
     pub fn noise(spec: &MpcSpec, ctx: &ControlContext) -> NoiseModel {
+        noise_model(&spec.estimator, ctx)
+    }
+
+    /// The prediction model the spec gives on `ctx` (with the WOB input when `use_wob`
+    /// and the scenario has a WOB actuator).
+    pub fn prediction_model(spec: &MpcSpec, ctx: &ControlContext, omega0: f64) -> PredictionModel {
+        let model = PredictionModel::from_context(ctx, omega0);
+        if spec.use_wob && ctx.wob_actuator.is_some() && ctx.wob > 0.0 {
+            model.with_wob_gain(ctx.bit_friction.1 / ctx.wob)
+        } else {
+            model
+        }
+    }
+}
+
+/// The estimator noise model of `e` on `ctx` (levels relative to the plant's scales).
+pub fn noise_model(e: &EstimatorSpec, ctx: &ControlContext) -> NoiseModel {
+    {
         let t_scale = (ctx.rotary_friction.0 + ctx.bit_friction.0).max(1e-12);
         let w_scale = ctx.speed_ref.filter(|r| *r > 0.0).unwrap_or(1.0);
-        let e = &spec.estimator;
         NoiseModel {
             speed: e.speed_noise * w_scale,
             torque: e.torque_noise * t_scale,
@@ -403,6 +460,26 @@ impl Mpc {
             process_torque: e.process_torque * t_scale,
             disturbance_rate: e.disturbance_rate * t_scale,
         }
+    }
+}
+
+impl Mpc {
+    /// The command for torque `u` and, with the WOB input, the set-point that makes the
+    /// hoist (lag factor alpha per sample) apply the planned WOB deviation `v_next` from
+    /// `v_prev` in one sample; without a plan (safe fallback) the nominal WOB.
+    fn command(&self, u: f64, v_prev: f64, v_next: Option<f64>) -> Command {
+        let Some((w0, alpha)) = self.wob else { return Command::torque(u) };
+        let sp = match v_next {
+            Some(v) if v.is_finite() && alpha > 0.0 => w0 + v_prev + (v - v_prev) / alpha,
+            _ => w0,
+        };
+        Command { u, wob: Some(if sp.is_finite() { sp } else { w0 }) }
+    }
+
+    /// The per-sample plan of the applied WOB deviation of the last solved QP (empty or
+    /// zeros without the WOB input).
+    pub fn wob_plan(&self) -> &[f64] {
+        &self.wob_plan
     }
 
     fn safe_input(&self, u_prev: f64) -> f64 {
@@ -425,13 +502,21 @@ impl Controller for Mpc {
     fn reset(&mut self, ctx: &ControlContext) {
         let r = ctx.speed_ref.filter(|r| *r > 0.0).unwrap_or(1.0);
         self.speed_ref = r;
-        let model = PredictionModel::from_context(ctx, r);
+        let model = Self::prediction_model(&self.spec, ctx, r);
         let design = Self::design(&self.spec, ctx, &model);
+        self.wob = match (&design.wob, &ctx.wob_actuator) {
+            (Some(w), Some(a)) => Some((w.nominal, 1.0 - (-ctx.sample_time / a.time_constant).exp())),
+            _ => None,
+        };
+        self.wob_plan.clear();
         self.bounds = (design.u_min, design.u_max, design.du_step);
-        let delay = self.spec.use_bit_speed.then(|| (self.spec.bit_speed_delay / ctx.sample_time).round() as usize);
+        let delay = self.spec.use_bit_speed.then(|| {
+            let d = self.spec.bit_speed_delay.or(ctx.bit_speed_delay).unwrap_or(0.0);
+            (d / ctx.sample_time).round() as usize
+        });
         let est = Estimator::new(&model, &Self::noise(&self.spec, ctx), delay);
         let qp = Qp::new(&model, design);
-        self.moves = vec![0.0; qp.moves()];
+        self.moves = vec![0.0; qp.variables()];
         self.plan.clear();
         self.plan_pos = 0;
         self.stats = MpcStats::default();
@@ -450,6 +535,11 @@ impl Controller for Mpc {
         // non-finite reading is replaced by the last command.
         let u_meas = y.motor_torque / model.params.k_m;
         let u_prev = if u_meas.is_finite() { u_meas } else { self.last_u };
+        // The WOB applied over the last interval, as a deviation from the nominal.
+        let v_prev = match self.wob {
+            Some((w0, _)) if y.wob.is_finite() => y.wob - w0,
+            _ => 0.0,
+        };
         self.y[0] = y.surface_speed;
         self.y[1] = y.surface_torque;
         let ny = est.outputs();
@@ -459,9 +549,9 @@ impl Controller for Mpc {
         let finite = self.y[..ny].iter().all(|v| v.is_finite());
         if est.is_initialised() {
             if finite {
-                est.update(u_prev, &self.y[..ny]);
+                est.update_wob(u_prev, v_prev, &self.y[..ny]);
             } else {
-                est.predict(u_prev); // a bad reading: model prediction only
+                est.predict_wob(u_prev, v_prev); // a bad reading: model prediction only
             }
         } else if finite {
             est.initialise(model, &self.y[..ny]);
@@ -474,12 +564,12 @@ impl Controller for Mpc {
             self.stats.safe_fallbacks += 1;
             let u = self.safe_input(u_prev);
             self.last_u = u;
-            return Command::torque(u);
+            return self.command(u, v_prev, None);
         }
         let x0 = est.state();
         let qp = self.qp.as_mut().expect("qp built");
         let info = if x0.iter().all(|v| v.is_finite()) && u_prev.is_finite() {
-            qp.solve(&x0, u_prev, self.speed_ref, &mut self.moves)
+            qp.solve_wob(&x0, u_prev, v_prev, self.speed_ref, &mut self.moves)
         } else {
             SolveInfo::not_attempted()
         };
@@ -498,19 +588,27 @@ impl Controller for Mpc {
             }
             // Per-sample plan.
             let blocks = &qp.design().blocks;
+            let m = blocks.len();
+            let with_wob = self.moves.len() > m;
             self.plan.clear();
-            let mut u = u_prev;
+            self.wob_plan.clear();
+            let (mut u, mut v) = (u_prev, v_prev);
             for (j, &len) in blocks.iter().enumerate() {
                 u += self.moves[j];
+                if with_wob {
+                    v += self.moves[m + j];
+                }
                 for _ in 0..len {
                     self.plan.push(u);
+                    self.wob_plan.push(v);
                 }
             }
             self.plan_pos = 0;
             // Guard the solver's tolerance: never command outside the hard bounds.
             let u0 = self.plan[0].clamp(u_prev - du, u_prev + du).clamp(lo, hi);
             self.last_u = u0;
-            return Command::torque(u0);
+            let v0 = self.wob_plan[0];
+            return self.command(u0, v_prev, Some(v0));
         }
         self.stats.fallbacks += 1;
         self.stats.failures_by_status[(info.status as usize).min(12)] += 1;
@@ -518,16 +616,16 @@ impl Controller for Mpc {
             self.stats.zero_iteration_failures += 1;
         }
         self.plan_pos += 1;
-        let u = if self.plan_pos < self.plan.len() {
+        let (u, v) = if self.plan_pos < self.plan.len() {
             self.stats.plan_fallbacks += 1;
-            self.plan[self.plan_pos].clamp(u_prev - du, u_prev + du).clamp(lo, hi)
+            (self.plan[self.plan_pos].clamp(u_prev - du, u_prev + du).clamp(lo, hi), self.wob_plan.get(self.plan_pos).copied())
         } else {
             self.stats.safe_fallbacks += 1;
-            self.safe_input(u_prev)
+            (self.safe_input(u_prev), None)
         };
         let u = if u.is_finite() { u } else { lo.max(0.0).min(hi) };
         self.last_u = u;
-        Command::torque(u)
+        self.command(u, v_prev, v)
     }
 
     fn fallbacks(&self) -> u64 {

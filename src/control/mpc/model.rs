@@ -67,6 +67,14 @@ pub struct PredictionModel {
     pub b: Vector4<f64>,
     /// Discrete affine term ed = int_0^Ts exp(A s) ds e.
     pub e: Vector4<f64>,
+    /// Bit friction per newton of WOB, beta = T_c,b / Wob_0 (N·m/N): the Coulomb level
+    /// mu_c·R_b·Wob is linear in the WOB, so a WOB deviation v = Wob - Wob_0 adds
+    /// -beta·v / J_b to w_b' (exact for the Coulomb model, no linearisation error).
+    pub wob_gain: f64,
+    /// Continuous WOB-deviation input column (0, 0, -beta/J_b, 0).
+    pub bwc: Vector4<f64>,
+    /// Discrete (ZOH) WOB-deviation input column.
+    pub bw: Vector4<f64>,
 }
 
 /// Index of w_r in the state.
@@ -89,7 +97,16 @@ impl PredictionModel {
         let bc = Vector4::new(p.k_m / p.j_r, 0.0, 0.0, 0.0);
         let ec = Vector4::new(-rotary.offset(omega0) / p.j_r, 0.0, -bit.offset(omega0) / p.j_b, 0.0);
         let (a, b, e) = zoh(&ac, &bc, &ec, ts);
-        Self { params: *p, omega0, rotary, bit, ts, ac, bc, ec, a, b, e }
+        Self { params: *p, omega0, rotary, bit, ts, ac, bc, ec, a, b, e, wob_gain: 0.0, bwc: Vector4::zeros(), bw: Vector4::zeros() }
+    }
+
+    /// The same model with the WOB as a second input: bit friction beta·(Wob - Wob_0).
+    pub fn with_wob_gain(mut self, beta: f64) -> Self {
+        self.wob_gain = beta;
+        self.bwc = Vector4::new(0.0, 0.0, -beta / self.params.j_b, 0.0);
+        let (_, bw, _) = zoh(&self.ac, &self.bwc, &Vector4::zeros(), self.ts);
+        self.bw = bw;
+        self
     }
 
     /// The model from a controller context: the context carries friction levels only
@@ -109,6 +126,11 @@ impl PredictionModel {
     /// One discrete step x+ = Ad x + Bd u + ed.
     pub fn step(&self, x: &Vector4<f64>, u: f64) -> Vector4<f64> {
         self.a * x + self.b * u + self.e
+    }
+
+    /// One discrete step with a WOB deviation v held over the interval.
+    pub fn step_wob(&self, x: &Vector4<f64>, u: f64, v: f64) -> Vector4<f64> {
+        self.a * x + self.b * u + self.bw * v + self.e
     }
 
     /// Output row of the surface speed w_r.

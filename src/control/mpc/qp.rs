@@ -15,8 +15,18 @@
 //! - hard: u_min <= u_j <= u_max for every block, |Delta_j| <= du_max Ts;
 //! - soft: w_b,i + s >= w_min at the selected prediction steps; s >= 0.
 //!
-//! Predictions are affine in theta = (x_0 (4), u_prev, 1, r), so q = G theta and
+//! Predictions are affine in theta = (x_0 (4), u_prev, 1, r, v_prev), so q = G theta and
 //! b = b_0 + K theta with G, K, b_0 precomputed.
+//!
+//! # WOB as a second input (optional, [`WobDesign`])
+//! The decision vector becomes (Delta_1..Delta_M, Omega_1..Omega_M, s) with Omega_j the
+//! moves of the *applied* WOB deviation v = Wob - Wob_0 (same blocks), v_i = v_prev +
+//! sum_{j : start_j <= i} Omega_j. The loop's hoist (first-order lag, factor alpha per
+//! sample, rate limit, band) reaches any change |Omega| <= rate·Ts in one sample (set-point
+//! v_prev + Omega/alpha), so the hard constraints are Wob_min <= Wob_0 + v_j <= Wob_max
+//! and |Omega_j| <= rate·Ts, and the cost adds
+//! q_w (1/N) sum_i (v_i/W_s)^2 + r_w sum_j (Omega_j/W_s)^2 (W_s = Wob_0): drill at the
+//! nominal WOB unless lowering it pays.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
@@ -24,11 +34,29 @@ use nalgebra::{DMatrix, DVector, RowDVector, SMatrix, Vector4};
 
 use super::model::{PredictionModel, WB, WR};
 
-/// Number of entries of theta = (x_0 (4), u_prev, 1, r).
-pub const NTHETA: usize = 7;
+/// Number of entries of theta = (x_0 (4), u_prev, 1, r, v_prev).
+pub const NTHETA: usize = 8;
 const TH_U: usize = 4;
 const TH_ONE: usize = 5;
 const TH_R: usize = 6;
+const TH_W: usize = 7;
+
+/// The WOB input of the QP (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WobDesign {
+    /// Nominal WOB Wob_0, N (the deviation v is measured from it; also the scale W_s).
+    pub nominal: f64,
+    /// Lowest WOB, N.
+    pub min: f64,
+    /// Highest WOB, N.
+    pub max: f64,
+    /// Largest change of the applied WOB per sample, rate·Ts, N.
+    pub step: f64,
+    /// Weight q_w on the WOB deviation from the nominal.
+    pub q_wob: f64,
+    /// Weight r_w on WOB moves.
+    pub r_wob: f64,
+}
 
 /// Clarabel settings exposed to controller files.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -47,7 +75,7 @@ pub struct SolverOptions {
 
 impl Default for SolverOptions {
     fn default() -> Self {
-        Self { tol_gap_abs: 1e-6, tol_gap_rel: 1e-6, tol_feas: 1e-6, max_iter: 50, time_limit: 0.01 }
+        Self { tol_gap_abs: 1e-6, tol_gap_rel: 1e-6, tol_feas: 1e-6, max_iter: 50, time_limit: 1.0 }
     }
 }
 
@@ -82,6 +110,8 @@ pub struct QpDesign {
     pub input_scale: f64,
     /// Solver options.
     pub solver: SolverOptions,
+    /// WOB as a second input (None: torque only).
+    pub wob: Option<WobDesign>,
 }
 
 impl QpDesign {
@@ -177,8 +207,12 @@ pub struct Qp {
     starts: Vec<usize>,
     /// Hessian of the moves, 2 (Theta' W Theta + R) (M x M) (for tests).
     pub hessian: DMatrix<f64>,
-    /// q = G theta (rows 0..M; the slack entry is constant).
+    /// q = G theta (rows 0..M; the slack entry is constant), unscaled (for tests).
     pub g: DMatrix<f64>,
+    /// G of the scaled problem Clarabel solves.
+    g_s: DMatrix<f64>,
+    /// Variable scales d (v = d v').
+    dcol: Vec<f64>,
     k_b: DMatrix<f64>,
     b0: DVector<f64>,
     q_buf: Vec<f64>,
@@ -243,38 +277,53 @@ impl Qp {
     pub fn new(model: &PredictionModel, design: QpDesign) -> Self {
         let n = design.horizon();
         let m = design.blocks.len();
+        let nin = if design.wob.is_some() { 2 } else { 1 };
+        let nm = nin * m; // move variables
         let mut starts = Vec::with_capacity(m);
         let mut acc = 0;
         for &b in &design.blocks {
             starts.push(acc);
             acc += b;
         }
-        // Predictions: x_i = S_i theta + T_i Delta, i = 1..N.
+        // Predictions: x_i = S_i theta + T_i (Delta, Omega), i = 1..N.
         let mut s_th = SMatrix::<f64, 4, NTHETA>::zeros();
         s_th.fixed_view_mut::<4, 4>(0, 0).copy_from(&nalgebra::Matrix4::identity());
-        let mut s_dl = DMatrix::<f64>::zeros(4, m);
+        let mut s_dl = DMatrix::<f64>::zeros(4, nm);
         let mut pred_f = DMatrix::zeros(2 * n, NTHETA);
-        let mut pred_theta = DMatrix::zeros(2 * n, m);
+        let mut pred_theta = DMatrix::zeros(2 * n, nm);
         let mut active = RowDVector::<f64>::zeros(m);
+        // WOB-level rows: v_i = v_prev + active_i . Omega (for the q_w cost)
+        let mut wob_rows = DMatrix::<f64>::zeros(n, m);
         let mut blk = 0;
         let bv: Vector4<f64> = model.b;
+        let bw: Vector4<f64> = model.bw;
+        let a_dyn = DMatrix::from_column_slice(4, 4, model.a.as_slice());
         for i in 0..n {
             while blk < m && starts[blk] <= i {
                 active[blk] = 1.0;
                 blk += 1;
             }
-            // x_{i+1} = A x_i + B u_i + e, u_i = u_prev + active . Delta
+            for j in 0..m {
+                wob_rows[(i, j)] = active[j];
+            }
+            // x_{i+1} = A x_i + B u_i + B_w v_i + e, u_i = u_prev + active . Delta
             let mut next_th = model.a * s_th;
             for r in 0..4 {
                 next_th[(r, TH_U)] += bv[r];
                 next_th[(r, TH_ONE)] += model.e[r];
+                if nin == 2 {
+                    next_th[(r, TH_W)] += bw[r];
+                }
             }
             s_th = next_th;
-            let mut next_dl = DMatrix::<f64>::zeros(4, m);
-            next_dl.gemm(1.0, &DMatrix::from_column_slice(4, 4, model.a.as_slice()), &s_dl, 0.0);
+            let mut next_dl = DMatrix::<f64>::zeros(4, nm);
+            next_dl.gemm(1.0, &a_dyn, &s_dl, 0.0);
             for r in 0..4 {
                 for j in 0..m {
                     next_dl[(r, j)] += bv[r] * active[j];
+                    if nin == 2 {
+                        next_dl[(r, m + j)] += bw[r] * active[j];
+                    }
                 }
             }
             s_dl = next_dl;
@@ -283,7 +332,7 @@ impl Qp {
                     pred_f[(2 * i + o, c)] = s_th[(row, c)];
                 }
                 pred_f[(2 * i + o, TH_R)] = 0.0;
-                for j in 0..m {
+                for j in 0..nm {
                     pred_theta[(2 * i + o, j)] = s_dl[(row, j)];
                 }
             }
@@ -306,52 +355,114 @@ impl Qp {
         for j in 0..m {
             hessian[(j, j)] += 2.0 * design.r_move / us2;
         }
+        let mut g = wt.transpose() * &f_err * 2.0;
+        if let Some(w) = &design.wob {
+            let wsc2 = w.nominal.powi(2);
+            let qw = 2.0 * w.q_wob / (n as f64 * wsc2);
+            let hw = wob_rows.transpose() * &wob_rows * qw;
+            for a in 0..m {
+                for b in 0..m {
+                    hessian[(m + a, m + b)] += hw[(a, b)];
+                }
+                hessian[(m + a, m + a)] += 2.0 * w.r_wob / wsc2;
+                // q_w (1/N) sum_i (v_prev + a_i Omega)^2: linear term 2 q_w/N sum_i a_i v_prev
+                let col: f64 = (0..n).map(|i| wob_rows[(i, a)]).sum();
+                g[(m + a, TH_W)] += qw * col;
+            }
+        }
         let hessian = (&hessian + hessian.transpose()) * 0.5;
-        let g = wt.transpose() * &f_err * 2.0;
 
         // Constraints.
         let soft: Vec<usize> = (1..=design.soft_points.max(1))
             .map(|j| ((j as f64 * n as f64 / design.soft_points.max(1) as f64).round() as usize).clamp(1, n))
             .collect();
-        let rows = 4 * m + soft.len() + 1;
-        let nv = m + 1;
+        let rows = 4 * nm + soft.len() + 1;
+        let nv = nm + 1;
         let mut a = DMatrix::<f64>::zeros(rows, nv);
         let mut k_b = DMatrix::<f64>::zeros(rows, NTHETA);
         let mut b0 = DVector::<f64>::zeros(rows);
-        for j in 0..m {
-            for l in 0..=j {
-                a[(j, l)] = 1.0; // u_j <= u_max
-                a[(m + j, l)] = -1.0; // -u_j <= -u_min
+        for inp in 0..nin {
+            let (hi, lo, step, th) = match (inp, &design.wob) {
+                (1, Some(w)) => (w.max - w.nominal, w.min - w.nominal, w.step, TH_W),
+                _ => (design.u_max, design.u_min, design.du_step, TH_U),
+            };
+            let base = 4 * m * inp;
+            let col = m * inp;
+            for j in 0..m {
+                for l in 0..=j {
+                    a[(base + j, col + l)] = 1.0; // level_j <= hi
+                    a[(base + m + j, col + l)] = -1.0; // -level_j <= -lo
+                }
+                b0[base + j] = hi;
+                k_b[(base + j, th)] = -1.0;
+                b0[base + m + j] = -lo;
+                k_b[(base + m + j, th)] = 1.0;
+                a[(base + 2 * m + j, col + j)] = 1.0;
+                b0[base + 2 * m + j] = step;
+                a[(base + 3 * m + j, col + j)] = -1.0;
+                b0[base + 3 * m + j] = step;
             }
-            b0[j] = design.u_max;
-            k_b[(j, TH_U)] = -1.0;
-            b0[m + j] = -design.u_min;
-            k_b[(m + j, TH_U)] = 1.0;
-            a[(2 * m + j, j)] = 1.0;
-            b0[2 * m + j] = design.du_step;
-            a[(3 * m + j, j)] = -1.0;
-            b0[3 * m + j] = design.du_step;
         }
         for (r, &i) in soft.iter().enumerate() {
-            let row = 4 * m + r;
+            let row = 4 * nm + r;
             let pr = 2 * (i - 1) + 1;
-            for j in 0..m {
+            for j in 0..nm {
                 a[(row, j)] = -pred_theta[(pr, j)];
             }
-            a[(row, m)] = -1.0;
+            a[(row, nm)] = -1.0;
             for c in 0..NTHETA {
                 k_b[(row, c)] = pred_f[(pr, c)];
             }
             k_b[(row, TH_R)] = -design.bit_speed_min_frac;
         }
-        a[(rows - 1, m)] = -1.0;
+        a[(rows - 1, nm)] = -1.0;
 
         let mut p = DMatrix::<f64>::zeros(nv, nv);
-        p.view_mut((0, 0), (m, m)).copy_from(&hessian);
-        p[(m, m)] = 2.0 * design.slack_quadratic / ws2;
+        p.view_mut((0, 0), (nm, nm)).copy_from(&hessian);
+        p[(nm, nm)] = 2.0 * design.slack_quadratic / ws2;
+
+        // Scaling: Clarabel solves for v' = v / d (moves in units of the torque and WOB
+        // scales, slack in units of the speed scale) with the constraint rows divided by
+        // the same scales, so every entry is O(1) at any plant scale (a field-scale plant
+        // otherwise has bounds of 1e4 N·m next to speeds of 1 rad/s and takes twice the
+        // iterations). P' = D P D, q' = D q, A' = R A D, b' = R b; the solution is D v'.
+        let wob_scale = design.wob.map(|w| w.nominal).unwrap_or(1.0);
+        let mut dcol = vec![design.input_scale; nv];
+        dcol[m..nm].fill(wob_scale);
+        dcol[nm] = design.speed_scale;
+        let mut rrow = vec![1.0 / design.speed_scale; rows];
+        rrow[..4 * m].fill(1.0 / design.input_scale);
+        rrow[4 * m..4 * nm].fill(1.0 / wob_scale);
+        let mut p_s = p.clone();
+        for i in 0..nv {
+            for j in 0..nv {
+                p_s[(i, j)] *= dcol[i] * dcol[j];
+            }
+        }
+        let mut a_s = a.clone();
+        for i in 0..rows {
+            for j in 0..nv {
+                a_s[(i, j)] *= rrow[i] * dcol[j];
+            }
+        }
+        let mut g_s = g.clone();
+        for j in 0..nm {
+            for c in 0..NTHETA {
+                g_s[(j, c)] *= dcol[j];
+            }
+        }
+        let mut k_b_s = k_b.clone();
+        let mut b0_s = b0.clone();
+        for i in 0..rows {
+            b0_s[i] *= rrow[i];
+            for c in 0..NTHETA {
+                k_b_s[(i, c)] *= rrow[i];
+            }
+        }
         let mut q_buf = vec![0.0; nv];
-        q_buf[m] = design.slack_linear / design.speed_scale;
-        let b_buf: Vec<f64> = b0.iter().copied().collect();
+        q_buf[nm] = design.slack_linear / design.speed_scale * dcol[nm];
+        let b_buf: Vec<f64> = b0_s.iter().copied().collect();
+        let (p, a, k_b, b0) = (p_s, a_s, k_b_s, b0_s);
         let cones = [SupportedConeT::NonnegativeConeT(rows)];
         let p_csc = to_csc(&p, true);
         let a_csc = to_csc(&a, false);
@@ -366,6 +477,8 @@ impl Qp {
             starts,
             hessian,
             g,
+            g_s,
+            dcol,
             k_b,
             b0,
             q_buf,
@@ -402,9 +515,14 @@ impl Qp {
         }
     }
 
-    /// Number of moves M.
+    /// Number of moves M per input (= blocks).
     pub fn moves(&self) -> usize {
         self.n_moves
+    }
+
+    /// Number of move variables: M (torque only) or 2 M (torque and WOB).
+    pub fn variables(&self) -> usize {
+        self.q_buf.len() - 1
     }
 
     /// Block start indices.
@@ -415,16 +533,24 @@ impl Qp {
     /// Solves for state estimate `x0`, previous input `u_prev`, reference `r`.
     /// On return `moves` holds Delta_1..Delta_M (undefined unless status is Solved).
     pub fn solve(&mut self, x0: &Vector4<f64>, u_prev: f64, r: f64, moves: &mut [f64]) -> SolveInfo {
+        self.solve_wob(x0, u_prev, 0.0, r, moves)
+    }
+
+    /// [`Self::solve`] with the applied WOB deviation `v_prev` = Wob - Wob_0 (N, ignored
+    /// without a WOB input). On return `moves` holds Delta_1..Delta_M then, with a WOB
+    /// input, Omega_1..Omega_M (length [`Self::variables`]).
+    pub fn solve_wob(&mut self, x0: &Vector4<f64>, u_prev: f64, v_prev: f64, r: f64, moves: &mut [f64]) -> SolveInfo {
         let th = &mut self.theta;
         th.fixed_view_mut::<4, 1>(0, 0).copy_from(x0);
         th[TH_U] = u_prev;
         th[TH_ONE] = 1.0;
         th[TH_R] = r;
-        let m = self.n_moves;
+        th[TH_W] = if self.design.wob.is_some() { v_prev } else { 0.0 };
+        let m = self.q_buf.len() - 1;
         for j in 0..m {
             let mut acc = 0.0;
             for c in 0..NTHETA {
-                acc += self.g[(j, c)] * th[c];
+                acc += self.g_s[(j, c)] * th[c];
             }
             self.q_buf[j] = acc;
         }
@@ -447,7 +573,9 @@ impl Qp {
         solver.solve();
         let sol = &solver.solution;
         let k = m.min(moves.len());
-        moves[..k].copy_from_slice(&sol.x[..k]);
-        SolveInfo { status: sol.status, iterations: sol.iterations, slack: sol.x[m].max(0.0), solve_time: sol.solve_time }
+        for (j, mv) in moves[..k].iter_mut().enumerate() {
+            *mv = sol.x[j] * self.dcol[j];
+        }
+        SolveInfo { status: sol.status, iterations: sol.iterations, slack: (sol.x[m] * self.dcol[m]).max(0.0), solve_time: sol.solve_time }
     }
 }

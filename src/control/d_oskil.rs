@@ -1,0 +1,213 @@
+//! `d-oskil`: WOB as a second actuator, after D-OSKIL (Canudas-de-Wit, Rubio & Corchero,
+//! "D-OSKIL: a new mechanism for controlling stick-slip oscillations in oil well
+//! drillstrings", IEEE TCST 16(6), 2008): the bit friction torque is proportional to
+//! the WOB and its velocity weakening is the source of the negative damping, so lower
+//! the WOB when the (estimated) bit speed drops and restore it when the bit runs, while
+//! an ordinary PI loop holds the surface speed.
+//!
+//! # Law
+//! With Omega the speed reference, w_b^ the bit-speed estimate and Wob_0 the nominal WOB:
+//! ```text
+//! Wob_sp = clip( Wob_0 - K_w (Omega - w_b^),  Wob_min,  min(Wob_max, wob_ceiling·Wob_0) )
+//! K_w    = wob_gain · Wob_0 / Omega                          (N per rad/s)
+//! u      = PI(Omega - w_r)                                   (the `pid` core, [speed])
+//! ```
+//! so with `wob_gain = 1` a bit at rest asks for no WOB (the band's minimum) and a bit at
+//! the reference for the nominal; above the reference the WOB may rise to the ceiling
+//! (default 1: never above the nominal). The hoist's lag and rate limit are the
+//! scenario's (`[actuators.wob]`); the set-point is what is commanded.
+//!
+//! # Bit-speed observer
+//! The steady-state Kalman filter of the MPC ([`super::mpc::estimator`]) on the nominal
+//! model from surface speed and surface torque, with the WOB's effect on the bit
+//! friction as a known input (beta = T_c,b/Wob_0, see [`super::mpc::model`]) and an
+//! integrating disturbance for the rest; with `use_bit_speed` the downhole sensor is a
+//! third channel, its delay (from the context) handled by state augmentation.
+//!
+//! Needs a speed reference and `[actuators.wob]` (and the downhole sensor when
+//! `use_bit_speed`).
+
+use serde::Deserialize;
+
+use super::mpc::estimator::Estimator;
+use super::mpc::model::{PredictionModel, WB};
+use super::mpc::{noise_model, EstimatorSpec};
+use super::pid::{slip_torque, PidCore, PidSpec};
+use super::{Command, ControlContext, Controller, Measurement, Requirements, Tick};
+use crate::error::ParamError;
+
+fn d_wob_gain() -> f64 {
+    1.0
+}
+fn d_wob_ceiling() -> f64 {
+    1.0
+}
+fn d_speed() -> PidSpec {
+    PidSpec { bandwidth: Some(1.0), ..PidSpec::default() }
+}
+
+/// `kind = "d-oskil"`. All fields optional; defaults in brackets.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DOskilSpec {
+    /// WOB gain relative to Wob_0/Omega (dimensionless, >= 0) [1].
+    #[serde(default = "d_wob_gain")]
+    pub wob_gain: f64,
+    /// Highest WOB set-point as a multiple of the nominal (>= 1) [1].
+    #[serde(default = "d_wob_ceiling")]
+    pub wob_ceiling: f64,
+    /// Use the downhole bit-speed sensor in the observer [false].
+    #[serde(default)]
+    pub use_bit_speed: bool,
+    /// The surface-speed PI loop (the `pid` fields) [bandwidth = 1].
+    #[serde(default = "d_speed")]
+    pub speed: PidSpec,
+    /// Observer noise levels (as the MPC's `[estimator]`).
+    #[serde(default)]
+    pub estimator: EstimatorSpec,
+}
+
+impl Default for DOskilSpec {
+    fn default() -> Self {
+        Self {
+            wob_gain: d_wob_gain(),
+            wob_ceiling: d_wob_ceiling(),
+            use_bit_speed: false,
+            speed: d_speed(),
+            estimator: EstimatorSpec::default(),
+        }
+    }
+}
+
+impl DOskilSpec {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        ParamError::check("wob_gain", self.wob_gain, self.wob_gain >= 0.0, "must be finite and >= 0")?;
+        ParamError::check("wob_ceiling", self.wob_ceiling, self.wob_ceiling >= 1.0, "must be finite and >= 1")?;
+        self.speed.validate().map_err(|e| ParamError { key: format!("speed.{}", e.key), ..e })?;
+        let e = &self.estimator;
+        let pos = |k: &str, v: f64| ParamError::check(k, v, v > 0.0, "must be finite and > 0");
+        pos("estimator.speed_noise", e.speed_noise)?;
+        pos("estimator.torque_noise", e.torque_noise)?;
+        pos("estimator.bit_speed_noise", e.bit_speed_noise)?;
+        ParamError::check("estimator.process_torque", e.process_torque, e.process_torque >= 0.0, "must be finite and >= 0")?;
+        pos("estimator.disturbance_rate", e.disturbance_rate)?;
+        Ok(())
+    }
+
+    /// Speed reference and the WOB actuator; the bit-speed sensor when `use_bit_speed`.
+    pub fn requires(&self) -> Requirements {
+        Requirements { bit_speed: self.use_bit_speed, speed_ref: true, wob_actuator: true }
+    }
+
+    /// The WOB set-point of the law for bit-speed estimate `w_b`, reference `omega`,
+    /// nominal WOB `wob0` and band `(lo, hi)`, N.
+    pub fn wob_setpoint(&self, w_b: f64, omega: f64, wob0: f64, band: (f64, f64)) -> f64 {
+        let hi = band.1.min(self.wob_ceiling * wob0).max(band.0);
+        if !(w_b.is_finite() && omega > 0.0) {
+            return wob0.clamp(band.0, hi);
+        }
+        let kw = self.wob_gain * wob0 / omega;
+        (wob0 - kw * (omega - w_b)).clamp(band.0, hi)
+    }
+}
+
+/// The D-OSKIL controller.
+pub struct DOskil {
+    name: String,
+    spec: DOskilSpec,
+    ctx: Option<ControlContext>,
+    core: Option<PidCore>,
+    model: Option<PredictionModel>,
+    estimator: Option<Estimator>,
+    y: [f64; 3],
+    last_estimate: f64,
+}
+
+impl std::fmt::Debug for DOskil {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DOskil").field("name", &self.name).field("spec", &self.spec).finish()
+    }
+}
+
+impl DOskil {
+    /// A controller from its spec (built for a plant on [`Controller::reset`]).
+    pub fn new(name: &str, spec: DOskilSpec) -> Self {
+        Self { name: name.to_string(), spec, ctx: None, core: None, model: None, estimator: None, y: [0.0; 3], last_estimate: f64::NAN }
+    }
+
+    /// The bit-speed estimate of the last update, rad/s (NaN before the first).
+    pub fn bit_speed_estimate(&self) -> f64 {
+        self.last_estimate
+    }
+
+    /// The observer (after reset).
+    pub fn estimator(&self) -> Option<&Estimator> {
+        self.estimator.as_ref()
+    }
+}
+
+impl Controller for DOskil {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn reset(&mut self, ctx: &ControlContext) {
+        let r = ctx.speed_ref.filter(|r| *r > 0.0).unwrap_or(1.0);
+        let mut model = PredictionModel::from_context(ctx, r);
+        if ctx.wob > 0.0 {
+            model = model.with_wob_gain(ctx.bit_friction.1 / ctx.wob);
+        }
+        let delay = self.spec.use_bit_speed.then(|| (ctx.bit_speed_delay.unwrap_or(0.0) / ctx.sample_time).round() as usize);
+        self.estimator = Some(Estimator::new(&model, &noise_model(&self.spec.estimator, ctx), delay));
+        self.model = Some(model);
+        self.core = Some(self.spec.speed.core(ctx));
+        self.ctx = Some(ctx.clone());
+        self.last_estimate = f64::NAN;
+    }
+
+    fn update(&mut self, tick: Tick, y: &Measurement) -> Command {
+        let (Some(ctx), Some(core), Some(model), Some(est)) = (self.ctx.as_ref(), self.core.as_mut(), self.model.as_ref(), self.estimator.as_mut())
+        else {
+            return Command::torque(0.0);
+        };
+        let r = tick.speed_ref.or(ctx.speed_ref).unwrap_or(0.0);
+        let k_m = ctx.plant.k_m;
+        let u_prev = y.motor_torque / k_m;
+        let v_prev = if y.wob.is_finite() { y.wob - ctx.wob } else { 0.0 };
+        // Observer.
+        self.y[0] = y.surface_speed;
+        self.y[1] = y.surface_torque;
+        let ny = est.outputs();
+        if ny == 3 {
+            self.y[2] = y.bit_speed.unwrap_or(y.surface_speed);
+        }
+        let finite = self.y[..ny].iter().all(|v| v.is_finite()) && u_prev.is_finite();
+        if est.is_initialised() {
+            if finite {
+                est.update_wob(u_prev, v_prev, &self.y[..ny]);
+            } else if u_prev.is_finite() {
+                est.predict_wob(u_prev, v_prev);
+            }
+        } else if finite {
+            est.initialise(model, &self.y[..ny]);
+        }
+        let w_b = if est.is_initialised() { est.state()[WB] } else { y.surface_speed };
+        self.last_estimate = w_b;
+        // WOB law.
+        let band = ctx.wob_actuator.map(|a| (a.min, a.max)).unwrap_or((ctx.wob, ctx.wob));
+        let wob = self.spec.wob_setpoint(w_b, r, ctx.wob, band);
+        // Surface-speed PI with the slip-torque feed-forward at the commanded WOB (the
+        // bit's Coulomb level scales with the WOB).
+        let ff = if self.spec.speed.feed_forward.unwrap_or(true) {
+            slip_torque(ctx, r) + (wob - ctx.wob) * model.wob_gain * r.signum()
+        } else {
+            0.0
+        };
+        let u_applied = if u_prev.is_finite() { u_prev } else { 0.0 };
+        let w = if y.surface_speed.is_finite() { y.surface_speed } else { r };
+        let u = core.step(r - w, w, ff, u_applied);
+        let u = if u.is_finite() { u } else { u_applied };
+        Command { u, wob: Some(if wob.is_finite() { wob } else { ctx.wob }) }
+    }
+}
