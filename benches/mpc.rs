@@ -85,10 +85,13 @@ fn main() {
     let replay_only = std::env::args().any(|a| a == "--replay-only");
     let seqs = [record("lab-coulomb-speed12", 100.0), record("field-exp-speed3", 150.0)];
     for s in &seqs {
-        let mut mpc = Mpc::new("mpc", match &s.controller {
-            stickslip::control::ControllerSpec::Mpc(m) => m.clone(),
-            _ => unreachable!(),
-        });
+        let mut mpc = Mpc::new(
+            "mpc",
+            match &s.controller {
+                stickslip::control::ControllerSpec::Mpc(m) => m.clone(),
+                _ => unreachable!(),
+            },
+        );
         mpc.reset(&s.ctx);
         for (tick, y) in &s.seq {
             mpc.update(*tick, y);

@@ -33,12 +33,7 @@ fn bench(c: &mut Criterion) {
         });
     }
     g.sample_size(10);
-    let spec = load(&[
-        "sim.solver=fixed-step",
-        "sim.step=2e-5",
-        "friction.bit.D_v=1e-2",
-        "friction.rotary.D_v=1e-2",
-    ]);
+    let spec = load(&["sim.solver=fixed-step", "sim.step=2e-5", "friction.bit.D_v=1e-2", "friction.rotary.D_v=1e-2"]);
     g.bench_function("fixed-step RK4 h=2e-5 D_v=1e-2", |b| {
         b.iter(|| {
             let mut ctrl = spec.controller.build("open-loop");

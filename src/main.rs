@@ -8,9 +8,9 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use stickslip::analysis::{self, AnalysisError, GridAxis};
 use stickslip::error::{Error, InputError};
+use stickslip::plant::linear;
 use stickslip::report::bench::{self, BenchConfig};
 use stickslip::report::paper::{self, PaperConfig};
-use stickslip::plant::linear;
 use stickslip::report::{self, write_atomic};
 use stickslip::runner::{self, ControllerChoice};
 use stickslip::scenario::{load_controller, ScenarioSpec};
@@ -179,7 +179,9 @@ fn main() -> ExitCode {
 
 fn dispatch(cli: Cli) -> Result<(), Failure> {
     match cli.cmd {
-        Cmd::Run { scenario, controller, set, out, json } => cmd_run(&scenario, controller.as_deref(), &set, out.as_deref(), json),
+        Cmd::Run { scenario, controller, set, out, json } => {
+            cmd_run(&scenario, controller.as_deref(), &set, out.as_deref(), json)
+        }
         Cmd::Equilibrium { scenario, set, u } => cmd_equilibrium(&scenario, &set, u),
         Cmd::Bench { scenarios, controllers, out, jobs } => cmd_bench(scenarios, controllers, out, jobs),
         Cmd::Stability { scenario, omega, wob, out } => cmd_stability(&scenario, &omega, &wob, &out),
@@ -191,7 +193,13 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
     }
 }
 
-fn cmd_run(scenario: &Path, controller: Option<&Path>, set: &[String], out: Option<&Path>, json: bool) -> Result<(), Failure> {
+fn cmd_run(
+    scenario: &Path,
+    controller: Option<&Path>,
+    set: &[String],
+    out: Option<&Path>,
+    json: bool,
+) -> Result<(), Failure> {
     let spec = ScenarioSpec::load(scenario, set)?;
     let choice = match controller {
         Some(p) => {
@@ -240,7 +248,12 @@ fn cmd_equilibrium(scenario: &Path, set: &[String], u: Option<f64>) -> Result<()
     Ok(())
 }
 
-fn cmd_bench(scenarios: Vec<PathBuf>, controllers: Vec<PathBuf>, out: PathBuf, jobs: Option<usize>) -> Result<(), Failure> {
+fn cmd_bench(
+    scenarios: Vec<PathBuf>,
+    controllers: Vec<PathBuf>,
+    out: PathBuf,
+    jobs: Option<usize>,
+) -> Result<(), Failure> {
     if jobs == Some(0) {
         return Err(InputError::key("--jobs", "jobs", "must be >= 1").into());
     }
@@ -286,13 +299,21 @@ fn cmd_sweep(
     jobs: Option<usize>,
 ) -> Result<(), Failure> {
     let axes = grid.iter().map(|g| analysis::parse_grid(g)).collect::<Result<Vec<_>, _>>()?;
-    if !bench::COLUMNS.contains(&metric) || bench::TIMING_KEYS.contains(&metric) || ["scenario", "controller", "status", "reason", "warnings"].contains(&metric) {
+    if !bench::COLUMNS.contains(&metric)
+        || bench::TIMING_KEYS.contains(&metric)
+        || ["scenario", "controller", "status", "reason", "warnings"].contains(&metric)
+    {
         let allowed: Vec<&str> = bench::COLUMNS
             .iter()
             .copied()
-            .filter(|c| !["scenario", "controller", "status", "reason", "warnings"].contains(c) && !bench::TIMING_KEYS.contains(c))
+            .filter(|c| {
+                !["scenario", "controller", "status", "reason", "warnings"].contains(c)
+                    && !bench::TIMING_KEYS.contains(c)
+            })
             .collect();
-        return Err(InputError::key("--metric", metric, format!("unknown metric; allowed: {}", allowed.join(", "))).into());
+        return Err(
+            InputError::key("--metric", metric, format!("unknown metric; allowed: {}", allowed.join(", "))).into()
+        );
     }
     let shard = match shard {
         Some(s) => Some(analysis::parse_shard(s)?),
@@ -337,8 +358,15 @@ fn cmd_report(out: &Path, paper_only: bool) -> Result<(), Failure> {
 }
 
 fn print_bench(r: &bench::BenchReport, out: &Path) {
-    let suppressed = r.rows.iter().filter(|row| matches!(&row.outcome, bench::Outcome::Ok(s) if s.metrics.suppressed)).count();
-    println!("{} runs ({} suppress stick-slip) in {:.2} s wall; wrote {}", r.rows.len(), suppressed, r.wall_seconds, out.display());
+    let suppressed =
+        r.rows.iter().filter(|row| matches!(&row.outcome, bench::Outcome::Ok(s) if s.metrics.suppressed)).count();
+    println!(
+        "{} runs ({} suppress stick-slip) in {:.2} s wall; wrote {}",
+        r.rows.len(),
+        suppressed,
+        r.wall_seconds,
+        out.display()
+    );
     if let Some((s, c, w)) = r.slowest() {
         println!("slowest pair: {s} x {c}, {w:.3} s");
     }

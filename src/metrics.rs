@@ -294,11 +294,8 @@ pub fn compute(trace: &Trace, window: (f64, f64)) -> Result<Metrics, MetricsErro
             onsets.push(ts[i]);
         }
     }
-    let stick_slip_period = if onsets.len() >= 2 {
-        Some((onsets[onsets.len() - 1] - onsets[0]) / (onsets.len() - 1) as f64)
-    } else {
-        None
-    };
+    let stick_slip_period =
+        if onsets.len() >= 2 { Some((onsets[onsets.len() - 1] - onsets[0]) / (onsets.len() - 1) as f64) } else { None };
     let stick_slip_frequency = stick_slip_period.filter(|&p| p > 0.0).map(|p| 1.0 / p);
 
     // Exact differences of integrated columns.
@@ -312,13 +309,9 @@ pub fn compute(trace: &Trace, window: (f64, f64)) -> Result<Metrics, MetricsErro
     let (bit_speed_max, bit_speed_min) = extrema(trace, &trace.w_b, &sp);
     let (surface_speed_max, surface_speed_min) = extrema(trace, &trace.w_r, &sp);
 
-    let speed_ratio =
-        if bit_sticks || bit_speed_min <= 0.0 { None } else { Some(bit_speed_max / bit_speed_min) };
-    let ssi = if bit_speed_mean > 0.0 {
-        (bit_speed_max - bit_speed_min) / (2.0 * bit_speed_mean)
-    } else {
-        f64::INFINITY
-    };
+    let speed_ratio = if bit_sticks || bit_speed_min <= 0.0 { None } else { Some(bit_speed_max / bit_speed_min) };
+    let ssi =
+        if bit_speed_mean > 0.0 { (bit_speed_max - bit_speed_min) / (2.0 * bit_speed_mean) } else { f64::INFINITY };
     let suppressed = !bit_sticks && ssi <= SUPPRESSION_SSI;
 
     Ok(Metrics {
@@ -367,14 +360,7 @@ pub fn energy_balance(trace: &Trace, params: &PlantParams, window: (f64, f64)) -
         (Some(&a), Some(&b)) => (a, b),
         _ => {
             let n = f64::NAN;
-            return EnergyBalance {
-                input: n,
-                stored_change: n,
-                viscous: n,
-                friction: n,
-                residual: n,
-                relative: n,
-            };
+            return EnergyBalance { input: n, stored_change: n, viscous: n, friction: n, residual: n, relative: n };
         }
     };
     let clip = |t: f64| snap(ts, t).clamp(start, end);
@@ -386,16 +372,9 @@ pub fn energy_balance(trace: &Trace, params: &PlantParams, window: (f64, f64)) -
 fn balance_between(trace: &Trace, params: &PlantParams, t0: f64, t1: f64) -> EnergyBalance {
     let ts = &trace.t;
     let diff = |col: &[f64]| at(ts, col, t1) - at(ts, col, t0);
-    let state = |t: f64| {
-        [
-            at(ts, &trace.phi_r, t),
-            at(ts, &trace.w_r, t),
-            at(ts, &trace.phi_b, t),
-            at(ts, &trace.w_b, t),
-        ]
-    };
-    let stored_change = Drillstring::stored_energy(params, &state(t1))
-        - Drillstring::stored_energy(params, &state(t0));
+    let state =
+        |t: f64| [at(ts, &trace.phi_r, t), at(ts, &trace.w_r, t), at(ts, &trace.phi_b, t), at(ts, &trace.w_b, t)];
+    let stored_change = Drillstring::stored_energy(params, &state(t1)) - Drillstring::stored_energy(params, &state(t0));
     let input = diff(&trace.e_in);
     let viscous = diff(&trace.e_visc);
     let friction = diff(&trace.e_fric);

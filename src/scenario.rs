@@ -189,8 +189,7 @@ impl SimSpec {
 
     /// Number of fixed steps per sample interval (fixed-step solver), >= 1.
     pub fn steps_per_sample(&self) -> Option<u64> {
-        self.step
-            .map(|h| ((self.sample_time / h).round() as u64).max(1))
+        self.step.map(|h| ((self.sample_time / h).round() as u64).max(1))
     }
 }
 
@@ -207,11 +206,7 @@ pub struct ActuatorLimits {
 
 impl Default for ActuatorLimits {
     fn default() -> Self {
-        Self {
-            u_min: f64::NEG_INFINITY,
-            u_max: f64::INFINITY,
-            du_max: f64::INFINITY,
-        }
+        Self { u_min: f64::NEG_INFINITY, u_max: f64::INFINITY, du_max: f64::INFINITY }
     }
 }
 
@@ -269,12 +264,7 @@ pub struct SensorSpec {
 
 impl Default for SensorSpec {
     fn default() -> Self {
-        Self {
-            bit_speed: None,
-            surface_speed_noise_std: 0.0,
-            surface_torque_noise_std: 0.0,
-            seed: 0,
-        }
+        Self { bit_speed: None, surface_speed_noise_std: 0.0, surface_torque_noise_std: 0.0, seed: 0 }
     }
 }
 
@@ -316,36 +306,19 @@ const TOP_KEYS: &[&str] = &[
     "initial",
     "nominal",
 ];
-const SIM_KEYS: &[&str] = &[
-    "duration",
-    "sample_time",
-    "window",
-    "solver",
-    "step",
-    "rtol",
-    "atol",
-];
-const PLANT_KEYS: &[&str] = &[
-    "J_r", "J_b", "k", "c", "c_r", "c_b", "k_m", "u_min", "u_max", "du_max",
-];
+const SIM_KEYS: &[&str] = &["duration", "sample_time", "window", "solver", "step", "rtol", "atol"];
+const PLANT_KEYS: &[&str] = &["J_r", "J_b", "k", "c", "c_r", "c_b", "k_m", "u_min", "u_max", "du_max"];
 const FRICTION_KEYS: &[&str] = &["rotary", "bit"];
 const ROTARY_KEYS: &[&str] = &["law", "T_s", "T_c", "gamma", "D_v"];
 const BIT_KEYS: &[&str] = &["law", "mu_s", "mu_c", "R_b", "gamma", "D_v"];
 const OPERATION_KEYS: &[&str] = &["wob", "speed_ref", "steps"];
 const STEP_KEYS: &[&str] = &["at", "wob", "mu_s", "mu_c", "speed_ref"];
-const SENSOR_KEYS: &[&str] = &[
-    "bit_speed",
-    "surface_speed_noise_std",
-    "surface_torque_noise_std",
-    "seed",
-];
+const SENSOR_KEYS: &[&str] = &["bit_speed", "surface_speed_noise_std", "surface_torque_noise_std", "seed"];
 const BIT_SENSOR_KEYS: &[&str] = &["delay", "noise_std"];
 const ACTUATORS_KEYS: &[&str] = &["wob"];
 const WOB_ACT_KEYS: &[&str] = &["time_constant", "rate_limit", "min", "max"];
 const INITIAL_KEYS: &[&str] = &["phi_r", "w_r", "phi_b", "w_b"];
-const NOMINAL_KEYS: &[&str] = &[
-    "J_r", "J_b", "k", "c", "c_r", "c_b", "k_m", "T_s_r", "T_c_r", "mu_s", "mu_c",
-];
+const NOMINAL_KEYS: &[&str] = &["J_r", "J_b", "k", "c", "c_r", "c_b", "k_m", "T_s_r", "T_c_r", "mu_s", "mu_c"];
 const LAWS: &[&str] = &["coulomb", "quotient", "exponential"];
 const SOLVERS: &[&str] = &["event", "fixed-step"];
 
@@ -356,18 +329,13 @@ impl ScenarioSpec {
     /// Reads, parses and validates a scenario file, applying `--set KEY=VALUE` overrides.
     pub fn load(path: &Path, overrides: &[String]) -> Result<ScenarioSpec, InputError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| {
-            InputError::file(file.clone(), format!("cannot read scenario file: {e}"))
-        })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| InputError::file(file.clone(), format!("cannot read scenario file: {e}")))?;
         Self::from_toml_str(&text, &file, overrides)
     }
 
     /// Parses and validates scenario text; `file` is used in messages and stored in the spec.
-    pub fn from_toml_str(
-        text: &str,
-        file: &str,
-        overrides: &[String],
-    ) -> Result<ScenarioSpec, InputError> {
+    pub fn from_toml_str(text: &str, file: &str, overrides: &[String]) -> Result<ScenarioSpec, InputError> {
         let mut root = parse_table(text, file)?;
         let index = LineIndex::build(text);
         let original = (!overrides.is_empty()).then(|| root.clone());
@@ -384,8 +352,7 @@ impl ScenarioSpec {
         };
         let spec = build_scenario(&root, file).map_err(finish)?;
         spec.validate().map_err(finish)?;
-        spec.check_requirements(&spec.controller, file)
-            .map_err(finish)?;
+        spec.check_requirements(&spec.controller, file).map_err(finish)?;
         Ok(spec)
     }
 
@@ -402,13 +369,8 @@ impl ScenarioSpec {
 
         // [sim]
         let s = &self.sim;
-        ParamError::check(
-            "duration",
-            s.duration,
-            s.duration > 0.0,
-            "must be finite and > 0",
-        )
-        .map_err(|e| pe(e, "sim"))?;
+        ParamError::check("duration", s.duration, s.duration > 0.0, "must be finite and > 0")
+            .map_err(|e| pe(e, "sim"))?;
         ParamError::check(
             "sample_time",
             s.sample_time,
@@ -429,10 +391,7 @@ impl ScenarioSpec {
         if !(t0.is_finite() && t1.is_finite() && t0 >= 0.0 && t0 < t1 && t1 <= s.duration) {
             return Err(ke(
                 "sim.window",
-                format!(
-                    "[{t0}, {t1}] must satisfy 0 <= t_start < t_end <= sim.duration = {}",
-                    s.duration
-                ),
+                format!("[{t0}, {t1}] must satisfy 0 <= t_start < t_end <= sim.duration = {}", s.duration),
             ));
         }
         let k0 = (t0 / s.sample_time - 1e-9).ceil();
@@ -440,46 +399,34 @@ impl ScenarioSpec {
         if k1 - k0 < 1.0 {
             return Err(ke(
                 "sim.window",
-                format!(
-                    "[{t0}, {t1}] must contain at least 2 sample instants (sample_time = {})",
-                    s.sample_time
-                ),
+                format!("[{t0}, {t1}] must contain at least 2 sample instants (sample_time = {})", s.sample_time),
             ));
         }
         for (key, v) in [("rtol", s.rtol), ("atol", s.atol)] {
-            ParamError::check(key, v, v > 0.0 && v <= 1e-2, "must be in (0, 1e-2]")
-                .map_err(|e| pe(e, "sim"))?;
+            ParamError::check(key, v, v > 0.0 && v <= 1e-2, "must be in (0, 1e-2]").map_err(|e| pe(e, "sim"))?;
         }
         if let Some(h) = s.step {
-            ParamError::check(
-                "step",
-                h,
-                h > 0.0 && h <= s.sample_time,
-                "must be finite, > 0 and <= sim.sample_time",
-            )
-            .map_err(|e| pe(e, "sim"))?;
+            ParamError::check("step", h, h > 0.0 && h <= s.sample_time, "must be finite, > 0 and <= sim.sample_time")
+                .map_err(|e| pe(e, "sim"))?;
         }
         if s.solver == SolverKind::FixedStep {
             let Some(h) = s.step else {
-                return Err(ke(
-                    "sim.step",
-                    "missing required key: solver = \"fixed-step\" needs a step (s)".into(),
-                ));
+                return Err(ke("sim.step", "missing required key: solver = \"fixed-step\" needs a step (s)".into()));
             };
             let ratio = s.sample_time / h;
             if (ratio - ratio.round()).abs() > 1e-9 * ratio {
                 return Err(ke(
                     "sim.step",
-                    format!("sample_time = {} must be an integer multiple of step = {h} (ratio {ratio})", s.sample_time),
+                    format!(
+                        "sample_time = {} must be an integer multiple of step = {h} (ratio {ratio})",
+                        s.sample_time
+                    ),
                 ));
             }
             if s.duration / h > MAX_FIXED_STEPS {
                 return Err(ke(
                     "sim.step",
-                    format!(
-                        "duration / step = {:e} steps; at most {MAX_FIXED_STEPS:e} allowed",
-                        s.duration / h
-                    ),
+                    format!("duration / step = {:e} steps; at most {MAX_FIXED_STEPS:e} allowed", s.duration / h),
                 ));
             }
         }
@@ -488,47 +435,25 @@ impl ScenarioSpec {
         self.plant.validate().map_err(|e| pe(e, "plant"))?;
         let a = &self.actuator;
         if a.u_min.is_nan() || a.u_min == f64::INFINITY {
-            return Err(ke(
-                "plant.u_min",
-                format!(
-                    "must be a finite number (got {}); omit it for no limit",
-                    a.u_min
-                ),
-            ));
+            return Err(ke("plant.u_min", format!("must be a finite number (got {}); omit it for no limit", a.u_min)));
         }
         if a.u_max.is_nan() || a.u_max == f64::NEG_INFINITY {
-            return Err(ke(
-                "plant.u_max",
-                format!(
-                    "must be a finite number (got {}); omit it for no limit",
-                    a.u_max
-                ),
-            ));
+            return Err(ke("plant.u_max", format!("must be a finite number (got {}); omit it for no limit", a.u_max)));
         }
         if a.u_min >= a.u_max {
-            return Err(ke(
-                "plant.u_max",
-                format!("must be > plant.u_min = {} (got {})", a.u_min, a.u_max),
-            ));
+            return Err(ke("plant.u_max", format!("must be > plant.u_min = {} (got {})", a.u_min, a.u_max)));
         }
         if a.du_max.is_nan() || a.du_max <= 0.0 {
-            return Err(ke(
-                "plant.du_max",
-                format!("must be > 0, input units per second (got {})", a.du_max),
-            ));
+            return Err(ke("plant.du_max", format!("must be > 0, input units per second (got {})", a.du_max)));
         }
 
         // [friction]
-        self.rotary
-            .validate()
-            .map_err(|e| pe(e, "friction.rotary"))?;
+        self.rotary.validate().map_err(|e| pe(e, "friction.rotary"))?;
         self.bit.validate().map_err(|e| pe(e, "friction.bit"))?;
 
         // [nominal] (true values already valid, so a failure involves a nominal key)
         let n = &self.nominal;
-        self.nominal_plant()
-            .validate()
-            .map_err(|e| pe(e, "nominal"))?;
+        self.nominal_plant().validate().map_err(|e| pe(e, "nominal"))?;
         if let Err(e) = self.nominal_rotary().validate() {
             // Friction names T_s / T_c; blame the nominal key that was given.
             let key = match (e.key.as_str(), n.t_s_r.is_some(), n.t_c_r.is_some()) {
@@ -566,8 +491,7 @@ impl ScenarioSpec {
 
         // [operation]
         let op = &self.operation;
-        ParamError::check("wob", op.wob, op.wob > 0.0, "must be finite and > 0 (N)")
-            .map_err(|e| pe(e, "operation"))?;
+        ParamError::check("wob", op.wob, op.wob > 0.0, "must be finite and > 0 (N)").map_err(|e| pe(e, "operation"))?;
         if let Some(r) = op.speed_ref {
             ParamError::check("speed_ref", r, r > 0.0, "must be finite and > 0 (rad/s)")
                 .map_err(|e| pe(e, "operation"))?;
@@ -576,34 +500,23 @@ impl ScenarioSpec {
         let mut prev_at = f64::NEG_INFINITY;
         for (i, st) in op.steps.iter().enumerate() {
             let table = format!("operation.steps[{i}]");
-            ParamError::check(
-                "at",
-                st.at,
-                st.at >= 0.0 && st.at < s.duration,
-                "must be in [0, sim.duration)",
-            )
-            .map_err(|e| pe(e, &table))?;
+            ParamError::check("at", st.at, st.at >= 0.0 && st.at < s.duration, "must be in [0, sim.duration)")
+                .map_err(|e| pe(e, &table))?;
             if st.at <= prev_at {
                 return Err(ke(
                     &format!("{table}.at"),
-                    format!(
-                        "steps must be strictly increasing in `at` (got {} after {prev_at})",
-                        st.at
-                    ),
+                    format!("steps must be strictly increasing in `at` (got {} after {prev_at})", st.at),
                 ));
             }
             prev_at = st.at;
-            if st.wob.is_none() && st.mu_s.is_none() && st.mu_c.is_none() && st.speed_ref.is_none()
-            {
+            if st.wob.is_none() && st.mu_s.is_none() && st.mu_c.is_none() && st.speed_ref.is_none() {
                 return Err(ke(
                     &table,
-                    "a step must set at least one of wob, mu_s, mu_c, speed_ref besides `at`"
-                        .into(),
+                    "a step must set at least one of wob, mu_s, mu_c, speed_ref besides `at`".into(),
                 ));
             }
             if let Some(w) = st.wob {
-                ParamError::check("wob", w, w > 0.0, "must be finite and > 0 (N)")
-                    .map_err(|e| pe(e, &table))?;
+                ParamError::check("wob", w, w > 0.0, "must be finite and > 0 (N)").map_err(|e| pe(e, &table))?;
             }
             if let Some(r) = st.speed_ref {
                 ParamError::check("speed_ref", r, r > 0.0, "must be finite and > 0 (rad/s)")
@@ -624,10 +537,7 @@ impl ScenarioSpec {
                 };
                 return Err(ke(
                     &format!("{table}.{key}"),
-                    format!(
-                        "after this step mu_s = {}, mu_c = {}: {} {}",
-                        bit.mu_s, bit.mu_c, e.key, e.rule
-                    ),
+                    format!("after this step mu_s = {}, mu_c = {}: {} {}", bit.mu_s, bit.mu_c, e.key, e.rule),
                 ));
             }
         }
@@ -635,75 +545,42 @@ impl ScenarioSpec {
         // [sensors]
         let sn = &self.sensors;
         if let Some(b) = sn.bit_speed {
-            ParamError::check(
-                "delay",
-                b.delay,
-                b.delay >= 0.0,
-                "must be finite and >= 0 (s)",
-            )
-            .map_err(|e| pe(e, "sensors.bit_speed"))?;
-            ParamError::check(
-                "noise_std",
-                b.noise_std,
-                b.noise_std >= 0.0,
-                "must be finite and >= 0 (rad/s)",
-            )
-            .map_err(|e| pe(e, "sensors.bit_speed"))?;
+            ParamError::check("delay", b.delay, b.delay >= 0.0, "must be finite and >= 0 (s)")
+                .map_err(|e| pe(e, "sensors.bit_speed"))?;
+            ParamError::check("noise_std", b.noise_std, b.noise_std >= 0.0, "must be finite and >= 0 (rad/s)")
+                .map_err(|e| pe(e, "sensors.bit_speed"))?;
         }
         for (key, v) in [
             ("surface_speed_noise_std", sn.surface_speed_noise_std),
             ("surface_torque_noise_std", sn.surface_torque_noise_std),
         ] {
-            ParamError::check(key, v, v >= 0.0, "must be finite and >= 0")
-                .map_err(|e| pe(e, "sensors"))?;
+            ParamError::check(key, v, v >= 0.0, "must be finite and >= 0").map_err(|e| pe(e, "sensors"))?;
         }
 
         // [actuators.wob]
         if let Some(w) = &self.wob_actuator {
             let t = "actuators.wob";
-            ParamError::check(
-                "time_constant",
-                w.time_constant,
-                w.time_constant > 0.0,
-                "must be finite and > 0 (s)",
-            )
-            .map_err(|e| pe(e, t))?;
-            ParamError::check(
-                "rate_limit",
-                w.rate_limit,
-                w.rate_limit > 0.0,
-                "must be finite and > 0 (N/s)",
-            )
-            .map_err(|e| pe(e, t))?;
-            ParamError::check("min", w.min, w.min > 0.0, "must be finite and > 0 (N)")
+            ParamError::check("time_constant", w.time_constant, w.time_constant > 0.0, "must be finite and > 0 (s)")
                 .map_err(|e| pe(e, t))?;
-            ParamError::check(
-                "max",
-                w.max,
-                w.max > w.min,
-                "must be finite and > actuators.wob.min",
-            )
-            .map_err(|e| pe(e, t))?;
+            ParamError::check("rate_limit", w.rate_limit, w.rate_limit > 0.0, "must be finite and > 0 (N/s)")
+                .map_err(|e| pe(e, t))?;
+            ParamError::check("min", w.min, w.min > 0.0, "must be finite and > 0 (N)").map_err(|e| pe(e, t))?;
+            ParamError::check("max", w.max, w.max > w.min, "must be finite and > actuators.wob.min")
+                .map_err(|e| pe(e, t))?;
             if !(op.wob >= w.min && op.wob <= w.max) {
                 return Err(ke(
                     "operation.wob",
-                    format!(
-                        "must lie within the WOB actuator band [{}, {}] (got {})",
-                        w.min, w.max, op.wob
-                    ),
+                    format!("must lie within the WOB actuator band [{}, {}] (got {})", w.min, w.max, op.wob),
                 ));
             }
         }
 
         // [controller]
-        self.controller
-            .validate()
-            .map_err(|e| pe(e, "controller"))?;
+        self.controller.validate().map_err(|e| pe(e, "controller"))?;
 
         // [initial]
         for (key, v) in INITIAL_KEYS.iter().zip(self.initial) {
-            ParamError::check(key, v, true, "must be a finite number")
-                .map_err(|e| pe(e, "initial"))?;
+            ParamError::check(key, v, true, "must be a finite number").map_err(|e| pe(e, "initial"))?;
         }
         Ok(())
     }
@@ -711,11 +588,7 @@ impl ScenarioSpec {
     /// Checks that the scenario provides every signal `controller` needs (bit-speed
     /// sensor, speed reference, WOB actuator). `file` is the file to blame (the
     /// scenario, or the controller file given with `--controller`).
-    pub fn check_requirements(
-        &self,
-        controller: &ControllerSpec,
-        file: &str,
-    ) -> Result<(), InputError> {
+    pub fn check_requirements(&self, controller: &ControllerSpec, file: &str) -> Result<(), InputError> {
         let r = controller.requires();
         let kind = controller.kind();
         if r.bit_speed && self.sensors.bit_speed.is_none() {
@@ -805,11 +678,7 @@ impl ScenarioSpec {
     /// Bit friction coefficients in force at time `t` (mu_s, mu_c after the steps).
     pub fn bit_coefficients_at(&self, t: f64) -> BitFriction {
         let p = self.operating_point_at(t);
-        BitFriction {
-            mu_s: p.mu_s,
-            mu_c: p.mu_c,
-            ..self.bit
-        }
+        BitFriction { mu_s: p.mu_s, mu_c: p.mu_c, ..self.bit }
     }
 
     /// Bit friction torques at time `t` at the *scheduled* WOB (T_s = mu_s·Wob·R_b, ...).
@@ -830,17 +699,11 @@ pub fn load_controller(path: &Path) -> Result<(String, ControllerSpec), InputErr
 /// [`load_controller`] with `--set` overrides of the controller, written as for a
 /// scenario: `controller.u=8.3` (every key must start with `controller.`; see
 /// [`split_controller_overrides`] to separate them from the scenario's).
-pub fn load_controller_with(
-    path: &Path,
-    overrides: &[String],
-) -> Result<(String, ControllerSpec), InputError> {
+pub fn load_controller_with(path: &Path, overrides: &[String]) -> Result<(String, ControllerSpec), InputError> {
     let file = path.display().to_string();
     let text = std::fs::read_to_string(path)
         .map_err(|e| InputError::file(file.clone(), format!("cannot read controller file: {e}")))?;
-    let stem = path
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| file.clone());
+    let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| file.clone());
     let spec = controller_from_toml_str_with(&text, &file, overrides)?;
     Ok((stem, spec))
 }
@@ -863,10 +726,7 @@ pub fn controller_from_toml_str_with(
     let mut set_paths = Vec::new();
     for o in overrides {
         let rel = o.trim_start().strip_prefix("controller.").ok_or_else(|| {
-            InputError::file(
-                SET_ORIGIN,
-                format!("`{o}`: a controller file takes only controller.KEY=VALUE overrides"),
-            )
+            InputError::file(SET_ORIGIN, format!("`{o}`: a controller file takes only controller.KEY=VALUE overrides"))
         })?;
         let key = apply_override(&mut root, rel).map_err(|mut e| {
             e.key = e.key.map(|k| join("controller", &k));
@@ -882,8 +742,7 @@ pub fn controller_from_toml_str_with(
         e
     };
     let spec = parse_controller(&Value::Table(root), "").map_err(finish)?;
-    spec.validate()
-        .map_err(|e| finish(param_error(file, e, "")))?;
+    spec.validate().map_err(|e| finish(param_error(file, e, "")))?;
     Ok(spec)
 }
 
@@ -892,10 +751,7 @@ pub fn controller_from_toml_str_with(
 /// the controller overrides then apply to the file's controller
 /// ([`load_controller_with`]), not to the scenario's inline one.
 pub fn split_controller_overrides(overrides: &[String]) -> (Vec<String>, Vec<String>) {
-    overrides
-        .iter()
-        .cloned()
-        .partition(|o| !o.trim_start().starts_with("controller."))
+    overrides.iter().cloned().partition(|o| !o.trim_start().starts_with("controller."))
 }
 
 /// Parses one `--set` argument `KEY=VALUE` into (dotted key, TOML value). VALUE is a
@@ -903,17 +759,11 @@ pub fn split_controller_overrides(overrides: &[String]) -> (Vec<String>, Vec<Str
 /// is not a number is taken as a string (`sim.solver=fixed-step`).
 pub fn parse_override(arg: &str) -> Result<(String, Value), InputError> {
     let Some((k, v)) = arg.split_once('=') else {
-        return Err(InputError::file(
-            SET_ORIGIN,
-            format!("`{arg}`: expected KEY=VALUE (e.g. friction.bit.mu_s=0.7)"),
-        ));
+        return Err(InputError::file(SET_ORIGIN, format!("`{arg}`: expected KEY=VALUE (e.g. friction.bit.mu_s=0.7)")));
     };
     let key = k.trim();
     if key.is_empty() {
-        return Err(InputError::file(
-            SET_ORIGIN,
-            format!("`{arg}`: empty KEY before `=` (expected KEY=VALUE)"),
-        ));
+        return Err(InputError::file(SET_ORIGIN, format!("`{arg}`: empty KEY before `=` (expected KEY=VALUE)")));
     }
     let segs = parse_key_path(key).map_err(|m| InputError::key(SET_ORIGIN, key, m))?;
     let key = path_string(&segs);
@@ -922,23 +772,20 @@ pub fn parse_override(arg: &str) -> Result<(String, Value), InputError> {
         return Err(InputError::key(SET_ORIGIN, key, "missing VALUE after `=`"));
     }
     match toml::from_str::<Table>(&format!("v = {v}")) {
-        Ok(mut t) if t.len() == 1 && t.contains_key("v") => {
-            Ok((key, t.remove("v").unwrap_or(Value::Boolean(false))))
-        }
+        Ok(mut t) if t.len() == 1 && t.contains_key("v") => Ok((key, t.remove("v").unwrap_or(Value::Boolean(false)))),
         _ => {
-            let numeric_looking =
-                v.starts_with(|c: char| c.is_ascii_digit() || c == '+' || c == '-' || c == '.');
+            let numeric_looking = v.starts_with(|c: char| c.is_ascii_digit() || c == '+' || c == '-' || c == '.');
             let structured = v.starts_with(['[', '{', '"', '\'']);
-            let word = v
-                .chars()
-                .all(|c| c.is_alphanumeric() || matches!(c, '-' | '_' | '.' | '+' | '/' | ':'));
+            let word = v.chars().all(|c| c.is_alphanumeric() || matches!(c, '-' | '_' | '.' | '+' | '/' | ':'));
             if !numeric_looking && !structured && word {
                 Ok((key, Value::String(v.to_string())))
             } else {
                 Err(InputError::key(
                     SET_ORIGIN,
                     key,
-                    format!("`{v}` is not a valid value: use a number, true/false, [a, b], a quoted string or a bare word"),
+                    format!(
+                        "`{v}` is not a valid value: use a number, true/false, [a, b], a quoted string or a bare word"
+                    ),
                 ))
             }
         }
@@ -952,20 +799,11 @@ type R<T> = Result<T, InputError>;
 
 /// An error tied to `key`; the file and line are filled in by [`locate`].
 fn kerr(key: &str, message: impl Into<String>) -> InputError {
-    InputError {
-        file: String::new(),
-        key: Some(key.to_string()),
-        line: None,
-        message: message.into(),
-    }
+    InputError { file: String::new(), key: Some(key.to_string()), line: None, message: message.into() }
 }
 
 fn param_error(file: &str, e: ParamError, table: &str) -> InputError {
-    let key = if table.is_empty() {
-        e.key.clone()
-    } else {
-        format!("{table}.{}", e.key)
-    };
+    let key = if table.is_empty() { e.key.clone() } else { format!("{table}.{}", e.key) };
     InputError::key(file, key, format!("{} (got {})", e.rule, e.value))
 }
 
@@ -979,11 +817,7 @@ fn join(prefix: &str, key: &str) -> String {
 
 fn line_of(text: &str, offset: usize) -> usize {
     let end = offset.min(text.len());
-    text.as_bytes()[..end]
-        .iter()
-        .filter(|&&b| b == b'\n')
-        .count()
-        + 1
+    text.as_bytes()[..end].iter().filter(|&&b| b == b'\n').count() + 1
 }
 
 fn parse_table(text: &str, file: &str) -> R<Table> {
@@ -993,9 +827,7 @@ fn parse_table(text: &str, file: &str) -> R<Table> {
         line: e.span().map(|s| line_of(text, s.start)),
         message: format!(
             "{}invalid TOML: {}",
-            e.span()
-                .map(|s| format!("line {}: ", line_of(text, s.start)))
-                .unwrap_or_default(),
+            e.span().map(|s| format!("line {}: ", line_of(text, s.start))).unwrap_or_default(),
             e.message().trim().replace('\n', "; ")
         ),
     })
@@ -1005,9 +837,7 @@ fn parse_table(text: &str, file: &str) -> R<Table> {
 /// blamed on `--set`; others on `file`, with the key's line from the source.
 fn locate(mut e: InputError, file: &str, index: &LineIndex, set_paths: &[String]) -> InputError {
     let from_set = e.key.as_deref().is_some_and(|k| {
-        set_paths
-            .iter()
-            .any(|p| k == p || k.starts_with(&format!("{p}.")) || k.starts_with(&format!("{p}[")))
+        set_paths.iter().any(|p| k == p || k.starts_with(&format!("{p}.")) || k.starts_with(&format!("{p}[")))
     });
     if from_set {
         e.file = SET_ORIGIN.to_string();
@@ -1027,9 +857,8 @@ fn blame_new_tables(mut e: InputError, original: &Table, set_paths: &[String]) -
     let Some(key) = e.key.as_deref() else {
         return e;
     };
-    let created_by_set = set_paths
-        .iter()
-        .any(|p| p.starts_with(&format!("{key}.")) || p.starts_with(&format!("{key}[")));
+    let created_by_set =
+        set_paths.iter().any(|p| p.starts_with(&format!("{key}.")) || p.starts_with(&format!("{key}[")));
     if created_by_set && !path_exists(original, key) {
         e.file = SET_ORIGIN.to_string();
         e.line = None;
@@ -1084,21 +913,12 @@ impl<'a> Node<'a> {
     /// Opens `v` as the table at `path`, rejecting keys outside `allowed`.
     fn open(path: &str, v: &'a Value, allowed: &[&str]) -> R<Node<'a>> {
         let Value::Table(table) = v else {
-            return Err(kerr(
-                path,
-                format!("must be a table, found {}", type_name(v)),
-            ));
+            return Err(kerr(path, format!("must be a table, found {}", type_name(v))));
         };
-        let node = Node {
-            path: path.to_string(),
-            table,
-        };
+        let node = Node { path: path.to_string(), table };
         for k in table.keys() {
             if !allowed.contains(&k.as_str()) {
-                return Err(kerr(
-                    &node.key(k),
-                    format!("unknown key; allowed keys: {}", allowed.join(", ")),
-                ));
+                return Err(kerr(&node.key(k), format!("unknown key; allowed keys: {}", allowed.join(", "))));
             }
         }
         Ok(node)
@@ -1111,10 +931,9 @@ impl<'a> Node<'a> {
     fn table(&self, k: &str, allowed: &[&str], required: bool) -> R<Option<Node<'a>>> {
         match self.table.get(k) {
             Some(v) => Node::open(&self.key(k), v, allowed).map(Some),
-            None if required => Err(kerr(
-                &self.key(k),
-                format!("missing required table; keys: {}", allowed.join(", ")),
-            )),
+            None if required => {
+                Err(kerr(&self.key(k), format!("missing required table; keys: {}", allowed.join(", "))))
+            }
             None => Ok(None),
         }
     }
@@ -1127,18 +946,14 @@ impl<'a> Node<'a> {
     }
 
     fn f64_req(&self, k: &str, what: &str) -> R<f64> {
-        self.f64_opt(k)?
-            .ok_or_else(|| kerr(&self.key(k), format!("missing required key: {what}")))
+        self.f64_opt(k)?.ok_or_else(|| kerr(&self.key(k), format!("missing required key: {what}")))
     }
 
     fn str_opt(&self, k: &str) -> R<Option<&'a str>> {
         match self.table.get(k) {
             None => Ok(None),
             Some(Value::String(s)) => Ok(Some(s.as_str())),
-            Some(v) => Err(kerr(
-                &self.key(k),
-                format!("expected a string, found {}", type_name(v)),
-            )),
+            Some(v) => Err(kerr(&self.key(k), format!("expected a string, found {}", type_name(v)))),
         }
     }
 
@@ -1146,14 +961,8 @@ impl<'a> Node<'a> {
         match self.str_opt(k) {
             Ok(None) => Ok(None),
             Ok(Some(s)) if allowed.contains(&s) => Ok(Some(s)),
-            Ok(Some(s)) => Err(kerr(
-                &self.key(k),
-                format!("`{s}` is not allowed; one of: {}", allowed.join(", ")),
-            )),
-            Err(e) => Err(InputError {
-                message: format!("{}; one of: {}", e.message, allowed.join(", ")),
-                ..e
-            }),
+            Ok(Some(s)) => Err(kerr(&self.key(k), format!("`{s}` is not allowed; one of: {}", allowed.join(", ")))),
+            Err(e) => Err(InputError { message: format!("{}; one of: {}", e.message, allowed.join(", ")), ..e }),
         }
     }
 }
@@ -1162,32 +971,20 @@ fn number(key: &str, v: &Value) -> R<f64> {
     let x = match v {
         Value::Float(x) => *x,
         Value::Integer(i) => *i as f64,
-        other => {
-            return Err(kerr(
-                key,
-                format!("expected a number, found {}", type_name(other)),
-            ))
-        }
+        other => return Err(kerr(key, format!("expected a number, found {}", type_name(other)))),
     };
     if x.is_finite() {
         Ok(x)
     } else {
-        Err(kerr(
-            key,
-            format!("must be a finite number; nan and inf are not allowed (got {x})"),
-        ))
+        Err(kerr(key, format!("must be a finite number; nan and inf are not allowed (got {x})")))
     }
 }
 
 fn build_scenario(root: &Table, file: &str) -> R<ScenarioSpec> {
     let top_value = Value::Table(root.clone());
     let top = Node::open("", &top_value, TOP_KEYS)?;
-    let name = top.str_opt("name")?.ok_or_else(|| {
-        kerr(
-            "name",
-            "missing required key: the scenario's name (a string)",
-        )
-    })?;
+    let name =
+        top.str_opt("name")?.ok_or_else(|| kerr("name", "missing required key: the scenario's name (a string)"))?;
     let description = top.str_opt("description")?.unwrap_or("");
 
     // [sim]
@@ -1203,10 +1000,7 @@ fn build_scenario(root: &Table, file: &str) -> R<ScenarioSpec> {
         Some(v) => {
             return Err(kerr(
                 &sim_t.key("window"),
-                format!(
-                    "expected an array of two numbers [t_start, t_end], found {}",
-                    describe(v)
-                ),
+                format!("expected an array of two numbers [t_start, t_end], found {}", describe(v)),
             ))
         }
     };
@@ -1243,9 +1037,7 @@ fn build_scenario(root: &Table, file: &str) -> R<ScenarioSpec> {
     };
 
     // [friction]
-    let fr = top
-        .table("friction", FRICTION_KEYS, true)?
-        .expect("required");
+    let fr = top.table("friction", FRICTION_KEYS, true)?.expect("required");
     let rt = fr.table("rotary", ROTARY_KEYS, true)?.expect("required");
     let rotary = Friction {
         t_s: rt.f64_req("T_s", "static (break-away) torque, N·m (>= T_c)")?,
@@ -1263,9 +1055,7 @@ fn build_scenario(root: &Table, file: &str) -> R<ScenarioSpec> {
     };
 
     // [operation]
-    let op = top
-        .table("operation", OPERATION_KEYS, true)?
-        .expect("required");
+    let op = top.table("operation", OPERATION_KEYS, true)?.expect("required");
     let mut steps = Vec::new();
     match op.table.get("steps") {
         None => {}
@@ -1284,18 +1074,12 @@ fn build_scenario(root: &Table, file: &str) -> R<ScenarioSpec> {
         Some(v) => {
             return Err(kerr(
                 "operation.steps",
-                format!(
-                    "expected an array of tables [[operation.steps]], found {}",
-                    type_name(v)
-                ),
+                format!("expected an array of tables [[operation.steps]], found {}", type_name(v)),
             ))
         }
     }
-    let operation = OperationSpec {
-        wob: op.f64_req("wob", "weight on bit, N (> 0)")?,
-        speed_ref: op.f64_opt("speed_ref")?,
-        steps,
-    };
+    let operation =
+        OperationSpec { wob: op.f64_req("wob", "weight on bit, N (> 0)")?, speed_ref: op.f64_opt("speed_ref")?, steps };
 
     // [sensors]
     let mut sensors = SensorSpec::default();
@@ -1311,12 +1095,7 @@ fn build_scenario(root: &Table, file: &str) -> R<ScenarioSpec> {
         sensors.seed = match sn.table.get("seed") {
             None => 0,
             Some(Value::Integer(i)) if *i >= 0 => *i as u64,
-            Some(v) => {
-                return Err(kerr(
-                    "sensors.seed",
-                    format!("expected an integer >= 0, found {}", describe(v)),
-                ))
-            }
+            Some(v) => return Err(kerr("sensors.seed", format!("expected an integer >= 0, found {}", describe(v)))),
         };
     }
 
@@ -1404,12 +1183,9 @@ fn describe(v: &Value) -> String {
 }
 
 fn slip_law(t: &Node) -> R<SlipLaw> {
-    let law = t.choice("law", LAWS)?.ok_or_else(|| {
-        kerr(
-            &t.key("law"),
-            format!("missing required key; one of: {}", LAWS.join(", ")),
-        )
-    })?;
+    let law = t
+        .choice("law", LAWS)?
+        .ok_or_else(|| kerr(&t.key("law"), format!("missing required key; one of: {}", LAWS.join(", "))))?;
     let gamma = t.f64_opt("gamma")?;
     match (law, gamma) {
         ("coulomb", None) => Ok(SlipLaw::Coulomb),
@@ -1419,9 +1195,7 @@ fn slip_law(t: &Node) -> R<SlipLaw> {
         )),
         (_, None) => Err(kerr(
             &t.key("gamma"),
-            format!(
-                "missing required key: law = \"{law}\" needs the decay rate gamma, s/rad (> 0)"
-            ),
+            format!("missing required key: law = \"{law}\" needs the decay rate gamma, s/rad (> 0)"),
         )),
         ("quotient", Some(g)) => Ok(SlipLaw::Quotient { gamma: g }),
         (_, Some(g)) => Ok(SlipLaw::Exponential { gamma: g }),
@@ -1440,40 +1214,22 @@ fn parse_controller(v: &Value, prefix: &str) -> R<ControllerSpec> {
     let kinds = ControllerSpec::KINDS.join(", ");
     let kind_key = join(prefix, "kind");
     let kind = match t.get("kind") {
-        None => {
-            return Err(kerr(
-                &kind_key,
-                format!("missing required key: the controller kind, one of {kinds}"),
-            ))
-        }
+        None => return Err(kerr(&kind_key, format!("missing required key: the controller kind, one of {kinds}"))),
         Some(Value::String(s)) => s.as_str(),
         Some(v) => {
-            return Err(kerr(
-                &kind_key,
-                format!(
-                    "expected a string, found {}; known kinds: {kinds}",
-                    type_name(v)
-                ),
-            ))
+            return Err(kerr(&kind_key, format!("expected a string, found {}; known kinds: {kinds}", type_name(v))))
         }
     };
     if !ControllerSpec::KINDS.contains(&kind) {
-        return Err(kerr(
-            &kind_key,
-            format!("unknown controller kind `{kind}`; known kinds: {kinds}"),
-        ));
+        return Err(kerr(&kind_key, format!("unknown controller kind `{kind}`; known kinds: {kinds}")));
     }
     // Non-finite numbers anywhere in the table.
     fn finite(v: &Value, key: &str) -> R<()> {
         match v {
-            Value::Float(x) if !x.is_finite() => Err(kerr(
-                key,
-                format!("must be a finite number; nan and inf are not allowed (got {x})"),
-            )),
-            Value::Array(a) => a
-                .iter()
-                .enumerate()
-                .try_for_each(|(i, x)| finite(x, &format!("{key}[{i}]"))),
+            Value::Float(x) if !x.is_finite() => {
+                Err(kerr(key, format!("must be a finite number; nan and inf are not allowed (got {x})")))
+            }
+            Value::Array(a) => a.iter().enumerate().try_for_each(|(i, x)| finite(x, &format!("{key}[{i}]"))),
             Value::Table(t) => t.iter().try_for_each(|(k, x)| finite(x, &join(key, k))),
             _ => Ok(()),
         }
@@ -1495,16 +1251,10 @@ fn parse_controller(v: &Value, prefix: &str) -> R<ControllerSpec> {
         } else {
             format!("kind, {allowed}")
         };
-        return Err(kerr(
-            &join(prefix, &f),
-            format!("unknown key for kind `{kind}`; allowed keys: {allowed}"),
-        ));
+        return Err(kerr(&join(prefix, &f), format!("unknown key for kind `{kind}`; allowed keys: {allowed}")));
     }
     if let Some(f) = backticked_after(&first, "missing field `") {
-        return Err(kerr(
-            &join(prefix, &f),
-            format!("missing required key for controller kind `{kind}`"),
-        ));
+        return Err(kerr(&join(prefix, &f), format!("missing required key for controller kind `{kind}`")));
     }
     // A wrong type or value: the message does not name the field. Find it by removing one
     // field at a time; the culprit is the field whose removal changes the error.
@@ -1516,10 +1266,7 @@ fn parse_controller(v: &Value, prefix: &str) -> R<ControllerSpec> {
             Err(e) => e.message().trim() != first,
         };
         if changed {
-            return Err(kerr(
-                &join(prefix, k),
-                format!("wrong type or value: {first}"),
-            ));
+            return Err(kerr(&join(prefix, k), format!("wrong type or value: {first}")));
         }
     }
     Err(kerr(if prefix.is_empty() { "kind" } else { prefix }, first))
@@ -1542,9 +1289,7 @@ enum Seg {
 
 /// `a.b[0].c` or `a.b.0.c` -> segments.
 fn parse_key_path(key: &str) -> Result<Vec<Seg>, String> {
-    let bad = || {
-        format!("`{key}` is not a dotted key (e.g. friction.bit.mu_s or operation.steps[0].wob)")
-    };
+    let bad = || format!("`{key}` is not a dotted key (e.g. friction.bit.mu_s or operation.steps[0].wob)");
     if key.is_empty() {
         return Err("empty KEY before `=`".into());
     }
@@ -1559,10 +1304,7 @@ fn parse_key_path(key: &str) -> Result<Vec<Seg>, String> {
             return Err(bad());
         }
         if !name.is_empty() {
-            if !name
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
-            {
+            if !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
                 return Err(bad());
             }
             if name.chars().all(|c| c.is_ascii_digit()) && !segs.is_empty() {
@@ -1620,24 +1362,16 @@ fn set_in(cur: &mut Value, segs: &[Seg], value: Value, done: &mut Vec<Seg>) -> R
         *cur = value;
         return Ok(());
     };
-    let here = if done.is_empty() {
-        "the scenario".to_string()
-    } else {
-        format!("`{}`", path_string(done))
-    };
+    let here = if done.is_empty() { "the scenario".to_string() } else { format!("`{}`", path_string(done)) };
     match (seg, cur) {
         (Seg::Key(k), Value::Table(t)) => {
-            let child = t
-                .entry(k.clone())
-                .or_insert_with(|| Value::Table(Table::new()));
+            let child = t.entry(k.clone()).or_insert_with(|| Value::Table(Table::new()));
             done.push(seg.clone());
             set_in(child, rest, value, done)
         }
         (Seg::Index(i), Value::Array(a)) => {
             let n = a.len();
-            let child = a
-                .get_mut(*i)
-                .ok_or_else(|| format!("index {i} out of range: {here} has {n} elements"))?;
+            let child = a.get_mut(*i).ok_or_else(|| format!("index {i} out of range: {here} has {n} elements"))?;
             done.push(seg.clone());
             set_in(child, rest, value, done)
         }
@@ -1692,9 +1426,7 @@ impl LineIndex {
         for part in split_top(s) {
             let Some(eq) = part.find('=') else { continue };
             let raw_key = &part[..eq];
-            if !raw_key.chars().all(|c| {
-                c.is_alphanumeric() || matches!(c, '_' | '-' | '.' | ' ' | '\t' | '"' | '\'')
-            }) {
+            if !raw_key.chars().all(|c| c.is_alphanumeric() || matches!(c, '_' | '-' | '.' | ' ' | '\t' | '"' | '\'')) {
                 continue;
             }
             let k = norm_key(raw_key);
@@ -1751,10 +1483,7 @@ fn split_top(s: &str) -> Vec<&str> {
 }
 
 fn norm_key(k: &str) -> String {
-    k.split('.')
-        .map(|p| p.trim().trim_matches(|c| c == '"' || c == '\''))
-        .collect::<Vec<_>>()
-        .join(".")
+    k.split('.').map(|p| p.trim().trim_matches(|c| c == '"' || c == '\'')).collect::<Vec<_>>().join(".")
 }
 
 #[cfg(test)]
@@ -1776,14 +1505,8 @@ mod tests {
 
     #[test]
     fn key_paths() {
-        assert_eq!(
-            path_string(&parse_key_path("operation.steps.1.wob").unwrap()),
-            "operation.steps[1].wob"
-        );
-        assert_eq!(
-            path_string(&parse_key_path("operation.steps[1].wob").unwrap()),
-            "operation.steps[1].wob"
-        );
+        assert_eq!(path_string(&parse_key_path("operation.steps.1.wob").unwrap()), "operation.steps[1].wob");
+        assert_eq!(path_string(&parse_key_path("operation.steps[1].wob").unwrap()), "operation.steps[1].wob");
         assert!(parse_key_path("a..b").is_err());
         assert!(parse_key_path("a b").is_err());
         assert!(parse_key_path("[0]").is_err());
@@ -1791,15 +1514,9 @@ mod tests {
 
     #[test]
     fn override_values() {
-        assert_eq!(
-            parse_override("sim.solver=fixed-step").unwrap().1,
-            Value::String("fixed-step".into())
-        );
+        assert_eq!(parse_override("sim.solver=fixed-step").unwrap().1, Value::String("fixed-step".into()));
         assert_eq!(parse_override("a=1").unwrap().1, Value::Integer(1));
-        assert_eq!(
-            parse_override("a = \"x y\"").unwrap().1,
-            Value::String("x y".into())
-        );
+        assert_eq!(parse_override("a = \"x y\"").unwrap().1, Value::String("x y".into()));
         assert!(parse_override("a=1e").is_err());
         assert!(parse_override("a=[1,").is_err());
         assert!(parse_override("a").is_err());

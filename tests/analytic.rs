@@ -16,7 +16,10 @@ fn coulomb_spin_down_stops_at_the_predicted_time_and_sticks() {
     let (j_b, c_b, t_c, w0) = (0.0318_f64, 0.03_f64, 5.0_f64, 3.0_f64);
     let t_star = j_b / c_b * (1.0 + c_b * w0 / t_c).ln();
     let text = lab_toml((1e6, 1e5), (0.8, 0.5), 0.0, "[initial]\nw_b = 3.0\n");
-    let spec = inline(&text, &["plant.k=1e-12", "plant.c=0", "sim.duration=0.1", "sim.window=[0,0.1]", "sim.sample_time=0.001"]);
+    let spec = inline(
+        &text,
+        &["plant.k=1e-12", "plant.c=0", "sim.duration=0.1", "sim.window=[0,0.1]", "sim.sample_time=0.001"],
+    );
     let fin = run(&spec);
     let tr = &fin.output.trace;
     let onsets = stick_onsets(tr);
@@ -73,7 +76,10 @@ fn free_oscillation_in_slip_matches_the_linear_eigenvalues() {
     let phi = (p.c_b * omega + t_cb) / p.k;
     let delta = 2.0; // rad of extra twist: bit speed swings by about ±2·sqrt(k/J_b) ≈ ±3 rad/s < Ω
     let extra = format!("[initial]\nphi_r = {}\nw_r = {omega}\nw_b = {omega}\n", phi + delta);
-    let spec = inline(&lab_toml((0.3, t_cr), (0.8, 0.5), u, &extra), &["sim.duration=12", "sim.window=[0,12]", "sim.sample_time=0.001"]);
+    let spec = inline(
+        &lab_toml((0.3, t_cr), (0.8, 0.5), u, &extra),
+        &["sim.duration=12", "sim.window=[0,12]", "sim.sample_time=0.001"],
+    );
     let fin = run(&spec);
     let tr = &fin.output.trace;
     assert!(tr.mode_b.iter().all(|&m| m == 1) && tr.mode_r.iter().all(|&m| m == 1), "must stay in slip");
@@ -97,7 +103,11 @@ fn free_oscillation_in_slip_matches_the_linear_eigenvalues() {
     let decay = (a0 / a2).ln() / (t2 - t0);
     // The slow real mode of the table perturbs the bit slightly; 1e-3 relative suffices
     // to tell the frequency apart from sqrt(k/J_b) = 1.5151 (1.5519 expected here).
-    assert!((2.0 * std::f64::consts::PI / period - wd).abs() < 1e-3 * wd, "w_d {} vs {wd}", 2.0 * std::f64::consts::PI / period);
+    assert!(
+        (2.0 * std::f64::consts::PI / period - wd).abs() < 1e-3 * wd,
+        "w_d {} vs {wd}",
+        2.0 * std::f64::consts::PI / period
+    );
     assert!((decay - sigma).abs() < 2e-2 * sigma, "decay {decay} vs {sigma}");
 }
 

@@ -117,11 +117,7 @@ fn check(text: &str, sets: &[String]) {
     match ScenarioSpec::from_toml_str(text, FILE, sets) {
         Ok(s) => assert_valid(&s),
         Err(e) => {
-            assert!(
-                e.file == FILE || e.file == "--set",
-                "error blames {:?}",
-                e.file
-            );
+            assert!(e.file == FILE || e.file == "--set", "error blames {:?}", e.file);
             let shown = e.to_string();
             assert!(shown.starts_with(&e.file), "{shown}");
             assert!(!e.message.is_empty());

@@ -252,7 +252,8 @@ fn unmet_requirements_give_na_rows_not_errors() {
     let row = rep.rows.iter().find(|r| r.scenario == "bare" && r.controller == "needs").unwrap();
     assert_eq!(row.outcome.status(), "n/a", "{kind} on a bare scenario");
     let j: Value = serde_json::from_str(&std::fs::read_to_string(out.join("benchmark.json")).unwrap()).unwrap();
-    let r = j["rows"].as_array().unwrap().iter().find(|r| r["scenario"] == "bare" && r["controller"] == "needs").unwrap();
+    let r =
+        j["rows"].as_array().unwrap().iter().find(|r| r["scenario"] == "bare" && r["controller"] == "needs").unwrap();
     assert_eq!(r["status"], "n/a");
     assert!(r["reason"].as_str().unwrap().contains(kind), "{r}");
     assert!(r["ssi"].is_null());
@@ -276,8 +277,10 @@ fn markdown_has_one_ranked_table_per_scenario_and_the_summary() {
     assert!(md.contains("\n## Wins\n"));
     assert!(md.contains("Slowest pair"));
     // Each scenario says which controllers suppress stick-slip, or that none does.
-    let verdict_lines =
-        md.lines().filter(|l| l.starts_with("Suppress stick-slip here: ") || *l == "No controller suppresses stick-slip here.").count();
+    let verdict_lines = md
+        .lines()
+        .filter(|l| l.starts_with("Suppress stick-slip here: ") || *l == "No controller suppresses stick-slip here.")
+        .count();
     assert_eq!(verdict_lines, 2);
     // Ranking: within each table, ok rows are ordered suppressed first, then by ssi.
     for sc in &rep.scenarios {
@@ -337,7 +340,8 @@ fn generic_line_plot_and_heat_map() {
 
     let (x, y): (Vec<f64>, Vec<f64>) = ((0..20).map(|i| i as f64).collect(), (0..10).map(|j| j as f64 * 0.5).collect());
     let values: Vec<f64> = y.iter().flat_map(|yy| x.iter().map(move |xx| xx * yy)).collect();
-    let grid = HeatGrid { x: x.clone(), y: y.clone(), values, value_label: "x·y".into(), range: None, classes: vec![] };
+    let grid =
+        HeatGrid { x: x.clone(), y: y.clone(), values, value_label: "x·y".into(), range: None, classes: vec![] };
     let boundary = Series::line("boundary", x.iter().map(|&v| (v, 4.5 - v * 0.2)).collect()).width(2);
     let hp = dir.join("heat.svg");
     plot::heat_map(&hp, "product", "x", "y", &grid, &[boundary]).unwrap();
@@ -347,7 +351,11 @@ fn generic_line_plot_and_heat_map() {
     // Discrete classes.
     let classes = HeatGrid {
         values: (0..200).map(|k| (k % 3) as f64).collect(),
-        classes: vec![("stable".into(), (200, 230, 200)), ("stick-slip".into(), (230, 120, 120)), ("stuck".into(), (120, 120, 230))],
+        classes: vec![
+            ("stable".into(), (200, 230, 200)),
+            ("stick-slip".into(), (230, 120, 120)),
+            ("stuck".into(), (120, 120, 230)),
+        ],
         ..grid.clone()
     };
     plot::heat_map(&hp, "classes", "x", "y", &classes, &[]).unwrap();
@@ -366,7 +374,13 @@ fn decimation_keeps_extremes_and_bounds_points() {
     for i in 0..n {
         let t = i as f64 * 1e-3;
         tr.t.push(t);
-        tr.w_b.push(if i == 54_321 { 9.0 } else if i == 77_777 { -2.0 } else { t.sin() });
+        tr.w_b.push(if i == 54_321 {
+            9.0
+        } else if i == 77_777 {
+            -2.0
+        } else {
+            t.sin()
+        });
         tr.w_r.push(1.0);
     }
     let d = bench::decimate(&tr, 3000);

@@ -54,9 +54,13 @@ fn run_json_and_out() {
     assert_eq!(j["scenario"], "paper-fig3-u7.4");
     assert!(j["bit_sticks"].as_bool().unwrap() && j["speed_ratio"].is_null());
     let d = tmpdir("out");
-    let st = bin().args(["run", repo("scenarios/paper-fig3-u7.4.toml").to_str().unwrap(), "--out", d.to_str().unwrap()]).output().unwrap();
+    let st = bin()
+        .args(["run", repo("scenarios/paper-fig3-u7.4.toml").to_str().unwrap(), "--out", d.to_str().unwrap()])
+        .output()
+        .unwrap();
     assert!(st.status.success());
-    let names: Vec<String> = std::fs::read_dir(&d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().to_string()).collect();
+    let names: Vec<String> =
+        std::fs::read_dir(&d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().to_string()).collect();
     assert!(names.iter().any(|n| n.ends_with(".csv")) && names.iter().any(|n| n.ends_with(".json")), "{names:?}");
     let csv = std::fs::read_to_string(d.join(names.iter().find(|n| n.ends_with(".csv")).unwrap())).unwrap();
     assert!(csv.starts_with("t,phi_r,w_r,phi_b,w_b,u,string_torque,mode_r,mode_b"));
@@ -85,13 +89,17 @@ fn bad_input_exit_code_2_names_file_and_key_and_writes_nothing() {
         assert!(GOOD.contains(from), "{label}");
         std::fs::write(&file, GOOD.replacen(from, to, 1)).unwrap();
         let outdir = d.join("out");
-        let out = bin().args(["run", file.to_str().unwrap(), "--out", outdir.to_str().unwrap(), "--json"]).output().unwrap();
+        let out =
+            bin().args(["run", file.to_str().unwrap(), "--out", outdir.to_str().unwrap(), "--json"]).output().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{label}: {err}");
         assert!(err.contains("bad.toml"), "{label}: message must name the file: {err}");
         assert!(err.contains(key), "{label}: message must name `{key}`: {err}");
         assert!(out.stdout.is_empty(), "{label}");
-        assert!(!outdir.exists() || std::fs::read_dir(&outdir).unwrap().next().is_none(), "{label}: output left behind");
+        assert!(
+            !outdir.exists() || std::fs::read_dir(&outdir).unwrap().next().is_none(),
+            "{label}: output left behind"
+        );
         assert!(!err.contains("panicked"), "{label}");
     }
 }
@@ -134,7 +142,10 @@ fn bad_grid_specifications_give_exit_code_2_naming_the_problem() {
         ("name=1:2:3", "name"),
         ("controller.u=a:b:3", "a"),
     ] {
-        let o = bin().args(["sweep", s.to_str().unwrap(), "--grid", grid, "--out", out.to_str().unwrap()]).output().unwrap();
+        let o = bin()
+            .args(["sweep", s.to_str().unwrap(), "--grid", grid, "--out", out.to_str().unwrap()])
+            .output()
+            .unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{grid}: {err}");
         assert!(err.contains(needle), "{grid}: {err}");
@@ -147,7 +158,8 @@ fn sweep_shards_merge_to_the_unsharded_file() {
     let s = repo("scenarios/paper-fig3-u7.4.toml");
     let d = tmpdir("shards");
     let sweep = |extra: &[&str], out: &Path| {
-        let mut args = vec!["sweep", s.to_str().unwrap(), "--grid", "controller.u=7.3:8.3:4", "--grid", "operation.wob=90:110:2"];
+        let mut args =
+            vec!["sweep", s.to_str().unwrap(), "--grid", "controller.u=7.3:8.3:4", "--grid", "operation.wob=90:110:2"];
         args.extend_from_slice(extra);
         args.extend_from_slice(&["--out", out.to_str().unwrap()]);
         let o = bin().args(&args).output().unwrap();
@@ -158,7 +170,12 @@ fn sweep_shards_merge_to_the_unsharded_file() {
     sweep(&["--shard", "1/3"], &d.join("p1.csv"));
     sweep(&["--shard", "2/3"], &d.join("p2.csv"));
     let o = bin()
-        .args(["merge", d.join("p2.csv").to_str().unwrap(), d.join("p0.csv").to_str().unwrap(), d.join("p1.csv").to_str().unwrap()])
+        .args([
+            "merge",
+            d.join("p2.csv").to_str().unwrap(),
+            d.join("p0.csv").to_str().unwrap(),
+            d.join("p1.csv").to_str().unwrap(),
+        ])
         .args(["--out", d.join("merged.csv").to_str().unwrap()])
         .output()
         .unwrap();
@@ -166,7 +183,13 @@ fn sweep_shards_merge_to_the_unsharded_file() {
     assert_eq!(std::fs::read(d.join("all.csv")).unwrap(), std::fs::read(d.join("merged.csv")).unwrap());
     // A missing shard is an error, not a silently short file.
     let o = bin()
-        .args(["merge", d.join("p0.csv").to_str().unwrap(), d.join("p1.csv").to_str().unwrap(), "--out", d.join("bad.csv").to_str().unwrap()])
+        .args([
+            "merge",
+            d.join("p0.csv").to_str().unwrap(),
+            d.join("p1.csv").to_str().unwrap(),
+            "--out",
+            d.join("bad.csv").to_str().unwrap(),
+        ])
         .output()
         .unwrap();
     assert_ne!(o.status.code(), Some(0));
@@ -177,7 +200,14 @@ fn sweep_shards_merge_to_the_unsharded_file() {
 fn stability_command_writes_csv_and_svg() {
     let d = tmpdir("stab");
     let o = bin()
-        .args(["stability", repo("scenarios/field-exp-speed3.toml").to_str().unwrap(), "--omega", "0.1:6:30", "--wob", "0:80000:30"])
+        .args([
+            "stability",
+            repo("scenarios/field-exp-speed3.toml").to_str().unwrap(),
+            "--omega",
+            "0.1:6:30",
+            "--wob",
+            "0:80000:30",
+        ])
         .args(["--out", d.to_str().unwrap()])
         .output()
         .unwrap();
@@ -186,6 +216,18 @@ fn stability_command_writes_csv_and_svg() {
     assert!(csv.starts_with("omega,wob,stable,a1,a2,a3,max_real_eigenvalue\n"));
     assert_eq!(csv.lines().count(), 1 + 900);
     assert!(csv.contains(",true,") && csv.contains(",false,"), "both regions present");
-    let o = bin().args(["stability", repo("scenarios/field-exp-speed3.toml").to_str().unwrap(), "--omega", "1:0:3", "--wob", "0:1:2", "--out", d.to_str().unwrap()]).output().unwrap();
+    let o = bin()
+        .args([
+            "stability",
+            repo("scenarios/field-exp-speed3.toml").to_str().unwrap(),
+            "--omega",
+            "1:0:3",
+            "--wob",
+            "0:1:2",
+            "--out",
+            d.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
 }

@@ -9,9 +9,11 @@ use common::*;
 use stickslip::control::{Command, ControlContext, Controller, Measurement, Tick};
 use stickslip::sim::{self, LoopOptions};
 
+type Log = Arc<Mutex<Vec<(Tick, Measurement)>>>;
+
 /// Records every call; commands a value that changes every sample.
 struct Probe {
-    log: Arc<Mutex<Vec<(Tick, Measurement)>>>,
+    log: Log,
     u: fn(u64) -> f64,
 }
 
@@ -26,7 +28,7 @@ impl Controller for Probe {
     }
 }
 
-fn probe(u: fn(u64) -> f64) -> (Probe, Arc<Mutex<Vec<(Tick, Measurement)>>>) {
+fn probe(u: fn(u64) -> f64) -> (Probe, Log) {
     let log = Arc::new(Mutex::new(Vec::new()));
     (Probe { log: log.clone(), u }, log)
 }
@@ -60,7 +62,10 @@ fn controller_is_called_once_per_sample_and_its_command_is_held() {
 #[test]
 fn a_sensor_delay_shifts_the_measured_bit_speed_by_exactly_the_delay() {
     let base = lab_toml((0.3, 0.05), (0.8, 0.5), 7.4, "");
-    let delayed = inline(&base, &["sim.duration=30", "sim.sample_time=0.1", "sensors.bit_speed={ delay = 0.35, noise_std = 0.0 }"]);
+    let delayed = inline(
+        &base,
+        &["sim.duration=30", "sim.sample_time=0.1", "sensors.bit_speed={ delay = 0.35, noise_std = 0.0 }"],
+    );
     let (mut p, log) = probe(|_| 7.4);
     sim::run(&delayed, &mut p, &OPTS).unwrap();
     let fine = inline(&base, &["sim.duration=30", "sim.sample_time=0.05"]);

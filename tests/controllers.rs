@@ -40,7 +40,15 @@ fn tick(k: u64, r: f64) -> Tick {
 
 /// First-order plant J dw/dt = k_m u - c w - t_load under zero-order hold, solved
 /// exactly; the controller sees w and the applied torque. Returns the speed trace.
-fn first_order_loop(c: &mut dyn Controller, cx: &ControlContext, j: f64, damp: f64, t_load: f64, r: f64, n: u64) -> (Vec<f64>, Vec<f64>) {
+fn first_order_loop(
+    c: &mut dyn Controller,
+    cx: &ControlContext,
+    j: f64,
+    damp: f64,
+    t_load: f64,
+    r: f64,
+    n: u64,
+) -> (Vec<f64>, Vec<f64>) {
     c.reset(cx);
     let (mut w, mut u_prev) = (0.0, 0.0);
     let (mut ws, mut us) = (Vec::new(), Vec::new());
@@ -268,7 +276,11 @@ fn z_torque_estimates_pipe_torque_on_a_ramp() {
             if k >= 1 {
                 // Interval means: acceleration = slope, speed = w - slope·Ts/2.
                 let expected = t_m - plant.j_r * slope - sub * plant.c_r * (w - 0.5 * slope * TS);
-                assert!((c.raw_pipe_torque() - expected).abs() < 1e-9, "k = {k}: {} vs {expected}", c.raw_pipe_torque());
+                assert!(
+                    (c.raw_pipe_torque() - expected).abs() < 1e-9,
+                    "k = {k}: {} vs {expected}",
+                    c.raw_pipe_torque()
+                );
             }
         }
         if sub == 0.0 {

@@ -83,7 +83,10 @@ fn d_oskil_suppresses_lab_stick_slip_through_the_wob() {
         (c, out, m)
     };
     let (_, out, m) = run(spec_of(FILE));
-    println!("d-oskil: sticks {} ssi {:.3e} mean {:.4} energy/rad {:?}", m.bit_sticks, m.ssi, m.bit_speed_mean, m.energy_per_rad);
+    println!(
+        "d-oskil: sticks {} ssi {:.3e} mean {:.4} energy/rad {:?}",
+        m.bit_sticks, m.ssi, m.bit_speed_mean, m.energy_per_rad
+    );
     assert!(!m.bit_sticks && m.ssi <= 0.1, "ssi {}", m.ssi);
     assert!((m.bit_speed_mean - 12.0).abs() < 0.05);
     let tr = &out.trace;
@@ -91,7 +94,10 @@ fn d_oskil_suppresses_lab_stick_slip_through_the_wob() {
     let lowest = tr.wob.iter().copied().fold(f64::INFINITY, f64::min);
     assert!(lowest < 0.9 * spec.operation.wob, "the WOB was lowered (lowest {lowest})");
     let in_window: Vec<f64> = (0..tr.len()).filter(|&i| tr.t[i] >= spec.sim.window.0).map(|i| tr.wob[i]).collect();
-    assert!(in_window.iter().all(|&w| (w - spec.operation.wob).abs() < 0.01 * spec.operation.wob), "WOB restored in the window");
+    assert!(
+        in_window.iter().all(|&w| (w - spec.operation.wob).abs() < 0.01 * spec.operation.wob),
+        "WOB restored in the window"
+    );
 
     let (_, _, m0) = run(DOskilSpec { wob_gain: 0.0, ..spec_of(FILE) });
     println!("PI alone (wob_gain = 0): sticks {} ssi {:.3}", m0.bit_sticks, m0.ssi);
@@ -127,7 +133,11 @@ impl Controller for Probe<'_> {
     fn reset(&mut self, ctx: &stickslip::control::ControlContext) {
         self.inner.reset(ctx)
     }
-    fn update(&mut self, tick: stickslip::control::Tick, y: &stickslip::control::Measurement) -> stickslip::control::Command {
+    fn update(
+        &mut self,
+        tick: stickslip::control::Tick,
+        y: &stickslip::control::Measurement,
+    ) -> stickslip::control::Command {
         let c = self.inner.update(tick, y);
         self.errs.push(self.inner.bit_speed_estimate());
         c

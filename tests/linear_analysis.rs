@@ -443,7 +443,8 @@ fn remark2_boundary_by_hand() {
     // The critical Wob is the smallest positive root, and it is where max Re lambda first
     // crosses 0 (found here independently: scan + bisection on the eigenvalues).
     let crit = b.critical.unwrap();
-    let cands: Vec<f64> = b.wob_a1.into_iter().chain(b.wob_a3).chain(b.wob_hurwitz.clone()).filter(|&w| w > 0.0).collect();
+    let cands: Vec<f64> =
+        b.wob_a1.into_iter().chain(b.wob_a3).chain(b.wob_hurwitz.clone()).filter(|&w| w > 0.0).collect();
     assert!(cands.iter().all(|&w| w >= crit));
     assert!(crit <= 14274.2696 + 1e-6);
     let max_re = |wob: f64| analyse_at(&p, &rotary, &bit, omega, wob).max_real();

@@ -2,9 +2,7 @@
 
 use approx::assert_relative_eq;
 use proptest::prelude::*;
-use stickslip::metrics::{
-    compute, energy_balance, try_energy_balance, Metrics, MetricsError, SUPPRESSION_SSI,
-};
+use stickslip::metrics::{compute, energy_balance, try_energy_balance, Metrics, MetricsError, SUPPRESSION_SSI};
 use stickslip::plant::drillstring::ix;
 use stickslip::plant::{Mode, Modes, PlantParams, NY};
 use stickslip::sim::trace::{Row, Trace};
@@ -19,14 +17,7 @@ fn mode(c: i8) -> Mode {
 
 /// A row at `t` with zero state, zero input and both inertias forward.
 fn base(t: f64) -> Row {
-    Row {
-        t,
-        y: [0.0; NY],
-        u: 0.0,
-        wob: 0.0,
-        string_torque: 0.0,
-        modes: Modes { r: Mode::Forward, b: Mode::Forward },
-    }
+    Row { t, y: [0.0; NY], u: 0.0, wob: 0.0, string_torque: 0.0, modes: Modes { r: Mode::Forward, b: Mode::Forward } }
 }
 
 /// Bit kinematics only: phi_b, w_b, bit mode code.
@@ -247,11 +238,7 @@ fn piecewise_constant_torque() {
     assert_eq!(tr.t_m[0], 6.0);
     let m = compute(&tr, (0.0, 10.0)).unwrap();
     // T_m = 6 for 2 s, -8 for 3 s, 2 for 5 s.
-    assert_relative_eq!(
-        m.torque_rms,
-        ((36.0 * 2.0 + 64.0 * 3.0 + 4.0 * 5.0) / 10.0f64).sqrt(),
-        max_relative = 1e-14
-    );
+    assert_relative_eq!(m.torque_rms, ((36.0 * 2.0 + 64.0 * 3.0 + 4.0 * 5.0) / 10.0f64).sqrt(), max_relative = 1e-14);
     assert_eq!(m.torque_peak, 8.0); // the 200 N·m set at t1 = 10 is not in effect inside
     assert_relative_eq!(m.energy, 12.0 - 24.0 + 10.0, epsilon = 1e-12);
     assert_relative_eq!(m.energy_per_rad.unwrap(), -2.0 / 10.0, epsilon = 1e-12);
@@ -342,10 +329,7 @@ fn errors() {
     assert!(matches!(compute(&tr, (0.0, 2.5)), Err(MetricsError::OutsideTrace { .. })));
     assert!(matches!(compute(&tr, (-0.1, 1.0)), Err(MetricsError::OutsideTrace { .. })));
     // Rows every 0.25 s: (0.3, 0.45) holds none, (0.3, 0.6) holds one.
-    assert_eq!(
-        compute(&tr, (0.3, 0.45)),
-        Err(MetricsError::TooFewRows { t0: 0.3, t1: 0.45, rows: 0 })
-    );
+    assert_eq!(compute(&tr, (0.3, 0.45)), Err(MetricsError::TooFewRows { t0: 0.3, t1: 0.45, rows: 0 }));
     let e = compute(&tr, (0.3, 0.6)).unwrap_err();
     assert_eq!(e, MetricsError::TooFewRows { t0: 0.3, t1: 0.6, rows: 1 });
     assert!(e.to_string().contains("1 recorded row"), "{e}");
@@ -417,9 +401,8 @@ fn energy_balance_residual() {
     let p = params();
     let y0 = [0.1, 0.5, -0.2, 0.3];
     let y1 = [2.0, 1.5, 1.0, 2.5];
-    let stored = |y: &[f64; 4]| {
-        0.5 * p.j_r * y[1] * y[1] + 0.5 * p.j_b * y[3] * y[3] + 0.5 * p.k * (y[0] - y[2]).powi(2)
-    };
+    let stored =
+        |y: &[f64; 4]| 0.5 * p.j_r * y[1] * y[1] + 0.5 * p.j_b * y[3] * y[3] + 0.5 * p.k * (y[0] - y[2]).powi(2);
     let ds = stored(&y1) - stored(&y0);
     let mut tr = Trace::default();
     for (t, y, e) in [(0.0, y0, [0.0; 3]), (1.0, y1, [ds + 0.7 + 0.2 + 0.01, 0.7, 0.2])] {

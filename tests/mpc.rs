@@ -147,7 +147,8 @@ fn first_move_equals_finite_horizon_lq_when_constraints_are_inactive() {
     b[(4, 0)] = 1.0;
     let cr = DMatrix::from_row_slice(1, nx, &[1.0, 0.0, 0.0, 0.0, 0.0, -r]);
     let cb = DMatrix::from_row_slice(1, nx, &[0.0, 0.0, 1.0, 0.0, 0.0, -r]);
-    let q = (cr.transpose() * &cr) * (design.q_surface / (n as f64 * ws2)) + (cb.transpose() * &cb) * (design.q_bit / (n as f64 * ws2));
+    let q = (cr.transpose() * &cr) * (design.q_surface / (n as f64 * ws2))
+        + (cb.transpose() * &cb) * (design.q_bit / (n as f64 * ws2));
     let rr = DMatrix::from_element(1, 1, design.r_move / us2);
     let mut p = q.clone();
     for _ in 1..n {
@@ -256,9 +257,19 @@ fn kalman_filter_converges_with_the_designed_error_statistics() {
         let (mean, var, theory) = kalman_statistics(delay, seed);
         for i in 0..4 {
             let ratio = var[i] / theory[i];
-            assert!((0.8..1.25).contains(&ratio), "delay {delay:?}, state {i}: var {} vs P {} (ratio {ratio})", var[i], theory[i]);
+            assert!(
+                (0.8..1.25).contains(&ratio),
+                "delay {delay:?}, state {i}: var {} vs P {} (ratio {ratio})",
+                var[i],
+                theory[i]
+            );
             // mean error small against the std (errors are correlated: generous bound)
-            assert!(mean[i].abs() < 0.2 * theory[i].sqrt(), "delay {delay:?}, state {i}: bias {} vs std {}", mean[i], theory[i].sqrt());
+            assert!(
+                mean[i].abs() < 0.2 * theory[i].sqrt(),
+                "delay {delay:?}, state {i}: bias {} vs std {}",
+                mean[i],
+                theory[i].sqrt()
+            );
         }
     }
     // The downhole channel helps: smaller bit-speed error variance than surface only,
@@ -298,7 +309,7 @@ fn closed_loop_respects_hard_constraints_and_reports_slack() {
 
 #[test]
 fn forced_solver_failure_uses_the_fallback_and_counts_it() {
-    let text = set_line(&MPC_TOML, "time_limit", "time_limit = 1e-12");
+    let text = set_line(MPC_TOML, "time_limit", "time_limit = 1e-12");
     let spec = lab_scenario(0.1, 5.0);
     let mut mpc = Mpc::new("mpc", mpc_spec(&text));
     let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).expect("run completes without NaN");
@@ -314,7 +325,7 @@ fn forced_solver_failure_uses_the_fallback_and_counts_it() {
 
     // A solve that fails once in a while: the previous plan's next move is used.
     // (time limit 1 s here so that a loaded machine cannot fail the first solve)
-    let mut mpc = Mpc::new("mpc", mpc_spec(&set_line(&MPC_TOML, "time_limit", "time_limit = 1.0")));
+    let mut mpc = Mpc::new("mpc", mpc_spec(&set_line(MPC_TOML, "time_limit", "time_limit = 1.0")));
     let ctx = lab_ctx(0.1, 5.0);
     mpc.reset(&ctx);
     let y = stickslip::control::Measurement {
@@ -391,23 +402,41 @@ fn mpc_downhole_with_a_delayed_bit_speed() {
     // The delay (0.5 s = 5 samples at Ts = 0.1) comes from the scenario's sensor through
     // the controller context: the controller file is scenario-independent.
     let file = include_str!("../controllers/mpc-downhole.toml");
-    assert!(!file.lines().any(|l| l.trim_start().starts_with("bit_speed_delay")), "no scenario-specific delay in the file");
+    assert!(
+        !file.lines().any(|l| l.trim_start().starts_with("bit_speed_delay")),
+        "no scenario-specific delay in the file"
+    );
     assert!(ControllerSpec::Mpc(mpc_spec(file)).requires().bit_speed);
     // An explicit override still wins over the context.
-    let (mpc, _) = run_downhole(&file.replace("use_bit_speed = true", "use_bit_speed = true\nbit_speed_delay = 0.3"), 0.5, 0.0, 0.0);
+    let (mpc, _) = run_downhole(
+        &file.replace("use_bit_speed = true", "use_bit_speed = true\nbit_speed_delay = 0.3"),
+        0.5,
+        0.0,
+        0.0,
+    );
     assert_eq!(mpc.estimator().unwrap().delay, Some(3));
     for (bit_noise, surface_noise) in [(0.0, 0.0), (0.05, 0.0), (0.05, 0.02)] {
         let (mpc, m) = run_downhole(file, 0.5, bit_noise, surface_noise);
         assert_eq!(mpc.estimator().unwrap().delay, Some(5));
         assert_eq!(mpc.estimator().unwrap().a.nrows(), 9);
-        println!("downhole noise ({bit_noise}, {surface_noise}): sticks {} ssi {:.3e} stats {:?}", m.bit_sticks, m.ssi, mpc.stats());
+        println!(
+            "downhole noise ({bit_noise}, {surface_noise}): sticks {} ssi {:.3e} stats {:?}",
+            m.bit_sticks,
+            m.ssi,
+            mpc.stats()
+        );
         // Achieved without surface noise only (see the report: with surface noise
         // 0.02 both files lose the bit; an open problem).
         if surface_noise == 0.0 {
             assert!(!m.bit_sticks && m.ssi <= 0.1, "downhole, noise {bit_noise}: ssi {}", m.ssi);
         }
         let (mpc, m) = run_downhole(MPC_TOML, 0.5, bit_noise, surface_noise);
-        println!("surface-only noise ({bit_noise}, {surface_noise}): sticks {} ssi {:.3e} stats {:?}", m.bit_sticks, m.ssi, mpc.stats());
+        println!(
+            "surface-only noise ({bit_noise}, {surface_noise}): sticks {} ssi {:.3e} stats {:?}",
+            m.bit_sticks,
+            m.ssi,
+            mpc.stats()
+        );
         if surface_noise == 0.0 {
             assert!(!m.bit_sticks && m.ssi <= 0.1, "surface only, noise {bit_noise}: ssi {}", m.ssi);
         }
@@ -416,14 +445,19 @@ fn mpc_downhole_with_a_delayed_bit_speed() {
 
 #[test]
 fn controller_files_parse_and_validate() {
-    for (name, text) in [("mpc.toml", MPC_TOML), ("mpc-downhole.toml", include_str!("../controllers/mpc-downhole.toml"))] {
+    for (name, text) in
+        [("mpc.toml", MPC_TOML), ("mpc-downhole.toml", include_str!("../controllers/mpc-downhole.toml"))]
+    {
         let spec = controller_from_toml_str(text, name).expect("parses");
         assert_eq!(spec.kind(), "mpc");
         spec.validate().expect("valid");
         assert!(spec.requires().speed_ref);
     }
     assert!(ControllerSpec::KINDS.contains(&"mpc"));
-    assert!(controller_from_toml_str("kind = \"mpc\"\nhorizon_perods = 1.0\n", "typo.toml").is_err(), "unknown keys rejected");
+    assert!(
+        controller_from_toml_str("kind = \"mpc\"\nhorizon_perods = 1.0\n", "typo.toml").is_err(),
+        "unknown keys rejected"
+    );
     let bad = controller_from_toml_str("kind = \"mpc\"\nbit_speed_min = 1.5\n", "bad.toml");
     assert!(bad.is_err() || bad.unwrap().validate().is_err());
 }
@@ -491,7 +525,14 @@ fn set_line(text: &str, key: &str, line: &str) -> String {
     let mut hit = false;
     let out: Vec<&str> = text
         .lines()
-        .map(|l| if l.trim_start().starts_with(key) { hit = true; line } else { l })
+        .map(|l| {
+            if l.trim_start().starts_with(key) {
+                hit = true;
+                line
+            } else {
+                l
+            }
+        })
         .collect();
     assert!(hit, "no `{key}` line to replace");
     out.join("\n")

@@ -75,7 +75,7 @@ fn ctx() -> ControlContext {
 /// Deterministic: both clocks measure the same interval, load only stretches both.
 #[test]
 fn reported_solve_time_is_this_solves_time() {
-    let mut mpc = Mpc::new("mpc", mpc_spec(&set_line(&MPC_TOML, "time_limit", "time_limit = 1.0")));
+    let mut mpc = Mpc::new("mpc", mpc_spec(&set_line(MPC_TOML, "time_limit", "time_limit = 1.0")));
     mpc.reset(&ctx());
     let x0 = mpc.model().unwrap().equilibrium(5.0, 0.0);
     let u0 = mpc.model().unwrap().holding_input(5.0, 0.0);
@@ -108,7 +108,7 @@ fn reported_solve_time_is_this_solves_time() {
 fn noisy_closed_loop_solves_every_sample() {
     let spec = ScenarioSpec::from_toml_str(LAB, "lab-noise.toml", &[]).unwrap();
     for limit in ["0.01", "0.002"] {
-        let mut mpc = Mpc::new("mpc", mpc_spec(&set_line(&MPC_TOML, "time_limit", &format!("time_limit = {limit}"))));
+        let mut mpc = Mpc::new("mpc", mpc_spec(&set_line(MPC_TOML, "time_limit", &format!("time_limit = {limit}"))));
         let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).expect("run completes");
         let st = mpc.stats();
         let d = &out.diagnostics;
@@ -134,7 +134,14 @@ fn set_line(text: &str, key: &str, line: &str) -> String {
     let mut hit = false;
     let out: Vec<&str> = text
         .lines()
-        .map(|l| if l.trim_start().starts_with(key) { hit = true; line } else { l })
+        .map(|l| {
+            if l.trim_start().starts_with(key) {
+                hit = true;
+                line
+            } else {
+                l
+            }
+        })
         .collect();
     assert!(hit, "no `{key}` line to replace");
     out.join("\n")

@@ -75,10 +75,7 @@ fn bad(r: Result<ScenarioSpec, InputError>, key: &str, needle: &str) -> InputErr
     let text = e.to_string();
     assert!(text.contains(FILE), "Display must name the file: {text}");
     assert!(text.contains(key), "Display must name the key: {text}");
-    assert!(
-        text.contains(needle),
-        "message should contain {needle:?}: {text}"
-    );
+    assert!(text.contains(needle), "message should contain {needle:?}: {text}");
     e
 }
 
@@ -91,10 +88,7 @@ fn open_loop_u(c: &ControllerSpec) -> f64 {
 }
 
 fn line_of(text: &str, starts: &str) -> usize {
-    text.lines()
-        .position(|l| l.trim_start().starts_with(starts))
-        .unwrap()
-        + 1
+    text.lines().position(|l| l.trim_start().starts_with(starts)).unwrap() + 1
 }
 
 #[test]
@@ -111,18 +105,9 @@ fn contract_scenario_loads_with_expected_values() {
     assert_eq!((s.sim.rtol, s.sim.atol), (1e-10, 1e-12));
     assert_eq!(s.sim.samples(), 6000);
     let p = s.plant;
-    assert_eq!(
-        (p.j_r, p.j_b, p.k, p.c, p.c_r, p.c_b, p.k_m),
-        (0.518, 0.0318, 0.073, 0.0001, 0.18, 0.03, 1.0)
-    );
-    assert_eq!(
-        (s.rotary.t_s, s.rotary.t_c, s.rotary.law, s.rotary.d_v),
-        (0.3, 0.05, SlipLaw::Coulomb, 1e-6)
-    );
-    assert_eq!(
-        (s.bit.mu_s, s.bit.mu_c, s.bit.r_b, s.bit.law),
-        (0.8, 0.5, 0.1, SlipLaw::Coulomb)
-    );
+    assert_eq!((p.j_r, p.j_b, p.k, p.c, p.c_r, p.c_b, p.k_m), (0.518, 0.0318, 0.073, 0.0001, 0.18, 0.03, 1.0));
+    assert_eq!((s.rotary.t_s, s.rotary.t_c, s.rotary.law, s.rotary.d_v), (0.3, 0.05, SlipLaw::Coulomb, 1e-6));
+    assert_eq!((s.bit.mu_s, s.bit.mu_c, s.bit.r_b, s.bit.law), (0.8, 0.5, 0.1, SlipLaw::Coulomb));
     assert_eq!(s.operation.wob, 100.0);
     assert_eq!(s.operation.speed_ref, None);
     assert!(s.operation.steps.is_empty());
@@ -141,13 +126,8 @@ fn contract_scenario_loads_with_expected_values() {
 #[test]
 fn defaults_apply_when_keys_are_omitted() {
     let text = edit("window", "");
-    let text = text.replace(
-        "description = \"laboratory plant of eq. (10), Coulomb friction (5), open loop\"\n",
-        "",
-    );
-    let text = text
-        .replace("k_m = 1.0\n", "")
-        .replace("solver = \"event\"\n", "");
+    let text = text.replace("description = \"laboratory plant of eq. (10), Coulomb friction (5), open loop\"\n", "");
+    let text = text.replace("k_m = 1.0\n", "").replace("solver = \"event\"\n", "");
     let s = load(&text, &[]).unwrap();
     assert_eq!(s.description, "");
     assert_eq!(s.sim.window, (0.0, 60.0));
@@ -180,10 +160,7 @@ fn full_featured_scenario_loads() {
     let text = format!(
         "{}\n{}",
         CONTRACT
-            .replace(
-                "law = \"coulomb\"\nmu_s",
-                "law = \"exponential\"\ngamma = 0.9\nD_v = 1e-5\nmu_s"
-            )
+            .replace("law = \"coulomb\"\nmu_s", "law = \"exponential\"\ngamma = 0.9\nD_v = 1e-5\nmu_s")
             .replace("[plant]", "[plant]\nu_min = -20\nu_max = 20\ndu_max = 100"),
         r#"[sensors]
 bit_speed = { delay = 0.5, noise_std = 0.01 }
@@ -202,29 +179,20 @@ w_b = 0.5
     let s = load(&text, &[]).unwrap();
     assert_eq!(s.bit.law, SlipLaw::Exponential { gamma: 0.9 });
     assert_eq!(s.bit.d_v, 1e-5);
-    assert_eq!(
-        (s.actuator.u_min, s.actuator.u_max, s.actuator.du_max),
-        (-20.0, 20.0, 100.0)
-    );
+    assert_eq!((s.actuator.u_min, s.actuator.u_max, s.actuator.du_max), (-20.0, 20.0, 100.0));
     let b = s.sensors.bit_speed.unwrap();
     assert_eq!((b.delay, b.noise_std), (0.5, 0.01));
     assert_eq!(s.sensors.surface_speed_noise_std, 0.001);
     assert_eq!(s.sensors.seed, 42);
     let w = s.wob_actuator.unwrap();
-    assert_eq!(
-        (w.time_constant, w.rate_limit, w.min, w.max),
-        (2.0, 50.0, 20.0, 200.0)
-    );
+    assert_eq!((w.time_constant, w.rate_limit, w.min, w.max), (2.0, 50.0, 20.0, 200.0));
     assert_eq!(s.initial, [0.0, 1.0, 0.0, 0.5]);
 }
 
 #[test]
 fn quotient_rotary_law_needs_gamma() {
     let text = CONTRACT.replacen("law = \"coulomb\"", "law = \"quotient\"\ngamma = 2", 1);
-    assert_eq!(
-        load(&text, &[]).unwrap().rotary.law,
-        SlipLaw::Quotient { gamma: 2.0 }
-    );
+    assert_eq!(load(&text, &[]).unwrap().rotary.law, SlipLaw::Quotient { gamma: 2.0 });
     let text = CONTRACT.replacen("law = \"coulomb\"", "law = \"quotient\"", 1);
     bad(load(&text, &[]), "friction.rotary.gamma", "missing");
     let text = CONTRACT.replacen("law = \"coulomb\"", "law = \"coulomb\"\ngamma = 2", 1);
@@ -232,25 +200,13 @@ fn quotient_rotary_law_needs_gamma() {
     let text = CONTRACT.replacen("law = \"coulomb\"", "law = \"quotient\"\ngamma = 0", 1);
     bad(load(&text, &[]), "friction.rotary.gamma", "> 0");
     let text = CONTRACT.replacen("law = \"coulomb\"", "law = \"stribeck\"", 1);
-    bad(
-        load(&text, &[]),
-        "friction.rotary.law",
-        "coulomb, quotient, exponential",
-    );
+    bad(load(&text, &[]), "friction.rotary.law", "coulomb, quotient, exponential");
 }
 
 #[test]
 fn set_overrides_nested_keys() {
-    let s = load(
-        CONTRACT,
-        &[
-            "friction.bit.mu_s=0.7",
-            "operation.wob=50",
-            "controller.u=8.3",
-            "sim.window=[10,20]",
-        ],
-    )
-    .unwrap();
+    let s = load(CONTRACT, &["friction.bit.mu_s=0.7", "operation.wob=50", "controller.u=8.3", "sim.window=[10,20]"])
+        .unwrap();
     assert_eq!(s.bit.mu_s, 0.7);
     assert_eq!(s.operation.wob, 50.0);
     assert_eq!(open_loop_u(&s.controller), 8.3);
@@ -262,26 +218,14 @@ fn set_overrides_nested_keys() {
 
 #[test]
 fn set_can_add_keys_and_tables_the_file_omits() {
-    let s = load(
-        CONTRACT,
-        &[
-            "sim.solver=fixed-step",
-            "sim.step=0.001",
-            "initial.w_b=0.25",
-            "operation.speed_ref=5",
-        ],
-    )
-    .unwrap();
+    let s = load(CONTRACT, &["sim.solver=fixed-step", "sim.step=0.001", "initial.w_b=0.25", "operation.speed_ref=5"])
+        .unwrap();
     assert_eq!(s.sim.solver, SolverKind::FixedStep);
     assert_eq!(s.sim.step, Some(0.001));
     assert_eq!(s.sim.steps_per_sample(), Some(10));
     assert_eq!(s.initial[3], 0.25);
     assert_eq!(s.operation.speed_ref, Some(5.0));
-    let s = load(
-        CONTRACT,
-        &["sensors.bit_speed={ delay = 0.2, noise_std = 0 }"],
-    )
-    .unwrap();
+    let s = load(CONTRACT, &["sensors.bit_speed={ delay = 0.2, noise_std = 0 }"]).unwrap();
     assert_eq!(s.sensors.bit_speed.unwrap().delay, 0.2);
     let s = load(CONTRACT, &["sim.solver=\"fixed-step\"", "sim.step=0.0025"]).unwrap();
     assert_eq!(s.sim.solver, SolverKind::FixedStep);
@@ -304,11 +248,7 @@ fn bad_set_is_an_input_error_naming_set() {
         ("operation.wob=1e", "operation.wob", "not a valid value"),
         ("operation.wob=[1,", "operation.wob", "not a valid value"),
         ("operation.wob=", "operation.wob", "missing VALUE"),
-        (
-            "operation.steps[0].wob=3",
-            "operation.steps[0].wob",
-            "not an array",
-        ),
+        ("operation.steps[0].wob=3", "operation.steps[0].wob", "not an array"),
         ("operation..wob=3", "operation..wob", "dotted key"),
     ];
     for (set, key, needle) in sets {
@@ -330,11 +270,7 @@ fn bad_set_is_an_input_error_naming_set() {
 #[test]
 fn set_indexes_operation_steps() {
     let text = format!("{CONTRACT}[[operation.steps]]\nat = 10\nwob = 80\n[[operation.steps]]\nat = 20\nmu_c = 0.4\n");
-    let s = load(
-        &text,
-        &["operation.steps.1.mu_c=0.3", "operation.steps[0].wob=70"],
-    )
-    .unwrap();
+    let s = load(&text, &["operation.steps.1.mu_c=0.3", "operation.steps[0].wob=70"]).unwrap();
     assert_eq!(s.operation.steps[1].mu_c, Some(0.3));
     assert_eq!(s.operation.steps[0].wob, Some(70.0));
     let e = load(&text, &["operation.steps[2].wob=1"]).unwrap_err();
@@ -354,20 +290,11 @@ fn operation_steps_schedule_wob_and_friction() {
     assert_eq!(s.operation.steps[0].wob, Some(80.0));
     assert_eq!(s.operation.steps[1].mu_s, Some(0.6));
     let p = s.operating_point_at(5.0);
-    assert_eq!(
-        (p.wob, p.mu_s, p.mu_c, p.speed_ref),
-        (100.0, 0.8, 0.5, Some(2.0))
-    );
+    assert_eq!((p.wob, p.mu_s, p.mu_c, p.speed_ref), (100.0, 0.8, 0.5, Some(2.0)));
     let p = s.operating_point_at(10.0);
-    assert_eq!(
-        (p.wob, p.mu_s, p.mu_c, p.speed_ref),
-        (80.0, 0.8, 0.5, Some(2.0))
-    );
+    assert_eq!((p.wob, p.mu_s, p.mu_c, p.speed_ref), (80.0, 0.8, 0.5, Some(2.0)));
     let p = s.operating_point_at(59.0);
-    assert_eq!(
-        (p.wob, p.mu_s, p.mu_c, p.speed_ref),
-        (80.0, 0.6, 0.4, Some(3.0))
-    );
+    assert_eq!((p.wob, p.mu_s, p.mu_c, p.speed_ref), (80.0, 0.6, 0.4, Some(3.0)));
     let f = s.bit_friction_at(30.0);
     assert_relative_eq!(f.t_s, 0.6 * 80.0 * 0.1, max_relative = 1e-12);
     assert_relative_eq!(f.t_c, 0.4 * 80.0 * 0.1, max_relative = 1e-12);
@@ -376,57 +303,21 @@ fn operation_steps_schedule_wob_and_friction() {
 #[test]
 fn bad_operation_steps() {
     let with = |steps: &str| format!("{CONTRACT}{steps}");
+    bad(load(&with("[[operation.steps]]\nat = 10\n"), &[]), "operation.steps[0]", "at least one");
+    bad(load(&with("[[operation.steps]]\nwob = 10\n"), &[]), "operation.steps[0].at", "missing");
+    bad(load(&with("[[operation.steps]]\nat = 60\nwob = 10\n"), &[]), "operation.steps[0].at", "[0, sim.duration)");
+    bad(load(&with("[[operation.steps]]\nat = -1\nwob = 10\n"), &[]), "operation.steps[0].at", "[0, sim.duration)");
     bad(
-        load(&with("[[operation.steps]]\nat = 10\n"), &[]),
-        "operation.steps[0]",
-        "at least one",
-    );
-    bad(
-        load(&with("[[operation.steps]]\nwob = 10\n"), &[]),
-        "operation.steps[0].at",
-        "missing",
-    );
-    bad(
-        load(&with("[[operation.steps]]\nat = 60\nwob = 10\n"), &[]),
-        "operation.steps[0].at",
-        "[0, sim.duration)",
-    );
-    bad(
-        load(&with("[[operation.steps]]\nat = -1\nwob = 10\n"), &[]),
-        "operation.steps[0].at",
-        "[0, sim.duration)",
-    );
-    bad(
-        load(
-            &with(
-                "[[operation.steps]]\nat = 10\nwob = 10\n[[operation.steps]]\nat = 10\nwob = 20\n",
-            ),
-            &[],
-        ),
+        load(&with("[[operation.steps]]\nat = 10\nwob = 10\n[[operation.steps]]\nat = 10\nwob = 20\n"), &[]),
         "operation.steps[1].at",
         "strictly increasing",
     );
-    bad(
-        load(&with("[[operation.steps]]\nat = 10\nwob = 0\n"), &[]),
-        "operation.steps[0].wob",
-        "> 0",
-    );
+    bad(load(&with("[[operation.steps]]\nat = 10\nwob = 0\n"), &[]), "operation.steps[0].wob", "> 0");
     // mu_c above the (unchanged) mu_s = 0.8: the step's mu_c is to blame
-    bad(
-        load(&with("[[operation.steps]]\nat = 10\nmu_c = 0.9\n"), &[]),
-        "operation.steps[0].mu_c",
-        "mu_c",
-    );
-    bad(
-        load(&with("[[operation.steps]]\nat = 10\nmu_s = 1.2\n"), &[]),
-        "operation.steps[0].mu_s",
-        "(0, 1)",
-    );
-    let e = bad(
-        load(&with("[[operation.steps]]\nat = 10\nwobb = 3\n"), &[]),
-        "operation.steps[0].wobb",
-        "allowed keys",
-    );
+    bad(load(&with("[[operation.steps]]\nat = 10\nmu_c = 0.9\n"), &[]), "operation.steps[0].mu_c", "mu_c");
+    bad(load(&with("[[operation.steps]]\nat = 10\nmu_s = 1.2\n"), &[]), "operation.steps[0].mu_s", "(0, 1)");
+    let e =
+        bad(load(&with("[[operation.steps]]\nat = 10\nwobb = 3\n"), &[]), "operation.steps[0].wobb", "allowed keys");
     assert_eq!(e.line, Some(CONTRACT.lines().count() + 3));
 }
 
@@ -434,11 +325,7 @@ fn bad_operation_steps() {
 fn unknown_key_at_any_level_names_key_and_line() {
     // the contract's own negative check: J_rx instead of J_r
     let text = edit("J_r", "J_rx = 0.518");
-    let e = bad(
-        load(&text, &[]),
-        "plant.J_rx",
-        "allowed keys: J_r, J_b, k, c, c_r, c_b, k_m",
-    );
+    let e = bad(load(&text, &[]), "plant.J_rx", "allowed keys: J_r, J_b, k, c, c_r, c_b, k_m");
     assert_eq!(e.line, Some(line_of(&text, "J_rx")));
     let text = format!("nme = 1\n{CONTRACT}");
     let e = bad(load(&text, &[]), "nme", "unknown key");
@@ -449,17 +336,9 @@ fn unknown_key_at_any_level_names_key_and_line() {
     let text = CONTRACT.replace("R_b = 0.1", "R_b = 0.1\nradius = 0.1");
     bad(load(&text, &[]), "friction.bit.radius", "unknown key");
     let text = CONTRACT.replace("[friction.bit]", "[friction.bitt]\nx = 1\n[friction.bit]");
-    bad(
-        load(&text, &[]),
-        "friction.bitt",
-        "allowed keys: rotary, bit",
-    );
+    bad(load(&text, &[]), "friction.bitt", "allowed keys: rotary, bit");
     let text = format!("{CONTRACT}[sensors]\nbit_speed = {{ delay = 0.1, lag = 2 }}\n");
-    let e = bad(
-        load(&text, &[]),
-        "sensors.bit_speed.lag",
-        "delay, noise_std",
-    );
+    let e = bad(load(&text, &[]), "sensors.bit_speed.lag", "delay, noise_std");
     assert_eq!(e.line, Some(line_of(&text, "bit_speed")));
 }
 
@@ -468,17 +347,9 @@ fn missing_required_keys() {
     bad(load(&edit("name", ""), &[]), "name", "missing");
     bad(load(&edit("c_b", ""), &[]), "plant.c_b", "missing");
     bad(load(&edit("duration", ""), &[]), "sim.duration", "missing");
-    bad(
-        load(&edit("sample_time", ""), &[]),
-        "sim.sample_time",
-        "missing",
-    );
+    bad(load(&edit("sample_time", ""), &[]), "sim.sample_time", "missing");
     bad(load(&edit("wob", ""), &[]), "operation.wob", "missing");
-    bad(
-        load(&edit("T_c", ""), &[]),
-        "friction.rotary.T_c",
-        "missing",
-    );
+    bad(load(&edit("T_c", ""), &[]), "friction.rotary.T_c", "missing");
     bad(load(&edit("mu_s", ""), &[]), "friction.bit.mu_s", "missing");
     let e = bad(load(&edit("u = 7.4", ""), &[]), "controller.u", "missing");
     assert_eq!(e.line, Some(line_of(CONTRACT, "[controller]")));
@@ -486,99 +357,36 @@ fn missing_required_keys() {
     assert!(e.line.is_some());
     let text = CONTRACT.split("[controller]").next().unwrap().to_string();
     bad(load(&text, &[]), "controller", "missing");
-    let text = CONTRACT.replace(
-        "[friction.bit]\nlaw = \"coulomb\"\nmu_s = 0.8\nmu_c = 0.5\nR_b = 0.1\n",
-        "",
-    );
+    let text = CONTRACT.replace("[friction.bit]\nlaw = \"coulomb\"\nmu_s = 0.8\nmu_c = 0.5\nR_b = 0.1\n", "");
     bad(load(&text, &[]), "friction.bit", "missing");
 }
 
 #[test]
 fn wrong_types() {
-    bad(
-        load(&edit("J_b", "J_b = \"heavy\""), &[]),
-        "plant.J_b",
-        "expected a number, found a string",
-    );
-    bad(
-        load(&edit("name", "name = 3"), &[]),
-        "name",
-        "expected a string",
-    );
-    bad(
-        load(&edit("window", "window = 30"), &[]),
-        "sim.window",
-        "array of two numbers",
-    );
-    bad(
-        load(&edit("window", "window = [30, \"end\"]"), &[]),
-        "sim.window",
-        "expected a number",
-    );
-    bad(
-        load(&edit("solver", "solver = true"), &[]),
-        "sim.solver",
-        "expected a string",
-    );
-    bad(
-        load(&edit("wob", "wob = [1]"), &[]),
-        "operation.wob",
-        "expected a number",
-    );
-    let e = bad(
-        load(&edit("u = 7.4", "u = \"seven\""), &[]),
-        "controller.u",
-        "invalid type",
-    );
+    bad(load(&edit("J_b", "J_b = \"heavy\""), &[]), "plant.J_b", "expected a number, found a string");
+    bad(load(&edit("name", "name = 3"), &[]), "name", "expected a string");
+    bad(load(&edit("window", "window = 30"), &[]), "sim.window", "array of two numbers");
+    bad(load(&edit("window", "window = [30, \"end\"]"), &[]), "sim.window", "expected a number");
+    bad(load(&edit("solver", "solver = true"), &[]), "sim.solver", "expected a string");
+    bad(load(&edit("wob", "wob = [1]"), &[]), "operation.wob", "expected a number");
+    let e = bad(load(&edit("u = 7.4", "u = \"seven\""), &[]), "controller.u", "invalid type");
     assert_eq!(e.line, Some(line_of(CONTRACT, "u = 7.4")));
-    bad(
-        load(&edit("kind", "kind = 3"), &[]),
-        "controller.kind",
-        "open-loop",
-    );
+    bad(load(&edit("kind", "kind = 3"), &[]), "controller.kind", "open-loop");
     let text = CONTRACT.replace("[plant]", "plant = 3\n[plantx]");
     assert!(load(&text, &[]).is_err());
-    bad(
-        load(&format!("{CONTRACT}[sensors]\nseed = -1\n"), &[]),
-        "sensors.seed",
-        "integer >= 0",
-    );
-    bad(
-        load(&format!("{CONTRACT}[sensors]\nseed = 1.5\n"), &[]),
-        "sensors.seed",
-        "integer >= 0",
-    );
+    bad(load(&format!("{CONTRACT}[sensors]\nseed = -1\n"), &[]), "sensors.seed", "integer >= 0");
+    bad(load(&format!("{CONTRACT}[sensors]\nseed = 1.5\n"), &[]), "sensors.seed", "integer >= 0");
 }
 
 #[test]
 fn nan_and_inf_literals_are_rejected_with_the_key() {
     for lit in ["nan", "inf", "-inf", "+nan"] {
-        bad(
-            load(&edit("J_r", &format!("J_r = {lit}")), &[]),
-            "plant.J_r",
-            "finite",
-        );
-        bad(
-            load(&edit("wob", &format!("wob = {lit}")), &[]),
-            "operation.wob",
-            "finite",
-        );
-        bad(
-            load(&edit("u = 7.4", &format!("u = {lit}")), &[]),
-            "controller.u",
-            "finite",
-        );
-        bad(
-            load(&edit("window", &format!("window = [0, {lit}]")), &[]),
-            "sim.window",
-            "finite",
-        );
+        bad(load(&edit("J_r", &format!("J_r = {lit}")), &[]), "plant.J_r", "finite");
+        bad(load(&edit("wob", &format!("wob = {lit}")), &[]), "operation.wob", "finite");
+        bad(load(&edit("u = 7.4", &format!("u = {lit}")), &[]), "controller.u", "finite");
+        bad(load(&edit("window", &format!("window = [0, {lit}]")), &[]), "sim.window", "finite");
     }
-    bad(
-        load(&CONTRACT.replace("[plant]", "[plant]\nu_max = inf"), &[]),
-        "plant.u_max",
-        "finite",
-    );
+    bad(load(&CONTRACT.replace("[plant]", "[plant]\nu_max = inf"), &[]), "plant.u_max", "finite");
 }
 
 #[test]
@@ -590,285 +398,87 @@ fn non_physical_plant_values() {
     bad(load(&edit("c_r", "c_r = -0.1"), &[]), "plant.c_r", ">= 0");
     bad(load(&edit("c_b", "c_b = -1e-9"), &[]), "plant.c_b", ">= 0");
     bad(load(&edit("k_m", "k_m = 0"), &[]), "plant.k_m", "> 0");
-    bad(
-        load(
-            &CONTRACT.replace("[plant]", "[plant]\nu_min = 5\nu_max = 5"),
-            &[],
-        ),
-        "plant.u_max",
-        "> plant.u_min",
-    );
-    bad(
-        load(&CONTRACT.replace("[plant]", "[plant]\ndu_max = 0"), &[]),
-        "plant.du_max",
-        "> 0",
-    );
+    bad(load(&CONTRACT.replace("[plant]", "[plant]\nu_min = 5\nu_max = 5"), &[]), "plant.u_max", "> plant.u_min");
+    bad(load(&CONTRACT.replace("[plant]", "[plant]\ndu_max = 0"), &[]), "plant.du_max", "> 0");
 }
 
 #[test]
 fn non_physical_friction_values() {
-    let e = bad(
-        load(&edit("T_c", "T_c = 0.5"), &[]),
-        "friction.rotary.T_s",
-        ">= T_c",
-    );
+    let e = bad(load(&edit("T_c", "T_c = 0.5"), &[]), "friction.rotary.T_s", ">= T_c");
     assert_eq!(e.line, Some(line_of(CONTRACT, "T_s")));
-    bad(
-        load(&edit("T_c", "T_c = -0.5"), &[]),
-        "friction.rotary.T_c",
-        ">= 0",
-    );
-    bad(
-        load(&edit("mu_s", "mu_s = 1.0"), &[]),
-        "friction.bit.mu_s",
-        "(0, 1)",
-    );
-    bad(
-        load(&edit("mu_s", "mu_s = 1.5"), &[]),
-        "friction.bit.mu_s",
-        "(0, 1)",
-    );
-    bad(
-        load(&edit("mu_c", "mu_c = 0"), &[]),
-        "friction.bit.mu_c",
-        "(0, 1)",
-    );
-    bad(
-        load(&edit("mu_c", "mu_c = -0.2"), &[]),
-        "friction.bit.mu_c",
-        "(0, 1)",
-    );
-    bad(
-        load(&edit("mu_c", "mu_c = 0.9"), &[]),
-        "friction.bit.mu_s",
-        ">= mu_c",
-    );
-    bad(
-        load(&edit("R_b", "R_b = 0"), &[]),
-        "friction.bit.R_b",
-        "> 0",
-    );
-    bad(
-        load(&CONTRACT.replace("R_b = 0.1", "R_b = 0.1\nD_v = 0"), &[]),
-        "friction.bit.D_v",
-        "> 0",
-    );
+    bad(load(&edit("T_c", "T_c = -0.5"), &[]), "friction.rotary.T_c", ">= 0");
+    bad(load(&edit("mu_s", "mu_s = 1.0"), &[]), "friction.bit.mu_s", "(0, 1)");
+    bad(load(&edit("mu_s", "mu_s = 1.5"), &[]), "friction.bit.mu_s", "(0, 1)");
+    bad(load(&edit("mu_c", "mu_c = 0"), &[]), "friction.bit.mu_c", "(0, 1)");
+    bad(load(&edit("mu_c", "mu_c = -0.2"), &[]), "friction.bit.mu_c", "(0, 1)");
+    bad(load(&edit("mu_c", "mu_c = 0.9"), &[]), "friction.bit.mu_s", ">= mu_c");
+    bad(load(&edit("R_b", "R_b = 0"), &[]), "friction.bit.R_b", "> 0");
+    bad(load(&CONTRACT.replace("R_b = 0.1", "R_b = 0.1\nD_v = 0"), &[]), "friction.bit.D_v", "> 0");
     bad(load(&edit("wob", "wob = 0"), &[]), "operation.wob", "> 0");
-    bad(
-        load(&edit("wob", "wob = -100"), &[]),
-        "operation.wob",
-        "> 0",
-    );
+    bad(load(&edit("wob", "wob = -100"), &[]), "operation.wob", "> 0");
 }
 
 #[test]
 fn sim_rules() {
-    bad(
-        load(&edit("sample_time", "sample_time = 0"), &[]),
-        "sim.sample_time",
-        "> 0",
-    );
-    bad(
-        load(&edit("sample_time", "sample_time = -0.01"), &[]),
-        "sim.sample_time",
-        "> 0",
-    );
-    bad(
-        load(&edit("sample_time", "sample_time = 61"), &[]),
-        "sim.sample_time",
-        "<= sim.duration",
-    );
-    bad(
-        load(&edit("duration", "duration = 0"), &[]),
-        "sim.duration",
-        "> 0",
-    );
-    bad(
-        load(&edit("window", "window = [30, 61]"), &[]),
-        "sim.window",
-        "<= sim.duration",
-    );
-    bad(
-        load(&edit("window", "window = [-1, 30]"), &[]),
-        "sim.window",
-        "0 <= t_start",
-    );
-    bad(
-        load(&edit("window", "window = [30, 30]"), &[]),
-        "sim.window",
-        "t_start < t_end",
-    );
-    bad(
-        load(&edit("window", "window = [30.001, 30.009]"), &[]),
-        "sim.window",
-        "2 sample instants",
-    );
+    bad(load(&edit("sample_time", "sample_time = 0"), &[]), "sim.sample_time", "> 0");
+    bad(load(&edit("sample_time", "sample_time = -0.01"), &[]), "sim.sample_time", "> 0");
+    bad(load(&edit("sample_time", "sample_time = 61"), &[]), "sim.sample_time", "<= sim.duration");
+    bad(load(&edit("duration", "duration = 0"), &[]), "sim.duration", "> 0");
+    bad(load(&edit("window", "window = [30, 61]"), &[]), "sim.window", "<= sim.duration");
+    bad(load(&edit("window", "window = [-1, 30]"), &[]), "sim.window", "0 <= t_start");
+    bad(load(&edit("window", "window = [30, 30]"), &[]), "sim.window", "t_start < t_end");
+    bad(load(&edit("window", "window = [30.001, 30.009]"), &[]), "sim.window", "2 sample instants");
     assert!(load(&edit("window", "window = [30.0, 30.01]"), &[]).is_ok());
-    bad(
-        load(&edit("window", "window = [1, 2, 3]"), &[]),
-        "sim.window",
-        "array of two numbers",
-    );
-    bad(
-        load(&edit("sample_time", "sample_time = 1e-12"), &[]),
-        "sim.sample_time",
-        "samples",
-    );
-    let fixed = |step: &str| {
-        CONTRACT.replace(
-            "solver = \"event\"",
-            &format!("solver = \"fixed-step\"\n{step}"),
-        )
-    };
+    bad(load(&edit("window", "window = [1, 2, 3]"), &[]), "sim.window", "array of two numbers");
+    bad(load(&edit("sample_time", "sample_time = 1e-12"), &[]), "sim.sample_time", "samples");
+    let fixed = |step: &str| CONTRACT.replace("solver = \"event\"", &format!("solver = \"fixed-step\"\n{step}"));
     bad(load(&fixed(""), &[]), "sim.step", "missing");
-    bad(
-        load(&fixed("step = 0.003"), &[]),
-        "sim.step",
-        "integer multiple",
-    );
-    bad(
-        load(&fixed("step = 0.02"), &[]),
-        "sim.step",
-        "<= sim.sample_time",
-    );
+    bad(load(&fixed("step = 0.003"), &[]), "sim.step", "integer multiple");
+    bad(load(&fixed("step = 0.02"), &[]), "sim.step", "<= sim.sample_time");
     bad(load(&fixed("step = 0"), &[]), "sim.step", "> 0");
-    assert_eq!(
-        load(&fixed("step = 0.001"), &[])
-            .unwrap()
-            .sim
-            .steps_per_sample(),
-        Some(10)
-    );
-    assert_eq!(
-        load(&fixed("step = 1e-4"), &[])
-            .unwrap()
-            .sim
-            .steps_per_sample(),
-        Some(100)
-    );
-    bad(
-        load(&CONTRACT.replace("solver = \"event\"", "rtol = 0"), &[]),
-        "sim.rtol",
-        "(0, 1e-2]",
-    );
-    bad(
-        load(&CONTRACT.replace("solver = \"event\"", "atol = 0.1"), &[]),
-        "sim.atol",
-        "(0, 1e-2]",
-    );
-    bad(
-        load(&edit("solver", "solver = \"rk4\""), &[]),
-        "sim.solver",
-        "event, fixed-step",
-    );
+    assert_eq!(load(&fixed("step = 0.001"), &[]).unwrap().sim.steps_per_sample(), Some(10));
+    assert_eq!(load(&fixed("step = 1e-4"), &[]).unwrap().sim.steps_per_sample(), Some(100));
+    bad(load(&CONTRACT.replace("solver = \"event\"", "rtol = 0"), &[]), "sim.rtol", "(0, 1e-2]");
+    bad(load(&CONTRACT.replace("solver = \"event\"", "atol = 0.1"), &[]), "sim.atol", "(0, 1e-2]");
+    bad(load(&edit("solver", "solver = \"rk4\""), &[]), "sim.solver", "event, fixed-step");
 }
 
 #[test]
 fn sensor_and_actuator_rules() {
     let with = |extra: &str| format!("{CONTRACT}{extra}");
-    bad(
-        load(&with("[sensors]\nbit_speed = { delay = -1 }\n"), &[]),
-        "sensors.bit_speed.delay",
-        ">= 0",
-    );
-    bad(
-        load(&with("[sensors]\nbit_speed = { noise_std = -1 }\n"), &[]),
-        "sensors.bit_speed.noise_std",
-        ">= 0",
-    );
-    bad(
-        load(&with("[sensors]\nsurface_torque_noise_std = -1\n"), &[]),
-        "sensors.surface_torque_noise_std",
-        ">= 0",
-    );
-    bad(
-        load(&with("[sensors]\nbit_speed = 3\n"), &[]),
-        "sensors.bit_speed",
-        "must be a table",
-    );
+    bad(load(&with("[sensors]\nbit_speed = { delay = -1 }\n"), &[]), "sensors.bit_speed.delay", ">= 0");
+    bad(load(&with("[sensors]\nbit_speed = { noise_std = -1 }\n"), &[]), "sensors.bit_speed.noise_std", ">= 0");
+    bad(load(&with("[sensors]\nsurface_torque_noise_std = -1\n"), &[]), "sensors.surface_torque_noise_std", ">= 0");
+    bad(load(&with("[sensors]\nbit_speed = 3\n"), &[]), "sensors.bit_speed", "must be a table");
     let act = |body: &str| with(&format!("[actuators.wob]\n{body}\n"));
     bad(
-        load(
-            &act("time_constant = 0\nrate_limit = 1\nmin = 10\nmax = 200"),
-            &[],
-        ),
+        load(&act("time_constant = 0\nrate_limit = 1\nmin = 10\nmax = 200"), &[]),
         "actuators.wob.time_constant",
         "> 0",
     );
+    bad(load(&act("time_constant = 1\nrate_limit = -1\nmin = 10\nmax = 200"), &[]), "actuators.wob.rate_limit", "> 0");
+    bad(load(&act("time_constant = 1\nrate_limit = 1\nmin = 0\nmax = 200"), &[]), "actuators.wob.min", "> 0");
     bad(
-        load(
-            &act("time_constant = 1\nrate_limit = -1\nmin = 10\nmax = 200"),
-            &[],
-        ),
-        "actuators.wob.rate_limit",
-        "> 0",
-    );
-    bad(
-        load(
-            &act("time_constant = 1\nrate_limit = 1\nmin = 0\nmax = 200"),
-            &[],
-        ),
-        "actuators.wob.min",
-        "> 0",
-    );
-    bad(
-        load(
-            &act("time_constant = 1\nrate_limit = 1\nmin = 10\nmax = 10"),
-            &[],
-        ),
+        load(&act("time_constant = 1\nrate_limit = 1\nmin = 10\nmax = 10"), &[]),
         "actuators.wob.max",
         "> actuators.wob.min",
     );
-    bad(
-        load(
-            &act("time_constant = 1\nrate_limit = 1\nmin = 10\nmax = 50"),
-            &[],
-        ),
-        "operation.wob",
-        "band",
-    );
-    bad(
-        load(&act("time_constant = 1\nrate_limit = 1\nmin = 10"), &[]),
-        "actuators.wob.max",
-        "missing",
-    );
-    bad(
-        load(&with("[initial]\nw_b = nan\n"), &[]),
-        "initial.w_b",
-        "finite",
-    );
-    bad(
-        load(&with("[initial]\nomega = 1\n"), &[]),
-        "initial.omega",
-        "phi_r, w_r, phi_b, w_b",
-    );
+    bad(load(&act("time_constant = 1\nrate_limit = 1\nmin = 10\nmax = 50"), &[]), "operation.wob", "band");
+    bad(load(&act("time_constant = 1\nrate_limit = 1\nmin = 10"), &[]), "actuators.wob.max", "missing");
+    bad(load(&with("[initial]\nw_b = nan\n"), &[]), "initial.w_b", "finite");
+    bad(load(&with("[initial]\nomega = 1\n"), &[]), "initial.omega", "phi_r, w_r, phi_b, w_b");
 }
 
 #[test]
 fn controller_errors_list_kinds_and_name_fields() {
-    let e = bad(
-        load(&edit("kind", "kind = \"magic\""), &[]),
-        "controller.kind",
-        "unknown controller kind `magic`",
-    );
+    let e = bad(load(&edit("kind", "kind = \"magic\""), &[]), "controller.kind", "unknown controller kind `magic`");
     for k in ControllerSpec::KINDS {
         assert!(e.message.contains(k), "{e}");
     }
     assert_eq!(e.line, Some(line_of(CONTRACT, "kind")));
-    bad(
-        load(&edit("u = 7.4", "u = nan"), &[]),
-        "controller.u",
-        "finite",
-    );
-    bad(
-        load(&edit("u = 7.4", "u = -inf"), &[]),
-        "controller.u",
-        "finite",
-    );
-    let text = format!(
-        "controller = 3\n{}",
-        CONTRACT.split("[controller]").next().unwrap()
-    );
+    bad(load(&edit("u = 7.4", "u = nan"), &[]), "controller.u", "finite");
+    bad(load(&edit("u = 7.4", "u = -inf"), &[]), "controller.u", "finite");
+    let text = format!("controller = 3\n{}", CONTRACT.split("[controller]").next().unwrap());
     bad(load(&text, &[]), "controller", "must be a table");
     // Negative u is a valid open-loop command (reverse torque): accepted.
     assert!(load(&edit("u = 7.4", "u = -1"), &[]).is_ok());
@@ -921,10 +531,7 @@ fn load_reads_files_and_reports_missing_ones() {
     let e = load_controller(&cpath).unwrap_err();
     assert_eq!(e.key.as_deref(), Some("u"));
     std::fs::write(&cpath, "kind = \"open-loop\"\n").unwrap();
-    assert_eq!(
-        load_controller(&cpath).unwrap_err().key.as_deref(),
-        Some("u")
-    );
+    assert_eq!(load_controller(&cpath).unwrap_err().key.as_deref(), Some("u"));
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -956,33 +563,20 @@ fn shipped_scenario_and_controller_files_load() {
 #[test]
 fn controller_file_overrides() {
     use stickslip::scenario::{controller_from_toml_str_with, split_controller_overrides};
-    let sets: Vec<String> = ["operation.wob=50", "controller.u=9", " controller.u=9.5"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
+    let sets: Vec<String> =
+        ["operation.wob=50", "controller.u=9", " controller.u=9.5"].iter().map(|s| s.to_string()).collect();
     let (scen, ctrl) = split_controller_overrides(&sets);
     assert_eq!(scen, vec!["operation.wob=50".to_string()]);
     assert_eq!(ctrl.len(), 2);
     let text = "kind = \"open-loop\"\nu = 7\n";
     let spec = controller_from_toml_str_with(text, "c.toml", &ctrl).unwrap();
     assert_eq!(open_loop_u(&spec), 9.5);
-    let e =
-        controller_from_toml_str_with(text, "c.toml", &["controller.u=nan".into()]).unwrap_err();
-    assert_eq!(
-        (e.file.as_str(), e.key.as_deref()),
-        ("--set", Some("controller.u"))
-    );
-    let e =
-        controller_from_toml_str_with(text, "c.toml", &["controller.gain=1".into()]).unwrap_err();
-    assert_eq!(
-        (e.file.as_str(), e.key.as_deref()),
-        ("--set", Some("controller.gain"))
-    );
+    let e = controller_from_toml_str_with(text, "c.toml", &["controller.u=nan".into()]).unwrap_err();
+    assert_eq!((e.file.as_str(), e.key.as_deref()), ("--set", Some("controller.u")));
+    let e = controller_from_toml_str_with(text, "c.toml", &["controller.gain=1".into()]).unwrap_err();
+    assert_eq!((e.file.as_str(), e.key.as_deref()), ("--set", Some("controller.gain")));
     let e = controller_from_toml_str_with(text, "c.toml", &["controller.u=".into()]).unwrap_err();
-    assert_eq!(
-        (e.file.as_str(), e.key.as_deref()),
-        ("--set", Some("controller.u"))
-    );
+    assert_eq!((e.file.as_str(), e.key.as_deref()), ("--set", Some("controller.u")));
     let e = controller_from_toml_str_with(text, "c.toml", &["operation.wob=1".into()]).unwrap_err();
     assert_eq!(e.file, "--set");
 }
@@ -1016,10 +610,7 @@ fn nominal_values_reach_the_control_context_not_the_plant() {
     assert_eq!(s.bit.mu_s, 0.8);
     let ctx = control_context(&s);
     let p = ctx.plant;
-    assert_eq!(
-        (p.j_r, p.j_b, p.k, p.c, p.c_r, p.c_b, p.k_m),
-        (0.4, 0.04, 0.09, 0.0002, 0.2, 0.02, 1.1)
-    );
+    assert_eq!((p.j_r, p.j_b, p.k, p.c, p.c_r, p.c_b, p.k_m), (0.4, 0.04, 0.09, 0.0002, 0.2, 0.02, 1.1));
     assert_eq!(ctx.rotary_friction, (0.4, 0.1));
     // Bit levels at the initial WOB with the nominal coefficients: 0.7·100·0.1, 0.4·100·0.1.
     assert_relative_eq!(ctx.bit_friction.0, 7.0, max_relative = 1e-12);

@@ -20,7 +20,8 @@ fn metrics(sets: &[&str]) -> (Metrics, Vec<String>) {
 #[test]
 fn event_and_fixed_step_solvers_agree_where_the_band_is_resolved() {
     let (ev, w_ev) = metrics(&[]);
-    let (fx, w_fx) = metrics(&["sim.solver=fixed-step", "sim.step=2e-5", "friction.bit.D_v=1e-2", "friction.rotary.D_v=1e-2"]);
+    let (fx, w_fx) =
+        metrics(&["sim.solver=fixed-step", "sim.step=2e-5", "friction.bit.D_v=1e-2", "friction.rotary.D_v=1e-2"]);
     assert!(w_ev.is_empty() && w_fx.is_empty(), "{w_ev:?} {w_fx:?}");
     assert!(ev.bit_sticks && fx.bit_sticks, "both see stick-slip");
     let rel = |a: f64, b: f64| (a - b).abs() / a.abs();
@@ -34,7 +35,8 @@ fn event_and_fixed_step_solvers_agree_where_the_band_is_resolved() {
         all.extend_from_slice(sets);
         run(&scenario("paper-fig3-u8.3", &all)).summary.metrics
     };
-    let (a, b) = (f4(&[]), f4(&["sim.solver=fixed-step", "sim.step=2e-5", "friction.bit.D_v=1e-2", "friction.rotary.D_v=1e-2"]));
+    let (a, b) =
+        (f4(&[]), f4(&["sim.solver=fixed-step", "sim.step=2e-5", "friction.bit.D_v=1e-2", "friction.rotary.D_v=1e-2"]));
     assert!(!a.bit_sticks && !b.bit_sticks);
     assert!(rel(a.bit_speed_mean, b.bit_speed_mean) < 1e-3);
 }

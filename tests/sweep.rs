@@ -80,7 +80,20 @@ fn grid_order_columns_and_metrics() {
     let header = csv.lines().next().unwrap();
     assert!(header.starts_with("point,controller.u,operation.wob,status,scenario,controller,"), "{header}");
     assert!(header.ends_with(",error"));
-    for m in ["ssi", "speed_ratio", "bit_sticks", "stick_fraction", "energy", "energy_per_rad", "bit_speed_max", "torque_rms", "mode_switches", "steps", "events", "fallbacks"] {
+    for m in [
+        "ssi",
+        "speed_ratio",
+        "bit_sticks",
+        "stick_fraction",
+        "energy",
+        "energy_per_rad",
+        "bit_speed_max",
+        "torque_rms",
+        "mode_switches",
+        "steps",
+        "events",
+        "fallbacks",
+    ] {
         assert!(header.split(',').any(|h| h == m), "metric {m} missing from {header}");
     }
     for m in TIMING_COLUMNS {
@@ -271,7 +284,8 @@ u = 1000
 #[ignore]
 fn speed_of_a_100_by_100_sweep() {
     let t = Tmp::new("speed");
-    let text = LAB.replace("duration = 20.0", "duration = 100.0").replace("window = [10.0, 20.0]", "window = [50.0, 100.0]");
+    let text =
+        LAB.replace("duration = 20.0", "duration = 100.0").replace("window = [10.0, 20.0]", "window = [50.0, 100.0]");
     let base = t.file("lab100.toml", &text);
     let axes = grids(&["controller.u=6.0:10.0:100", "operation.wob=50:150:100"]);
     let t0 = std::time::Instant::now();

@@ -105,11 +105,7 @@ impl GridAxis {
         let arg = format!("--{key}");
         let parts: Vec<&str> = range.split(':').map(str::trim).collect();
         if parts.len() != 3 {
-            return Err(InputError::key(
-                arg,
-                key,
-                format!("`{range}`: expected START:STOP:N (e.g. 0.5:10:200)"),
-            ));
+            return Err(InputError::key(arg, key, format!("`{range}`: expected START:STOP:N (e.g. 0.5:10:200)")));
         }
         let num = |what: &str, s: &str| -> Result<f64, InputError> {
             s.parse::<f64>().map_err(|_| InputError::key(arg.clone(), key, format!("{what} `{s}` is not a number")))
@@ -240,7 +236,9 @@ pub fn shard_from_lookup(get: impl Fn(&str) -> Option<String>) -> Result<Option<
     for (kv, nv) in SHARD_ENV {
         if let (Some(k), Some(n)) = (get(kv), get(nv)) {
             let int = |name: &str, s: &str| {
-                s.trim().parse::<usize>().map_err(|_| InputError::file(name, format!("`{s}` is not a non-negative integer")))
+                s.trim()
+                    .parse::<usize>()
+                    .map_err(|_| InputError::file(name, format!("`{s}` is not a non-negative integer")))
             };
             let (k, n) = (int(kv, &k)?, int(nv, &n)?);
             return Shard::new(k, n).map(Some).map_err(|mut e| {
@@ -342,9 +340,19 @@ impl Frame {
             r#"<defs><clipPath id="plot"><rect x="{:.2}" y="{:.2}" width="{:.2}" height="{:.2}"/></clipPath></defs>"#,
             self.left, self.top, self.width, self.height
         );
-        let _ = writeln!(s, r#"<text x="{:.1}" y="20" text-anchor="middle" font-size="15">{}</text>"#, total_w / 2.0, xml_escape(title));
+        let _ = writeln!(
+            s,
+            r#"<text x="{:.1}" y="20" text-anchor="middle" font-size="15">{}</text>"#,
+            total_w / 2.0,
+            xml_escape(title)
+        );
         if !subtitle.is_empty() {
-            let _ = writeln!(s, r##"<text x="{:.1}" y="38" text-anchor="middle" font-size="11" fill="#444">{}</text>"##, total_w / 2.0, xml_escape(subtitle));
+            let _ = writeln!(
+                s,
+                r##"<text x="{:.1}" y="38" text-anchor="middle" font-size="11" fill="#444">{}</text>"##,
+                total_w / 2.0,
+                xml_escape(subtitle)
+            );
         }
         s
     }
@@ -360,13 +368,29 @@ impl Frame {
         let bottom = self.top + self.height;
         for t in nice_ticks(self.x0, self.x1, 8) {
             let x = self.px(t);
-            let _ = writeln!(s, r#"<line x1="{x:.2}" y1="{bottom:.2}" x2="{x:.2}" y2="{:.2}" stroke="black"/>"#, bottom + 5.0);
-            let _ = writeln!(s, r#"<text x="{x:.2}" y="{:.2}" text-anchor="middle">{}</text>"#, bottom + 18.0, fmt_tick(t));
+            let _ = writeln!(
+                s,
+                r#"<line x1="{x:.2}" y1="{bottom:.2}" x2="{x:.2}" y2="{:.2}" stroke="black"/>"#,
+                bottom + 5.0
+            );
+            let _ =
+                writeln!(s, r#"<text x="{x:.2}" y="{:.2}" text-anchor="middle">{}</text>"#, bottom + 18.0, fmt_tick(t));
         }
         for t in nice_ticks(self.y0, self.y1, 8) {
             let y = self.py(t);
-            let _ = writeln!(s, r#"<line x1="{:.2}" y1="{y:.2}" x2="{:.2}" y2="{y:.2}" stroke="black"/>"#, self.left - 5.0, self.left);
-            let _ = writeln!(s, r#"<text x="{:.2}" y="{:.2}" text-anchor="end">{}</text>"#, self.left - 8.0, y + 4.0, fmt_tick(t));
+            let _ = writeln!(
+                s,
+                r#"<line x1="{:.2}" y1="{y:.2}" x2="{:.2}" y2="{y:.2}" stroke="black"/>"#,
+                self.left - 5.0,
+                self.left
+            );
+            let _ = writeln!(
+                s,
+                r#"<text x="{:.2}" y="{:.2}" text-anchor="end">{}</text>"#,
+                self.left - 8.0,
+                y + 4.0,
+                fmt_tick(t)
+            );
         }
         let _ = writeln!(
             s,
@@ -411,7 +435,8 @@ impl Frame {
         let flush = |cur: &mut Vec<(f64, f64)>, s: &mut String| {
             if cur.len() >= 2 {
                 let p: Vec<String> = cur.iter().map(|&(x, y)| format!("{:.2},{:.2}", self.px(x), self.py(y))).collect();
-                let _ = writeln!(s, r#"<polyline clip-path="url(#plot)" fill="none" {style} points="{}"/>"#, p.join(" "));
+                let _ =
+                    writeln!(s, r#"<polyline clip-path="url(#plot)" fill="none" {style} points="{}"/>"#, p.join(" "));
             }
             cur.clear();
         };
@@ -461,13 +486,27 @@ fn clip_segment(a: (f64, f64), b: (f64, f64), bx: (f64, f64), by: (f64, f64)) ->
     if t0 > t1 {
         return None;
     }
-    let at = |t: f64| if t == 0.0 { a } else if t == 1.0 { b } else { (a.0 + t * dx, a.1 + t * dy) };
+    let at = |t: f64| {
+        if t == 0.0 {
+            a
+        } else if t == 1.0 {
+            b
+        } else {
+            (a.0 + t * dx, a.1 + t * dy)
+        }
+    };
     Some((at(t0), at(t1)))
 }
 
 /// Sequential colour map (dark blue -> teal -> yellow), t in [0, 1].
 pub(crate) fn colormap(t: f64) -> String {
-    let stops = [(0.0, (68.0, 1.0, 84.0)), (0.25, (59.0, 82.0, 139.0)), (0.5, (33.0, 145.0, 140.0)), (0.75, (94.0, 201.0, 98.0)), (1.0, (253.0, 231.0, 37.0))];
+    let stops = [
+        (0.0, (68.0, 1.0, 84.0)),
+        (0.25, (59.0, 82.0, 139.0)),
+        (0.5, (33.0, 145.0, 140.0)),
+        (0.75, (94.0, 201.0, 98.0)),
+        (1.0, (253.0, 231.0, 37.0)),
+    ];
     let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
     let mut k = 0;
     while k + 2 < stops.len() && t > stops[k + 1].0 {

@@ -27,7 +27,9 @@ use rayon::prelude::*;
 
 use super::{push_num, AnalysisError, Frame, GridAxis};
 use crate::error::InputError;
-use crate::plant::linear::{critical_wob, slip_jacobian, CharPoly, LinearError, Stability, StabilityCheck, MARGINAL_REL_TOL};
+use crate::plant::linear::{
+    critical_wob, slip_jacobian, CharPoly, LinearError, Stability, StabilityCheck, MARGINAL_REL_TOL,
+};
 use crate::plant::{BitFriction, Friction, PlantParams, SlipLaw};
 use crate::report::write_atomic;
 use crate::scenario::ScenarioSpec;
@@ -95,13 +97,16 @@ pub fn stability_map(spec: &ScenarioSpec, omega: GridAxis, wob: GridAxis) -> Res
         .into());
     }
     if wob.start < 0.0 {
-        return Err(InputError::key("--wob", "wob", format!("START = {} must be >= 0 (weight on bit, N)", wob.start)).into());
+        return Err(
+            InputError::key("--wob", "wob", format!("START = {} must be >= 0 (weight on bit, N)", wob.start)).into()
+        );
     }
     let params = spec.plant;
     let rotary = spec.rotary;
     let bit = spec.bit;
     let mut notes = Vec::new();
-    let law_note = |end: &str, law: SlipLaw| match law {
+    let law_note = |end: &str, law: SlipLaw| {
+        match law {
         SlipLaw::Exponential { .. } => None,
         SlipLaw::Coulomb => Some(format!(
             "{end} friction law is `coulomb`, not the exponential (15): used through its slope d = 0 (no negative damping)"
@@ -109,11 +114,13 @@ pub fn stability_map(spec: &ScenarioSpec, omega: GridAxis, wob: GridAxis) -> Res
         SlipLaw::Quotient { .. } => Some(format!(
             "{end} friction law is `quotient` (8), not the exponential (15): used through its slope df/dw"
         )),
+    }
     };
     notes.extend(law_note("rotary-table", rotary.law));
     notes.extend(law_note("bit", bit.law));
     if !spec.operation.steps.is_empty() {
-        notes.push("the scenario's [[operation.steps]] are ignored: the map uses its base friction coefficients".into());
+        notes
+            .push("the scenario's [[operation.steps]] are ignored: the map uses its base friction coefficients".into());
     }
 
     let n_w = wob.n;
@@ -126,8 +133,11 @@ pub fn stability_map(spec: &ScenarioSpec, omega: GridAxis, wob: GridAxis) -> Res
             for j in 0..n_w {
                 let w = wob.value(j);
                 let d_b = bit.at_wob(w).slip_slope(om);
-                let pt = check_point(&params, d_r, d_b)
-                    .map_err(|source| AnalysisError::VerdictMismatch { omega: om, wob: w, source })?;
+                let pt = check_point(&params, d_r, d_b).map_err(|source| AnalysisError::VerdictMismatch {
+                    omega: om,
+                    wob: w,
+                    source,
+                })?;
                 out.push(StabilityRow {
                     omega: om,
                     wob: w,
@@ -236,7 +246,8 @@ impl StabilityMap {
             self.wob.n,
             self.stable_count()
         );
-        let mut s = f.open(tw, th, &format!("Stability of the slip equilibrium: {} (Fig. 5)", self.scenario), &subtitle);
+        let mut s =
+            f.open(tw, th, &format!("Stability of the slip equilibrium: {} (Fig. 5)", self.scenario), &subtitle);
         // Cell edges: midpoints between grid values.
         let edges = |ax: &GridAxis, lo: f64, hi: f64| -> Vec<f64> {
             let v = ax.values();
@@ -248,7 +259,8 @@ impl StabilityMap {
             e.push(hi);
             e
         };
-        let hx = if self.omega.n > 1 { 0.5 * (self.omega.stop - self.omega.start) / (self.omega.n - 1) as f64 } else { 0.5 };
+        let hx =
+            if self.omega.n > 1 { 0.5 * (self.omega.stop - self.omega.start) / (self.omega.n - 1) as f64 } else { 0.5 };
         let hy = if self.wob.n > 1 { 0.5 * (self.wob.stop - self.wob.start) / (self.wob.n - 1) as f64 } else { 0.5 };
         let xe = edges(&self.omega, f.x0 - hx, f.x1 + hx);
         let ye = edges(&self.wob, f.y0 - hy, f.y1 + hy);
@@ -279,14 +291,28 @@ impl StabilityMap {
         let lx = f.left + f.width + 16.0;
         let mut ly = f.top + 10.0;
         for (c, label) in [("#cfe8cf", "stable (17)"), ("#d9534f", "unstable"), ("#9a9a9a", "marginal")] {
-            let _ = writeln!(s, r#"<rect x="{lx:.1}" y="{ly:.1}" width="14" height="14" fill="{c}" stroke="black" stroke-width="0.5"/>"#);
+            let _ = writeln!(
+                s,
+                r#"<rect x="{lx:.1}" y="{ly:.1}" width="14" height="14" fill="{c}" stroke="black" stroke-width="0.5"/>"#
+            );
             let _ = writeln!(s, r#"<text x="{:.1}" y="{:.1}">{label}</text>"#, lx + 20.0, ly + 11.0);
             ly += 22.0;
         }
-        let _ = writeln!(s, r##"<line x1="{lx:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="#1f3a93" stroke-width="2"/>"##, ly + 7.0, lx + 14.0, ly + 7.0);
+        let _ = writeln!(
+            s,
+            r##"<line x1="{lx:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="#1f3a93" stroke-width="2"/>"##,
+            ly + 7.0,
+            lx + 14.0,
+            ly + 7.0
+        );
         let _ = writeln!(s, r#"<text x="{:.1}" y="{:.1}">Wob_crit(Omega)</text>"#, lx + 20.0, ly + 11.0);
         for (k, n) in self.notes.iter().enumerate() {
-            let _ = writeln!(s, r##"<text x="10" y="{:.1}" font-size="10" fill="#444">note: {}</text>"##, th - 28.0 + 12.0 * k as f64, super::xml_escape(n));
+            let _ = writeln!(
+                s,
+                r##"<text x="10" y="{:.1}" font-size="10" fill="#444">note: {}</text>"##,
+                th - 28.0 + 12.0 * k as f64,
+                super::xml_escape(n)
+            );
         }
         s.push_str("</svg>\n");
         s
@@ -365,10 +391,8 @@ pub fn check_point(params: &PlantParams, d_r: f64, d_b: f64) -> Result<PointChec
         let chk = StabilityCheck::new(&jac, poly);
         (chk.max_real, chk.routh, chk.eigen, true)
     };
-    let disagree = matches!(
-        (routh, eigen),
-        (Stability::Stable, Stability::Unstable) | (Stability::Unstable, Stability::Stable)
-    );
+    let disagree =
+        matches!((routh, eigen), (Stability::Stable, Stability::Unstable) | (Stability::Unstable, Stability::Stable));
     if disagree {
         return Err(LinearError::VerdictMismatch { routh, eigen, a1: poly.a1, a2: poly.a2, a3: poly.a3, max_real });
     }

@@ -55,7 +55,8 @@ use crate::scenario::{self, ScenarioSpec, SET_ORIGIN};
 use crate::sim::LoopOptions;
 
 /// Run-summary fields omitted from sweep CSVs (wall-clock dependent).
-pub const TIMING_COLUMNS: [&str; 4] = ["wall_seconds", "update_time_median_us", "update_time_p99_us", "update_time_max_us"];
+pub const TIMING_COLUMNS: [&str; 4] =
+    ["wall_seconds", "update_time_median_us", "update_time_p99_us", "update_time_max_us"];
 
 /// File name used in errors about grid values.
 const GRID_ORIGIN: &str = "--grid";
@@ -169,8 +170,9 @@ impl Builder {
                             .map_err(|m| InputError::key(GRID_ORIGIN, a.key.clone(), m))?;
                     }
                 }
-                let text = toml::to_string(&t)
-                    .map_err(|e| InputError::key(GRID_ORIGIN, "controller", format!("cannot write the controller table: {e}")))?;
+                let text = toml::to_string(&t).map_err(|e| {
+                    InputError::key(GRID_ORIGIN, "controller", format!("cannot write the controller table: {e}"))
+                })?;
                 let spec: ControllerSpec = scenario::controller_from_toml_str(&text, file).map_err(|mut e| {
                     if let Some(k) = &e.key {
                         if self.axes.iter().any(|a| a.key.strip_prefix("controller.") == Some(k.as_str())) {
@@ -240,7 +242,12 @@ pub fn sweep(
     let mut seen = BTreeSet::new();
     for a in axes {
         if !seen.insert(a.key.as_str()) {
-            return Err(InputError::key(GRID_ORIGIN, a.key.clone(), "given twice: each key may appear in one --grid only").into());
+            return Err(InputError::key(
+                GRID_ORIGIN,
+                a.key.clone(),
+                "given twice: each key may appear in one --grid only",
+            )
+            .into());
         }
     }
     let controller = match controller {
@@ -250,9 +257,9 @@ pub fn sweep(
             let cfile = p.display().to_string();
             let ctext = std::fs::read_to_string(p)
                 .map_err(|e| InputError::file(cfile.clone(), format!("cannot read controller file: {e}")))?;
-            let table: Table = ctext
-                .parse()
-                .map_err(|e: toml::de::Error| InputError::file(cfile.clone(), format!("invalid TOML: {}", e.message())))?;
+            let table: Table = ctext.parse().map_err(|e: toml::de::Error| {
+                InputError::file(cfile.clone(), format!("invalid TOML: {}", e.message()))
+            })?;
             Some((stem, cfile, table))
         }
     };
@@ -266,12 +273,15 @@ pub fn sweep(
         builder.build(&values)?;
     }
     let (first_spec, first_choice) = builder.build(&grid_point(axes, 0))?;
-    let controller_kind = first_choice.as_ref().map(|c| c.spec.kind()).unwrap_or(first_spec.controller.kind()).to_string();
+    let controller_kind =
+        first_choice.as_ref().map(|c| c.spec.kind()).unwrap_or(first_spec.controller.kind()).to_string();
 
     let total = grid_len(axes);
     let points: Vec<usize> = (0..total).filter(|&i| shard.is_none_or(|s| s.contains(i))).collect();
     let bar = ProgressBar::with_draw_target(Some(points.len() as u64), ProgressDrawTarget::stderr());
-    if let Ok(style) = ProgressStyle::with_template("sweep {bar:40} {pos}/{len} points  {elapsed_precise} elapsed, ETA {eta}") {
+    if let Ok(style) =
+        ProgressStyle::with_template("sweep {bar:40} {pos}/{len} points  {elapsed_precise} elapsed, ETA {eta}")
+    {
         bar.set_style(style);
     }
     let opts = LoopOptions { time_updates: false };
@@ -286,10 +296,9 @@ pub fn sweep(
                 Ok((SweepRow { point: i, values, ok: true, cells: Vec::new(), error: String::new() }, Some(cols)))
             }
             Err(Error::Input(e)) => Err(e),
-            Err(e) => Ok((
-                SweepRow { point: i, values, ok: false, cells: Vec::new(), error: one_line(&e.to_string()) },
-                None,
-            )),
+            Err(e) => {
+                Ok((SweepRow { point: i, values, ok: false, cells: Vec::new(), error: one_line(&e.to_string()) }, None))
+            }
         }
     };
     let results: Vec<Result<Outcome, InputError>> = match jobs {
@@ -452,8 +461,8 @@ pub fn merge(parts: &[PathBuf]) -> Result<String, AnalysisError> {
     let mut recs: Vec<(usize, Vec<String>, String)> = Vec::new();
     for p in parts {
         let file = p.display().to_string();
-        let text =
-            std::fs::read_to_string(p).map_err(|e| InputError::file(file.clone(), format!("cannot read part file: {e}")))?;
+        let text = std::fs::read_to_string(p)
+            .map_err(|e| InputError::file(file.clone(), format!("cannot read part file: {e}")))?;
         let mut rd = csv::ReaderBuilder::new().has_headers(true).from_reader(text.as_bytes());
         let h: Vec<String> = rd
             .headers()
@@ -462,7 +471,11 @@ pub fn merge(parts: &[PathBuf]) -> Result<String, AnalysisError> {
             .map(str::to_string)
             .collect();
         if h.first().map(String::as_str) != Some("point") || !h.iter().any(|c| c == "status") {
-            return Err(InputError::file(file, "not a sweep CSV: the header must start with `point` and contain `status`").into());
+            return Err(InputError::file(
+                file,
+                "not a sweep CSV: the header must start with `point` and contain `status`",
+            )
+            .into());
         }
         match &header {
             None => header = Some((h, file.clone())),
@@ -477,10 +490,9 @@ pub fn merge(parts: &[PathBuf]) -> Result<String, AnalysisError> {
         }
         for (n, rec) in rd.records().enumerate() {
             let rec = rec.map_err(|e| InputError::file(file.clone(), format!("record {}: {e}", n + 1)))?;
-            let point = rec
-                .get(0)
-                .and_then(|s| s.parse::<usize>().ok())
-                .ok_or_else(|| InputError::file(file.clone(), format!("record {}: `point` is not a non-negative integer", n + 1)))?;
+            let point = rec.get(0).and_then(|s| s.parse::<usize>().ok()).ok_or_else(|| {
+                InputError::file(file.clone(), format!("record {}: `point` is not a non-negative integer", n + 1))
+            })?;
             recs.push((point, rec.iter().map(str::to_string).collect(), file.clone()));
         }
     }
@@ -497,7 +509,11 @@ pub fn merge(parts: &[PathBuf]) -> Result<String, AnalysisError> {
     }
     for (i, r) in recs.iter().enumerate() {
         if r.0 != i {
-            return Err(InputError::file("merge", format!("point {i} is missing (a shard file is missing or incomplete)")).into());
+            return Err(InputError::file(
+                "merge",
+                format!("point {i} is missing (a shard file is missing or incomplete)"),
+            )
+            .into());
         }
     }
     let status = header.iter().position(|c| c == "status").unwrap_or(1);
@@ -534,15 +550,17 @@ pub fn merge(parts: &[PathBuf]) -> Result<String, AnalysisError> {
 /// reference), or `operation.wob` and `controller.u` with an open-loop controller
 /// (`controller_kind = "open-loop"`; the curve is (u(Omega, Wob_crit), Wob_crit), u the
 /// input holding the equilibrium of speed Omega). Otherwise no overlay.
-pub fn heat_map_from_csv(csv: &str, metric: &str, spec: Option<&ScenarioSpec>, controller_kind: Option<&str>) -> Result<String, InputError> {
+pub fn heat_map_from_csv(
+    csv: &str,
+    metric: &str,
+    spec: Option<&ScenarioSpec>,
+    controller_kind: Option<&str>,
+) -> Result<String, InputError> {
     let mut rd = csv::ReaderBuilder::new().has_headers(true).from_reader(csv.as_bytes());
-    let header: Vec<String> = rd
-        .headers()
-        .map_err(|e| InputError::file("sweep CSV", e.to_string()))?
-        .iter()
-        .map(str::to_string)
-        .collect();
-    let status = header.iter().position(|c| c == "status").ok_or_else(|| InputError::file("sweep CSV", "no `status` column"))?;
+    let header: Vec<String> =
+        rd.headers().map_err(|e| InputError::file("sweep CSV", e.to_string()))?.iter().map(str::to_string).collect();
+    let status =
+        header.iter().position(|c| c == "status").ok_or_else(|| InputError::file("sweep CSV", "no `status` column"))?;
     let keys: Vec<String> = header[1..status].to_vec();
     let mcol = header
         .iter()
@@ -552,17 +570,17 @@ pub fn heat_map_from_csv(csv: &str, metric: &str, spec: Option<&ScenarioSpec>, c
             InputError::key(
                 "--metric",
                 metric,
-                format!("not a metric column of this sweep; choose one of: {}", header[status + 1..header.len().saturating_sub(1)].join(", ")),
+                format!(
+                    "not a metric column of this sweep; choose one of: {}",
+                    header[status + 1..header.len().saturating_sub(1)].join(", ")
+                ),
             )
         })?;
     if keys.is_empty() {
         return Err(InputError::file("sweep CSV", "no grid key columns"));
     }
-    let recs: Vec<Vec<String>> = rd
-        .records()
-        .filter_map(|r| r.ok())
-        .map(|r| r.iter().map(str::to_string).collect())
-        .collect();
+    let recs: Vec<Vec<String>> =
+        rd.records().filter_map(|r| r.ok()).map(|r| r.iter().map(str::to_string).collect()).collect();
     let num = |s: &str| -> f64 {
         match s {
             "true" => 1.0,
@@ -605,7 +623,10 @@ pub fn heat_map_from_csv(csv: &str, metric: &str, spec: Option<&ScenarioSpec>, c
     let (y0, y1, _) = span(&ys);
     let f = Frame { x0, x1, y0, y1, left: 90.0, top: 50.0, width: 520.0, height: 430.0 };
     let (tw, th) = (780.0, 560.0);
-    let scen = recs.first().and_then(|r| header.iter().position(|c| c == "scenario").map(|c| r[c].clone())).unwrap_or_default();
+    let scen = recs
+        .first()
+        .and_then(|r| header.iter().position(|c| c == "scenario").map(|c| r[c].clone()))
+        .unwrap_or_default();
     let mut sub = format!("{} x {} points", xs.len(), ys.len());
     if !fixed.is_empty() {
         for (c, v) in &fixed {
@@ -661,8 +682,16 @@ pub fn heat_map_from_csv(csv: &str, metric: &str, spec: Option<&ScenarioSpec>, c
     let _ = writeln!(s, r#"<text x="{:.1}" y="{:.1}">{}</text>"#, bx + 22.0, by + 10.0, lab(zmax));
     let _ = writeln!(s, r#"<text x="{:.1}" y="{:.1}">{}</text>"#, bx + 22.0, by + bh, lab(zmin));
     let _ = writeln!(s, r#"<text x="{:.1}" y="{:.1}">{}</text>"#, bx, by + bh + 20.0, super::xml_escape(metric));
-    let _ = writeln!(s, r##"<text x="10" y="{:.1}" font-size="10" fill="#444">grey: failed run or non-finite value{}</text>"##, th - 14.0,
-        if overlay { "; dashed: analytic boundary Wob_crit(Omega) of the slip equilibrium, model (11), corrected (16)-(17)" } else { "" });
+    let _ = writeln!(
+        s,
+        r##"<text x="10" y="{:.1}" font-size="10" fill="#444">grey: failed run or non-finite value{}</text>"##,
+        th - 14.0,
+        if overlay {
+            "; dashed: analytic boundary Wob_crit(Omega) of the slip equilibrium, model (11), corrected (16)-(17)"
+        } else {
+            ""
+        }
+    );
     s.push_str("</svg>\n");
     Ok(s)
 }
@@ -678,7 +707,13 @@ fn boundary_overlay(
 ) -> Option<Vec<(f64, f64)>> {
     let (p, rot, bit) = (&spec.plant, &spec.rotary, &spec.bit);
     let wob_is_y = ky == "operation.wob";
-    let other = if wob_is_y { kx } else if kx == "operation.wob" { ky } else { return None };
+    let other = if wob_is_y {
+        kx
+    } else if kx == "operation.wob" {
+        ky
+    } else {
+        return None;
+    };
     let or = if wob_is_y { xr } else { yr };
     let pts: Vec<(f64, f64)> = match other {
         "operation.speed_ref" => {
@@ -759,34 +794,108 @@ impl ser::Serializer for &mut Collect {
     type SerializeStruct = Self;
     type SerializeStructVariant = Impossible<(), SerErr>;
 
-    fn serialize_bool(self, _: bool) -> Result<(), SerErr> { unsupported("top-level value") }
-    fn serialize_i8(self, _: i8) -> Result<(), SerErr> { unsupported("top-level value") }
-    fn serialize_i16(self, _: i16) -> Result<(), SerErr> { unsupported("top-level value") }
-    fn serialize_i32(self, _: i32) -> Result<(), SerErr> { unsupported("top-level value") }
-    fn serialize_i64(self, _: i64) -> Result<(), SerErr> { unsupported("top-level value") }
-    fn serialize_u8(self, _: u8) -> Result<(), SerErr> { unsupported("top-level value") }
-    fn serialize_u16(self, _: u16) -> Result<(), SerErr> { unsupported("top-level value") }
-    fn serialize_u32(self, _: u32) -> Result<(), SerErr> { unsupported("top-level value") }
-    fn serialize_u64(self, _: u64) -> Result<(), SerErr> { unsupported("top-level value") }
-    fn serialize_f32(self, _: f32) -> Result<(), SerErr> { unsupported("top-level value") }
-    fn serialize_f64(self, _: f64) -> Result<(), SerErr> { unsupported("top-level value") }
-    fn serialize_char(self, _: char) -> Result<(), SerErr> { unsupported("top-level value") }
-    fn serialize_str(self, _: &str) -> Result<(), SerErr> { unsupported("top-level value") }
-    fn serialize_bytes(self, _: &[u8]) -> Result<(), SerErr> { unsupported("top-level value") }
-    fn serialize_none(self) -> Result<(), SerErr> { unsupported("top-level value") }
-    fn serialize_some<T: ?Sized + Serialize>(self, v: &T) -> Result<(), SerErr> { v.serialize(self) }
-    fn serialize_unit(self) -> Result<(), SerErr> { unsupported("top-level value") }
-    fn serialize_unit_struct(self, _: &'static str) -> Result<(), SerErr> { unsupported("top-level value") }
-    fn serialize_unit_variant(self, _: &'static str, _: u32, _: &'static str) -> Result<(), SerErr> { unsupported("top-level value") }
-    fn serialize_newtype_struct<T: ?Sized + Serialize>(self, _: &'static str, v: &T) -> Result<(), SerErr> { v.serialize(self) }
-    fn serialize_newtype_variant<T: ?Sized + Serialize>(self, _: &'static str, _: u32, _: &'static str, _: &T) -> Result<(), SerErr> { unsupported("variant") }
-    fn serialize_seq(self, _: Option<usize>) -> Result<Self::SerializeSeq, SerErr> { unsupported("sequence") }
-    fn serialize_tuple(self, _: usize) -> Result<Self::SerializeTuple, SerErr> { unsupported("tuple") }
-    fn serialize_tuple_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeTupleStruct, SerErr> { unsupported("tuple") }
-    fn serialize_tuple_variant(self, _: &'static str, _: u32, _: &'static str, _: usize) -> Result<Self::SerializeTupleVariant, SerErr> { unsupported("variant") }
-    fn serialize_map(self, _: Option<usize>) -> Result<Self::SerializeMap, SerErr> { Ok(self) }
-    fn serialize_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeStruct, SerErr> { Ok(self) }
-    fn serialize_struct_variant(self, _: &'static str, _: u32, _: &'static str, _: usize) -> Result<Self::SerializeStructVariant, SerErr> { unsupported("variant") }
+    fn serialize_bool(self, _: bool) -> Result<(), SerErr> {
+        unsupported("top-level value")
+    }
+    fn serialize_i8(self, _: i8) -> Result<(), SerErr> {
+        unsupported("top-level value")
+    }
+    fn serialize_i16(self, _: i16) -> Result<(), SerErr> {
+        unsupported("top-level value")
+    }
+    fn serialize_i32(self, _: i32) -> Result<(), SerErr> {
+        unsupported("top-level value")
+    }
+    fn serialize_i64(self, _: i64) -> Result<(), SerErr> {
+        unsupported("top-level value")
+    }
+    fn serialize_u8(self, _: u8) -> Result<(), SerErr> {
+        unsupported("top-level value")
+    }
+    fn serialize_u16(self, _: u16) -> Result<(), SerErr> {
+        unsupported("top-level value")
+    }
+    fn serialize_u32(self, _: u32) -> Result<(), SerErr> {
+        unsupported("top-level value")
+    }
+    fn serialize_u64(self, _: u64) -> Result<(), SerErr> {
+        unsupported("top-level value")
+    }
+    fn serialize_f32(self, _: f32) -> Result<(), SerErr> {
+        unsupported("top-level value")
+    }
+    fn serialize_f64(self, _: f64) -> Result<(), SerErr> {
+        unsupported("top-level value")
+    }
+    fn serialize_char(self, _: char) -> Result<(), SerErr> {
+        unsupported("top-level value")
+    }
+    fn serialize_str(self, _: &str) -> Result<(), SerErr> {
+        unsupported("top-level value")
+    }
+    fn serialize_bytes(self, _: &[u8]) -> Result<(), SerErr> {
+        unsupported("top-level value")
+    }
+    fn serialize_none(self) -> Result<(), SerErr> {
+        unsupported("top-level value")
+    }
+    fn serialize_some<T: ?Sized + Serialize>(self, v: &T) -> Result<(), SerErr> {
+        v.serialize(self)
+    }
+    fn serialize_unit(self) -> Result<(), SerErr> {
+        unsupported("top-level value")
+    }
+    fn serialize_unit_struct(self, _: &'static str) -> Result<(), SerErr> {
+        unsupported("top-level value")
+    }
+    fn serialize_unit_variant(self, _: &'static str, _: u32, _: &'static str) -> Result<(), SerErr> {
+        unsupported("top-level value")
+    }
+    fn serialize_newtype_struct<T: ?Sized + Serialize>(self, _: &'static str, v: &T) -> Result<(), SerErr> {
+        v.serialize(self)
+    }
+    fn serialize_newtype_variant<T: ?Sized + Serialize>(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: &T,
+    ) -> Result<(), SerErr> {
+        unsupported("variant")
+    }
+    fn serialize_seq(self, _: Option<usize>) -> Result<Self::SerializeSeq, SerErr> {
+        unsupported("sequence")
+    }
+    fn serialize_tuple(self, _: usize) -> Result<Self::SerializeTuple, SerErr> {
+        unsupported("tuple")
+    }
+    fn serialize_tuple_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeTupleStruct, SerErr> {
+        unsupported("tuple")
+    }
+    fn serialize_tuple_variant(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: usize,
+    ) -> Result<Self::SerializeTupleVariant, SerErr> {
+        unsupported("variant")
+    }
+    fn serialize_map(self, _: Option<usize>) -> Result<Self::SerializeMap, SerErr> {
+        Ok(self)
+    }
+    fn serialize_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeStruct, SerErr> {
+        Ok(self)
+    }
+    fn serialize_struct_variant(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: usize,
+    ) -> Result<Self::SerializeStructVariant, SerErr> {
+        unsupported("variant")
+    }
 }
 
 impl ser::SerializeStruct for &mut Collect {
@@ -846,34 +955,108 @@ impl ser::Serializer for Cell {
     type SerializeStruct = Impossible<String, SerErr>;
     type SerializeStructVariant = Impossible<String, SerErr>;
 
-    fn serialize_bool(self, v: bool) -> Result<String, SerErr> { Ok(v.to_string()) }
-    fn serialize_i8(self, v: i8) -> Result<String, SerErr> { Ok(v.to_string()) }
-    fn serialize_i16(self, v: i16) -> Result<String, SerErr> { Ok(v.to_string()) }
-    fn serialize_i32(self, v: i32) -> Result<String, SerErr> { Ok(v.to_string()) }
-    fn serialize_i64(self, v: i64) -> Result<String, SerErr> { Ok(v.to_string()) }
-    fn serialize_u8(self, v: u8) -> Result<String, SerErr> { Ok(v.to_string()) }
-    fn serialize_u16(self, v: u16) -> Result<String, SerErr> { Ok(v.to_string()) }
-    fn serialize_u32(self, v: u32) -> Result<String, SerErr> { Ok(v.to_string()) }
-    fn serialize_u64(self, v: u64) -> Result<String, SerErr> { Ok(v.to_string()) }
-    fn serialize_f32(self, v: f32) -> Result<String, SerErr> { Ok(fmt_num(v as f64)) }
-    fn serialize_f64(self, v: f64) -> Result<String, SerErr> { Ok(fmt_num(v)) }
-    fn serialize_char(self, v: char) -> Result<String, SerErr> { Ok(v.to_string()) }
-    fn serialize_str(self, v: &str) -> Result<String, SerErr> { Ok(one_line(v)) }
-    fn serialize_bytes(self, _: &[u8]) -> Result<String, SerErr> { unsupported("bytes") }
-    fn serialize_none(self) -> Result<String, SerErr> { Ok(String::new()) }
-    fn serialize_some<T: ?Sized + Serialize>(self, v: &T) -> Result<String, SerErr> { v.serialize(self) }
-    fn serialize_unit(self) -> Result<String, SerErr> { Ok(String::new()) }
-    fn serialize_unit_struct(self, _: &'static str) -> Result<String, SerErr> { Ok(String::new()) }
-    fn serialize_unit_variant(self, _: &'static str, _: u32, variant: &'static str) -> Result<String, SerErr> { Ok(variant.to_string()) }
-    fn serialize_newtype_struct<T: ?Sized + Serialize>(self, _: &'static str, v: &T) -> Result<String, SerErr> { v.serialize(self) }
-    fn serialize_newtype_variant<T: ?Sized + Serialize>(self, _: &'static str, _: u32, _: &'static str, v: &T) -> Result<String, SerErr> { v.serialize(self) }
-    fn serialize_seq(self, n: Option<usize>) -> Result<CellSeq, SerErr> { Ok(CellSeq(Vec::with_capacity(n.unwrap_or(0)))) }
-    fn serialize_tuple(self, _: usize) -> Result<Self::SerializeTuple, SerErr> { unsupported("tuple cell") }
-    fn serialize_tuple_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeTupleStruct, SerErr> { unsupported("tuple cell") }
-    fn serialize_tuple_variant(self, _: &'static str, _: u32, _: &'static str, _: usize) -> Result<Self::SerializeTupleVariant, SerErr> { unsupported("variant cell") }
-    fn serialize_map(self, _: Option<usize>) -> Result<Self::SerializeMap, SerErr> { unsupported("map cell") }
-    fn serialize_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeStruct, SerErr> { unsupported("struct cell") }
-    fn serialize_struct_variant(self, _: &'static str, _: u32, _: &'static str, _: usize) -> Result<Self::SerializeStructVariant, SerErr> { unsupported("variant cell") }
+    fn serialize_bool(self, v: bool) -> Result<String, SerErr> {
+        Ok(v.to_string())
+    }
+    fn serialize_i8(self, v: i8) -> Result<String, SerErr> {
+        Ok(v.to_string())
+    }
+    fn serialize_i16(self, v: i16) -> Result<String, SerErr> {
+        Ok(v.to_string())
+    }
+    fn serialize_i32(self, v: i32) -> Result<String, SerErr> {
+        Ok(v.to_string())
+    }
+    fn serialize_i64(self, v: i64) -> Result<String, SerErr> {
+        Ok(v.to_string())
+    }
+    fn serialize_u8(self, v: u8) -> Result<String, SerErr> {
+        Ok(v.to_string())
+    }
+    fn serialize_u16(self, v: u16) -> Result<String, SerErr> {
+        Ok(v.to_string())
+    }
+    fn serialize_u32(self, v: u32) -> Result<String, SerErr> {
+        Ok(v.to_string())
+    }
+    fn serialize_u64(self, v: u64) -> Result<String, SerErr> {
+        Ok(v.to_string())
+    }
+    fn serialize_f32(self, v: f32) -> Result<String, SerErr> {
+        Ok(fmt_num(v as f64))
+    }
+    fn serialize_f64(self, v: f64) -> Result<String, SerErr> {
+        Ok(fmt_num(v))
+    }
+    fn serialize_char(self, v: char) -> Result<String, SerErr> {
+        Ok(v.to_string())
+    }
+    fn serialize_str(self, v: &str) -> Result<String, SerErr> {
+        Ok(one_line(v))
+    }
+    fn serialize_bytes(self, _: &[u8]) -> Result<String, SerErr> {
+        unsupported("bytes")
+    }
+    fn serialize_none(self) -> Result<String, SerErr> {
+        Ok(String::new())
+    }
+    fn serialize_some<T: ?Sized + Serialize>(self, v: &T) -> Result<String, SerErr> {
+        v.serialize(self)
+    }
+    fn serialize_unit(self) -> Result<String, SerErr> {
+        Ok(String::new())
+    }
+    fn serialize_unit_struct(self, _: &'static str) -> Result<String, SerErr> {
+        Ok(String::new())
+    }
+    fn serialize_unit_variant(self, _: &'static str, _: u32, variant: &'static str) -> Result<String, SerErr> {
+        Ok(variant.to_string())
+    }
+    fn serialize_newtype_struct<T: ?Sized + Serialize>(self, _: &'static str, v: &T) -> Result<String, SerErr> {
+        v.serialize(self)
+    }
+    fn serialize_newtype_variant<T: ?Sized + Serialize>(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        v: &T,
+    ) -> Result<String, SerErr> {
+        v.serialize(self)
+    }
+    fn serialize_seq(self, n: Option<usize>) -> Result<CellSeq, SerErr> {
+        Ok(CellSeq(Vec::with_capacity(n.unwrap_or(0))))
+    }
+    fn serialize_tuple(self, _: usize) -> Result<Self::SerializeTuple, SerErr> {
+        unsupported("tuple cell")
+    }
+    fn serialize_tuple_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeTupleStruct, SerErr> {
+        unsupported("tuple cell")
+    }
+    fn serialize_tuple_variant(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: usize,
+    ) -> Result<Self::SerializeTupleVariant, SerErr> {
+        unsupported("variant cell")
+    }
+    fn serialize_map(self, _: Option<usize>) -> Result<Self::SerializeMap, SerErr> {
+        unsupported("map cell")
+    }
+    fn serialize_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeStruct, SerErr> {
+        unsupported("struct cell")
+    }
+    fn serialize_struct_variant(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: usize,
+    ) -> Result<Self::SerializeStructVariant, SerErr> {
+        unsupported("variant cell")
+    }
 }
 
 #[cfg(test)]

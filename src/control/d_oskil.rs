@@ -90,7 +90,12 @@ impl DOskilSpec {
         pos("estimator.speed_noise", e.speed_noise)?;
         pos("estimator.torque_noise", e.torque_noise)?;
         pos("estimator.bit_speed_noise", e.bit_speed_noise)?;
-        ParamError::check("estimator.process_torque", e.process_torque, e.process_torque >= 0.0, "must be finite and >= 0")?;
+        ParamError::check(
+            "estimator.process_torque",
+            e.process_torque,
+            e.process_torque >= 0.0,
+            "must be finite and >= 0",
+        )?;
         pos("estimator.disturbance_rate", e.disturbance_rate)?;
         Ok(())
     }
@@ -133,7 +138,16 @@ impl std::fmt::Debug for DOskil {
 impl DOskil {
     /// A controller from its spec (built for a plant on [`Controller::reset`]).
     pub fn new(name: &str, spec: DOskilSpec) -> Self {
-        Self { name: name.to_string(), spec, ctx: None, core: None, model: None, estimator: None, y: [0.0; 3], last_estimate: f64::NAN }
+        Self {
+            name: name.to_string(),
+            spec,
+            ctx: None,
+            core: None,
+            model: None,
+            estimator: None,
+            y: [0.0; 3],
+            last_estimate: f64::NAN,
+        }
     }
 
     /// The bit-speed estimate of the last update, rad/s (NaN before the first).
@@ -158,7 +172,8 @@ impl Controller for DOskil {
         if ctx.wob > 0.0 {
             model = model.with_wob_gain(ctx.bit_friction.1 / ctx.wob);
         }
-        let delay = self.spec.use_bit_speed.then(|| (ctx.bit_speed_delay.unwrap_or(0.0) / ctx.sample_time).round() as usize);
+        let delay =
+            self.spec.use_bit_speed.then(|| (ctx.bit_speed_delay.unwrap_or(0.0) / ctx.sample_time).round() as usize);
         self.estimator = Some(Estimator::new(&model, &noise_model(&self.spec.estimator, ctx), delay));
         self.model = Some(model);
         self.core = Some(self.spec.speed.core(ctx));
@@ -167,7 +182,8 @@ impl Controller for DOskil {
     }
 
     fn update(&mut self, tick: Tick, y: &Measurement) -> Command {
-        let (Some(ctx), Some(core), Some(model), Some(est)) = (self.ctx.as_ref(), self.core.as_mut(), self.model.as_ref(), self.estimator.as_mut())
+        let (Some(ctx), Some(core), Some(model), Some(est)) =
+            (self.ctx.as_ref(), self.core.as_mut(), self.model.as_ref(), self.estimator.as_mut())
         else {
             return Command::torque(0.0);
         };

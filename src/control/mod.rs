@@ -157,7 +157,8 @@ pub enum ControllerSpec {
 
 impl ControllerSpec {
     /// The kinds known, as written in files.
-    pub const KINDS: &'static [&'static str] = &["open-loop", "pid", "soft-torque", "soft-speed", "z-torque", "mpc", "d-oskil"];
+    pub const KINDS: &'static [&'static str] =
+        &["open-loop", "pid", "soft-torque", "soft-speed", "z-torque", "mpc", "d-oskil"];
 
     /// The `kind` string of this spec.
     pub fn kind(&self) -> &'static str {

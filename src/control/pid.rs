@@ -72,7 +72,14 @@ impl PlantScales {
 pub fn slip_torque(ctx: &ControlContext, omega: f64) -> f64 {
     let p = &ctx.plant;
     let coulomb = ctx.rotary_friction.1 + ctx.bit_friction.1;
-    (p.c_r + p.c_b) * omega + if omega > 0.0 { coulomb } else if omega < 0.0 { -coulomb } else { 0.0 }
+    (p.c_r + p.c_b) * omega
+        + if omega > 0.0 {
+            coulomb
+        } else if omega < 0.0 {
+            -coulomb
+        } else {
+            0.0
+        }
 }
 
 /// First-order filtered derivative s/(1 + T_f s), pole-matched and ramp-exact:

@@ -114,9 +114,7 @@ impl SoftSpeedSpec {
         let ws = self.frequency.unwrap_or(1.0) * s.omega_p;
         let j_c = self.inertia_compensation.unwrap_or(0.9) * ctx.plant.j_r;
         let c_comp = self.damping_compensation.unwrap_or(0.0) * ctx.plant.c_r;
-        let kp = self
-            .kp
-              .unwrap_or((self.impedance.unwrap_or(3.0) * s.impedance - (ctx.plant.c_r - c_comp)).max(0.0));
+        let kp = self.kp.unwrap_or((self.impedance.unwrap_or(3.0) * s.impedance - (ctx.plant.c_r - c_comp)).max(0.0));
         let ki = self.ki.unwrap_or(ws * ws * (ctx.plant.j_r - j_c));
         let tf = self.filter_time.unwrap_or(0.0);
         SoftSpeedGains { kp, ki, j_c, c_comp, omega_s: ws, filter_time: tf }

@@ -127,10 +127,7 @@ impl Drillstring {
             Mode::Stuck => t_e,
             _ => m.sign() * f.slip(w.abs()),
         };
-        (
-            tf(modes.r, &self.input.rotary, y[ix::W_R], te.0),
-            tf(modes.b, &self.input.bit, y[ix::W_B], te.1),
-        )
+        (tf(modes.r, &self.input.rotary, y[ix::W_R], te.0), tf(modes.b, &self.input.bit, y[ix::W_B], te.1))
     }
 
     /// Right-hand side of (4) in fixed modes, with the energy quadratures. A stuck

@@ -122,7 +122,12 @@ impl Friction {
     /// Checks T_s >= T_c >= 0, gamma > 0 and D_v > 0, all finite.
     pub fn validate(&self) -> Result<(), ParamError> {
         ParamError::check("T_c", self.t_c, self.t_c >= 0.0, "must be finite and >= 0")?;
-        ParamError::check("T_s", self.t_s, self.t_s >= self.t_c, "must be finite and >= T_c (static limit below the Coulomb level)")?;
+        ParamError::check(
+            "T_s",
+            self.t_s,
+            self.t_s >= self.t_c,
+            "must be finite and >= T_c (static limit below the Coulomb level)",
+        )?;
         match self.law {
             SlipLaw::Coulomb => {}
             SlipLaw::Quotient { gamma } | SlipLaw::Exponential { gamma } => {
@@ -160,7 +165,12 @@ impl BitFriction {
     pub fn validate(&self) -> Result<(), ParamError> {
         ParamError::check("mu_c", self.mu_c, self.mu_c > 0.0 && self.mu_c < 1.0, "must be in (0, 1)")?;
         ParamError::check("mu_s", self.mu_s, self.mu_s > 0.0 && self.mu_s < 1.0, "must be in (0, 1)")?;
-        ParamError::check("mu_s", self.mu_s, self.mu_s >= self.mu_c, "must be >= mu_c (static friction below Coulomb friction)")?;
+        ParamError::check(
+            "mu_s",
+            self.mu_s,
+            self.mu_s >= self.mu_c,
+            "must be >= mu_c (static friction below Coulomb friction)",
+        )?;
         ParamError::check("R_b", self.r_b, self.r_b > 0.0, "must be finite and > 0")?;
         self.at_wob(1.0).validate()
     }

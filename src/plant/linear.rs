@@ -99,7 +99,12 @@ pub fn coulomb_equilibrium(params: &PlantParams, t_c_r: f64, t_c_b: f64, u: f64)
 /// Omega_bar = (delta - 1)(T_c,b + T_c,r)/(c_b + c_r) and
 /// phi_bar = [T_c,b (c_r + c_b delta) + T_c,r c_b (delta - 1)] / (k (c_b + c_r)).
 /// Returns `None` for delta <= 1 or c_r + c_b = 0 (or u* = 0).
-pub fn coulomb_equilibrium_delta(params: &PlantParams, t_c_r: f64, t_c_b: f64, delta: f64) -> Option<CoulombEquilibrium> {
+pub fn coulomb_equilibrium_delta(
+    params: &PlantParams,
+    t_c_r: f64,
+    t_c_b: f64,
+    delta: f64,
+) -> Option<CoulombEquilibrium> {
     let cs = params.c_r + params.c_b;
     let u_star = coulomb_u_star(params, t_c_r, t_c_b);
     if cs <= 0.0 || delta.is_nan() || delta <= 1.0 || u_star.is_nan() || u_star <= 0.0 {
@@ -291,11 +296,7 @@ impl SlipModel {
         }
         roots.sort_by(|a, b| a.partial_cmp(b).unwrap());
         roots.dedup_by(|a, b| (*a - *b).abs() <= 1e-12 * a.abs().max(b.abs()));
-        roots
-            .into_iter()
-            .filter(|&w| w > 0.0)
-            .map(|w| SlipEquilibrium { omega: w, phi: self.twist(w), u })
-            .collect()
+        roots.into_iter().filter(|&w| w > 0.0).map(|w| SlipEquilibrium { omega: w, phi: self.twist(w), u }).collect()
     }
 
     /// Corrected Jacobian (16) of the reduced model at speed `omega` (see [`slip_jacobian`]).
@@ -467,7 +468,8 @@ impl CharPoly {
         let m1 = a[(0, 0)] + a[(1, 1)] + a[(2, 2)];
         let pm = |i: usize, j: usize| a[(i, i)] * a[(j, j)] + a[(i, j)] * a[(j, i)];
         let m2 = pm(0, 1) + pm(0, 2) + pm(1, 2);
-        let m3 = a[(0, 0)] * pm(1, 2) + a[(0, 1)] * (a[(1, 0)] * a[(2, 2)] + a[(1, 2)] * a[(2, 0)])
+        let m3 = a[(0, 0)] * pm(1, 2)
+            + a[(0, 1)] * (a[(1, 0)] * a[(2, 2)] + a[(1, 2)] * a[(2, 0)])
             + a[(0, 2)] * (a[(1, 0)] * a[(2, 1)] + a[(1, 1)] * a[(2, 0)]);
         [m1, m2, m3]
     }
@@ -546,7 +548,13 @@ impl StabilityCheck {
         } else {
             Stability::Marginal
         };
-        StabilityCheck { poly, eigenvalues, max_real, routh: poly.verdict(CharPoly::term_magnitudes(jac), MARGINAL_REL_TOL), eigen }
+        StabilityCheck {
+            poly,
+            eigenvalues,
+            max_real,
+            routh: poly.verdict(CharPoly::term_magnitudes(jac), MARGINAL_REL_TOL),
+            eigen,
+        }
     }
 
     /// Both tests at the corrected Jacobian (16) for the given slopes (N·m·s/rad).
@@ -702,14 +710,23 @@ impl fmt::Display for EquilibriumAnalysis {
         writeln!(f, "input u = {:.6} (T_m = k_m u, N·m)", self.u)?;
         writeln!(f, "u* (13), Coulomb levels = {:.6}", self.u_star)?;
         if self.u_min.1 > 0.0 && self.u_min.1.is_finite() {
-            writeln!(f, "least u with a slip equilibrium = {:.6} (at Omega = {:.6} rad/s)", self.u_min.0, self.u_min.1)?;
+            writeln!(
+                f,
+                "least u with a slip equilibrium = {:.6} (at Omega = {:.6} rad/s)",
+                self.u_min.0, self.u_min.1
+            )?;
         } else {
             writeln!(f, "slip equilibria exist for u > {:.6}", self.u_min.0)?;
         }
         if self.equilibria.is_empty() {
             return write!(f, "no slip equilibrium at this input (u too low: the bit or the table must stick)");
         }
-        writeln!(f, "{} slip equilibri{}:", self.equilibria.len(), if self.equilibria.len() == 1 { "um" } else { "a" })?;
+        writeln!(
+            f,
+            "{} slip equilibri{}:",
+            self.equilibria.len(),
+            if self.equilibria.len() == 1 { "um" } else { "a" }
+        )?;
         for (i, e) in self.equilibria.iter().enumerate() {
             if i > 0 {
                 writeln!(f)?;
@@ -737,7 +754,13 @@ pub fn analyse(params: &PlantParams, rotary: &Friction, bit: &Friction, u: f64) 
 /// Analysis at a prescribed equilibrium speed `omega` (rad/s) and weight on bit `wob`
 /// (N): the natural parametrisation of the Fig. 5 map. The input holding it is
 /// u = k_m^{-1} [(c_r + c_b) Omega + f_r(Omega) + f_b(Omega)].
-pub fn analyse_at(params: &PlantParams, rotary: &Friction, bit: &BitFriction, omega: f64, wob: f64) -> EquilibriumReport {
+pub fn analyse_at(
+    params: &PlantParams,
+    rotary: &Friction,
+    bit: &BitFriction,
+    omega: f64,
+    wob: f64,
+) -> EquilibriumReport {
     let model = SlipModel::new(params, rotary, &bit.at_wob(wob));
     let mut r = EquilibriumReport::at(&model, omega, model.holding_input(omega));
     r.wob = Some(wob);

@@ -347,8 +347,12 @@ pub fn run_matrix(
 
 /// Runs one pair; never fails (unmet requirements and errors become rows).
 fn run_pair(spec: &ScenarioSpec, choice: &ControllerChoice) -> BenchRow {
-    let mut row =
-        BenchRow { scenario: spec.name.clone(), controller: choice.name.clone(), outcome: Outcome::Failed(String::new()), trace: None };
+    let mut row = BenchRow {
+        scenario: spec.name.clone(),
+        controller: choice.name.clone(),
+        outcome: Outcome::Failed(String::new()),
+        trace: None,
+    };
     let own = choice.name == BASELINE;
     let ctrl = if own { &spec.controller } else { &choice.spec };
     if let Err(e) = spec.check_requirements(ctrl, &spec.file) {
@@ -490,7 +494,9 @@ pub fn to_csv(report: &BenchReport) -> Result<String, Error> {
     for row in &report.rows {
         w.write_record(row_values(row, &cols).iter().map(|(_, v)| csv_field(v))).map_err(err)?;
     }
-    let bytes = w.into_inner().map_err(|e| Error::Io { path: "benchmark.csv".into(), source: std::io::Error::other(e.to_string()) })?;
+    let bytes = w
+        .into_inner()
+        .map_err(|e| Error::Io { path: "benchmark.csv".into(), source: std::io::Error::other(e.to_string()) })?;
     Ok(String::from_utf8_lossy(&bytes).into_owned())
 }
 
@@ -525,7 +531,9 @@ fn rank_cmp(a: &BenchRow, b: &BenchRow) -> std::cmp::Ordering {
                 finite(s.metrics.ssi),
                 s.metrics.energy_per_rad.map(finite).unwrap_or(f64::INFINITY),
             ),
-            None => (if matches!(r.outcome, Outcome::NotApplicable(_)) { 1 } else { 2 }, true, f64::INFINITY, f64::INFINITY),
+            None => {
+                (if matches!(r.outcome, Outcome::NotApplicable(_)) { 1 } else { 2 }, true, f64::INFINITY, f64::INFINITY)
+            }
         }
     };
     let (ka, kb) = (key(a), key(b));
@@ -624,20 +632,11 @@ pub fn benchmark_md(report: &BenchReport) -> String {
                     );
                 }
                 Outcome::NotApplicable(why) => {
-                    let _ = writeln!(
-                        s,
-                        "| – | {} | n/a: {} | | | | | | | | | |",
-                        md_cell(&r.controller),
-                        md_cell(why)
-                    );
+                    let _ = writeln!(s, "| – | {} | n/a: {} | | | | | | | | | |", md_cell(&r.controller), md_cell(why));
                 }
                 Outcome::Failed(why) => {
-                    let _ = writeln!(
-                        s,
-                        "| – | {} | failed: {} | | | | | | | | | |",
-                        md_cell(&r.controller),
-                        md_cell(why)
-                    );
+                    let _ =
+                        writeln!(s, "| – | {} | failed: {} | | | | | | | | | |", md_cell(&r.controller), md_cell(why));
                 }
             }
         }
@@ -734,7 +733,9 @@ pub fn write_plots(report: &BenchReport, out: &Path) -> Result<Vec<PathBuf>, Err
             let Some(tr) = &r.trace else { continue };
             let color = plot::palette(k);
             series.push(Series::line(c, tr.t.iter().copied().zip(tr.w_b.iter().copied()).collect()).color(color));
-            series.push(Series::line("", tr.t.iter().copied().zip(tr.w_r.iter().copied()).collect()).color(color).dashed());
+            series.push(
+                Series::line("", tr.t.iter().copied().zip(tr.w_r.iter().copied()).collect()).color(color).dashed(),
+            );
         }
         if series.is_empty() {
             continue;
@@ -767,7 +768,8 @@ pub fn write_plots(report: &BenchReport, out: &Path) -> Result<Vec<PathBuf>, Err
         })
         .collect();
     let chart = BarChart {
-        title: "Stick-slip index per scenario and controller: ssi = (max − min)/(2·mean) of the bit speed (log scale)".into(),
+        title: "Stick-slip index per scenario and controller: ssi = (max − min)/(2·mean) of the bit speed (log scale)"
+            .into(),
         value_label: "ssi".into(),
         groups: report.scenarios.clone(),
         series: bars,

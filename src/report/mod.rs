@@ -75,7 +75,8 @@ impl RunSummary {
     /// A readable summary table.
     pub fn to_text(&self) -> String {
         let m = &self.metrics;
-        let opt = |v: Option<f64>| v.map(|x| format!("{x:.4}")).unwrap_or_else(|| "inf (bit sticks or reverses)".into());
+        let opt =
+            |v: Option<f64>| v.map(|x| format!("{x:.4}")).unwrap_or_else(|| "inf (bit sticks or reverses)".into());
         let verdict = if m.stick_fraction >= 1.0 {
             "bit stuck throughout the window (string at rest: no sustained motion)"
         } else if m.suppressed {
@@ -94,7 +95,10 @@ impl RunSummary {
         line("ssi", format!("{:.4}", m.ssi));
         line("stick_fraction", format!("{:.4}", m.stick_fraction));
         line("stick_slip_period", m.stick_slip_period.map(|p| format!("{p:.4} s")).unwrap_or_else(|| "-".into()));
-        line("bit speed min/mean/max", format!("{:.4} / {:.4} / {:.4} rad/s", m.bit_speed_min, m.bit_speed_mean, m.bit_speed_max));
+        line(
+            "bit speed min/mean/max",
+            format!("{:.4} / {:.4} / {:.4} rad/s", m.bit_speed_min, m.bit_speed_mean, m.bit_speed_max),
+        );
         line("surface_speed_mean", format!("{:.4} rad/s", m.surface_speed_mean));
         line("torque peak / rms", format!("{:.4} / {:.4} N·m", m.torque_peak, m.torque_rms));
         line("energy", format!("{:.6e} J", m.energy));

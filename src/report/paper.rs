@@ -64,7 +64,9 @@ fn bisect(
     };
     let (flo, fhi) = (eval(lo)?, eval(hi)?);
     if flo == fhi {
-        return Err(InputError::key(name, key, format!("bisection bracket [{lo}, {hi}] does not change the verdict")).into());
+        return Err(
+            InputError::key(name, key, format!("bisection bracket [{lo}, {hi}] does not change the verdict")).into()
+        );
     }
     while hi - lo > 1e-6 * hi.abs().max(1e-3) {
         let m = 0.5 * (lo + hi);
@@ -217,14 +219,11 @@ pub fn paper_report(cfg: &PaperConfig) -> Result<String, Error> {
     let stick_slip = |m: &Metrics| m.bit_sticks && m.stick_fraction < 1.0;
     let mut thr = String::new();
     for rtol in ["1e-10", "1e-12"] {
-        let extra = vec![format!("sim.rtol={rtol}"), format!("sim.atol={}", if rtol == "1e-10" { "1e-12" } else { "1e-14" })];
+        let extra =
+            vec![format!("sim.rtol={rtol}"), format!("sim.atol={}", if rtol == "1e-10" { "1e-12" } else { "1e-14" })];
         let lo = bisect(cfg, "paper-fig3-u7.4", "controller.u", (7.3, 7.4), &extra, &stick_slip)?;
         let hi = bisect(cfg, "paper-fig3-u7.4", "controller.u", (8.1, 8.3), &extra, &stick_slip)?;
-        let _ = writeln!(
-            thr,
-            "| {rtol} | [{:.6}, {:.6}] | [{:.6}, {:.6}] |",
-            lo.0, lo.1, hi.0, hi.1
-        );
+        let _ = writeln!(thr, "| {rtol} | [{:.6}, {:.6}] | [{:.6}, {:.6}] |", lo.0, lo.1, hi.0, hi.1);
     }
     let _ = writeln!(
         md,
@@ -235,7 +234,8 @@ pub fn paper_report(cfg: &PaperConfig) -> Result<String, Error> {
     );
 
     // ---------------- Fig. 4
-    let _ = writeln!(md, "## Fig. 4: Karnopp friction (7) with the exponential law (9), gamma = 0.9 s/rad, u = 10 N·m\n");
+    let _ =
+        writeln!(md, "## Fig. 4: Karnopp friction (7) with the exponential law (9), gamma = 0.9 s/rad, u = 10 N·m\n");
     md.push_str(TABLE_HEAD);
     let claims4 = [
         ("1", "stick-slip (T_s,r = 4, T_c,r = 2, c_b = 0.03, Wob = 100)"),

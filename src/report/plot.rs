@@ -140,9 +140,8 @@ impl Series {
     fn segments(&self, x: (f64, f64), y: (f64, f64)) -> Vec<Vec<(f64, f64)>> {
         let mut out = Vec::new();
         let mut cur = Vec::new();
-        let inside = |p: &(f64, f64)| {
-            p.0.is_finite() && p.1.is_finite() && p.0 >= x.0 && p.0 <= x.1 && p.1 >= y.0 && p.1 <= y.1
-        };
+        let inside =
+            |p: &(f64, f64)| p.0.is_finite() && p.1.is_finite() && p.0 >= x.0 && p.0 <= x.1 && p.1 >= y.0 && p.1 <= y.1;
         for p in &self.points {
             if inside(p) {
                 cur.push(*p);
@@ -192,7 +191,13 @@ pub fn line_plot(path: &Path, title: &str, x_label: &str, y_label: &str, series:
 }
 
 /// [`line_plot`] into a string, at `size` px.
-pub fn line_plot_svg(title: &str, x_label: &str, y_label: &str, series: &[Series], size: (u32, u32)) -> Result<String, Error> {
+pub fn line_plot_svg(
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+    size: (u32, u32),
+) -> Result<String, Error> {
     let pts = || series.iter().flat_map(|s| s.points.iter());
     let xr = span(pts().filter(|p| p.1.is_finite()).map(|p| p.0), 0.0);
     let yr = span(pts().filter(|p| p.0.is_finite()).map(|p| p.1), 0.05);
@@ -232,7 +237,11 @@ pub fn line_plot_svg(title: &str, x_label: &str, y_label: &str, series: &[Series
     Ok(finish(buf))
 }
 
-type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>;
+type Chart<'a, 'b> = ChartContext<
+    'a,
+    SVGBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
 
 fn draw_series(
     chart: &mut Chart<'_, '_>,
@@ -411,12 +420,7 @@ pub fn heat_map_svg(
                 .caption(&grid.value_label, (FONT, 13))
                 .build_cartesian_2d(0.0..1.0, vlo..vhi)
                 .map_err(|e| pe(&e))?;
-            bar.configure_mesh()
-                .disable_mesh()
-                .disable_x_axis()
-                .label_style((FONT, 12))
-                .draw()
-                .map_err(|e| pe(&e))?;
+            bar.configure_mesh().disable_mesh().disable_x_axis().label_style((FONT, 12)).draw().map_err(|e| pe(&e))?;
             let n = 64;
             bar.draw_series((0..n).map(|k| {
                 let a = vlo + (vhi - vlo) * k as f64 / n as f64;
@@ -554,7 +558,13 @@ pub fn bar_chart_svg(c: &BarChart) -> Result<String, Error> {
 type Area<'a> = DrawingArea<SVGBackend<'a>, plotters::coord::Shift>;
 
 /// The bars of [`bar_chart_svg`] on a value axis `x` from `lo` to `vmax`.
-fn draw_bars<X>(area: &Area<'_>, c: &BarChart, x: X, lo: f64, vmax: f64) -> Result<(), DrawingAreaErrorKind<std::io::Error>>
+fn draw_bars<X>(
+    area: &Area<'_>,
+    c: &BarChart,
+    x: X,
+    lo: f64,
+    vmax: f64,
+) -> Result<(), DrawingAreaErrorKind<std::io::Error>>
 where
     X: AsRangedCoord<Value = f64>,
     X::CoordDescType: ValueFormatter<f64>,
@@ -583,7 +593,11 @@ where
     let name_style = TextStyle::from((FONT, 12).into_font()).pos(Pos::new(HPos::Right, VPos::Center));
     for (g, name) in c.groups.iter().enumerate() {
         let (px, py) = chart.backend_coord(&(lo, nf - g as f64 - 0.5));
-        area.draw(&Text::new(name.clone(), (px - 8 - area.get_base_pixel().0, py - area.get_base_pixel().1), name_style.clone()))?;
+        area.draw(&Text::new(
+            name.clone(),
+            (px - 8 - area.get_base_pixel().0, py - area.get_base_pixel().1),
+            name_style.clone(),
+        ))?;
     }
     chart.draw_series((1..n).map(|g| {
         PathElement::new(vec![(lo, g as f64), (vmax, g as f64)], ShapeStyle::from(RGBColor(220, 220, 220)))

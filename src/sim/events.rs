@@ -9,6 +9,9 @@
 //! derivatives, so a dip of w_b below zero and back, or a T_e peak just above T_s
 //! inside one step, is found.
 
+// Index loops over several parallel arrays read better than zipped iterators here.
+#![allow(clippy::needless_range_loop)]
+
 use crate::plant::drillstring::ix;
 use crate::plant::{Drillstring, Mode, Modes};
 

@@ -4,6 +4,9 @@
 //! Written for small fixed-size systems: state `[f64; N]`, the right-hand side a
 //! generic [`Rhs`] (monomorphised, no `dyn` per evaluation), no allocation.
 
+// Index loops over several parallel arrays read better than zipped iterators here.
+#![allow(clippy::needless_range_loop)]
+
 /// An autonomous right-hand side y' = f(y) on `[f64; N]` (a "mode" of the hybrid plant).
 pub trait Rhs<const N: usize> {
     /// Writes f(y) into `dy`. Must be pure: adaptive steps evaluate and reject trials.
@@ -99,8 +102,7 @@ impl<const N: usize> Step<N> {
         let th1 = 1.0 - th;
         let mut out = [0.0; N];
         for i in 0..N {
-            out[i] = self.y0[i]
-                + th * (self.r[0][i] + th1 * (self.r[1][i] + th * (self.r[2][i] + th1 * self.r[3][i])));
+            out[i] = self.y0[i] + th * (self.r[0][i] + th1 * (self.r[1][i] + th * (self.r[2][i] + th1 * self.r[3][i])));
         }
         out
     }
@@ -294,8 +296,8 @@ impl Dopri5 {
                     r[0][i] = dy;
                     r[1][i] = bspl;
                     r[2][i] = dy - h * k[5][i] - bspl;
-                    r[3][i] = h
-                        * (D1 * k1[i] + D3 * k[1][i] + D4 * k[2][i] + D5 * k[3][i] + D6 * k[4][i] + D7 * k[5][i]);
+                    r[3][i] =
+                        h * (D1 * k1[i] + D3 * k[1][i] + D4 * k[2][i] + D5 * k[3][i] + D6 * k[4][i] + D7 * k[5][i]);
                 }
                 return Ok(Step { t0: t, h, y0: *y, k1: *k1, y1, f1: k[5], r });
             }

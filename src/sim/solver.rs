@@ -152,11 +152,7 @@ pub struct EventSolver {
 impl EventSolver {
     /// A solver for `params` with integrator settings.
     pub fn new(params: PlantParams, settings: Settings) -> Self {
-        let input = HeldInput {
-            t_m: 0.0,
-            rotary: crate::plant::Friction::none(),
-            bit: crate::plant::Friction::none(),
-        };
+        let input = HeldInput { t_m: 0.0, rotary: crate::plant::Friction::none(), bit: crate::plant::Friction::none() };
         let plant = Drillstring { p: params, input };
         let modes = Modes { r: Mode::Stuck, b: Mode::Stuck };
         EventSolver {
@@ -436,7 +432,13 @@ impl PlantSolver for EventSolver {
     }
     fn stats(&self) -> SolverStats {
         let c = self.integ.counters;
-        SolverStats { steps: c.accepted, rejected: c.rejected, rhs: c.rhs, events: self.events, restarts: self.restarts }
+        SolverStats {
+            steps: c.accepted,
+            rejected: c.rejected,
+            rhs: c.rhs,
+            events: self.events,
+            restarts: self.restarts,
+        }
     }
     fn input(&self) -> HeldInput {
         self.plant.input
@@ -468,11 +470,7 @@ pub struct FixedStepSolver {
 impl FixedStepSolver {
     /// RK4 at step `h` (s).
     pub fn new(params: PlantParams, h: f64) -> Self {
-        let input = HeldInput {
-            t_m: 0.0,
-            rotary: crate::plant::Friction::none(),
-            bit: crate::plant::Friction::none(),
-        };
+        let input = HeldInput { t_m: 0.0, rotary: crate::plant::Friction::none(), bit: crate::plant::Friction::none() };
         FixedStepSolver {
             params,
             plant: Drillstring { p: params, input },

@@ -90,7 +90,13 @@ pub struct EstimatorSpec {
 
 impl Default for EstimatorSpec {
     fn default() -> Self {
-        Self { speed_noise: 0.01, torque_noise: 0.01, bit_speed_noise: 0.02, process_torque: 0.01, disturbance_rate: 1.0 }
+        Self {
+            speed_noise: 0.01,
+            torque_noise: 0.01,
+            bit_speed_noise: 0.02,
+            process_torque: 0.01,
+            disturbance_rate: 1.0,
+        }
     }
 }
 
@@ -115,7 +121,13 @@ pub struct SolverSpec {
 impl Default for SolverSpec {
     fn default() -> Self {
         let d = SolverOptions::default();
-        Self { tol_gap_abs: d.tol_gap_abs, tol_gap_rel: d.tol_gap_rel, tol_feas: d.tol_feas, max_iter: d.max_iter, time_limit: d.time_limit }
+        Self {
+            tol_gap_abs: d.tol_gap_abs,
+            tol_gap_rel: d.tol_gap_rel,
+            tol_feas: d.tol_feas,
+            max_iter: d.max_iter,
+            time_limit: d.time_limit,
+        }
     }
 }
 
@@ -208,12 +220,22 @@ impl MpcSpec {
         pos("horizon_periods", self.horizon_periods)?;
         ParamError::check("moves", self.moves as f64, self.moves >= 1, "must be >= 1")?;
         if let Some(b) = &self.blocks {
-            ParamError::check("blocks", b.len() as f64, !b.is_empty() && b.iter().all(|&x| x >= 1), "must be a non-empty list of lengths >= 1")?;
+            ParamError::check(
+                "blocks",
+                b.len() as f64,
+                !b.is_empty() && b.iter().all(|&x| x >= 1),
+                "must be a non-empty list of lengths >= 1",
+            )?;
         }
         nonneg("q_bit", self.q_bit)?;
         nonneg("q_surface", self.q_surface)?;
         pos("r_move", self.r_move)?;
-        ParamError::check("bit_speed_min", self.bit_speed_min, (0.0..1.0).contains(&self.bit_speed_min), "must be in [0, 1) (fraction of the reference)")?;
+        ParamError::check(
+            "bit_speed_min",
+            self.bit_speed_min,
+            (0.0..1.0).contains(&self.bit_speed_min),
+            "must be in [0, 1) (fraction of the reference)",
+        )?;
         nonneg("slack_linear", self.slack_linear)?;
         pos("slack_quadratic", self.slack_quadratic)?;
         ParamError::check("soft_points", self.soft_points as f64, self.soft_points >= 1, "must be >= 1")?;
@@ -381,7 +403,8 @@ impl Mpc {
     /// The QP design the spec gives on `ctx` (bounds, blocks, weights, scales).
     pub fn design(spec: &MpcSpec, ctx: &ControlContext, model: &PredictionModel) -> QpDesign {
         let ts = ctx.sample_time;
-        let t_scale = (ctx.rotary_friction.0 + ctx.bit_friction.0).max(ctx.rotary_friction.1 + ctx.bit_friction.1).max(1e-12);
+        let t_scale =
+            (ctx.rotary_friction.0 + ctx.bit_friction.0).max(ctx.rotary_friction.1 + ctx.bit_friction.1).max(1e-12);
         let w_scale = ctx.speed_ref.filter(|r| *r > 0.0).unwrap_or(1.0);
         let k_m = ctx.plant.k_m;
         let u_min = spec.u_min.unwrap_or(0.0).max(ctx.u_range.0);
@@ -392,7 +415,9 @@ impl Mpc {
         let blocks = match &spec.blocks {
             Some(b) => b.clone(),
             None => {
-                let n = spec.horizon.unwrap_or_else(|| (spec.horizon_periods * torsional_period(model) / ts).ceil().max(1.0) as usize);
+                let n = spec
+                    .horizon
+                    .unwrap_or_else(|| (spec.horizon_periods * torsional_period(model) / ts).ceil().max(1.0) as usize);
                 geometric_blocks(n, spec.moves)
             }
         };
@@ -618,7 +643,10 @@ impl Controller for Mpc {
         self.plan_pos += 1;
         let (u, v) = if self.plan_pos < self.plan.len() {
             self.stats.plan_fallbacks += 1;
-            (self.plan[self.plan_pos].clamp(u_prev - du, u_prev + du).clamp(lo, hi), self.wob_plan.get(self.plan_pos).copied())
+            (
+                self.plan[self.plan_pos].clamp(u_prev - du, u_prev + du).clamp(lo, hi),
+                self.wob_plan.get(self.plan_pos).copied(),
+            )
         } else {
             self.stats.safe_fallbacks += 1;
             (self.safe_input(u_prev), None)

@@ -97,7 +97,22 @@ impl PredictionModel {
         let bc = Vector4::new(p.k_m / p.j_r, 0.0, 0.0, 0.0);
         let ec = Vector4::new(-rotary.offset(omega0) / p.j_r, 0.0, -bit.offset(omega0) / p.j_b, 0.0);
         let (a, b, e) = zoh(&ac, &bc, &ec, ts);
-        Self { params: *p, omega0, rotary, bit, ts, ac, bc, ec, a, b, e, wob_gain: 0.0, bwc: Vector4::zeros(), bw: Vector4::zeros() }
+        Self {
+            params: *p,
+            omega0,
+            rotary,
+            bit,
+            ts,
+            ac,
+            bc,
+            ec,
+            a,
+            b,
+            e,
+            wob_gain: 0.0,
+            bwc: Vector4::zeros(),
+            bw: Vector4::zeros(),
+        }
     }
 
     /// The same model with the WOB as a second input: bit friction beta·(Wob - Wob_0).
@@ -170,7 +185,12 @@ impl PredictionModel {
 
 /// Exact ZOH discretisation of x' = A x + B u + e over `ts` by the augmented matrix
 /// exponential: exp([[A, B, e], [0, 0, 0]] ts) = [[Ad, Bd, ed], [0, I]].
-pub fn zoh(ac: &Matrix4<f64>, bc: &Vector4<f64>, ec: &Vector4<f64>, ts: f64) -> (Matrix4<f64>, Vector4<f64>, Vector4<f64>) {
+pub fn zoh(
+    ac: &Matrix4<f64>,
+    bc: &Vector4<f64>,
+    ec: &Vector4<f64>,
+    ts: f64,
+) -> (Matrix4<f64>, Vector4<f64>, Vector4<f64>) {
     let mut m = Matrix6::zeros();
     m.fixed_view_mut::<4, 4>(0, 0).copy_from(ac);
     m.fixed_view_mut::<4, 1>(0, 4).copy_from(bc);

@@ -29,7 +29,9 @@
 //! nominal WOB unless lowering it pays.
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
 use nalgebra::{DMatrix, DVector, RowDVector, SMatrix, Vector4};
 
 use super::model::{PredictionModel, WB, WR};
@@ -503,7 +505,14 @@ impl Qp {
         // Clarabel's settings are private after setup: rebuild the solver (same data).
         self.design.solver.time_limit = seconds;
         let cones = [SupportedConeT::NonnegativeConeT(self.b_buf.len())];
-        match DefaultSolver::new(&self.p_csc, &self.q_buf, &self.a_csc, &self.b_buf, &cones, settings(&self.design.solver)) {
+        match DefaultSolver::new(
+            &self.p_csc,
+            &self.q_buf,
+            &self.a_csc,
+            &self.b_buf,
+            &cones,
+            settings(&self.design.solver),
+        ) {
             Ok(s) => {
                 self.solver = Some(s);
                 self.build_error = None;
@@ -576,6 +585,11 @@ impl Qp {
         for (j, mv) in moves[..k].iter_mut().enumerate() {
             *mv = sol.x[j] * self.dcol[j];
         }
-        SolveInfo { status: sol.status, iterations: sol.iterations, slack: (sol.x[m] * self.dcol[m]).max(0.0), solve_time: sol.solve_time }
+        SolveInfo {
+            status: sol.status,
+            iterations: sol.iterations,
+            slack: (sol.x[m] * self.dcol[m]).max(0.0),
+            solve_time: sol.solve_time,
+        }
     }
 }
