@@ -1,4 +1,5 @@
-//! Profiling probe: runs paper-fig3-u7.4 over 100 s repeatedly.
+//! Profiling probe: runs paper-fig3-u7.4 over 100 s N times (for callgrind/perf):
+//! `cargo run --release --example profile_fig3 -- 100 sim.rtol=1e-8`.
 use std::path::Path;
 use stickslip::scenario::ScenarioSpec;
 use stickslip::sim::{self, LoopOptions};
