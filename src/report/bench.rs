@@ -605,9 +605,9 @@ pub fn benchmark_md(report: &BenchReport) -> String {
         let _ = writeln!(s);
         let _ = writeln!(
             s,
-            "| # | controller | verdict | ssi | stick_fraction | speed_ratio | bit speed mean (rad/s) | energy_per_rad (J/rad) | torque rms (N·m) | update median (µs) | update max (µs) | fallbacks |"
+            "| # | controller | verdict | ssi | stick_fraction | speed_ratio | bit speed mean (rad/s) | energy_per_rad (J/rad) | torque rms (N·m) | at torque limit (s) | update median (µs) | update max (µs) | fallbacks |"
         );
-        let _ = writeln!(s, "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+        let _ = writeln!(s, "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
         let rows = ranked(report, name);
         let mut rank = 0;
         for r in &rows {
@@ -617,7 +617,7 @@ pub fn benchmark_md(report: &BenchReport) -> String {
                     let m = &x.metrics;
                     let _ = writeln!(
                         s,
-                        "| {rank} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                        "| {rank} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                         md_cell(&r.controller),
                         verdict(x),
                         num(m.ssi, 4),
@@ -626,17 +626,18 @@ pub fn benchmark_md(report: &BenchReport) -> String {
                         num(m.bit_speed_mean, 4),
                         m.energy_per_rad.map(|v| num(v, 4)).unwrap_or_else(|| "–".into()),
                         num(m.torque_rms, 4),
+                        num(x.time_at_limit, 2),
                         num(x.update_time_median_us, 2),
                         num(x.update_time_max_us, 2),
                         x.fallbacks
                     );
                 }
                 Outcome::NotApplicable(why) => {
-                    let _ = writeln!(s, "| – | {} | n/a: {} | | | | | | | | | |", md_cell(&r.controller), md_cell(why));
+                    let _ = writeln!(s, "| – | {} | n/a: {} | | | | | | | | | | |", md_cell(&r.controller), md_cell(why));
                 }
                 Outcome::Failed(why) => {
                     let _ =
-                        writeln!(s, "| – | {} | failed: {} | | | | | | | | | |", md_cell(&r.controller), md_cell(why));
+                        writeln!(s, "| – | {} | failed: {} | | | | | | | | | | |", md_cell(&r.controller), md_cell(why));
                 }
             }
         }
