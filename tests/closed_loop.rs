@@ -145,3 +145,15 @@ fn a_controller_needing_a_missing_signal_fails_at_build_time() {
     let msg = err.to_string();
     assert!(msg.contains("speed_ref"), "{msg}");
 }
+
+/// A controller that saturates its own output at u_max is at the limit too, although
+/// the loop never has to clamp it.
+#[test]
+fn time_at_limit_counts_self_saturated_commands() {
+    let text = lab_toml((0.3, 0.05), (0.8, 0.5), 0.0, "");
+    let spec = inline(&text, &["plant.u_max=8.0", "sim.sample_time=0.1"]);
+    // u_max for the first 50 samples, then 7.0 (inside the range).
+    let (mut p, _) = probe(|k| if k < 50 { 8.0 } else { 7.0 });
+    let out = sim::run(&spec, &mut p, &OPTS).unwrap();
+    assert!((out.diagnostics.time_at_limit - 5.0).abs() < 1e-9, "{}", out.diagnostics.time_at_limit);
+}

@@ -633,11 +633,16 @@ pub fn benchmark_md(report: &BenchReport) -> String {
                     );
                 }
                 Outcome::NotApplicable(why) => {
-                    let _ = writeln!(s, "| – | {} | n/a: {} | | | | | | | | | | |", md_cell(&r.controller), md_cell(why));
+                    let _ =
+                        writeln!(s, "| – | {} | n/a: {} | | | | | | | | | | |", md_cell(&r.controller), md_cell(why));
                 }
                 Outcome::Failed(why) => {
-                    let _ =
-                        writeln!(s, "| – | {} | failed: {} | | | | | | | | | | |", md_cell(&r.controller), md_cell(why));
+                    let _ = writeln!(
+                        s,
+                        "| – | {} | failed: {} | | | | | | | | | | |",
+                        md_cell(&r.controller),
+                        md_cell(why)
+                    );
                 }
             }
         }

@@ -42,7 +42,7 @@ pub struct RunSummary {
     pub update_time_max_us: f64,
     /// Controller fallbacks (e.g. QP failures).
     pub fallbacks: u64,
-    /// Time the torque actuator limited the command, s.
+    /// Time the torque actuator was at a limit (range bound, full rate, or clamped), s.
     pub time_at_limit: f64,
     /// Relative closure of the energy balance over the whole run.
     pub energy_balance_relative: f64,

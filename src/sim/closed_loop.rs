@@ -41,7 +41,8 @@ pub struct Diagnostics {
     pub update_times_us: Vec<f64>,
     /// Fallbacks reported by the controller (e.g. failed QP solves).
     pub fallbacks: u64,
-    /// Time during which the torque actuator limited the command (range or rate), s.
+    /// Time during which the torque actuator was at a limit (range bound, full rate, or
+    /// the command clamped by the loop), s.
     pub time_at_limit: f64,
     /// Time during which the WOB actuator was at its band or rate limit, s.
     pub wob_time_at_limit: f64,
@@ -309,7 +310,13 @@ pub fn run_with<S: PlantSolver>(
                 u = u.clamp(u_prev - du, u_prev + du);
             }
             u = u.clamp(a.u_min, a.u_max);
-            if (u - cmd.u).abs() > 1e-12 * cmd.u.abs().max(1.0) {
+            // At a limit: the loop had to clamp the command, or the applied input sits on
+            // a range bound or moved by the full rate limit (controllers that saturate
+            // their own output, as they should, never ask for more than the actuator gives).
+            let tol = 1e-9 * u.abs().max(1.0);
+            let on_range = (u - a.u_min).abs() <= tol || (a.u_max - u).abs() <= tol;
+            let on_rate = a.du_max.is_finite() && (u - u_prev).abs() >= a.du_max * ts - tol;
+            if (u - cmd.u).abs() > 1e-12 * cmd.u.abs().max(1.0) || on_range || on_rate {
                 diag.time_at_limit += ts.min(duration - t_k);
             }
             started = true;
