@@ -346,7 +346,7 @@ fn controller_files_load_and_need_a_speed_reference() {
         assert_eq!(spec.kind(), kind);
         assert!(spec.requires().speed_ref);
         // A scenario without operation.speed_ref is refused, naming the key.
-        let s = ScenarioSpec::from_toml_str(&lab_text(None), "lab.toml", &[]).unwrap();
+        let s = lab_spec(None);
         let e = runner::run(&s, Some(&ControllerChoice { name: f.into(), spec }), &LoopOptions::default()).unwrap_err();
         assert!(e.to_string().contains("operation.speed_ref"), "{e}");
     }
@@ -354,46 +354,24 @@ fn controller_files_load_and_need_a_speed_reference() {
 
 // ---------------------------------------------------------------------- end to end
 
-/// paper-fig3-u7.4 (laboratory set (10), Coulomb friction, T_s,r = 0.3, T_c,r = 0.05,
-/// Wob = 100 N) with a speed reference, from rest, 200 s, window [100, 200].
-fn lab_text(speed_ref: Option<f64>) -> String {
-    format!(
-        r#"name = "lab-speed-ref"
-[sim]
-duration = 200.0
-sample_time = 0.01
-window = [100.0, 200.0]
-[plant]
-J_r = 0.518
-J_b = 0.0318
-k = 0.073
-c = 0.0001
-c_r = 0.18
-c_b = 0.03
-k_m = 1.0
-[friction.rotary]
-law = "coulomb"
-T_s = 0.3
-T_c = 0.05
-[friction.bit]
-law = "coulomb"
-mu_s = 0.8
-mu_c = 0.5
-R_b = 0.1
-[operation]
-wob = 100.0
-{}
-[controller]
-kind = "open-loop"
-u = 7.4
-"#,
-        speed_ref.map(|r| format!("speed_ref = {r}")).unwrap_or_default()
-    )
+/// paper-fig3-u7.4 (laboratory set (10), Coulomb friction, open loop sticks) at
+/// Ts = 0.01 s, with an optional speed reference: the repository's scenario file.
+fn lab_spec(speed_ref: Option<f64>) -> ScenarioSpec {
+    let mut sets = vec!["sim.sample_time=0.01".to_string()];
+    if let Some(r) = speed_ref {
+        sets.push(format!("operation.speed_ref={r}"));
+    }
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/paper-fig3-u7.4.toml");
+    ScenarioSpec::load(&path, &sets).unwrap()
 }
 
 /// Field set of the paper's Remark 2 (J_r = 2122, J_b = 374, k = 473, c = 100,
 /// c_r = 425, c_b = 20, T_c,r = 150, T_s,r = 400, gamma = 0.9, exponential law (15) at
 /// both ends); R_b, mu_s, mu_c are not restated there: those of (10) are assumed.
+fn field_spec(speed_ref: f64, wob: f64) -> ScenarioSpec {
+    ScenarioSpec::from_toml_str(&field_text(speed_ref, wob), "field.toml", &[]).unwrap()
+}
+
 fn field_text(speed_ref: f64, wob: f64) -> String {
     format!(
         r#"name = "field-speed-ref"
@@ -433,12 +411,11 @@ u = 0.0
 const CONTROLLERS: [&str; 5] = ["pid-stiff", "pid-soft", "soft-torque", "soft-speed", "z-torque"];
 
 /// Runs every controller file on a scenario; returns (name, suppressed) and prints a table.
-fn matrix(label: &str, text: &str) -> Vec<(String, bool)> {
-    let spec = ScenarioSpec::from_toml_str(text, label, &[]).unwrap();
+fn matrix(label: &str, spec: &ScenarioSpec) -> Vec<(String, bool)> {
     let mut out = Vec::new();
     for f in CONTROLLERS {
         let (name, cs) = load_controller(std::path::Path::new(&format!("controllers/{f}.toml"))).unwrap();
-        let fin = runner::run(&spec, Some(&ControllerChoice { name: name.clone(), spec: cs }), &LoopOptions::default())
+        let fin = runner::run(spec, Some(&ControllerChoice { name: name.clone(), spec: cs }), &LoopOptions::default())
             .unwrap_or_else(|e| panic!("{label} / {f}: {e}"));
         let m = &fin.summary.metrics;
         println!(
@@ -467,35 +444,35 @@ fn suppressed(rows: &[(String, bool)], name: &str) -> bool {
 
 #[test]
 fn lab_speed_5_absorbers_suppress_stiff_pid_does_not() {
-    let rows = matrix("lab Ω=5", &lab_text(Some(5.0)));
+    let rows = matrix("lab Ω=5", &lab_spec(Some(5.0)));
     assert_absorbers_win("lab Ω=5", &rows);
     assert!(!suppressed(&rows, "pid-soft"));
 }
 
 #[test]
 fn lab_speed_3_absorbers_suppress_stiff_pid_does_not() {
-    let rows = matrix("lab Ω=3", &lab_text(Some(3.0)));
+    let rows = matrix("lab Ω=3", &lab_spec(Some(3.0)));
     assert_absorbers_win("lab Ω=3", &rows);
     assert!(!suppressed(&rows, "pid-soft"));
 }
 
 #[test]
 fn lab_speed_8_absorbers_suppress_stiff_pid_does_not() {
-    let rows = matrix("lab Ω=8", &lab_text(Some(8.0)));
+    let rows = matrix("lab Ω=8", &lab_spec(Some(8.0)));
     assert_absorbers_win("lab Ω=8", &rows);
     assert!(!suppressed(&rows, "pid-soft"));
 }
 
 #[test]
 fn field_speed_3_wob_50k_absorbers_suppress_stiff_pid_does_not() {
-    let rows = matrix("field Ω=3 Wob=50kN", &field_text(3.0, 50_000.0));
+    let rows = matrix("field Ω=3 Wob=50kN", &field_spec(3.0, 50_000.0));
     assert_absorbers_win("field Ω=3 Wob=50kN", &rows);
     assert!(!suppressed(&rows, "pid-soft"));
 }
 
 #[test]
 fn field_speed_5_wob_100k_absorbers_suppress_stiff_pid_does_not() {
-    let rows = matrix("field Ω=5 Wob=100kN", &field_text(5.0, 100_000.0));
+    let rows = matrix("field Ω=5 Wob=100kN", &field_spec(5.0, 100_000.0));
     assert_absorbers_win("field Ω=5 Wob=100kN", &rows);
 }
 
@@ -503,7 +480,7 @@ fn field_speed_5_wob_100k_absorbers_suppress_stiff_pid_does_not() {
 /// −223 N·m·s/rad against c_b = 20: none of the five controllers suppresses from rest.
 #[test]
 fn field_speed_2_wob_50k_no_controller_suppresses() {
-    let rows = matrix("field Ω=2 Wob=50kN", &field_text(2.0, 50_000.0));
+    let rows = matrix("field Ω=2 Wob=50kN", &field_spec(2.0, 50_000.0));
     for (name, s) in &rows {
         assert!(!s, "field Ω=2: {name} suppressed (update the docs: an absorber now wins here)");
     }

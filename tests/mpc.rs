@@ -11,46 +11,19 @@ use stickslip::scenario::{controller_from_toml_str, ScenarioSpec};
 use stickslip::sim::noise::Gaussian;
 use stickslip::sim::{self, LoopOptions, RunOutput};
 
-/// scenarios/paper-fig3-u7.4.toml as committed (Ts = 0.01 s), inline so the test does not
-/// move with the file; `{SPEED_REF}` is replaced by the `[operation]` speed reference.
-const LAB: &str = r#"
-name = "paper-fig3-u7.4-speed-ref"
-description = "Fig. 3 (2) laboratory stick-slip case with a speed reference"
-[sim]
-duration = 200.0
-sample_time = {TS}
-window = [100.0, 200.0]
-solver = "event"
-[plant]
-J_r = 0.518
-J_b = 0.0318
-k = 0.073
-c = 0.0001
-c_r = 0.18
-c_b = 0.03
-k_m = 1.0
-[friction.rotary]
-law = "coulomb"
-T_s = 0.3
-T_c = 0.05
-[friction.bit]
-law = "coulomb"
-mu_s = 0.8
-mu_c = 0.5
-R_b = 0.1
-[operation]
-wob = 100.0
-speed_ref = {SPEED_REF}
-[controller]
-kind = "open-loop"
-u = 7.4
-"#;
-
 const MPC_TOML: &str = include_str!("../controllers/mpc.toml");
 
+/// The repository's paper-fig3-u7.4 (laboratory set (10), Coulomb friction; open loop
+/// at 7.4 N·m sticks) at sample time `ts` with a speed reference, plus `extra` overrides.
+fn lab_scenario_with(ts: f64, speed_ref: f64, extra: &[String]) -> ScenarioSpec {
+    let mut sets = vec![format!("sim.sample_time={ts:?}"), format!("operation.speed_ref={speed_ref:?}")];
+    sets.extend_from_slice(extra);
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/paper-fig3-u7.4.toml");
+    ScenarioSpec::load(&path, &sets).expect("scenario parses")
+}
+
 fn lab_scenario(ts: f64, speed_ref: f64) -> ScenarioSpec {
-    let text = LAB.replace("{TS}", &format!("{ts:?}")).replace("{SPEED_REF}", &format!("{speed_ref:?}"));
-    ScenarioSpec::from_toml_str(&text, "lab-speed-ref.toml", &[]).expect("scenario parses")
+    lab_scenario_with(ts, speed_ref, &[])
 }
 
 fn mpc_spec(text: &str) -> MpcSpec {
@@ -383,14 +356,13 @@ fn mpc_suppresses_lab_stick_slip_with_surface_sensing_only() {
 /// The lab scenario at Ts = 0.1 s with a downhole sensor (`delay`, `noise_std`) and
 /// surface noise `surface_noise` (speed rad/s and torque N·m).
 fn run_downhole(file: &str, delay: f64, bit_noise: f64, surface_noise: f64) -> (Mpc, stickslip::metrics::Metrics) {
-    let text = LAB.replace("{TS}", "0.1").replace("{SPEED_REF}", "5.0").replace(
-        "[controller]",
-        &format!(
-            "[sensors]\nbit_speed = {{ delay = {delay:?}, noise_std = {bit_noise:?} }}\nsurface_speed_noise_std = {surface_noise:?}\n\
-             surface_torque_noise_std = {surface_noise:?}\nseed = 3\n[controller]"
-        ),
-    );
-    let spec = ScenarioSpec::from_toml_str(&text, "lab-downhole.toml", &[]).expect("scenario parses");
+    let sets = [
+        format!("sensors.bit_speed={{ delay = {delay:?}, noise_std = {bit_noise:?} }}"),
+        format!("sensors.surface_speed_noise_std={surface_noise:?}"),
+        format!("sensors.surface_torque_noise_std={surface_noise:?}"),
+        "sensors.seed=3".to_string(),
+    ];
+    let spec = lab_scenario_with(0.1, 5.0, &sets);
     let mut mpc = Mpc::new("mpc", mpc_spec(file));
     let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).expect("run completes");
     let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();

@@ -18,43 +18,22 @@ use stickslip::scenario::{controller_from_toml_str, ScenarioSpec};
 use stickslip::sim::closed_loop::control_context;
 use stickslip::sim::{self, LoopOptions};
 
-/// The laboratory stick-slip case (parameters (10), Coulomb friction, open loop 7.4
+/// The repository's paper-fig3-u7.4 (laboratory set (10), Coulomb friction; open loop
 /// sticks) with a 5 rad/s reference and noisy surface sensors, Ts = 0.01 s.
-const LAB: &str = r#"
-name = "lab-noise"
-[sim]
-duration = 200.0
-sample_time = 0.01
-window = [100.0, 200.0]
-solver = "event"
-[plant]
-J_r = 0.518
-J_b = 0.0318
-k = 0.073
-c = 0.0001
-c_r = 0.18
-c_b = 0.03
-k_m = 1.0
-[friction.rotary]
-law = "coulomb"
-T_s = 0.3
-T_c = 0.05
-[friction.bit]
-law = "coulomb"
-mu_s = 0.8
-mu_c = 0.5
-R_b = 0.1
-[operation]
-wob = 100.0
-speed_ref = 5.0
-[sensors]
-surface_speed_noise_std = 0.02
-surface_torque_noise_std = 0.02
-seed = 3
-[controller]
-kind = "open-loop"
-u = 7.4
-"#;
+fn lab_noise() -> ScenarioSpec {
+    let sets: Vec<String> = [
+        "sim.sample_time=0.01",
+        "operation.speed_ref=5.0",
+        "sensors.surface_speed_noise_std=0.02",
+        "sensors.surface_torque_noise_std=0.02",
+        "sensors.seed=3",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/paper-fig3-u7.4.toml");
+    ScenarioSpec::load(&path, &sets).unwrap()
+}
 
 const MPC_TOML: &str = include_str!("../controllers/mpc.toml");
 
@@ -66,7 +45,7 @@ fn mpc_spec(text: &str) -> MpcSpec {
 }
 
 fn ctx() -> ControlContext {
-    control_context(&ScenarioSpec::from_toml_str(LAB, "lab-noise.toml", &[]).unwrap())
+    control_context(&lab_noise())
 }
 
 /// Clarabel's reported solve time is the time of *this* solve: never more than the wall
@@ -106,7 +85,7 @@ fn reported_solve_time_is_this_solves_time() {
 /// at most on a loaded machine, against thousands before the fix).
 #[test]
 fn noisy_closed_loop_solves_every_sample() {
-    let spec = ScenarioSpec::from_toml_str(LAB, "lab-noise.toml", &[]).unwrap();
+    let spec = lab_noise();
     for limit in ["0.01", "0.002"] {
         let mut mpc = Mpc::new("mpc", mpc_spec(&set_line(MPC_TOML, "time_limit", &format!("time_limit = {limit}"))));
         let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).expect("run completes");
