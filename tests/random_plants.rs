@@ -23,7 +23,7 @@ proptest! {
         wob in 20.0f64..150.0, u in 0.0f64..15.0, w0 in -3.0f64..10.0,
         lr in 0u8..3, lb in 0u8..3, gamma in 0.1f64..3.0,
     ) {
-        let gamma_line = |l: u8| if l % 3 == 0 { String::new() } else { format!("gamma = {gamma}\n") };
+        let gamma_line = |l: u8| if l.is_multiple_of(3) { String::new() } else { format!("gamma = {gamma}\n") };
         let text = format!(
             "name = \"random\"\n[sim]\nduration = 40.0\nsample_time = 0.1\n[plant]\nJ_r = {j_r}\nJ_b = {j_b}\nk = {k}\nc = {c}\nc_r = {c_r}\nc_b = {c_b}\n\
              [friction.rotary]\nlaw = \"{}\"\nT_s = {t_sr}\nT_c = {}\n{}[friction.bit]\nlaw = \"{}\"\nmu_s = {}\nmu_c = {mu_c}\nR_b = 0.1\n{}\
