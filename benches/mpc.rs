@@ -32,7 +32,7 @@ impl Controller for Recorder {
     fn name(&self) -> &str {
         "recorder"
     }
-    fn reset(&mut self, ctx: &ControlContext) {
+    fn reset(&mut self, ctx: &ControlContext) -> Result<(), stickslip::control::ControlError> {
         self.ctx = Some(ctx.clone());
         self.inner.reset(ctx)
     }
@@ -60,7 +60,7 @@ fn record(scenario: &str, duration: f64) -> Sequence {
 
 fn fresh(s: &Sequence) -> Box<dyn Controller> {
     let mut c = s.controller.build("mpc");
-    c.reset(&s.ctx);
+    c.reset(&s.ctx).unwrap();
     c
 }
 
@@ -92,7 +92,7 @@ fn main() {
                 _ => unreachable!(),
             },
         );
-        mpc.reset(&s.ctx);
+        mpc.reset(&s.ctx).unwrap();
         for (tick, y) in &s.seq {
             mpc.update(*tick, y);
         }

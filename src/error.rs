@@ -87,6 +87,9 @@ pub enum SimError {
         /// State (phi_r, w_r, phi_b, w_b).
         state: [f64; 4],
     },
+    /// The controller could not be designed for the run's context.
+    #[error(transparent)]
+    Control(#[from] crate::control::ControlError),
     /// A controller produced a non-finite command.
     #[error("controller `{controller}` returned a non-finite command at t = {t} s")]
     BadCommand {

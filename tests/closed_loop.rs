@@ -21,7 +21,9 @@ impl Controller for Probe {
     fn name(&self) -> &str {
         "probe"
     }
-    fn reset(&mut self, _ctx: &ControlContext) {}
+    fn reset(&mut self, _ctx: &ControlContext) -> Result<(), stickslip::control::ControlError> {
+        Ok(())
+    }
     fn update(&mut self, tick: Tick, y: &Measurement) -> Command {
         self.log.lock().unwrap().push((tick, *y));
         Command::torque((self.u)(tick.k))

@@ -20,6 +20,8 @@ fn ctx(plant: PlantParams, speed_ref: f64) -> ControlContext {
         plant,
         rotary_friction: (0.3, 0.05),
         bit_friction: (8.0, 5.0),
+        rotary_law: stickslip::plant::Friction::coulomb(0.3, 0.05),
+        bit_law: stickslip::plant::BitFriction { mu_s: 0.8, mu_c: 0.5, r_b: 0.1, law: stickslip::plant::SlipLaw::Coulomb, d_v: stickslip::plant::friction::DEFAULT_D_V },
         sample_time: TS,
         speed_ref: Some(speed_ref),
         wob: 100.0,
@@ -49,7 +51,7 @@ fn first_order_loop(
     r: f64,
     n: u64,
 ) -> (Vec<f64>, Vec<f64>) {
-    c.reset(cx);
+    c.reset(cx).unwrap();
     let (mut w, mut u_prev) = (0.0, 0.0);
     let (mut ws, mut us) = (Vec::new(), Vec::new());
     let decay = (-damp * TS / j).exp();
@@ -113,7 +115,7 @@ fn pid_derivative_is_filtered_on_the_measurement() {
     let (kd, tf) = (2.0, 0.1);
     let a = (-TS / tf).exp();
     let mut c = pid(PidSpec { filter_time: Some(tf), ..manual(0.0, 0.0, kd) });
-    c.reset(&cx);
+    c.reset(&cx).unwrap();
     // Step of 1 rad/s in the measured speed at k = 5: u = -Kd (1 - a)/Ts at the step,
     // then decays by a per sample.
     let mut us = Vec::new();
@@ -128,7 +130,7 @@ fn pid_derivative_is_filtered_on_the_measurement() {
         assert!((us[k] / us[k - 1] - a).abs() < 1e-12, "ratio {} vs {a}", us[k] / us[k - 1]);
     }
     // A ramp of slope 0.3 rad/s^2 gives u -> -Kd·0.3 exactly in steady state.
-    c.reset(&cx);
+    c.reset(&cx).unwrap();
     let mut u = 0.0;
     for k in 0..2000 {
         u = c.update(tick(k, 0.0), &meas(0.3 * k as f64 * TS, 0.0, 0.0)).u;
@@ -136,7 +138,7 @@ fn pid_derivative_is_filtered_on_the_measurement() {
     assert!((u + kd * 0.3).abs() < 1e-9, "ramp response {u}");
     // No derivative kick on a reference step: with Kp = 1, u jumps by exactly Kp·Δr.
     let mut c = pid(PidSpec { filter_time: Some(tf), ..manual(1.0, 0.0, kd) });
-    c.reset(&cx);
+    c.reset(&cx).unwrap();
     let u0 = c.update(tick(0, 2.0), &meas(2.0, 0.0, 0.0)).u;
     let u1 = c.update(tick(1, 2.5), &meas(2.0, 0.0, 0.0)).u;
     assert!((u1 - u0 - 0.5).abs() < 1e-12, "reference step changed u by {}", u1 - u0);
@@ -154,7 +156,7 @@ fn pid_default_gains_scale_with_the_plant() {
         assert!((core.kd - 0.1 * core.kp / wc).abs() < 1e-9 * core.kd);
         // Feed-forward: with w = r and zero integral, u = (c_r + c_b) r + T_c,r + T_c,b.
         let mut c = pid(PidSpec { bandwidth: Some(10.0), ..PidSpec::default() });
-        c.reset(&cx);
+        c.reset(&cx).unwrap();
         let u = c.update(tick(0, 5.0), &meas(5.0, 0.0, 0.0)).u;
         let ff = (plant.c_r + plant.c_b) * 5.0 + 0.05 + 5.0;
         assert!((u - ff).abs() < 1e-9 * ff, "{u} vs {ff}");
@@ -202,7 +204,7 @@ fn soft_torque_filter_has_the_designed_gain() {
     ] {
         let (w0, zeta) = (spec.center.unwrap_or(1.0) * wt, spec.filter_damping.unwrap_or(1.0));
         let mut c = SoftTorque::new("st", spec);
-        c.reset(&cx);
+        c.reset(&cx).unwrap();
         let r = c.impedance().unwrap();
         assert!((r - 2.0 * z).abs() < 1e-12 * r, "R = {r}, expected 2 sqrt(k J_b)");
         let (amp_in, n) = (0.7, 40000u64);
@@ -252,7 +254,7 @@ fn soft_speed_gains_follow_the_impedance_rule() {
     // At constant speed on the reference the command is the slip torque (feed-forward).
     let cx = ctx(PlantParams::laboratory(), 5.0);
     let mut c = ControllerSpec::SoftSpeed(SoftSpeedSpec::default()).build("ss");
-    c.reset(&cx);
+    c.reset(&cx).unwrap();
     for k in 0..3 {
         let u = c.update(tick(k, 5.0), &meas(5.0, 5.0, 7.0)).u;
         let ff = (0.18 + 0.03) * 5.0 + 0.05 + 5.0;
@@ -269,7 +271,7 @@ fn z_torque_estimates_pipe_torque_on_a_ramp() {
     let (w0, slope, t_m) = (2.0, 0.4, 3.0);
     for sub in [0.0, 1.0] {
         let mut c = ZTorque::new("zt", ZTorqueSpec { damping_subtraction: Some(sub), ..ZTorqueSpec::default() });
-        c.reset(&cx);
+        c.reset(&cx).unwrap();
         for k in 0..3000u64 {
             let w = w0 + slope * k as f64 * TS;
             c.update(tick(k, 5.0), &meas(w, 0.0, t_m));

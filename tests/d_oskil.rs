@@ -130,7 +130,7 @@ impl Controller for Probe<'_> {
     fn name(&self) -> &str {
         "probe"
     }
-    fn reset(&mut self, ctx: &stickslip::control::ControlContext) {
+    fn reset(&mut self, ctx: &stickslip::control::ControlContext) -> Result<(), stickslip::control::ControlError> {
         self.inner.reset(ctx)
     }
     fn update(

@@ -38,6 +38,8 @@ fn lab_ctx(ts: f64, speed_ref: f64) -> ControlContext {
         plant: PlantParams::laboratory(),
         rotary_friction: (0.3, 0.05),
         bit_friction: (8.0, 5.0),
+        rotary_law: stickslip::plant::Friction::coulomb(0.3, 0.05),
+        bit_law: stickslip::plant::BitFriction { mu_s: 0.8, mu_c: 0.5, r_b: 0.1, law: stickslip::plant::SlipLaw::Coulomb, d_v: stickslip::plant::friction::DEFAULT_D_V },
         sample_time: ts,
         speed_ref: Some(speed_ref),
         wob: 100.0,
@@ -95,7 +97,7 @@ fn first_move_equals_finite_horizon_lq_when_constraints_are_inactive() {
          u_min = -1000.0\nu_max = 1000.0\ndu_max = 1e6\n[solver]\ntol_gap_abs = 1e-10\ntol_gap_rel = 1e-10\ntol_feas = 1e-10\nmax_iter = 100\ntime_limit = 10.0\n"
     );
     let mut mpc = Mpc::new("mpc", mpc_spec(&text));
-    mpc.reset(&ctx);
+    mpc.reset(&ctx).unwrap();
     let model = mpc.model().unwrap().clone();
     let design = mpc.qp().unwrap().design().clone();
     assert_eq!(design.blocks, vec![1; 40]);
@@ -300,7 +302,7 @@ fn forced_solver_failure_uses_the_fallback_and_counts_it() {
     // (time limit 1 s here so that a loaded machine cannot fail the first solve)
     let mut mpc = Mpc::new("mpc", mpc_spec(&set_line(MPC_TOML, "time_limit", "time_limit = 1.0")));
     let ctx = lab_ctx(0.1, 5.0);
-    mpc.reset(&ctx);
+    mpc.reset(&ctx).unwrap();
     let y = stickslip::control::Measurement {
         surface_speed: 5.0,
         surface_angle: 0.0,
@@ -311,21 +313,21 @@ fn forced_solver_failure_uses_the_fallback_and_counts_it() {
     };
     let tick = |k: u64| stickslip::control::Tick { k, t: k as f64 * 0.1, speed_ref: Some(5.0) };
     let c0 = mpc.update(tick(0), &y);
-    assert_eq!(mpc.fallbacks(), 0);
+    assert_eq!(mpc.diagnostics().fallbacks, 0);
     assert!(mpc.plan().len() > 2);
     let expected = mpc.plan()[1];
     // Break the solver from now on: the next move of the previous plan is applied.
     mpc.qp_mut().unwrap().set_time_limit(1e-12);
     let y1 = stickslip::control::Measurement { motor_torque: c0.u, ..y };
     let c1 = mpc.update(tick(1), &y1);
-    assert_eq!(mpc.fallbacks(), 1);
+    assert_eq!(mpc.diagnostics().fallbacks, 1);
     assert_eq!(mpc.stats().plan_fallbacks, 1);
     assert!((c1.u - expected).abs() < 1e-12, "plan move {expected}, applied {}", c1.u);
     // A non-finite reading never produces a non-finite command.
     let bad = stickslip::control::Measurement { motor_torque: f64::NAN, surface_torque: f64::NAN, ..y };
     let c2 = mpc.update(tick(2), &bad);
     assert!(c0.u.is_finite() && c2.u.is_finite());
-    assert_eq!(mpc.fallbacks(), 2);
+    assert_eq!(mpc.diagnostics().fallbacks, 2);
 }
 
 #[test]

@@ -55,7 +55,7 @@ fn ctx() -> ControlContext {
 #[test]
 fn reported_solve_time_is_this_solves_time() {
     let mut mpc = Mpc::new("mpc", mpc_spec(&set_line(MPC_TOML, "time_limit", "time_limit = 1.0")));
-    mpc.reset(&ctx());
+    mpc.reset(&ctx()).unwrap();
     let x0 = mpc.model().unwrap().equilibrium(5.0, 0.0);
     let u0 = mpc.model().unwrap().holding_input(5.0, 0.0);
     let qp = mpc.qp_mut().unwrap();

@@ -33,7 +33,7 @@ use super::mpc::estimator::Estimator;
 use super::mpc::model::{PredictionModel, WB};
 use super::mpc::{noise_model, EstimatorSpec};
 use super::pid::{slip_torque, PidCore, PidSpec};
-use super::{Command, ControlContext, Controller, Measurement, Requirements, Tick};
+use super::{Command, ControlContext, ControlError, Controller, Measurement, Requirements, Tick};
 use crate::error::ParamError;
 
 fn d_wob_gain() -> f64 {
@@ -166,7 +166,7 @@ impl Controller for DOskil {
         &self.name
     }
 
-    fn reset(&mut self, ctx: &ControlContext) {
+    fn reset(&mut self, ctx: &ControlContext) -> Result<(), ControlError> {
         let r = ctx.speed_ref.filter(|r| *r > 0.0).unwrap_or(1.0);
         let mut model = PredictionModel::from_context(ctx, r);
         if ctx.wob > 0.0 {
@@ -179,6 +179,7 @@ impl Controller for DOskil {
         self.core = Some(self.spec.speed.core(ctx));
         self.ctx = Some(ctx.clone());
         self.last_estimate = f64::NAN;
+        Ok(())
     }
 
     fn update(&mut self, tick: Tick, y: &Measurement) -> Command {

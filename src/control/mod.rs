@@ -21,7 +21,7 @@ pub mod z_torque;
 use serde::Deserialize;
 
 use crate::error::ParamError;
-use crate::plant::PlantParams;
+use crate::plant::{BitFriction, Friction, PlantParams};
 
 /// What a controller knows about the plant and the loop when it is (re)started.
 #[derive(Debug, Clone, PartialEq)]
@@ -33,6 +33,12 @@ pub struct ControlContext {
     pub rotary_friction: (f64, f64),
     /// Nominal bit friction levels (T_s,b, T_c,b) at the initial WOB, N·m.
     pub bit_friction: (f64, f64),
+    /// Nominal rotary friction law (law, T_s, T_c, gamma), N·m: what the controller is
+    /// told; `[nominal]` may make it differ from the simulated plant.
+    pub rotary_law: Friction,
+    /// Nominal bit friction coefficients and law (mu_s, mu_c, R_b, gamma); torques at a
+    /// WOB follow from [`BitFriction::at_wob`].
+    pub bit_law: BitFriction,
     /// Sample time Ts, s.
     pub sample_time: f64,
     /// Surface speed reference at start, rad/s (None when the scenario sets none).
@@ -113,14 +119,45 @@ impl Command {
 pub trait Controller: Send {
     /// Human-readable name (the controller file's stem in benchmarks).
     fn name(&self) -> &str;
-    /// Restart with a fresh context (nominal plant, sample time, references).
-    fn reset(&mut self, ctx: &ControlContext);
+    /// Restart with a fresh context (nominal plant, sample time, references). A design
+    /// that cannot be built for this context (e.g. a Riccati equation without a
+    /// stabilising solution) is an error, reported as a failed run, never a panic.
+    fn reset(&mut self, ctx: &ControlContext) -> Result<(), ControlError>;
     /// Compute the command for the interval [t_k, t_k + Ts).
     fn update(&mut self, tick: Tick, y: &Measurement) -> Command;
-    /// Number of times the controller fell back to a safe command (e.g. failed QP).
-    fn fallbacks(&self) -> u64 {
-        0
+    /// What the controller wants reported about the run (fallbacks, solver work), as
+    /// key/value pairs; they appear in `run --json` and the benchmark rows.
+    fn diagnostics(&self) -> ControllerDiagnostics {
+        ControllerDiagnostics::default()
     }
+}
+
+/// A controller design that could not be built for the context it was given.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("controller `{controller}`: {message}")]
+pub struct ControlError {
+    /// Controller name.
+    pub controller: String,
+    /// What went wrong, with the numbers.
+    pub message: String,
+}
+
+impl ControlError {
+    /// An error of controller `name`.
+    pub fn new(controller: impl Into<String>, message: impl Into<String>) -> Self {
+        Self { controller: controller.into(), message: message.into() }
+    }
+}
+
+/// Per-run diagnostics of a controller: the number of fallbacks to a safe command
+/// (every controller has it; 0 for laws that cannot fail) and any other named values
+/// (e.g. MPC: `qp_iterations_mean`, `slack_max`), reported in declaration order.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ControllerDiagnostics {
+    /// Times the controller fell back to a safe command (e.g. a failed QP solve).
+    pub fallbacks: u64,
+    /// Further named values (key, value); keys are snake_case with their unit suffix.
+    pub values: Vec<(&'static str, f64)>,
 }
 
 /// Signals a controller may need from the scenario's sensors and actuators.

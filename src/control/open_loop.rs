@@ -2,7 +2,7 @@
 
 use serde::Deserialize;
 
-use super::{Command, ControlContext, Controller, Measurement, Tick};
+use super::{Command, ControlContext, ControlError, Controller, Measurement, Tick};
 use crate::error::ParamError;
 
 /// `kind = "open-loop"`.
@@ -38,7 +38,9 @@ impl Controller for OpenLoop {
     fn name(&self) -> &str {
         &self.name
     }
-    fn reset(&mut self, _ctx: &ControlContext) {}
+    fn reset(&mut self, _ctx: &ControlContext) -> Result<(), ControlError> {
+        Ok(())
+    }
     #[inline]
     fn update(&mut self, _tick: Tick, _y: &Measurement) -> Command {
         Command::torque(self.spec.u)

@@ -38,7 +38,7 @@
 
 use serde::Deserialize;
 
-use super::{Command, ControlContext, Controller, Measurement, Tick};
+use super::{Command, ControlContext, ControlError, Controller, Measurement, Tick};
 use crate::error::ParamError;
 
 /// Plant quantities every default tuning rule is scaled by (nominal plant).
@@ -284,9 +284,10 @@ impl Controller for Pid {
     fn name(&self) -> &str {
         &self.name
     }
-    fn reset(&mut self, ctx: &ControlContext) {
+    fn reset(&mut self, ctx: &ControlContext) -> Result<(), ControlError> {
         self.core = Some(self.spec.core(ctx));
         self.ctx = Some(ctx.clone());
+        Ok(())
     }
     fn update(&mut self, tick: Tick, y: &Measurement) -> Command {
         let (Some(core), Some(ctx)) = (self.core.as_mut(), self.ctx.as_ref()) else {

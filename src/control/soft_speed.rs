@@ -59,7 +59,7 @@
 use serde::Deserialize;
 
 use super::pid::{check_opt, slip_torque, FilteredDerivative, PidCore, PlantScales};
-use super::{Command, ControlContext, Controller, Measurement, Tick};
+use super::{Command, ControlContext, ControlError, Controller, Measurement, Tick};
 use crate::error::ParamError;
 
 /// `kind = "soft-speed"`. Every field is optional (defaults from the nominal plant).
@@ -169,12 +169,13 @@ impl Controller for SoftSpeed {
     fn name(&self) -> &str {
         &self.name
     }
-    fn reset(&mut self, ctx: &ControlContext) {
+    fn reset(&mut self, ctx: &ControlContext) -> Result<(), ControlError> {
         let g = self.spec.gains(ctx);
         let tt = if g.ki > 0.0 && g.kp > 0.0 { 0.5 * g.kp / g.ki } else { 1.0 / g.omega_s };
         let core = PidCore::new(ctx, g.kp, g.ki, 0.0, ctx.sample_time, Some(tt));
         let accel = FilteredDerivative::new(ctx.sample_time, g.filter_time);
         self.state = Some(State { ctx: ctx.clone(), gains: g, core, accel });
+        Ok(())
     }
     fn update(&mut self, tick: Tick, y: &Measurement) -> Command {
         let Some(st) = self.state.as_mut() else {

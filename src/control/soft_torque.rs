@@ -45,7 +45,7 @@
 use serde::Deserialize;
 
 use super::pid::{check_opt, slip_torque, PidCore, PlantScales};
-use super::{Command, ControlContext, Controller, Measurement, Tick};
+use super::{Command, ControlContext, ControlError, Controller, Measurement, Tick};
 use crate::error::ParamError;
 
 /// Second-order band-pass, Tustin with pre-warping at its centre (module docs).
@@ -167,7 +167,7 @@ impl Controller for SoftTorque {
     fn name(&self) -> &str {
         &self.name
     }
-    fn reset(&mut self, ctx: &ControlContext) {
+    fn reset(&mut self, ctx: &ControlContext) -> Result<(), ControlError> {
         let s = PlantScales::of(ctx);
         let sp = &self.spec;
         let w0 = sp.center.unwrap_or(1.0) * s.omega_t;
@@ -179,6 +179,7 @@ impl Controller for SoftTorque {
         let core = PidCore::new(ctx, kp, ki, 0.0, ctx.sample_time, Some(tt));
         let r = sp.impedance.unwrap_or(2.0) * s.impedance;
         self.state = Some(State { ctx: ctx.clone(), filter, r, core, setpoint: 0.0 });
+        Ok(())
     }
     fn update(&mut self, tick: Tick, y: &Measurement) -> Command {
         let Some(st) = self.state.as_mut() else {

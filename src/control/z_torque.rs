@@ -40,7 +40,7 @@ use serde::Deserialize;
 
 use super::pid::{check_opt, slip_torque, PidCore, PlantScales};
 use super::soft_torque::BandPass;
-use super::{Command, ControlContext, Controller, Measurement, Tick};
+use super::{Command, ControlContext, ControlError, Controller, Measurement, Tick};
 use crate::error::ParamError;
 
 /// `kind = "z-torque"`. Every field is optional (defaults from the nominal plant).
@@ -128,7 +128,7 @@ impl Controller for ZTorque {
     fn name(&self) -> &str {
         &self.name
     }
-    fn reset(&mut self, ctx: &ControlContext) {
+    fn reset(&mut self, ctx: &ControlContext) -> Result<(), ControlError> {
         let s = PlantScales::of(ctx);
         let sp = &self.spec;
         let wc = sp.bandwidth.unwrap_or(5.0) * s.omega_t;
@@ -151,6 +151,7 @@ impl Controller for ZTorque {
             raw: 0.0,
             tau_p: None,
         });
+        Ok(())
     }
     fn update(&mut self, tick: Tick, y: &Measurement) -> Command {
         let Some(st) = self.state.as_mut() else {

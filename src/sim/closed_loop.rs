@@ -96,6 +96,8 @@ pub fn control_context(spec: &ScenarioSpec) -> ControlContext {
         plant: spec.nominal_plant(),
         rotary_friction: (rotary.t_s, rotary.t_c),
         bit_friction: (bit0.t_s, bit0.t_c),
+        rotary_law: rotary,
+        bit_law: spec.nominal_bit(),
         sample_time: spec.sim.sample_time,
         speed_ref: spec.operation.speed_ref,
         wob: spec.operation.wob,
@@ -207,7 +209,7 @@ pub fn run_with<S: PlantSolver>(
     let duration = spec.sim.duration;
     let n = spec.sim.samples();
     let ctx = control_context(spec);
-    controller.reset(&ctx);
+    controller.reset(&ctx)?;
 
     let mut y0 = [0.0; NY];
     y0[..4].copy_from_slice(&spec.initial);
@@ -341,7 +343,7 @@ pub fn run_with<S: PlantSolver>(
         }
         st.record(solver, false);
     }
-    diag.fallbacks = controller.fallbacks();
+    diag.fallbacks = controller.diagnostics().fallbacks;
     Ok(RunOutput {
         trace: st.trace,
         stats: solver.stats(),

@@ -27,7 +27,7 @@ use serde::Deserialize;
 use self::estimator::{Estimator, NoiseModel};
 use self::model::{torsional_period, PredictionModel, DIST};
 use self::qp::{geometric_blocks, Qp, QpDesign, SolveInfo, SolverOptions, WobDesign};
-use super::{Command, ControlContext, Controller, Measurement, Requirements, Tick};
+use super::{Command, ControlContext, ControlError, Controller, ControllerDiagnostics, Measurement, Requirements, Tick};
 use crate::error::ParamError;
 use clarabel::solver::SolverStatus;
 
@@ -524,7 +524,7 @@ impl Controller for Mpc {
         &self.name
     }
 
-    fn reset(&mut self, ctx: &ControlContext) {
+    fn reset(&mut self, ctx: &ControlContext) -> Result<(), ControlError> {
         let r = ctx.speed_ref.filter(|r| *r > 0.0).unwrap_or(1.0);
         self.speed_ref = r;
         let model = Self::prediction_model(&self.spec, ctx, r);
@@ -550,6 +550,7 @@ impl Controller for Mpc {
         self.model = Some(model);
         self.estimator = Some(est);
         self.qp = Some(qp);
+        Ok(())
     }
 
     fn update(&mut self, tick: Tick, y: &Measurement) -> Command {
@@ -656,7 +657,7 @@ impl Controller for Mpc {
         self.command(u, v_prev, v)
     }
 
-    fn fallbacks(&self) -> u64 {
-        self.stats.fallbacks
+    fn diagnostics(&self) -> ControllerDiagnostics {
+        ControllerDiagnostics { fallbacks: self.stats.fallbacks, values: Vec::new() }
     }
 }
