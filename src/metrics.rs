@@ -36,7 +36,6 @@
 use serde::Serialize;
 use thiserror::Error;
 
-use crate::plant::{Drillstring, PlantParams};
 use crate::sim::trace::Trace;
 
 /// Suppression threshold on [`Metrics::ssi`]: a controller suppresses stick-slip on a
@@ -341,11 +340,10 @@ pub fn compute(trace: &Trace, window: (f64, f64)) -> Result<Metrics, MetricsErro
 /// the edges are used, interpolated linearly when an edge is not a row time).
 pub fn try_energy_balance(
     trace: &Trace,
-    params: &PlantParams,
     window: (f64, f64),
 ) -> Result<EnergyBalance, MetricsError> {
     let sp = resolve(trace, window, 0)?;
-    Ok(balance_between(trace, params, sp.t0, sp.t1))
+    Ok(balance_between(trace, sp.t0, sp.t1))
 }
 
 /// Energy balance of `trace` over `window` (s): input work, change of stored energy
@@ -354,7 +352,7 @@ pub fn try_energy_balance(
 /// the trace's time span (edges snapped as in [`compute`]; an inverted window after
 /// clipping gives a zero balance); an empty trace gives NaN fields. Use
 /// [`try_energy_balance`] to reject bad windows instead.
-pub fn energy_balance(trace: &Trace, params: &PlantParams, window: (f64, f64)) -> EnergyBalance {
+pub fn energy_balance(trace: &Trace, window: (f64, f64)) -> EnergyBalance {
     let ts = &trace.t;
     let (start, end) = match (ts.first(), ts.last()) {
         (Some(&a), Some(&b)) => (a, b),
@@ -366,15 +364,14 @@ pub fn energy_balance(trace: &Trace, params: &PlantParams, window: (f64, f64)) -
     let clip = |t: f64| snap(ts, t).clamp(start, end);
     let (t0, t1) = (clip(window.0), clip(window.1));
     let t1 = if t1 >= t0 { t1 } else { t0 };
-    balance_between(trace, params, t0, t1)
+    balance_between(trace, t0, t1)
 }
 
-fn balance_between(trace: &Trace, params: &PlantParams, t0: f64, t1: f64) -> EnergyBalance {
+fn balance_between(trace: &Trace, t0: f64, t1: f64) -> EnergyBalance {
     let ts = &trace.t;
     let diff = |col: &[f64]| at(ts, col, t1) - at(ts, col, t0);
-    let state =
-        |t: f64| [at(ts, &trace.phi_r, t), at(ts, &trace.w_r, t), at(ts, &trace.phi_b, t), at(ts, &trace.w_b, t)];
-    let stored_change = Drillstring::stored_energy(params, &state(t1)) - Drillstring::stored_energy(params, &state(t0));
+    // The loop records the plant's own stored energy (any plant model).
+    let stored_change = at(ts, &trace.e_stored, t1) - at(ts, &trace.e_stored, t0);
     let input = diff(&trace.e_in);
     let viscous = diff(&trace.e_visc);
     let friction = diff(&trace.e_fric);

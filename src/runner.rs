@@ -43,7 +43,7 @@ pub fn run(spec: &ScenarioSpec, choice: Option<&ControllerChoice>, opts: &LoopOp
     let output = sim::run(spec, ctrl.as_mut(), opts)?;
     let m = metrics::compute(&output.trace, spec.sim.window)
         .map_err(|e| InputError::key(spec.file.clone(), "sim.window", e.to_string()))?;
-    let eb = metrics::energy_balance(&output.trace, &spec.plant, (0.0, spec.sim.duration));
+    let eb = metrics::energy_balance(&output.trace, (0.0, spec.sim.duration));
     let summary = RunSummary::new(&spec.name, &choice.name, m, &output, eb.relative);
     Ok(Finished { output, summary })
 }

@@ -23,12 +23,12 @@ fn energy_balance_closes_on_every_paper_scenario() {
         let spec = scenario(name, &[]);
         let fin = run(&spec);
         for window in [(0.0, spec.sim.duration), spec.sim.window] {
-            let eb = energy_balance(&fin.output.trace, &spec.plant, window);
+            let eb = energy_balance(&fin.output.trace, window);
             assert!(eb.relative < 1e-8, "{name} {window:?}: {eb:?}");
             assert!(eb.residual.abs() < 1e-8 * eb.input.max(1.0), "{name} {window:?}: {eb:?}");
         }
         // The friction and viscous dissipation are each a real share of the input.
-        let eb = energy_balance(&fin.output.trace, &spec.plant, (0.0, spec.sim.duration));
+        let eb = energy_balance(&fin.output.trace, (0.0, spec.sim.duration));
         assert!(eb.input > 1.0, "{name}: no work done? {eb:?}");
         assert!(eb.viscous > 0.0 && eb.friction > 0.0, "{name}: {eb:?}");
     }
@@ -41,7 +41,7 @@ fn energy_balance_closes_on_every_paper_scenario() {
 fn the_balance_is_not_vacuous() {
     let spec = scenario("paper-fig3-u7.4", &[]);
     let fin = run(&spec);
-    let eb = energy_balance(&fin.output.trace, &spec.plant, (0.0, spec.sim.duration));
+    let eb = energy_balance(&fin.output.trace, (0.0, spec.sim.duration));
     let without_friction = eb.input - eb.stored_change - eb.viscous;
     assert!((without_friction - eb.friction).abs() < 1e-8 * eb.input);
     assert!(eb.friction > 0.1 * eb.input, "stick-slip dissipates a large share in friction: {eb:?}");

@@ -17,7 +17,7 @@ fn mode(c: i8) -> Mode {
 
 /// A row at `t` with zero state, zero input and both inertias forward.
 fn base(t: f64) -> Row {
-    Row { t, y: [0.0; NY], u: 0.0, wob: 0.0, string_torque: 0.0, modes: Modes { r: Mode::Forward, b: Mode::Forward } }
+    Row { t, y: [0.0; NY], u: 0.0, wob: 0.0, string_torque: 0.0, modes: Modes { r: Mode::Forward, b: Mode::Forward }, e_stored: 0.0 }
 }
 
 /// Bit kinematics only: phi_b, w_b, bit mode code.
@@ -388,9 +388,10 @@ fn energy_balance_of_a_free_oscillation() {
         let mut r = base(t);
         r.y[ix::PHI_B] = 0.3 * (om * t).cos();
         r.y[ix::W_B] = -0.3 * om * (om * t).sin();
+        r.e_stored = 0.5 * p.j_b * r.y[ix::W_B].powi(2) + 0.5 * p.k * r.y[ix::PHI_B].powi(2);
         tr.push(&r, 1.0, false);
     }
-    let b = energy_balance(&tr, &p, (1.0, 9.0));
+    let b = energy_balance(&tr, (1.0, 9.0));
     assert!(b.stored_change.abs() < 1e-15, "{b:?}");
     assert_eq!((b.input, b.viscous, b.friction), (0.0, 0.0, 0.0));
     assert!(b.residual.abs() < 1e-15);
@@ -411,19 +412,20 @@ fn energy_balance_residual() {
         r.y[ix::E_IN] = e[0];
         r.y[ix::E_VISC] = e[1];
         r.y[ix::E_FRIC] = e[2];
+        r.e_stored = stored(&y);
         tr.push(&r, 1.0, false);
     }
-    let b = energy_balance(&tr, &p, (0.0, 1.0));
+    let b = energy_balance(&tr, (0.0, 1.0));
     assert_relative_eq!(b.stored_change, ds, max_relative = 1e-14);
     assert_relative_eq!(b.viscous, 0.7);
     assert_relative_eq!(b.friction, 0.2);
     assert_relative_eq!(b.residual, 0.01, max_relative = 1e-10);
     assert_relative_eq!(b.relative, 0.01 / b.input, max_relative = 1e-10);
     // The lenient version clips to the trace span; the strict one refuses.
-    assert_eq!(energy_balance(&tr, &p, (-5.0, 5.0)), b);
-    assert_eq!(try_energy_balance(&tr, &p, (0.0, 1.0)), Ok(b));
-    assert!(try_energy_balance(&tr, &p, (0.0, 2.0)).is_err());
-    assert!(energy_balance(&Trace::default(), &p, (0.0, 1.0)).residual.is_nan());
+    assert_eq!(energy_balance(&tr, (-5.0, 5.0)), b);
+    assert_eq!(try_energy_balance(&tr, (0.0, 1.0)), Ok(b));
+    assert!(try_energy_balance(&tr, (0.0, 2.0)).is_err());
+    assert!(energy_balance(&Trace::default(), (0.0, 1.0)).residual.is_nan());
 }
 
 proptest! {

@@ -34,7 +34,7 @@ proptest! {
         match runner::run(&spec, None, &LoopOptions { time_updates: false }) {
             Ok(fin) => {
                 let tr = &fin.output.trace;
-                let eb = energy_balance(tr, &spec.plant, (0.0, spec.sim.duration));
+                let eb = energy_balance(tr, (0.0, spec.sim.duration));
                 prop_assert!(eb.residual.abs() <= 1e-8 * (eb.input.abs() + eb.stored_change.abs() + eb.viscous + eb.friction).max(1e-3), "{eb:?}\n{text}");
                 prop_assert!(eb.viscous >= -1e-12 && eb.friction >= -1e-9, "dissipation must be non-negative: {eb:?}");
                 for i in 0..tr.len() {

@@ -16,7 +16,7 @@ use super::trace::{Row, Trace};
 use crate::control::{Command, ControlContext, Controller, Measurement, Tick};
 use crate::error::SimError;
 use crate::plant::drillstring::ix;
-use crate::plant::{Drillstring, HeldInput, NY};
+use crate::plant::{HeldInput, NY};
 use crate::scenario::{ScenarioSpec, SolverKind};
 
 /// Options of a run that are not part of the scenario.
@@ -173,8 +173,9 @@ impl LoopState<'_> {
             y,
             u: self.u,
             wob: self.wob,
-            string_torque: Drillstring::string_torque(&self.spec.plant, &y),
+            string_torque: s.surface_torque(),
             modes: s.modes(),
+            e_stored: s.stored_energy(),
         };
         self.trace.push(&row, self.spec.plant.k_m, is_event);
     }
@@ -285,7 +286,7 @@ pub fn run_with<S: PlantSolver>(
             let m = Measurement {
                 surface_speed: y[ix::W_R] + noise.sample(spec.sensors.surface_speed_noise_std),
                 surface_angle: y[ix::PHI_R],
-                surface_torque: Drillstring::string_torque(&spec.plant, &y)
+                surface_torque: solver.surface_torque()
                     + noise.sample(spec.sensors.surface_torque_noise_std),
                 motor_torque: spec.plant.k_m * st.u,
                 wob: st.wob,

@@ -66,6 +66,11 @@ pub trait PlantSolver {
     fn stats(&self) -> SolverStats;
     /// The held input in force.
     fn input(&self) -> HeldInput;
+    /// Torque in the top of the string (what a surface torque sensor reads), N·m: for
+    /// the two-inertia model k(phi_r - phi_b) + c(w_r - w_b), eq. (6).
+    fn surface_torque(&self) -> f64;
+    /// Energy stored in the plant (kinetic + elastic), J, at the current state.
+    fn stored_energy(&self) -> f64;
 }
 
 /// The plant in fixed modes, as an [`Rhs`] for the integrator.
@@ -443,6 +448,12 @@ impl PlantSolver for EventSolver {
     fn input(&self) -> HeldInput {
         self.plant.input
     }
+    fn surface_torque(&self) -> f64 {
+        Drillstring::string_torque(&self.plant.p, &self.state())
+    }
+    fn stored_energy(&self) -> f64 {
+        Drillstring::stored_energy(&self.plant.p, &self.state())
+    }
 }
 
 /// The paper's literal scheme: classical RK4 at a fixed step on model (4) with the
@@ -590,5 +601,11 @@ impl PlantSolver for FixedStepSolver {
     }
     fn input(&self) -> HeldInput {
         self.plant.input
+    }
+    fn surface_torque(&self) -> f64 {
+        Drillstring::string_torque(&self.plant.p, &self.state())
+    }
+    fn stored_energy(&self) -> f64 {
+        Drillstring::stored_energy(&self.plant.p, &self.state())
     }
 }

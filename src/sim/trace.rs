@@ -20,6 +20,8 @@ pub struct Row {
     pub string_torque: f64,
     /// Modes from this row on.
     pub modes: Modes,
+    /// Energy stored in the plant (kinetic + elastic), J.
+    pub e_stored: f64,
 }
 
 /// Columnar trajectory. All columns have the same length.
@@ -53,6 +55,9 @@ pub struct Trace {
     pub e_visc: Vec<f64>,
     /// Friction dissipation since t0, J.
     pub e_fric: Vec<f64>,
+    /// Energy stored in the plant (kinetic + elastic) at the row, J. Recorded by the
+    /// loop from the plant solver, so that the balance closes for any plant model.
+    pub e_stored: Vec<f64>,
     /// True for rows written between sample instants: at a mode switch, or at a local
     /// extremum of the bit speed (so that speed extrema are exact, not sampled).
     pub is_event: Vec<bool>,
@@ -77,6 +82,7 @@ impl Trace {
             e_in: v(),
             e_visc: v(),
             e_fric: v(),
+            e_stored: v(),
             is_event: Vec::with_capacity(n),
         }
     }
@@ -109,6 +115,7 @@ impl Trace {
         self.e_in.push(y[ix::E_IN]);
         self.e_visc.push(y[ix::E_VISC]);
         self.e_fric.push(y[ix::E_FRIC]);
+        self.e_stored.push(row.e_stored);
         self.is_event.push(is_event);
     }
 
