@@ -19,7 +19,7 @@ use criterion::{black_box, Criterion};
 use stickslip::control::mpc::Mpc;
 use stickslip::control::{ControlContext, Controller, Measurement, Tick};
 use stickslip::scenario::{load_controller, ScenarioSpec};
-use stickslip::sim::{self, LoopOptions};
+use stickslip::sim::LoopOptions;
 
 /// Records every (tick, measurement) the controller sees in a closed-loop run.
 struct Recorder {
@@ -54,7 +54,7 @@ fn record(scenario: &str, duration: f64) -> Sequence {
     let sets = vec![format!("sim.duration={duration}"), format!("sim.window=[{},{duration}]", duration / 2.0)];
     let spec = ScenarioSpec::load(Path::new(&format!("scenarios/{scenario}.toml")), &sets).expect("scenario");
     let mut rec = Recorder { inner: spec_c.build("mpc"), ctx: None, seq: Vec::new() };
-    sim::run(&spec, &mut rec, &LoopOptions { time_updates: false }).expect("closed loop runs");
+    stickslip::engine::simulate(&spec, &mut rec, &LoopOptions { time_updates: false }).expect("closed loop runs");
     Sequence { label: scenario.to_string(), ctx: rec.ctx.unwrap(), seq: rec.seq, controller: spec_c }
 }
 

@@ -8,7 +8,7 @@ use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use stickslip::scenario::ScenarioSpec;
-use stickslip::sim::{self, LoopOptions};
+use stickslip::sim::LoopOptions;
 
 fn load(sets: &[&str]) -> ScenarioSpec {
     let mut o: Vec<String> = vec!["sim.duration=100".into(), "sim.window=[50,100]".into()];
@@ -28,7 +28,7 @@ fn bench(c: &mut Criterion) {
         g.bench_function(label, |b| {
             b.iter(|| {
                 let mut ctrl = spec.controller.build("open-loop");
-                sim::run(&spec, ctrl.as_mut(), &opts).unwrap()
+                stickslip::engine::simulate(&spec, ctrl.as_mut(), &opts).unwrap()
             })
         });
     }
@@ -37,7 +37,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("fixed-step RK4 h=2e-5 D_v=1e-2", |b| {
         b.iter(|| {
             let mut ctrl = spec.controller.build("open-loop");
-            sim::run(&spec, ctrl.as_mut(), &opts).unwrap()
+            stickslip::engine::simulate(&spec, ctrl.as_mut(), &opts).unwrap()
         })
     });
     g.finish();

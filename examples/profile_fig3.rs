@@ -2,7 +2,7 @@
 //! `cargo run --release --example profile_fig3 -- 100 sim.rtol=1e-8`.
 use std::path::Path;
 use stickslip::scenario::ScenarioSpec;
-use stickslip::sim::{self, LoopOptions};
+use stickslip::sim::LoopOptions;
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let n: usize = args.first().map(|s| s.parse().unwrap()).unwrap_or(100);
@@ -14,7 +14,7 @@ fn main() {
     let mut steps = 0;
     for _ in 0..n {
         let mut c = spec.controller.build("x");
-        let out = sim::run(&spec, c.as_mut(), &opts).unwrap();
+        let out = stickslip::engine::simulate(&spec, c.as_mut(), &opts).unwrap();
         steps += out.stats.steps;
     }
     println!("{:?} per run, steps {}", t.elapsed() / n as u32, steps / n as u64);

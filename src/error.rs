@@ -90,6 +90,18 @@ pub enum SimError {
     /// The controller could not be designed for the run's context.
     #[error(transparent)]
     Control(#[from] crate::control::ControlError),
+    /// The run left its physical envelope (see `sim::setup::Envelope`): diverged.
+    #[error("diverged at t = {t} s ({quantity} = {value:e}, envelope {limit:e})")]
+    Diverged {
+        /// Time, s.
+        t: f64,
+        /// The quantity that left the envelope, with its unit.
+        quantity: &'static str,
+        /// Its value.
+        value: f64,
+        /// The envelope it left.
+        limit: f64,
+    },
     /// A controller produced a non-finite command.
     #[error("controller `{controller}` returned a non-finite command at t = {t} s")]
     BadCommand {

@@ -17,7 +17,7 @@
 //!
 //! ## Example
 //! ```
-//! use stickslip::runner;
+//! use stickslip::engine as runner;
 //! use stickslip::scenario::ScenarioSpec;
 //! use stickslip::sim::LoopOptions;
 //!
@@ -37,10 +37,10 @@
 
 pub mod analysis;
 pub mod control;
+pub mod engine;
 pub mod error;
 pub mod metrics;
 pub mod plant;
 pub mod report;
-pub mod runner;
 pub mod scenario;
 pub mod sim;

@@ -1,19 +1,23 @@
 //! The `stickslip` command line. Parses, calls the library, prints. Exit codes:
 //! 0 success, 2 bad input or usage, 1 a run that failed.
 
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
 
-use anyhow::Context;
 use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use stickslip::analysis::sweep::SweepOptions;
 use stickslip::analysis::{self, AnalysisError, GridAxis};
+use stickslip::engine::columns::Layout;
+use stickslip::engine::{self, ControllerSource, Job, Observer, RowView, RunStatus, StatusView};
 use stickslip::error::{Error, InputError};
 use stickslip::plant::linear;
 use stickslip::report::bench::{self, BenchConfig};
 use stickslip::report::paper::{self, PaperConfig};
 use stickslip::report::{self, write_atomic};
-use stickslip::runner::{self, ControllerChoice};
-use stickslip::scenario::{load_controller, ScenarioSpec};
+use stickslip::scenario::{load_controller_with, split_controller_overrides, ScenarioSpec};
 use stickslip::sim::LoopOptions;
 
 #[derive(Parser)]
@@ -200,26 +204,36 @@ fn cmd_run(
     out: Option<&Path>,
     json: bool,
 ) -> Result<(), Failure> {
-    let spec = ScenarioSpec::load(scenario, set)?;
-    let choice = match controller {
-        Some(p) => {
-            let (name, spec) = load_controller(p)?;
-            Some(ControllerChoice { name, spec })
-        }
-        None => None,
+    // With --controller FILE, `controller.*` overrides apply to FILE, not to the scenario's own.
+    let (scenario_sets, controller_sets) = match controller {
+        Some(_) => split_controller_overrides(set),
+        None => (set.to_vec(), Vec::new()),
     };
-    let fin = runner::run(&spec, choice.as_ref(), &LoopOptions::default())?;
+    let spec = Arc::new(ScenarioSpec::load(scenario, &scenario_sets)?);
+    let job = match controller {
+        Some(p) => {
+            let (name, cspec) = load_controller_with(p, &controller_sets)?;
+            Job::new(spec.clone(), ControllerSource::Spec(cspec)).labelled(name)
+        }
+        None => Job::new(spec.clone(), ControllerSource::Scenario),
+    };
+    let fin = match engine::run_one(&job, &LoopOptions::default()) {
+        RunStatus::Ok(f) => f,
+        RunStatus::NotApplicable(na) => return Err(na.to_input_error().into()),
+        RunStatus::Failed(e) => return Err(e.into()),
+    };
     for w in &fin.summary.warnings {
         eprintln!("warning: {w}");
     }
-    let summary_json = serde_json::to_string_pretty(&fin.summary).context("serialising the summary")?;
+    let view = RowView { scenario: &spec.name, controller: &job.label, status: StatusView::Ok(&fin.summary) };
+    let summary_json = Layout::full([view]).json_object(&view, 0) + "\n";
     if let Some(dir) = out {
         let stem = format!("{}__{}", spec.name, fin.summary.controller);
         write_atomic(&dir.join(format!("{stem}.csv")), report::trace_csv(&fin.output.trace).as_bytes())?;
         write_atomic(&dir.join(format!("{stem}.json")), summary_json.as_bytes())?;
     }
     if json {
-        println!("{summary_json}");
+        print!("{summary_json}");
     } else {
         print!("{}", fin.summary.to_text());
     }
@@ -264,7 +278,7 @@ fn cmd_bench(
     if !controllers.is_empty() {
         cfg.controllers = controllers;
     }
-    let r = bench::bench(&cfg)?;
+    let r = bench::bench_observed(&cfg, &Progress::new("bench"))?;
     print_bench(&r, &cfg.out);
     Ok(())
 }
@@ -299,18 +313,9 @@ fn cmd_sweep(
     jobs: Option<usize>,
 ) -> Result<(), Failure> {
     let axes = grid.iter().map(|g| analysis::parse_grid(g)).collect::<Result<Vec<_>, _>>()?;
-    if !bench::COLUMNS.contains(&metric)
-        || bench::TIMING_KEYS.contains(&metric)
-        || ["scenario", "controller", "status", "reason", "warnings"].contains(&metric)
-    {
-        let allowed: Vec<&str> = bench::COLUMNS
-            .iter()
-            .copied()
-            .filter(|c| {
-                !["scenario", "controller", "status", "reason", "warnings"].contains(c)
-                    && !bench::TIMING_KEYS.contains(c)
-            })
-            .collect();
+    let plottable = |c: &&engine::Column| !["scenario", "controller", "warnings"].contains(&c.name);
+    if !analysis::sweep::sweep_columns().filter(plottable).any(|c| c.name == metric) {
+        let allowed: Vec<&str> = analysis::sweep::sweep_columns().filter(plottable).map(|c| c.name).collect();
         return Err(
             InputError::key("--metric", metric, format!("unknown metric; allowed: {}", allowed.join(", "))).into()
         );
@@ -322,7 +327,8 @@ fn cmd_sweep(
     if jobs == Some(0) {
         return Err(InputError::key("--jobs", "jobs", "must be >= 1").into());
     }
-    let table = analysis::sweep(scenario, &axes, controller, shard, jobs)?;
+    let progress = Progress::new("sweep");
+    let table = analysis::sweep(scenario, &axes, controller, &SweepOptions { shard, jobs }, &progress)?;
     let csv = table.to_csv();
     write_atomic(out, csv.as_bytes())?;
     if axes.len() >= 2 && shard.is_none() {
@@ -348,7 +354,7 @@ fn cmd_merge(parts: &[PathBuf], out: &Path) -> Result<(), Failure> {
 fn cmd_report(out: &Path, paper_only: bool) -> Result<(), Failure> {
     if !paper_only {
         let cfg = BenchConfig { out: out.to_path_buf(), ..BenchConfig::default() };
-        let r = bench::bench(&cfg)?;
+        let r = bench::bench_observed(&cfg, &Progress::new("bench"))?;
         print_bench(&r, &cfg.out);
     }
     let cfg = PaperConfig { out: out.to_path_buf(), ..PaperConfig::default() };
@@ -369,5 +375,39 @@ fn print_bench(r: &bench::BenchReport, out: &Path) {
     );
     if let Some((s, c, w)) = r.slowest() {
         println!("slowest pair: {s} x {c}, {w:.3} s");
+    }
+}
+
+/// A progress bar on stderr (only when stderr is a terminal): the engine's observer.
+struct Progress {
+    bar: ProgressBar,
+}
+
+impl Progress {
+    fn new(what: &str) -> Self {
+        let bar = if std::io::stderr().is_terminal() {
+            ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr())
+        } else {
+            ProgressBar::hidden()
+        };
+        if let Ok(style) =
+            ProgressStyle::with_template(&format!("{what} [{{bar:30}}] {{pos}}/{{len}} {{elapsed}} {{wide_msg}}"))
+        {
+            bar.set_style(style.progress_chars("=> "));
+        }
+        Progress { bar }
+    }
+}
+
+impl Observer for Progress {
+    fn started(&self, jobs: usize) {
+        self.bar.set_length(jobs as u64);
+    }
+    fn job_done(&self, job: &Job, _status: &RunStatus) {
+        self.bar.set_message(format!("{} x {}", job.scenario.name, job.label));
+        self.bar.inc(1);
+    }
+    fn finished(&self) {
+        self.bar.finish_and_clear();
     }
 }

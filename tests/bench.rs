@@ -6,7 +6,12 @@ use std::path::{Path, PathBuf};
 use serde_json::Value;
 use stickslip::control::ControllerSpec;
 use stickslip::error::Error;
-use stickslip::report::bench::{self, bench, BenchConfig, TIMING_KEYS};
+use stickslip::report::bench::{self, bench, BenchConfig};
+
+#[allow(non_snake_case)]
+fn TIMING_KEYS() -> Vec<&'static str> {
+    stickslip::engine::columns::timing_names().collect()
+}
 use stickslip::report::plot::{self, HeatGrid, Series};
 use stickslip::scenario::controller_from_toml_str;
 use stickslip::sim::Trace;
@@ -101,8 +106,8 @@ fn cfg(sd: &Path, cd: &Path, out: &Path, jobs: usize) -> BenchConfig {
 fn masked_json(path: &Path) -> Value {
     let mut j: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     for row in j["rows"].as_array_mut().unwrap() {
-        for k in TIMING_KEYS {
-            row[*k] = Value::Null;
+        for k in TIMING_KEYS() {
+            row[k] = Value::Null;
         }
     }
     j
@@ -111,7 +116,7 @@ fn masked_json(path: &Path) -> Value {
 fn masked_csv(path: &Path) -> Vec<Vec<String>> {
     let mut r = csv::Reader::from_path(path).unwrap();
     let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
-    let mask: Vec<bool> = header.iter().map(|h| TIMING_KEYS.contains(&h.as_str())).collect();
+    let mask: Vec<bool> = header.iter().map(|h| TIMING_KEYS().contains(&h.as_str())).collect();
     let mut out = vec![header];
     for rec in r.records() {
         let rec = rec.unwrap();

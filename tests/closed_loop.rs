@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex};
 
 use common::*;
 use stickslip::control::{Command, ControlContext, Controller, Measurement, Tick};
-use stickslip::sim::{self, LoopOptions};
+use stickslip::sim::LoopOptions;
 
 type Log = Arc<Mutex<Vec<(Tick, Measurement)>>>;
 
@@ -41,7 +41,7 @@ const OPTS: LoopOptions = LoopOptions { time_updates: false };
 fn controller_is_called_once_per_sample_and_its_command_is_held() {
     let spec = inline(&lab_toml((0.3, 0.05), (0.8, 0.5), 0.0, ""), &["sim.duration=20", "sim.sample_time=0.1"]);
     let (mut p, log) = probe(|k| 7.0 + 0.01 * (k % 7) as f64);
-    let out = sim::run(&spec, &mut p, &OPTS).unwrap();
+    let out = stickslip::engine::simulate(&spec, &mut p, &OPTS).unwrap();
     let log = log.lock().unwrap();
     assert_eq!(log.len(), 200, "one call per sample in [0, 20)");
     for (i, (tick, _)) in log.iter().enumerate() {
@@ -69,10 +69,10 @@ fn a_sensor_delay_shifts_the_measured_bit_speed_by_exactly_the_delay() {
         &["sim.duration=30", "sim.sample_time=0.1", "sensors.bit_speed={ delay = 0.35, noise_std = 0.0 }"],
     );
     let (mut p, log) = probe(|_| 7.4);
-    sim::run(&delayed, &mut p, &OPTS).unwrap();
+    stickslip::engine::simulate(&delayed, &mut p, &OPTS).unwrap();
     let fine = inline(&base, &["sim.duration=30", "sim.sample_time=0.05"]);
     let (mut q, _) = probe(|_| 7.4);
-    let out = sim::run(&fine, &mut q, &OPTS).unwrap();
+    let out = stickslip::engine::simulate(&fine, &mut q, &OPTS).unwrap();
     let tr = &out.trace;
     let at = |t: f64| {
         let i = (0..tr.len()).find(|&i| !tr.is_event[i] && (tr.t[i] - t).abs() < 1e-9).unwrap();
@@ -98,7 +98,7 @@ fn sensor_noise_is_seeded_and_has_the_configured_spread() {
     let run = |sets: &[&str]| {
         let spec = inline(&text, sets);
         let (mut p, log) = probe(|_| 8.3);
-        let out = sim::run(&spec, &mut p, &OPTS).unwrap();
+        let out = stickslip::engine::simulate(&spec, &mut p, &OPTS).unwrap();
         let log = log.lock().unwrap().clone();
         (out, log)
     };
@@ -123,7 +123,7 @@ fn actuator_limits_are_enforced_and_reported() {
     let text = lab_toml((0.3, 0.05), (0.8, 0.5), 0.0, "");
     let spec = inline(&text, &["plant.u_max=8.0", "plant.du_max=2.0", "sim.sample_time=0.1"]);
     let (mut p, _) = probe(|_| 10.0);
-    let out = sim::run(&spec, &mut p, &OPTS).unwrap();
+    let out = stickslip::engine::simulate(&spec, &mut p, &OPTS).unwrap();
     let tr = &out.trace;
     // Ramp from 0 at 2 N·m/s (0.2 per sample), then held at u_max = 8.
     for i in 0..tr.len() {
@@ -142,8 +142,8 @@ fn actuator_limits_are_enforced_and_reported() {
 fn a_controller_needing_a_missing_signal_fails_at_build_time() {
     let spec = inline(&lab_toml((0.3, 0.05), (0.8, 0.5), 7.4, ""), &[]);
     let pid = stickslip::scenario::controller_from_toml_str("kind = \"pid\"\n", "pid.toml").unwrap();
-    let choice = stickslip::runner::ControllerChoice { name: "pid".into(), spec: pid };
-    let err = stickslip::runner::run(&spec, Some(&choice), &LoopOptions::default()).unwrap_err();
+    let choice = stickslip::engine::ControllerChoice { name: "pid".into(), spec: pid };
+    let err = stickslip::engine::run(&spec, Some(&choice), &LoopOptions::default()).unwrap_err();
     let msg = err.to_string();
     assert!(msg.contains("speed_ref"), "{msg}");
 }
@@ -156,6 +156,6 @@ fn time_at_limit_counts_self_saturated_commands() {
     let spec = inline(&text, &["plant.u_max=8.0", "sim.sample_time=0.1"]);
     // u_max for the first 50 samples, then 7.0 (inside the range).
     let (mut p, _) = probe(|k| if k < 50 { 8.0 } else { 7.0 });
-    let out = sim::run(&spec, &mut p, &OPTS).unwrap();
+    let out = stickslip::engine::simulate(&spec, &mut p, &OPTS).unwrap();
     assert!((out.diagnostics.time_at_limit - 5.0).abs() < 1e-9, "{}", out.diagnostics.time_at_limit);
 }

@@ -8,8 +8,8 @@ use stickslip::control::soft_speed::SoftSpeedSpec;
 use stickslip::control::soft_torque::{SoftTorque, SoftTorqueSpec};
 use stickslip::control::z_torque::{ZTorque, ZTorqueSpec};
 use stickslip::control::{ControlContext, Controller, ControllerSpec, Measurement, Tick};
+use stickslip::engine::{self as runner, ControllerChoice};
 use stickslip::plant::PlantParams;
-use stickslip::runner::{self, ControllerChoice};
 use stickslip::scenario::{controller_from_toml_str, load_controller, ScenarioSpec};
 use stickslip::sim::LoopOptions;
 
@@ -21,7 +21,13 @@ fn ctx(plant: PlantParams, speed_ref: f64) -> ControlContext {
         rotary_friction: (0.3, 0.05),
         bit_friction: (8.0, 5.0),
         rotary_law: stickslip::plant::Friction::coulomb(0.3, 0.05),
-        bit_law: stickslip::plant::BitFriction { mu_s: 0.8, mu_c: 0.5, r_b: 0.1, law: stickslip::plant::SlipLaw::Coulomb, d_v: stickslip::plant::friction::DEFAULT_D_V },
+        bit_law: stickslip::plant::BitFriction {
+            mu_s: 0.8,
+            mu_c: 0.5,
+            r_b: 0.1,
+            law: stickslip::plant::SlipLaw::Coulomb,
+            d_v: stickslip::plant::friction::DEFAULT_D_V,
+        },
         sample_time: TS,
         speed_ref: Some(speed_ref),
         wob: 100.0,

@@ -6,7 +6,7 @@ use std::path::Path;
 use stickslip::control::d_oskil::{DOskil, DOskilSpec};
 use stickslip::control::{Controller, ControllerSpec};
 use stickslip::scenario::{controller_from_toml_str, ScenarioSpec};
-use stickslip::sim::{self, LoopOptions};
+use stickslip::sim::LoopOptions;
 
 const FILE: &str = include_str!("../controllers/d-oskil.toml");
 
@@ -78,7 +78,7 @@ fn d_oskil_suppresses_lab_stick_slip_through_the_wob() {
     let band = spec.wob_actuator.map(|w| (w.min, w.max)).unwrap();
     let run = |s: DOskilSpec| {
         let mut c = DOskil::new("d-oskil", s);
-        let out = sim::run(&spec, &mut c, &LoopOptions::default()).expect("run completes");
+        let out = stickslip::engine::simulate(&spec, &mut c, &LoopOptions::default()).expect("run completes");
         let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();
         (c, out, m)
     };
@@ -107,7 +107,7 @@ fn d_oskil_suppresses_lab_stick_slip_through_the_wob() {
     let mut c = DOskil::new("d-oskil", spec_of(FILE));
     let mut worst = 0.0_f64;
     let mut probe = Probe { inner: &mut c, errs: Vec::new() };
-    let out = sim::run(&spec, &mut probe, &LoopOptions::default()).unwrap();
+    let out = stickslip::engine::simulate(&spec, &mut probe, &LoopOptions::default()).unwrap();
     // estimate at sample k vs the recorded bit speed at t_k (sample rows)
     let rows: Vec<usize> = (0..out.trace.len()).filter(|&i| !out.trace.is_event[i]).collect();
     for (k, &est) in probe.errs.iter().enumerate() {
@@ -152,7 +152,7 @@ fn d_oskil_on_the_field_wob_scenario_stays_in_band() {
     let spec = scenario("field-wob-actuator");
     let band = spec.wob_actuator.map(|w| (w.min, w.max)).unwrap();
     let mut c = DOskil::new("d-oskil", spec_of(FILE));
-    let out = sim::run(&spec, &mut c, &LoopOptions::default()).expect("run completes");
+    let out = stickslip::engine::simulate(&spec, &mut c, &LoopOptions::default()).expect("run completes");
     let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();
     println!("field d-oskil: sticks {} ssi {:.3}", m.bit_sticks, m.ssi);
     assert!(out.trace.wob.iter().all(|&w| w >= band.0 - 1e-6 && w <= band.1 + 1e-6));

@@ -9,7 +9,7 @@ use stickslip::control::{ControlContext, Controller, ControllerSpec};
 use stickslip::plant::PlantParams;
 use stickslip::scenario::{controller_from_toml_str, ScenarioSpec};
 use stickslip::sim::noise::Gaussian;
-use stickslip::sim::{self, LoopOptions, RunOutput};
+use stickslip::sim::{LoopOptions, RunOutput};
 
 const MPC_TOML: &str = include_str!("../controllers/mpc.toml");
 
@@ -39,7 +39,13 @@ fn lab_ctx(ts: f64, speed_ref: f64) -> ControlContext {
         rotary_friction: (0.3, 0.05),
         bit_friction: (8.0, 5.0),
         rotary_law: stickslip::plant::Friction::coulomb(0.3, 0.05),
-        bit_law: stickslip::plant::BitFriction { mu_s: 0.8, mu_c: 0.5, r_b: 0.1, law: stickslip::plant::SlipLaw::Coulomb, d_v: stickslip::plant::friction::DEFAULT_D_V },
+        bit_law: stickslip::plant::BitFriction {
+            mu_s: 0.8,
+            mu_c: 0.5,
+            r_b: 0.1,
+            law: stickslip::plant::SlipLaw::Coulomb,
+            d_v: stickslip::plant::friction::DEFAULT_D_V,
+        },
         sample_time: ts,
         speed_ref: Some(speed_ref),
         wob: 100.0,
@@ -53,7 +59,7 @@ fn lab_ctx(ts: f64, speed_ref: f64) -> ControlContext {
 fn run_lab(ts: f64, text: &str) -> (Mpc, RunOutput, stickslip::metrics::Metrics) {
     let spec = lab_scenario(ts, 5.0);
     let mut mpc = Mpc::new("mpc", mpc_spec(text));
-    let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).expect("run completes");
+    let out = stickslip::engine::simulate(&spec, &mut mpc, &LoopOptions::default()).expect("run completes");
     let m = stickslip::metrics::compute(&out.trace, spec.sim.window).expect("metrics");
     (mpc, out, m)
 }
@@ -287,7 +293,7 @@ fn forced_solver_failure_uses_the_fallback_and_counts_it() {
     let text = set_line(MPC_TOML, "time_limit", "time_limit = 1e-12");
     let spec = lab_scenario(0.1, 5.0);
     let mut mpc = Mpc::new("mpc", mpc_spec(&text));
-    let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).expect("run completes without NaN");
+    let out = stickslip::engine::simulate(&spec, &mut mpc, &LoopOptions::default()).expect("run completes without NaN");
     let st = mpc.stats();
     assert_eq!(st.solves, out.diagnostics.updates);
     assert_eq!(st.fallbacks, st.solves, "every solve times out: {st:?}");
@@ -366,7 +372,7 @@ fn run_downhole(file: &str, delay: f64, bit_noise: f64, surface_noise: f64) -> (
     ];
     let spec = lab_scenario_with(0.1, 5.0, &sets);
     let mut mpc = Mpc::new("mpc", mpc_spec(file));
-    let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).expect("run completes");
+    let out = stickslip::engine::simulate(&spec, &mut mpc, &LoopOptions::default()).expect("run completes");
     let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();
     (mpc, m)
 }
@@ -450,7 +456,7 @@ fn mpc_wob_suppresses_where_torque_only_mpc_does_not() {
         let act = spec.wob_actuator.unwrap();
         let run = |s: MpcSpec| {
             let mut mpc = Mpc::new("mpc", s);
-            let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).expect("run completes");
+            let out = stickslip::engine::simulate(&spec, &mut mpc, &LoopOptions::default()).expect("run completes");
             let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();
             (mpc, out, m)
         };

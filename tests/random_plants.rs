@@ -5,8 +5,8 @@
 mod common;
 
 use proptest::prelude::*;
+use stickslip::engine as runner;
 use stickslip::metrics::energy_balance;
-use stickslip::runner;
 use stickslip::sim::LoopOptions;
 
 fn law(i: u8) -> &'static str {

@@ -14,9 +14,9 @@ use std::time::Instant;
 use clarabel::solver::SolverStatus;
 use stickslip::control::mpc::{Mpc, MpcSpec};
 use stickslip::control::{ControlContext, Controller, ControllerSpec};
+use stickslip::engine::control_context;
 use stickslip::scenario::{controller_from_toml_str, ScenarioSpec};
-use stickslip::sim::closed_loop::control_context;
-use stickslip::sim::{self, LoopOptions};
+use stickslip::sim::LoopOptions;
 
 /// The repository's paper-fig3-u7.4 (laboratory set (10), Coulomb friction; open loop
 /// sticks) with a 5 rad/s reference and noisy surface sensors, Ts = 0.01 s.
@@ -88,7 +88,7 @@ fn noisy_closed_loop_solves_every_sample() {
     let spec = lab_noise();
     for limit in ["0.01", "0.002"] {
         let mut mpc = Mpc::new("mpc", mpc_spec(&set_line(MPC_TOML, "time_limit", &format!("time_limit = {limit}"))));
-        let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).expect("run completes");
+        let out = stickslip::engine::simulate(&spec, &mut mpc, &LoopOptions::default()).expect("run completes");
         let st = mpc.stats();
         let d = &out.diagnostics;
         println!(

@@ -586,7 +586,7 @@ fn controller_file_overrides() {
 
 #[test]
 fn nominal_defaults_to_the_true_plant() {
-    use stickslip::sim::closed_loop::control_context;
+    use stickslip::engine::control_context;
     let s = load(CONTRACT, &[]).unwrap();
     assert!(s.nominal.is_empty());
     assert_eq!(s.nominal_plant(), s.plant);
@@ -599,7 +599,7 @@ fn nominal_defaults_to_the_true_plant() {
 
 #[test]
 fn nominal_values_reach_the_control_context_not_the_plant() {
-    use stickslip::sim::closed_loop::control_context;
+    use stickslip::engine::control_context;
     let text = format!(
         "{CONTRACT}[nominal]\nJ_r = 0.4\nJ_b = 0.04\nk = 0.09\nc = 0.0002\nc_r = 0.2\nc_b = 0.02\nk_m = 1.1\nT_s_r = 0.4\nT_c_r = 0.1\nmu_s = 0.7\nmu_c = 0.4\n"
     );

@@ -3,8 +3,9 @@
 
 use std::path::{Path, PathBuf};
 
-use stickslip::analysis::sweep::{grid_len, heat_map_from_csv, TIMING_COLUMNS};
+use stickslip::analysis::sweep::{grid_len, heat_map_from_csv, SweepOptions};
 use stickslip::analysis::{merge, parse_grid, sweep, AnalysisError, GridAxis, Shard};
+use stickslip::engine::Silent;
 
 /// Laboratory plant (10), Coulomb friction (5), open loop, 20 s (short runs).
 const LAB: &str = r#"name = "lab-short"
@@ -73,7 +74,7 @@ fn grid_order_columns_and_metrics() {
     let t = Tmp::new("order");
     let base = t.file("lab.toml", LAB);
     let axes = grids(&["controller.u=7.0:9.0:3", "operation.wob=90:110:2"]);
-    let table = sweep(&base, &axes, None, None, Some(2)).unwrap();
+    let table = sweep(&base, &axes, None, &SweepOptions { shard: None, jobs: Some(2) }, &Silent).unwrap();
     assert_eq!(table.rows.len(), 6);
     assert_eq!(table.failed(), 0);
     let csv = table.to_csv();
@@ -96,7 +97,7 @@ fn grid_order_columns_and_metrics() {
     ] {
         assert!(header.split(',').any(|h| h == m), "metric {m} missing from {header}");
     }
-    for m in TIMING_COLUMNS {
+    for m in stickslip::engine::columns::timing_names() {
         assert!(!header.split(',').any(|h| h == m), "timing column {m} must be omitted");
     }
     // First key slowest.
@@ -128,16 +129,18 @@ fn identical_for_one_and_two_threads_and_merged_shards_are_byte_identical() {
     let base = t.file("lab.toml", LAB);
     let axes = grids(&["controller.u=7.2:8.4:4", "friction.bit.mu_s=0.7:0.9:3"]);
     assert_eq!(grid_len(&axes), 12);
-    let one = sweep(&base, &axes, None, None, Some(1)).unwrap().to_csv();
-    let two = sweep(&base, &axes, None, None, Some(2)).unwrap().to_csv();
+    let one = sweep(&base, &axes, None, &SweepOptions { shard: None, jobs: Some(1) }, &Silent).unwrap().to_csv();
+    let two = sweep(&base, &axes, None, &SweepOptions { shard: None, jobs: Some(2) }, &Silent).unwrap().to_csv();
     assert_eq!(one, two, "thread count changed the output");
-    let dflt = sweep(&base, &axes, None, None, None).unwrap().to_csv();
+    let dflt = sweep(&base, &axes, None, &SweepOptions { shard: None, jobs: None }, &Silent).unwrap().to_csv();
     assert_eq!(one, dflt);
 
     // Three shards, written to files, merged in a scrambled order.
     let mut parts = Vec::new();
     for k in [2, 0, 1] {
-        let table = sweep(&base, &axes, None, Some(Shard::new(k, 3).unwrap()), Some(2)).unwrap();
+        let table =
+            sweep(&base, &axes, None, &SweepOptions { shard: Some(Shard::new(k, 3).unwrap()), jobs: Some(2) }, &Silent)
+                .unwrap();
         assert_eq!(table.rows.len(), 4);
         assert!(table.rows.iter().all(|r| r.point % 3 == k));
         let p = t.0.join(format!("part{k}.csv"));
@@ -153,7 +156,9 @@ fn identical_for_one_and_two_threads_and_merged_shards_are_byte_identical() {
     let dup = vec![parts[0].clone(), parts[1].clone(), parts[2].clone(), parts[0].clone()];
     let e = merge(&dup).unwrap_err();
     assert!(e.to_string().contains("twice"), "{e}");
-    let other = sweep(&base, &grids(&["controller.u=7.2:8.4:4"]), None, None, Some(2)).unwrap();
+    let other =
+        sweep(&base, &grids(&["controller.u=7.2:8.4:4"]), None, &SweepOptions { shard: None, jobs: Some(2) }, &Silent)
+            .unwrap();
     let p = t.0.join("other.csv");
     other.write(&p, None).unwrap();
     let e = merge(&[parts[0].clone(), p]).unwrap_err();
@@ -170,14 +175,21 @@ fn controller_file_keys() {
     let base = t.file("lab.toml", LAB);
     let ctrl = t.file("my-open-loop.toml", "kind = \"open-loop\"\nu = 1.0\n");
     let axes = grids(&["controller.u=7.5:8.5:2"]);
-    let table = sweep(&base, &axes, Some(&ctrl), None, Some(2)).unwrap();
+    let table = sweep(&base, &axes, Some(&ctrl), &SweepOptions { shard: None, jobs: Some(2) }, &Silent).unwrap();
     let csv = table.to_csv();
     assert_eq!(col(&csv, "controller"), ["my-open-loop", "my-open-loop"]);
     for (u, rms) in col(&csv, "controller.u").iter().zip(col(&csv, "torque_rms")) {
         assert!((u.parse::<f64>().unwrap() - rms.parse::<f64>().unwrap()).abs() < 1e-9);
     }
     // Unknown controller field: input error naming the key.
-    let e = sweep(&base, &grids(&["controller.gain=1:2:2"]), Some(&ctrl), None, Some(1)).unwrap_err();
+    let e = sweep(
+        &base,
+        &grids(&["controller.gain=1:2:2"]),
+        Some(&ctrl),
+        &SweepOptions { shard: None, jobs: Some(1) },
+        &Silent,
+    )
+    .unwrap_err();
     assert_eq!(e.exit_code(), 2, "{e}");
     assert!(e.to_string().contains("gain"), "{e}");
 }
@@ -204,7 +216,7 @@ fn bad_grid_specifications_are_input_errors() {
     let t = Tmp::new("bad");
     let base = t.file("lab.toml", LAB);
     let run = |g: &str| {
-        let e = sweep(&base, &grids(&[g]), None, None, Some(1)).unwrap_err();
+        let e = sweep(&base, &grids(&[g]), None, &SweepOptions { shard: None, jobs: Some(1) }, &Silent).unwrap_err();
         println!("{g}: {e}");
         e
     };
@@ -221,12 +233,26 @@ fn bad_grid_specifications_are_input_errors() {
     assert_eq!(e.exit_code(), 2);
     assert!(e.to_string().contains("friction.bit.mu_s") && e.to_string().contains("--grid"), "{e}");
     // The same key twice.
-    let e = sweep(&base, &grids(&["operation.wob=1:2:2", "operation.wob=3:4:2"]), None, None, Some(1)).unwrap_err();
+    let e = sweep(
+        &base,
+        &grids(&["operation.wob=1:2:2", "operation.wob=3:4:2"]),
+        None,
+        &SweepOptions { shard: None, jobs: Some(1) },
+        &Silent,
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("twice"), "{e}");
     // No axis.
-    assert!(sweep(&base, &[], None, None, Some(1)).is_err());
+    assert!(sweep(&base, &[], None, &SweepOptions { shard: None, jobs: Some(1) }, &Silent).is_err());
     // Missing scenario file.
-    let e = sweep(Path::new("/nonexistent/x.toml"), &grids(&["operation.wob=1:2:2"]), None, None, Some(1)).unwrap_err();
+    let e = sweep(
+        Path::new("/nonexistent/x.toml"),
+        &grids(&["operation.wob=1:2:2"]),
+        None,
+        &SweepOptions { shard: None, jobs: Some(1) },
+        &Silent,
+    )
+    .unwrap_err();
     assert_eq!(e.exit_code(), 2);
 }
 
@@ -289,7 +315,7 @@ fn speed_of_a_100_by_100_sweep() {
     let base = t.file("lab100.toml", &text);
     let axes = grids(&["controller.u=6.0:10.0:100", "operation.wob=50:150:100"]);
     let t0 = std::time::Instant::now();
-    let table = sweep(&base, &axes, None, None, None).unwrap();
+    let table = sweep(&base, &axes, None, &SweepOptions { shard: None, jobs: None }, &Silent).unwrap();
     let dt = t0.elapsed().as_secs_f64();
     let t1 = std::time::Instant::now();
     let csv = table.to_csv();
@@ -322,7 +348,7 @@ fn a_failed_run_is_a_row_not_an_abort() {
     let t = Tmp::new("fail");
     let base = t.file("lab.toml", LAB);
     let axes = grids(&["sim.atol=1e-300:1e-8:2", "operation.wob=90:110:2"]);
-    let table = sweep(&base, &axes, None, None, Some(2)).unwrap();
+    let table = sweep(&base, &axes, None, &SweepOptions { shard: None, jobs: Some(2) }, &Silent).unwrap();
     assert_eq!(table.failed(), 2, "{:?}", table.rows);
     let csv = table.to_csv();
     assert_eq!(col(&csv, "status"), ["failed", "failed", "ok", "ok"]);
@@ -330,13 +356,29 @@ fn a_failed_run_is_a_row_not_an_abort() {
     assert!(err[0].contains("underflow") && err[2].is_empty(), "{err:?}");
     assert_eq!(col(&csv, "ssi")[0], "");
     // A shard whose every point failed still has the full header (template run).
-    let s0 = sweep(&base, &grids(&["sim.atol=1e-300:1e-8:2"]), None, Some(Shard::new(0, 2).unwrap()), Some(1)).unwrap();
-    let s1 = sweep(&base, &grids(&["sim.atol=1e-300:1e-8:2"]), None, Some(Shard::new(1, 2).unwrap()), Some(1)).unwrap();
+    let s0 = sweep(
+        &base,
+        &grids(&["sim.atol=1e-300:1e-8:2"]),
+        None,
+        &SweepOptions { shard: Some(Shard::new(0, 2).unwrap()), jobs: Some(1) },
+        &Silent,
+    )
+    .unwrap();
+    let s1 = sweep(
+        &base,
+        &grids(&["sim.atol=1e-300:1e-8:2"]),
+        None,
+        &SweepOptions { shard: Some(Shard::new(1, 2).unwrap()), jobs: Some(1) },
+        &Silent,
+    )
+    .unwrap();
     assert_eq!(s0.failed(), 1);
     assert_eq!(s0.header(), s1.header());
     let (p0, p1) = (t.0.join("p0.csv"), t.0.join("p1.csv"));
     s0.write(&p0, None).unwrap();
     s1.write(&p1, None).unwrap();
-    let whole = sweep(&base, &grids(&["sim.atol=1e-300:1e-8:2"]), None, None, Some(2)).unwrap();
+    let whole =
+        sweep(&base, &grids(&["sim.atol=1e-300:1e-8:2"]), None, &SweepOptions { shard: None, jobs: Some(2) }, &Silent)
+            .unwrap();
     assert_eq!(merge(&[p1, p0]).unwrap(), whole.to_csv());
 }

@@ -40,23 +40,18 @@ use std::collections::BTreeSet;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use rayon::prelude::*;
-use serde::ser::{self, Impossible, Serialize};
 use toml::{Table, Value};
 
 use super::{colormap, fmt_num, AnalysisError, Frame, GridAxis, Shard};
 use crate::control::ControllerSpec;
-use crate::error::{Error, InputError};
+use crate::engine::{
+    self, Column, ControllerSource, EngineOptions, Job, Observer, RowView, RunStatus, StatusView, COLUMNS,
+};
+use crate::error::InputError;
 use crate::plant::linear::{critical_wob, SlipModel};
-use crate::report::{write_atomic, RunSummary};
-use crate::runner::{self, ControllerChoice};
+use crate::report::write_atomic;
 use crate::scenario::{self, ScenarioSpec, SET_ORIGIN};
 use crate::sim::LoopOptions;
-
-/// Run-summary fields omitted from sweep CSVs (wall-clock dependent).
-pub const TIMING_COLUMNS: [&str; 4] =
-    ["wall_seconds", "update_time_median_us", "update_time_p99_us", "update_time_max_us"];
 
 /// File name used in errors about grid values.
 const GRID_ORIGIN: &str = "--grid";
@@ -127,9 +122,6 @@ fn toml_value(v: f64) -> Value {
     }
 }
 
-/// A point's row and, for a completed run, its summary cells.
-type Outcome = (SweepRow, Option<Vec<(String, String)>>);
-
 /// What the sweep needs to build the run of one point.
 struct Builder {
     text: String,
@@ -151,7 +143,7 @@ impl Builder {
         self.controller.is_some() && key.starts_with("controller.")
     }
 
-    fn build(&self, values: &[f64]) -> Result<(ScenarioSpec, Option<ControllerChoice>), InputError> {
+    fn build(&self, values: &[f64]) -> Result<(ScenarioSpec, Option<(String, ControllerSpec)>), InputError> {
         let overrides: Vec<String> = self
             .axes
             .iter()
@@ -183,11 +175,11 @@ impl Builder {
                     }
                     e
                 })?;
-                Some(ControllerChoice { name: stem.clone(), spec })
+                Some((stem.clone(), spec))
             }
         };
-        if let Some(c) = &choice {
-            spec.check_requirements(&c.spec, file_of(&self.controller))?;
+        if let Some((_, c)) = &choice {
+            spec.check_requirements(c, file_of(&self.controller))?;
         }
         Ok((spec, choice))
     }
@@ -218,6 +210,15 @@ fn set_path(t: &mut Table, path: &str, v: Value) -> Result<(), String> {
     Ok(())
 }
 
+/// How a sweep runs: which shard, how many threads.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SweepOptions {
+    /// Run only this shard's points (None: the whole grid).
+    pub shard: Option<Shard>,
+    /// Worker threads (None: one per core). Rows do not depend on it.
+    pub jobs: Option<usize>,
+}
+
 /// Runs `base` at every grid point (or at the points of `shard`), in parallel.
 ///
 /// `controller`: a controller file to use instead of the scenario's `[controller]`
@@ -228,9 +229,10 @@ pub fn sweep(
     base: &Path,
     axes: &[GridAxis],
     controller: Option<&Path>,
-    shard: Option<Shard>,
-    jobs: Option<usize>,
+    opts: &SweepOptions,
+    observer: &dyn Observer,
 ) -> Result<SweepTable, AnalysisError> {
+    let (shard, jobs) = (opts.shard, opts.jobs);
     let t0 = std::time::Instant::now();
     let file = base.display().to_string();
     let text = std::fs::read_to_string(base)
@@ -272,108 +274,63 @@ pub fn sweep(
             axes.iter().enumerate().map(|(k, a)| if (mask >> k) & 1 == 1 { a.stop } else { a.start }).collect();
         builder.build(&values)?;
     }
-    let (first_spec, first_choice) = builder.build(&grid_point(axes, 0))?;
+    let (_, first_choice) = builder.build(&grid_point(axes, 0))?;
     let controller_kind =
-        first_choice.as_ref().map(|c| c.spec.kind()).unwrap_or(first_spec.controller.kind()).to_string();
+        first_choice.as_ref().map(|(_, c)| c.kind()).unwrap_or(base_spec.controller.kind()).to_string();
 
     let total = grid_len(axes);
     let points: Vec<usize> = (0..total).filter(|&i| shard.is_none_or(|s| s.contains(i))).collect();
-    let bar = ProgressBar::with_draw_target(Some(points.len() as u64), ProgressDrawTarget::stderr());
-    if let Ok(style) =
-        ProgressStyle::with_template("sweep {bar:40} {pos}/{len} points  {elapsed_precise} elapsed, ETA {eta}")
-    {
-        bar.set_style(style);
+    // Every point's spec is built (and validated) before anything runs.
+    let mut jobs_list = Vec::with_capacity(points.len());
+    for &i in &points {
+        let (spec, choice) = builder.build(&grid_point(axes, i))?;
+        let spec = std::sync::Arc::new(spec);
+        jobs_list.push(match choice {
+            None => Job::new(spec, ControllerSource::Scenario),
+            Some((stem, c)) => Job::new(spec, ControllerSource::Spec(c)).labelled(stem),
+        });
     }
-    let opts = LoopOptions { time_updates: false };
-    let run_point = |i: usize| -> Result<Outcome, InputError> {
+    let metric_columns: Vec<&'static Column> = sweep_columns().collect();
+    let opts = EngineOptions { threads: jobs, sim: LoopOptions { time_updates: false } };
+    let rows = engine::run_many(&jobs_list, &opts, observer, |k, status| {
+        let i = points[k];
         let values = grid_point(axes, i);
-        let (spec, choice) = builder.build(&values)?;
-        let res = runner::run(&spec, choice.as_ref(), &opts);
-        bar.inc(1);
-        match res {
-            Ok(f) => {
-                let cols = flatten_summary(&f.summary);
-                Ok((SweepRow { point: i, values, ok: true, cells: Vec::new(), error: String::new() }, Some(cols)))
+        let job = &jobs_list[k];
+        let view = |st| RowView { scenario: &job.scenario.name, controller: &job.label, status: st };
+        match &status {
+            RunStatus::Ok(f) => {
+                let v = view(StatusView::Ok(&f.summary));
+                let cells = metric_columns.iter().map(|c| (c.get)(&v).to_csv()).collect();
+                SweepRow { point: i, values, ok: true, cells, error: String::new() }
             }
-            Err(Error::Input(e)) => Err(e),
-            Err(e) => {
-                Ok((SweepRow { point: i, values, ok: false, cells: Vec::new(), error: one_line(&e.to_string()) }, None))
-            }
-        }
-    };
-    let results: Vec<Result<Outcome, InputError>> = match jobs {
-        None => points.par_iter().map(|&i| run_point(i)).collect(),
-        Some(n) => {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(n)
-                .build()
-                .map_err(|e| InputError::file("--jobs", format!("cannot start {n} threads: {e}")))?;
-            pool.install(|| points.par_iter().map(|&i| run_point(i)).collect())
-        }
-    };
-    bar.finish_and_clear();
-
-    let mut rows = Vec::with_capacity(results.len());
-    let mut metric_columns: Option<Vec<String>> = None;
-    let mut pending: Vec<Outcome> = Vec::with_capacity(results.len());
-    for r in results {
-        let r = r?;
-        if metric_columns.is_none() {
-            if let Some(cols) = &r.1 {
-                metric_columns = Some(cols.iter().map(|(k, _)| k.clone()).collect());
+            other => {
+                let reason = other.reason().unwrap_or_default();
+                SweepRow {
+                    point: i,
+                    values,
+                    ok: false,
+                    cells: vec![String::new(); metric_columns.len()],
+                    error: one_line(&reason),
+                }
             }
         }
-        pending.push(r);
-    }
-    let metric_columns = match metric_columns {
-        Some(c) => c,
-        None => {
-            let c = template_columns(&first_spec, first_choice.as_ref());
-            if c.is_empty() {
-                template_columns(&base_spec, first_choice.as_ref())
-            } else {
-                c
-            }
-        }
-    };
-    for (mut row, cols) in pending {
-        row.cells = match cols {
-            Some(cols) => {
-                // Align by name (identical order in practice).
-                metric_columns
-                    .iter()
-                    .map(|name| cols.iter().find(|(k, _)| k == name).map(|(_, v)| v.clone()).unwrap_or_default())
-                    .collect()
-            }
-            None => vec![String::new(); metric_columns.len()],
-        };
-        rows.push(row);
-    }
+    })?;
     Ok(SweepTable {
         base: base_spec,
         axes: axes.to_vec(),
         shard,
         controller_kind,
-        metric_columns,
+        metric_columns: metric_columns.iter().map(|c| c.name.to_string()).collect(),
         rows,
         wall_seconds: t0.elapsed().as_secs_f64(),
     })
 }
 
-/// Column names of a run summary when no point of this sweep (shard) succeeded: from a
-/// very short run (4 samples, steps removed) of the first point, else of the base
-/// scenario. Empty if both fail (the CSV then has no metric columns, and [`merge`]
-/// reports a header mismatch with shards that have them).
-fn template_columns(spec: &ScenarioSpec, choice: Option<&ControllerChoice>) -> Vec<String> {
-    let mut s = spec.clone();
-    let d = 4.0 * s.sim.sample_time;
-    s.sim.duration = d;
-    s.sim.window = (0.0, d);
-    s.operation.steps.clear();
-    match runner::run(&s, choice, &LoopOptions { time_updates: false }) {
-        Ok(f) => flatten_summary(&f.summary).into_iter().map(|(k, _)| k).collect(),
-        Err(_) => Vec::new(),
-    }
+/// The result columns of a sweep row after `status`: every column of the model except
+/// the timing columns (they vary run to run) and `status`/`reason` (a sweep row has its
+/// own `status` and, last, `error`).
+pub fn sweep_columns() -> impl Iterator<Item = &'static Column> {
+    COLUMNS.iter().filter(|c| !c.timing && c.name != "status" && c.name != "reason")
 }
 
 fn one_line(s: &str) -> String {
@@ -743,343 +700,4 @@ fn boundary_overlay(
     // Only when some of the curve is inside the plot.
     let inside = |(x, y): &(f64, f64)| *x >= xr.0 && *x <= xr.1 && *y >= yr.0 && *y <= yr.1;
     pts.iter().any(inside).then_some(pts)
-}
-
-// ---------------------------------------------------------------------------------
-// Flattening a run summary into (name, cell) pairs, in declaration order.
-// ---------------------------------------------------------------------------------
-
-/// The run summary as (column, cell) pairs in declaration order, without the timing
-/// columns ([`TIMING_COLUMNS`]).
-pub fn flatten_summary(s: &RunSummary) -> Vec<(String, String)> {
-    let mut c = Collect { out: Vec::new(), key: None };
-    if s.serialize(&mut c).is_err() {
-        return Vec::new();
-    }
-    c.out.retain(|(k, _)| !TIMING_COLUMNS.contains(&k.as_str()));
-    c.out
-}
-
-#[derive(Debug)]
-struct SerErr(String);
-impl std::fmt::Display for SerErr {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-impl std::error::Error for SerErr {}
-impl ser::Error for SerErr {
-    fn custom<T: std::fmt::Display>(msg: T) -> Self {
-        SerErr(msg.to_string())
-    }
-}
-
-struct Collect {
-    out: Vec<(String, String)>,
-    key: Option<String>,
-}
-
-fn unsupported<T>(what: &str) -> Result<T, SerErr> {
-    Err(SerErr(format!("flatten: unsupported {what}")))
-}
-
-impl ser::Serializer for &mut Collect {
-    type Ok = ();
-    type Error = SerErr;
-    type SerializeSeq = Impossible<(), SerErr>;
-    type SerializeTuple = Impossible<(), SerErr>;
-    type SerializeTupleStruct = Impossible<(), SerErr>;
-    type SerializeTupleVariant = Impossible<(), SerErr>;
-    type SerializeMap = Self;
-    type SerializeStruct = Self;
-    type SerializeStructVariant = Impossible<(), SerErr>;
-
-    fn serialize_bool(self, _: bool) -> Result<(), SerErr> {
-        unsupported("top-level value")
-    }
-    fn serialize_i8(self, _: i8) -> Result<(), SerErr> {
-        unsupported("top-level value")
-    }
-    fn serialize_i16(self, _: i16) -> Result<(), SerErr> {
-        unsupported("top-level value")
-    }
-    fn serialize_i32(self, _: i32) -> Result<(), SerErr> {
-        unsupported("top-level value")
-    }
-    fn serialize_i64(self, _: i64) -> Result<(), SerErr> {
-        unsupported("top-level value")
-    }
-    fn serialize_u8(self, _: u8) -> Result<(), SerErr> {
-        unsupported("top-level value")
-    }
-    fn serialize_u16(self, _: u16) -> Result<(), SerErr> {
-        unsupported("top-level value")
-    }
-    fn serialize_u32(self, _: u32) -> Result<(), SerErr> {
-        unsupported("top-level value")
-    }
-    fn serialize_u64(self, _: u64) -> Result<(), SerErr> {
-        unsupported("top-level value")
-    }
-    fn serialize_f32(self, _: f32) -> Result<(), SerErr> {
-        unsupported("top-level value")
-    }
-    fn serialize_f64(self, _: f64) -> Result<(), SerErr> {
-        unsupported("top-level value")
-    }
-    fn serialize_char(self, _: char) -> Result<(), SerErr> {
-        unsupported("top-level value")
-    }
-    fn serialize_str(self, _: &str) -> Result<(), SerErr> {
-        unsupported("top-level value")
-    }
-    fn serialize_bytes(self, _: &[u8]) -> Result<(), SerErr> {
-        unsupported("top-level value")
-    }
-    fn serialize_none(self) -> Result<(), SerErr> {
-        unsupported("top-level value")
-    }
-    fn serialize_some<T: ?Sized + Serialize>(self, v: &T) -> Result<(), SerErr> {
-        v.serialize(self)
-    }
-    fn serialize_unit(self) -> Result<(), SerErr> {
-        unsupported("top-level value")
-    }
-    fn serialize_unit_struct(self, _: &'static str) -> Result<(), SerErr> {
-        unsupported("top-level value")
-    }
-    fn serialize_unit_variant(self, _: &'static str, _: u32, _: &'static str) -> Result<(), SerErr> {
-        unsupported("top-level value")
-    }
-    fn serialize_newtype_struct<T: ?Sized + Serialize>(self, _: &'static str, v: &T) -> Result<(), SerErr> {
-        v.serialize(self)
-    }
-    fn serialize_newtype_variant<T: ?Sized + Serialize>(
-        self,
-        _: &'static str,
-        _: u32,
-        _: &'static str,
-        _: &T,
-    ) -> Result<(), SerErr> {
-        unsupported("variant")
-    }
-    fn serialize_seq(self, _: Option<usize>) -> Result<Self::SerializeSeq, SerErr> {
-        unsupported("sequence")
-    }
-    fn serialize_tuple(self, _: usize) -> Result<Self::SerializeTuple, SerErr> {
-        unsupported("tuple")
-    }
-    fn serialize_tuple_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeTupleStruct, SerErr> {
-        unsupported("tuple")
-    }
-    fn serialize_tuple_variant(
-        self,
-        _: &'static str,
-        _: u32,
-        _: &'static str,
-        _: usize,
-    ) -> Result<Self::SerializeTupleVariant, SerErr> {
-        unsupported("variant")
-    }
-    fn serialize_map(self, _: Option<usize>) -> Result<Self::SerializeMap, SerErr> {
-        Ok(self)
-    }
-    fn serialize_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeStruct, SerErr> {
-        Ok(self)
-    }
-    fn serialize_struct_variant(
-        self,
-        _: &'static str,
-        _: u32,
-        _: &'static str,
-        _: usize,
-    ) -> Result<Self::SerializeStructVariant, SerErr> {
-        unsupported("variant")
-    }
-}
-
-impl ser::SerializeStruct for &mut Collect {
-    type Ok = ();
-    type Error = SerErr;
-    fn serialize_field<T: ?Sized + Serialize>(&mut self, key: &'static str, value: &T) -> Result<(), SerErr> {
-        self.out.push((key.to_string(), value.serialize(Cell)?));
-        Ok(())
-    }
-    fn end(self) -> Result<(), SerErr> {
-        Ok(())
-    }
-}
-
-impl ser::SerializeMap for &mut Collect {
-    type Ok = ();
-    type Error = SerErr;
-    fn serialize_key<T: ?Sized + Serialize>(&mut self, key: &T) -> Result<(), SerErr> {
-        self.key = Some(key.serialize(Cell)?);
-        Ok(())
-    }
-    fn serialize_value<T: ?Sized + Serialize>(&mut self, value: &T) -> Result<(), SerErr> {
-        let k = self.key.take().ok_or_else(|| SerErr("value without key".into()))?;
-        self.out.push((k, value.serialize(Cell)?));
-        Ok(())
-    }
-    fn end(self) -> Result<(), SerErr> {
-        Ok(())
-    }
-}
-
-/// Serializes one value into a CSV cell.
-struct Cell;
-
-struct CellSeq(Vec<String>);
-
-impl ser::SerializeSeq for CellSeq {
-    type Ok = String;
-    type Error = SerErr;
-    fn serialize_element<T: ?Sized + Serialize>(&mut self, v: &T) -> Result<(), SerErr> {
-        self.0.push(v.serialize(Cell)?);
-        Ok(())
-    }
-    fn end(self) -> Result<String, SerErr> {
-        Ok(one_line(&self.0.join(" | ")))
-    }
-}
-
-impl ser::Serializer for Cell {
-    type Ok = String;
-    type Error = SerErr;
-    type SerializeSeq = CellSeq;
-    type SerializeTuple = Impossible<String, SerErr>;
-    type SerializeTupleStruct = Impossible<String, SerErr>;
-    type SerializeTupleVariant = Impossible<String, SerErr>;
-    type SerializeMap = Impossible<String, SerErr>;
-    type SerializeStruct = Impossible<String, SerErr>;
-    type SerializeStructVariant = Impossible<String, SerErr>;
-
-    fn serialize_bool(self, v: bool) -> Result<String, SerErr> {
-        Ok(v.to_string())
-    }
-    fn serialize_i8(self, v: i8) -> Result<String, SerErr> {
-        Ok(v.to_string())
-    }
-    fn serialize_i16(self, v: i16) -> Result<String, SerErr> {
-        Ok(v.to_string())
-    }
-    fn serialize_i32(self, v: i32) -> Result<String, SerErr> {
-        Ok(v.to_string())
-    }
-    fn serialize_i64(self, v: i64) -> Result<String, SerErr> {
-        Ok(v.to_string())
-    }
-    fn serialize_u8(self, v: u8) -> Result<String, SerErr> {
-        Ok(v.to_string())
-    }
-    fn serialize_u16(self, v: u16) -> Result<String, SerErr> {
-        Ok(v.to_string())
-    }
-    fn serialize_u32(self, v: u32) -> Result<String, SerErr> {
-        Ok(v.to_string())
-    }
-    fn serialize_u64(self, v: u64) -> Result<String, SerErr> {
-        Ok(v.to_string())
-    }
-    fn serialize_f32(self, v: f32) -> Result<String, SerErr> {
-        Ok(fmt_num(v as f64))
-    }
-    fn serialize_f64(self, v: f64) -> Result<String, SerErr> {
-        Ok(fmt_num(v))
-    }
-    fn serialize_char(self, v: char) -> Result<String, SerErr> {
-        Ok(v.to_string())
-    }
-    fn serialize_str(self, v: &str) -> Result<String, SerErr> {
-        Ok(one_line(v))
-    }
-    fn serialize_bytes(self, _: &[u8]) -> Result<String, SerErr> {
-        unsupported("bytes")
-    }
-    fn serialize_none(self) -> Result<String, SerErr> {
-        Ok(String::new())
-    }
-    fn serialize_some<T: ?Sized + Serialize>(self, v: &T) -> Result<String, SerErr> {
-        v.serialize(self)
-    }
-    fn serialize_unit(self) -> Result<String, SerErr> {
-        Ok(String::new())
-    }
-    fn serialize_unit_struct(self, _: &'static str) -> Result<String, SerErr> {
-        Ok(String::new())
-    }
-    fn serialize_unit_variant(self, _: &'static str, _: u32, variant: &'static str) -> Result<String, SerErr> {
-        Ok(variant.to_string())
-    }
-    fn serialize_newtype_struct<T: ?Sized + Serialize>(self, _: &'static str, v: &T) -> Result<String, SerErr> {
-        v.serialize(self)
-    }
-    fn serialize_newtype_variant<T: ?Sized + Serialize>(
-        self,
-        _: &'static str,
-        _: u32,
-        _: &'static str,
-        v: &T,
-    ) -> Result<String, SerErr> {
-        v.serialize(self)
-    }
-    fn serialize_seq(self, n: Option<usize>) -> Result<CellSeq, SerErr> {
-        Ok(CellSeq(Vec::with_capacity(n.unwrap_or(0))))
-    }
-    fn serialize_tuple(self, _: usize) -> Result<Self::SerializeTuple, SerErr> {
-        unsupported("tuple cell")
-    }
-    fn serialize_tuple_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeTupleStruct, SerErr> {
-        unsupported("tuple cell")
-    }
-    fn serialize_tuple_variant(
-        self,
-        _: &'static str,
-        _: u32,
-        _: &'static str,
-        _: usize,
-    ) -> Result<Self::SerializeTupleVariant, SerErr> {
-        unsupported("variant cell")
-    }
-    fn serialize_map(self, _: Option<usize>) -> Result<Self::SerializeMap, SerErr> {
-        unsupported("map cell")
-    }
-    fn serialize_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeStruct, SerErr> {
-        unsupported("struct cell")
-    }
-    fn serialize_struct_variant(
-        self,
-        _: &'static str,
-        _: u32,
-        _: &'static str,
-        _: usize,
-    ) -> Result<Self::SerializeStructVariant, SerErr> {
-        unsupported("variant cell")
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn grid_points_row_major() {
-        let a = GridAxis::new("a", 0.0, 1.0, 2, "t").unwrap();
-        let b = GridAxis::new("b", 10.0, 30.0, 3, "t").unwrap();
-        let axes = [a, b];
-        assert_eq!(grid_len(&axes), 6);
-        assert_eq!(grid_point(&axes, 0), vec![0.0, 10.0]);
-        assert_eq!(grid_point(&axes, 1), vec![0.0, 20.0]);
-        assert_eq!(grid_point(&axes, 3), vec![1.0, 10.0]);
-        assert_eq!(grid_point(&axes, 5), vec![1.0, 30.0]);
-    }
-
-    #[test]
-    fn toml_numbers() {
-        assert_eq!(toml_number(3.0), "3");
-        assert_eq!(toml_number(0.25), "0.25");
-        assert_eq!(toml_number(1e-7), "1e-7");
-        assert!(toml_number(1e300).parse::<f64>().is_ok());
-    }
 }

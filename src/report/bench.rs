@@ -25,23 +25,20 @@
 //! println!("{} rows, written to {}", report.rows.len(), cfg.out.display());
 //! ```
 
-use std::collections::{BTreeSet, HashMap};
+use std::collections::HashMap;
 use std::fmt::Write as _;
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
-
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use rayon::prelude::*;
-use serde_json::Value;
+use std::sync::Arc;
 
 use super::plot::{self, BarChart, BarSeries, Series};
 use super::{write_atomic, RunSummary};
+use crate::control::ControllerFactory;
+use crate::engine::columns::Layout;
+use crate::engine::{self, Cell, ControllerSource, EngineOptions, Job, Observer, RowView, RunStatus, StatusView};
 use crate::error::{Error, InputError};
 use crate::metrics::SUPPRESSION_SSI;
-use crate::runner::{self, ControllerChoice};
 use crate::scenario::{load_controller, ScenarioSpec};
-use crate::sim::{LoopOptions, Trace};
+use crate::sim::Trace;
 
 /// Default scenario directory.
 pub const DEFAULT_SCENARIOS: &str = "scenarios";
@@ -52,48 +49,8 @@ pub const DEFAULT_OUT: &str = "reports";
 /// Name of the baseline row of every scenario: the scenario's own `[controller]`
 /// (open loop at the set-point torque in the shipped scenarios). Listed first.
 pub const BASELINE: &str = "baseline";
-/// Keys of the JSON/CSV rows whose values vary run to run (wall-clock measurements).
-pub const TIMING_KEYS: &[&str] = &["wall_seconds", "update_time_median_us", "update_time_p99_us", "update_time_max_us"];
 /// Points per plotted trace, at most (min/max decimation keeps the peaks).
 pub const PLOT_POINTS: usize = 3000;
-
-/// Column order of the rows: identification, then the metrics of DESIGN.md, then run
-/// cost. Keys a newer [`RunSummary`] adds are appended after these, sorted.
-pub const COLUMNS: &[&str] = &[
-    "scenario",
-    "controller",
-    "status",
-    "reason",
-    "suppressed",
-    "speed_ratio",
-    "bit_sticks",
-    "ssi",
-    "stick_fraction",
-    "energy",
-    "energy_per_rad",
-    "bit_speed_max",
-    "bit_speed_min",
-    "bit_speed_mean",
-    "surface_speed_mean",
-    "surface_speed_max",
-    "surface_speed_min",
-    "torque_peak",
-    "torque_rms",
-    "mode_switches",
-    "stick_slip_period",
-    "stick_slip_frequency",
-    "update_time_median_us",
-    "update_time_p99_us",
-    "update_time_max_us",
-    "fallbacks",
-    "time_at_limit",
-    "steps",
-    "events",
-    "rhs_evaluations",
-    "energy_balance_relative",
-    "wall_seconds",
-    "warnings",
-];
 
 /// What to benchmark and where to write it.
 #[derive(Debug, Clone, PartialEq)]
@@ -246,20 +203,42 @@ pub fn expand_paths(paths: &[PathBuf], default: &str, what: &str) -> Result<Vec<
     Ok(out)
 }
 
+/// [`bench_observed`] without progress reports.
+pub fn bench(cfg: &BenchConfig) -> Result<BenchReport, Error> {
+    bench_observed(cfg, &engine::Silent)
+}
+
 /// Loads every scenario and controller, runs the matrix and writes all outputs to
 /// `cfg.out`: `benchmark.json`, `benchmark.csv`, `benchmark.md` and the plots in
 /// `plots/` (see [`write_outputs`]). Bad input files are [`Error::Input`]; a failed
-/// run is a `failed` row, not an error.
-pub fn bench(cfg: &BenchConfig) -> Result<BenchReport, Error> {
-    let (scenarios, controllers) = load_inputs(cfg)?;
-    let mut report = run_matrix(&scenarios, &controllers, cfg.jobs, cfg.progress)?;
+/// run is a `failed` row, not an error. Progress goes to `observer`.
+pub fn bench_observed(cfg: &BenchConfig, observer: &dyn Observer) -> Result<BenchReport, Error> {
+    let inputs = load_inputs(cfg)?;
+    let mut report = run_matrix(&inputs, cfg.jobs, observer)?;
     report.files = write_outputs(&report, &cfg.out)?;
     Ok(report)
 }
 
+/// The scenarios and controllers of a benchmark (the columns of its matrix).
+#[derive(Debug, Clone)]
+pub struct BenchInputs {
+    /// Validated scenarios, in order.
+    pub scenarios: Vec<Arc<ScenarioSpec>>,
+    /// (reported name, controller), in order; the first is the [`BASELINE`].
+    pub controllers: Vec<(String, ControllerSource)>,
+}
+
+impl BenchInputs {
+    /// Adds a controller defined outside the crate, reported under its factory's name.
+    pub fn with_factory(mut self, f: Arc<dyn ControllerFactory>) -> Self {
+        self.controllers.push((f.name().to_string(), ControllerSource::Factory(f)));
+        self
+    }
+}
+
 /// Loads the scenario and controller files of `cfg` (directories expanded). Duplicate
 /// scenario names or controller stems are input errors (rows are keyed by them).
-pub fn load_inputs(cfg: &BenchConfig) -> Result<(Vec<ScenarioSpec>, Vec<ControllerChoice>), Error> {
+pub fn load_inputs(cfg: &BenchConfig) -> Result<BenchInputs, Error> {
     let sfiles = expand_paths(&cfg.scenarios, DEFAULT_SCENARIOS, "scenario")?;
     let cfiles = expand_paths(&cfg.controllers, DEFAULT_CONTROLLERS, "controller")?;
     let mut scenarios = Vec::with_capacity(sfiles.len());
@@ -274,16 +253,11 @@ pub fn load_inputs(cfg: &BenchConfig) -> Result<(Vec<ScenarioSpec>, Vec<Controll
             )
             .into());
         }
-        scenarios.push(s);
+        scenarios.push(Arc::new(s));
     }
-    let mut controllers = Vec::with_capacity(cfiles.len() + 1);
+    let mut controllers = vec![(BASELINE.to_string(), ControllerSource::Scenario)];
     let mut seen: HashMap<String, String> = HashMap::new();
-    // The baseline: each scenario's own controller (the spec here is a placeholder;
-    // `run_pair` uses the scenario's).
-    if let Some(s) = scenarios.first() {
-        controllers.push(ControllerChoice { name: BASELINE.to_string(), spec: s.controller.clone() });
-        seen.insert(BASELINE.to_string(), "the scenarios' own [controller]".to_string());
-    }
+    seen.insert(BASELINE.to_string(), "the scenarios' own [controller]".to_string());
     for f in &cfiles {
         let (stem, spec) = load_controller(f)?;
         let file = f.display().to_string();
@@ -294,80 +268,42 @@ pub fn load_inputs(cfg: &BenchConfig) -> Result<(Vec<ScenarioSpec>, Vec<Controll
             )
             .into());
         }
-        controllers.push(ControllerChoice { name: stem, spec });
+        controllers.push((stem, ControllerSource::Spec(spec)));
     }
-    Ok((scenarios, controllers))
+    Ok(BenchInputs { scenarios, controllers })
 }
 
-/// Runs every scenario x controller on a pool of `jobs` threads (`None`: one per
-/// core) and returns the rows in matrix order. Writes nothing.
-pub fn run_matrix(
-    scenarios: &[ScenarioSpec],
-    controllers: &[ControllerChoice],
-    jobs: Option<usize>,
-    progress: bool,
-) -> Result<BenchReport, Error> {
-    let pairs: Vec<(&ScenarioSpec, &ControllerChoice)> =
-        scenarios.iter().flat_map(|s| controllers.iter().map(move |c| (s, c))).collect();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs.unwrap_or(0))
-        .build()
-        .map_err(|e| InputError::file("--jobs", format!("cannot start {jobs:?} worker threads: {e}")))?;
-    let bar = if progress && std::io::stderr().is_terminal() {
-        ProgressBar::with_draw_target(Some(pairs.len() as u64), ProgressDrawTarget::stderr())
-    } else {
-        ProgressBar::hidden()
-    };
-    if let Ok(style) = ProgressStyle::with_template("bench [{bar:30}] {pos}/{len} {elapsed} {wide_msg}") {
-        bar.set_style(style.progress_chars("=> "));
-    }
-    let start = Instant::now();
-    let rows: Vec<BenchRow> = pool.install(|| {
-        pairs
-            .par_iter()
-            .map(|(s, c)| {
-                let row = run_pair(s, c);
-                bar.set_message(format!("{} x {}", s.name, c.name));
-                bar.inc(1);
-                row
-            })
-            .collect()
+/// Runs every scenario x controller through the engine on `jobs` threads (`None`: one
+/// per core) and returns the rows in matrix order. Writes nothing.
+pub fn run_matrix(inputs: &BenchInputs, jobs: Option<usize>, observer: &dyn Observer) -> Result<BenchReport, Error> {
+    let list: Vec<Job> = inputs
+        .scenarios
+        .iter()
+        .flat_map(|s| inputs.controllers.iter().map(move |(name, c)| Job::new(s.clone(), c.clone()).labelled(name)))
+        .collect();
+    let opts = EngineOptions { threads: jobs, ..EngineOptions::default() };
+    let threads = engine::pool(jobs)?.current_num_threads();
+    let (rows, wall_seconds) = engine::timed(|| {
+        engine::run_many(&list, &opts, observer, |i, status| {
+            let job = &list[i];
+            let (outcome, trace) = match status {
+                RunStatus::Ok(fin) => {
+                    (Outcome::Ok(Box::new(fin.summary)), Some(decimate(&fin.output.trace, PLOT_POINTS)))
+                }
+                RunStatus::NotApplicable(na) => (Outcome::NotApplicable(na.reason), None),
+                RunStatus::Failed(e) => (Outcome::Failed(e.to_string()), None),
+            };
+            BenchRow { scenario: job.scenario.name.clone(), controller: job.label.clone(), outcome, trace }
+        })
     });
-    let wall_seconds = start.elapsed().as_secs_f64();
-    bar.finish_and_clear();
     Ok(BenchReport {
-        scenarios: scenarios.iter().map(|s| s.name.clone()).collect(),
-        controllers: controllers.iter().map(|c| c.name.clone()).collect(),
-        rows,
+        scenarios: inputs.scenarios.iter().map(|s| s.name.clone()).collect(),
+        controllers: inputs.controllers.iter().map(|(n, _)| n.clone()).collect(),
+        rows: rows?,
         wall_seconds,
-        jobs: pool.current_num_threads(),
+        jobs: threads,
         files: Vec::new(),
     })
-}
-
-/// Runs one pair; never fails (unmet requirements and errors become rows).
-fn run_pair(spec: &ScenarioSpec, choice: &ControllerChoice) -> BenchRow {
-    let mut row = BenchRow {
-        scenario: spec.name.clone(),
-        controller: choice.name.clone(),
-        outcome: Outcome::Failed(String::new()),
-        trace: None,
-    };
-    let own = choice.name == BASELINE;
-    let ctrl = if own { &spec.controller } else { &choice.spec };
-    if let Err(e) = spec.check_requirements(ctrl, &spec.file) {
-        row.outcome = Outcome::NotApplicable(e.message);
-        return row;
-    }
-    let choice = (!own).then_some(choice);
-    match runner::run(spec, choice, &LoopOptions::default()) {
-        Ok(fin) => {
-            row.trace = Some(decimate(&fin.output.trace, PLOT_POINTS));
-            row.outcome = Outcome::Ok(Box::new(fin.summary));
-        }
-        Err(e) => row.outcome = Outcome::Failed(e.to_string()),
-    }
-    row
 }
 
 /// Min/max decimation of the speed columns to at most about `max_points` points:
@@ -420,79 +356,44 @@ pub fn decimate(trace: &Trace, max_points: usize) -> SpeedTrace {
 // ---------------------------------------------------------------------------------
 // Rows as key/value lists (shared by JSON and CSV).
 
-/// The column names of the rows: [`COLUMNS`] plus any key a summary has beyond them.
-pub fn columns(report: &BenchReport) -> Vec<String> {
-    let known: BTreeSet<&str> = COLUMNS.iter().copied().collect();
-    let mut extra = BTreeSet::new();
-    for r in &report.rows {
-        if let Some(Value::Object(m)) = r.summary().and_then(|s| serde_json::to_value(s).ok()) {
-            extra.extend(m.keys().filter(|k| !known.contains(k.as_str())).cloned());
-        }
+impl BenchRow {
+    /// The row as the column model sees it.
+    pub fn view(&self) -> RowView<'_> {
+        let status = match &self.outcome {
+            Outcome::Ok(s) => StatusView::Ok(s),
+            Outcome::NotApplicable(r) => StatusView::NotApplicable(r),
+            Outcome::Failed(r) => StatusView::Failed(r),
+        };
+        RowView { scenario: &self.scenario, controller: &self.controller, status }
     }
-    COLUMNS.iter().map(|s| s.to_string()).chain(extra).collect()
 }
 
-/// One row as (column, value) in `columns` order. Missing values are `null`.
-pub fn row_values(row: &BenchRow, columns: &[String]) -> Vec<(String, Value)> {
-    let summary = match row.summary().map(serde_json::to_value) {
-        Some(Ok(Value::Object(m))) => m,
-        _ => serde_json::Map::new(),
-    };
-    columns
-        .iter()
-        .map(|c| {
-            let v = match c.as_str() {
-                "scenario" => Value::from(row.scenario.clone()),
-                "controller" => Value::from(row.controller.clone()),
-                "status" => Value::from(row.outcome.status()),
-                "reason" => match &row.outcome {
-                    Outcome::Ok(_) => Value::Null,
-                    Outcome::NotApplicable(r) | Outcome::Failed(r) => Value::from(r.clone()),
-                },
-                "suppressed" => Value::from(row.suppressed()),
-                k => summary.get(k).cloned().unwrap_or(Value::Null),
-            };
-            (c.clone(), v)
-        })
-        .collect()
+/// The layout of the rows: every column of the model plus the controllers' diagnostics keys.
+pub fn layout(report: &BenchReport) -> Layout {
+    Layout::full(report.rows.iter().map(BenchRow::view))
 }
 
 /// `benchmark.json`: `{"rows": [...]}`, one object per scenario x controller, keys in
-/// [`columns`] order, non-finite numbers and missing values as `null`.
+/// [`layout`] order, non-finite numbers and missing values as `null`.
 pub fn to_json(report: &BenchReport) -> String {
-    let cols = columns(report);
+    let lay = layout(report);
     let mut s = String::from("{\n  \"rows\": [");
     for (n, row) in report.rows.iter().enumerate() {
-        s.push_str(if n == 0 { "\n    {" } else { ",\n    {" });
-        for (k, (key, v)) in row_values(row, &cols).iter().enumerate() {
-            let key = serde_json::to_string(key).unwrap_or_default();
-            let val = serde_json::to_string(v).unwrap_or_else(|_| "null".into());
-            let _ = write!(s, "{}\n      {key}: {val}", if k == 0 { "" } else { "," });
-        }
-        s.push_str("\n    }");
+        s.push_str(if n == 0 { "\n    " } else { ",\n    " });
+        s.push_str(&lay.json_object(&row.view(), 4));
     }
     s.push_str(if report.rows.is_empty() { "]\n}\n" } else { "\n  ]\n}\n" });
     s
 }
 
-/// A JSON value as a CSV field: null -> empty, arrays joined with "; ".
-fn csv_field(v: &Value) -> String {
-    match v {
-        Value::Null => String::new(),
-        Value::String(s) => s.clone(),
-        Value::Array(a) => a.iter().map(csv_field).collect::<Vec<_>>().join("; "),
-        other => other.to_string(),
-    }
-}
-
-/// `benchmark.csv`: the rows and columns of [`to_json`]; `null` -> empty field.
+/// `benchmark.csv`: the rows and columns of [`to_json`]; missing -> empty field.
 pub fn to_csv(report: &BenchReport) -> Result<String, Error> {
-    let cols = columns(report);
+    let lay = layout(report);
     let mut w = csv::Writer::from_writer(Vec::new());
     let err = |e: csv::Error| Error::Io { path: "benchmark.csv".into(), source: std::io::Error::other(e.to_string()) };
-    w.write_record(&cols).map_err(err)?;
+    w.write_record(lay.header()).map_err(err)?;
     for row in &report.rows {
-        w.write_record(row_values(row, &cols).iter().map(|(_, v)| csv_field(v))).map_err(err)?;
+        w.write_record(lay.cells(&row.view()).iter().map(Cell::to_csv)).map_err(err)?;
     }
     let bytes = w
         .into_inner()

@@ -9,15 +9,16 @@
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use crate::analysis::stability::stability_map;
 use crate::analysis::GridAxis;
+use crate::engine::{self, ControllerSource, Job, RunStatus};
 use crate::error::{Error, InputError};
 use crate::metrics::Metrics;
 use crate::plant::linear::{critical_wob, SlipModel};
 use crate::report::plot::{line_plot, palette, Series};
 use crate::report::write_atomic;
-use crate::runner;
 use crate::scenario::ScenarioSpec;
 use crate::sim::{LoopOptions, Trace};
 
@@ -42,9 +43,14 @@ fn load(cfg: &PaperConfig, name: &str, sets: &[String]) -> Result<ScenarioSpec, 
     Ok(ScenarioSpec::load(&cfg.scenarios.join(format!("{name}.toml")), sets)?)
 }
 
+/// Runs a scenario with its own controller through the engine.
 fn run_metrics(spec: &ScenarioSpec) -> Result<(Metrics, Trace), Error> {
-    let f = runner::run(spec, None, &OPTS)?;
-    Ok((f.summary.metrics, f.output.trace))
+    let job = Job::new(Arc::new(spec.clone()), ControllerSource::Scenario);
+    match engine::run_one(&job, &OPTS) {
+        RunStatus::Ok(f) => Ok((f.summary.metrics, f.output.trace)),
+        RunStatus::NotApplicable(na) => Err(na.to_input_error().into()),
+        RunStatus::Failed(e) => Err(e),
+    }
 }
 
 /// Bisection on a scalar key between `lo` and `hi` where `pred` differs at the ends;
@@ -57,10 +63,15 @@ fn bisect(
     extra: &[String],
     pred: &dyn Fn(&Metrics) -> bool,
 ) -> Result<(f64, f64), Error> {
+    // The file is read once; each step applies its overrides to the parsed text.
+    let path = cfg.scenarios.join(format!("{name}.toml"));
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| InputError::file(file.clone(), format!("cannot read scenario file: {e}")))?;
     let eval = |v: f64| -> Result<bool, Error> {
         let mut sets = extra.to_vec();
         sets.push(format!("{key}={v}"));
-        Ok(pred(&run_metrics(&load(cfg, name, &sets)?)?.0))
+        Ok(pred(&run_metrics(&ScenarioSpec::from_toml_str(&text, &file, &sets)?)?.0))
     };
     let (flo, fhi) = (eval(lo)?, eval(hi)?);
     if flo == fhi {

@@ -6,18 +6,18 @@
 //! Sample instants are t_k = k·Ts (no accumulated drift). The controller is called
 //! for k = 0 .. n-1 (n = floor(duration / Ts)); the last row is written at `duration`.
 
-use std::collections::VecDeque;
 use std::time::Instant;
 
+use super::actuators::TorqueActuator;
 use super::integrator::Settings;
-use super::noise::Gaussian;
+use super::sensors::{Sensors, TrueSignals};
+use super::setup::{Envelope, SimSetup, SolverSetup};
 use super::solver::{EventSolver, FixedStepSolver, PlantSolver, SolverStats, Stop};
 use super::trace::{Row, Trace};
 use crate::control::{Command, ControlContext, Controller, Measurement, Tick};
 use crate::error::SimError;
 use crate::plant::drillstring::ix;
-use crate::plant::{HeldInput, NY};
-use crate::scenario::{ScenarioSpec, SolverKind};
+use crate::plant::{BitFriction, HeldInput, NY};
 
 /// Options of a run that are not part of the scenario.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -37,7 +37,7 @@ impl Default for LoopOptions {
 pub struct Diagnostics {
     /// Number of controller updates.
     pub updates: u64,
-    /// Wall time of each update, µs (empty when not timed).
+    /// CPU time of each update on the loop's thread, µs (empty when not timed).
     pub update_times_us: Vec<f64>,
     /// Fallbacks reported by the controller (e.g. failed QP solves).
     pub fallbacks: u64,
@@ -46,6 +46,8 @@ pub struct Diagnostics {
     pub time_at_limit: f64,
     /// Time during which the WOB actuator was at its band or rate limit, s.
     pub wob_time_at_limit: f64,
+    /// The controller's own diagnostics (key, value), e.g. QP iterations.
+    pub controller: Vec<(&'static str, f64)>,
 }
 
 impl Diagnostics {
@@ -87,45 +89,24 @@ pub struct RunOutput {
     pub warnings: Vec<String>,
 }
 
-/// The nominal context handed to controllers, from the scenario: the `[nominal]` values
-/// where the scenario gives them (plant-model mismatch), else the true plant's.
-pub fn control_context(spec: &ScenarioSpec) -> ControlContext {
-    let bit0 = spec.nominal_bit().at_wob(spec.operation.wob);
-    let rotary = spec.nominal_rotary();
-    ControlContext {
-        plant: spec.nominal_plant(),
-        rotary_friction: (rotary.t_s, rotary.t_c),
-        bit_friction: (bit0.t_s, bit0.t_c),
-        rotary_law: rotary,
-        bit_law: spec.nominal_bit(),
-        sample_time: spec.sim.sample_time,
-        speed_ref: spec.operation.speed_ref,
-        wob: spec.operation.wob,
-        u_range: (spec.actuator.u_min, spec.actuator.u_max),
-        du_max: spec.actuator.du_max,
-        bit_speed_delay: spec.sensors.bit_speed.map(|b| b.delay),
-        wob_actuator: spec.wob_actuator.map(|w| crate::control::WobLimits {
-            time_constant: w.time_constant,
-            rate_limit: w.rate_limit,
-            min: w.min,
-            max: w.max,
-        }),
-    }
-}
-
-/// Runs a scenario with a controller, using the scenario's solver.
-pub fn run(spec: &ScenarioSpec, controller: &mut dyn Controller, opts: &LoopOptions) -> Result<RunOutput, SimError> {
-    match spec.sim.solver {
-        SolverKind::Event => {
-            let settings = Settings { rtol: spec.sim.rtol, atol: spec.sim.atol, ..Settings::default() };
-            let mut s = EventSolver::new(spec.plant, settings);
-            run_with(&mut s, spec, controller, opts)
+/// Runs a setup with a controller, using the setup's solver. The controller is reset
+/// with `ctx` (what the controller is told: the nominal plant) before the first sample.
+pub fn run(
+    setup: &SimSetup,
+    controller: &mut dyn Controller,
+    ctx: &ControlContext,
+    opts: &LoopOptions,
+) -> Result<RunOutput, SimError> {
+    match setup.solver {
+        SolverSetup::Event { rtol, atol } => {
+            let settings = Settings { rtol, atol, ..Settings::default() };
+            let mut s = EventSolver::new(setup.plant, settings);
+            run_with(&mut s, setup, controller, ctx, opts)
         }
-        SolverKind::FixedStep => {
-            let h = spec.sim.step.unwrap_or(spec.sim.sample_time);
-            let mut s = FixedStepSolver::new(spec.plant, h);
-            let mut out = run_with(&mut s, spec, controller, opts)?;
-            let worst = band_resolving_step(spec);
+        SolverSetup::FixedStep { h } => {
+            let mut s = FixedStepSolver::new(setup.plant, h);
+            let mut out = run_with(&mut s, setup, controller, ctx, opts)?;
+            let worst = band_resolving_step(setup);
             if h > worst {
                 out.warnings.insert(
                     0,
@@ -133,7 +114,7 @@ pub fn run(spec: &ScenarioSpec, controller: &mut dyn Controller, opts: &LoopOpti
                         "{}: sim.step = {h:e} s cannot resolve the Karnopp band (needs step <= D_v·J/T_s = {worst:e} s): \
                          an explicit step jumps over |w| < D_v and the bit may never stick; \
                          reduce sim.step or raise D_v, or use solver = \"event\"",
-                        spec.file
+                        setup.origin
                     ),
                 );
             }
@@ -143,23 +124,31 @@ pub fn run(spec: &ScenarioSpec, controller: &mut dyn Controller, opts: &LoopOpti
 }
 
 /// Largest fixed step resolving the Karnopp band over the run (largest WOB of the schedule).
-pub fn band_resolving_step(spec: &ScenarioSpec) -> f64 {
+pub fn band_resolving_step(setup: &SimSetup) -> f64 {
     let mut worst = f64::INFINITY;
-    let mut wobs = vec![spec.operation.wob];
-    wobs.extend(spec.operation.steps.iter().filter_map(|s| s.wob));
-    if let Some(a) = &spec.wob_actuator {
+    let mut wobs = vec![setup.schedule.initial.wob];
+    wobs.extend(setup.schedule.steps.iter().filter_map(|s| s.wob));
+    if let Some(a) = &setup.wob_hoist {
         wobs.push(a.max);
     }
     for (i, &w) in wobs.iter().enumerate() {
-        let t = if i == 0 { 0.0 } else { spec.sim.duration };
-        let input = HeldInput { t_m: 0.0, rotary: spec.rotary, bit: spec.bit_coefficients_at(t).at_wob(w) };
-        worst = worst.min(FixedStepSolver::max_resolving_step(&spec.plant, &input));
+        let t = if i == 0 { 0.0 } else { setup.timing.duration };
+        let input = HeldInput { t_m: 0.0, rotary: setup.rotary, bit: setup.bit_coefficients_at(t).at_wob(w) };
+        worst = worst.min(FixedStepSolver::max_resolving_step(&setup.plant, &input));
     }
     worst
 }
 
+impl SimSetup {
+    /// Bit friction coefficients in force at `t` (the schedule's mu_s, mu_c).
+    pub fn bit_coefficients_at(&self, t: f64) -> BitFriction {
+        let p = self.schedule.at(t);
+        BitFriction { mu_s: p.mu_s, mu_c: p.mu_c, ..self.bit }
+    }
+}
+
 struct LoopState<'a> {
-    spec: &'a ScenarioSpec,
+    setup: &'a SimSetup,
     trace: Trace,
     u: f64,
     wob: f64,
@@ -167,17 +156,16 @@ struct LoopState<'a> {
 
 impl LoopState<'_> {
     fn record<S: PlantSolver>(&mut self, s: &S, is_event: bool) {
-        let y = s.state();
         let row = Row {
             t: s.time(),
-            y,
+            y: s.state(),
             u: self.u,
             wob: self.wob,
             string_torque: s.surface_torque(),
             modes: s.modes(),
             e_stored: s.stored_energy(),
         };
-        self.trace.push(&row, self.spec.plant.k_m, is_event);
+        self.trace.push(&row, self.setup.plant.k_m, is_event);
     }
 
     fn advance<S: PlantSolver>(&mut self, s: &mut S, t: f64) -> Result<(), SimError> {
@@ -191,47 +179,61 @@ impl LoopState<'_> {
 
     fn held_input(&self, t: f64) -> HeldInput {
         HeldInput {
-            t_m: self.spec.plant.k_m * self.u,
-            rotary: self.spec.rotary,
-            bit: self.spec.bit_coefficients_at(t).at_wob(self.wob),
+            t_m: self.setup.plant.k_m * self.u,
+            rotary: self.setup.rotary,
+            bit: self.setup.bit_coefficients_at(t).at_wob(self.wob),
         }
     }
+}
+
+/// Divergence check at a sample: a non-finite state, or a speed or the applied torque
+/// outside the envelope, is a typed failure naming the time, quantity and value.
+fn check_envelope(env: &Envelope, t: f64, y: &[f64; NY], t_m: f64) -> Result<(), SimError> {
+    let checks = [
+        ("surface speed w_r (rad/s)", y[ix::W_R], env.speed),
+        ("bit speed w_b (rad/s)", y[ix::W_B], env.speed),
+        ("motor torque T_m (N·m)", t_m, env.torque),
+        ("surface angle phi_r (rad)", y[ix::PHI_R], f64::INFINITY),
+        ("bit angle phi_b (rad)", y[ix::PHI_B], f64::INFINITY),
+    ];
+    for (quantity, value, limit) in checks {
+        if !value.is_finite() || value.abs() > limit {
+            return Err(SimError::Diverged { t, quantity, value, limit });
+        }
+    }
+    Ok(())
 }
 
 /// Runs the loop with a given plant solver.
 pub fn run_with<S: PlantSolver>(
     solver: &mut S,
-    spec: &ScenarioSpec,
+    setup: &SimSetup,
     controller: &mut dyn Controller,
+    ctx: &ControlContext,
     opts: &LoopOptions,
 ) -> Result<RunOutput, SimError> {
     let start = Instant::now();
-    let ts = spec.sim.sample_time;
-    let duration = spec.sim.duration;
-    let n = spec.sim.samples();
-    let ctx = control_context(spec);
-    controller.reset(&ctx)?;
+    let ts = setup.timing.sample_time;
+    let duration = setup.timing.duration;
+    let n = setup.timing.samples();
+    controller.reset(ctx)?;
 
     let mut y0 = [0.0; NY];
-    y0[..4].copy_from_slice(&spec.initial);
-    let rows_hint = (n as usize + 2).saturating_mul(1) + 64;
-    let mut st = LoopState { spec, trace: Trace::with_capacity(rows_hint), u: 0.0, wob: spec.operation.wob };
+    y0[..4].copy_from_slice(&setup.initial);
+    let schedule = &setup.schedule;
+    let step_times: Vec<f64> = schedule.step_times().collect();
+    let mut st = LoopState { setup, trace: Trace::with_capacity(n as usize + 66), u: 0.0, wob: schedule.initial.wob };
     let mut diag = Diagnostics::default();
     if opts.time_updates {
         diag.update_times_us.reserve(n as usize);
     }
-    let mut noise = Gaussian::new(spec.sensors.seed);
-    let delay = spec.sensors.bit_speed.map(|b| b.delay);
-    let mut captures: VecDeque<f64> = VecDeque::new();
-    let mut next_capture: u64 = 0;
-    let mut next_op = spec.operation.steps.iter().position(|s| s.at > 0.0).unwrap_or(spec.operation.steps.len());
-    let mut u_prev = 0.0_f64;
-    let mut started = false;
+    let mut sensors = Sensors::new(setup.sensors);
+    let mut torque = TorqueActuator::new(setup.torque);
+    let mut next_op = step_times.iter().position(|&a| a > 0.0).unwrap_or(step_times.len());
 
     // The operating point at t = 0 (steps with at == 0 included).
-    let op0 = spec.operating_point_at(0.0);
-    if spec.wob_actuator.is_none() {
-        st.wob = op0.wob;
+    if setup.wob_hoist.is_none() {
+        st.wob = schedule.at(0.0).wob;
     }
     solver.reset(0.0, duration, y0, st.held_input(0.0));
 
@@ -242,11 +244,8 @@ pub fn run_with<S: PlantSolver>(
         }
         // Intermediate stops up to t_k: schedule steps and delayed sensor captures.
         loop {
-            let t_op = spec.operation.steps.get(next_op).map(|s| s.at).filter(|&a| a < t_k);
-            let t_cap = delay.and_then(|d| {
-                let c = next_capture as f64 * ts - d;
-                (next_capture < n && c <= t_k).then_some(c.max(0.0))
-            });
+            let t_op = step_times.get(next_op).copied().filter(|&a| a < t_k);
+            let t_cap = sensors.next_capture_before(t_k, ts, n);
             let t_next = match (t_op, t_cap) {
                 (Some(a), Some(c)) => a.min(c),
                 (Some(a), None) => a,
@@ -255,13 +254,12 @@ pub fn run_with<S: PlantSolver>(
             };
             st.advance(solver, t_next)?;
             if t_cap == Some(t_next) {
-                captures.push_back(solver.state()[ix::W_B]);
-                next_capture += 1;
+                sensors.capture(solver.state()[ix::W_B]);
             }
             if t_op == Some(t_next) {
                 next_op += 1;
-                if spec.wob_actuator.is_none() {
-                    st.wob = spec.operating_point_at(t_next).wob;
+                if setup.wob_hoist.is_none() {
+                    st.wob = schedule.at(t_next).wob;
                 }
                 if solver.set_input(st.held_input(t_next)) {
                     st.record(solver, true);
@@ -269,34 +267,36 @@ pub fn run_with<S: PlantSolver>(
             }
         }
         st.advance(solver, t_k)?;
-        // Steps scheduled exactly at t_k act before the measurement.
-        while spec.operation.steps.get(next_op).is_some_and(|s| s.at <= t_k) {
+        // Steps scheduled exactly at t_k act before the measurement; ramps move the
+        // WOB once per sample.
+        while step_times.get(next_op).is_some_and(|&a| a <= t_k) {
             next_op += 1;
-            if spec.wob_actuator.is_none() {
-                st.wob = spec.operating_point_at(t_k).wob;
-            }
         }
+        if setup.wob_hoist.is_none() {
+            st.wob = schedule.at(t_k).wob;
+        }
+        let y = solver.state();
+        check_envelope(&setup.envelope, t_k, &y, setup.plant.k_m * st.u)?;
         if k < n {
-            let y = solver.state();
-            let op = spec.operating_point_at(t_k);
-            let bit_speed = spec.sensors.bit_speed.map(|b| {
-                let w = captures.pop_front().unwrap_or(y[ix::W_B]);
-                w + noise.sample(b.noise_std)
+            let op = schedule.at(t_k);
+            let r = sensors.read(TrueSignals {
+                surface_speed: y[ix::W_R],
+                surface_torque: solver.surface_torque(),
+                bit_speed: y[ix::W_B],
             });
             let m = Measurement {
-                surface_speed: y[ix::W_R] + noise.sample(spec.sensors.surface_speed_noise_std),
+                surface_speed: r.surface_speed,
                 surface_angle: y[ix::PHI_R],
-                surface_torque: solver.surface_torque()
-                    + noise.sample(spec.sensors.surface_torque_noise_std),
-                motor_torque: spec.plant.k_m * st.u,
+                surface_torque: r.surface_torque,
+                motor_torque: setup.plant.k_m * st.u,
                 wob: st.wob,
-                bit_speed,
+                bit_speed: r.bit_speed,
             };
             let tick = Tick { k, t: t_k, speed_ref: op.speed_ref };
             let cmd: Command = if opts.time_updates {
-                let t0 = Instant::now();
+                let t0 = cpu_time::thread_cpu_seconds();
                 let c = controller.update(tick, &m);
-                diag.update_times_us.push(t0.elapsed().as_secs_f64() * 1e6);
+                diag.update_times_us.push((cpu_time::thread_cpu_seconds() - t0) * 1e6);
                 c
             } else {
                 controller.update(tick, &m)
@@ -305,46 +305,25 @@ pub fn run_with<S: PlantSolver>(
             if !cmd.u.is_finite() || cmd.wob.is_some_and(|w| !w.is_finite()) {
                 return Err(SimError::BadCommand { controller: controller.name().to_string(), t: t_k });
             }
-            // Torque actuator: rate limit against the previous applied input, then range.
-            let a = &spec.actuator;
-            let mut u = cmd.u;
-            if started || a.du_max.is_finite() {
-                let du = a.du_max * ts;
-                u = u.clamp(u_prev - du, u_prev + du);
-            }
-            u = u.clamp(a.u_min, a.u_max);
-            // At a limit: the loop had to clamp the command, or the applied input sits on
-            // a range bound or moved by the full rate limit (controllers that saturate
-            // their own output, as they should, never ask for more than the actuator gives).
-            let tol = 1e-9 * u.abs().max(1.0);
-            let on_range = (u - a.u_min).abs() <= tol || (a.u_max - u).abs() <= tol;
-            let on_rate = a.du_max.is_finite() && (u - u_prev).abs() >= a.du_max * ts - tol;
-            if (u - cmd.u).abs() > 1e-12 * cmd.u.abs().max(1.0) || on_range || on_rate {
+            let applied = torque.apply(cmd.u, ts);
+            if applied.at_limit {
                 diag.time_at_limit += ts.min(duration - t_k);
             }
-            started = true;
-            u_prev = u;
-            st.u = u;
-            // WOB actuator: first-order lag towards the set-point, rate-limited, banded,
-            // advanced once per sample (the hoist is slow against Ts).
-            if let Some(w) = &spec.wob_actuator {
-                let sp = cmd.wob.unwrap_or(op.wob);
-                let alpha = 1.0 - (-ts / w.time_constant).exp();
-                let step = alpha * (sp - st.wob);
-                let lim = w.rate_limit * ts;
-                let clamped = step.clamp(-lim, lim);
-                let next = (st.wob + clamped).clamp(w.min, w.max);
-                if (next - (st.wob + step)).abs() > 1e-12 * st.wob.abs().max(1.0) {
+            st.u = applied.value;
+            if let Some(h) = &setup.wob_hoist {
+                let w = h.step(st.wob, cmd.wob.unwrap_or(op.wob), ts);
+                if w.at_limit {
                     diag.wob_time_at_limit += ts;
                 }
-                st.wob = next;
+                st.wob = w.value;
             }
-            let changed = solver.set_input(st.held_input(t_k));
-            let _ = changed; // the sample row below carries the new modes
+            let _changed = solver.set_input(st.held_input(t_k)); // the sample row carries the new modes
         }
         st.record(solver, false);
     }
-    diag.fallbacks = controller.diagnostics().fallbacks;
+    let cd = controller.diagnostics();
+    diag.fallbacks = cd.fallbacks;
+    diag.controller = cd.values;
     Ok(RunOutput {
         trace: st.trace,
         stats: solver.stats(),
@@ -352,4 +331,21 @@ pub fn run_with<S: PlantSolver>(
         wall_seconds: start.elapsed().as_secs_f64(),
         warnings: Vec::new(),
     })
+}
+
+/// The calling thread's CPU time, so that controller update times do not include
+/// preemption by other processes (a loaded machine adds scheduler ticks to wall time).
+pub mod cpu_time {
+    /// CPU seconds consumed by the calling thread (CLOCK_THREAD_CPUTIME_ID; 0 where the
+    /// clock is unavailable).
+    pub fn thread_cpu_seconds() -> f64 {
+        let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+        // SAFETY: clock_gettime writes one timespec into the valid pointer given.
+        let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+        if rc == 0 {
+            ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+        } else {
+            0.0
+        }
+    }
 }

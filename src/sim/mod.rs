@@ -1,13 +1,17 @@
 //! Time stepping: the adaptive integrator, event location, the plant solvers, the
 //! closed loop and the trace. No physics constants live here.
 
+pub mod actuators;
 pub mod closed_loop;
 pub mod events;
 pub mod integrator;
 pub mod noise;
+pub mod sensors;
+pub mod setup;
 pub mod solver;
 pub mod trace;
 
 pub use closed_loop::{run, run_with, Diagnostics, LoopOptions, RunOutput};
+pub use setup::{Envelope, Schedule, ScheduleStep, SimSetup, SolverSetup, Timing};
 pub use solver::{EventSolver, FixedStepSolver, PlantSolver, SolverStats, Stop};
 pub use trace::{Row, Trace};

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use stickslip::runner::{self, Finished};
+use stickslip::engine::{self as runner, Finished};
 use stickslip::scenario::ScenarioSpec;
 use stickslip::sim::LoopOptions;
 

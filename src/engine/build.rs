@@ -1,0 +1,114 @@
+//! From a validated scenario spec to what the simulator and the controller are given:
+//! the plain [`SimSetup`] (the simulator knows no file) and the [`ControlContext`]
+//! (what the controller is told: the `[nominal]` plant where the scenario gives one).
+
+use crate::control::{ControlContext, Requirements, WobLimits};
+use crate::scenario::{ScenarioSpec, SolverKind};
+use crate::sim::actuators::{TorqueLimits, WobHoist};
+use crate::sim::sensors::{BitSpeedSensorConfig, SensorConfig};
+use crate::sim::setup::{Envelope, OperatingValues, Schedule, ScheduleStep, SimSetup, SolverSetup, Timing};
+
+/// The simulator setup of a scenario.
+pub fn sim_setup(spec: &ScenarioSpec) -> SimSetup {
+    let op = &spec.operation;
+    let schedule = Schedule {
+        initial: OperatingValues { wob: op.wob, mu_s: spec.bit.mu_s, mu_c: spec.bit.mu_c, speed_ref: op.speed_ref },
+        steps: op
+            .steps
+            .iter()
+            .map(|s| ScheduleStep {
+                at: s.at,
+                ramp: 0.0,
+                wob: s.wob,
+                mu_s: s.mu_s,
+                mu_c: s.mu_c,
+                speed_ref: s.speed_ref,
+            })
+            .collect(),
+    };
+    let sn = &spec.sensors;
+    let sensors = SensorConfig {
+        bit_speed: sn.bit_speed.map(|b| BitSpeedSensorConfig { delay: b.delay, noise_std: b.noise_std }),
+        surface_speed_noise_std: sn.surface_speed_noise_std,
+        surface_torque_noise_std: sn.surface_torque_noise_std,
+        surface_speed_bias: 0.0,
+        surface_torque_bias: 0.0,
+        seed: sn.seed,
+    };
+    let solver = match spec.sim.solver {
+        SolverKind::Event => SolverSetup::Event { rtol: spec.sim.rtol, atol: spec.sim.atol },
+        SolverKind::FixedStep => SolverSetup::FixedStep { h: spec.sim.step.unwrap_or(spec.sim.sample_time) },
+    };
+    let a = &spec.actuator;
+    let mut setup = SimSetup {
+        plant: spec.plant,
+        rotary: spec.rotary,
+        bit: spec.bit,
+        schedule,
+        sensors,
+        torque: TorqueLimits { u_min: a.u_min, u_max: a.u_max, du_max: a.du_max },
+        wob_hoist: spec.wob_actuator.map(|w| WobHoist {
+            time_constant: w.time_constant,
+            rate_limit: w.rate_limit,
+            min: w.min,
+            max: w.max,
+        }),
+        initial: spec.initial,
+        timing: Timing { duration: spec.sim.duration, sample_time: spec.sim.sample_time },
+        solver,
+        envelope: Envelope { speed: f64::INFINITY, torque: f64::INFINITY },
+        origin: spec.file.clone(),
+    };
+    setup.envelope = Envelope::for_setup(&setup, None);
+    setup
+}
+
+/// The nominal context handed to controllers: the `[nominal]` values where the
+/// scenario gives them (plant-model mismatch), else the true plant's.
+pub fn control_context(spec: &ScenarioSpec) -> ControlContext {
+    let bit0 = spec.nominal_bit().at_wob(spec.operation.wob);
+    let rotary = spec.nominal_rotary();
+    ControlContext {
+        plant: spec.nominal_plant(),
+        rotary_friction: (rotary.t_s, rotary.t_c),
+        bit_friction: (bit0.t_s, bit0.t_c),
+        rotary_law: rotary,
+        bit_law: spec.nominal_bit(),
+        sample_time: spec.sim.sample_time,
+        speed_ref: spec.operation.speed_ref,
+        wob: spec.operation.wob,
+        u_range: (spec.actuator.u_min, spec.actuator.u_max),
+        du_max: spec.actuator.du_max,
+        bit_speed_delay: spec.sensors.bit_speed.map(|b| b.delay),
+        wob_actuator: spec.wob_actuator.map(|w| WobLimits {
+            time_constant: w.time_constant,
+            rate_limit: w.rate_limit,
+            min: w.min,
+            max: w.max,
+        }),
+    }
+}
+
+/// Checks that the scenario provides the signals a controller needs: the error is the
+/// missing scenario key and a message saying how to add it.
+pub fn check_requirements(spec: &ScenarioSpec, r: Requirements, kind: &str) -> Result<(), (&'static str, String)> {
+    if r.bit_speed && spec.sensors.bit_speed.is_none() {
+        return Err((
+            "sensors.bit_speed",
+            format!("controller kind `{kind}` needs a downhole bit-speed sensor: add `bit_speed = {{ delay = ..., noise_std = ... }}` to [sensors]"),
+        ));
+    }
+    if r.speed_ref && spec.operation.speed_ref.is_none() {
+        return Err((
+            "operation.speed_ref",
+            format!("controller kind `{kind}` needs a speed reference: set operation.speed_ref (rad/s)"),
+        ));
+    }
+    if r.wob_actuator && spec.wob_actuator.is_none() {
+        return Err((
+            "actuators.wob",
+            format!("controller kind `{kind}` commands the WOB: add an [actuators.wob] table"),
+        ));
+    }
+    Ok(())
+}

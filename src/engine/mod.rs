@@ -1,0 +1,304 @@
+//! The engine: the ONE way every command runs a simulation. A [`Job`] is a scenario
+//! plus a controller source (the scenario's own `[controller]`, a registered kind from
+//! a file with its overrides, or a factory for a law defined outside the crate);
+//! [`run_many`] runs jobs on a thread pool and returns one [`RunStatus`] per job, in
+//! job order whatever the thread count. Progress is reported to an [`Observer`]
+//! supplied by the caller (argmin's observers): the library prints nothing.
+//!
+//! ```
+//! use std::sync::Arc;
+//! use stickslip::engine::{self, ControllerSource, EngineOptions, Job, RunStatus, Silent};
+//! use stickslip::scenario::ScenarioSpec;
+//!
+//! let sets = ["sim.duration=30".to_string(), "sim.window=[10,30]".to_string()];
+//! let spec = ScenarioSpec::load("scenarios/paper-fig3-u7.4.toml".as_ref(), &sets).unwrap();
+//! let job = Job::new(Arc::new(spec), ControllerSource::Scenario);
+//! let out = engine::run_many(&[job], &EngineOptions::default(), &Silent, |_, s| s).unwrap();
+//! let RunStatus::Ok(fin) = &out[0] else { panic!("{:?}", out[0].reason()) };
+//! assert!(fin.summary.metrics.bit_sticks);
+//! ```
+
+pub mod build;
+pub mod columns;
+pub mod summary;
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+pub use build::{control_context, sim_setup};
+pub use columns::{Cell, Column, RowView, StatusView, COLUMNS};
+pub use summary::RunSummary;
+
+use crate::control::{Controller, ControllerFactory, ControllerSpec, Requirements};
+use crate::error::{Error, InputError};
+use crate::metrics;
+use crate::scenario::ScenarioSpec;
+use crate::sim::{self, LoopOptions, RunOutput};
+
+/// Where a job's controller comes from.
+#[derive(Clone)]
+pub enum ControllerSource {
+    /// The scenario's own `[controller]`.
+    Scenario,
+    /// A registered kind (from a controller file, with its overrides applied).
+    Spec(ControllerSpec),
+    /// A factory: a law defined outside the crate (or in another language).
+    Factory(Arc<dyn ControllerFactory>),
+}
+
+impl std::fmt::Debug for ControllerSource {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ControllerSource::Scenario => write!(f, "Scenario"),
+            ControllerSource::Spec(s) => write!(f, "Spec({})", s.kind()),
+            ControllerSource::Factory(c) => write!(f, "Factory({})", c.name()),
+        }
+    }
+}
+
+/// One simulation to run.
+#[derive(Debug, Clone)]
+pub struct Job {
+    /// The validated scenario.
+    pub scenario: Arc<ScenarioSpec>,
+    /// The controller.
+    pub controller: ControllerSource,
+    /// Reported controller name (default: the kind, or the factory's name).
+    pub label: String,
+}
+
+impl Job {
+    /// A job reported under the controller's default name (its kind / factory name).
+    pub fn new(scenario: Arc<ScenarioSpec>, controller: ControllerSource) -> Self {
+        let label = match &controller {
+            ControllerSource::Scenario => scenario.controller.kind().to_string(),
+            ControllerSource::Spec(s) => s.kind().to_string(),
+            ControllerSource::Factory(f) => f.name().to_string(),
+        };
+        Job { scenario, controller, label }
+    }
+
+    /// The same job reported under `label` (e.g. the controller file's stem).
+    pub fn labelled(mut self, label: impl Into<String>) -> Self {
+        self.label = label.into();
+        self
+    }
+
+    fn requires(&self) -> Requirements {
+        match &self.controller {
+            ControllerSource::Scenario => self.scenario.controller.requires(),
+            ControllerSource::Spec(s) => s.requires(),
+            ControllerSource::Factory(f) => f.requires(),
+        }
+    }
+
+    fn build(&self) -> Box<dyn Controller> {
+        match &self.controller {
+            ControllerSource::Scenario => self.scenario.controller.build(&self.label),
+            ControllerSource::Spec(s) => s.build(&self.label),
+            ControllerSource::Factory(f) => f.build(),
+        }
+    }
+
+    fn kind(&self) -> String {
+        match &self.controller {
+            ControllerSource::Scenario => self.scenario.controller.kind().to_string(),
+            ControllerSource::Spec(s) => s.kind().to_string(),
+            ControllerSource::Factory(f) => f.name().to_string(),
+        }
+    }
+}
+
+/// A finished run.
+#[derive(Debug, Clone)]
+pub struct Finished {
+    /// Raw output (trace, solver stats, loop and controller diagnostics).
+    pub output: RunOutput,
+    /// Summary with the metrics over the window.
+    pub summary: RunSummary,
+}
+
+/// How a job ended. Solve outcomes are a status, not an error (Clarabel's pattern):
+/// a batch never stops because one run failed.
+#[derive(Debug)]
+pub enum RunStatus {
+    /// The run finished.
+    Ok(Box<Finished>),
+    /// The scenario does not provide what the controller needs.
+    NotApplicable(NotApplicable),
+    /// The run failed (diverged, chattering, a controller design error, ...).
+    Failed(Error),
+}
+
+impl RunStatus {
+    /// `ok`, `n/a` or `failed`, as written in the result rows.
+    pub fn label(&self) -> &'static str {
+        match self {
+            RunStatus::Ok(_) => "ok",
+            RunStatus::NotApplicable(_) => "n/a",
+            RunStatus::Failed(_) => "failed",
+        }
+    }
+
+    /// The reason of an `n/a` or `failed` status.
+    pub fn reason(&self) -> Option<String> {
+        match self {
+            RunStatus::Ok(_) => None,
+            RunStatus::NotApplicable(r) => Some(r.reason.clone()),
+            RunStatus::Failed(e) => Some(e.to_string()),
+        }
+    }
+
+    /// The finished run, if any.
+    pub fn finished(&self) -> Option<&Finished> {
+        match self {
+            RunStatus::Ok(f) => Some(f),
+            _ => None,
+        }
+    }
+}
+
+/// Why a controller cannot run on a scenario: a signal it needs is missing.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NotApplicable {
+    /// The scenario file.
+    pub file: String,
+    /// The scenario key that is missing (`sensors.bit_speed`, `operation.speed_ref`, ...).
+    pub key: &'static str,
+    /// What is missing and how to add it.
+    pub reason: String,
+}
+
+impl NotApplicable {
+    /// As an input error (for `run`, where a missing signal is bad input: exit 2).
+    pub fn to_input_error(&self) -> InputError {
+        InputError::key(self.file.clone(), self.key, self.reason.clone())
+    }
+}
+
+/// Hooks into a batch of runs, called from the worker threads (argmin's observers).
+pub trait Observer: Sync {
+    /// Before the first job, with the number of jobs.
+    fn started(&self, _jobs: usize) {}
+    /// After each job, in completion order (not job order).
+    fn job_done(&self, _job: &Job, _status: &RunStatus) {}
+    /// After the last job.
+    fn finished(&self) {}
+}
+
+/// An observer that does nothing.
+pub struct Silent;
+impl Observer for Silent {}
+
+/// Options of a batch.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EngineOptions {
+    /// Worker threads; `None`: one per core. Results do not depend on it.
+    pub threads: Option<usize>,
+    /// Loop options of every run.
+    pub sim: LoopOptions,
+}
+
+/// Runs one job on the calling thread.
+pub fn run_one(job: &Job, opts: &LoopOptions) -> RunStatus {
+    let spec = &job.scenario;
+    let r = job.requires();
+    if let Err((key, reason)) = build::check_requirements(spec, r, &job.kind()) {
+        return RunStatus::NotApplicable(NotApplicable { file: spec.file.clone(), key, reason });
+    }
+    let setup = sim_setup(spec);
+    let ctx = control_context(spec);
+    let mut ctrl = job.build();
+    let output = match sim::run(&setup, ctrl.as_mut(), &ctx, opts) {
+        Ok(o) => o,
+        Err(e) => return RunStatus::Failed(e.into()),
+    };
+    let m = match metrics::compute(&output.trace, spec.sim.window) {
+        Ok(m) => m,
+        Err(e) => return RunStatus::Failed(InputError::key(spec.file.clone(), "sim.window", e.to_string()).into()),
+    };
+    let eb = metrics::energy_balance(&output.trace, (0.0, spec.sim.duration));
+    let summary = RunSummary::new(&spec.name, &job.label, m, &output, eb.relative);
+    RunStatus::Ok(Box::new(Finished { output, summary }))
+}
+
+/// Runs `jobs` on a pool of `opts.threads` threads; `post(index, status)` runs on the
+/// worker right after each job (e.g. to decimate the trace), and its results are
+/// returned in job order. Fails only when the pool cannot start.
+pub fn run_many<T: Send>(
+    jobs: &[Job],
+    opts: &EngineOptions,
+    observer: &dyn Observer,
+    post: impl Fn(usize, RunStatus) -> T + Sync,
+) -> Result<Vec<T>, Error> {
+    let pool = pool(opts.threads)?;
+    observer.started(jobs.len());
+    let out = pool.install(|| {
+        jobs.par_iter()
+            .enumerate()
+            .map(|(i, job)| {
+                let status = run_one(job, &opts.sim);
+                observer.job_done(job, &status);
+                post(i, status)
+            })
+            .collect()
+    });
+    observer.finished();
+    Ok(out)
+}
+
+/// A rayon pool of `threads` workers (`None`: one per core).
+pub fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool, Error> {
+    if threads == Some(0) {
+        return Err(InputError::key("--jobs", "jobs", "must be >= 1").into());
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()
+        .map_err(|e| InputError::file("--jobs", format!("cannot start {threads:?} worker threads: {e}")).into())
+}
+
+/// Wall-clock time of a closure, s (for the batch's wall-time line; never in results).
+pub fn timed<T>(f: impl FnOnce() -> T) -> (T, f64) {
+    let t0 = Instant::now();
+    let v = f();
+    (v, t0.elapsed().as_secs_f64())
+}
+
+/// A registered controller kind with the name it is reported under (a controller file
+/// and its stem).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ControllerChoice {
+    /// Reported name.
+    pub name: String,
+    /// The spec.
+    pub spec: ControllerSpec,
+}
+
+/// Runs one scenario with its own controller (`None`) or `choice`, on the calling
+/// thread: [`run_one`] with the status turned into a `Result` (a missing signal is an
+/// input error, exit 2; a failed run is the run's error). For scripts and tests.
+pub fn run(spec: &ScenarioSpec, choice: Option<&ControllerChoice>, opts: &LoopOptions) -> Result<Finished, Error> {
+    let spec = Arc::new(spec.clone());
+    let job = match choice {
+        None => Job::new(spec, ControllerSource::Scenario),
+        Some(c) => Job::new(spec, ControllerSource::Spec(c.spec.clone())).labelled(c.name.clone()),
+    };
+    match run_one(&job, opts) {
+        RunStatus::Ok(f) => Ok(*f),
+        RunStatus::NotApplicable(na) => Err(na.to_input_error().into()),
+        RunStatus::Failed(e) => Err(e),
+    }
+}
+
+/// Simulates a scenario with a controller instance (the scenario's setup, the
+/// controller told the scenario's nominal context): the closed loop without metrics.
+pub fn simulate(
+    spec: &ScenarioSpec,
+    controller: &mut dyn Controller,
+    opts: &LoopOptions,
+) -> Result<RunOutput, crate::error::SimError> {
+    sim::run(&sim_setup(spec), controller, &control_context(spec), opts)
+}

@@ -1,0 +1,146 @@
+//! The sensors of the loop: surface speed, angle and string torque (with seeded
+//! Gaussian noise and a constant bias each, where the scenario sets them), the applied
+//! motor torque and the WOB, and the downhole bit-speed sensor with an exact transport
+//! delay (a queue of captures taken at t_k - d by stops of the plant solver).
+
+use std::collections::VecDeque;
+
+use super::noise::Gaussian;
+
+/// The downhole bit-speed sensor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BitSpeedSensorConfig {
+    /// Transport (mud-pulse) delay d, s (>= 0).
+    pub delay: f64,
+    /// Noise standard deviation, rad/s (>= 0).
+    pub noise_std: f64,
+}
+
+/// Sensor configuration of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SensorConfig {
+    /// Downhole bit-speed sensor, when installed.
+    pub bit_speed: Option<BitSpeedSensorConfig>,
+    /// Surface speed noise standard deviation, rad/s (default 0).
+    pub surface_speed_noise_std: f64,
+    /// Surface torque noise standard deviation, N·m (default 0).
+    pub surface_torque_noise_std: f64,
+    /// Constant offset of the surface speed reading, rad/s (default 0).
+    pub surface_speed_bias: f64,
+    /// Constant offset of the surface torque reading, N·m (default 0).
+    pub surface_torque_bias: f64,
+    /// Seed of the noise generator (default 0).
+    pub seed: u64,
+}
+
+/// The true signals at a sample instant, before the sensors.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrueSignals {
+    /// Surface speed, rad/s.
+    pub surface_speed: f64,
+    /// Surface string torque, N·m.
+    pub surface_torque: f64,
+    /// Bit speed now, rad/s (used when the delay is zero and no capture is queued).
+    pub bit_speed: f64,
+}
+
+/// What the sensors read at a sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Readings {
+    /// Surface speed reading, rad/s.
+    pub surface_speed: f64,
+    /// Surface torque reading, N·m.
+    pub surface_torque: f64,
+    /// Delayed, noisy bit speed; None without a downhole sensor.
+    pub bit_speed: Option<f64>,
+}
+
+/// The sensor state of a run: noise generator and the delay queue.
+#[derive(Debug, Clone)]
+pub struct Sensors {
+    cfg: SensorConfig,
+    noise: Gaussian,
+    captures: VecDeque<f64>,
+    next_capture: u64,
+}
+
+impl Sensors {
+    /// Fresh sensors (noise seeded, empty delay queue).
+    pub fn new(cfg: SensorConfig) -> Self {
+        Sensors { cfg, noise: Gaussian::new(cfg.seed), captures: VecDeque::new(), next_capture: 0 }
+    }
+
+    /// The time of the next delayed capture, t_k - d for the next sample k not yet
+    /// captured, if it falls at or before `t` and k < `samples` (clamped at 0).
+    pub fn next_capture_before(&self, t: f64, ts: f64, samples: u64) -> Option<f64> {
+        let d = self.cfg.bit_speed?.delay;
+        let c = self.next_capture as f64 * ts - d;
+        (self.next_capture < samples && c <= t).then_some(c.max(0.0))
+    }
+
+    /// Records the bit speed captured at the stop [`Sensors::next_capture_before`] asked for.
+    pub fn capture(&mut self, bit_speed: f64) {
+        self.captures.push_back(bit_speed);
+        self.next_capture += 1;
+    }
+
+    /// The readings at a sample. Draw order (fixed for reproducibility): bit-speed
+    /// noise, surface-speed noise, surface-torque noise; a channel with zero noise
+    /// draws nothing.
+    pub fn read(&mut self, s: TrueSignals) -> Readings {
+        let bit_speed = self.cfg.bit_speed.map(|b| {
+            let w = self.captures.pop_front().unwrap_or(s.bit_speed);
+            w + self.noise.sample(b.noise_std)
+        });
+        let surface_speed = s.surface_speed + self.noise.sample(self.cfg.surface_speed_noise_std);
+        let surface_torque = s.surface_torque + self.noise.sample(self.cfg.surface_torque_noise_std);
+        Readings {
+            surface_speed: surface_speed + self.cfg.surface_speed_bias,
+            surface_torque: surface_torque + self.cfg.surface_torque_bias,
+            bit_speed,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn signals(w: f64) -> TrueSignals {
+        TrueSignals { surface_speed: 1.0, surface_torque: 2.0, bit_speed: w }
+    }
+
+    #[test]
+    fn noiseless_readings_are_exact_plus_bias() {
+        let cfg = SensorConfig { surface_speed_bias: 0.5, surface_torque_bias: -3.0, ..SensorConfig::default() };
+        let r = Sensors::new(cfg).read(signals(7.0));
+        assert_eq!((r.surface_speed, r.surface_torque, r.bit_speed), (1.5, -1.0, None));
+    }
+
+    #[test]
+    fn delayed_bit_speed_comes_from_the_queue_in_order() {
+        let bs = BitSpeedSensorConfig { delay: 0.25, noise_std: 0.0 };
+        let mut s = Sensors::new(SensorConfig { bit_speed: Some(bs), ..SensorConfig::default() });
+        // Ts = 0.1: captures for k = 0, 1, 2 are due at max(0, -0.25), max(0, -0.15), max(0, -0.05), then 0.05.
+        assert_eq!(s.next_capture_before(0.0, 0.1, 10), Some(0.0));
+        s.capture(1.0);
+        s.capture(2.0);
+        s.capture(3.0);
+        let c = s.next_capture_before(0.1, 0.1, 10).unwrap();
+        assert!((c - 0.05).abs() < 1e-15);
+        assert_eq!(s.read(signals(9.0)).bit_speed, Some(1.0));
+        assert_eq!(s.read(signals(9.0)).bit_speed, Some(2.0));
+        // No capture past the last sample.
+        assert_eq!(s.next_capture_before(100.0, 0.1, 3), None);
+    }
+
+    #[test]
+    fn noise_is_seeded_and_zero_channels_draw_nothing() {
+        let cfg = SensorConfig { surface_torque_noise_std: 1.0, seed: 3, ..SensorConfig::default() };
+        let mut a = Sensors::new(cfg);
+        let mut g = Gaussian::new(3);
+        let r = a.read(signals(0.0));
+        assert_eq!(r.surface_speed, 1.0);
+        assert_eq!(r.surface_torque.to_bits(), (2.0 + g.standard()).to_bits());
+    }
+}
