@@ -91,7 +91,7 @@ pub enum SimError {
     #[error(transparent)]
     Control(#[from] crate::control::ControlError),
     /// The run left its physical envelope (see `sim::setup::Envelope`): diverged.
-    #[error("diverged at t = {t} s ({quantity} = {value:e}, envelope {limit:e})")]
+    #[error("diverged at t = {t:.4} s ({quantity} = {value:e}, envelope {limit:e})")]
     Diverged {
         /// Time, s.
         t: f64,
