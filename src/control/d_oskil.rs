@@ -228,3 +228,20 @@ impl Controller for DOskil {
         Command { u, wob: Some(if wob.is_finite() { wob } else { ctx.wob }) }
     }
 }
+
+// Registration (see `control/registry.rs`; the kind's line is in `control/mod.rs`).
+impl super::ControllerKind for DOskilSpec {
+    const KIND: &'static str = "d-oskil";
+    const EXAMPLE: &'static str = "";
+    type Controller = DOskil;
+    fn validate(&self) -> Result<(), crate::error::ParamError> {
+        DOskilSpec::validate(self)
+    }
+    /// Speed reference and WOB actuator; the bit-speed sensor when `use_bit_speed`.
+    fn requires(&self) -> super::Requirements {
+        DOskilSpec::requires(self)
+    }
+    fn build(self, name: &str) -> DOskil {
+        DOskil::new(name, self)
+    }
+}

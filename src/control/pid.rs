@@ -299,3 +299,20 @@ impl Controller for Pid {
         Command::torque(u)
     }
 }
+
+// Registration (see `control/registry.rs`; the kind's line is in `control/mod.rs`).
+impl super::ControllerKind for PidSpec {
+    const KIND: &'static str = "pid";
+    const EXAMPLE: &'static str = "";
+    type Controller = Pid;
+    fn validate(&self) -> Result<(), crate::error::ParamError> {
+        PidSpec::validate(self)
+    }
+    /// Needs a speed reference.
+    fn requires(&self) -> super::Requirements {
+        super::Requirements { speed_ref: true, ..super::Requirements::default() }
+    }
+    fn build(self, name: &str) -> Pid {
+        Pid::new(name, self)
+    }
+}

@@ -192,3 +192,20 @@ impl Controller for SoftSpeed {
         Command::torque(u)
     }
 }
+
+// Registration (see `control/registry.rs`; the kind's line is in `control/mod.rs`).
+impl super::ControllerKind for SoftSpeedSpec {
+    const KIND: &'static str = "soft-speed";
+    const EXAMPLE: &'static str = "";
+    type Controller = SoftSpeed;
+    fn validate(&self) -> Result<(), crate::error::ParamError> {
+        SoftSpeedSpec::validate(self)
+    }
+    /// Needs a speed reference.
+    fn requires(&self) -> super::Requirements {
+        super::Requirements { speed_ref: true, ..super::Requirements::default() }
+    }
+    fn build(self, name: &str) -> SoftSpeed {
+        SoftSpeed::new(name, self)
+    }
+}

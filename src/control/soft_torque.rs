@@ -193,3 +193,20 @@ impl Controller for SoftTorque {
         Command::torque(u)
     }
 }
+
+// Registration (see `control/registry.rs`; the kind's line is in `control/mod.rs`).
+impl super::ControllerKind for SoftTorqueSpec {
+    const KIND: &'static str = "soft-torque";
+    const EXAMPLE: &'static str = "";
+    type Controller = SoftTorque;
+    fn validate(&self) -> Result<(), crate::error::ParamError> {
+        SoftTorqueSpec::validate(self)
+    }
+    /// Needs a speed reference.
+    fn requires(&self) -> super::Requirements {
+        super::Requirements { speed_ref: true, ..super::Requirements::default() }
+    }
+    fn build(self, name: &str) -> SoftTorque {
+        SoftTorque::new(name, self)
+    }
+}

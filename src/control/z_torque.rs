@@ -177,3 +177,20 @@ impl Controller for ZTorque {
         Command::torque(u)
     }
 }
+
+// Registration (see `control/registry.rs`; the kind's line is in `control/mod.rs`).
+impl super::ControllerKind for ZTorqueSpec {
+    const KIND: &'static str = "z-torque";
+    const EXAMPLE: &'static str = "";
+    type Controller = ZTorque;
+    fn validate(&self) -> Result<(), crate::error::ParamError> {
+        ZTorqueSpec::validate(self)
+    }
+    /// Needs a speed reference.
+    fn requires(&self) -> super::Requirements {
+        super::Requirements { speed_ref: true, ..super::Requirements::default() }
+    }
+    fn build(self, name: &str) -> ZTorque {
+        ZTorque::new(name, self)
+    }
+}

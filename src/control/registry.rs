@@ -1,0 +1,186 @@
+//! The controller registry: one list in `control/mod.rs` (one line per kind, written
+//! `module::Variant(SpecType)`) from which `controllers!` generates
+//!
+//! - `pub mod module;` for each kind,
+//! - the spec enum [`ControllerSpec`](super::ControllerSpec) (serde, internally tagged by
+//!   `kind`, kebab-case of the variant name; each spec type keeps its own
+//!   `deny_unknown_fields`),
+//! - `ControllerSpec::KINDS`, `kind()`, `validate()`, `requires()`, `build()`,
+//!   `example()` and a `From<SpecType>` per kind,
+//!
+//! all by dispatching to the spec type's [`ControllerKind`] impl, which the controller's
+//! own file carries next to the law (its registration block). The kind string is
+//! checked at compile time against the variant name, so the file and the list cannot
+//! disagree; `tests/registry.rs` checks that every registration block is listed.
+
+use serde::de::DeserializeOwned;
+
+use super::{Controller, Requirements};
+use crate::error::ParamError;
+
+/// A registered controller kind: the spec type of one `kind = "..."` and how it becomes a
+/// controller. Implemented in the controller's file (its registration block).
+pub trait ControllerKind: DeserializeOwned + Clone + Send + Sync + 'static {
+    /// The `kind` string as written in files; the kebab-case of the registry variant
+    /// (`ZTorque` -> `"z-torque"`, checked at compile time).
+    const KIND: &'static str;
+    /// A minimal valid body of a controller table of this kind, without the `kind` line
+    /// (TOML; empty when every field has a default). Used by `ControllerSpec::example`
+    /// and the registry tests.
+    const EXAMPLE: &'static str;
+    /// The controller this spec builds.
+    type Controller: Controller + 'static;
+    /// Checks the spec's values; the error key is the field name (dotted for sub-tables).
+    fn validate(&self) -> Result<(), ParamError>;
+    /// Signals the controller needs from the scenario (checked before the run).
+    fn requires(&self) -> Requirements;
+    /// Builds the controller, reported as `name`.
+    fn build(self, name: &str) -> Self::Controller;
+}
+
+/// True when `kind` is the kebab-case of the identifier `variant` as serde's
+/// `rename_all = "kebab-case"` writes it (`DOskil` -> `d-oskil`): a `-` before every
+/// upper-case letter but the first, everything lower-case.
+pub const fn is_kebab_of(variant: &str, kind: &str) -> bool {
+    let (v, k) = (variant.as_bytes(), kind.as_bytes());
+    let (mut i, mut j) = (0, 0);
+    while i < v.len() {
+        let c = v[i];
+        if c.is_ascii_uppercase() && i > 0 {
+            if j >= k.len() || k[j] != b'-' {
+                return false;
+            }
+            j += 1;
+        }
+        if j >= k.len() || k[j] != c.to_ascii_lowercase() {
+            return false;
+        }
+        i += 1;
+        j += 1;
+    }
+    j == k.len()
+}
+
+/// Generates the controller modules, [`ControllerSpec`](super::ControllerSpec) and its
+/// dispatch from one list of `module::Variant(SpecType)` lines (each with its doc
+/// comment). Invoked once, in `control/mod.rs`.
+macro_rules! controllers {
+    ($( $(#[$doc:meta])* $module:ident :: $variant:ident ( $spec:ident ) ),+ $(,)?) => {
+        $( pub mod $module; )+
+
+        /// Controller specification as written in a controller file or a scenario's
+        /// `[controller]` table: `kind = "..."` selects the variant (the registry list in
+        /// `control/mod.rs`).
+        #[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+        #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+        pub enum ControllerSpec {
+            $( $(#[$doc])* $variant($module::$spec), )+
+        }
+
+        $(
+            const _: () = assert!(
+                $crate::control::registry::is_kebab_of(
+                    stringify!($variant),
+                    <$module::$spec as $crate::control::registry::ControllerKind>::KIND,
+                ),
+                concat!(
+                    "ControllerKind::KIND of ",
+                    stringify!($module::$spec),
+                    " must be the kebab-case of the registry variant ",
+                    stringify!($variant)
+                )
+            );
+
+            impl From<$module::$spec> for ControllerSpec {
+                fn from(spec: $module::$spec) -> Self {
+                    ControllerSpec::$variant(spec)
+                }
+            }
+        )+
+
+        impl ControllerSpec {
+            /// The kinds known, as written in files, in registry order.
+            pub const KINDS: &'static [&'static str] =
+                &[$( <$module::$spec as $crate::control::registry::ControllerKind>::KIND ),+];
+
+            /// The `kind` string of this spec.
+            pub fn kind(&self) -> &'static str {
+                match self {
+                    $( ControllerSpec::$variant(_) =>
+                        <$module::$spec as $crate::control::registry::ControllerKind>::KIND, )+
+                }
+            }
+
+            /// Checks the spec's values; the error key is the field name.
+            pub fn validate(&self) -> Result<(), $crate::error::ParamError> {
+                match self {
+                    $( ControllerSpec::$variant(s) =>
+                        $crate::control::registry::ControllerKind::validate(s), )+
+                }
+            }
+
+            /// Signals this controller needs.
+            pub fn requires(&self) -> $crate::control::Requirements {
+                match self {
+                    $( ControllerSpec::$variant(s) =>
+                        $crate::control::registry::ControllerKind::requires(s), )+
+                }
+            }
+
+            /// Builds the controller. `name` is how it is reported.
+            pub fn build(&self, name: &str) -> Box<dyn $crate::control::Controller> {
+                match self {
+                    $( ControllerSpec::$variant(s) =>
+                        Box::new($crate::control::registry::ControllerKind::build(s.clone(), name)), )+
+                }
+            }
+
+            /// A minimal valid controller table of `kind` as TOML text (`kind = "..."` and
+            /// the kind's `EXAMPLE` body); None for an unknown kind.
+            pub fn example(kind: &str) -> Option<String> {
+                $(
+                    if kind == <$module::$spec as $crate::control::registry::ControllerKind>::KIND {
+                        let body = <$module::$spec as $crate::control::registry::ControllerKind>::EXAMPLE;
+                        return Some(format!("kind = \"{kind}\"\n{body}"));
+                    }
+                )+
+                None
+            }
+        }
+    };
+}
+pub(crate) use controllers;
+
+// Registration block of the MPC. It lives here rather than in `mpc/mod.rs` only because
+// that directory is edited separately at the moment; it belongs next to the law.
+impl ControllerKind for super::mpc::MpcSpec {
+    const KIND: &'static str = "mpc";
+    const EXAMPLE: &'static str = "";
+    type Controller = super::mpc::Mpc;
+    fn validate(&self) -> Result<(), ParamError> {
+        super::mpc::MpcSpec::validate(self)
+    }
+    fn requires(&self) -> Requirements {
+        super::mpc::MpcSpec::requires(self)
+    }
+    fn build(self, name: &str) -> super::mpc::Mpc {
+        super::mpc::Mpc::new(name, self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::is_kebab_of;
+
+    #[test]
+    fn kebab_case_matches_serde_rename_all() {
+        assert!(is_kebab_of("OpenLoop", "open-loop"));
+        assert!(is_kebab_of("DOskil", "d-oskil"));
+        assert!(is_kebab_of("Mpc", "mpc"));
+        assert!(!is_kebab_of("OpenLoop", "openloop"));
+        assert!(!is_kebab_of("OpenLoop", "open-loo"));
+        assert!(!is_kebab_of("OpenLoop", "open-loops"));
+        assert!(!is_kebab_of("Pid", "pid-"));
+        assert!(!is_kebab_of("ZTorque", "z_torque"));
+    }
+}
