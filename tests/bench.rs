@@ -43,21 +43,25 @@ fn temp_dir(tag: &str) -> PathBuf {
 }
 
 /// A controller kind whose minimal file (`kind = "..."` alone) parses and needs a
-/// signal the bare scenario lacks (speed reference or downhole sensor), if the crate
-/// has one yet.
-fn demanding_kind() -> Option<&'static str> {
-    ControllerSpec::KINDS.iter().copied().find(|k| {
+/// signal the bare scenario lacks (speed reference or downhole sensor), not the WOB
+/// actuator (which neither scenario has). The registry has several (pid, soft-torque,
+/// ...): finding none means `requires()` or the registry is broken, and fails.
+fn demanding_kind() -> &'static str {
+    let found = ControllerSpec::KINDS.iter().copied().find(|k| {
         controller_from_toml_str(&format!("kind = \"{k}\"\n"), "probe.toml")
             .map(|s| {
                 let r = s.requires();
                 (r.speed_ref || r.bit_speed) && !r.wob_actuator
             })
             .unwrap_or(false)
+    });
+    found.unwrap_or_else(|| {
+        panic!("no kind in {:?} needs a speed reference or a bit-speed sensor", ControllerSpec::KINDS)
     })
 }
 
-/// Two small scenarios and two (or three) controllers in `dir`.
-fn inputs(dir: &Path) -> (PathBuf, PathBuf, Option<&'static str>) {
+/// Two small scenarios and three controllers in `dir` (two open-loop, one demanding).
+fn inputs(dir: &Path) -> (PathBuf, PathBuf, &'static str) {
     let sd = dir.join("scenarios");
     let cd = dir.join("controllers");
     std::fs::create_dir_all(&sd).unwrap();
@@ -82,9 +86,7 @@ fn inputs(dir: &Path) -> (PathBuf, PathBuf, Option<&'static str>) {
     std::fs::write(cd.join("ol-7.4.toml"), "kind = \"open-loop\"\nu = 7.4\n").unwrap();
     std::fs::write(cd.join("ol-9.toml"), "kind = \"open-loop\"\nu = 9.0\n").unwrap();
     let demanding = demanding_kind();
-    if let Some(k) = demanding {
-        std::fs::write(cd.join("needs.toml"), format!("kind = \"{k}\"\n")).unwrap();
-    }
+    std::fs::write(cd.join("needs.toml"), format!("kind = \"{demanding}\"\n")).unwrap();
     (sd, cd, demanding)
 }
 
@@ -149,14 +151,14 @@ fn masked_md(path: &Path) -> String {
 #[test]
 fn bench_outputs_are_identical_for_one_and_two_jobs() {
     let dir = temp_dir("jobs");
-    let (sd, cd, demanding) = inputs(&dir);
+    let (sd, cd, _) = inputs(&dir);
     let (o1, o2) = (dir.join("out1"), dir.join("out2"));
     let r1 = bench(&cfg(&sd, &cd, &o1, 1)).unwrap();
     let r2 = bench(&cfg(&sd, &cd, &o2, 2)).unwrap();
     assert_eq!(r1.jobs, 1);
     assert_eq!(r2.jobs, 2);
     // + 1: the baseline row (each scenario's own [controller]).
-    let n_ctrl = 3 + usize::from(demanding.is_some());
+    let n_ctrl = 4;
     assert_eq!(r1.rows.len(), 2 * n_ctrl);
 
     assert_eq!(masked_json(&o1.join("benchmark.json")), masked_json(&o2.join("benchmark.json")));
@@ -174,7 +176,7 @@ fn bench_outputs_are_identical_for_one_and_two_jobs() {
 #[test]
 fn benchmark_json_has_contract_keys_and_matrix_order() {
     let dir = temp_dir("keys");
-    let (sd, cd, demanding) = inputs(&dir);
+    let (sd, cd, _) = inputs(&dir);
     let out = dir.join("out");
     bench(&cfg(&sd, &cd, &out, 2)).unwrap();
     let j: Value = serde_json::from_str(&std::fs::read_to_string(out.join("benchmark.json")).unwrap()).unwrap();
@@ -211,10 +213,7 @@ fn benchmark_json_has_contract_keys_and_matrix_order() {
         .iter()
         .map(|r| (r["scenario"].as_str().unwrap().to_string(), r["controller"].as_str().unwrap().to_string()))
         .collect();
-    let mut ctrls = vec!["baseline", "needs", "ol-7.4", "ol-9"];
-    if demanding.is_none() {
-        ctrls.remove(1);
-    }
+    let ctrls = ["baseline", "needs", "ol-7.4", "ol-9"];
     let want: Vec<(String, String)> = ["bare", "instrumented"]
         .iter()
         .flat_map(|s| ctrls.iter().map(move |c| (s.to_string(), c.to_string())))
@@ -242,15 +241,14 @@ fn benchmark_json_has_contract_keys_and_matrix_order() {
 #[test]
 fn unmet_requirements_give_na_rows_not_errors() {
     let dir = temp_dir("na");
-    let (sd, cd, demanding) = inputs(&dir);
-    let Some(kind) = demanding else {
-        eprintln!("no controller kind with requirements registered yet: n/a path not exercised");
-        return;
-    };
+    let (sd, cd, kind) = inputs(&dir);
     let out = dir.join("out");
     let rep = bench(&cfg(&sd, &cd, &out, 2)).unwrap();
     let row = rep.rows.iter().find(|r| r.scenario == "bare" && r.controller == "needs").unwrap();
     assert_eq!(row.outcome.status(), "n/a", "{kind} on a bare scenario");
+    // Not n/a across the board: the instrumented scenario has what it needs.
+    let row = rep.rows.iter().find(|r| r.scenario == "instrumented" && r.controller == "needs").unwrap();
+    assert_eq!(row.outcome.status(), "ok", "{kind} on the instrumented scenario");
     let j: Value = serde_json::from_str(&std::fs::read_to_string(out.join("benchmark.json")).unwrap()).unwrap();
     let r =
         j["rows"].as_array().unwrap().iter().find(|r| r["scenario"] == "bare" && r["controller"] == "needs").unwrap();

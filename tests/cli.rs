@@ -127,7 +127,31 @@ fn equilibrium_prints_the_corrected_equilibrium_and_verdict() {
     let s = String::from_utf8_lossy(&out.stdout);
     // Ω = 3.25/0.21 = 15.476190 rad/s, stable (Coulomb friction).
     assert!(s.contains("15.4761"), "{s}");
-    assert!(s.to_lowercase().contains("stable"), "{s}");
+    // The whole verdict line (`contains("stable")` would accept "unstable" too): with
+    // Coulomb friction d_r = d_b = 0 and (17) holds (a1 a2 - a3 > 0), both tests agree.
+    assert_eq!(verdicts(&s), ["stable (Routh-Hurwitz: stable, eigenvalues: stable)"], "{s}");
+    // Exponential law (9) at both ends: at the low-speed equilibrium the friction slope
+    // -gamma (T_s - T_c) e^(-gamma Omega) (-0.84 and -1.27 N·m·s/rad) outweighs c_r and
+    // c_b, so a1 < 0: unstable; at 12 rad/s the slope is ~1e-5: stable.
+    let out = bin().args(["equilibrium", repo("scenarios/lab-exp-speed12.toml").to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success());
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        verdicts(&s),
+        [
+            "unstable (Routh-Hurwitz: unstable, eigenvalues: unstable)",
+            "stable (Routh-Hurwitz: stable, eigenvalues: stable)"
+        ],
+        "{s}"
+    );
+}
+
+/// The `verdict = ...` values of `stickslip equilibrium`'s output, one per equilibrium.
+fn verdicts(out: &str) -> Vec<&str> {
+    out.lines()
+        .filter_map(|l| l.trim().strip_prefix("verdict"))
+        .map(|v| v.trim_start_matches([' ', '=']).trim())
+        .collect()
 }
 
 #[test]
