@@ -41,7 +41,7 @@ pub trait ControllerKind: DeserializeOwned + Clone + Send + Sync + 'static {
 /// True when `kind` is the kebab-case of the identifier `variant` as serde's
 /// `rename_all = "kebab-case"` writes it (`DOskil` -> `d-oskil`): a `-` before every
 /// upper-case letter but the first, everything lower-case.
-pub const fn is_kebab_of(variant: &str, kind: &str) -> bool {
+pub(crate) const fn is_kebab_of(variant: &str, kind: &str) -> bool {
     let (v, k) = (variant.as_bytes(), kind.as_bytes());
     let (mut i, mut j) = (0, 0);
     while i < v.len() {
