@@ -25,10 +25,29 @@ fn controller_override_changes_the_file_controller() {
     let s = repo("scenarios/lab-exp-speed12.toml");
     let f = repo("controllers/pid-soft.toml");
     let (s, f) = (s.to_str().unwrap(), f.to_str().unwrap());
-    let base = json_of(&run(&["run", s, "--controller", f, "--json", "--set", "sim.duration=40", "--set", "sim.window=[20,40]"]));
+    let base = json_of(&run(&[
+        "run",
+        s,
+        "--controller",
+        f,
+        "--json",
+        "--set",
+        "sim.duration=40",
+        "--set",
+        "sim.window=[20,40]",
+    ]));
     let over = json_of(&run(&[
-        "run", s, "--controller", f, "--json", "--set", "sim.duration=40", "--set", "sim.window=[20,40]",
-        "--set", "controller.bandwidth=5",
+        "run",
+        s,
+        "--controller",
+        f,
+        "--json",
+        "--set",
+        "sim.duration=40",
+        "--set",
+        "sim.window=[20,40]",
+        "--set",
+        "controller.bandwidth=5",
     ]));
     assert_eq!(base["controller"], "pid-soft");
     // The scenario override (duration) applies in both; the controller one changes the run.

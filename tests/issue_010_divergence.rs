@@ -11,7 +11,8 @@ fn diverging_loop_fails_with_exit_1_naming_the_quantity() {
     let dir = std::env::temp_dir().join(format!("stickslip-issue10-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let f = dir.join("soft-speed-old.toml");
-    std::fs::write(&f, "kind = \"soft-speed\"\nimpedance = 3.0\nfrequency = 1.0\ninertia_compensation = 0.9\n").unwrap();
+    std::fs::write(&f, "kind = \"soft-speed\"\nimpedance = 3.0\nfrequency = 1.0\ninertia_compensation = 0.9\n")
+        .unwrap();
     let s = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/field-exp-speed3.toml");
     let o = Command::new(env!("CARGO_BIN_EXE_stickslip"))
         .args(["run", s.to_str().unwrap(), "--controller", f.to_str().unwrap(), "--json"])
@@ -32,7 +33,8 @@ fn the_same_mismatch_with_the_true_inertia_known_does_not_diverge() {
     let dir = std::env::temp_dir().join(format!("stickslip-issue10b-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let f = dir.join("soft-speed-old.toml");
-    std::fs::write(&f, "kind = \"soft-speed\"\nimpedance = 3.0\nfrequency = 1.0\ninertia_compensation = 0.9\n").unwrap();
+    std::fs::write(&f, "kind = \"soft-speed\"\nimpedance = 3.0\nfrequency = 1.0\ninertia_compensation = 0.9\n")
+        .unwrap();
     let s = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/field-exp-speed3.toml");
     let o = Command::new(env!("CARGO_BIN_EXE_stickslip"))
         .args(["run", s.to_str().unwrap(), "--controller", f.to_str().unwrap(), "--json"])

@@ -7,7 +7,7 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 use stickslip::control::{ControllerFactory, ControllerSpec, NamedSpec, Requirements};
-use stickslip::runner::{self, Finished};
+use stickslip::engine::{self as runner, Finished};
 use stickslip::scenario::ScenarioSpec;
 use stickslip::sim::LoopOptions;
 
@@ -64,7 +64,7 @@ fn every_registered_kind_parses_validates_builds_resets_and_runs() {
         assert_eq!(named.requires(), req);
         let mut ctrl = named.build();
         assert_eq!(ctrl.name(), named.name());
-        let ctx = stickslip::sim::closed_loop::control_context(&scenario);
+        let ctx = stickslip::engine::control_context(&scenario);
         ctrl.reset(&ctx).unwrap_or_else(|e| panic!("{kind}: reset on {}: {e}", scenario.name));
 
         let fin = run_closed_loop(&scenario, &named);

@@ -243,14 +243,3 @@ registry::controllers! {
     /// WOB modulation on a bit-speed observer (Canudas-de-Wit et al. 2008).
     d_oskil::DOskil(DOskilSpec),
 }
-
-/// Something that can build a controller for a run: a registered kind with its spec, or a
-/// law defined outside the crate (see `examples/custom_controller.rs`).
-pub trait ControllerFactory: Send + Sync {
-    /// Reported name (file stem / user label).
-    fn name(&self) -> &str;
-    /// Signals the controller needs (checked before the run).
-    fn requires(&self) -> Requirements;
-    /// A fresh controller.
-    fn build(&self) -> Box<dyn Controller>;
-}

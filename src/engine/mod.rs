@@ -269,13 +269,7 @@ pub fn timed<T>(f: impl FnOnce() -> T) -> (T, f64) {
 
 /// A registered controller kind with the name it is reported under (a controller file
 /// and its stem).
-#[derive(Debug, Clone, PartialEq)]
-pub struct ControllerChoice {
-    /// Reported name.
-    pub name: String,
-    /// The spec.
-    pub spec: ControllerSpec,
-}
+pub use crate::control::NamedSpec as ControllerChoice;
 
 /// Runs one scenario with its own controller (`None`) or `choice`, on the calling
 /// thread: [`run_one`] with the status turned into a `Result` (a missing signal is an
