@@ -15,9 +15,9 @@ use std::sync::Arc;
 use stickslip::control::{
     Command, ControlContext, ControlError, Controller, ControllerFactory, Measurement, Requirements, Tick,
 };
+use stickslip::engine::ControllerSource;
 use stickslip::engine::Silent;
 use stickslip::report::bench::{run_matrix, BenchInputs, Outcome};
-use stickslip::engine::ControllerSource;
 use stickslip::scenario::{load_controller, ScenarioSpec};
 
 /// The law's state.

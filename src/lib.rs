@@ -13,7 +13,24 @@
 //! Coulomb (5), quotient (8) or exponential (9); at the bit T_s = mu_s·Wob·R_b and
 //! T_c = mu_c·Wob·R_b. Each inertia is stuck (w = 0 exactly, friction balancing the
 //! external torque (6)), or slipping forward/backward; switches are located as events
-//! ([`sim::events`]) on the dense output of an adaptive DOPRI5 ([`sim::integrator`]).
+//! on the dense output of an adaptive DOPRI5 ([`sim::EventSolver`]).
+//!
+//! ## Layout
+//! Each layer imports only those below it (no cycle):
+//! ```text
+//! main.rs     CLI: parse, call the library, print; progress bars are engine observers
+//! report/     benchmark.md/.csv/.json, paper.md, plots (one verdict enum, one plot stack)
+//! analysis/   stability maps (Routh-Hurwitz (17)), sweeps (through the engine), modes
+//! engine/     Job = scenario + controller source -> run_many -> RunStatus; the one column model
+//! spec/       scenario and controller files -> validated specs (serde); --set overrides
+//! metrics.rs  every metric over the window
+//! sim/        plant solvers (event-driven, fixed-step Karnopp), THE closed loop, sensors,
+//!             actuators, the plain SimSetup; knows no file format
+//! control/    Controller trait, registry (a kind = one file + one line), controllers
+//! plant/      physics: parameters, friction laws (5), (8), (9), model (4), linear analysis (11)-(17)
+//! error.rs, io.rs  error types, atomic output files
+//! ```
+//! [`prelude`] re-exports what a script or an outside controller needs.
 //!
 //! ## Example
 //! ```
@@ -39,8 +56,23 @@ pub mod analysis;
 pub mod control;
 pub mod engine;
 pub mod error;
+pub mod io;
 pub mod metrics;
 pub mod plant;
 pub mod report;
 pub mod scenario;
 pub mod sim;
+
+/// What a script or a controller written outside the crate needs, in one import.
+pub mod prelude {
+    pub use crate::control::{
+        Command, ControlContext, ControlError, Controller, ControllerDiagnostics, ControllerFactory, ControllerSpec,
+        Measurement, NamedSpec, Requirements, Tick,
+    };
+    pub use crate::engine::{
+        run_many, run_one, ControllerSource, EngineOptions, Finished, Job, Observer, RunStatus, RunSummary, Silent,
+    };
+    pub use crate::error::{Error, InputError, SimError};
+    pub use crate::scenario::{load_controller, load_controller_with, ScenarioSpec};
+    pub use crate::sim::LoopOptions;
+}

@@ -27,11 +27,11 @@ use rayon::prelude::*;
 
 use super::{push_num, AnalysisError, Frame, GridAxis};
 use crate::error::InputError;
+use crate::io::write_atomic;
 use crate::plant::linear::{
     critical_wob, slip_jacobian, CharPoly, LinearError, Stability, StabilityCheck, MARGINAL_REL_TOL,
 };
 use crate::plant::{BitFriction, Friction, PlantParams, SlipLaw};
-use crate::report::write_atomic;
 use crate::scenario::ScenarioSpec;
 
 /// CSV header of a stability map (a user contract).

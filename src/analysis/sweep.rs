@@ -16,15 +16,14 @@
 //!
 //! # Output (CSV)
 //! Columns: `point` (0-based index in the full grid, row-major, first key slowest),
-//! one column per grid key (its value), `status` (`ok` or `failed`), every field of
-//! the run summary ([`crate::report::RunSummary`], flattened, in declaration order:
-//! `scenario`, `controller`, the metrics, solver counts, ...; `None` -> empty;
-//! non-finite -> `inf`/`NaN`; `warnings` joined by ` | `), and `error` last (the
-//! [`crate::error::SimError`] text of a failed run, empty otherwise). A failed run is a
-//! row with `status = failed` and empty metric cells, not an abort.
+//! one column per grid key (its value), `status` (`ok` or `failed`), the result columns
+//! of the engine's one column model ([`sweep_columns`]: `scenario`, `controller`, the
+//! metrics, solver counts, ...; `None` -> empty; non-finite -> `inf`/`NaN`; `warnings`
+//! joined by `; `), and `error` last (the error text of a failed run, empty otherwise).
+//! A failed run is a row with `status = failed` and empty metric cells, not an abort.
 //!
-//! The wall-clock columns of the summary (`wall_seconds`, `update_time_median_us`,
-//! `update_time_p99_us`, `update_time_max_us`, see [`TIMING_COLUMNS`]) are **omitted**:
+//! The timing columns of the model (`wall_seconds`, `update_time_median_us`,
+//! `update_time_p99_us`, `update_time_max_us`) are **omitted**:
 //! they vary between runs and machines, and without them the CSV is a pure function of
 //! the inputs, identical whatever the thread count, and merged shards are byte-identical
 //! to the unsharded run. (Controller updates are not timed in sweeps.)
@@ -48,8 +47,8 @@ use crate::engine::{
     self, Column, ControllerSource, EngineOptions, Job, Observer, RowView, RunStatus, StatusView, COLUMNS,
 };
 use crate::error::InputError;
+use crate::io::write_atomic;
 use crate::plant::linear::{critical_wob, SlipModel};
-use crate::report::write_atomic;
 use crate::scenario::{self, ScenarioSpec, SET_ORIGIN};
 use crate::sim::LoopOptions;
 

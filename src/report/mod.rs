@@ -6,13 +6,10 @@ pub mod bench;
 pub mod paper;
 pub mod plot;
 
-use std::io::Write;
-use std::path::Path;
-
-use crate::error::Error;
 use crate::sim::Trace;
 
 pub use crate::engine::RunSummary;
+pub use crate::io::write_atomic;
 
 impl RunSummary {
     /// A readable summary table.
@@ -53,25 +50,6 @@ impl RunSummary {
         line("wall_seconds", format!("{:.6}", self.wall_seconds));
         s
     }
-}
-
-/// Writes `contents` to `path` atomically (temporary file in the same directory, then rename).
-pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), Error> {
-    let io = |e: std::io::Error| Error::Io { path: path.display().to_string(), source: e };
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(io)?;
-    let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    let res = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(contents)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if res.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    res.map_err(io)
 }
 
 /// The time-series CSV of DESIGN.md: `t,phi_r,w_r,phi_b,w_b,u,string_torque,mode_r,mode_b`

@@ -350,3 +350,29 @@ mod tests {
         assert!(worst_dense < 1e-8, "{worst_dense}");
     }
 }
+
+#[cfg(test)]
+mod regression_tiny_landing_step {
+    //! Regression: a step cut to ~1e-15 s to land on a stop a few ulps away must not
+    //! become the proposal for the next step (it then fell below h_min:
+    //! "step size underflow at t = 0.05 s").
+    use super::*;
+
+    struct Decay;
+    impl Rhs<1> for Decay {
+        fn eval(&self, y: &[f64; 1], dy: &mut [f64; 1]) {
+            dy[0] = -y[0];
+        }
+    }
+
+    #[test]
+    fn a_step_cut_to_a_tiny_limit_does_not_shrink_the_next_proposal() {
+        let mut integ = Dopri5::new(Settings::default());
+        let (y, k1) = ([1.0], [-1.0]);
+        let s = integ.step(&Decay, 0.0, &y, &k1, 1.0).unwrap();
+        let before = integ.h_next.unwrap();
+        let s2 = integ.step(&Decay, s.t1(), &s.y1, &s.f1, 1e-15).unwrap();
+        assert_eq!(s2.h, 1e-15);
+        assert!(integ.h_next.unwrap() >= before, "{} < {before}", integ.h_next.unwrap());
+    }
+}

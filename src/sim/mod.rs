@@ -3,8 +3,8 @@
 
 pub mod actuators;
 pub mod closed_loop;
-pub mod events;
-pub mod integrator;
+pub(crate) mod events;
+pub(crate) mod integrator;
 pub mod noise;
 pub mod sensors;
 pub mod setup;
@@ -12,6 +12,7 @@ pub mod solver;
 pub mod trace;
 
 pub use closed_loop::{run, run_with, Diagnostics, LoopOptions, RunOutput};
+pub use integrator::Settings;
 pub use setup::{Envelope, Schedule, ScheduleStep, SimSetup, SolverSetup, Timing};
 pub use solver::{EventSolver, FixedStepSolver, PlantSolver, SolverStats, Stop};
 pub use trace::{Row, Trace};
