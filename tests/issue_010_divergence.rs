@@ -6,9 +6,10 @@
 use std::path::Path;
 use std::process::Command;
 
-#[test]
-fn diverging_loop_fails_with_exit_1_naming_the_quantity() {
-    let dir = std::env::temp_dir().join(format!("stickslip-issue10-{}", std::process::id()));
+/// Runs field-exp-speed3 with the true J_r = 1900, the controller told `nominal_j_r`,
+/// and the former soft-speed defaults.
+fn run_mismatch(nominal_j_r: &str, tag: &str) -> std::process::Output {
+    let dir = std::env::temp_dir().join(format!("stickslip-issue10-{tag}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let f = dir.join("soft-speed-old.toml");
     std::fs::write(&f, "kind = \"soft-speed\"\nimpedance = 3.0\nfrequency = 1.0\ninertia_compensation = 0.9\n")
@@ -16,31 +17,26 @@ fn diverging_loop_fails_with_exit_1_naming_the_quantity() {
     let s = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/field-exp-speed3.toml");
     let o = Command::new(env!("CARGO_BIN_EXE_stickslip"))
         .args(["run", s.to_str().unwrap(), "--controller", f.to_str().unwrap(), "--json"])
-        .args(["--set", "plant.J_r=1900", "--set", "nominal.J_r=2122"])
+        .args(["--set", "plant.J_r=1900", "--set", &format!("nominal.J_r={nominal_j_r}")])
         .output()
         .unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    o
+}
+
+#[test]
+fn diverging_loop_fails_with_exit_1_naming_the_quantity() {
+    let o = run_mismatch("2122", "a");
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "stdout {}\nstderr {err}", String::from_utf8_lossy(&o.stdout));
     assert!(o.stdout.is_empty(), "a failed run prints no result");
     assert!(err.contains("diverged at t = "), "{err}");
     assert!(err.contains("torque") || err.contains("speed"), "{err}");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn the_same_mismatch_with_the_true_inertia_known_does_not_diverge() {
     // Control: with nominal = true J_r the same controller runs to the end.
-    let dir = std::env::temp_dir().join(format!("stickslip-issue10b-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let f = dir.join("soft-speed-old.toml");
-    std::fs::write(&f, "kind = \"soft-speed\"\nimpedance = 3.0\nfrequency = 1.0\ninertia_compensation = 0.9\n")
-        .unwrap();
-    let s = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/field-exp-speed3.toml");
-    let o = Command::new(env!("CARGO_BIN_EXE_stickslip"))
-        .args(["run", s.to_str().unwrap(), "--controller", f.to_str().unwrap(), "--json"])
-        .args(["--set", "plant.J_r=1900", "--set", "nominal.J_r=1900"])
-        .output()
-        .unwrap();
+    let o = run_mismatch("1900", "b");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let _ = std::fs::remove_dir_all(&dir);
 }
