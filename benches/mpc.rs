@@ -18,7 +18,7 @@ use std::time::Instant;
 use criterion::{black_box, Criterion};
 use stickslip::control::mpc::Mpc;
 use stickslip::control::{ControlContext, Controller, Measurement, Tick};
-use stickslip::scenario::{load_controller, ScenarioSpec};
+use stickslip::spec::{load_controller, ScenarioSpec};
 use stickslip::sim::{self, LoopOptions};
 
 /// Records every (tick, measurement) the controller sees in a closed-loop run.

@@ -7,7 +7,7 @@
 use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use stickslip::scenario::ScenarioSpec;
+use stickslip::spec::ScenarioSpec;
 use stickslip::sim::{self, LoopOptions};
 
 fn load(sets: &[&str]) -> ScenarioSpec {

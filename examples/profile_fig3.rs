@@ -1,7 +1,7 @@
 //! Profiling probe: runs paper-fig3-u7.4 over 100 s N times (for callgrind/perf):
 //! `cargo run --release --example profile_fig3 -- 100 sim.rtol=1e-8`.
 use std::path::Path;
-use stickslip::scenario::ScenarioSpec;
+use stickslip::spec::ScenarioSpec;
 use stickslip::sim::{self, LoopOptions};
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();

@@ -31,6 +31,28 @@ impl ParamError {
     }
 }
 
+/// What kind of bad input an [`InputError`] reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum InputErrorKind {
+    /// The file cannot be read.
+    Io,
+    /// Not valid TOML (the line is the parser's).
+    Syntax,
+    /// A key the schema does not have; the message lists the allowed keys.
+    UnknownKey,
+    /// A required key or table is absent.
+    MissingKey,
+    /// A value of the wrong type (a string where a number belongs, ...).
+    WrongType,
+    /// A number outside its physical range, or not finite.
+    OutOfRange,
+    /// Any other rule (a choice not among the allowed values, a cross-field rule).
+    #[default]
+    BadValue,
+    /// A malformed `--set KEY=VALUE` argument.
+    Override,
+}
+
 /// Bad input: a file that cannot be read, parsed or validated. Exit code 2.
 #[derive(Debug, Clone, PartialEq, Error)]
 #[error("{file}: {}{message}", key.as_ref().map(|k| format!("key `{k}`{}: ", line.map(|l| format!(" (line {l})")).unwrap_or_default())).unwrap_or_default())]
@@ -43,16 +65,23 @@ pub struct InputError {
     pub line: Option<usize>,
     /// What is wrong and what is allowed.
     pub message: String,
+    /// The kind of problem (for programs; the message says it in words).
+    pub kind: InputErrorKind,
 }
 
 impl InputError {
-    /// An error tied to a key.
+    /// An error tied to a key (kind [`InputErrorKind::BadValue`]; see [`InputError::with_kind`]).
     pub fn key(file: impl Into<String>, key: impl Into<String>, message: impl Into<String>) -> Self {
-        Self { file: file.into(), key: Some(key.into()), line: None, message: message.into() }
+        Self { file: file.into(), key: Some(key.into()), line: None, message: message.into(), kind: Default::default() }
     }
-    /// An error not tied to one key.
+    /// An error not tied to one key (kind [`InputErrorKind::BadValue`]).
     pub fn file(file: impl Into<String>, message: impl Into<String>) -> Self {
-        Self { file: file.into(), key: None, line: None, message: message.into() }
+        Self { file: file.into(), key: None, line: None, message: message.into(), kind: Default::default() }
+    }
+    /// The same error with `kind`.
+    pub fn with_kind(mut self, kind: InputErrorKind) -> Self {
+        self.kind = kind;
+        self
     }
 }
 

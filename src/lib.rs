@@ -18,7 +18,7 @@
 //! ## Example
 //! ```
 //! use stickslip::runner;
-//! use stickslip::scenario::ScenarioSpec;
+//! use stickslip::spec::ScenarioSpec;
 //! use stickslip::sim::LoopOptions;
 //!
 //! let text = std::fs::read_to_string("scenarios/paper-fig3-u7.4.toml").unwrap();
@@ -42,5 +42,5 @@ pub mod metrics;
 pub mod plant;
 pub mod report;
 pub mod runner;
-pub mod scenario;
+pub mod spec;
 pub mod sim;

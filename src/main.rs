@@ -13,7 +13,7 @@ use stickslip::report::bench::{self, BenchConfig};
 use stickslip::report::paper::{self, PaperConfig};
 use stickslip::report::{self, write_atomic};
 use stickslip::runner::{self, ControllerChoice};
-use stickslip::scenario::{load_controller, ScenarioSpec};
+use stickslip::spec::{load_controller, ScenarioSpec};
 use stickslip::sim::LoopOptions;
 
 #[derive(Parser)]

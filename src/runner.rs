@@ -5,7 +5,7 @@ use crate::control::ControllerSpec;
 use crate::error::{Error, InputError};
 use crate::metrics;
 use crate::report::RunSummary;
-use crate::scenario::ScenarioSpec;
+use crate::spec::ScenarioSpec;
 use crate::sim::{self, LoopOptions, RunOutput};
 
 /// The controller a run uses and the name it is reported under.

@@ -5,7 +5,7 @@
 //! returns Ok only for a scenario that passes every validation rule.
 
 use proptest::prelude::*;
-use stickslip::scenario::ScenarioSpec;
+use stickslip::spec::ScenarioSpec;
 use toml::{Table, Value};
 
 const FILE: &str = "prop.toml";

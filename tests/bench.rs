@@ -8,7 +8,7 @@ use stickslip::control::ControllerSpec;
 use stickslip::error::Error;
 use stickslip::report::bench::{self, bench, BenchConfig, TIMING_KEYS};
 use stickslip::report::plot::{self, HeatGrid, Series};
-use stickslip::scenario::controller_from_toml_str;
+use stickslip::spec::controller_from_toml_str;
 use stickslip::sim::Trace;
 
 const LAB: &str = r#"

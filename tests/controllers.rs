@@ -10,7 +10,7 @@ use stickslip::control::z_torque::{ZTorque, ZTorqueSpec};
 use stickslip::control::{ControlContext, Controller, ControllerSpec, Measurement, Tick};
 use stickslip::plant::PlantParams;
 use stickslip::runner::{self, ControllerChoice};
-use stickslip::scenario::{controller_from_toml_str, load_controller, ScenarioSpec};
+use stickslip::spec::{controller_from_toml_str, load_controller, ScenarioSpec};
 use stickslip::sim::LoopOptions;
 
 const TS: f64 = 0.01;

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use stickslip::control::d_oskil::{DOskil, DOskilSpec};
 use stickslip::control::{Controller, ControllerSpec};
-use stickslip::scenario::{controller_from_toml_str, ScenarioSpec};
+use stickslip::spec::{controller_from_toml_str, ScenarioSpec};
 use stickslip::sim::{self, LoopOptions};
 
 const FILE: &str = include_str!("../controllers/d-oskil.toml");

@@ -7,7 +7,7 @@ use stickslip::control::mpc::model::{PredictionModel, WB};
 use stickslip::control::mpc::{Mpc, MpcSpec};
 use stickslip::control::{ControlContext, Controller, ControllerSpec};
 use stickslip::plant::PlantParams;
-use stickslip::scenario::{controller_from_toml_str, ScenarioSpec};
+use stickslip::spec::{controller_from_toml_str, ScenarioSpec};
 use stickslip::sim::noise::Gaussian;
 use stickslip::sim::{self, LoopOptions, RunOutput};
 

@@ -14,7 +14,7 @@ use std::time::Instant;
 use clarabel::solver::SolverStatus;
 use stickslip::control::mpc::{Mpc, MpcSpec};
 use stickslip::control::{ControlContext, Controller, ControllerSpec};
-use stickslip::scenario::{controller_from_toml_str, ScenarioSpec};
+use stickslip::spec::{controller_from_toml_str, ScenarioSpec};
 use stickslip::sim::closed_loop::control_context;
 use stickslip::sim::{self, LoopOptions};
 

@@ -7,7 +7,7 @@ use approx::assert_relative_eq;
 use stickslip::control::ControllerSpec;
 use stickslip::error::InputError;
 use stickslip::plant::SlipLaw;
-use stickslip::scenario::{load_controller, ScenarioSpec, SolverKind};
+use stickslip::spec::{load_controller, ScenarioSpec, SolverKind};
 
 const FILE: &str = "scenarios/contract-lab.toml";
 
@@ -325,13 +325,13 @@ fn bad_operation_steps() {
 fn unknown_key_at_any_level_names_key_and_line() {
     // the contract's own negative check: J_rx instead of J_r
     let text = edit("J_r", "J_rx = 0.518");
-    let e = bad(load(&text, &[]), "plant.J_rx", "allowed keys: J_r, J_b, k, c, c_r, c_b, k_m");
+    let e = bad(load(&text, &[]), "plant.J_rx", "allowed keys: model, J_r, J_b, k, c, c_r, c_b, k_m");
     assert_eq!(e.line, Some(line_of(&text, "J_rx")));
     let text = format!("nme = 1\n{CONTRACT}");
     let e = bad(load(&text, &[]), "nme", "unknown key");
     assert_eq!(e.line, Some(1));
     let text = CONTRACT.replace("[controller]", "[controller]\ngain = 3");
-    let e = bad(load(&text, &[]), "controller.gain", "allowed keys: kind, u");
+    let e = bad(load(&text, &[]), "controller.gain", "unknown key `gain` for kind `open-loop`, allowed: u");
     assert_eq!(e.line, Some(line_of(&text, "gain")));
     let text = CONTRACT.replace("R_b = 0.1", "R_b = 0.1\nradius = 0.1");
     bad(load(&text, &[]), "friction.bit.radius", "unknown key");
@@ -369,7 +369,7 @@ fn wrong_types() {
     bad(load(&edit("window", "window = [30, \"end\"]"), &[]), "sim.window", "expected a number");
     bad(load(&edit("solver", "solver = true"), &[]), "sim.solver", "expected a string");
     bad(load(&edit("wob", "wob = [1]"), &[]), "operation.wob", "expected a number");
-    let e = bad(load(&edit("u = 7.4", "u = \"seven\""), &[]), "controller.u", "invalid type");
+    let e = bad(load(&edit("u = 7.4", "u = \"seven\""), &[]), "controller.u", "expected a number, found a string");
     assert_eq!(e.line, Some(line_of(CONTRACT, "u = 7.4")));
     bad(load(&edit("kind", "kind = 3"), &[]), "controller.kind", "open-loop");
     let text = CONTRACT.replace("[plant]", "plant = 3\n[plantx]");
@@ -449,7 +449,7 @@ fn sensor_and_actuator_rules() {
     bad(load(&with("[sensors]\nbit_speed = { delay = -1 }\n"), &[]), "sensors.bit_speed.delay", ">= 0");
     bad(load(&with("[sensors]\nbit_speed = { noise_std = -1 }\n"), &[]), "sensors.bit_speed.noise_std", ">= 0");
     bad(load(&with("[sensors]\nsurface_torque_noise_std = -1\n"), &[]), "sensors.surface_torque_noise_std", ">= 0");
-    bad(load(&with("[sensors]\nbit_speed = 3\n"), &[]), "sensors.bit_speed", "must be a table");
+    bad(load(&with("[sensors]\nbit_speed = 3\n"), &[]), "sensors.bit_speed", "expected a table");
     let act = |body: &str| with(&format!("[actuators.wob]\n{body}\n"));
     bad(
         load(&act("time_constant = 0\nrate_limit = 1\nmin = 10\nmax = 200"), &[]),
@@ -479,7 +479,7 @@ fn controller_errors_list_kinds_and_name_fields() {
     bad(load(&edit("u = 7.4", "u = nan"), &[]), "controller.u", "finite");
     bad(load(&edit("u = 7.4", "u = -inf"), &[]), "controller.u", "finite");
     let text = format!("controller = 3\n{}", CONTRACT.split("[controller]").next().unwrap());
-    bad(load(&text, &[]), "controller", "must be a table");
+    bad(load(&text, &[]), "controller", "expected a table");
     // Negative u is a valid open-loop command (reverse torque): accepted.
     assert!(load(&edit("u = 7.4", "u = -1"), &[]).is_ok());
 }
@@ -562,7 +562,7 @@ fn shipped_scenario_and_controller_files_load() {
 
 #[test]
 fn controller_file_overrides() {
-    use stickslip::scenario::{controller_from_toml_str_with, split_controller_overrides};
+    use stickslip::spec::{controller_from_toml_str_with, split_controller_overrides};
     let sets: Vec<String> =
         ["operation.wob=50", "controller.u=9", " controller.u=9.5"].iter().map(|s| s.to_string()).collect();
     let (scen, ctrl) = split_controller_overrides(&sets);
@@ -646,7 +646,7 @@ fn bad_nominal_values_are_rejected_with_the_key() {
     bad(load(&with("T_c_r = 0.5"), &[]), "nominal.T_c_r", ">= T_c");
     bad(load(&with("T_s_r = 0.01"), &[]), "nominal.T_s_r", ">= T_c");
     bad(load(&with("T_c_r = -1"), &[]), "nominal.T_c_r", ">= 0");
-    bad(load(&format!("nominal = 3\n{CONTRACT}"), &[]), "nominal", "must be a table");
+    bad(load(&format!("nominal = 3\n{CONTRACT}"), &[]), "nominal", "expected a table");
     // The line is known for keys in the file.
     let text = with("k = -2");
     let e = load(&text, &[]).unwrap_err();

@@ -32,7 +32,7 @@ use crate::plant::linear::{
 };
 use crate::plant::{BitFriction, Friction, PlantParams, SlipLaw};
 use crate::report::write_atomic;
-use crate::scenario::ScenarioSpec;
+use crate::spec::ScenarioSpec;
 
 /// CSV header of a stability map (a user contract).
 pub const STABILITY_CSV_HEADER: &str = "omega,wob,stable,a1,a2,a3,max_real_eigenvalue";

@@ -51,7 +51,7 @@ use crate::error::{Error, InputError};
 use crate::plant::linear::{critical_wob, SlipModel};
 use crate::report::{write_atomic, RunSummary};
 use crate::runner::{self, ControllerChoice};
-use crate::scenario::{self, ScenarioSpec, SET_ORIGIN};
+use crate::spec::{self, ScenarioSpec, SET_ORIGIN};
 use crate::sim::LoopOptions;
 
 /// Run-summary fields omitted from sweep CSVs (wall-clock dependent).
@@ -173,7 +173,7 @@ impl Builder {
                 let text = toml::to_string(&t).map_err(|e| {
                     InputError::key(GRID_ORIGIN, "controller", format!("cannot write the controller table: {e}"))
                 })?;
-                let spec: ControllerSpec = scenario::controller_from_toml_str(&text, file).map_err(|mut e| {
+                let spec: ControllerSpec = spec::controller_from_toml_str(&text, file).map_err(|mut e| {
                     if let Some(k) = &e.key {
                         if self.axes.iter().any(|a| a.key.strip_prefix("controller.") == Some(k.as_str())) {
                             e.file = GRID_ORIGIN.into();
@@ -253,7 +253,7 @@ pub fn sweep(
     let controller = match controller {
         None => None,
         Some(p) => {
-            let (stem, _) = scenario::load_controller(p)?;
+            let (stem, _) = spec::load_controller(p)?;
             let cfile = p.display().to_string();
             let ctext = std::fs::read_to_string(p)
                 .map_err(|e| InputError::file(cfile.clone(), format!("cannot read controller file: {e}")))?;

@@ -40,7 +40,7 @@ use super::{write_atomic, RunSummary};
 use crate::error::{Error, InputError};
 use crate::metrics::SUPPRESSION_SSI;
 use crate::runner::{self, ControllerChoice};
-use crate::scenario::{load_controller, ScenarioSpec};
+use crate::spec::{load_controller, ScenarioSpec};
 use crate::sim::{LoopOptions, Trace};
 
 /// Default scenario directory.

@@ -18,7 +18,7 @@ use crate::plant::linear::{critical_wob, SlipModel};
 use crate::report::plot::{line_plot, palette, Series};
 use crate::report::write_atomic;
 use crate::runner;
-use crate::scenario::ScenarioSpec;
+use crate::spec::ScenarioSpec;
 use crate::sim::{LoopOptions, Trace};
 
 /// Where the report reads from and writes to.

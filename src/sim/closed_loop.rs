@@ -17,7 +17,7 @@ use crate::control::{Command, ControlContext, Controller, Measurement, Tick};
 use crate::error::SimError;
 use crate::plant::drillstring::ix;
 use crate::plant::{HeldInput, NY};
-use crate::scenario::{ScenarioSpec, SolverKind};
+use crate::spec::{ScenarioSpec, SolverKind};
 
 /// Options of a run that are not part of the scenario.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use stickslip::runner::{self, Finished};
-use stickslip::scenario::ScenarioSpec;
+use stickslip::spec::ScenarioSpec;
 use stickslip::sim::LoopOptions;
 
 /// Loads a scenario file of the repository with overrides.

@@ -1,0 +1,344 @@
+//! The serde schema of the tables whose shape differs from the typed spec (the top
+//! level, `[sim]`, `[plant]`, `[friction.*]`, `[initial]`), and their conversion into
+//! [`ScenarioSpec`]. Tables with the typed spec's shape are deserialised directly into
+//! the types of [`super::types`].
+
+use serde::de::DeserializeOwned;
+use serde::Deserialize;
+
+use super::de::{found_of, names_of};
+use super::types::{
+    broken, ActuatorLimits, NominalSpec, OperationSpec, SensorSpec, SimSpec, SolverKind, StringSpec, WobActuatorSpec,
+    DEFAULT_ATOL, DEFAULT_RTOL,
+};
+use super::ScenarioSpec;
+use crate::control::ControllerSpec;
+use crate::error::{InputError, InputErrorKind};
+use crate::plant::friction::DEFAULT_D_V;
+use crate::plant::{BitFriction, Friction, PlantParams, SlipLaw};
+
+/// A scenario file. Required tables are `Option` here so that a missing one is reported
+/// with its keys ([`required`]).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ScenarioFile {
+    /// `name` (required, non-empty).
+    name: String,
+    /// `description`, default "".
+    #[serde(default)]
+    description: String,
+    sim: Option<SimFile>,
+    plant: Option<PlantFile>,
+    /// `[string]`, only with `plant.model = "string"` (required then).
+    #[serde(default)]
+    string: Option<StringSpec>,
+    friction: Option<FrictionFile>,
+    operation: Option<OperationSpec>,
+    /// `[sensors]`, default: no bit-speed sensor, no noise, no bias.
+    #[serde(default)]
+    sensors: SensorSpec,
+    /// `[actuators]`, default: none.
+    #[serde(default)]
+    actuators: ActuatorsFile,
+    /// `[controller]`, the default controller (required).
+    controller: Option<ControllerSpec>,
+    /// `[initial]`, default rest with no twist.
+    #[serde(default)]
+    initial: InitialFile,
+    /// `[nominal]`, default: the controller is told the true plant.
+    #[serde(default)]
+    nominal: NominalSpec,
+}
+
+/// `[sim]`; see [`SimSpec`] for the rules.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SimFile {
+    duration: f64,
+    sample_time: f64,
+    /// Default [0, duration].
+    #[serde(default)]
+    window: Option<toml::Value>,
+    /// Default event.
+    #[serde(default)]
+    solver: SolverKind,
+    /// Default none (required by fixed-step).
+    #[serde(default)]
+    step: Option<f64>,
+    #[serde(default = "default_rtol")]
+    rtol: f64,
+    #[serde(default = "default_atol")]
+    atol: f64,
+}
+
+fn default_rtol() -> f64 {
+    DEFAULT_RTOL
+}
+fn default_atol() -> f64 {
+    DEFAULT_ATOL
+}
+fn one() -> f64 {
+    1.0
+}
+fn default_d_v() -> f64 {
+    DEFAULT_D_V
+}
+
+/// `plant.model`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+enum PlantModel {
+    /// The paper's 2-DOF model (4) (default).
+    #[default]
+    TwoInertia,
+    /// The n-element string of `[string]`.
+    String,
+}
+
+/// `[plant]`: the model, inertias, couplings, motor constant and top-drive rating.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(non_snake_case)]
+struct PlantFile {
+    #[serde(default)]
+    model: PlantModel,
+    J_r: f64,
+    J_b: f64,
+    /// Required with two-inertia, not allowed with string (follows from `[string]`).
+    #[serde(default)]
+    k: Option<f64>,
+    /// As `k`.
+    #[serde(default)]
+    c: Option<f64>,
+    c_r: f64,
+    c_b: f64,
+    /// Default 1.
+    #[serde(default = "one")]
+    k_m: f64,
+    /// Default none (-inf).
+    #[serde(default)]
+    u_min: Option<f64>,
+    /// Default none (+inf).
+    #[serde(default)]
+    u_max: Option<f64>,
+    /// Default none (+inf).
+    #[serde(default)]
+    du_max: Option<f64>,
+}
+
+/// `law` of a friction table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+enum LawName {
+    /// Coulomb (5).
+    Coulomb,
+    /// Quotient (8), needs gamma.
+    Quotient,
+    /// Exponential (9), needs gamma.
+    Exponential,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FrictionFile {
+    rotary: Option<RotaryFile>,
+    bit: Option<BitFile>,
+}
+
+/// `[friction.rotary]`: torques, N·m.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(non_snake_case)]
+struct RotaryFile {
+    law: Option<LawName>,
+    T_s: f64,
+    T_c: f64,
+    /// Only (and required) with quotient / exponential.
+    #[serde(default)]
+    gamma: Option<f64>,
+    /// Default [`DEFAULT_D_V`].
+    #[serde(default = "default_d_v")]
+    D_v: f64,
+}
+
+/// `[friction.bit]`: coefficients; the torques follow from the WOB.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(non_snake_case)]
+struct BitFile {
+    law: Option<LawName>,
+    mu_s: f64,
+    mu_c: f64,
+    R_b: f64,
+    #[serde(default)]
+    gamma: Option<f64>,
+    #[serde(default = "default_d_v")]
+    D_v: f64,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct ActuatorsFile {
+    /// Default none.
+    #[serde(default)]
+    wob: Option<WobActuatorSpec>,
+}
+
+/// `[initial]`: each default 0.
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+struct InitialFile {
+    phi_r: f64,
+    w_r: f64,
+    phi_b: f64,
+    w_b: f64,
+}
+
+/// `sim.window`: an array of two numbers.
+fn window(w: &toml::Value) -> Result<(f64, f64), InputError> {
+    let what = "an array of two numbers [t_start, t_end]";
+    let number = |i: usize, v: &toml::Value| match v {
+        toml::Value::Float(x) => Ok(*x),
+        toml::Value::Integer(n) => Ok(*n as f64),
+        other => {
+            let msg = format!("expected a number at [{i}], found {}; window is {what}", found_of(other));
+            Err(broken("sim.window", InputErrorKind::WrongType, msg))
+        }
+    };
+    match w {
+        toml::Value::Array(a) if a.len() == 2 => Ok((number(0, &a[0])?, number(1, &a[1])?)),
+        other => {
+            let msg = format!("expected {what}, found {}", found_of(other));
+            Err(broken("sim.window", InputErrorKind::WrongType, msg))
+        }
+    }
+}
+
+/// A required table: missing, the error lists its keys.
+fn required<T: DeserializeOwned>(v: Option<T>, key: &str) -> Result<T, InputError> {
+    v.ok_or_else(|| {
+        let keys = names_of::<T>().join(", ");
+        broken(key, InputErrorKind::MissingKey, format!("missing required table; keys: {keys}"))
+    })
+}
+
+fn slip_law(law: Option<LawName>, gamma: Option<f64>, table: &str) -> Result<SlipLaw, InputError> {
+    let key = |k: &str| format!("{table}.{k}");
+    let laws = names_of::<LawName>().join(", ");
+    let law = law.ok_or_else(|| {
+        broken(key("law"), InputErrorKind::MissingKey, format!("missing required key; one of: {laws}"))
+    })?;
+    match (law, gamma) {
+        (LawName::Coulomb, None) => Ok(SlipLaw::Coulomb),
+        (LawName::Coulomb, Some(_)) => Err(broken(
+            key("gamma"),
+            InputErrorKind::BadValue,
+            "only allowed with law = \"quotient\" or \"exponential\" (remove it for coulomb)",
+        )),
+        (_, None) => Err(broken(
+            key("gamma"),
+            InputErrorKind::MissingKey,
+            "missing required key: this law needs the decay rate gamma, s/rad (> 0)",
+        )),
+        (LawName::Quotient, Some(g)) => Ok(SlipLaw::Quotient { gamma: g }),
+        (LawName::Exponential, Some(g)) => Ok(SlipLaw::Exponential { gamma: g }),
+    }
+}
+
+impl ScenarioFile {
+    /// The typed spec (structure and cross-key shape rules; value ranges are left to
+    /// [`ScenarioSpec::validate`]). Error keys are dotted from the root; file empty.
+    pub(super) fn into_spec(self, file: &str) -> Result<ScenarioSpec, InputError> {
+        let s = required(self.sim, "sim")?;
+        let window = match &s.window {
+            None => (0.0, s.duration),
+            Some(w) => window(w)?,
+        };
+        let sim = SimSpec {
+            duration: s.duration,
+            sample_time: s.sample_time,
+            window,
+            solver: s.solver,
+            step: s.step,
+            rtol: s.rtol,
+            atol: s.atol,
+        };
+
+        let p = required(self.plant, "plant")?;
+        let string = match (p.model, self.string) {
+            (PlantModel::TwoInertia, None) => None,
+            (PlantModel::TwoInertia, Some(_)) => {
+                let msg = "only allowed with plant.model = \"string\" (the default model is \"two-inertia\")";
+                return Err(broken("string", InputErrorKind::BadValue, msg));
+            }
+            (PlantModel::String, None) => {
+                let keys = names_of::<StringSpec>().join(", ");
+                let msg = format!("missing required table: plant.model = \"string\" needs [string] with {keys}");
+                return Err(broken("string", InputErrorKind::MissingKey, msg));
+            }
+            (PlantModel::String, Some(st)) => Some(st),
+        };
+        let (k, c) = match (&string, p.k, p.c) {
+            (None, Some(k), Some(c)) => (k, c),
+            (None, None, _) => {
+                let msg = "missing required key: string stiffness, N·m/rad (> 0)";
+                return Err(broken("plant.k", InputErrorKind::MissingKey, msg));
+            }
+            (None, _, None) => {
+                let msg = "missing required key: string damping, N·m·s/rad (>= 0)";
+                return Err(broken("plant.c", InputErrorKind::MissingKey, msg));
+            }
+            (Some(st), None, None) => (st.stiffness(), 0.0),
+            (Some(_), k, _) => {
+                let key = if k.is_some() { "plant.k" } else { "plant.c" };
+                let msg = "not allowed with plant.model = \"string\": k and c follow from [string] \
+                           (k = G·J_p/L, damping from string.damping)";
+                return Err(broken(key, InputErrorKind::BadValue, msg));
+            }
+        };
+        let plant = PlantParams { j_r: p.J_r, j_b: p.J_b, k, c, c_r: p.c_r, c_b: p.c_b, k_m: p.k_m };
+        let d = ActuatorLimits::default();
+        let actuator = ActuatorLimits {
+            u_min: p.u_min.unwrap_or(d.u_min),
+            u_max: p.u_max.unwrap_or(d.u_max),
+            du_max: p.du_max.unwrap_or(d.du_max),
+        };
+
+        let fr = required(self.friction, "friction")?;
+        let rt = required(fr.rotary, "friction.rotary")?;
+        let rotary =
+            Friction { t_s: rt.T_s, t_c: rt.T_c, law: slip_law(rt.law, rt.gamma, "friction.rotary")?, d_v: rt.D_v };
+        let bt = required(fr.bit, "friction.bit")?;
+        let bit = BitFriction {
+            mu_s: bt.mu_s,
+            mu_c: bt.mu_c,
+            r_b: bt.R_b,
+            law: slip_law(bt.law, bt.gamma, "friction.bit")?,
+            d_v: bt.D_v,
+        };
+        let operation = required(self.operation, "operation")?;
+        let controller = self.controller.ok_or_else(|| {
+            let kinds = ControllerSpec::KINDS.join(", ");
+            let msg = format!("missing required table: the default controller, `kind` = one of {kinds}");
+            broken("controller", InputErrorKind::MissingKey, msg)
+        })?;
+        let i = self.initial;
+        Ok(ScenarioSpec {
+            name: self.name,
+            description: self.description,
+            file: file.to_string(),
+            sim,
+            plant,
+            actuator,
+            rotary,
+            bit,
+            operation,
+            sensors: self.sensors,
+            wob_actuator: self.actuators.wob,
+            controller,
+            initial: [i.phi_r, i.w_r, i.phi_b, i.w_b],
+            nominal: self.nominal,
+            string,
+        })
+    }
+}

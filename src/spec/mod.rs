@@ -1,0 +1,624 @@
+//! Scenario and controller files -> typed, validated specs; `--set` overrides.
+//!
+//! A scenario file is TOML with keys named after the paper's symbols (see DESIGN.md,
+//! "Files"). Loading is strict: an unknown key (at any level), a missing required key,
+//! a wrong type, a non-finite number (`nan`, `inf`) or a non-physical value is an
+//! [`InputError`] naming the file, the dotted key (`plant.J_r`, `friction.bit.mu_s`,
+//! `operation.steps[1].wob`, `controller.u`), the line where it is known, the rule, and
+//! for unknown keys and choices the allowed values.
+//!
+//! Pipeline: text -> `toml::Table` ([`ScenarioSource`]) -> `--set` overrides applied to
+//! the table ([`overrides`]) -> serde into the file schema (`deny_unknown_fields`; key
+//! paths from `serde_path_to_error`, structured errors from [`de`]) -> the typed
+//! [`ScenarioSpec`] -> [`ScenarioSpec::validate`] (physical ranges and cross-key rules).
+//! Overrides therefore go through exactly the same checks as the file; an error on an
+//! overridden key names `--set` ([`SET_ORIGIN`]) as its file. Lines come from the spans
+//! of the source text ([`locate`]), looked up only when an error needs one.
+//!
+//! Modules: `types` (the typed parts, most of them also the serde schema of their
+//! table, each with `validate()`), `file` (schema of the other tables and the conversion),
+//! `de` (serde plumbing), `overrides` (`--set`), `locate` (lines and blame).
+//!
+//! ```
+//! use stickslip::spec::{ScenarioSource, ScenarioSpec};
+//! let text = r#"
+//! name = "demo"
+//! [sim]
+//! duration = 10
+//! sample_time = 0.01
+//! [plant]
+//! J_r = 0.518
+//! J_b = 0.0318
+//! k = 0.073
+//! c = 0.0001
+//! c_r = 0.18
+//! c_b = 0.03
+//! [friction.rotary]
+//! law = "coulomb"
+//! T_s = 0.3
+//! T_c = 0.05
+//! [friction.bit]
+//! law = "coulomb"
+//! mu_s = 0.8
+//! mu_c = 0.5
+//! R_b = 0.1
+//! [operation]
+//! wob = 100
+//! [controller]
+//! kind = "open-loop"
+//! u = 7.4
+//! "#;
+//! let s = ScenarioSpec::from_toml_str(text, "demo.toml", &["operation.wob=50".into()]).unwrap();
+//! assert_eq!(s.operation.wob, 50.0);
+//! assert_eq!(s.sim.window, (0.0, 10.0));
+//! let e = ScenarioSpec::from_toml_str(text, "demo.toml", &["plant.J_r=-1".into()]).unwrap_err();
+//! assert_eq!((e.file.as_str(), e.key.as_deref()), ("--set", Some("plant.J_r")));
+//! let e = ScenarioSpec::from_toml_str(&text.replace("J_b", "J_x"), "demo.toml", &[]).unwrap_err();
+//! assert_eq!((e.key.as_deref(), e.line), (Some("plant.J_x"), Some(9)));
+//! assert!(e.message.contains("allowed keys: model, J_r, J_b, k, c"), "{e}");
+//!
+//! // One parsed source, many specs (e.g. the points of a sweep): no text is re-parsed.
+//! let source = ScenarioSource::parse(text, "demo.toml").unwrap();
+//! for wob in [60, 80] {
+//!     let s = source.with_overrides(&[format!("operation.wob={wob}")]).unwrap();
+//!     assert_eq!(s.operation.wob, wob as f64);
+//! }
+//! ```
+
+mod de;
+mod file;
+mod locate;
+mod overrides;
+mod types;
+
+use std::path::Path;
+use std::sync::Arc;
+
+use toml::{Table, Value};
+
+pub use overrides::{parse_override, split_controller_overrides};
+pub use types::{
+    ActuatorLimits, BitSpeedSensor, NominalSpec, OperatingPoint, OperationSpec, OperationStep, SensorSpec, SimSpec,
+    SolverKind, StringSpec, WobActuatorSpec, DEFAULT_ATOL, DEFAULT_RTOL, MAX_FIXED_STEPS, MAX_SAMPLES,
+    MAX_STRING_ELEMENTS,
+};
+
+use crate::control::ControllerSpec;
+use crate::error::{InputError, InputErrorKind, ParamError};
+use crate::plant::{BitFriction, Friction, PlantParams};
+use de::{dotted, DeError, Found, Seg};
+use locate::{parse_table, Blame};
+use overrides::apply_override;
+
+/// The `file` of errors caused by a `--set` override.
+pub const SET_ORIGIN: &str = "--set";
+
+/// A scenario: plant, friction, operation, sensors, actuators, default controller, run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioSpec {
+    /// `name` (required, non-empty).
+    pub name: String,
+    /// `description` (optional, default "").
+    pub description: String,
+    /// Path the scenario was loaded from (for messages).
+    pub file: String,
+    /// `[sim]`.
+    pub sim: SimSpec,
+    /// `[plant]` J_r, J_b, k, c, c_r, c_b (required), k_m (default 1). With
+    /// `plant.model = "string"`, `k` = G·J_p/L of `[string]` and `c` = 0 (k and c are
+    /// not allowed in the file then), so that 2-DOF consumers see the equivalent spring.
+    pub plant: PlantParams,
+    /// `[plant]` u_min, u_max, du_max (optional): the top-drive rating.
+    pub actuator: ActuatorLimits,
+    /// `[friction.rotary]`: torques T_s, T_c in N·m.
+    pub rotary: Friction,
+    /// `[friction.bit]`: coefficients; torques follow from the WOB.
+    pub bit: BitFriction,
+    /// `[operation]`.
+    pub operation: OperationSpec,
+    /// `[sensors]`.
+    pub sensors: SensorSpec,
+    /// `[actuators.wob]` (optional): WOB as a controlled input.
+    pub wob_actuator: Option<WobActuatorSpec>,
+    /// `[controller]` (required): the default controller.
+    pub controller: ControllerSpec,
+    /// `[initial]` phi_r, w_r, phi_b, w_b (each optional, default 0: rest, no twist).
+    pub initial: [f64; 4],
+    /// `[nominal]` (optional): the plant values the controller is told (designed on);
+    /// each key omitted defaults to the true value of `[plant]`/`[friction]`. See
+    /// [`ScenarioSpec::nominal_plant`], [`ScenarioSpec::nominal_rotary`],
+    /// [`ScenarioSpec::nominal_bit`].
+    pub nominal: NominalSpec,
+    /// `[string]`: the pipe of the n-element string model; `Some` exactly when
+    /// `plant.model = "string"` (default `"two-inertia"`, the paper's model (4): `None`).
+    pub string: Option<StringSpec>,
+}
+
+/// A parsed scenario file (or text), before overrides: build any number of specs from
+/// it with [`ScenarioSource::with_overrides`], without re-parsing or re-serialising.
+/// The source text is kept (shared) to give errors their line numbers.
+#[derive(Debug, Clone)]
+pub struct ScenarioSource {
+    /// Path (or name) of the file, for messages.
+    pub file: String,
+    /// The parsed table. Change it in code to build variants; errors on keys it has and
+    /// the text does not get no line.
+    pub table: Table,
+    text: Option<Arc<str>>,
+}
+
+impl ScenarioSource {
+    /// Reads and parses a scenario file.
+    pub fn read(path: &Path) -> Result<Self, InputError> {
+        let file = path.display().to_string();
+        let text = read_text(path, &file, "scenario")?;
+        Self::parse(&text, &file)
+    }
+
+    /// Parses scenario text; `file` names it in messages.
+    pub fn parse(text: &str, file: &str) -> Result<Self, InputError> {
+        Ok(Self { file: file.to_string(), table: parse_table(text, file)?, text: Some(text.into()) })
+    }
+
+    /// A source from an already parsed table (errors then carry no line numbers).
+    pub fn from_table(table: Table, file: &str) -> Self {
+        Self { file: file.to_string(), table, text: None }
+    }
+
+    /// The validated spec with `--set KEY=VALUE` overrides applied to (a copy of) the
+    /// table first. Checks the scenario's own controller's requirements.
+    pub fn with_overrides(&self, overrides: &[String]) -> Result<ScenarioSpec, InputError> {
+        let mut table = self.table.clone();
+        let set_paths = overrides.iter().map(|o| apply_override(&mut table, o)).collect::<Result<Vec<_>, _>>()?;
+        let blame = Blame { file: &self.file, text: self.text.as_deref(), set_paths: &set_paths, set_prefix: "" };
+        let root = Value::Table(table);
+        let ctrl = [Seg::Key("controller".into())];
+        let parsed: file::ScenarioFile =
+            de::from_value(&root).map_err(|(path, e)| blame.apply(de_failure(&root, path, e, &ctrl)))?;
+        finite(&root, &mut Vec::new()).map_err(|e| blame.apply(e))?;
+        let spec = parsed.into_spec(&self.file).map_err(|e| blame.apply(e))?;
+        spec.validate().map_err(|e| blame.apply(e))?;
+        spec.check_requirements(&spec.controller, &self.file).map_err(|e| blame.apply(e))?;
+        Ok(spec)
+    }
+}
+
+/// A parsed controller file (a TOML table with `kind` plus that kind's fields, the same
+/// as a scenario's `[controller]`), before overrides.
+#[derive(Debug, Clone)]
+pub struct ControllerSource {
+    /// Path (or name) of the file, for messages.
+    pub file: String,
+    /// The file stem: the name the controller is reported by.
+    pub stem: String,
+    /// The parsed table.
+    pub table: Table,
+    text: Option<Arc<str>>,
+}
+
+impl ControllerSource {
+    /// Reads and parses a controller file.
+    pub fn read(path: &Path) -> Result<Self, InputError> {
+        let file = path.display().to_string();
+        let text = read_text(path, &file, "controller")?;
+        Self::parse(&text, &file)
+    }
+
+    /// Parses controller-file text; `file` names it in messages, its stem the controller.
+    pub fn parse(text: &str, file: &str) -> Result<Self, InputError> {
+        let stem = Path::new(file).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| file.into());
+        Ok(Self { file: file.to_string(), stem, table: parse_table(text, file)?, text: Some(text.into()) })
+    }
+
+    /// A source from an already parsed table (errors then carry no line numbers).
+    pub fn from_table(table: Table, file: &str) -> Self {
+        let stem = Path::new(file).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| file.into());
+        Self { file: file.to_string(), stem, table, text: None }
+    }
+
+    /// The validated spec with `controller.KEY=VALUE` overrides (every key must start
+    /// with `controller.`). Keys in errors are relative to the file (`u`); an error on an
+    /// overridden key names `--set` and the full key (`controller.u`).
+    pub fn with_overrides(&self, overrides: &[String]) -> Result<ControllerSpec, InputError> {
+        let mut table = self.table.clone();
+        let mut set_paths = Vec::new();
+        for o in overrides {
+            let rel = o.trim_start().strip_prefix("controller.").ok_or_else(|| {
+                let msg = format!("`{o}`: a controller file takes only controller.KEY=VALUE overrides");
+                InputError::file(SET_ORIGIN, msg).with_kind(InputErrorKind::Override)
+            })?;
+            let key = apply_override(&mut table, rel).map_err(|mut e| {
+                e.key = e.key.map(|k| format!("controller.{k}"));
+                e
+            })?;
+            set_paths.push(key);
+        }
+        let blame =
+            Blame { file: &self.file, text: self.text.as_deref(), set_paths: &set_paths, set_prefix: "controller" };
+        let root = Value::Table(table);
+        let spec: ControllerSpec =
+            de::from_value(&root).map_err(|(path, e)| blame.apply(de_failure(&root, path, e, &[])))?;
+        finite(&root, &mut Vec::new()).map_err(|e| blame.apply(e))?;
+        spec.validate().map_err(|e| blame.apply(param_error(e, "")))?;
+        Ok(spec)
+    }
+}
+
+fn read_text(path: &Path, file: &str, what: &str) -> Result<String, InputError> {
+    std::fs::read_to_string(path)
+        .map_err(|e| InputError::file(file, format!("cannot read {what} file: {e}")).with_kind(InputErrorKind::Io))
+}
+
+impl ScenarioSpec {
+    /// Reads, parses and validates a scenario file, applying `--set KEY=VALUE` overrides.
+    pub fn load(path: &Path, overrides: &[String]) -> Result<ScenarioSpec, InputError> {
+        ScenarioSource::read(path)?.with_overrides(overrides)
+    }
+
+    /// Parses and validates scenario text; `file` is used in messages and stored in the spec.
+    pub fn from_toml_str(text: &str, file: &str, overrides: &[String]) -> Result<ScenarioSpec, InputError> {
+        ScenarioSource::parse(text, file)?.with_overrides(overrides)
+    }
+
+    /// Checks every value rule of a typed spec (ranges, cross-field rules). Called by the
+    /// loaders; call it again after changing a spec in code. Errors carry the dotted key
+    /// and `file` = the spec's file (no line).
+    pub fn validate(&self) -> Result<(), InputError> {
+        let file = self.file.as_str();
+        let within = |table: &'static str| {
+            move |e: InputError| InputError {
+                file: file.to_string(),
+                key: e.key.map(|k| if table.is_empty() { k } else { format!("{table}.{k}") }),
+                ..e
+            }
+        };
+        let pe =
+            |table: &'static str| move |e: ParamError| InputError { file: file.to_string(), ..param_error(e, table) };
+        if self.name.trim().is_empty() {
+            return Err(InputError::key(file, "name", "must be a non-empty string"));
+        }
+        self.sim.validate().map_err(within("sim"))?;
+        self.plant.validate().map_err(pe("plant"))?;
+        self.actuator.validate().map_err(within("plant"))?;
+        if let Some(s) = &self.string {
+            s.validate().map_err(within("string"))?;
+        }
+        self.rotary.validate().map_err(pe("friction.rotary"))?;
+        self.bit.validate().map_err(pe("friction.bit"))?;
+        self.validate_nominal().map_err(within(""))?;
+        self.operation.validate(self.sim.duration, &self.bit).map_err(within("operation"))?;
+        self.sensors.validate().map_err(within("sensors"))?;
+        if let Some(w) = &self.wob_actuator {
+            w.validate().map_err(within("actuators.wob"))?;
+            let op = &self.operation;
+            if !(op.wob >= w.min && op.wob <= w.max) {
+                let msg = format!("must lie within the WOB actuator band [{}, {}] (got {})", w.min, w.max, op.wob);
+                return Err(InputError::key(file, "operation.wob", msg).with_kind(InputErrorKind::OutOfRange));
+            }
+        }
+        self.controller.validate().map_err(pe("controller"))?;
+        for (key, v) in ["phi_r", "w_r", "phi_b", "w_b"].iter().zip(self.initial) {
+            types::check(key, v, true, "must be a finite number").map_err(within("initial"))?;
+        }
+        Ok(())
+    }
+
+    /// `[nominal]` against the true values (already valid, so a failure involves a
+    /// nominal key). Keys dotted from the root.
+    fn validate_nominal(&self) -> Result<(), InputError> {
+        let n = &self.nominal;
+        self.nominal_plant().validate().map_err(|e| param_error(e, "nominal"))?;
+        let out =
+            |key: &str, msg: String| Err(types::broken(format!("nominal.{key}"), InputErrorKind::OutOfRange, msg));
+        if let Err(e) = self.nominal_rotary().validate() {
+            // Friction names T_s / T_c; blame the nominal key that was given.
+            let key = match (e.key.as_str(), n.t_s_r.is_some(), n.t_c_r.is_some()) {
+                ("T_s", false, true) | ("T_c", _, true) => "T_c_r",
+                _ => "T_s_r",
+            };
+            let r = self.nominal_rotary();
+            return out(key, format!("nominal T_s_r = {}, T_c_r = {}: {} {}", r.t_s, r.t_c, e.key, e.rule));
+        }
+        if let Err(e) = self.nominal_bit().validate() {
+            let key = match (e.key.as_str(), n.mu_s.is_some(), n.mu_c.is_some()) {
+                ("mu_s", false, true) => "mu_c",
+                ("mu_c", true, false) => "mu_s",
+                (k, _, _) => k,
+            };
+            let b = self.nominal_bit();
+            return out(key, format!("nominal mu_s = {}, mu_c = {}: {} {}", b.mu_s, b.mu_c, e.key, e.rule));
+        }
+        Ok(())
+    }
+
+    /// Checks that the scenario provides every signal `controller` needs (bit-speed
+    /// sensor, speed reference, WOB actuator). `file` is the file to blame (the
+    /// scenario, or the controller file given with `--controller`).
+    pub fn check_requirements(&self, controller: &ControllerSpec, file: &str) -> Result<(), InputError> {
+        let r = controller.requires();
+        let kind = controller.kind();
+        if r.bit_speed && self.sensors.bit_speed.is_none() {
+            return Err(InputError::key(
+                file,
+                "sensors.bit_speed",
+                format!("controller kind `{kind}` needs a downhole bit-speed sensor: add `bit_speed = {{ delay = ..., noise_std = ... }}` to [sensors]"),
+            ));
+        }
+        if r.speed_ref && self.operation.speed_ref.is_none() {
+            return Err(InputError::key(
+                file,
+                "operation.speed_ref",
+                format!("controller kind `{kind}` needs a speed reference: set operation.speed_ref (rad/s)"),
+            ));
+        }
+        if r.wob_actuator && self.wob_actuator.is_none() {
+            return Err(InputError::key(
+                file,
+                "actuators.wob",
+                format!("controller kind `{kind}` commands the WOB: add an [actuators.wob] table"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Plant parameters the controller is told (`[nominal]` where given, else `[plant]`).
+    pub fn nominal_plant(&self) -> PlantParams {
+        let (n, p) = (&self.nominal, &self.plant);
+        PlantParams {
+            j_r: n.j_r.unwrap_or(p.j_r),
+            j_b: n.j_b.unwrap_or(p.j_b),
+            k: n.k.unwrap_or(p.k),
+            c: n.c.unwrap_or(p.c),
+            c_r: n.c_r.unwrap_or(p.c_r),
+            c_b: n.c_b.unwrap_or(p.c_b),
+            k_m: n.k_m.unwrap_or(p.k_m),
+        }
+    }
+
+    /// Rotary friction the controller is told: `[friction.rotary]` with T_s, T_c replaced
+    /// by `nominal.T_s_r`, `nominal.T_c_r` where given.
+    pub fn nominal_rotary(&self) -> Friction {
+        Friction {
+            t_s: self.nominal.t_s_r.unwrap_or(self.rotary.t_s),
+            t_c: self.nominal.t_c_r.unwrap_or(self.rotary.t_c),
+            ..self.rotary
+        }
+    }
+
+    /// Bit friction coefficients the controller is told: `[friction.bit]` with mu_s, mu_c
+    /// replaced by `nominal.mu_s`, `nominal.mu_c` where given.
+    pub fn nominal_bit(&self) -> BitFriction {
+        BitFriction {
+            mu_s: self.nominal.mu_s.unwrap_or(self.bit.mu_s),
+            mu_c: self.nominal.mu_c.unwrap_or(self.bit.mu_c),
+            ..self.bit
+        }
+    }
+
+    /// Operating values scheduled at time `t`: the `[operation]` values with every step
+    /// whose `at <= t` applied in order. A step with `ramp` moves `wob` and `speed_ref`
+    /// linearly from the values in force before it, reaching the new values at
+    /// `at + ramp` (exactly); `mu_s`, `mu_c` jump at `at`.
+    pub fn operating_point_at(&self, t: f64) -> OperatingPoint {
+        let mut p = OperatingPoint {
+            wob: self.operation.wob,
+            mu_s: self.bit.mu_s,
+            mu_c: self.bit.mu_c,
+            speed_ref: self.operation.speed_ref,
+        };
+        let towards = |from: f64, to: f64, frac: f64| if frac >= 1.0 { to } else { from + (to - from) * frac };
+        for st in self.operation.steps.iter().take_while(|s| s.at <= t) {
+            let frac = match st.ramp {
+                Some(r) if t < st.at + r => (t - st.at) / r,
+                _ => 1.0,
+            };
+            if let Some(v) = st.wob {
+                p.wob = towards(p.wob, v, frac);
+            }
+            if let Some(v) = st.mu_s {
+                p.mu_s = v;
+            }
+            if let Some(v) = st.mu_c {
+                p.mu_c = v;
+            }
+            if let Some(v) = st.speed_ref {
+                p.speed_ref = Some(p.speed_ref.map_or(v, |from| towards(from, v, frac)));
+            }
+        }
+        p
+    }
+
+    /// Bit friction coefficients in force at time `t` (mu_s, mu_c after the steps).
+    pub fn bit_coefficients_at(&self, t: f64) -> BitFriction {
+        let p = self.operating_point_at(t);
+        BitFriction { mu_s: p.mu_s, mu_c: p.mu_c, ..self.bit }
+    }
+
+    /// Bit friction torques at time `t` at the *scheduled* WOB (T_s = mu_s·Wob·R_b, ...).
+    /// With a WOB actuator the actual WOB lags the set-point; use
+    /// `bit_coefficients_at(t).at_wob(actual_wob)` then.
+    pub fn bit_friction_at(&self, t: f64) -> Friction {
+        let p = self.operating_point_at(t);
+        self.bit_coefficients_at(t).at_wob(p.wob)
+    }
+}
+
+/// Reads a controller file (a TOML table with `kind` plus that kind's fields, the same
+/// as a scenario's `[controller]`) and returns (file stem, validated spec).
+pub fn load_controller(path: &Path) -> Result<(String, ControllerSpec), InputError> {
+    load_controller_with(path, &[])
+}
+
+/// [`load_controller`] with `--set` overrides of the controller, written as for a
+/// scenario: `controller.u=8.3` (every key must start with `controller.`; see
+/// [`split_controller_overrides`] to separate them from the scenario's).
+pub fn load_controller_with(path: &Path, overrides: &[String]) -> Result<(String, ControllerSpec), InputError> {
+    let source = ControllerSource::read(path)?;
+    let spec = source.with_overrides(overrides)?;
+    Ok((source.stem, spec))
+}
+
+/// Parses and validates controller-file text (see [`load_controller`]).
+pub fn controller_from_toml_str(text: &str, file: &str) -> Result<ControllerSpec, InputError> {
+    controller_from_toml_str_with(text, file, &[])
+}
+
+/// Parses and validates controller-file text with `controller.KEY=VALUE` overrides
+/// (see [`ControllerSource::with_overrides`]).
+pub fn controller_from_toml_str_with(
+    text: &str,
+    file: &str,
+    overrides: &[String],
+) -> Result<ControllerSpec, InputError> {
+    ControllerSource::parse(text, file)?.with_overrides(overrides)
+}
+
+// ---------------------------------------------------------------------------------
+// Errors: serde's structured failures and the generic rules -> InputError (file and
+// line are filled in by `Blame`).
+
+fn param_error(e: ParamError, table: &str) -> InputError {
+    let key = if table.is_empty() { e.key.clone() } else { format!("{table}.{}", e.key) };
+    types::broken(key, InputErrorKind::OutOfRange, format!("{} (got {})", e.rule, e.value))
+}
+
+fn at_path(mut path: Vec<Seg>, kind: InputErrorKind, message: impl Into<String>) -> InputError {
+    let key = dotted(&path);
+    path.clear();
+    if key.is_empty() {
+        InputError::file("", message).with_kind(kind)
+    } else {
+        types::broken(key, kind, message)
+    }
+}
+
+fn get<'a>(root: &'a Value, path: &[Seg]) -> Option<&'a Value> {
+    path.iter().try_fold(root, |v, seg| match (seg, v) {
+        (Seg::Key(k), Value::Table(t)) => t.get(k),
+        (Seg::Index(i), Value::Array(a)) => a.get(*i),
+        _ => None,
+    })
+}
+
+/// Paths (relative to `v`) of every value in `v` satisfying `pick`, in key order.
+fn find_all(v: &Value, pick: &dyn Fn(&Value) -> bool, here: &mut Vec<Seg>, out: &mut Vec<Vec<Seg>>) {
+    if pick(v) && !here.is_empty() {
+        out.push(here.clone());
+    }
+    let children: Vec<(Seg, &Value)> = match v {
+        Value::Table(t) => t.iter().map(|(k, x)| (Seg::Key(k.clone()), x)).collect(),
+        Value::Array(a) => a.iter().enumerate().map(|(i, x)| (Seg::Index(i), x)).collect(),
+        _ => return,
+    };
+    for (seg, x) in children {
+        here.push(seg);
+        find_all(x, pick, here, out);
+        here.pop();
+    }
+}
+
+/// A deserialisation failure at `path` as an InputError. `ctrl` is the path of the
+/// controller table: serde reads a controller (an internally tagged enum) through a
+/// buffer, so its errors arrive at `ctrl` and are located here, in the table itself.
+fn de_failure(root: &Value, path: Vec<Seg>, e: DeError, ctrl: &[Seg]) -> InputError {
+    use InputErrorKind::*;
+    let kinds = ControllerSpec::KINDS.join(", ");
+    let join = |rel: &[Seg]| [ctrl, rel].concat();
+    if let (true, Some(Value::Table(table))) = (path.starts_with(ctrl), get(root, ctrl)) {
+        let kind = table.get("kind").and_then(Value::as_str).unwrap_or("?");
+        let rel = &path[ctrl.len()..];
+        let is_kind = rel == [Seg::Key("kind".into())];
+        match (e, rel.is_empty()) {
+            (DeError::UnknownVariant { value, .. }, _) if is_kind => {
+                return at_path(path, BadValue, format!("unknown controller kind `{value}`; known kinds: {kinds}"))
+            }
+            (DeError::WrongType { found, .. }, _) if is_kind => {
+                return at_path(path, WrongType, format!("expected a string, found {found}; known kinds: {kinds}"))
+            }
+            (DeError::Missing { key: "kind" }, true) => {
+                let msg = format!("missing required key: the controller kind, one of {kinds}");
+                return at_path(join(&[Seg::Key("kind".into())]), MissingKey, msg);
+            }
+            (DeError::Missing { key }, true) => {
+                let msg = format!("missing required key for controller kind `{kind}`");
+                return at_path(join(&[Seg::Key(key.into())]), MissingKey, msg);
+            }
+            (DeError::UnknownKey { key, allowed }, true) => {
+                // The table holding `key` whose other keys are all allowed ones.
+                let mut hits = Vec::new();
+                let fits = |v: &Value| match v {
+                    Value::Table(t) => {
+                        t.contains_key(&key)
+                            && t.keys().all(|k| *k == key || k == "kind" || allowed.contains(&k.as_str()))
+                    }
+                    _ => false,
+                };
+                find_all(&Value::Table(table.clone()), &fits, &mut Vec::new(), &mut hits);
+                let mut rel = if fits(&Value::Table(table.clone())) { Vec::new() } else { hits.swap_remove(0) };
+                rel.push(Seg::Key(key.clone()));
+                let allowed = if allowed.is_empty() { "none".to_string() } else { allowed.join(", ") };
+                let msg = format!("unknown key `{key}` for kind `{kind}`, allowed: {allowed}");
+                return at_path(join(&rel), UnknownKey, msg);
+            }
+            (DeError::WrongType { found, expected }, true) => {
+                let mut hits = Vec::new();
+                find_all(&Value::Table(table.clone()), &|v| found.matches(v), &mut Vec::new(), &mut hits);
+                let msg = format!("expected {expected}, found {found}");
+                return match hits.as_slice() {
+                    [one] => at_path(join(one), WrongType, msg),
+                    _ => {
+                        let keys: Vec<String> = hits.iter().map(|h| dotted(h)).collect();
+                        at_path(path, WrongType, format!("{msg} (at one of: {}) for kind `{kind}`", keys.join(", ")))
+                    }
+                };
+            }
+            (DeError::UnknownVariant { value, allowed }, true) => {
+                let mut hits = Vec::new();
+                let found = Found::Str(value.clone());
+                find_all(&Value::Table(table.clone()), &|v| found.matches(v), &mut Vec::new(), &mut hits);
+                let msg = format!("`{value}` is not allowed; one of: {}", allowed.join(", "));
+                let at = if hits.len() == 1 { join(&hits[0]) } else { path };
+                return at_path(at, BadValue, msg);
+            }
+            (e, _) => return generic(path, e),
+        }
+    }
+    generic(path, e)
+}
+
+fn generic(mut path: Vec<Seg>, e: DeError) -> InputError {
+    let kind = match &e {
+        DeError::UnknownKey { .. } => InputErrorKind::UnknownKey,
+        DeError::Missing { key } => {
+            path.push(Seg::Key(key.to_string()));
+            InputErrorKind::MissingKey
+        }
+        DeError::WrongType { .. } => InputErrorKind::WrongType,
+        DeError::UnknownVariant { .. } | DeError::Custom(_) => InputErrorKind::BadValue,
+    };
+    at_path(path, kind, e.to_string())
+}
+
+/// Every float in the table must be finite (`nan`, `inf` are valid TOML, not valid input).
+/// An array is named as a whole (`sim.window`).
+fn finite(v: &Value, here: &mut Vec<Seg>) -> Result<(), InputError> {
+    let bad = |x: f64, here: &[Seg]| {
+        let msg = format!("must be a finite number; nan and inf are not allowed (got {x})");
+        Err(at_path(here.to_vec(), InputErrorKind::OutOfRange, msg))
+    };
+    match v {
+        Value::Float(x) if !x.is_finite() => bad(*x, here),
+        Value::Table(t) => t.iter().try_for_each(|(k, x)| {
+            here.push(Seg::Key(k.clone()));
+            finite(x, here)?;
+            here.pop();
+            Ok(())
+        }),
+        Value::Array(a) => a.iter().try_for_each(|x| match x {
+            Value::Float(x) if !x.is_finite() => bad(*x, here),
+            Value::Float(_) => Ok(()),
+            other => finite(other, here),
+        }),
+        _ => Ok(()),
+    }
+}

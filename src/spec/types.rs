@@ -1,0 +1,492 @@
+//! The typed parts of a [`ScenarioSpec`](super::ScenarioSpec). Where a part has the
+//! shape of its table it is also the serde schema of that table (`deny_unknown_fields`,
+//! the documented defaults as serde defaults); each has a `validate()` whose error keys
+//! are relative to its table (the caller adds the table and the file).
+
+use serde::Deserialize;
+
+use crate::error::{InputError, InputErrorKind};
+use crate::plant::BitFriction;
+
+/// Default relative tolerance of the event solver.
+pub const DEFAULT_RTOL: f64 = 1e-10;
+/// Default absolute tolerance of the event solver.
+pub const DEFAULT_ATOL: f64 = 1e-12;
+/// Largest allowed number of controller samples in a run (duration / sample_time).
+pub const MAX_SAMPLES: f64 = 1e9;
+/// Largest allowed number of fixed RK4 steps in a run (duration / step).
+pub const MAX_FIXED_STEPS: f64 = 1e10;
+/// Largest allowed `string.elements`.
+pub const MAX_STRING_ELEMENTS: usize = 10_000;
+
+/// An error on `key` (relative to the table being validated) breaking `rule`.
+pub(crate) fn broken(key: impl Into<String>, kind: InputErrorKind, message: impl Into<String>) -> InputError {
+    InputError::key("", key, message).with_kind(kind)
+}
+
+/// `Ok` when `v` is finite and `ok` holds, else an out-of-range error "`rule` (got v)".
+pub(crate) fn check(key: &str, v: f64, ok: bool, rule: &str) -> Result<(), InputError> {
+    if v.is_finite() && ok {
+        Ok(())
+    } else {
+        Err(broken(key, InputErrorKind::OutOfRange, format!("{rule} (got {v})")))
+    }
+}
+
+/// `sim.solver`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SolverKind {
+    /// `"event"` (default): exact stick/slip with located events.
+    #[default]
+    Event,
+    /// `"fixed-step"`: fixed-step RK4 on the literal Karnopp model with band D_v.
+    FixedStep,
+}
+
+impl SolverKind {
+    /// The name as written in scenario files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            SolverKind::Event => "event",
+            SolverKind::FixedStep => "fixed-step",
+        }
+    }
+}
+
+/// `[sim]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimSpec {
+    /// `duration`, s (> 0), required.
+    pub duration: f64,
+    /// `sample_time`, s (0 < Ts <= duration), required.
+    pub sample_time: f64,
+    /// `window = [t_start, t_end]`, s: metrics window, 0 <= t_start < t_end <= duration,
+    /// containing at least 2 sample instants. Default [0, duration].
+    pub window: (f64, f64),
+    /// `solver`, default event.
+    pub solver: SolverKind,
+    /// `step`, s: fixed RK4 step; required for fixed-step (sample_time an integer multiple of it).
+    pub step: Option<f64>,
+    /// `rtol` of the event solver, in (0, 1e-2], default 1e-10.
+    pub rtol: f64,
+    /// `atol` of the event solver, in (0, 1e-2], default 1e-12.
+    pub atol: f64,
+}
+
+impl SimSpec {
+    /// Number of whole sample intervals in the run, floor(duration / sample_time) (tolerant to 1e-9).
+    pub fn samples(&self) -> u64 {
+        (self.duration / self.sample_time + 1e-9).floor() as u64
+    }
+
+    /// Number of fixed steps per sample interval (fixed-step solver), >= 1.
+    pub fn steps_per_sample(&self) -> Option<u64> {
+        self.step.map(|h| ((self.sample_time / h).round() as u64).max(1))
+    }
+
+    /// Checks the rules of `[sim]` (keys relative to it).
+    pub fn validate(&self) -> Result<(), InputError> {
+        use InputErrorKind::OutOfRange;
+        check("duration", self.duration, self.duration > 0.0, "must be finite and > 0")?;
+        let (ts, d) = (self.sample_time, self.duration);
+        check("sample_time", ts, ts > 0.0 && ts <= d, "must be finite, > 0 and <= sim.duration")?;
+        if d / ts > MAX_SAMPLES {
+            let msg = format!("duration / sample_time = {:e} samples; at most {MAX_SAMPLES:e} allowed", d / ts);
+            return Err(broken("sample_time", OutOfRange, msg));
+        }
+        let (t0, t1) = self.window;
+        if !(t0.is_finite() && t1.is_finite() && t0 >= 0.0 && t0 < t1 && t1 <= d) {
+            let msg = format!("[{t0}, {t1}] must satisfy 0 <= t_start < t_end <= sim.duration = {d}");
+            return Err(broken("window", OutOfRange, msg));
+        }
+        if (t1 / ts + 1e-9).floor() - (t0 / ts - 1e-9).ceil() < 1.0 {
+            let msg = format!("[{t0}, {t1}] must contain at least 2 sample instants (sample_time = {ts})");
+            return Err(broken("window", OutOfRange, msg));
+        }
+        for (key, v) in [("rtol", self.rtol), ("atol", self.atol)] {
+            check(key, v, v > 0.0 && v <= 1e-2, "must be in (0, 1e-2]")?;
+        }
+        if let Some(h) = self.step {
+            check("step", h, h > 0.0 && h <= ts, "must be finite, > 0 and <= sim.sample_time")?;
+        }
+        if self.solver == SolverKind::FixedStep {
+            let Some(h) = self.step else {
+                let msg = "missing required key: solver = \"fixed-step\" needs a step (s)";
+                return Err(broken("step", InputErrorKind::MissingKey, msg));
+            };
+            let ratio = ts / h;
+            if (ratio - ratio.round()).abs() > 1e-9 * ratio {
+                let msg = format!("sample_time = {ts} must be an integer multiple of step = {h} (ratio {ratio})");
+                return Err(broken("step", InputErrorKind::BadValue, msg));
+            }
+            if d / h > MAX_FIXED_STEPS {
+                let msg = format!("duration / step = {:e} steps; at most {MAX_FIXED_STEPS:e} allowed", d / h);
+                return Err(broken("step", OutOfRange, msg));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Actuator limits on the motor input u (`[plant]` u_min, u_max, du_max): the top-drive
+/// rating.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActuatorLimits {
+    /// Lower bound on u, default -inf.
+    pub u_min: f64,
+    /// Upper bound on u, default +inf (> u_min).
+    pub u_max: f64,
+    /// Rate limit |du/dt|, input units per second (> 0), default +inf.
+    pub du_max: f64,
+}
+
+impl Default for ActuatorLimits {
+    fn default() -> Self {
+        Self { u_min: f64::NEG_INFINITY, u_max: f64::INFINITY, du_max: f64::INFINITY }
+    }
+}
+
+impl ActuatorLimits {
+    /// Checks u_min < u_max and du_max > 0 (keys relative to `[plant]`; infinite = no limit).
+    pub fn validate(&self) -> Result<(), InputError> {
+        use InputErrorKind::OutOfRange;
+        if self.u_min.is_nan() || self.u_min == f64::INFINITY {
+            let msg = format!("must be a finite number (got {}); omit it for no limit", self.u_min);
+            return Err(broken("u_min", OutOfRange, msg));
+        }
+        if self.u_max.is_nan() || self.u_max == f64::NEG_INFINITY {
+            let msg = format!("must be a finite number (got {}); omit it for no limit", self.u_max);
+            return Err(broken("u_max", OutOfRange, msg));
+        }
+        if self.u_min >= self.u_max {
+            let msg = format!("must be > plant.u_min = {} (got {})", self.u_min, self.u_max);
+            return Err(broken("u_max", OutOfRange, msg));
+        }
+        if self.du_max.is_nan() || self.du_max <= 0.0 {
+            let msg = format!("must be > 0, input units per second (got {})", self.du_max);
+            return Err(broken("du_max", OutOfRange, msg));
+        }
+        Ok(())
+    }
+}
+
+/// `[string]` (with `plant.model = "string"`): the drill pipe of the n-element string
+/// model, split into `elements` equal lumped elements.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StringSpec {
+    /// `length` L, m (> 0), required.
+    pub length: f64,
+    /// `outer_diameter` OD, m (> 0), required.
+    pub outer_diameter: f64,
+    /// `inner_diameter` ID, m (0 <= ID < OD), required.
+    pub inner_diameter: f64,
+    /// `shear_modulus` G, Pa (> 0), required.
+    pub shear_modulus: f64,
+    /// `density` rho, kg/m³ (> 0), required.
+    pub density: f64,
+    /// `damping`: distributed viscous damping to the wellbore, N·m·s/rad per metre of
+    /// pipe (>= 0), default 0.
+    #[serde(default)]
+    pub damping: f64,
+    /// `elements` N (integer, 1 <= N <= [`MAX_STRING_ELEMENTS`]), required.
+    pub elements: usize,
+}
+
+impl StringSpec {
+    /// Polar moment of area J_p = pi/32·(OD^4 - ID^4), m^4.
+    pub fn polar_moment(&self) -> f64 {
+        std::f64::consts::PI / 32.0 * (self.outer_diameter.powi(4) - self.inner_diameter.powi(4))
+    }
+
+    /// Torsional stiffness of the whole pipe G·J_p/L, N·m/rad (the 2-DOF `k` it is
+    /// equivalent to in statics).
+    pub fn stiffness(&self) -> f64 {
+        self.shear_modulus * self.polar_moment() / self.length
+    }
+
+    /// Mass moment of inertia of the whole pipe rho·J_p·L, kg·m².
+    pub fn pipe_inertia(&self) -> f64 {
+        self.density * self.polar_moment() * self.length
+    }
+
+    /// Checks the rules of `[string]` (keys relative to it).
+    pub fn validate(&self) -> Result<(), InputError> {
+        check("length", self.length, self.length > 0.0, "must be finite and > 0 (m)")?;
+        let (od, id) = (self.outer_diameter, self.inner_diameter);
+        check("outer_diameter", od, od > 0.0, "must be finite and > 0 (m)")?;
+        check("inner_diameter", id, id >= 0.0 && id < od, "must be finite, >= 0 and < string.outer_diameter (m)")?;
+        check("shear_modulus", self.shear_modulus, self.shear_modulus > 0.0, "must be finite and > 0 (Pa)")?;
+        check("density", self.density, self.density > 0.0, "must be finite and > 0 (kg/m³)")?;
+        check("damping", self.damping, self.damping >= 0.0, "must be finite and >= 0 (N·m·s/rad per metre)")?;
+        if self.elements == 0 || self.elements > MAX_STRING_ELEMENTS {
+            let msg = format!("must be an integer in [1, {MAX_STRING_ELEMENTS}] (got {})", self.elements);
+            return Err(broken("elements", InputErrorKind::OutOfRange, msg));
+        }
+        Ok(())
+    }
+}
+
+/// `[operation]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OperationSpec {
+    /// `wob`: weight on bit at start, N (> 0, required).
+    pub wob: f64,
+    /// `speed_ref`: surface speed reference at start, rad/s (> 0), optional (default none).
+    #[serde(default)]
+    pub speed_ref: Option<f64>,
+    /// `[[operation.steps]]`, strictly increasing in `at`; default none.
+    #[serde(default)]
+    pub steps: Vec<OperationStep>,
+}
+
+/// One `[[operation.steps]]` entry: from time `at` on, the given values hold; with
+/// `ramp`, the new `wob` and `speed_ref` are reached linearly over [at, at + ramp].
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OperationStep {
+    /// Time, s, in [0, duration), required.
+    pub at: f64,
+    /// New weight on bit, N (> 0); default unchanged.
+    #[serde(default)]
+    pub wob: Option<f64>,
+    /// New static bit friction coefficient (jumps at `at`, never ramped); default unchanged.
+    #[serde(default)]
+    pub mu_s: Option<f64>,
+    /// New Coulomb bit friction coefficient (jumps at `at`); default unchanged.
+    #[serde(default)]
+    pub mu_c: Option<f64>,
+    /// New speed reference, rad/s (> 0); default unchanged.
+    #[serde(default)]
+    pub speed_ref: Option<f64>,
+    /// Ramp duration, s (> 0); default none (a jump). `wob` and `speed_ref` go linearly
+    /// from the value in force before `at` to the new value over [at, at + ramp]; the
+    /// ramp must end by the next step's `at`. A speed_ref ramp needs a speed_ref in force
+    /// before it. The loop applies the scheduled values per controller sample, so a WOB
+    /// ramp reaches the plant as a staircase at the sample time Ts.
+    #[serde(default)]
+    pub ramp: Option<f64>,
+}
+
+impl OperationSpec {
+    /// Checks `[operation]` (keys relative to it): positive values, steps strictly
+    /// increasing in `at` within [0, duration), ramps that do not overlap the next step,
+    /// and bit friction `bit` valid after every step.
+    pub fn validate(&self, duration: f64, bit: &BitFriction) -> Result<(), InputError> {
+        use InputErrorKind::BadValue;
+        check("wob", self.wob, self.wob > 0.0, "must be finite and > 0 (N)")?;
+        if let Some(r) = self.speed_ref {
+            check("speed_ref", r, r > 0.0, "must be finite and > 0 (rad/s)")?;
+        }
+        let mut bit = *bit;
+        let mut speed_ref = self.speed_ref;
+        for (i, st) in self.steps.iter().enumerate() {
+            let within = |e: InputError| InputError { key: e.key.map(|k| format!("steps[{i}].{k}")), ..e };
+            check("at", st.at, st.at >= 0.0 && st.at < duration, "must be in [0, sim.duration)").map_err(within)?;
+            if let Some(prev) = i.checked_sub(1).map(|j| self.steps[j].at) {
+                if st.at <= prev {
+                    let msg = format!("steps must be strictly increasing in `at` (got {} after {prev})", st.at);
+                    return Err(within(broken("at", BadValue, msg)));
+                }
+            }
+            if st.wob.is_none() && st.mu_s.is_none() && st.mu_c.is_none() && st.speed_ref.is_none() {
+                let msg = "a step must set at least one of wob, mu_s, mu_c, speed_ref besides `at`";
+                return Err(broken(format!("steps[{i}]"), InputErrorKind::MissingKey, msg));
+            }
+            if let Some(w) = st.wob {
+                check("wob", w, w > 0.0, "must be finite and > 0 (N)").map_err(within)?;
+            }
+            if let Some(r) = st.speed_ref {
+                check("speed_ref", r, r > 0.0, "must be finite and > 0 (rad/s)").map_err(within)?;
+            }
+            if let Some(r) = st.ramp {
+                check("ramp", r, r > 0.0, "must be finite and > 0 (s)").map_err(within)?;
+                if st.wob.is_none() && st.speed_ref.is_none() {
+                    let msg = "a ramp applies to wob and speed_ref; this step sets neither (mu_s, mu_c jump)";
+                    return Err(within(broken("ramp", BadValue, msg)));
+                }
+                if st.speed_ref.is_some() && speed_ref.is_none() {
+                    let msg = "a speed_ref ramp starts from the speed_ref in force before the step; none is set \
+                               (set operation.speed_ref)";
+                    return Err(within(broken("ramp", BadValue, msg)));
+                }
+                if let Some(next) = self.steps.get(i + 1).filter(|n| st.at + r > n.at) {
+                    let msg = format!(
+                        "the ramp over [{}, {}] s overlaps the next step at {} s; ramps must end by the next step",
+                        st.at,
+                        st.at + r,
+                        next.at
+                    );
+                    return Err(within(broken("ramp", BadValue, msg)));
+                }
+            }
+            speed_ref = st.speed_ref.or(speed_ref);
+            bit.mu_s = st.mu_s.unwrap_or(bit.mu_s);
+            bit.mu_c = st.mu_c.unwrap_or(bit.mu_c);
+            if let Err(e) = bit.validate() {
+                // Name the key this step sets (mu_s vs mu_c), whichever broke the rule.
+                let key = match (e.key.as_str(), st.mu_s.is_some(), st.mu_c.is_some()) {
+                    ("mu_s", false, true) => "mu_c",
+                    ("mu_c", true, false) => "mu_s",
+                    (k, _, _) => k,
+                };
+                let msg = format!("after this step mu_s = {}, mu_c = {}: {} {}", bit.mu_s, bit.mu_c, e.key, e.rule);
+                return Err(within(broken(key, InputErrorKind::OutOfRange, msg)));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The operating values scheduled at a time (after applying the steps up to it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OperatingPoint {
+    /// Weight on bit (set-point when a WOB actuator is installed), N.
+    pub wob: f64,
+    /// Static bit friction coefficient.
+    pub mu_s: f64,
+    /// Coulomb bit friction coefficient.
+    pub mu_c: f64,
+    /// Speed reference, rad/s.
+    pub speed_ref: Option<f64>,
+}
+
+/// `[sensors]`; every key optional.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorSpec {
+    /// `bit_speed = { delay, noise_std }`: downhole bit-speed sensor, if installed
+    /// (default none).
+    pub bit_speed: Option<BitSpeedSensor>,
+    /// `surface_speed_noise_std`, rad/s (>= 0), default 0.
+    pub surface_speed_noise_std: f64,
+    /// `surface_torque_noise_std`, N·m (>= 0), default 0.
+    pub surface_torque_noise_std: f64,
+    /// `surface_speed_bias`: constant offset added to the measured surface speed, rad/s
+    /// (any sign), default 0.
+    pub surface_speed_bias: f64,
+    /// `surface_torque_bias`: constant offset added to the measured surface torque, N·m
+    /// (any sign), default 0.
+    pub surface_torque_bias: f64,
+    /// `seed` of the noise generator (integer >= 0), default 0.
+    pub seed: u64,
+}
+
+impl Default for SensorSpec {
+    fn default() -> Self {
+        Self {
+            bit_speed: None,
+            surface_speed_noise_std: 0.0,
+            surface_torque_noise_std: 0.0,
+            surface_speed_bias: 0.0,
+            surface_torque_bias: 0.0,
+            seed: 0,
+        }
+    }
+}
+
+impl SensorSpec {
+    /// Checks `[sensors]` (keys relative to it): noise levels and delay >= 0, biases finite.
+    pub fn validate(&self) -> Result<(), InputError> {
+        if let Some(b) = self.bit_speed {
+            let within = |e: InputError| InputError { key: e.key.map(|k| format!("bit_speed.{k}")), ..e };
+            check("delay", b.delay, b.delay >= 0.0, "must be finite and >= 0 (s)").map_err(within)?;
+            check("noise_std", b.noise_std, b.noise_std >= 0.0, "must be finite and >= 0 (rad/s)").map_err(within)?;
+        }
+        check(
+            "surface_speed_noise_std",
+            self.surface_speed_noise_std,
+            self.surface_speed_noise_std >= 0.0,
+            "must be finite and >= 0 (rad/s)",
+        )?;
+        check(
+            "surface_torque_noise_std",
+            self.surface_torque_noise_std,
+            self.surface_torque_noise_std >= 0.0,
+            "must be finite and >= 0 (N·m)",
+        )?;
+        check("surface_speed_bias", self.surface_speed_bias, true, "must be a finite number (rad/s)")?;
+        check("surface_torque_bias", self.surface_torque_bias, true, "must be a finite number (N·m)")
+    }
+}
+
+/// Downhole bit-speed sensor.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BitSpeedSensor {
+    /// `delay`, s (>= 0), default 0.
+    pub delay: f64,
+    /// `noise_std`, rad/s (>= 0), default 0.
+    pub noise_std: f64,
+}
+
+/// `[actuators.wob]`: WOB as a controlled input, first-order lag with rate limit and band.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WobActuatorSpec {
+    /// `time_constant`, s (> 0), required.
+    pub time_constant: f64,
+    /// `rate_limit`, N/s (> 0), required.
+    pub rate_limit: f64,
+    /// `min`, N (> 0), required.
+    pub min: f64,
+    /// `max`, N (> min), required.
+    pub max: f64,
+}
+
+impl WobActuatorSpec {
+    /// Checks `[actuators.wob]` (keys relative to it).
+    pub fn validate(&self) -> Result<(), InputError> {
+        let tc = self.time_constant;
+        check("time_constant", tc, tc > 0.0, "must be finite and > 0 (s)")?;
+        check("rate_limit", self.rate_limit, self.rate_limit > 0.0, "must be finite and > 0 (N/s)")?;
+        check("min", self.min, self.min > 0.0, "must be finite and > 0 (N)")?;
+        check("max", self.max, self.max > self.min, "must be finite and > actuators.wob.min")
+    }
+}
+
+/// `[nominal]`: plant-model mismatch. The simulated plant is `[plant]`/`[friction]`;
+/// the controller's [`ControlContext`](crate::control::ControlContext) is built from
+/// these values where given (`None` = the true value, the default of every key). Keys:
+/// J_r, J_b, k, c, c_r, c_b, k_m (as in `[plant]`), T_s_r, T_c_r (rotary static/Coulomb
+/// levels, N·m), mu_s, mu_c (bit coefficients at the initial WOB). Validated by the same
+/// rules as the true values ([`ScenarioSpec::validate`](super::ScenarioSpec::validate)).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NominalSpec {
+    /// `J_r`, kg·m² (> 0).
+    #[serde(rename = "J_r")]
+    pub j_r: Option<f64>,
+    /// `J_b`, kg·m² (> 0).
+    #[serde(rename = "J_b")]
+    pub j_b: Option<f64>,
+    /// `k`, N·m/rad (> 0).
+    pub k: Option<f64>,
+    /// `c`, N·m·s/rad (>= 0).
+    pub c: Option<f64>,
+    /// `c_r`, N·m·s/rad (>= 0).
+    pub c_r: Option<f64>,
+    /// `c_b`, N·m·s/rad (>= 0).
+    pub c_b: Option<f64>,
+    /// `k_m` (> 0).
+    pub k_m: Option<f64>,
+    /// `T_s_r`: rotary static limit, N·m (>= T_c_r).
+    #[serde(rename = "T_s_r")]
+    pub t_s_r: Option<f64>,
+    /// `T_c_r`: rotary Coulomb level, N·m (>= 0).
+    #[serde(rename = "T_c_r")]
+    pub t_c_r: Option<f64>,
+    /// `mu_s`: bit static coefficient, in (0, 1), >= mu_c.
+    pub mu_s: Option<f64>,
+    /// `mu_c`: bit Coulomb coefficient, in (0, 1).
+    pub mu_c: Option<f64>,
+}
+
+impl NominalSpec {
+    /// True when no nominal value is given (the controller sees the true plant).
+    pub fn is_empty(&self) -> bool {
+        *self == NominalSpec::default()
+    }
+}
