@@ -248,7 +248,7 @@ fn bad_set_is_an_input_error_naming_set() {
         ("operation.wob=1e", "operation.wob", "not a valid value"),
         ("operation.wob=[1,", "operation.wob", "not a valid value"),
         ("operation.wob=", "operation.wob", "missing VALUE"),
-        ("operation.steps[0].wob=3", "operation.steps[0].wob", "not an array"),
+        ("operation.steps[0].wob=3", "operation.steps[0].wob", "does not exist"),
         ("operation..wob=3", "operation..wob", "dotted key"),
     ];
     for (set, key, needle) in sets {
@@ -654,4 +654,236 @@ fn bad_nominal_values_are_rejected_with_the_key() {
     // Through --set, blamed on --set.
     let e = load(CONTRACT, &["nominal.J_b=0"]).unwrap_err();
     assert_eq!((e.file.as_str(), e.key.as_deref()), ("--set", Some("nominal.J_b")));
+}
+
+// ---------------------------------------------------------------------------------
+// Schema additions: the string plant, ramped operation steps, sensor biases.
+
+/// CONTRACT with `plant.model = "string"`: k and c removed, a 3,000 m string of 5" pipe.
+fn string_scenario(string_body: &str) -> String {
+    CONTRACT.replace("[plant]", "[plant]\nmodel = \"string\"").replace("k = 0.073\nc = 0.0001\n", "")
+        + "[string]\n"
+        + string_body
+}
+
+const PIPE: &str = "length = 3000.0\nouter_diameter = 0.127\ninner_diameter = 0.1086\n\
+shear_modulus = 79.3e9\ndensity = 7850.0\nelements = 60\n";
+
+#[test]
+fn string_model_gives_the_equivalent_spring() {
+    let s = load(&string_scenario(PIPE), &[]).unwrap();
+    let st = s.string.expect("model = string exposes [string]");
+    assert_eq!(
+        (st.length, st.outer_diameter, st.inner_diameter, st.shear_modulus, st.density, st.damping, st.elements),
+        (3000.0, 0.127, 0.1086, 79.3e9, 7850.0, 0.0, 60)
+    );
+    // J_p = pi/32 (0.127^4 - 0.1086^4) = pi/32 (2.60144641e-4 - 1.39097492e-4) = 1.18837760e-5 m^4;
+    // k = G J_p / L = 79.3e9 * 1.18837760e-5 / 3000 = 314.1278 N·m/rad; c = 0.
+    assert_relative_eq!(st.polar_moment(), 1.188377602e-5, max_relative = 1e-9);
+    assert_relative_eq!(s.plant.k, 314.12781, max_relative = 1e-7);
+    assert_eq!(s.plant.c, 0.0);
+    // pipe inertia rho J_p L = 7850 * 1.18837760e-5 * 3000 = 279.863 kg·m²
+    assert_relative_eq!(st.pipe_inertia(), 279.86293, max_relative = 1e-7);
+    assert_eq!((s.plant.j_r, s.plant.c_r), (0.518, 0.18));
+    // The default model has no [string].
+    assert!(load(CONTRACT, &[]).unwrap().string.is_none());
+    let s = load(&string_scenario(&format!("{PIPE}damping = 0.5\n")), &["string.elements=1"]).unwrap();
+    assert_eq!((s.string.unwrap().damping, s.string.unwrap().elements), (0.5, 1));
+}
+
+#[test]
+fn string_model_rules() {
+    let with = |from: &str, to: &str| string_scenario(&PIPE.replace(from, to));
+    bad(
+        load(&with("inner_diameter = 0.1086", "inner_diameter = 0.127"), &[]),
+        "string.inner_diameter",
+        "< string.outer_diameter",
+    );
+    bad(
+        load(&with("inner_diameter = 0.1086", "inner_diameter = 0.2"), &[]),
+        "string.inner_diameter",
+        "< string.outer_diameter",
+    );
+    bad(load(&with("inner_diameter = 0.1086", "inner_diameter = -0.01"), &[]), "string.inner_diameter", ">= 0");
+    bad(load(&with("elements = 60", "elements = 0"), &[]), "string.elements", "[1, 10000]");
+    bad(load(&with("elements = 60", "elements = -3"), &[]), "string.elements", "integer >= 0");
+    bad(load(&with("elements = 60", "elements = 6.5"), &[]), "string.elements", "integer >= 0");
+    bad(load(&with("length = 3000.0", "length = 0"), &[]), "string.length", "> 0");
+    bad(load(&with("shear_modulus = 79.3e9", "shear_modulus = -1"), &[]), "string.shear_modulus", "> 0");
+    bad(load(&with("density = 7850.0", "density = 0"), &[]), "string.density", "> 0");
+    bad(load(&string_scenario(&format!("{PIPE}damping = -1\n")), &[]), "string.damping", ">= 0");
+    bad(load(&with("elements = 60", ""), &[]), "string.elements", "missing");
+    let e = bad(load(&string_scenario(&format!("{PIPE}modulus = 1\n")), &[]), "string.modulus", "allowed keys");
+    assert!(e.message.contains("length, outer_diameter, inner_diameter"), "{e}");
+    // k or c given with model = "string": named, with the reason.
+    let text = string_scenario(PIPE).replace("J_b = 0.0318", "J_b = 0.0318\nk = 300");
+    let e = bad(load(&text, &[]), "plant.k", "not allowed with plant.model = \"string\"");
+    assert!(e.message.contains("follow from [string]"), "{e}");
+    assert_eq!(e.line, Some(line_of(&text, "k = 300")));
+    let text = string_scenario(PIPE).replace("J_b = 0.0318", "J_b = 0.0318\nc = 0.1");
+    bad(load(&text, &[]), "plant.c", "not allowed");
+    // [string] without model = "string", and model = "string" without [string].
+    let text = format!("{CONTRACT}[string]\n{PIPE}");
+    let e = bad(load(&text, &[]), "string", "only allowed with plant.model = \"string\"");
+    assert_eq!(e.line, Some(line_of(&text, "[string]")));
+    let text = CONTRACT.replace("[plant]", "[plant]\nmodel = \"string\"").replace("k = 0.073\nc = 0.0001\n", "");
+    let e = bad(load(&text, &[]), "string", "needs [string]");
+    assert!(e.message.contains("shear_modulus"), "{e}");
+    bad(load(&edit("J_r", "model = \"n-dof\"\nJ_r = 0.518"), &[]), "plant.model", "two-inertia, string");
+    // Through --set: blamed on --set (the [string] table exists only because of it).
+    let e = load(CONTRACT, &["string.length=3000"]).unwrap_err();
+    assert_eq!(e.file, "--set", "{e}");
+}
+
+/// CONTRACT with a speed reference and `steps` appended.
+fn with_steps(steps: &str) -> String {
+    format!("{}{steps}", CONTRACT.replace("wob = 100.0", "wob = 100.0\nspeed_ref = 5.0"))
+}
+
+#[test]
+fn ramped_steps_interpolate_wob_and_speed_ref() {
+    let text = with_steps(
+        "[[operation.steps]]\nat = 10\nramp = 4\nwob = 80\nspeed_ref = 7\n\
+         [[operation.steps]]\nat = 20\nmu_c = 0.4\n[[operation.steps]]\nat = 30\nwob = 60\nramp = 10\n",
+    );
+    let s = load(&text, &[]).unwrap();
+    assert_eq!(s.operation.steps[0].ramp, Some(4.0));
+    assert_eq!(s.operation.steps[1].ramp, None);
+    let at = |t: f64| {
+        let p = s.operating_point_at(t);
+        (p.wob, p.speed_ref.unwrap(), p.mu_c)
+    };
+    // Before the ramp: the initial values.
+    assert_eq!(at(9.99), (100.0, 5.0, 0.5));
+    assert_eq!(at(10.0), (100.0, 5.0, 0.5));
+    // A quarter in: wob = 100 + (80 - 100)/4 = 95, speed_ref = 5 + (7 - 5)/4 = 5.5.
+    let (w, r, _) = at(11.0);
+    assert_relative_eq!(w, 95.0, max_relative = 1e-14);
+    assert_relative_eq!(r, 5.5, max_relative = 1e-14);
+    // Half way: 90 and 6.
+    let (w, r, _) = at(12.0);
+    assert_relative_eq!(w, 90.0, max_relative = 1e-14);
+    assert_relative_eq!(r, 6.0, max_relative = 1e-14);
+    // The end of the ramp and after: exactly the new values.
+    assert_eq!(at(14.0), (80.0, 7.0, 0.5));
+    assert_eq!(at(19.0), (80.0, 7.0, 0.5));
+    // mu_c jumps at its step (no ramp).
+    assert_eq!(at(20.0), (80.0, 7.0, 0.4));
+    // Second ramp from the value in force (80) to 60 over [30, 40]: 75 at 32.5.
+    assert_relative_eq!(at(32.5).0, 75.0, max_relative = 1e-14);
+    assert_eq!(at(40.0).0, 60.0);
+    // The bit friction follows the ramped WOB: T_s = mu_s·Wob·R_b = 0.8·95·0.1 = 7.6 N·m.
+    assert_relative_eq!(s.bit_friction_at(11.0).t_s, 7.6, max_relative = 1e-14);
+}
+
+#[test]
+fn ramp_rules() {
+    // A ramp ending exactly at the next step is fine; one reaching past it overlaps.
+    let ok = with_steps("[[operation.steps]]\nat = 10\nramp = 10\nwob = 80\n[[operation.steps]]\nat = 20\nwob = 70\n");
+    assert!(load(&ok, &[]).is_ok());
+    let text =
+        with_steps("[[operation.steps]]\nat = 10\nramp = 15\nwob = 80\n[[operation.steps]]\nat = 20\nwob = 70\n");
+    let e = bad(load(&text, &[]), "operation.steps[0].ramp", "overlaps the next step at 20 s");
+    assert_eq!(e.line, Some(line_of(&text, "ramp = 15")));
+    bad(load(&with_steps("[[operation.steps]]\nat = 10\nramp = 0\nwob = 80\n"), &[]), "operation.steps[0].ramp", "> 0");
+    bad(
+        load(&with_steps("[[operation.steps]]\nat = 10\nramp = -2\nwob = 80\n"), &[]),
+        "operation.steps[0].ramp",
+        "> 0",
+    );
+    bad(
+        load(&with_steps("[[operation.steps]]\nat = 10\nramp = 2\nmu_s = 0.7\n"), &[]),
+        "operation.steps[0].ramp",
+        "sets neither",
+    );
+    // A speed_ref ramp needs a speed_ref before it.
+    let text = format!("{CONTRACT}[[operation.steps]]\nat = 10\nramp = 2\nspeed_ref = 5\n");
+    bad(load(&text, &[]), "operation.steps[0].ramp", "set operation.speed_ref");
+    // Through --set on an array element.
+    let e = load(&ok, &["operation.steps[0].ramp=11"]).unwrap_err();
+    assert_eq!((e.file.as_str(), e.key.as_deref()), ("--set", Some("operation.steps[0].ramp")));
+}
+
+#[test]
+fn sensor_biases() {
+    let s = load(CONTRACT, &[]).unwrap();
+    assert_eq!((s.sensors.surface_torque_bias, s.sensors.surface_speed_bias), (0.0, 0.0));
+    let text = format!("{CONTRACT}[sensors]\nsurface_torque_bias = -12.5\nsurface_speed_bias = 0.02\n");
+    let s = load(&text, &[]).unwrap();
+    assert_eq!((s.sensors.surface_torque_bias, s.sensors.surface_speed_bias), (-12.5, 0.02));
+    let s = load(CONTRACT, &["sensors.surface_torque_bias=3"]).unwrap();
+    assert_eq!(s.sensors.surface_torque_bias, 3.0);
+    bad(
+        load(&format!("{CONTRACT}[sensors]\nsurface_torque_bias = nan\n"), &[]),
+        "sensors.surface_torque_bias",
+        "finite",
+    );
+    bad(
+        load(&format!("{CONTRACT}[sensors]\nsurface_speed_bias = \"x\"\n"), &[]),
+        "sensors.surface_speed_bias",
+        "expected a number",
+    );
+}
+
+#[test]
+fn set_of_nested_and_array_keys() {
+    let text = format!("{CONTRACT}[[operation.steps]]\nat = 10\nwob = 80\n");
+    let s = load(&text, &["operation.steps[0].wob=5", "friction.rotary.T_c=0.04"]).unwrap();
+    assert_eq!(s.operation.steps[0].wob, Some(5.0));
+    assert_eq!(s.rotary.t_c, 0.04);
+    // The same through a parsed source, many times, without re-parsing.
+    let source = stickslip::spec::ScenarioSource::parse(&text, FILE).unwrap();
+    for w in [5.0, 6.0] {
+        let s = source.with_overrides(&[format!("operation.steps[0].wob={w}")]).unwrap();
+        assert_eq!(s.operation.steps[0].wob, Some(w));
+    }
+    assert_eq!(source.with_overrides(&[]).unwrap(), load(&text, &[]).unwrap());
+    // An error from the source keeps the line of the file.
+    let e = source.with_overrides(&["operation.steps[0].at=99".into()]).unwrap_err();
+    assert_eq!((e.file.as_str(), e.key.as_deref()), ("--set", Some("operation.steps[0].at")));
+    let e = source.with_overrides(&["friction.rotary.T_c=0.5".into()]).unwrap_err();
+    assert_eq!(
+        (e.file.as_str(), e.key.as_deref(), e.line),
+        (FILE, Some("friction.rotary.T_s"), Some(line_of(&text, "T_s")))
+    );
+}
+
+#[test]
+fn unknown_key_lines_in_nested_and_inline_tables() {
+    use stickslip::error::InputErrorKind;
+    // A nested table written with a dotted header.
+    let text = CONTRACT.replace("T_c = 0.05", "T_c = 0.05\nT_k = 1");
+    let e = bad(load(&text, &[]), "friction.rotary.T_k", "allowed keys: law, T_s, T_c, gamma, D_v");
+    assert_eq!((e.line, e.kind), (Some(line_of(&text, "T_k")), InputErrorKind::UnknownKey));
+    // An inline table on its own line, after other keys.
+    let text = format!("{CONTRACT}[sensors]\nseed = 1\n\nbit_speed = {{ noise_std = 0.1, lag = 2 }}\n");
+    let e = bad(load(&text, &[]), "sensors.bit_speed.lag", "allowed keys: delay, noise_std");
+    assert_eq!(e.line, Some(line_of(&text, "bit_speed")));
+    // An inline table nested in a controller table.
+    let text = CONTRACT
+        .replace("kind = \"open-loop\"\nu = 7.4", "kind = \"d-oskil\"\nwob_gain = 0.5\nspeed = { kp = 1.0, kpp = 2 }");
+    let e = load(&text, &[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("controller.speed.kpp"), "{e}");
+    assert!(e.message.contains("for kind `d-oskil`"), "{e}");
+    assert_eq!(e.line, Some(line_of(&text, "speed = ")));
+    // An override that creates an unknown key, and one that creates an unknown table.
+    let e = load(CONTRACT, &["sim.durration=3"]).unwrap_err();
+    assert_eq!((e.file.as_str(), e.key.as_deref(), e.line), ("--set", Some("sim.durration"), None));
+    assert!(e.message.contains("allowed keys: duration, sample_time"), "{e}");
+    let e = load(CONTRACT, &["actuators.wobb.min=3"]).unwrap_err();
+    assert_eq!((e.file.as_str(), e.key.as_deref()), ("--set", Some("actuators.wobb")));
+}
+
+#[test]
+fn controller_source_overrides() {
+    use stickslip::spec::ControllerSource;
+    let src = ControllerSource::parse("kind = \"open-loop\"\nu = 7\n", "dir/my-open.toml").unwrap();
+    assert_eq!(src.stem, "my-open");
+    assert_eq!(open_loop_u(&src.with_overrides(&["controller.u=8.3".into()]).unwrap()), 8.3);
+    assert_eq!(open_loop_u(&src.with_overrides(&[]).unwrap()), 7.0);
+    let e = src.with_overrides(&["controller.bandwidth=5".into()]).unwrap_err();
+    assert_eq!((e.file.as_str(), e.key.as_deref()), ("--set", Some("controller.bandwidth")));
+    assert!(e.message.contains("unknown key `bandwidth` for kind `open-loop`, allowed: u"), "{e}");
+    let e = ControllerSource::parse("kind = \"pid\"\nkp = \"x\"\n", "p.toml").unwrap().with_overrides(&[]).unwrap_err();
+    assert_eq!((e.key.as_deref(), e.line), (Some("kp"), Some(2)));
 }

@@ -40,8 +40,8 @@ pub(crate) fn parse_table(text: &str, file: &str) -> Result<toml::Table, InputEr
 pub(crate) struct Place {
     /// Line of the key, else of its closest enclosing table that is written in the text.
     pub line: Option<usize>,
-    /// The whole path is written in the text.
-    pub exists: bool,
+    /// How many leading segments of the path are written in the text.
+    pub found: usize,
 }
 
 #[derive(Clone, Copy)]
@@ -72,11 +72,11 @@ fn node_of_value(v: &EditValue) -> Node<'_> {
 /// Finds `path` in `text` (parsed with `toml_edit` for its spans).
 pub(crate) fn place(text: &str, path: &[Seg]) -> Place {
     let Ok(doc) = ImDocument::parse(text) else {
-        return Place { line: None, exists: false };
+        return Place { line: None, found: 0 };
     };
     let mut node = Node::Table(doc.as_table());
     let mut line = None;
-    for seg in path {
+    for (depth, seg) in path.iter().enumerate() {
         let found = match (node, seg) {
             (Node::Table(t), Seg::Key(k)) => {
                 t.get_key_value(k).map(|(key, item)| (node_of_item(item), item_header(item).or_else(|| key.span())))
@@ -86,14 +86,14 @@ pub(crate) fn place(text: &str, path: &[Seg]) -> Place {
             _ => None,
         };
         let Some((next, span)) = found else {
-            return Place { line, exists: false };
+            return Place { line, found: depth };
         };
         if let Some(s) = span {
             line = Some(line_of(text, s.start));
         }
         node = next;
     }
-    Place { line, exists: true }
+    Place { line, found: path.len() }
 }
 
 /// The span of a table's `[header]`, for items that are standard tables.
@@ -105,10 +105,11 @@ fn item_header(item: &Item) -> Option<std::ops::Range<usize>> {
 }
 
 /// Fills in the file and line of an error whose `key` is relative to the source's root.
-/// An error on a key that a `--set` override wrote (or under one) is blamed on `--set`,
-/// as is one on a table that exists only because an override created it (the unknown
-/// table `plantx` of `--set plantx.J_r=1`). `set_prefix` is prepended to the key of an
-/// error blamed on `--set` (`controller` for a controller file).
+/// An error is blamed on `--set` when its key is one an override wrote (or under one),
+/// or when the first part of its key missing from the text was created by an override
+/// (the unknown table `plantx` of `--set plantx.J_r=1`, a key missing from a table that
+/// only `--set` wrote). `set_prefix` is prepended to the key of an error blamed on
+/// `--set` (`controller` for a controller file).
 pub(crate) struct Blame<'a> {
     pub file: &'a str,
     pub text: Option<&'a str>,
@@ -119,15 +120,16 @@ pub(crate) struct Blame<'a> {
 impl Blame<'_> {
     pub(crate) fn apply(&self, mut e: InputError) -> InputError {
         let key = e.key.clone().unwrap_or_default();
-        let under = |p: &String| key == *p || key.starts_with(&format!("{p}.")) || key.starts_with(&format!("{p}["));
-        let over = |p: &String| p.starts_with(&format!("{key}.")) || p.starts_with(&format!("{key}["));
         let segs = parse_key_path(&key).unwrap_or_default();
-        let place = match (self.text, key.is_empty()) {
-            (Some(text), false) => place(text, &segs),
-            _ => Place { line: None, exists: false },
+        let place = match self.text {
+            Some(text) if !segs.is_empty() => place(text, &segs),
+            _ => Place { line: None, found: 0 },
         };
-        let from_set =
-            !key.is_empty() && (self.set_paths.iter().any(under) || (!place.exists && self.set_paths.iter().any(over)));
+        let from_set = !segs.is_empty()
+            && self.set_paths.iter().filter_map(|p| parse_key_path(p).ok()).any(|p| {
+                segs.starts_with(&p)
+                    || (self.text.is_some() && place.found < segs.len() && p.starts_with(&segs[..=place.found]))
+            });
         if from_set {
             e.file = SET_ORIGIN.to_string();
             e.line = None;

@@ -278,11 +278,11 @@ impl ScenarioSpec {
             return Err(InputError::key(file, "name", "must be a non-empty string"));
         }
         self.sim.validate().map_err(within("sim"))?;
-        self.plant.validate().map_err(pe("plant"))?;
-        self.actuator.validate().map_err(within("plant"))?;
         if let Some(s) = &self.string {
             s.validate().map_err(within("string"))?;
         }
+        self.plant.validate().map_err(pe("plant"))?;
+        self.actuator.validate().map_err(within("plant"))?;
         self.rotary.validate().map_err(pe("friction.rotary"))?;
         self.bit.validate().map_err(pe("friction.bit"))?;
         self.validate_nominal().map_err(within(""))?;

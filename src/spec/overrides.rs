@@ -72,6 +72,13 @@ fn set_in(cur: &mut Value, segs: &[Seg], value: Value, done: &mut Vec<Seg>) -> R
     let here = if done.is_empty() { "the scenario".to_string() } else { format!("`{}`", dotted(done)) };
     match (seg, cur) {
         (Seg::Key(k), Value::Table(t)) => {
+            if let (false, Some(Seg::Index(i))) = (t.contains_key(k), rest.first()) {
+                done.push(seg.clone());
+                return Err(format!(
+                    "index {i}: `{}` does not exist (--set can index only an existing array)",
+                    dotted(done)
+                ));
+            }
             let child = t.entry(k.clone()).or_insert_with(|| Value::Table(Table::new()));
             done.push(seg.clone());
             set_in(child, rest, value, done)
