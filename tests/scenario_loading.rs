@@ -242,7 +242,7 @@ fn bad_set_is_an_input_error_naming_set() {
         ("controller.u=nan", "controller.u", "finite"),
         ("controller.kind=magic", "controller.kind", "open-loop"),
         ("sim.solver=rk45", "sim.solver", "event, fixed-step"),
-        ("sim.window=[10]", "sim.window", "two numbers"),
+        ("sim.window=[10]", "sim.window", "an array of 2 elements"),
         ("sim.window=[50,40]", "sim.window", "t_start < t_end"),
         ("plant.J_r.x=1", "plant.J_r.x", "not a table"),
         ("operation.wob=1e", "operation.wob", "not a valid value"),
@@ -365,8 +365,8 @@ fn missing_required_keys() {
 fn wrong_types() {
     bad(load(&edit("J_b", "J_b = \"heavy\""), &[]), "plant.J_b", "expected a number, found a string");
     bad(load(&edit("name", "name = 3"), &[]), "name", "expected a string");
-    bad(load(&edit("window", "window = 30"), &[]), "sim.window", "array of two numbers");
-    bad(load(&edit("window", "window = [30, \"end\"]"), &[]), "sim.window", "expected a number");
+    bad(load(&edit("window", "window = 30"), &[]), "sim.window", "expected an array of 2 elements");
+    bad(load(&edit("window", "window = [30, \"end\"]"), &[]), "sim.window[1]", "expected a number");
     bad(load(&edit("solver", "solver = true"), &[]), "sim.solver", "expected a string");
     bad(load(&edit("wob", "wob = [1]"), &[]), "operation.wob", "expected a number");
     let e = bad(load(&edit("u = 7.4", "u = \"seven\""), &[]), "controller.u", "expected a number, found a string");
@@ -429,7 +429,7 @@ fn sim_rules() {
     bad(load(&edit("window", "window = [30, 30]"), &[]), "sim.window", "t_start < t_end");
     bad(load(&edit("window", "window = [30.001, 30.009]"), &[]), "sim.window", "2 sample instants");
     assert!(load(&edit("window", "window = [30.0, 30.01]"), &[]).is_ok());
-    bad(load(&edit("window", "window = [1, 2, 3]"), &[]), "sim.window", "array of two numbers");
+    bad(load(&edit("window", "window = [1, 2, 3]"), &[]), "sim.window", "an array of 2 elements");
     bad(load(&edit("sample_time", "sample_time = 1e-12"), &[]), "sim.sample_time", "samples");
     let fixed = |step: &str| CONTRACT.replace("solver = \"event\"", &format!("solver = \"fixed-step\"\n{step}"));
     bad(load(&fixed(""), &[]), "sim.step", "missing");
@@ -866,6 +866,9 @@ fn unknown_key_lines_in_nested_and_inline_tables() {
     assert_eq!(e.key.as_deref(), Some("controller.speed.kpp"), "{e}");
     assert!(e.message.contains("for kind `d-oskil`"), "{e}");
     assert_eq!(e.line, Some(line_of(&text, "speed = ")));
+    // Two unknown keys in one nested table: the first is named, in that table.
+    let e = load(&text, &["controller.speed={ kpx = 1, kpy = 2 }"]).unwrap_err();
+    assert_eq!((e.file.as_str(), e.key.as_deref()), ("--set", Some("controller.speed.kpx")), "{e}");
     // An override that creates an unknown key, and one that creates an unknown table.
     let e = load(CONTRACT, &["sim.durration=3"]).unwrap_err();
     assert_eq!((e.file.as_str(), e.key.as_deref(), e.line), ("--set", Some("sim.durration"), None));

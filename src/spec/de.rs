@@ -9,57 +9,48 @@ use serde::de::{self, value::MapDeserializer, value::SeqDeserializer, IntoDeseri
 use serde::Deserialize;
 use toml::Value;
 
-/// The value a wrong-type error found.
+use super::types::broken;
+use crate::control::ControllerSpec;
+use crate::error::{InputError, InputErrorKind};
+
+/// The value a wrong-type error found, as a TOML value (arrays and tables empty: only
+/// their type is known).
 #[derive(Debug, Clone, PartialEq)]
-pub(crate) enum Found {
-    Bool(bool),
-    Int(i64),
-    Float(f64),
-    Str(String),
-    Array(Option<usize>),
-    Table,
-    Other(String),
-}
+pub(crate) struct Found(pub Value);
 
 impl Found {
     fn of(u: Unexpected) -> Self {
-        match u {
-            Unexpected::Bool(b) => Found::Bool(b),
-            Unexpected::Signed(i) => Found::Int(i),
-            Unexpected::Unsigned(i) => i64::try_from(i).map(Found::Int).unwrap_or(Found::Other(i.to_string())),
-            Unexpected::Float(x) => Found::Float(x),
-            Unexpected::Str(s) => Found::Str(s.to_string()),
-            Unexpected::Seq => Found::Array(None),
-            Unexpected::Map => Found::Table,
-            other => Found::Other(other.to_string()),
-        }
+        Found(match u {
+            Unexpected::Bool(b) => Value::Boolean(b),
+            Unexpected::Signed(i) => Value::Integer(i),
+            Unexpected::Unsigned(i) => i64::try_from(i).map(Value::Integer).unwrap_or(Value::Float(i as f64)),
+            Unexpected::Float(x) => Value::Float(x),
+            Unexpected::Str(s) => Value::String(s.to_string()),
+            Unexpected::Map => Value::Table(Default::default()),
+            _ => Value::Array(Vec::new()),
+        })
     }
 
     /// True when `v` is a value this error could have been raised on.
     pub(crate) fn matches(&self, v: &Value) -> bool {
-        match (self, v) {
-            (Found::Bool(a), Value::Boolean(b)) => a == b,
-            (Found::Int(a), Value::Integer(b)) => a == b,
-            (Found::Float(a), Value::Float(b)) => a == b,
-            (Found::Str(a), Value::String(b)) => a == b,
-            (Found::Array(n), Value::Array(a)) => n.is_none_or(|n| n == a.len()),
-            (Found::Table, Value::Table(_)) => true,
-            _ => false,
+        match (&self.0, v) {
+            (Value::Array(_), Value::Array(_)) | (Value::Table(_), Value::Table(_)) => true,
+            (a, b) => a == b,
         }
     }
 }
 
 impl fmt::Display for Found {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Found::Bool(b) => write!(f, "a boolean ({b})"),
-            Found::Int(i) => write!(f, "an integer ({i})"),
-            Found::Float(x) => write!(f, "a float ({x})"),
-            Found::Str(s) => write!(f, "a string ({s:?})"),
-            Found::Array(None) => write!(f, "an array"),
-            Found::Array(Some(n)) => write!(f, "an array of {n} elements"),
-            Found::Table => write!(f, "a table"),
-            Found::Other(s) => write!(f, "{s}"),
+        match &self.0 {
+            Value::String(s) => write!(f, "a string ({s:?})"),
+            Value::Integer(i) => write!(f, "an integer ({i})"),
+            Value::Float(x) => write!(f, "a float ({x})"),
+            Value::Boolean(b) => write!(f, "a boolean ({b})"),
+            Value::Datetime(d) => write!(f, "a datetime ({d})"),
+            Value::Array(a) if a.is_empty() => write!(f, "an array"),
+            Value::Array(a) => write!(f, "an array of {} elements", a.len()),
+            Value::Table(_) => write!(f, "a table"),
         }
     }
 }
@@ -106,7 +97,8 @@ impl de::Error for DeError {
         Self::invalid_type(unexp, exp)
     }
     fn invalid_length(len: usize, exp: &dyn de::Expected) -> Self {
-        DeError::WrongType { found: Found::Array(Some(len)), expected: expected_words(&exp.to_string()) }
+        let found = Found(Value::Array(vec![Value::Boolean(false); len]));
+        DeError::WrongType { found, expected: expected_words(&exp.to_string()) }
     }
     fn unknown_variant(variant: &str, expected: &'static [&'static str]) -> Self {
         DeError::UnknownVariant { value: variant.to_string(), allowed: expected }
@@ -126,6 +118,7 @@ fn expected_words(exp: &str) -> String {
         "u64" | "u32" | "u16" | "u8" | "usize" => "an integer >= 0".into(),
         "i64" | "i32" | "i16" | "i8" | "isize" => "an integer".into(),
         "a sequence" => "an array".into(),
+        e if e.ends_with(" elements in sequence") => format!("an array of {}", e.trim_end_matches(" in sequence")),
         e if e.starts_with("a tuple of size ") => format!("an array of {} elements", &e[16..]),
         e if e.starts_with("struct ") || e.contains("map") || e.contains("tagged enum") => "a table".into(),
         e => e.to_string(),
@@ -182,7 +175,7 @@ impl<'de> de::Deserializer<'de> for ValueDe<'de> {
         match self.0 {
             Value::String(s) => visitor.visit_enum(s.as_str().into_deserializer()),
             other => Err(DeError::WrongType {
-                found: found_of(other),
+                found: Found(other.clone()),
                 expected: format!("a string, one of: {}", variants.join(", ")),
             }),
         }
@@ -195,19 +188,6 @@ impl<'de> de::Deserializer<'de> for ValueDe<'de> {
     serde::forward_to_deserialize_any! {
         bool i8 i16 i32 i64 i128 u8 u16 u32 u64 u128 f32 f64 char str string bytes byte_buf unit
         unit_struct seq tuple tuple_struct map struct identifier ignored_any
-    }
-}
-
-/// The [`Found`] description of a value.
-pub(crate) fn found_of(v: &Value) -> Found {
-    match v {
-        Value::String(s) => Found::Str(s.clone()),
-        Value::Integer(i) => Found::Int(*i),
-        Value::Float(x) => Found::Float(*x),
-        Value::Boolean(b) => Found::Bool(*b),
-        Value::Datetime(d) => Found::Other(format!("a datetime ({d})")),
-        Value::Array(a) => Found::Array(Some(a.len())),
-        Value::Table(_) => Found::Table,
     }
 }
 
@@ -251,51 +231,150 @@ pub(crate) fn from_value<'a, T: Deserialize<'a>>(v: &'a Value) -> Result<T, (Vec
     })
 }
 
-/// The field names of a struct type and the variant names of an enum type, as serde
-/// knows them (read by a probe deserializer: no key is written twice).
-pub(crate) fn names_of<'de, T: Deserialize<'de>>() -> &'static [&'static str] {
-    #[derive(Debug)]
-    struct Names(&'static [&'static str]);
-    impl fmt::Display for Names {
-        fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-            f.write_str("probe")
+/// The keys of a struct type or the variants of an enum type, as serde knows them: what
+/// `deny_unknown_fields` / an unknown variant reports for a probe value. No key is
+/// written twice.
+pub(crate) fn names_of<T: serde::de::DeserializeOwned>() -> &'static [&'static str] {
+    let probe =
+        [Value::Table([("\0".to_string(), Value::Boolean(true))].into_iter().collect()), Value::String("\0".into())];
+    probe
+        .iter()
+        .find_map(|p| match from_value::<T>(p) {
+            Err((_, DeError::UnknownKey { allowed, .. } | DeError::UnknownVariant { allowed, .. })) => Some(allowed),
+            _ => None,
+        })
+        .unwrap_or(&[])
+}
+
+// ---------------------------------------------------------------------------------
+// Failures -> InputError (key dotted from the root; file and line are filled in by
+// `locate::Blame`).
+
+fn at_path(mut path: Vec<Seg>, kind: InputErrorKind, message: impl Into<String>) -> InputError {
+    let key = dotted(&path);
+    path.clear();
+    if key.is_empty() {
+        InputError::file("", message).with_kind(kind)
+    } else {
+        broken(key, kind, message)
+    }
+}
+
+fn get<'a>(root: &'a Value, path: &[Seg]) -> Option<&'a Value> {
+    path.iter().try_fold(root, |v, seg| match (seg, v) {
+        (Seg::Key(k), Value::Table(t)) => t.get(k),
+        (Seg::Index(i), Value::Array(a)) => a.get(*i),
+        _ => None,
+    })
+}
+
+/// Paths (relative to `v`) of every value in `v` satisfying `pick`, in key order.
+fn find_all(v: &Value, pick: &dyn Fn(&Value) -> bool, here: &mut Vec<Seg>, out: &mut Vec<Vec<Seg>>) {
+    if pick(v) {
+        out.push(here.clone());
+    }
+    let children: Vec<(Seg, &Value)> = match v {
+        Value::Table(t) => t.iter().map(|(k, x)| (Seg::Key(k.clone()), x)).collect(),
+        Value::Array(a) => a.iter().enumerate().map(|(i, x)| (Seg::Index(i), x)).collect(),
+        _ => return,
+    };
+    for (seg, x) in children {
+        here.push(seg);
+        find_all(x, pick, here, out);
+        here.pop();
+    }
+}
+
+/// A deserialisation failure at `path` as an InputError. `ctrl` is the path of the
+/// controller table: serde reads a controller (an internally tagged enum) through a
+/// buffer, so its errors arrive at `ctrl` and are located here, in the table itself.
+pub(crate) fn de_failure(root: &Value, path: Vec<Seg>, e: DeError, ctrl: &[Seg]) -> InputError {
+    use InputErrorKind::*;
+    let kinds = ControllerSpec::KINDS.join(", ");
+    let join = |rel: &[Seg]| [ctrl, rel].concat();
+    if let (true, Some(Value::Table(table))) = (path.starts_with(ctrl), get(root, ctrl)) {
+        let kind = table.get("kind").and_then(Value::as_str).unwrap_or("?");
+        let rel = &path[ctrl.len()..];
+        let is_kind = rel == [Seg::Key("kind".into())];
+        match (e, rel.is_empty()) {
+            (DeError::UnknownVariant { value, .. }, _) if is_kind => {
+                return at_path(path, BadValue, format!("unknown controller kind `{value}`; known kinds: {kinds}"))
+            }
+            (DeError::WrongType { found, .. }, _) if is_kind => {
+                return at_path(path, WrongType, format!("expected a string, found {found}; known kinds: {kinds}"))
+            }
+            (DeError::Missing { key: "kind" }, true) => {
+                let msg = format!("missing required key: the controller kind, one of {kinds}");
+                return at_path(join(&[Seg::Key("kind".into())]), MissingKey, msg);
+            }
+            (DeError::Missing { key }, true) => {
+                let msg = format!("missing required key for controller kind `{kind}`");
+                return at_path(join(&[Seg::Key(key.into())]), MissingKey, msg);
+            }
+            (DeError::UnknownKey { key, allowed }, true) => {
+                // The table holding `key`, preferring one whose other keys are all allowed.
+                let (mut holds, mut fits) = (Vec::new(), Vec::new());
+                let root = Value::Table(table.clone());
+                let ok = |k: &String| *k == key || k == "kind" || allowed.contains(&k.as_str());
+                find_all(&root, &|v| v.as_table().is_some_and(|t| t.contains_key(&key)), &mut vec![], &mut holds);
+                find_all(&root, &|v| v.as_table().is_some_and(|t| t.keys().all(ok)), &mut vec![], &mut fits);
+                let mut rel = holds.iter().find(|h| fits.contains(h)).or(holds.first()).cloned().unwrap_or_default();
+                rel.push(Seg::Key(key.clone()));
+                let allowed = if allowed.is_empty() { "none".to_string() } else { allowed.join(", ") };
+                let msg = format!("unknown key `{key}` for kind `{kind}`, allowed: {allowed}");
+                return at_path(join(&rel), UnknownKey, msg);
+            }
+            (DeError::WrongType { found, expected }, true) => {
+                let mut hits = Vec::new();
+                find_all(&Value::Table(table.clone()), &|v| found.matches(v), &mut vec![], &mut hits);
+                let msg = format!("expected {expected}, found {found}");
+                return match hits.as_slice() {
+                    [one] => at_path(join(one), WrongType, msg),
+                    _ => {
+                        let keys: Vec<String> = hits.iter().map(|h| dotted(h)).collect();
+                        at_path(path, WrongType, format!("{msg} (at one of: {}) for kind `{kind}`", keys.join(", ")))
+                    }
+                };
+            }
+            (e, _) => return generic(path, e),
         }
     }
-    impl std::error::Error for Names {}
-    impl de::Error for Names {
-        fn custom<M: fmt::Display>(_: M) -> Self {
-            Names(&[])
+    generic(path, e)
+}
+
+fn generic(mut path: Vec<Seg>, e: DeError) -> InputError {
+    let kind = match &e {
+        DeError::UnknownKey { .. } => InputErrorKind::UnknownKey,
+        DeError::Missing { key } => {
+            path.push(Seg::Key(key.to_string()));
+            InputErrorKind::MissingKey
         }
-    }
-    struct Probe;
-    impl<'de> de::Deserializer<'de> for Probe {
-        type Error = Names;
-        fn deserialize_any<V: Visitor<'de>>(self, _: V) -> Result<V::Value, Names> {
-            Err(Names(&[]))
-        }
-        fn deserialize_struct<V: Visitor<'de>>(
-            self,
-            _: &'static str,
-            fields: &'static [&'static str],
-            _: V,
-        ) -> Result<V::Value, Names> {
-            Err(Names(fields))
-        }
-        fn deserialize_enum<V: Visitor<'de>>(
-            self,
-            _: &'static str,
-            variants: &'static [&'static str],
-            _: V,
-        ) -> Result<V::Value, Names> {
-            Err(Names(variants))
-        }
-        serde::forward_to_deserialize_any! {
-            bool i8 i16 i32 i64 i128 u8 u16 u32 u64 u128 f32 f64 char str string bytes byte_buf option unit
-            unit_struct newtype_struct seq tuple tuple_struct map identifier ignored_any
-        }
-    }
-    match T::deserialize(Probe) {
-        Err(Names(n)) => n,
-        Ok(_) => &[],
+        DeError::WrongType { .. } => InputErrorKind::WrongType,
+        DeError::UnknownVariant { .. } | DeError::Custom(_) => InputErrorKind::BadValue,
+    };
+    at_path(path, kind, e.to_string())
+}
+
+/// Every float in the table must be finite (`nan`, `inf` are valid TOML, not valid input).
+/// An array is named as a whole (`sim.window`).
+pub(crate) fn finite(v: &Value, here: &mut Vec<Seg>) -> Result<(), InputError> {
+    let bad = |x: f64, here: &[Seg]| {
+        let msg = format!("must be a finite number; nan and inf are not allowed (got {x})");
+        Err(at_path(here.to_vec(), InputErrorKind::OutOfRange, msg))
+    };
+    match v {
+        Value::Float(x) if !x.is_finite() => bad(*x, here),
+        Value::Table(t) => t.iter().try_for_each(|(k, x)| {
+            here.push(Seg::Key(k.clone()));
+            finite(x, here)?;
+            here.pop();
+            Ok(())
+        }),
+        Value::Array(a) => a.iter().try_for_each(|x| match x {
+            Value::Float(x) if !x.is_finite() => bad(*x, here),
+            Value::Float(_) => Ok(()),
+            other => finite(other, here),
+        }),
+        _ => Ok(()),
     }
 }

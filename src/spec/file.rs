@@ -6,10 +6,9 @@
 use serde::de::DeserializeOwned;
 use serde::Deserialize;
 
-use super::de::{found_of, names_of};
+use super::de::names_of;
 use super::types::{
-    broken, ActuatorLimits, NominalSpec, OperationSpec, SensorSpec, SimSpec, SolverKind, StringSpec, WobActuatorSpec,
-    DEFAULT_ATOL, DEFAULT_RTOL,
+    broken, ActuatorLimits, NominalSpec, OperationSpec, SensorSpec, SimSpec, StringSpec, WobActuatorSpec,
 };
 use super::ScenarioSpec;
 use crate::control::ControllerSpec;
@@ -27,7 +26,7 @@ pub(super) struct ScenarioFile {
     /// `description`, default "".
     #[serde(default)]
     description: String,
-    sim: Option<SimFile>,
+    sim: Option<SimSpec>,
     plant: Option<PlantFile>,
     /// `[string]`, only with `plant.model = "string"` (required then).
     #[serde(default)]
@@ -50,33 +49,6 @@ pub(super) struct ScenarioFile {
     nominal: NominalSpec,
 }
 
-/// `[sim]`; see [`SimSpec`] for the rules.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct SimFile {
-    duration: f64,
-    sample_time: f64,
-    /// Default [0, duration].
-    #[serde(default)]
-    window: Option<toml::Value>,
-    /// Default event.
-    #[serde(default)]
-    solver: SolverKind,
-    /// Default none (required by fixed-step).
-    #[serde(default)]
-    step: Option<f64>,
-    #[serde(default = "default_rtol")]
-    rtol: f64,
-    #[serde(default = "default_atol")]
-    atol: f64,
-}
-
-fn default_rtol() -> f64 {
-    DEFAULT_RTOL
-}
-fn default_atol() -> f64 {
-    DEFAULT_ATOL
-}
 fn one() -> f64 {
     1.0
 }
@@ -194,26 +166,6 @@ struct InitialFile {
     w_b: f64,
 }
 
-/// `sim.window`: an array of two numbers.
-fn window(w: &toml::Value) -> Result<(f64, f64), InputError> {
-    let what = "an array of two numbers [t_start, t_end]";
-    let number = |i: usize, v: &toml::Value| match v {
-        toml::Value::Float(x) => Ok(*x),
-        toml::Value::Integer(n) => Ok(*n as f64),
-        other => {
-            let msg = format!("expected a number at [{i}], found {}; window is {what}", found_of(other));
-            Err(broken("sim.window", InputErrorKind::WrongType, msg))
-        }
-    };
-    match w {
-        toml::Value::Array(a) if a.len() == 2 => Ok((number(0, &a[0])?, number(1, &a[1])?)),
-        other => {
-            let msg = format!("expected {what}, found {}", found_of(other));
-            Err(broken("sim.window", InputErrorKind::WrongType, msg))
-        }
-    }
-}
-
 /// A required table: missing, the error lists its keys.
 fn required<T: DeserializeOwned>(v: Option<T>, key: &str) -> Result<T, InputError> {
     v.ok_or_else(|| {
@@ -249,20 +201,10 @@ impl ScenarioFile {
     /// The typed spec (structure and cross-key shape rules; value ranges are left to
     /// [`ScenarioSpec::validate`]). Error keys are dotted from the root; file empty.
     pub(super) fn into_spec(self, file: &str) -> Result<ScenarioSpec, InputError> {
-        let s = required(self.sim, "sim")?;
-        let window = match &s.window {
-            None => (0.0, s.duration),
-            Some(w) => window(w)?,
-        };
-        let sim = SimSpec {
-            duration: s.duration,
-            sample_time: s.sample_time,
-            window,
-            solver: s.solver,
-            step: s.step,
-            rtol: s.rtol,
-            atol: s.atol,
-        };
+        let mut sim = required(self.sim, "sim")?;
+        if sim.window.0.is_nan() {
+            sim.window = (0.0, sim.duration);
+        }
 
         let p = required(self.plant, "plant")?;
         let string = match (p.model, self.string) {

@@ -54,7 +54,7 @@
 //! let e = ScenarioSpec::from_toml_str(text, "demo.toml", &["plant.J_r=-1".into()]).unwrap_err();
 //! assert_eq!((e.file.as_str(), e.key.as_deref()), ("--set", Some("plant.J_r")));
 //! let e = ScenarioSpec::from_toml_str(&text.replace("J_b", "J_x"), "demo.toml", &[]).unwrap_err();
-//! assert_eq!((e.key.as_deref(), e.line), (Some("plant.J_x"), Some(9)));
+//! assert_eq!((e.key.as_deref(), e.line), (Some("plant.J_x"), Some(8)));
 //! assert!(e.message.contains("allowed keys: model, J_r, J_b, k, c"), "{e}");
 //!
 //! // One parsed source, many specs (e.g. the points of a sweep): no text is re-parsed.
@@ -86,7 +86,7 @@ pub use types::{
 use crate::control::ControllerSpec;
 use crate::error::{InputError, InputErrorKind, ParamError};
 use crate::plant::{BitFriction, Friction, PlantParams};
-use de::{dotted, DeError, Found, Seg};
+use de::{de_failure, finite, Seg};
 use locate::{parse_table, Blame};
 use overrides::apply_override;
 
@@ -477,148 +477,7 @@ pub fn controller_from_toml_str_with(
 // Errors: serde's structured failures and the generic rules -> InputError (file and
 // line are filled in by `Blame`).
 
-fn param_error(e: ParamError, table: &str) -> InputError {
+pub(crate) fn param_error(e: ParamError, table: &str) -> InputError {
     let key = if table.is_empty() { e.key.clone() } else { format!("{table}.{}", e.key) };
     types::broken(key, InputErrorKind::OutOfRange, format!("{} (got {})", e.rule, e.value))
-}
-
-fn at_path(mut path: Vec<Seg>, kind: InputErrorKind, message: impl Into<String>) -> InputError {
-    let key = dotted(&path);
-    path.clear();
-    if key.is_empty() {
-        InputError::file("", message).with_kind(kind)
-    } else {
-        types::broken(key, kind, message)
-    }
-}
-
-fn get<'a>(root: &'a Value, path: &[Seg]) -> Option<&'a Value> {
-    path.iter().try_fold(root, |v, seg| match (seg, v) {
-        (Seg::Key(k), Value::Table(t)) => t.get(k),
-        (Seg::Index(i), Value::Array(a)) => a.get(*i),
-        _ => None,
-    })
-}
-
-/// Paths (relative to `v`) of every value in `v` satisfying `pick`, in key order.
-fn find_all(v: &Value, pick: &dyn Fn(&Value) -> bool, here: &mut Vec<Seg>, out: &mut Vec<Vec<Seg>>) {
-    if pick(v) && !here.is_empty() {
-        out.push(here.clone());
-    }
-    let children: Vec<(Seg, &Value)> = match v {
-        Value::Table(t) => t.iter().map(|(k, x)| (Seg::Key(k.clone()), x)).collect(),
-        Value::Array(a) => a.iter().enumerate().map(|(i, x)| (Seg::Index(i), x)).collect(),
-        _ => return,
-    };
-    for (seg, x) in children {
-        here.push(seg);
-        find_all(x, pick, here, out);
-        here.pop();
-    }
-}
-
-/// A deserialisation failure at `path` as an InputError. `ctrl` is the path of the
-/// controller table: serde reads a controller (an internally tagged enum) through a
-/// buffer, so its errors arrive at `ctrl` and are located here, in the table itself.
-fn de_failure(root: &Value, path: Vec<Seg>, e: DeError, ctrl: &[Seg]) -> InputError {
-    use InputErrorKind::*;
-    let kinds = ControllerSpec::KINDS.join(", ");
-    let join = |rel: &[Seg]| [ctrl, rel].concat();
-    if let (true, Some(Value::Table(table))) = (path.starts_with(ctrl), get(root, ctrl)) {
-        let kind = table.get("kind").and_then(Value::as_str).unwrap_or("?");
-        let rel = &path[ctrl.len()..];
-        let is_kind = rel == [Seg::Key("kind".into())];
-        match (e, rel.is_empty()) {
-            (DeError::UnknownVariant { value, .. }, _) if is_kind => {
-                return at_path(path, BadValue, format!("unknown controller kind `{value}`; known kinds: {kinds}"))
-            }
-            (DeError::WrongType { found, .. }, _) if is_kind => {
-                return at_path(path, WrongType, format!("expected a string, found {found}; known kinds: {kinds}"))
-            }
-            (DeError::Missing { key: "kind" }, true) => {
-                let msg = format!("missing required key: the controller kind, one of {kinds}");
-                return at_path(join(&[Seg::Key("kind".into())]), MissingKey, msg);
-            }
-            (DeError::Missing { key }, true) => {
-                let msg = format!("missing required key for controller kind `{kind}`");
-                return at_path(join(&[Seg::Key(key.into())]), MissingKey, msg);
-            }
-            (DeError::UnknownKey { key, allowed }, true) => {
-                // The table holding `key` whose other keys are all allowed ones.
-                let mut hits = Vec::new();
-                let fits = |v: &Value| match v {
-                    Value::Table(t) => {
-                        t.contains_key(&key)
-                            && t.keys().all(|k| *k == key || k == "kind" || allowed.contains(&k.as_str()))
-                    }
-                    _ => false,
-                };
-                find_all(&Value::Table(table.clone()), &fits, &mut Vec::new(), &mut hits);
-                let mut rel = if fits(&Value::Table(table.clone())) { Vec::new() } else { hits.swap_remove(0) };
-                rel.push(Seg::Key(key.clone()));
-                let allowed = if allowed.is_empty() { "none".to_string() } else { allowed.join(", ") };
-                let msg = format!("unknown key `{key}` for kind `{kind}`, allowed: {allowed}");
-                return at_path(join(&rel), UnknownKey, msg);
-            }
-            (DeError::WrongType { found, expected }, true) => {
-                let mut hits = Vec::new();
-                find_all(&Value::Table(table.clone()), &|v| found.matches(v), &mut Vec::new(), &mut hits);
-                let msg = format!("expected {expected}, found {found}");
-                return match hits.as_slice() {
-                    [one] => at_path(join(one), WrongType, msg),
-                    _ => {
-                        let keys: Vec<String> = hits.iter().map(|h| dotted(h)).collect();
-                        at_path(path, WrongType, format!("{msg} (at one of: {}) for kind `{kind}`", keys.join(", ")))
-                    }
-                };
-            }
-            (DeError::UnknownVariant { value, allowed }, true) => {
-                let mut hits = Vec::new();
-                let found = Found::Str(value.clone());
-                find_all(&Value::Table(table.clone()), &|v| found.matches(v), &mut Vec::new(), &mut hits);
-                let msg = format!("`{value}` is not allowed; one of: {}", allowed.join(", "));
-                let at = if hits.len() == 1 { join(&hits[0]) } else { path };
-                return at_path(at, BadValue, msg);
-            }
-            (e, _) => return generic(path, e),
-        }
-    }
-    generic(path, e)
-}
-
-fn generic(mut path: Vec<Seg>, e: DeError) -> InputError {
-    let kind = match &e {
-        DeError::UnknownKey { .. } => InputErrorKind::UnknownKey,
-        DeError::Missing { key } => {
-            path.push(Seg::Key(key.to_string()));
-            InputErrorKind::MissingKey
-        }
-        DeError::WrongType { .. } => InputErrorKind::WrongType,
-        DeError::UnknownVariant { .. } | DeError::Custom(_) => InputErrorKind::BadValue,
-    };
-    at_path(path, kind, e.to_string())
-}
-
-/// Every float in the table must be finite (`nan`, `inf` are valid TOML, not valid input).
-/// An array is named as a whole (`sim.window`).
-fn finite(v: &Value, here: &mut Vec<Seg>) -> Result<(), InputError> {
-    let bad = |x: f64, here: &[Seg]| {
-        let msg = format!("must be a finite number; nan and inf are not allowed (got {x})");
-        Err(at_path(here.to_vec(), InputErrorKind::OutOfRange, msg))
-    };
-    match v {
-        Value::Float(x) if !x.is_finite() => bad(*x, here),
-        Value::Table(t) => t.iter().try_for_each(|(k, x)| {
-            here.push(Seg::Key(k.clone()));
-            finite(x, here)?;
-            here.pop();
-            Ok(())
-        }),
-        Value::Array(a) => a.iter().try_for_each(|x| match x {
-            Value::Float(x) if !x.is_finite() => bad(*x, here),
-            Value::Float(_) => Ok(()),
-            other => finite(other, here),
-        }),
-        _ => Ok(()),
-    }
 }

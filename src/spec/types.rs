@@ -55,7 +55,8 @@ impl SolverKind {
 }
 
 /// `[sim]`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct SimSpec {
     /// `duration`, s (> 0), required.
     pub duration: f64,
@@ -63,15 +64,33 @@ pub struct SimSpec {
     pub sample_time: f64,
     /// `window = [t_start, t_end]`, s: metrics window, 0 <= t_start < t_end <= duration,
     /// containing at least 2 sample instants. Default [0, duration].
+    #[serde(default = "unset_window")]
     pub window: (f64, f64),
     /// `solver`, default event.
+    #[serde(default)]
     pub solver: SolverKind,
-    /// `step`, s: fixed RK4 step; required for fixed-step (sample_time an integer multiple of it).
+    /// `step`, s: fixed RK4 step; required for fixed-step (sample_time an integer
+    /// multiple of it), default none.
+    #[serde(default)]
     pub step: Option<f64>,
     /// `rtol` of the event solver, in (0, 1e-2], default 1e-10.
+    #[serde(default = "default_rtol")]
     pub rtol: f64,
     /// `atol` of the event solver, in (0, 1e-2], default 1e-12.
+    #[serde(default = "default_atol")]
     pub atol: f64,
+}
+
+/// Marks an absent window while parsing: the loader replaces it by [0, duration] (a NaN
+/// written in a file is rejected before, by the finiteness rule).
+fn unset_window() -> (f64, f64) {
+    (f64::NAN, f64::NAN)
+}
+fn default_rtol() -> f64 {
+    DEFAULT_RTOL
+}
+fn default_atol() -> f64 {
+    DEFAULT_ATOL
 }
 
 impl SimSpec {
@@ -354,7 +373,7 @@ pub struct OperatingPoint {
 }
 
 /// `[sensors]`; every key optional.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SensorSpec {
     /// `bit_speed = { delay, noise_std }`: downhole bit-speed sensor, if installed
@@ -372,19 +391,6 @@ pub struct SensorSpec {
     pub surface_torque_bias: f64,
     /// `seed` of the noise generator (integer >= 0), default 0.
     pub seed: u64,
-}
-
-impl Default for SensorSpec {
-    fn default() -> Self {
-        Self {
-            bit_speed: None,
-            surface_speed_noise_std: 0.0,
-            surface_torque_noise_std: 0.0,
-            surface_speed_bias: 0.0,
-            surface_torque_bias: 0.0,
-            seed: 0,
-        }
-    }
 }
 
 impl SensorSpec {
