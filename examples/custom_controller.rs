@@ -18,7 +18,7 @@ use stickslip::control::{
 use stickslip::engine::ControllerSource;
 use stickslip::engine::Silent;
 use stickslip::report::bench::{run_matrix, BenchInputs, Outcome};
-use stickslip::scenario::{load_controller, ScenarioSpec};
+use stickslip::spec::{load_controller, ScenarioSpec};
 
 /// The law's state.
 struct ImpedancePi {

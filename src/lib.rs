@@ -35,7 +35,7 @@
 //! ## Example
 //! ```
 //! use stickslip::engine as runner;
-//! use stickslip::scenario::ScenarioSpec;
+//! use stickslip::spec::ScenarioSpec;
 //! use stickslip::sim::LoopOptions;
 //!
 //! let text = std::fs::read_to_string("scenarios/paper-fig3-u7.4.toml").unwrap();
@@ -60,7 +60,7 @@ pub mod io;
 pub mod metrics;
 pub mod plant;
 pub mod report;
-pub mod scenario;
+pub mod spec;
 pub mod sim;
 
 /// What a script or a controller written outside the crate needs, in one import.
@@ -73,6 +73,6 @@ pub mod prelude {
         run_many, run_one, ControllerSource, EngineOptions, Finished, Job, Observer, RunStatus, RunSummary, Silent,
     };
     pub use crate::error::{Error, InputError, SimError};
-    pub use crate::scenario::{load_controller, load_controller_with, ScenarioSpec};
+    pub use crate::spec::{load_controller, load_controller_with, ScenarioSpec};
     pub use crate::sim::LoopOptions;
 }

@@ -17,7 +17,7 @@ use stickslip::plant::linear;
 use stickslip::report::bench::{self, BenchConfig};
 use stickslip::report::paper::{self, PaperConfig};
 use stickslip::report::{self, write_atomic};
-use stickslip::scenario::{load_controller_with, split_controller_overrides, ScenarioSpec};
+use stickslip::spec::{load_controller_with, split_controller_overrides, ScenarioSpec};
 use stickslip::sim::LoopOptions;
 
 #[derive(Parser)]

@@ -13,7 +13,7 @@ fn TIMING_KEYS() -> Vec<&'static str> {
     stickslip::engine::columns::timing_names().collect()
 }
 use stickslip::report::plot::{self, HeatGrid, Series};
-use stickslip::scenario::controller_from_toml_str;
+use stickslip::spec::controller_from_toml_str;
 use stickslip::sim::Trace;
 
 const LAB: &str = r#"

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use stickslip::control::{ControllerFactory, ControllerSpec, NamedSpec, Requirements};
 use stickslip::engine::{self as runner, Finished};
-use stickslip::scenario::ScenarioSpec;
+use stickslip::spec::ScenarioSpec;
 use stickslip::sim::LoopOptions;
 
 const DURATION: f64 = 5.0;

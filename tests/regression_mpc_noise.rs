@@ -15,7 +15,7 @@ use clarabel::solver::SolverStatus;
 use stickslip::control::mpc::{Mpc, MpcSpec};
 use stickslip::control::{ControlContext, Controller, ControllerSpec};
 use stickslip::engine::control_context;
-use stickslip::scenario::{controller_from_toml_str, ScenarioSpec};
+use stickslip::spec::{controller_from_toml_str, ScenarioSpec};
 use stickslip::sim::LoopOptions;
 
 /// The repository's paper-fig3-u7.4 (laboratory set (10), Coulomb friction; open loop

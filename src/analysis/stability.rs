@@ -32,7 +32,7 @@ use crate::plant::linear::{
     critical_wob, slip_jacobian, CharPoly, LinearError, Stability, StabilityCheck, MARGINAL_REL_TOL,
 };
 use crate::plant::{BitFriction, Friction, PlantParams, SlipLaw};
-use crate::scenario::ScenarioSpec;
+use crate::spec::ScenarioSpec;
 
 /// CSV header of a stability map (a user contract).
 pub const STABILITY_CSV_HEADER: &str = "omega,wob,stable,a1,a2,a3,max_real_eigenvalue";

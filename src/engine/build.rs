@@ -3,7 +3,7 @@
 //! (what the controller is told: the `[nominal]` plant where the scenario gives one).
 
 use crate::control::{ControlContext, Requirements, WobLimits};
-use crate::scenario::{ScenarioSpec, SolverKind};
+use crate::spec::{ScenarioSpec, SolverKind};
 use crate::sim::actuators::{TorqueLimits, WobHoist};
 use crate::sim::sensors::{BitSpeedSensorConfig, SensorConfig};
 use crate::sim::setup::{Envelope, OperatingValues, Schedule, ScheduleStep, SimSetup, SolverSetup, Timing};

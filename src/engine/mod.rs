@@ -8,7 +8,7 @@
 //! ```
 //! use std::sync::Arc;
 //! use stickslip::engine::{self, ControllerSource, EngineOptions, Job, RunStatus, Silent};
-//! use stickslip::scenario::ScenarioSpec;
+//! use stickslip::spec::ScenarioSpec;
 //!
 //! let sets = ["sim.duration=30".to_string(), "sim.window=[10,30]".to_string()];
 //! let spec = ScenarioSpec::load("scenarios/paper-fig3-u7.4.toml".as_ref(), &sets).unwrap();
@@ -34,7 +34,7 @@ pub use summary::RunSummary;
 use crate::control::{Controller, ControllerFactory, ControllerSpec, Requirements};
 use crate::error::{Error, InputError};
 use crate::metrics;
-use crate::scenario::ScenarioSpec;
+use crate::spec::ScenarioSpec;
 use crate::sim::{self, LoopOptions, RunOutput};
 
 /// Where a job's controller comes from.

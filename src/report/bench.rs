@@ -37,7 +37,7 @@ use crate::engine::columns::Layout;
 use crate::engine::{self, Cell, ControllerSource, EngineOptions, Job, Observer, RowView, RunStatus, StatusView};
 use crate::error::{Error, InputError};
 use crate::metrics::SUPPRESSION_SSI;
-use crate::scenario::{load_controller, ScenarioSpec};
+use crate::spec::{load_controller, ScenarioSpec};
 use crate::sim::Trace;
 
 /// Default scenario directory.

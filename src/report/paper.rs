@@ -19,7 +19,7 @@ use crate::metrics::Metrics;
 use crate::plant::linear::{critical_wob, SlipModel};
 use crate::report::plot::{line_plot, palette, Series};
 use crate::report::write_atomic;
-use crate::scenario::ScenarioSpec;
+use crate::spec::ScenarioSpec;
 use crate::sim::{LoopOptions, Trace};
 
 /// Where the report reads from and writes to.
