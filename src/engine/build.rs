@@ -18,7 +18,7 @@ pub fn sim_setup(spec: &ScenarioSpec) -> SimSetup {
             .iter()
             .map(|s| ScheduleStep {
                 at: s.at,
-                ramp: 0.0,
+                ramp: s.ramp.unwrap_or(0.0),
                 wob: s.wob,
                 mu_s: s.mu_s,
                 mu_c: s.mu_c,
@@ -31,8 +31,8 @@ pub fn sim_setup(spec: &ScenarioSpec) -> SimSetup {
         bit_speed: sn.bit_speed.map(|b| BitSpeedSensorConfig { delay: b.delay, noise_std: b.noise_std }),
         surface_speed_noise_std: sn.surface_speed_noise_std,
         surface_torque_noise_std: sn.surface_torque_noise_std,
-        surface_speed_bias: 0.0,
-        surface_torque_bias: 0.0,
+        surface_speed_bias: sn.surface_speed_bias,
+        surface_torque_bias: sn.surface_torque_bias,
         seed: sn.seed,
     };
     let solver = match spec.sim.solver {
