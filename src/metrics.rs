@@ -32,6 +32,23 @@
 //! window before. This makes counts and durations additive over adjacent windows.
 //! A torque set by a row at exactly `t1` is not in effect inside the window and does
 //! not count for `torque_peak`.
+//!
+//! # Context-dependent metrics
+//! [`compute`] takes a [`MetricsContext`]: the speed set-point the run is judged
+//! against (for `tracking_error`) and the period of the lowest torsional mode, which
+//! sets the sliding windows of `time_to_suppress` and `ssi_p95`.
+//!
+//! # Sliding windows
+//! Length L = [`SLIDING_WINDOW_PERIODS`]·T (three torsional periods T), started every
+//! h = T/[`SLIDING_STEPS_PER_PERIOD`] (T/10): window j is `[τ_j, τ_j + L]`,
+//! τ_j = τ_0 + j·h, for every j with τ_j + L <= t1 (within the snap tolerance). Each
+//! window is evaluated by the same rules as the whole window (edges interpolated,
+//! sticking = a stuck row in effect at any instant of the window, ssi = (max w_b -
+//! min w_b)/(2·mean w_b) with the exact mean from phi_b). `ssi_p95` uses the windows
+//! inside the metrics window (τ_0 = t0); `time_to_suppress` the windows from the start
+//! of the recorded run (τ_0 = first trace time, normally t = 0) up to t1, so that it
+//! measures the start-up or the recovery after a disturbance even when the metrics
+//! window starts later. Its resolution is the step h.
 
 use serde::Serialize;
 use thiserror::Error;
@@ -41,6 +58,58 @@ use crate::sim::trace::Trace;
 /// Suppression threshold on [`Metrics::ssi`]: a controller suppresses stick-slip on a
 /// scenario when the bit never sticks in the window and `ssi <= SUPPRESSION_SSI`.
 pub const SUPPRESSION_SSI: f64 = 0.1;
+
+/// Length of the sliding windows of `time_to_suppress` and `ssi_p95`, in periods of
+/// the lowest torsional mode (DESIGN.md "Metrics": three torsional periods).
+pub const SLIDING_WINDOW_PERIODS: f64 = 3.0;
+
+/// Sliding windows start every T / `SLIDING_STEPS_PER_PERIOD` (T the torsional period).
+pub const SLIDING_STEPS_PER_PERIOD: f64 = 10.0;
+
+/// Percentile of the sliding-window ssi reported as [`Metrics::ssi_p95`].
+pub const SSI_PERCENTILE: f64 = 0.95;
+
+/// What the metrics need to know beyond the trace.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MetricsContext {
+    /// The set-point the run is judged against, rad/s (> 0 and finite when given): the
+    /// caller passes the reference in force over the window. `None`: no speed reference
+    /// (open loop), and `tracking_error` is `None`.
+    pub speed_ref: Option<f64>,
+    /// Period of the lowest torsional mode, s (> 0, finite): 2π/ω with ω the lowest
+    /// non-rigid natural frequency of the (nominal or true, the caller's choice) plant.
+    /// Sets the sliding windows: length 3·T, step T/10.
+    pub torsional_period: f64,
+}
+
+impl MetricsContext {
+    /// A context; checked by [`MetricsContext::validate`] when [`compute`] runs.
+    pub fn new(speed_ref: Option<f64>, torsional_period: f64) -> Self {
+        Self { speed_ref, torsional_period }
+    }
+
+    /// `speed_ref` finite and > 0 when given; `torsional_period` finite and > 0.
+    pub fn validate(&self) -> Result<(), MetricsError> {
+        if let Some(r) = self.speed_ref {
+            if !(r.is_finite() && r > 0.0) {
+                return Err(MetricsError::InvalidContext {
+                    field: "speed_ref",
+                    value: r,
+                    rule: "must be finite and > 0 rad/s (None when there is no reference)",
+                });
+            }
+        }
+        let p = self.torsional_period;
+        if !(p.is_finite() && p > 0.0) {
+            return Err(MetricsError::InvalidContext {
+                field: "torsional_period",
+                value: p,
+                rule: "must be finite and > 0 s",
+            });
+        }
+        Ok(())
+    }
+}
 
 /// Why metrics could not be computed.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -64,6 +133,16 @@ pub enum MetricsError {
         start: f64,
         /// Last recorded time, s (NaN for an empty trace).
         end: f64,
+    },
+    /// A [`MetricsContext`] field out of range.
+    #[error("invalid metrics context: {field} = {value} {rule}")]
+    InvalidContext {
+        /// Field name.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// The rule it breaks.
+        rule: &'static str,
     },
     /// Fewer than two recorded rows with t in `[t0, t1]`.
     #[error("metrics window [{t0}, {t1}] holds {rows} recorded row(s); need at least 2")]
@@ -128,6 +207,37 @@ pub struct Metrics {
     /// Stick-slip suppressed: the bit never sticks in the window and
     /// `ssi <= SUPPRESSION_SSI` (0.1).
     pub suppressed: bool,
+    /// Relative tracking error (mean w_b - speed_ref) / speed_ref over the window,
+    /// dimensionless (-0.008 = the bit runs 0.8% slow), with mean w_b =
+    /// [`Metrics::bit_speed_mean`] (exact) and speed_ref the context's set-point.
+    /// `None` (JSON `null`) without a speed reference.
+    pub tracking_error: Option<f64>,
+    /// Time-weighted standard deviation of the motor torque T_m over the window, N·m:
+    /// sqrt(∫ (T_m - T̄_m)² dt / (t1 - t0)), T̄_m = ∫ T_m dt / (t1 - t0). Exact: T_m is
+    /// the held (piecewise-constant) input.
+    pub torque_std: f64,
+    /// Positive motor work ∫ max(T_m·w_r, 0) dt over the window, J (regeneration not
+    /// netted out; `energy_positive >= energy`, equal when the drive never brakes).
+    /// T_m is constant on each hold interval, so on an interval where w_r keeps its
+    /// sign the integrand keeps its sign and the piece is max(Δe_in, 0): exact to
+    /// solver accuracy. The event solver records every zero crossing of w_r as a
+    /// rotary mode switch (a row), so with it the whole metric is exact; where the
+    /// recorded w_r changes sign between two rows (fixed-step solver), w_r is taken
+    /// linear between them (error of order dt² on that interval).
+    pub energy_positive: f64,
+    /// First time (s, on the trace's clock: from the start of the run) after which
+    /// every sliding window of three torsional periods up to the end of the metrics
+    /// window has no sticking and ssi <= 0.1: the start τ_j of the first window of the
+    /// final unbroken run of such windows (see the module docs: step T/10, windows from
+    /// the first trace time to t1). `None` (JSON `null`) if the last window fails, or
+    /// the run up to t1 is shorter than one window.
+    pub time_to_suppress: Option<f64>,
+    /// 95th percentile (nearest rank: the ceil(0.95·n)-th smallest of n) of the ssi of
+    /// the sliding windows of three torsional periods inside the metrics window (step
+    /// T/10, the first starting at t0), dimensionless. `None` when the metrics window
+    /// is shorter than one sliding window. A window with mean w_b <= 0 has ssi = +inf,
+    /// which serializes as JSON `null` too.
+    pub ssi_p95: Option<f64>,
 }
 
 /// Mechanical energy balance over a window, J:
@@ -202,14 +312,21 @@ fn resolve(trace: &Trace, window: (f64, f64), min_rows: usize) -> Result<Span, M
     if s0 < start || s1 > end {
         return Err(MetricsError::OutsideTrace { t0, t1, start, end });
     }
-    let first = ts.partition_point(|&x| x < s0);
-    let after_t0 = ts.partition_point(|&x| x <= s0); // >= 1 since start <= s0
-    let after_t1 = ts.partition_point(|&x| x <= s1);
-    let rows = after_t1.saturating_sub(first);
+    let sp = locate(ts, s0, s1);
+    let rows = (sp.last + 1).saturating_sub(sp.first);
     if rows < min_rows {
         return Err(MetricsError::TooFewRows { t0, t1, rows });
     }
-    Ok(Span { t0: s0, t1: s1, s: after_t0 - 1, first, last: after_t1 - 1 })
+    Ok(sp)
+}
+
+/// Locates `[t0, t1]` (already snapped, inside the trace span `ts[0] <= t0 < t1`).
+/// `last` may be below `first` when no row lies in the window.
+fn locate(ts: &[f64], t0: f64, t1: f64) -> Span {
+    let first = ts.partition_point(|&x| x < t0);
+    let after_t0 = ts.partition_point(|&x| x <= t0); // >= 1 since ts[0] <= t0
+    let after_t1 = ts.partition_point(|&x| x <= t1); // >= after_t0
+    Span { t0, t1, s: after_t0 - 1, first, last: after_t1 - 1 }
 }
 
 /// Value of a continuous column at time `t` (inside the trace span): the row value
@@ -233,7 +350,7 @@ fn extrema(trace: &Trace, col: &[f64], sp: &Span) -> (f64, f64) {
         hi = hi.max(v);
         lo = lo.min(v);
     };
-    for &v in &col[sp.first..=sp.last] {
+    for &v in col.get(sp.first..=sp.last).unwrap_or(&[]) {
         take(v);
     }
     for t in [sp.t0, sp.t1] {
@@ -244,12 +361,86 @@ fn extrema(trace: &Trace, col: &[f64], sp: &Span) -> (f64, f64) {
     (hi, lo)
 }
 
-/// Computes the [`Metrics`] of `trace` over `window = (t0, t1)` (s).
+/// Hold intervals of the window: (row i, a, b) with row i in effect on
+/// `[a, b] = [max(t_i, t0), min(t_{i+1}, t1)]`, b > a.
+fn pieces<'a>(ts: &'a [f64], sp: &Span) -> impl Iterator<Item = (usize, f64, f64)> + 'a {
+    let (t0, t1) = (sp.t0, sp.t1);
+    (sp.s..ts.len().saturating_sub(1))
+        .take_while(move |&i| ts[i] < t1)
+        .map(move |i| (i, ts[i].max(t0), ts[i + 1].min(t1))) // ts[i+1] exists: ts.last() >= t1 > ts[i]
+        .filter(|&(_, a, b)| b > a)
+}
+
+/// Value of a continuous column at `t` inside the hold interval of row i,
+/// `ts[i] <= t <= ts[i+1]`: the row's own value at its ends, linear in between.
+fn in_piece(ts: &[f64], col: &[f64], i: usize, t: f64) -> f64 {
+    if t == ts[i] {
+        col[i]
+    } else if t == ts[i + 1] {
+        col[i + 1]
+    } else {
+        col[i] + (col[i + 1] - col[i]) * (t - ts[i]) / (ts[i + 1] - ts[i])
+    }
+}
+
+/// True when the bit is stuck at any instant of the span (the row in effect at t0,
+/// every row in `[t0, t1]`).
+fn sticks_in(trace: &Trace, sp: &Span) -> bool {
+    let lo_row = sp.s.min(sp.first);
+    trace.mode_b[lo_row..=sp.last.max(sp.s)].contains(&0)
+}
+
+/// ssi of a span: (max w_b - min w_b) / (2·mean w_b), +inf when mean w_b <= 0.
+fn ssi_in(trace: &Trace, sp: &Span) -> f64 {
+    let ts = &trace.t;
+    let mean = (at(ts, &trace.phi_b, sp.t1) - at(ts, &trace.phi_b, sp.t0)) / (sp.t1 - sp.t0);
+    let (hi, lo) = extrema(trace, &trace.w_b, sp);
+    if mean > 0.0 {
+        (hi - lo) / (2.0 * mean)
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// The sliding windows `[τ_j, τ_j + L]`, τ_j = start + j·h, that end by `end`
+/// (within the snap tolerance), evaluated as (τ_j, sticks, ssi).
+fn sliding(trace: &Trace, start: f64, end: f64, period: f64) -> Vec<(f64, bool, f64)> {
+    let len = SLIDING_WINDOW_PERIODS * period;
+    let h = period / SLIDING_STEPS_PER_PERIOD;
+    let ts = &trace.t;
+    let mut out = Vec::new();
+    for j in 0u64.. {
+        let a = start + j as f64 * h;
+        let b = snap(ts, a + len);
+        if b > end + snap_tol(end) {
+            break;
+        }
+        let (a, b) = (snap(ts, a), b.min(end));
+        if b <= a {
+            continue;
+        }
+        let sp = locate(ts, a, b);
+        out.push((a, sticks_in(trace, &sp), ssi_in(trace, &sp)));
+    }
+    out
+}
+
+/// Nearest-rank percentile q in (0, 1] of `v` (non-empty): the ceil(q·n)-th smallest.
+fn nearest_rank(v: &[f64], q: f64) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let k = ((q * s.len() as f64).ceil() as usize).clamp(1, s.len());
+    s[k - 1]
+}
+
+/// Computes the [`Metrics`] of `trace` over `window = (t0, t1)` (s), with the set-point
+/// and torsional period of `ctx`.
 ///
 /// Errors: non-finite window or `t1 <= t0`; window outside the trace's time span
 /// (after snapping edges within 1e-9 s·max(1,|t|) onto rows); fewer than 2 rows with
-/// t in `[t0, t1]`.
-pub fn compute(trace: &Trace, window: (f64, f64)) -> Result<Metrics, MetricsError> {
+/// t in `[t0, t1]`; a context field out of range ([`MetricsContext::validate`]).
+pub fn compute(trace: &Trace, window: (f64, f64), ctx: &MetricsContext) -> Result<Metrics, MetricsError> {
+    ctx.validate()?;
     let sp = resolve(trace, window, 2)?;
     let ts = &trace.t;
     let (t0, t1) = (sp.t0, sp.t1);
@@ -258,28 +449,34 @@ pub fn compute(trace: &Trace, window: (f64, f64)) -> Result<Metrics, MetricsErro
     // Piecewise-constant pieces: row i in effect on [max(t_i, t0), min(t_{i+1}, t1)].
     let mut stuck = 0.0;
     let mut t_m_sq = 0.0;
+    let mut t_m_int = 0.0;
     let mut torque_peak = 0.0_f64;
-    for i in sp.s..ts.len() {
-        if ts[i] >= t1 {
-            break;
-        }
-        let a = ts[i].max(t0);
-        let b = ts[i + 1].min(t1); // exists: ts.last() >= t1 > ts[i]
+    let mut energy_positive = 0.0;
+    for (i, a, b) in pieces(ts, &sp) {
         let d = b - a;
-        if d <= 0.0 {
-            continue;
-        }
         if trace.mode_b[i] == 0 {
             stuck += d;
         }
         let tm = trace.t_m[i];
         t_m_sq += tm * tm * d;
+        t_m_int += tm * d;
         torque_peak = torque_peak.max(tm.abs());
+        // Positive motor power on the piece (T_m constant on it).
+        let (wa, wb) = (in_piece(ts, &trace.w_r, i, a), in_piece(ts, &trace.w_r, i, b));
+        if wa * wb >= 0.0 {
+            let de = in_piece(ts, &trace.e_in, i, b) - in_piece(ts, &trace.e_in, i, a);
+            energy_positive += de.max(0.0);
+        } else {
+            // Unrecorded zero crossing of w_r: w_r linear between the piece's ends.
+            let tz = a + d * wa / (wa - wb);
+            energy_positive += (0.5 * tm * wa * (tz - a)).max(0.0) + (0.5 * tm * wb * (b - tz)).max(0.0);
+        }
     }
+    let t_m_mean = t_m_int / dur;
+    let t_m_var: f64 = pieces(ts, &sp).map(|(i, a, b)| (trace.t_m[i] - t_m_mean).powi(2) * (b - a)).sum::<f64>() / dur;
 
     // Instants: stuck at any time of [t0, t1] (incl. zero-length sticks and t1).
-    let lo_row = sp.s.min(sp.first);
-    let bit_sticks = trace.mode_b[lo_row..=sp.last].contains(&0);
+    let bit_sticks = sticks_in(trace, &sp);
 
     // Counts over rows with t0 < t <= t1, i.e. indices s+1 ..= last.
     let mut mode_switches = 0u64;
@@ -313,6 +510,21 @@ pub fn compute(trace: &Trace, window: (f64, f64)) -> Result<Metrics, MetricsErro
         if bit_speed_mean > 0.0 { (bit_speed_max - bit_speed_min) / (2.0 * bit_speed_mean) } else { f64::INFINITY };
     let suppressed = !bit_sticks && ssi <= SUPPRESSION_SSI;
 
+    let tracking_error = ctx.speed_ref.map(|r| (bit_speed_mean - r) / r);
+    let period = ctx.torsional_period;
+    let inner = sliding(trace, t0, t1, period);
+    let ssi_p95 = if inner.is_empty() {
+        None
+    } else {
+        Some(nearest_rank(&inner.iter().map(|w| w.2).collect::<Vec<_>>(), SSI_PERCENTILE))
+    };
+    let from_start = sliding(trace, ts[0], t1, period);
+    let good = |w: &(f64, bool, f64)| !w.1 && w.2 <= SUPPRESSION_SSI;
+    let time_to_suppress = match from_start.iter().rposition(|w| !good(w)) {
+        None => from_start.first().map(|w| w.0),
+        Some(j) => from_start.get(j + 1).map(|w| w.0),
+    };
+
     Ok(Metrics {
         speed_ratio,
         bit_sticks,
@@ -332,16 +544,18 @@ pub fn compute(trace: &Trace, window: (f64, f64)) -> Result<Metrics, MetricsErro
         surface_speed_max,
         surface_speed_min,
         suppressed,
+        tracking_error,
+        torque_std: t_m_var.max(0.0).sqrt(),
+        energy_positive,
+        time_to_suppress,
+        ssi_p95,
     })
 }
 
 /// Energy balance of `trace` over `window` (s), strict version: same window rules as
 /// [`compute`] except that no minimum number of rows is required (only the values at
 /// the edges are used, interpolated linearly when an edge is not a row time).
-pub fn try_energy_balance(
-    trace: &Trace,
-    window: (f64, f64),
-) -> Result<EnergyBalance, MetricsError> {
+pub fn try_energy_balance(trace: &Trace, window: (f64, f64)) -> Result<EnergyBalance, MetricsError> {
     let sp = resolve(trace, window, 0)?;
     Ok(balance_between(trace, sp.t0, sp.t1))
 }

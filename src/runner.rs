@@ -41,7 +41,11 @@ pub fn run(spec: &ScenarioSpec, choice: Option<&ControllerChoice>, opts: &LoopOp
     spec.check_requirements(&choice.spec, &spec.file)?;
     let mut ctrl = choice.spec.build(&choice.name);
     let output = sim::run(spec, ctrl.as_mut(), opts)?;
-    let m = metrics::compute(&output.trace, spec.sim.window)
+    let mctx = metrics::MetricsContext::new(
+        spec.operating_point_at(spec.sim.window.1).speed_ref,
+        std::f64::consts::TAU / spec.plant.torsional_frequency(),
+    );
+    let m = metrics::compute(&output.trace, spec.sim.window, &mctx)
         .map_err(|e| InputError::key(spec.file.clone(), "sim.window", e.to_string()))?;
     let eb = metrics::energy_balance(&output.trace, (0.0, spec.sim.duration));
     let summary = RunSummary::new(&spec.name, &choice.name, m, &output, eb.relative);

@@ -79,7 +79,15 @@ fn d_oskil_suppresses_lab_stick_slip_through_the_wob() {
     let run = |s: DOskilSpec| {
         let mut c = DOskil::new("d-oskil", s);
         let out = sim::run(&spec, &mut c, &LoopOptions::default()).expect("run completes");
-        let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();
+        let m = stickslip::metrics::compute(
+            &out.trace,
+            spec.sim.window,
+            &stickslip::metrics::MetricsContext::new(
+                spec.operating_point_at(spec.sim.window.1).speed_ref,
+                std::f64::consts::TAU / spec.plant.torsional_frequency(),
+            ),
+        )
+        .unwrap();
         (c, out, m)
     };
     let (_, out, m) = run(spec_of(FILE));
@@ -153,7 +161,15 @@ fn d_oskil_on_the_field_wob_scenario_stays_in_band() {
     let band = spec.wob_actuator.map(|w| (w.min, w.max)).unwrap();
     let mut c = DOskil::new("d-oskil", spec_of(FILE));
     let out = sim::run(&spec, &mut c, &LoopOptions::default()).expect("run completes");
-    let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();
+    let m = stickslip::metrics::compute(
+        &out.trace,
+        spec.sim.window,
+        &stickslip::metrics::MetricsContext::new(
+            spec.operating_point_at(spec.sim.window.1).speed_ref,
+            std::f64::consts::TAU / spec.plant.torsional_frequency(),
+        ),
+    )
+    .unwrap();
     println!("field d-oskil: sticks {} ssi {:.3}", m.bit_sticks, m.ssi);
     assert!(out.trace.wob.iter().all(|&w| w >= band.0 - 1e-6 && w <= band.1 + 1e-6));
     assert!(out.trace.u.iter().all(|u| u.is_finite()));

@@ -2,10 +2,17 @@
 
 use approx::assert_relative_eq;
 use proptest::prelude::*;
-use stickslip::metrics::{compute, energy_balance, try_energy_balance, Metrics, MetricsError, SUPPRESSION_SSI};
+use stickslip::metrics::{
+    compute, energy_balance, try_energy_balance, Metrics, MetricsContext, MetricsError, SUPPRESSION_SSI,
+};
 use stickslip::plant::drillstring::ix;
 use stickslip::plant::{Mode, Modes, PlantParams, NY};
 use stickslip::sim::trace::{Row, Trace};
+
+/// No speed reference; torsional period 1 s (sliding windows of 3 s, step 0.1 s).
+fn ctx() -> MetricsContext {
+    MetricsContext::new(None, 1.0)
+}
 
 fn mode(c: i8) -> Mode {
     match c {
@@ -17,7 +24,15 @@ fn mode(c: i8) -> Mode {
 
 /// A row at `t` with zero state, zero input and both inertias forward.
 fn base(t: f64) -> Row {
-    Row { t, y: [0.0; NY], u: 0.0, wob: 0.0, string_torque: 0.0, modes: Modes { r: Mode::Forward, b: Mode::Forward }, e_stored: 0.0 }
+    Row {
+        t,
+        y: [0.0; NY],
+        u: 0.0,
+        wob: 0.0,
+        string_torque: 0.0,
+        modes: Modes { r: Mode::Forward, b: Mode::Forward },
+        e_stored: 0.0,
+    }
 }
 
 /// Bit kinematics only: phi_b, w_b, bit mode code.
@@ -55,7 +70,7 @@ fn sine_trace(a: f64) -> Trace {
 #[test]
 fn sine_bit_speed() {
     let a = 0.5;
-    let m = compute(&sine_trace(a), (0.0, 20.0)).unwrap();
+    let m = compute(&sine_trace(a), (0.0, 20.0), &ctx()).unwrap();
     // (max - min) / (2 mean) = 2A / (2 W0) = A / W0.
     assert_relative_eq!(m.ssi, a / W0, max_relative = 1e-6);
     assert_relative_eq!(m.speed_ratio.unwrap(), (W0 + a) / (W0 - a), max_relative = 1e-6);
@@ -78,11 +93,11 @@ fn sine_bit_speed() {
     assert!(!m.suppressed, "ssi 0.25 > {SUPPRESSION_SSI}");
 
     // Small oscillation: ssi = 0.05 <= 0.1 and no sticking -> suppressed.
-    let m = compute(&sine_trace(0.1), (0.0, 20.0)).unwrap();
+    let m = compute(&sine_trace(0.1), (0.0, 20.0), &ctx()).unwrap();
     assert_relative_eq!(m.ssi, 0.05, max_relative = 1e-6);
     assert!(m.suppressed);
     // Partial window: mean still exact from phi_b.
-    let m = compute(&sine_trace(0.5), (1.0, 2.5)).unwrap();
+    let m = compute(&sine_trace(0.5), (1.0, 2.5), &ctx()).unwrap();
     let om = 2.0 * std::f64::consts::PI / P;
     let phi = |t: f64| W0 * t - 0.5 / om * ((om * t).cos() - 1.0);
     assert_relative_eq!(m.bit_speed_mean, (phi(2.5) - phi(1.0)) / 1.5, max_relative = 1e-12);
@@ -119,7 +134,7 @@ fn stuck_trace(t_end: f64, stuck: &[(f64, f64)]) -> Trace {
 #[test]
 fn known_stuck_interval() {
     let tr = stuck_trace(10.0, &[(2.0, 3.5)]);
-    let m = compute(&tr, (0.0, 10.0)).unwrap();
+    let m = compute(&tr, (0.0, 10.0), &ctx()).unwrap();
     assert_eq!(m.stick_fraction, 0.15); // 1.5 s of 10 s, exactly
     assert!(m.bit_sticks);
     assert_eq!(m.speed_ratio, None);
@@ -142,7 +157,7 @@ fn known_stuck_interval() {
 
 #[test]
 fn json_field_names_are_the_contract() {
-    let m = compute(&sine_trace(0.5), (0.0, 20.0)).unwrap();
+    let m = compute(&sine_trace(0.5), (0.0, 20.0), &ctx()).unwrap();
     let v: serde_json::Value = serde_json::to_value(&m).unwrap();
     let keys: Vec<&str> = v.as_object().unwrap().keys().map(|s| s.as_str()).collect();
     let mut want = vec![
@@ -164,6 +179,11 @@ fn json_field_names_are_the_contract() {
         "surface_speed_max",
         "surface_speed_min",
         "suppressed",
+        "tracking_error",
+        "torque_std",
+        "energy_positive",
+        "time_to_suppress",
+        "ssi_p95",
     ];
     let mut got = keys.clone();
     got.sort();
@@ -176,22 +196,22 @@ fn json_field_names_are_the_contract() {
 fn two_onsets_give_the_period() {
     // Onsets at 2 and 6 in the window; a third at 11 lies outside [0, 10].
     let tr = stuck_trace(12.0, &[(2.0, 3.0), (6.0, 7.0), (11.0, 11.5)]);
-    let m = compute(&tr, (0.0, 10.0)).unwrap();
+    let m = compute(&tr, (0.0, 10.0), &ctx()).unwrap();
     assert_eq!(m.stick_slip_period, Some(4.0));
     assert_eq!(m.stick_slip_frequency, Some(0.25));
     assert_eq!(m.stick_fraction, 0.2);
     assert_eq!(m.mode_switches, 4);
     // Whole trace: onsets 2, 6, 11 -> mean interval 4.5.
-    let m = compute(&tr, (0.0, 12.0)).unwrap();
+    let m = compute(&tr, (0.0, 12.0), &ctx()).unwrap();
     assert_eq!(m.stick_slip_period, Some(4.5));
     assert_eq!(m.mode_switches, 6);
     // Window starting stuck: stuck at t0 counts for bit_sticks, not as an onset.
-    let m = compute(&tr, (2.5, 10.0)).unwrap();
+    let m = compute(&tr, (2.5, 10.0), &ctx()).unwrap();
     assert!(m.bit_sticks);
     assert_eq!(m.stick_slip_period, None);
     assert_relative_eq!(m.stick_fraction, 1.5 / 7.5, max_relative = 1e-15);
     // A window between sticks: the bit never sticks there.
-    let m = compute(&tr, (3.5, 5.5)).unwrap();
+    let m = compute(&tr, (3.5, 5.5), &ctx()).unwrap();
     assert!(!m.bit_sticks);
     assert_eq!(m.speed_ratio, Some(1.0));
     assert_eq!(m.ssi, 0.0);
@@ -236,21 +256,21 @@ fn torque_trace() -> Trace {
 fn piecewise_constant_torque() {
     let tr = torque_trace();
     assert_eq!(tr.t_m[0], 6.0);
-    let m = compute(&tr, (0.0, 10.0)).unwrap();
+    let m = compute(&tr, (0.0, 10.0), &ctx()).unwrap();
     // T_m = 6 for 2 s, -8 for 3 s, 2 for 5 s.
     assert_relative_eq!(m.torque_rms, ((36.0 * 2.0 + 64.0 * 3.0 + 4.0 * 5.0) / 10.0f64).sqrt(), max_relative = 1e-14);
     assert_eq!(m.torque_peak, 8.0); // the 200 N·m set at t1 = 10 is not in effect inside
     assert_relative_eq!(m.energy, 12.0 - 24.0 + 10.0, epsilon = 1e-12);
     assert_relative_eq!(m.energy_per_rad.unwrap(), -2.0 / 10.0, epsilon = 1e-12);
-    let m = compute(&tr, (1.0, 9.0)).unwrap();
+    let m = compute(&tr, (1.0, 9.0), &ctx()).unwrap();
     assert_relative_eq!(m.energy, (12.0 - 24.0 + 8.0) - 6.0, epsilon = 1e-12);
     // Clipped window: pieces cut at the edges, e_in interpolated (linear here: exact).
-    let m = compute(&tr, (1.2, 9.9)).unwrap();
+    let m = compute(&tr, (1.2, 9.9), &ctx()).unwrap();
     let rms = ((36.0 * 0.8 + 64.0 * 3.0 + 4.0 * 4.9) / 8.7f64).sqrt();
     assert_relative_eq!(m.torque_rms, rms, max_relative = 1e-12);
     assert_relative_eq!(m.energy, 6.0 * 0.8 - 8.0 * 3.0 + 2.0 * 4.9, epsilon = 1e-12);
     assert_eq!(m.torque_peak, 8.0);
-    let m = compute(&tr, (5.0, 10.0)).unwrap();
+    let m = compute(&tr, (5.0, 10.0), &ctx()).unwrap();
     assert_eq!(m.torque_peak, 2.0);
     assert_relative_eq!(m.torque_rms, 2.0, max_relative = 1e-15);
 }
@@ -275,15 +295,15 @@ fn mode_switch_counting() {
         row.modes = Modes { r: mode(r), b: mode(b) };
         tr.push(&row, 1.0, ev);
     }
-    let n = |w| compute(&tr, w).unwrap().mode_switches;
+    let n = |w| compute(&tr, w, &ctx()).unwrap().mode_switches;
     assert_eq!(n((0.0, 6.0)), 5);
     assert_eq!(n((0.0, 1.0)), 1); // the switch at t1 counts
     assert_eq!(n((1.0, 6.0)), 4); // ...and not again in the next window
     assert_eq!(n((2.0, 6.0)), 3); // the duplicate row at t0 is the starting state
     assert_eq!(n((0.0, 2.0)), 2);
-    let m = compute(&tr, (0.0, 6.0)).unwrap();
+    let m = compute(&tr, (0.0, 6.0), &ctx()).unwrap();
     assert_relative_eq!(m.stick_fraction, 3.0 / 6.0, max_relative = 1e-15);
-    let m = compute(&tr, (4.0, 6.0)).unwrap();
+    let m = compute(&tr, (4.0, 6.0), &ctx()).unwrap();
     assert!(!m.bit_sticks);
 }
 
@@ -295,7 +315,7 @@ fn window_clipping_and_snapping() {
         let t = k as f64;
         tr.push(&bit_row(t, 0.5 * t * t, t, if k == 0 { 0 } else { 1 }), 1.0, false);
     }
-    let m = compute(&tr, (0.5, 9.25)).unwrap();
+    let m = compute(&tr, (0.5, 9.25), &ctx()).unwrap();
     // Edge values of the continuous columns interpolated linearly.
     let phi0 = 0.25; // between 0 and 0.5
     let phi1 = 40.5 + 0.25 * 9.5; // between 40.5 and 50
@@ -309,10 +329,10 @@ fn window_clipping_and_snapping() {
     assert_eq!(m.mode_switches, 1);
 
     // Edges within round-off of a row snap onto it.
-    let a = compute(&tr, (2.0, 8.0)).unwrap();
-    let b = compute(&tr, (2.0 + 1e-12, 8.0 - 1e-12)).unwrap();
+    let a = compute(&tr, (2.0, 8.0), &ctx()).unwrap();
+    let b = compute(&tr, (2.0 + 1e-12, 8.0 - 1e-12), &ctx()).unwrap();
     assert_eq!(a, b);
-    assert_eq!(compute(&tr, (-1e-12, 10.0 + 1e-11)).unwrap(), compute(&tr, (0.0, 10.0)).unwrap());
+    assert_eq!(compute(&tr, (-1e-12, 10.0 + 1e-11), &ctx()).unwrap(), compute(&tr, (0.0, 10.0), &ctx()).unwrap());
     assert_eq!(a.bit_speed_min, 2.0);
     assert!(!a.bit_sticks);
     assert_relative_eq!(a.speed_ratio.unwrap(), 4.0);
@@ -321,19 +341,19 @@ fn window_clipping_and_snapping() {
 #[test]
 fn errors() {
     let empty = Trace::default();
-    assert!(matches!(compute(&empty, (0.0, 1.0)), Err(MetricsError::OutsideTrace { .. })));
+    assert!(matches!(compute(&empty, (0.0, 1.0), &ctx()), Err(MetricsError::OutsideTrace { .. })));
     let tr = stuck_trace(2.0, &[]);
     for w in [(1.0, 1.0), (1.5, 1.0), (f64::NAN, 1.0), (0.0, f64::INFINITY)] {
-        assert!(matches!(compute(&tr, w), Err(MetricsError::InvalidWindow { .. })), "{w:?}");
+        assert!(matches!(compute(&tr, w, &ctx()), Err(MetricsError::InvalidWindow { .. })), "{w:?}");
     }
-    assert!(matches!(compute(&tr, (0.0, 2.5)), Err(MetricsError::OutsideTrace { .. })));
-    assert!(matches!(compute(&tr, (-0.1, 1.0)), Err(MetricsError::OutsideTrace { .. })));
+    assert!(matches!(compute(&tr, (0.0, 2.5), &ctx()), Err(MetricsError::OutsideTrace { .. })));
+    assert!(matches!(compute(&tr, (-0.1, 1.0), &ctx()), Err(MetricsError::OutsideTrace { .. })));
     // Rows every 0.25 s: (0.3, 0.45) holds none, (0.3, 0.6) holds one.
-    assert_eq!(compute(&tr, (0.3, 0.45)), Err(MetricsError::TooFewRows { t0: 0.3, t1: 0.45, rows: 0 }));
-    let e = compute(&tr, (0.3, 0.6)).unwrap_err();
+    assert_eq!(compute(&tr, (0.3, 0.45), &ctx()), Err(MetricsError::TooFewRows { t0: 0.3, t1: 0.45, rows: 0 }));
+    let e = compute(&tr, (0.3, 0.6), &ctx()).unwrap_err();
     assert_eq!(e, MetricsError::TooFewRows { t0: 0.3, t1: 0.6, rows: 1 });
     assert!(e.to_string().contains("1 recorded row"), "{e}");
-    assert!(compute(&tr, (0.2, 0.6)).is_ok());
+    assert!(compute(&tr, (0.2, 0.6), &ctx()).is_ok());
 }
 
 #[test]
@@ -348,7 +368,7 @@ fn backward_and_motionless_bit() {
         }
         tr.push(&bit_row(k as f64, phi, w, if w < 0.0 { -1 } else { 1 }), 1.0, false);
     }
-    let m: Metrics = compute(&tr, (0.0, 4.0)).unwrap();
+    let m: Metrics = compute(&tr, (0.0, 4.0), &ctx()).unwrap();
     assert!(!m.bit_sticks);
     assert_eq!(m.speed_ratio, None);
     assert_eq!(m.bit_speed_min, -0.2);
@@ -362,7 +382,7 @@ fn backward_and_motionless_bit() {
         r.y[ix::E_IN] = k as f64;
         tr.push(&r, 1.0, false);
     }
-    let m = compute(&tr, (0.0, 4.0)).unwrap();
+    let m = compute(&tr, (0.0, 4.0), &ctx()).unwrap();
     assert_eq!(m.stick_fraction, 1.0);
     assert_eq!(m.energy, 4.0);
     assert_eq!(m.energy_per_rad, None);
@@ -459,9 +479,9 @@ proptest! {
         }
         let (a, c) = (0.0, (n - 1) as f64);
         let bmid = (1.0 + (cut * (n - 3) as f64).floor()).min(c - 1.0);
-        let whole = compute(&tr, (a, c)).unwrap();
-        let left = compute(&tr, (a, bmid)).unwrap();
-        let right = compute(&tr, (bmid, c)).unwrap();
+        let whole = compute(&tr, (a, c), &ctx()).unwrap();
+        let left = compute(&tr, (a, bmid), &ctx()).unwrap();
+        let right = compute(&tr, (bmid, c), &ctx()).unwrap();
         prop_assert!((0.0..=1.0).contains(&whole.stick_fraction));
         let st = |m: &Metrics, d: f64| m.stick_fraction * d;
         prop_assert!((st(&whole, c - a) - st(&left, bmid - a) - st(&right, c - bmid)).abs() < 1e-9);
@@ -471,4 +491,199 @@ proptest! {
         prop_assert_eq!(whole.torque_peak, left.torque_peak.max(right.torque_peak));
         prop_assert_eq!(whole.bit_sticks, left.bit_sticks || right.bit_sticks);
     }
+}
+
+// ------------------------------------------------------------------ context metrics
+
+#[test]
+fn tracking_error_is_relative_to_the_set_point() {
+    // Mean w_b over whole periods of the sine is exactly W0 = 2.
+    let tr = sine_trace(0.5);
+    let m = compute(&tr, (0.0, 20.0), &MetricsContext::new(Some(2.5), 1.0)).unwrap();
+    assert_relative_eq!(m.tracking_error.unwrap(), (2.0 - 2.5) / 2.5, max_relative = 1e-9);
+    let m = compute(&tr, (0.0, 20.0), &MetricsContext::new(Some(2.0), 1.0)).unwrap();
+    assert!(m.tracking_error.unwrap().abs() < 1e-9);
+    assert_eq!(compute(&tr, (0.0, 20.0), &ctx()).unwrap().tracking_error, None);
+    let json = serde_json::to_string(&compute(&tr, (0.0, 20.0), &ctx()).unwrap()).unwrap();
+    assert!(json.contains("\"tracking_error\":null"), "{json}");
+}
+
+#[test]
+fn bad_context_is_rejected_naming_the_field() {
+    let tr = sine_trace(0.5);
+    for (c, field) in [
+        (MetricsContext::new(Some(0.0), 1.0), "speed_ref"),
+        (MetricsContext::new(Some(f64::NAN), 1.0), "speed_ref"),
+        (MetricsContext::new(Some(-1.0), 1.0), "speed_ref"),
+        (MetricsContext::new(None, 0.0), "torsional_period"),
+        (MetricsContext::new(None, f64::INFINITY), "torsional_period"),
+    ] {
+        match compute(&tr, (0.0, 20.0), &c) {
+            Err(e @ MetricsError::InvalidContext { .. }) => assert!(e.to_string().contains(field), "{e}"),
+            other => panic!("{c:?}: {other:?}"),
+        }
+    }
+}
+
+#[test]
+fn torque_std_of_piecewise_constant_torque() {
+    // torque_trace: T_m = 6 for 2 s, -8 for 3 s, 2 for 5 s on [0, 10] (w_r = 1).
+    // mean = (12 - 24 + 10)/10 = -0.2; E[T²] = (72 + 192 + 20)/10 = 28.4; var = 28.36.
+    let tr = torque_trace();
+    let m = compute(&tr, (0.0, 10.0), &ctx()).unwrap();
+    assert_relative_eq!(m.torque_std, 28.36_f64.sqrt(), max_relative = 1e-14);
+    // Positive power T_m·w_r = T_m: 12 + 10 J positive, -24 J braking; net -2 J.
+    assert_relative_eq!(m.energy_positive, 22.0, max_relative = 1e-14);
+    assert_relative_eq!(m.energy, -2.0, max_relative = 1e-14);
+    // A clipped window [1, 6.25]: 6 for 1 s, -8 for 3 s, 2 for 1.25 s.
+    let m = compute(&tr, (1.0, 6.25), &ctx()).unwrap();
+    let (d, mean) = (5.25, (6.0 - 24.0 + 2.5) / 5.25);
+    let var: f64 = (36.0 * 1.0 + 64.0 * 3.0 + 4.0 * 1.25) / d - mean * mean;
+    assert_relative_eq!(m.torque_std, var.sqrt(), max_relative = 1e-12);
+    assert_relative_eq!(m.energy_positive, 6.0 + 2.5, max_relative = 1e-12);
+    // Constant torque: no spread.
+    let m = compute(&tr, (5.0, 10.0), &ctx()).unwrap();
+    assert_eq!(m.torque_std, 0.0);
+}
+
+/// w_r = sin(πt/2) (zero crossings at t = 0, 2, 4, 6, 8), phi_r and e_in exact; T_m = 2
+/// on [0, 4), -1 from 4 on; rows every `dt` (k_m = 1).
+fn reversing_table(dt: f64, t_end: f64, switch_at: f64) -> Trace {
+    let om = std::f64::consts::FRAC_PI_2;
+    let n = (t_end / dt).round() as usize;
+    let mut tr = Trace::default();
+    let mut e = 0.0;
+    let mut prev: Option<(f64, f64, f64)> = None; // (t, phi_r, u)
+    for k in 0..=n {
+        let t = k as f64 * dt;
+        let phi = (1.0 - (om * t).cos()) / om;
+        if let Some((_, p0, u0)) = prev {
+            e += u0 * (phi - p0); // T_m held: ∫ T_m w_r dt = T_m Δphi_r
+        }
+        let u = if t < switch_at { 2.0 } else { -1.0 };
+        let mut r = base(t);
+        // Exactly 0 on a zero crossing (sin(kπ) is ~1e-16 in floating point), as the
+        // event solver lands on it.
+        let on_zero = (t / 2.0 - (t / 2.0).round()).abs() < 1e-12;
+        r.y[ix::W_R] = if on_zero { 0.0 } else { (om * t).sin() };
+        r.y[ix::PHI_R] = phi;
+        r.y[ix::W_B] = 1.0;
+        r.y[ix::PHI_B] = t;
+        r.y[ix::E_IN] = e;
+        r.u = u;
+        tr.push(&r, 1.0, false);
+        prev = Some((t, phi, u));
+    }
+    tr
+}
+
+#[test]
+fn positive_energy_with_a_reversing_table() {
+    // Rows on the zero crossings of w_r (as the event solver records them):
+    // T_m w_r > 0 on [0, 2] (2·sin) and [6, 8] (-1·(-sin)); ∫_0^2 sin(πt/2) dt = 4/π.
+    // Positive work 2·4/π + 4/π = 12/π; net 2·0 + (-1)·0 = 0.
+    let pi = std::f64::consts::PI;
+    let tr = reversing_table(0.01, 8.0, 4.0);
+    let m = compute(&tr, (0.0, 8.0), &ctx()).unwrap();
+    assert_relative_eq!(m.energy_positive, 12.0 / pi, max_relative = 1e-12);
+    assert!(m.energy.abs() < 1e-12, "{}", m.energy);
+    // T_m = 2 for 4 s and -1 for 4 s: mean 0.5, std 1.5.
+    assert_relative_eq!(m.torque_std, 1.5, max_relative = 1e-12);
+    // Crossings between rows (dt = 0.3: 2, 4, 6 are not row times; T_m = 2 throughout):
+    // w_r taken linear on the crossing intervals. Positive work over [0, 7.8] is
+    // 2·∫ max(sin, 0) = 2·8/π; the net is 2·(2/π)(1 - cos(3.9π)).
+    let tr = reversing_table(0.3, 7.8, f64::INFINITY);
+    let m = compute(&tr, (0.0, 7.8), &ctx()).unwrap();
+    assert_relative_eq!(m.energy, 4.0 / pi * (1.0 - (3.9 * pi).cos()), max_relative = 1e-12);
+    assert_relative_eq!(m.energy_positive, 16.0 / pi, max_relative = 1e-3);
+    assert!(m.energy_positive >= m.energy);
+}
+
+/// Bit stuck (w_b = 0, mode 0) on [0, t_stick); then w_b = 1 + A sin(20π(t - t_stick))
+/// (period 0.1 s) with A = `a1` until `t_a`, `a2` from `t_a` on; phi_b exact; rows every
+/// 5 ms (on the sine's peaks and troughs) on [0, t_end].
+fn settling_trace(t_stick: f64, t_a: f64, a1: f64, a2: f64, t_end: f64) -> Trace {
+    let om = 20.0 * std::f64::consts::PI;
+    let phi_part =
+        |t: f64, a: f64, from: f64| (t - from) - a / om * ((om * (t - t_stick)).cos() - (om * (from - t_stick)).cos());
+    let phi = |t: f64| {
+        if t < t_stick {
+            0.0
+        } else if t < t_a {
+            phi_part(t, a1, t_stick)
+        } else {
+            phi_part(t_a.max(t_stick), a1, t_stick) * f64::from(t_a > t_stick) + phi_part(t, a2, t_a.max(t_stick))
+        }
+    };
+    let n = (t_end / 0.005).round() as usize;
+    let mut tr = Trace::default();
+    for k in 0..=n {
+        let t = k as f64 * 0.005;
+        let (w, m) = if t < t_stick {
+            (0.0, 0)
+        } else {
+            let a = if t < t_a { a1 } else { a2 };
+            (1.0 + a * (om * (t - t_stick)).sin(), 1)
+        };
+        tr.push(&bit_row(t, phi(t), w, m), 1.0, false);
+    }
+    tr
+}
+
+#[test]
+fn time_to_suppress_after_sticking_and_a_large_oscillation() {
+    // T = 1 s: windows of 3 s every 0.1 s. Stuck until 2.05 s, then a 0.3 oscillation
+    // (window ssi >= 0.16) until 5 s, then 0.02. Every window starting before 2.05
+    // sees a stuck row, every one starting in [2.1, 4.9] a peak and a trough of the
+    // large oscillation (4.975 is a peak); every one from 5.0 on has ssi = 0.02.
+    let tr = settling_trace(2.05, 5.0, 0.3, 0.02, 12.0);
+    let m = compute(&tr, (0.0, 12.0), &ctx()).unwrap();
+    assert_relative_eq!(m.time_to_suppress.unwrap(), 5.0, max_relative = 1e-12);
+    // Windows inside [6, 12]: all ssi = 0.02 (whole sine periods: mean exactly 1).
+    let m = compute(&tr, (6.0, 12.0), &ctx()).unwrap();
+    assert_relative_eq!(m.ssi_p95.unwrap(), 0.02, max_relative = 1e-9);
+    assert_relative_eq!(m.time_to_suppress.unwrap(), 5.0, max_relative = 1e-12); // measured from the run start
+                                                                                 // A longer period (T = 2 s: windows of 6 s every 0.2 s) shifts nothing here (5.0
+                                                                                 // is on the grid), a window shorter than one sliding window has no p95.
+    let c2 = MetricsContext::new(None, 2.0);
+    assert_relative_eq!(compute(&tr, (0.0, 12.0), &c2).unwrap().time_to_suppress.unwrap(), 5.0, max_relative = 1e-12);
+    assert_eq!(compute(&tr, (10.0, 12.0), &ctx()).unwrap().ssi_p95, None);
+    // The stick ends at 2.05, between grid points: had the oscillation been small from
+    // the start, the first clean window starts at 2.1.
+    let tr = settling_trace(2.05, 2.05, 0.3, 0.02, 12.0);
+    let m = compute(&tr, (0.0, 12.0), &ctx()).unwrap();
+    assert_relative_eq!(m.time_to_suppress.unwrap(), 2.1, max_relative = 1e-12);
+}
+
+#[test]
+fn time_to_suppress_is_none_when_the_end_is_not_clean() {
+    // Large oscillation to the end: never suppressed.
+    let tr = settling_trace(1.0, 100.0, 0.3, 0.02, 12.0);
+    let m = compute(&tr, (0.0, 12.0), &ctx()).unwrap();
+    assert_eq!(m.time_to_suppress, None);
+    let json = serde_json::to_string(&m).unwrap();
+    assert!(json.contains("\"time_to_suppress\":null"), "{json}");
+    // Clean from the start (no stick, small oscillation): 0.
+    let tr = settling_trace(0.0, 0.0, 0.02, 0.02, 12.0);
+    assert_eq!(compute(&tr, (0.0, 12.0), &ctx()).unwrap().time_to_suppress, Some(0.0));
+    // A run shorter than one window: None.
+    let tr = settling_trace(0.0, 0.0, 0.02, 0.02, 2.0);
+    assert_eq!(compute(&tr, (0.0, 2.0), &ctx()).unwrap().time_to_suppress, None);
+}
+
+#[test]
+fn ssi_p95_is_the_nearest_rank_percentile() {
+    // No sticking; 0.2 oscillation until t_a, 0.02 after; window [0, 10], T = 1 s:
+    // 71 windows (τ = 0, 0.1, ..., 7.0). A window starting before t_a holds a whole
+    // period of the large part (ssi 0.2), one starting at or after t_a has ssi 0.02.
+    // Nearest rank: the ceil(0.95·71) = 68th smallest. With 3 large windows
+    // (t_a = 0.3) it is 0.02; with 4 (t_a = 0.4) it is 0.2.
+    let m = compute(&settling_trace(0.0, 0.3, 0.2, 0.02, 10.0), (0.0, 10.0), &ctx()).unwrap();
+    assert_relative_eq!(m.ssi_p95.unwrap(), 0.02, max_relative = 1e-9);
+    assert_relative_eq!(m.time_to_suppress.unwrap(), 0.3, max_relative = 1e-12);
+    let m = compute(&settling_trace(0.0, 0.4, 0.2, 0.02, 10.0), (0.0, 10.0), &ctx()).unwrap();
+    assert_relative_eq!(m.ssi_p95.unwrap(), 0.2, max_relative = 1e-9);
+    assert_relative_eq!(m.time_to_suppress.unwrap(), 0.4, max_relative = 1e-12);
+    // The whole-window ssi sees the large part: (1.2 - 0.8)/2 = 0.2.
+    assert_relative_eq!(m.ssi, 0.2, max_relative = 1e-9);
 }

@@ -39,7 +39,13 @@ fn lab_ctx(ts: f64, speed_ref: f64) -> ControlContext {
         rotary_friction: (0.3, 0.05),
         bit_friction: (8.0, 5.0),
         rotary_law: stickslip::plant::Friction::coulomb(0.3, 0.05),
-        bit_law: stickslip::plant::BitFriction { mu_s: 0.8, mu_c: 0.5, r_b: 0.1, law: stickslip::plant::SlipLaw::Coulomb, d_v: stickslip::plant::friction::DEFAULT_D_V },
+        bit_law: stickslip::plant::BitFriction {
+            mu_s: 0.8,
+            mu_c: 0.5,
+            r_b: 0.1,
+            law: stickslip::plant::SlipLaw::Coulomb,
+            d_v: stickslip::plant::friction::DEFAULT_D_V,
+        },
         sample_time: ts,
         speed_ref: Some(speed_ref),
         wob: 100.0,
@@ -54,7 +60,15 @@ fn run_lab(ts: f64, text: &str) -> (Mpc, RunOutput, stickslip::metrics::Metrics)
     let spec = lab_scenario(ts, 5.0);
     let mut mpc = Mpc::new("mpc", mpc_spec(text));
     let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).expect("run completes");
-    let m = stickslip::metrics::compute(&out.trace, spec.sim.window).expect("metrics");
+    let m = stickslip::metrics::compute(
+        &out.trace,
+        spec.sim.window,
+        &stickslip::metrics::MetricsContext::new(
+            spec.operating_point_at(spec.sim.window.1).speed_ref,
+            std::f64::consts::TAU / spec.plant.torsional_frequency(),
+        ),
+    )
+    .expect("metrics");
     (mpc, out, m)
 }
 
@@ -295,7 +309,15 @@ fn forced_solver_failure_uses_the_fallback_and_counts_it() {
     assert_eq!(st.safe_fallbacks, st.fallbacks, "no plan was ever solved");
     assert!(out.trace.u.iter().all(|u| u.is_finite()));
     // The safe fallback holds the reference speed on the model: the bit ends up turning.
-    let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();
+    let m = stickslip::metrics::compute(
+        &out.trace,
+        spec.sim.window,
+        &stickslip::metrics::MetricsContext::new(
+            spec.operating_point_at(spec.sim.window.1).speed_ref,
+            std::f64::consts::TAU / spec.plant.torsional_frequency(),
+        ),
+    )
+    .unwrap();
     assert!(m.surface_speed_mean > 0.0);
 
     // A solve that fails once in a while: the previous plan's next move is used.
@@ -367,7 +389,15 @@ fn run_downhole(file: &str, delay: f64, bit_noise: f64, surface_noise: f64) -> (
     let spec = lab_scenario_with(0.1, 5.0, &sets);
     let mut mpc = Mpc::new("mpc", mpc_spec(file));
     let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).expect("run completes");
-    let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();
+    let m = stickslip::metrics::compute(
+        &out.trace,
+        spec.sim.window,
+        &stickslip::metrics::MetricsContext::new(
+            spec.operating_point_at(spec.sim.window.1).speed_ref,
+            std::f64::consts::TAU / spec.plant.torsional_frequency(),
+        ),
+    )
+    .unwrap();
     (mpc, m)
 }
 
@@ -451,7 +481,15 @@ fn mpc_wob_suppresses_where_torque_only_mpc_does_not() {
         let run = |s: MpcSpec| {
             let mut mpc = Mpc::new("mpc", s);
             let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).expect("run completes");
-            let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();
+            let m = stickslip::metrics::compute(
+                &out.trace,
+                spec.sim.window,
+                &stickslip::metrics::MetricsContext::new(
+                    spec.operating_point_at(spec.sim.window.1).speed_ref,
+                    std::f64::consts::TAU / spec.plant.torsional_frequency(),
+                ),
+            )
+            .unwrap();
             (mpc, out, m)
         };
         let (mpc, out, m) = run(spec_w.clone());
