@@ -230,16 +230,20 @@ fn soft_torque_filter_has_the_designed_gain() {
 
 #[test]
 fn soft_speed_gains_follow_the_impedance_rule() {
+    // Defaults (robust to a J_r error): impedance 3, frequency 0.6·ω_p,
+    // J_c = 0.5·J_r, T_f = 2·Ts.
     for plant in [PlantParams::laboratory(), PlantParams::field_remark2()] {
         let cx = ctx(plant, 5.0);
         let g = SoftSpeedSpec::default().gains(&cx);
         let zeta = (plant.k * plant.j_b).sqrt();
-        let ws2 = plant.k / plant.j_b;
-        let j_td = 0.1 * plant.j_r;
+        let ws2 = 0.36 * plant.k / plant.j_b;
+        let j_td = 0.5 * plant.j_r;
         let kp = (3.0 * zeta - plant.c_r).max(0.0);
         assert!((g.kp - kp).abs() <= 1e-9 * kp.max(1e-9), "Kp {} vs {kp}", g.kp);
         assert!((g.ki - ws2 * j_td).abs() < 1e-9 * g.ki, "Ki {} vs {}", g.ki, ws2 * j_td);
-        assert!((g.j_c - 0.9 * plant.j_r).abs() < 1e-12 * plant.j_r);
+        assert!((g.j_c - 0.5 * plant.j_r).abs() < 1e-12 * plant.j_r);
+        assert!((g.omega_s - 0.6 * (plant.k / plant.j_b).sqrt()).abs() < 1e-12);
+        assert_eq!(g.filter_time, 2.0 * TS);
         // The top impedance j w J_td + (c_r + Kp) + Ki/(j w) is real at w_s.
         let w = g.omega_s;
         assert!((w * (plant.j_r - g.j_c) - g.ki / w).abs() < 1e-9 * g.ki / w);
@@ -269,15 +273,18 @@ fn z_torque_estimates_pipe_torque_on_a_ramp() {
     let plant = PlantParams::laboratory();
     let cx = ctx(plant, 5.0);
     let (w0, slope, t_m) = (2.0, 0.4, 3.0);
-    for sub in [0.0, 1.0] {
-        let mut c = ZTorque::new("zt", ZTorqueSpec { damping_subtraction: Some(sub), ..ZTorqueSpec::default() });
+    // (damping subtraction, inertia fraction of the estimate; None = default 0.5)
+    for (sub, frac) in [(0.0, None), (1.0, None), (0.0, Some(1.0)), (1.0, Some(1.0))] {
+        let spec = ZTorqueSpec { damping_subtraction: Some(sub), inertia_estimate: frac, ..ZTorqueSpec::default() };
+        let j_est = frac.unwrap_or(0.5) * plant.j_r;
+        let mut c = ZTorque::new("zt", spec);
         c.reset(&cx).unwrap();
         for k in 0..3000u64 {
             let w = w0 + slope * k as f64 * TS;
             c.update(tick(k, 5.0), &meas(w, 0.0, t_m));
             if k >= 1 {
                 // Interval means: acceleration = slope, speed = w - slope·Ts/2.
-                let expected = t_m - plant.j_r * slope - sub * plant.c_r * (w - 0.5 * slope * TS);
+                let expected = t_m - j_est * slope - sub * plant.c_r * (w - 0.5 * slope * TS);
                 assert!(
                     (c.raw_pipe_torque() - expected).abs() < 1e-9,
                     "k = {k}: {} vs {expected}",
@@ -286,8 +293,8 @@ fn z_torque_estimates_pipe_torque_on_a_ramp() {
             }
         }
         if sub == 0.0 {
-            // Constant estimate T_m − J_r·slope: the low-pass output converges to it.
-            let expected = t_m - plant.j_r * slope;
+            // Constant estimate T_m − J_est·slope: the low-pass output converges to it.
+            let expected = t_m - j_est * slope;
             assert!((c.pipe_torque() - expected).abs() < 1e-9, "{} vs {expected}", c.pipe_torque());
         }
     }
@@ -326,6 +333,7 @@ fn wrong_gains_are_rejected_with_the_key_named() {
         ("kind = \"z-torque\"\ngain = -0.25\n", "gain"),
         ("kind = \"z-torque\"\ngain = inf\n", "gain"),
         ("kind = \"z-torque\"\ndamping_subtraction = 2.0\n", "damping_subtraction"),
+        ("kind = \"z-torque\"\ninertia_estimate = 1.5\n", "inertia_estimate"),
     ];
     for (text, key) in cases {
         let e = bad(text);
@@ -429,16 +437,22 @@ fn matrix(label: &str, spec: &ScenarioSpec) -> Vec<(String, bool)> {
     out
 }
 
-/// The stiff PID leaves stick-slip, the three absorbers remove it.
-fn assert_absorbers_win(label: &str, rows: &[(String, bool)]) {
+/// The stiff PID leaves stick-slip; the absorbers named in `winners` remove it, the
+/// other absorbers do not (the verdicts measured with the shipped defaults).
+fn assert_absorbers_win(label: &str, rows: &[(String, bool)], winners: &[&str]) {
     for (name, suppressed) in rows {
         match name.as_str() {
             "pid-stiff" => assert!(!suppressed, "{label}: the stiff PID suppressed stick-slip"),
-            "soft-torque" | "soft-speed" | "z-torque" => assert!(suppressed, "{label}: {name} did not suppress"),
+            "soft-torque" | "soft-speed" | "z-torque" => {
+                let want = winners.contains(&name.as_str());
+                assert_eq!(*suppressed, want, "{label}: {name} suppressed = {suppressed}, measured {want}")
+            }
             _ => {}
         }
     }
 }
+
+const ALL_ABSORBERS: &[&str] = &["soft-torque", "soft-speed", "z-torque"];
 
 fn suppressed(rows: &[(String, bool)], name: &str) -> bool {
     rows.iter().find(|r| r.0 == name).unwrap().1
@@ -447,43 +461,105 @@ fn suppressed(rows: &[(String, bool)], name: &str) -> bool {
 #[test]
 fn lab_speed_5_absorbers_suppress_stiff_pid_does_not() {
     let rows = matrix("lab Ω=5", &lab_spec(Some(5.0)));
-    assert_absorbers_win("lab Ω=5", &rows);
+    // z-torque with the J_r-robust defaults (J_est = 0.5·J_r) sticks here (issue 10).
+    assert_absorbers_win("lab Ω=5", &rows, &["soft-torque", "soft-speed"]);
     assert!(!suppressed(&rows, "pid-soft"));
 }
 
 #[test]
 fn lab_speed_3_absorbers_suppress_stiff_pid_does_not() {
     let rows = matrix("lab Ω=3", &lab_spec(Some(3.0)));
-    assert_absorbers_win("lab Ω=3", &rows);
+    // soft-speed and z-torque needed the J_r-fragile inertia compensation (0.9·J_r,
+    // resp. the full J_r) here; with the robust defaults they stick (issue 10).
+    assert_absorbers_win("lab Ω=3", &rows, &["soft-torque"]);
     assert!(!suppressed(&rows, "pid-soft"));
 }
 
 #[test]
 fn lab_speed_8_absorbers_suppress_stiff_pid_does_not() {
     let rows = matrix("lab Ω=8", &lab_spec(Some(8.0)));
-    assert_absorbers_win("lab Ω=8", &rows);
+    assert_absorbers_win("lab Ω=8", &rows, ALL_ABSORBERS);
     assert!(!suppressed(&rows, "pid-soft"));
 }
 
 #[test]
 fn field_speed_3_wob_50k_absorbers_suppress_stiff_pid_does_not() {
     let rows = matrix("field Ω=3 Wob=50kN", &field_spec(3.0, 50_000.0));
-    assert_absorbers_win("field Ω=3 Wob=50kN", &rows);
+    assert_absorbers_win("field Ω=3 Wob=50kN", &rows, ALL_ABSORBERS);
     assert!(!suppressed(&rows, "pid-soft"));
 }
 
 #[test]
 fn field_speed_5_wob_100k_absorbers_suppress_stiff_pid_does_not() {
     let rows = matrix("field Ω=5 Wob=100kN", &field_spec(5.0, 100_000.0));
-    assert_absorbers_win("field Ω=5 Wob=100kN", &rows);
+    assert_absorbers_win("field Ω=5 Wob=100kN", &rows, ALL_ABSORBERS);
 }
 
 /// At 2 rad/s the exponential (Stribeck) bit law has slope −(T_s − T_c)·γ·e^{−γΩ} ≈
-/// −223 N·m·s/rad against c_b = 20: none of the five controllers suppresses from rest.
+/// −223 N·m·s/rad against c_b = 20: of the five controllers only soft-speed with the
+/// issue-10 defaults (ω_s = 0.6·ω_p, J_c = 0.5·J_r) suppresses from rest.
 #[test]
-fn field_speed_2_wob_50k_no_controller_suppresses() {
+fn field_speed_2_wob_50k_only_soft_speed_suppresses() {
     let rows = matrix("field Ω=2 Wob=50kN", &field_spec(2.0, 50_000.0));
     for (name, s) in &rows {
-        assert!(!s, "field Ω=2: {name} suppressed (update the docs: an absorber now wins here)");
+        assert_eq!(*s, name == "soft-speed", "field Ω=2: {name} suppressed = {s}");
     }
+}
+
+// ------------------------------------------------- table-inertia mismatch (issue 10)
+
+/// Runs `controller` on `scenario` with `sets`; the run must complete, every speed
+/// of the trace be finite and below 10x the set-point, and the motor torque below
+/// 10x the slip torque at the set-point. Returns whether stick-slip was suppressed.
+fn robust_run(scenario: &str, controller: &str, sets: &[String]) -> bool {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let spec = ScenarioSpec::load(&root.join("scenarios").join(scenario), sets).unwrap();
+    let (name, cs) = load_controller(&root.join("controllers").join(controller)).unwrap();
+    let label = format!("{scenario} {sets:?} / {name}");
+    let fin = runner::run(&spec, Some(&ControllerChoice { name, spec: cs }), &LoopOptions::default())
+        .unwrap_or_else(|e| panic!("{label}: {e}"));
+    let tr = &fin.output.trace;
+    let w_ref = spec.operation.speed_ref.unwrap();
+    let w_max =
+        tr.w_r.iter().chain(&tr.w_b).fold(0.0_f64, |a, w| if w.is_finite() { a.max(w.abs()) } else { f64::INFINITY });
+    assert!(w_max < 10.0 * w_ref, "{label}: speed reached {w_max} rad/s");
+    let m = &fin.summary.metrics;
+    // The holding torque at the set-point is below T_s,r + T_s,b + (c_r + c_b)·Ω.
+    let hold = spec.rotary.t_s + spec.bit_friction_at(0.0).t_s + (spec.plant.c_r + spec.plant.c_b) * w_ref;
+    assert!(m.torque_peak < 10.0 * hold, "{label}: torque peak {} N·m", m.torque_peak);
+    println!(
+        "{label:70} suppressed={} ssi={:.3e} bit_sticks={} torque_peak={:.4} w_max={w_max:.3}",
+        m.suppressed, m.ssi, m.bit_sticks, m.torque_peak
+    );
+    m.suppressed
+}
+
+/// Nominal J_r = true/1.2 and true/0.8 (the truth 20% above / below the model), and
+/// the issue's case (true J_r = 1900 against the nominal 2122 of the Remark 2 set).
+fn mismatch_cases(scenario: &str, j_r: f64) -> Vec<Vec<String>> {
+    let mut v = vec![vec![], vec![format!("nominal.J_r={}", j_r / 1.2)], vec![format!("nominal.J_r={}", j_r / 0.8)]];
+    if scenario.starts_with("field") {
+        v.push(vec!["plant.J_r=1900".into(), format!("nominal.J_r={j_r}")]);
+    }
+    v
+}
+
+fn assert_robust(controller: &str) {
+    for (scenario, j_r) in [("field-exp-speed3.toml", 2122.0), ("lab-exp-speed12.toml", 0.518)] {
+        for sets in mismatch_cases(scenario, j_r) {
+            // Measured with the defaults: every case suppresses (stick-slip from rest
+            // in open loop on both scenarios).
+            assert!(robust_run(scenario, controller, &sets), "{scenario} {sets:?} / {controller}: not suppressed");
+        }
+    }
+}
+
+#[test]
+fn soft_speed_is_stable_and_suppresses_with_j_r_off_by_20_percent() {
+    assert_robust("soft-speed.toml");
+}
+
+#[test]
+fn z_torque_is_stable_and_suppresses_with_j_r_off_by_20_percent() {
+    assert_robust("z-torque.toml");
 }

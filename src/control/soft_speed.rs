@@ -28,19 +28,45 @@
 //! The physical loss c_r is part of R, so the rule used is
 //! Kp = max(`impedance`·ζ − (c_r − c_comp), 0).
 //!
-//! Inertia compensation matters in the lumped model: with J_td = J_r ≫ J_b the top is
-//! a sharp resonator (quality J_td ω_s / R) and absorbs only in a narrow band, so the
-//! default cancels 90% of J_r. It must not be filtered: a filtered acceleration
-//! J_c·s/(1 + T_f s) fed back positively adds a negative resistance
-//! J_c ω² T_f/(1 + ω² T_f²), larger than ζ on the laboratory set for any useful T_f
-//! (measured: the loop diverges with T_f = 0.05·2π/ω_s). The default uses the
-//! interval-mean acceleration (ω_k − ω_{k−1})/Ts (T_f = 0), whose discrete pole is
-//! J_c/J_r: stable for J_c < J_r, but a plant whose true J_r is more than 10% below
-//! nominal makes the default unstable. Closed-loop sweeps from rest
-//! (tests/controllers.rs): J_c = 0.9 J_r with `impedance` 2 … 4 suppresses on every
-//! test case (laboratory Ω = 3, 5, 8 rad/s; field (3 rad/s, 50 kN), (5 rad/s, 100 kN));
-//! J_c = 0.8 J_r fails at the laboratory Ω = 3, and so does 0.9 with `impedance` 6.
-//! On the laboratory set c_r = 3.7ζ already exceeds the target, so Kp = 0 there.
+//! # Defaults: robust to a table-inertia error (issue 10)
+//! Inertia compensation J_c·d is positive acceleration feedback: its discrete pole is
+//! J_c/J_r,true, so J_c = 0.9·J_r,nominal (the former default) diverges as soon as the
+//! true J_r is more than 10% below nominal (measured: field-exp-speed3 with true
+//! J_r = 1900 against nominal 2122 grew to 6.6e35 N·m; nominal = true/0.8 diverged on
+//! both field-exp-speed3 and lab-exp-speed12). NORCE's open SoftSpeed implementation
+//! defaults J_c to 0 with Kp = 4·ζ_pipe and Ki = ω_s²·(J_td − J_c) (REFERENCES.md).
+//! In the lumped model J_c = 0 leaves the top a sharp resonator on the laboratory set
+//! (J_r/J_b = 16, quality J_r ω_s/R about 4): measured (with `impedance` 4), it loses
+//! suppression on 8 of the 10 shipped scenarios where the former default suppressed.
+//! The defaults are therefore
+//! * `inertia_compensation` = 0.5 (the largest the issue allows): stable for any true
+//!   J_r above 0.5·J_r,nominal, i.e. for a nominal inertia up to twice too large;
+//! * `impedance` = 3 (NORCE uses Kp = 4·ζ; here the table's own loss c_r counts in
+//!   the resistance, Kp = max(3ζ − (c_r − c_comp), 0); 4 works as well at `frequency`
+//!   0.5-0.6 but loses the laboratory Coulomb case at Ω = 5 rad/s at 0.7; 3 sits in
+//!   the middle of the region that suppresses on every case below);
+//! * `frequency` = 0.6: tune the reactance zero below the pendulum frequency
+//!   sqrt(k/J_b). Sticking lengthens the cycle (measured open-loop stick-slip periods:
+//!   5.6 s on the field set against 2π/ω_p = 5.6 s, 8.5 s on the laboratory set
+//!   against 4.1 s), and a tuning below ω_p keeps the top resistive when the nominal
+//!   J_r is off: with `frequency` 0.9 or 1 the cases with the nominal J_r 25% above
+//!   the truth stick, with 0.5-0.7 and `impedance` 2-4 every J_r ±20% case of
+//!   field-exp-speed3 and lab-exp-speed12 suppresses (closed-loop sweeps from rest;
+//!   0.8 works with `impedance` 3-4 only);
+//! * `filter_time` = 2·Ts: the acceleration is filtered (corner 1/(2Ts), far above
+//!   the torsional band, half the noise gain of the plain difference). A filtered
+//!   acceleration fed back positively adds a negative resistance
+//!   J_c ω² T_f/(1 + ω² T_f²): at ω_s it is 48 N·m·s/rad = 0.11ζ on the field set
+//!   (T_f = 0.1 s) and 0.09ζ on the laboratory set (T_f = 0.02 s), small against
+//!   R = 3ζ (field) and c_r = 3.7ζ (laboratory).
+//! Closed loop from rest with these defaults (tests/controllers.rs): suppression on
+//! field-exp-speed3 and lab-exp-speed12 with the true J_r, and with nominal J_r =
+//! true/1.2 and true/0.8 (±20% error of the true value against the model), and on the
+//! issue's case (true 1900, nominal 2122); and, new, on the field set at Ω = 2 rad/s,
+//! 50 kN, where no controller suppressed before. Cost: the laboratory Coulomb set at
+//! Ω = 3 rad/s (paper-fig3-u7.4 with a speed loop) and lab-quotient-speed12 no longer
+//! suppress (they need the strong compensation that made the former default fragile).
+//! On the laboratory set c_r = 3.7ζ already exceeds the target 3ζ: Kp = 0.
 //!
 //! Signals: surface speed, motor torque (applied input, for the rate limit). Needs a
 //! speed reference.
@@ -51,9 +77,9 @@
 //! (T_f = 0: the plain interval-mean difference (ω_k − ω_{k−1})/Ts).
 //!
 //! # Default tuning from the nominal plant
-//! ζ = sqrt(k J_b), ω_s = `frequency`·ω_p (default 1), J_c = `inertia_compensation`·J_r
-//! (default 0.9), c_comp = `damping_compensation`·c_r (default 0), Kp as above with
-//! `impedance` = 3, Ki = ω_s²·(J_r − J_c), T_f = `filter_time` (default 0),
+//! ζ = sqrt(k J_b), ω_s = `frequency`·ω_p (default 0.6), J_c = `inertia_compensation`·J_r
+//! (default 0.5), c_comp = `damping_compensation`·c_r (default 0), Kp as above with
+//! `impedance` = 3, Ki = ω_s²·(J_r − J_c), T_f = `filter_time` (default 2·Ts),
 //! feed-forward of the nominal slip torque.
 
 use serde::Deserialize;
@@ -62,18 +88,28 @@ use super::pid::{check_opt, slip_torque, FilteredDerivative, PidCore, PlantScale
 use super::{Command, ControlContext, ControlError, Controller, Measurement, Tick};
 use crate::error::ParamError;
 
+/// Default `impedance` (multiple of ζ = sqrt(k J_b), table loss included).
+pub const DEFAULT_IMPEDANCE: f64 = 3.0;
+/// Default `frequency` (multiple of ω_p = sqrt(k/J_b)).
+pub const DEFAULT_FREQUENCY: f64 = 0.6;
+/// Default `inertia_compensation` (fraction of the nominal J_r).
+pub const DEFAULT_INERTIA_COMPENSATION: f64 = 0.5;
+/// Default `filter_time` in sample periods.
+pub const DEFAULT_FILTER_SAMPLES: f64 = 2.0;
+
 /// `kind = "soft-speed"`. Every field is optional (defaults from the nominal plant).
 #[derive(Debug, Clone, PartialEq, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct SoftSpeedSpec {
     /// Target resistive top impedance at ω_s, as a multiple of ζ = sqrt(k J_b)
-    /// (dimensionless, > 0), the table's own loss c_r − c_comp included. Default 3.
+    /// (dimensionless, > 0), the table's own loss c_r − c_comp included. Default 3
+    /// (NORCE: Kp = 4·ζ_pipe without a table loss; see the module docs).
     pub impedance: Option<f64>,
     /// Stick-slip frequency ω_s as a multiple of the pendulum frequency sqrt(k/J_b)
-    /// (dimensionless, > 0). Default 1.
+    /// (dimensionless, > 0). Default 0.6 (below ω_p: see the module docs).
     pub frequency: Option<f64>,
     /// Inertia compensation J_c as a fraction of J_r (dimensionless, in [0, 1)).
-    /// Default 0.9.
+    /// Default 0.5 (stable while the true J_r exceeds J_c).
     pub inertia_compensation: Option<f64>,
     /// Share of the nominal table loss c_r cancelled by feedback (dimensionless, in
     /// [0, 1]). Default 0.
@@ -83,7 +119,7 @@ pub struct SoftSpeedSpec {
     /// Integral gain Ki, N·m/rad (>= 0); overrides ω_s²·J_td.
     pub ki: Option<f64>,
     /// Acceleration filter time constant T_f, s (>= 0; 0 = interval-mean difference).
-    /// Default 0.
+    /// Default 2·Ts.
     pub filter_time: Option<f64>,
     /// Add the nominal slip-equilibrium torque (default true).
     pub feed_forward: Option<bool>,
@@ -111,12 +147,14 @@ impl SoftSpeedSpec {
     /// The gains (Kp, Ki, J_c, c_comp, T_f) on the nominal plant of `ctx`.
     pub fn gains(&self, ctx: &ControlContext) -> SoftSpeedGains {
         let s = PlantScales::of(ctx);
-        let ws = self.frequency.unwrap_or(1.0) * s.omega_p;
-        let j_c = self.inertia_compensation.unwrap_or(0.9) * ctx.plant.j_r;
+        let ws = self.frequency.unwrap_or(DEFAULT_FREQUENCY) * s.omega_p;
+        let j_c = self.inertia_compensation.unwrap_or(DEFAULT_INERTIA_COMPENSATION) * ctx.plant.j_r;
         let c_comp = self.damping_compensation.unwrap_or(0.0) * ctx.plant.c_r;
-        let kp = self.kp.unwrap_or((self.impedance.unwrap_or(3.0) * s.impedance - (ctx.plant.c_r - c_comp)).max(0.0));
+        let kp = self
+            .kp
+            .unwrap_or((self.impedance.unwrap_or(DEFAULT_IMPEDANCE) * s.impedance - (ctx.plant.c_r - c_comp)).max(0.0));
         let ki = self.ki.unwrap_or(ws * ws * (ctx.plant.j_r - j_c));
-        let tf = self.filter_time.unwrap_or(0.0);
+        let tf = self.filter_time.unwrap_or(DEFAULT_FILTER_SAMPLES * ctx.sample_time);
         SoftSpeedGains { kp, ki, j_c, c_comp, omega_s: ws, filter_time: tf }
     }
 }

@@ -3,37 +3,72 @@
 //!
 //! # Control law
 //! ```text
-//! τ̂_p = T_m − J_r·dω_r/dt − c_sub·ω_r          (pipe-torque estimate)
+//! τ̂_p = T_m − J_est·dω_r/dt − c_sub·ω_r        (pipe-torque estimate)
 //! τ_p  = LP(τ̂_p)                               (first-order low-pass, T_f)
 //! e    = Ω − ω_r − a·H(τ_p)/ζ                   (H: band-pass of `soft-torque`)
 //! u    = PI(e) + T_ff                           (stiff PI, back-calculation anti-windup)
+//! (a·H(τ_p)/ζ clamped to [−Ω, Ω])
 //! ```
 //! The motor torque is the one applied during the last interval (`motor_torque`), so
 //! the estimate needs no torque sensor on the string. With a tight PI the table moves
 //! as ω_r ≈ Ω − a·H(τ_p)/ζ and looks to the string like a damper of impedance ζ/a in
 //! the band (plus the part of c_r not subtracted: c_r − c_sub); H removes the mean
 //! pipe torque so the mean speed is Ω. See `soft-torque` for the lumped-model damping
-//! this buys. The default a = 0.5 gives R = 2ζ, the apparent impedance of the
-//! `soft-torque` default. Closed-loop sweeps from rest (tests/controllers.rs):
-//! a = 0.25 (Dwars' value) and 0.5 suppress on every test case (laboratory set (10)
-//! at Ω = 3, 5, 8 rad/s; field set of Remark 2 at (3 rad/s, 50 kN), (5 rad/s, 100 kN));
-//! a = 0.15 fails at the laboratory Ω = 5, a ≥ 1 at the laboratory Ω = 3.
+//! this buys.
+//!
+//! # Defaults: robust to a table-inertia error (issue 10)
+//! The estimate subtracts J_est·dω_r/dt. With the true table J_r,true the estimate is
+//! τ_p + (J_r,true − J_est)·dω_r/dt, and through the stiff speed loop the table moves
+//! as ω_r ≈ Ω − (a/ζ)·H·LP(τ_p + (J_r,true − J_est)·s·ω_r): when J_est > J_r,true
+//! this is positive acceleration feedback with loop gain about
+//! (a/ζ)(J_est − J_r,true)·2ζ_f·ω_t, above 1 for a 25% over-estimate of J_r on both
+//! sets with the former defaults (a = 0.5, J_est = J_r,nominal): measured,
+//! field-exp-speed3 with nominal J_r = true/0.8 grew to 1e133 N·m and lab-exp-speed12
+//! with nominal true/0.8 went non-finite at t = 41 s. With J_est <= J_r,true the
+//! error term adds apparent table inertia instead (stable). Defaults:
+//! * `inertia_estimate` = 0.5 (J_est = 0.5·J_r,nominal): stable for any true J_r
+//!   above half the nominal, the "inertia compensation <= 0.5·J_r" of the issue; the
+//!   derivative is filtered (the low-pass T_f below acts on the whole estimate, i.e.
+//!   LP(T_m) − J_est·LP(Δω/Ts));
+//! * `gain` a = 0.3, next to Dwars' 0.25 of the open implementation (REFERENCES.md):
+//!   with J_est = 0.5·J_r, a = 0.5 loses suppression on lab-exp-speed12 and a = 0.35
+//!   on lab-exp-speed12 and lab-wob-actuator; 0.25 loses the laboratory Coulomb case
+//!   at Ω = 5 rad/s;
+//! * `filter_damping` ζ_f = 2 (was 1): a wider band-pass, since the stick-slip
+//!   frequency is not ω_t (open loop on the laboratory set: 0.74 rad/s against
+//!   ω_t = 1.56 rad/s); with ζ_f = 1 the laboratory Coulomb case at Ω = 5 rad/s sticks
+//!   for a = 0.25 and 0.3.
+//! With these, every J_r ±20% case of field-exp-speed3 and lab-exp-speed12 and the
+//! issue's case (true J_r = 1900, nominal 2122) suppresses, closed loop from rest
+//! (tests/controllers.rs; the neighbours a = 0.3 with bandwidth 3, and a = 0.25 with
+//! ζ_f = 2 and bandwidth 8, do too).
+//! * The correction is clamped to |a·H(τ_p)/ζ| <= Ω (corrected set-point in [0, 2Ω]).
+//!   With J_est < J_r the estimate keeps (J_r − J_est)·dω_r/dt, which is large in the
+//!   start-up kick from rest; its band-passed negative lobe raised the set-point and
+//!   spun the laboratory table up to 98 rad/s (set-point 12) before the clamp, 27
+//!   rad/s with it (the former defaults: 29 rad/s).
+//! Measured cost against the former defaults: lab-exp-speed5 and the laboratory
+//! Coulomb set (paper-fig3-u7.4 with a speed loop) at Ω = 3 and 5 rad/s no longer
+//! suppress.
 //!
 //! Signals: surface speed, motor torque. Needs a speed reference.
 //!
 //! # Discretisation
 //! The input is held over each interval, so J_r(ω_k − ω_{k−1}) = ∫(T_m − load)dt
 //! exactly; the estimate uses the interval-mean acceleration and speed,
-//! τ̂_p,k = T_m,k − J_r(ω_k − ω_{k−1})/Ts − c_sub(ω_k + ω_{k−1})/2, i.e. the mean pipe
-//! load over the last interval (exact for the nominal J_r and a linear speed profile).
+//! τ̂_p,k = T_m,k − J_est(ω_k − ω_{k−1})/Ts − c_sub(ω_k + ω_{k−1})/2: with J_est = J_r
+//! the mean pipe load over the last interval (exact for the nominal J_r and a linear
+//! speed profile); the default J_est = 0.5·J_r leaves half the table's acceleration
+//! torque in it (see the defaults above).
 //! LP is step-invariant (ZOH): τ_p,k = α τ_p,k−1 + (1 − α) τ̂_p,k, α = exp(−Ts/T_f), so
-//! LP(T_m) − J_r·LP(Δω/Ts) is the filtered-derivative form. H is the pre-warped
+//! LP(T_m) − J_est·LP(Δω/Ts) is the filtered-derivative form. H is the pre-warped
 //! Tustin band-pass [`super::soft_torque::BandPass`].
 //!
 //! # Default tuning from the nominal plant
-//! ζ = sqrt(k J_b); `gain` a (default 0.5); c_sub = `damping_subtraction`·c_r (default 1); T_f =
+//! ζ = sqrt(k J_b); `gain` a (default 0.3); J_est = `inertia_estimate`·J_r (default 0.5);
+//! c_sub = `damping_subtraction`·c_r (default 1); T_f =
 //! `filter_time` (default 0.02·2π/ω_t); band-pass centre `center`·ω_t (default 1),
-//! damping `filter_damping` (default 1); PI bandwidth `bandwidth`·ω_t (default 5),
+//! damping `filter_damping` (default 2); PI bandwidth `bandwidth`·ω_t (default 5),
 //! Kp = ω_c(J_r + J_b), Ki = Kp ω_c/4.
 
 use serde::Deserialize;
@@ -43,12 +78,24 @@ use super::soft_torque::BandPass;
 use super::{Command, ControlContext, ControlError, Controller, Measurement, Tick};
 use crate::error::ParamError;
 
+/// Default `gain` a (Dwars 2015 uses 0.25).
+pub const DEFAULT_GAIN: f64 = 0.3;
+/// Default band-pass damping ζ_f.
+pub const DEFAULT_FILTER_DAMPING: f64 = 2.0;
+/// Default `inertia_estimate` (fraction of the nominal J_r subtracted in the estimate).
+pub const DEFAULT_INERTIA_ESTIMATE: f64 = 0.5;
+
 /// `kind = "z-torque"`. Every field is optional (defaults from the nominal plant).
 #[derive(Debug, Clone, PartialEq, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct ZTorqueSpec {
-    /// Correction gain a (dimensionless, > 0): the table yields a·τ_p/ζ rad/s. Default 0.5.
+    /// Correction gain a (dimensionless, > 0): the table yields a·τ_p/ζ rad/s. Default
+    /// 0.3 (Dwars 2015: 0.25).
     pub gain: Option<f64>,
+    /// Share of the nominal table inertia J_r whose acceleration torque is subtracted in
+    /// the pipe-torque estimate, J_est = `inertia_estimate`·J_r (dimensionless, in
+    /// [0, 1]). Default 0.5.
+    pub inertia_estimate: Option<f64>,
     /// Share of the nominal table loss c_r subtracted from the estimate
     /// (dimensionless, in [0, 1]). Default 1.
     pub damping_subtraction: Option<f64>,
@@ -57,7 +104,7 @@ pub struct ZTorqueSpec {
     pub filter_time: Option<f64>,
     /// Band-pass centre as a multiple of ω_t (dimensionless, > 0). Default 1.
     pub center: Option<f64>,
-    /// Band-pass damping ζ_f (dimensionless, > 0). Default 1.
+    /// Band-pass damping ζ_f (dimensionless, > 0). Default 2.
     pub filter_damping: Option<f64>,
     /// PI bandwidth as a multiple of ω_t (dimensionless, > 0). Default 5.
     pub bandwidth: Option<f64>,
@@ -73,6 +120,10 @@ impl ZTorqueSpec {
     /// Every value finite; gains >= 0, ratios > 0, fractions in range.
     pub fn validate(&self) -> Result<(), ParamError> {
         check_opt("gain", self.gain, true)?;
+        check_opt("inertia_estimate", self.inertia_estimate, false)?;
+        if let Some(x) = self.inertia_estimate {
+            ParamError::check("inertia_estimate", x, x <= 1.0, "must be in [0, 1] (fraction of J_r)")?;
+        }
         check_opt("damping_subtraction", self.damping_subtraction, false)?;
         if let Some(x) = self.damping_subtraction {
             ParamError::check("damping_subtraction", x, x <= 1.0, "must be in [0, 1] (fraction of c_r)")?;
@@ -103,6 +154,7 @@ struct State {
     alpha: f64,
     gain_over_z: f64,
     c_sub: f64,
+    j_est: f64,
     prev_w: Option<f64>,
     raw: f64,
     tau_p: Option<f64>,
@@ -141,12 +193,13 @@ impl Controller for ZTorque {
             core: PidCore::new(ctx, kp, ki, 0.0, ctx.sample_time, Some(tt)),
             filter: BandPass::new(
                 sp.center.unwrap_or(1.0) * s.omega_t,
-                sp.filter_damping.unwrap_or(1.0),
+                sp.filter_damping.unwrap_or(DEFAULT_FILTER_DAMPING),
                 ctx.sample_time,
             ),
             alpha: (-ctx.sample_time / tf).exp(),
-            gain_over_z: sp.gain.unwrap_or(0.5) / s.impedance,
+            gain_over_z: sp.gain.unwrap_or(DEFAULT_GAIN) / s.impedance,
             c_sub: sp.damping_subtraction.unwrap_or(1.0) * ctx.plant.c_r,
+            j_est: sp.inertia_estimate.unwrap_or(DEFAULT_INERTIA_ESTIMATE) * ctx.plant.j_r,
             prev_w: None,
             raw: 0.0,
             tau_p: None,
@@ -161,13 +214,15 @@ impl Controller for ZTorque {
         let w = y.surface_speed;
         let ts = st.ctx.sample_time;
         let correction = if let Some(wp) = st.prev_w {
-            st.raw = y.motor_torque - st.ctx.plant.j_r * (w - wp) / ts - st.c_sub * 0.5 * (w + wp);
+            st.raw = y.motor_torque - st.j_est * (w - wp) / ts - st.c_sub * 0.5 * (w + wp);
             let tp = match st.tau_p {
                 Some(t) => st.alpha * t + (1.0 - st.alpha) * st.raw,
                 None => st.raw,
             };
             st.tau_p = Some(tp);
-            st.gain_over_z * st.filter.update(tp)
+            // The corrected set-point stays in [0, 2Ω]: bounds the start-up transient,
+            // where the band-passed acceleration torque is large (see the module docs).
+            (st.gain_over_z * st.filter.update(tp)).clamp(-omega.abs(), omega.abs())
         } else {
             0.0
         };
