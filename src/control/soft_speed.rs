@@ -59,6 +59,7 @@
 //!   J_c ω² T_f/(1 + ω² T_f²): at ω_s it is 48 N·m·s/rad = 0.11ζ on the field set
 //!   (T_f = 0.1 s) and 0.09ζ on the laboratory set (T_f = 0.02 s), small against
 //!   R = 3ζ (field) and c_r = 3.7ζ (laboratory).
+//!
 //! Closed loop from rest with these defaults (tests/controllers.rs): suppression on
 //! field-exp-speed3 and lab-exp-speed12 with the true J_r, and with nominal J_r =
 //! true/1.2 and true/0.8 (±20% error of the true value against the model), and on the

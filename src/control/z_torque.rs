@@ -38,15 +38,18 @@
 //!   frequency is not ω_t (open loop on the laboratory set: 0.74 rad/s against
 //!   ω_t = 1.56 rad/s); with ζ_f = 1 the laboratory Coulomb case at Ω = 5 rad/s sticks
 //!   for a = 0.25 and 0.3.
+//!
 //! With these, every J_r ±20% case of field-exp-speed3 and lab-exp-speed12 and the
 //! issue's case (true J_r = 1900, nominal 2122) suppresses, closed loop from rest
 //! (tests/controllers.rs; the neighbours a = 0.3 with bandwidth 3, and a = 0.25 with
 //! ζ_f = 2 and bandwidth 8, do too).
+//!
 //! * The correction is clamped to |a·H(τ_p)/ζ| <= Ω (corrected set-point in [0, 2Ω]).
 //!   With J_est < J_r the estimate keeps (J_r − J_est)·dω_r/dt, which is large in the
 //!   start-up kick from rest; its band-passed negative lobe raised the set-point and
 //!   spun the laboratory table up to 98 rad/s (set-point 12) before the clamp, 27
 //!   rad/s with it (the former defaults: 29 rad/s).
+//!
 //! Measured cost against the former defaults: lab-exp-speed5 and the laboratory
 //! Coulomb set (paper-fig3-u7.4 with a speed loop) at Ω = 3 and 5 rad/s no longer
 //! suppress.
