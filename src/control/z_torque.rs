@@ -30,21 +30,17 @@
 //!   above half the nominal, the "inertia compensation <= 0.5·J_r" of the issue; the
 //!   derivative is filtered (the low-pass T_f below acts on the whole estimate, i.e.
 //!   LP(T_m) − J_est·LP(Δω/Ts));
-//! * `gain` a = 0.3, next to Dwars' 0.25 of the open implementation (REFERENCES.md):
-//!   with J_est = 0.5·J_r, a = 0.5 loses suppression on lab-exp-speed12 and a = 0.35
-//!   on lab-exp-speed12 and lab-wob-actuator; 0.25 loses the laboratory Coulomb case
-//!   at Ω = 5 rad/s;
-//! * `filter_damping` ζ_f = 2 (was 1): a wider band-pass, since the stick-slip
+//! * `gain` a = 0.3, next to Dwars' 0.25 of the open implementation (REFERENCES.md),
+//!   and `filter_damping` ζ_f = 2 (was 1): a wider band-pass, since the stick-slip
 //!   frequency is not ω_t (open loop on the laboratory set: 0.74 rad/s against
-//!   ω_t = 1.56 rad/s); with ζ_f = 1 the laboratory Coulomb case at Ω = 5 rad/s sticks
-//!   for a = 0.25 and 0.3.
-//!
-//! With these, every J_r ±20% case of field-exp-speed3 and lab-exp-speed12 and the
-//! issue's case (true J_r = 1900, nominal 2122) suppresses, closed loop from rest
-//! (tests/controllers.rs; the neighbours a = 0.3 with bandwidth 3, and a = 0.25 with
-//! ζ_f = 2 and bandwidth 8, do too).
-//!
-//! * The correction is clamped to |a·H(τ_p)/ζ| <= Ω (corrected set-point in [0, 2Ω]).
+//!   ω_t = 1.56 rad/s). Closed-loop sweeps from rest with J_est = 0.5·J_r and the
+//!   clamp below: a = 0.5 loses lab-exp-speed12, a = 0.35 also lab-wob-actuator;
+//!   ζ_f = 1 loses lab-quotient-speed12 (a = 0.25 and 0.3); a = 0.25 with ζ_f = 2
+//!   loses lab-mismatch; a = 0.3 with ζ_f = 2 suppresses on every J_r ±20% case of
+//!   field-exp-speed3 and lab-exp-speed12, on the issue's case (true J_r = 1900,
+//!   nominal 2122) and on every shipped scenario where the former defaults did
+//!   except lab-exp-speed5 (tests/controllers.rs, reports/benchmark.md);
+//! * the correction is clamped to |a·H(τ_p)/ζ| <= Ω (corrected set-point in [0, 2Ω]).
 //!   With J_est < J_r the estimate keeps (J_r − J_est)·dω_r/dt, which is large in the
 //!   start-up kick from rest; its band-passed negative lobe raised the set-point and
 //!   spun the laboratory table up to 98 rad/s (set-point 12) before the clamp, 27
