@@ -18,8 +18,8 @@ use std::time::Instant;
 use criterion::{black_box, Criterion};
 use stickslip::control::mpc::Mpc;
 use stickslip::control::{ControlContext, Controller, Measurement, Tick};
-use stickslip::spec::{load_controller, ScenarioSpec};
 use stickslip::sim::LoopOptions;
+use stickslip::spec::{load_controller, ScenarioSpec};
 
 /// Records every (tick, measurement) the controller sees in a closed-loop run.
 struct Recorder {

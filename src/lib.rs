@@ -60,8 +60,8 @@ pub mod io;
 pub mod metrics;
 pub mod plant;
 pub mod report;
-pub mod spec;
 pub mod sim;
+pub mod spec;
 
 /// What a script or a controller written outside the crate needs, in one import.
 pub mod prelude {
@@ -73,6 +73,6 @@ pub mod prelude {
         run_many, run_one, ControllerSource, EngineOptions, Finished, Job, Observer, RunStatus, RunSummary, Silent,
     };
     pub use crate::error::{Error, InputError, SimError};
-    pub use crate::spec::{load_controller, load_controller_with, ScenarioSpec};
     pub use crate::sim::LoopOptions;
+    pub use crate::spec::{load_controller, load_controller_with, ScenarioSpec};
 }

@@ -13,8 +13,8 @@ fn TIMING_KEYS() -> Vec<&'static str> {
     stickslip::engine::columns::timing_names().collect()
 }
 use stickslip::report::plot::{self, HeatGrid, Series};
-use stickslip::spec::controller_from_toml_str;
 use stickslip::sim::Trace;
+use stickslip::spec::controller_from_toml_str;
 
 const LAB: &str = r#"
 [plant]

@@ -7,9 +7,9 @@ use stickslip::control::mpc::model::{PredictionModel, WB};
 use stickslip::control::mpc::{Mpc, MpcSpec};
 use stickslip::control::{ControlContext, Controller, ControllerSpec};
 use stickslip::plant::PlantParams;
-use stickslip::spec::{controller_from_toml_str, ScenarioSpec};
 use stickslip::sim::noise::Gaussian;
 use stickslip::sim::{LoopOptions, RunOutput};
+use stickslip::spec::{controller_from_toml_str, ScenarioSpec};
 
 const MPC_TOML: &str = include_str!("../controllers/mpc.toml");
 
@@ -60,7 +60,8 @@ fn run_lab(ts: f64, text: &str) -> (Mpc, RunOutput, stickslip::metrics::Metrics)
     let spec = lab_scenario(ts, 5.0);
     let mut mpc = Mpc::new("mpc", mpc_spec(text));
     let out = stickslip::engine::simulate(&spec, &mut mpc, &LoopOptions::default()).expect("run completes");
-    let m = stickslip::metrics::compute(&out.trace, spec.sim.window).expect("metrics");
+    let m = stickslip::metrics::compute(&out.trace, spec.sim.window, &stickslip::engine::metrics_context(&spec))
+        .expect("metrics");
     (mpc, out, m)
 }
 
@@ -301,7 +302,8 @@ fn forced_solver_failure_uses_the_fallback_and_counts_it() {
     assert_eq!(st.safe_fallbacks, st.fallbacks, "no plan was ever solved");
     assert!(out.trace.u.iter().all(|u| u.is_finite()));
     // The safe fallback holds the reference speed on the model: the bit ends up turning.
-    let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();
+    let m =
+        stickslip::metrics::compute(&out.trace, spec.sim.window, &stickslip::engine::metrics_context(&spec)).unwrap();
     assert!(m.surface_speed_mean > 0.0);
 
     // A solve that fails once in a while: the previous plan's next move is used.
@@ -373,7 +375,8 @@ fn run_downhole(file: &str, delay: f64, bit_noise: f64, surface_noise: f64) -> (
     let spec = lab_scenario_with(0.1, 5.0, &sets);
     let mut mpc = Mpc::new("mpc", mpc_spec(file));
     let out = stickslip::engine::simulate(&spec, &mut mpc, &LoopOptions::default()).expect("run completes");
-    let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();
+    let m =
+        stickslip::metrics::compute(&out.trace, spec.sim.window, &stickslip::engine::metrics_context(&spec)).unwrap();
     (mpc, m)
 }
 
@@ -457,7 +460,9 @@ fn mpc_wob_suppresses_where_torque_only_mpc_does_not() {
         let run = |s: MpcSpec| {
             let mut mpc = Mpc::new("mpc", s);
             let out = stickslip::engine::simulate(&spec, &mut mpc, &LoopOptions::default()).expect("run completes");
-            let m = stickslip::metrics::compute(&out.trace, spec.sim.window).unwrap();
+            let m =
+                stickslip::metrics::compute(&out.trace, spec.sim.window, &stickslip::engine::metrics_context(&spec))
+                    .unwrap();
             (mpc, out, m)
         };
         let (mpc, out, m) = run(spec_w.clone());

@@ -49,8 +49,8 @@ use crate::engine::{
 use crate::error::InputError;
 use crate::io::write_atomic;
 use crate::plant::linear::{critical_wob, SlipModel};
-use crate::spec::{self, ScenarioSpec, SET_ORIGIN};
 use crate::sim::LoopOptions;
+use crate::spec::{self, ScenarioSpec, SET_ORIGIN};
 
 /// File name used in errors about grid values.
 const GRID_ORIGIN: &str = "--grid";

@@ -3,10 +3,10 @@
 //! (what the controller is told: the `[nominal]` plant where the scenario gives one).
 
 use crate::control::{ControlContext, Requirements, WobLimits};
-use crate::spec::{ScenarioSpec, SolverKind};
 use crate::sim::actuators::{TorqueLimits, WobHoist};
 use crate::sim::sensors::{BitSpeedSensorConfig, SensorConfig};
 use crate::sim::setup::{Envelope, OperatingValues, Schedule, ScheduleStep, SimSetup, SolverSetup, Timing};
+use crate::spec::{ScenarioSpec, SolverKind};
 
 /// The simulator setup of a scenario.
 pub fn sim_setup(spec: &ScenarioSpec) -> SimSetup {

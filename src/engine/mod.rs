@@ -34,8 +34,8 @@ pub use summary::RunSummary;
 use crate::control::{Controller, ControllerFactory, ControllerSpec, Requirements};
 use crate::error::{Error, InputError};
 use crate::metrics;
-use crate::spec::ScenarioSpec;
 use crate::sim::{self, LoopOptions, RunOutput};
+use crate::spec::ScenarioSpec;
 
 /// Where a job's controller comes from.
 #[derive(Clone)]
@@ -215,13 +215,21 @@ pub fn run_one(job: &Job, opts: &LoopOptions) -> RunStatus {
         Ok(o) => o,
         Err(e) => return RunStatus::Failed(e.into()),
     };
-    let m = match metrics::compute(&output.trace, spec.sim.window) {
+    let m = match metrics::compute(&output.trace, spec.sim.window, &metrics_context(spec)) {
         Ok(m) => m,
         Err(e) => return RunStatus::Failed(InputError::key(spec.file.clone(), "sim.window", e.to_string()).into()),
     };
     let eb = metrics::energy_balance(&output.trace, (0.0, spec.sim.duration));
     let summary = RunSummary::new(&spec.name, &job.label, m, &output, eb.relative);
     RunStatus::Ok(Box::new(Finished { output, summary }))
+}
+
+/// What the metrics of a scenario's run are judged against: the speed reference in
+/// force at the window's end and the period 2π/ω of the plant's torsional mode (it
+/// sets the sliding window of `time_to_suppress` and `ssi_p95`).
+pub fn metrics_context(spec: &ScenarioSpec) -> metrics::MetricsContext {
+    let speed_ref = sim_setup(spec).schedule.at(spec.sim.window.1).speed_ref;
+    metrics::MetricsContext::new(speed_ref, std::f64::consts::TAU / spec.plant.torsional_frequency())
 }
 
 /// Runs `jobs` on a pool of `opts.threads` threads; `post(index, status)` runs on the

@@ -37,8 +37,8 @@ use crate::engine::columns::Layout;
 use crate::engine::{self, Cell, ControllerSource, EngineOptions, Job, Observer, RowView, RunStatus, StatusView};
 use crate::error::{Error, InputError};
 use crate::metrics::SUPPRESSION_SSI;
-use crate::spec::{load_controller, ScenarioSpec};
 use crate::sim::Trace;
+use crate::spec::{load_controller, ScenarioSpec};
 
 /// Default scenario directory.
 pub const DEFAULT_SCENARIOS: &str = "scenarios";

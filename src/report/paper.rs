@@ -19,8 +19,8 @@ use crate::metrics::Metrics;
 use crate::plant::linear::{critical_wob, SlipModel};
 use crate::report::plot::{line_plot, palette, Series};
 use crate::report::write_atomic;
-use crate::spec::ScenarioSpec;
 use crate::sim::{LoopOptions, Trace};
+use crate::spec::ScenarioSpec;
 
 /// Where the report reads from and writes to.
 #[derive(Debug, Clone)]

@@ -4,8 +4,8 @@
 use std::path::Path;
 
 use stickslip::engine::{self as runner, Finished};
-use stickslip::spec::ScenarioSpec;
 use stickslip::sim::LoopOptions;
+use stickslip::spec::ScenarioSpec;
 
 /// Loads a scenario file of the repository with overrides.
 pub fn scenario(name: &str, sets: &[&str]) -> ScenarioSpec {
