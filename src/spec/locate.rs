@@ -145,3 +145,23 @@ impl Blame<'_> {
         e
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn place_finds_keys_tables_array_elements_and_inline_tables() {
+        let text = "name = \"x\"\n[sim]\nduration = 1 # c\n[sensors]\nbit_speed = { delay = 0.1, noise_std = 2 }\n\
+                    [[operation.steps]]\nat = 1\n[[operation.steps]]\nat = 2\n[friction.bit]\nmu_s = 0.8\n";
+        let at = |k: &str| place(text, &parse_key_path(k).unwrap());
+        assert_eq!(at("name"), Place { line: Some(1), found: 1 });
+        assert_eq!(at("sim.duration"), Place { line: Some(3), found: 2 });
+        assert_eq!(at("sim.window"), Place { line: Some(2), found: 1 });
+        assert_eq!(at("sensors.bit_speed.noise_std"), Place { line: Some(5), found: 3 });
+        assert_eq!(at("operation.steps[1].at"), Place { line: Some(9), found: 4 });
+        assert_eq!(at("operation.steps[0].wob"), Place { line: Some(6), found: 3 });
+        assert_eq!(at("friction.bit.mu_s"), Place { line: Some(11), found: 3 });
+        assert_eq!(at("plant.J_r"), Place { line: None, found: 0 });
+    }
+}

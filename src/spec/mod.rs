@@ -206,8 +206,7 @@ impl ControllerSource {
 
     /// Parses controller-file text; `file` names it in messages, its stem the controller.
     pub fn parse(text: &str, file: &str) -> Result<Self, InputError> {
-        let stem = Path::new(file).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| file.into());
-        Ok(Self { file: file.to_string(), stem, table: parse_table(text, file)?, text: Some(text.into()) })
+        Ok(Self { text: Some(text.into()), ..Self::from_table(parse_table(text, file)?, file) })
     }
 
     /// A source from an already parsed table (errors then carry no line numbers).

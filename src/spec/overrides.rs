@@ -5,7 +5,7 @@
 
 use toml::{Table, Value};
 
-use super::de::{dotted, Seg};
+use super::de::{dotted, Found, Seg};
 use super::SET_ORIGIN;
 use crate::error::{InputError, InputErrorKind};
 
@@ -89,8 +89,8 @@ fn set_in(cur: &mut Value, segs: &[Seg], value: Value, done: &mut Vec<Seg>) -> R
             done.push(seg.clone());
             set_in(child, rest, value, done)
         }
-        (Seg::Key(_), other) => Err(format!("{here} is {}, not a table", type_name(other))),
-        (Seg::Index(_), other) => Err(format!("{here} is {}, not an array", type_name(other))),
+        (Seg::Key(_), other) => Err(format!("{here} is {}, not a table", Found(other.clone()))),
+        (Seg::Index(_), other) => Err(format!("{here} is {}, not an array", Found(other.clone()))),
     }
 }
 
@@ -106,6 +106,10 @@ pub fn split_controller_overrides(overrides: &[String]) -> (Vec<String>, Vec<Str
 /// TOML value (number, bool, array, inline table, quoted string); an unquoted word that
 /// is not a number is taken as a string (`sim.solver=fixed-step`).
 pub fn parse_override(arg: &str) -> Result<(String, Value), InputError> {
+    parse_value(arg).map_err(|e| e.with_kind(InputErrorKind::Override))
+}
+
+fn parse_value(arg: &str) -> Result<(String, Value), InputError> {
     let Some((k, v)) = arg.split_once('=') else {
         return Err(InputError::file(SET_ORIGIN, format!("`{arg}`: expected KEY=VALUE (e.g. friction.bit.mu_s=0.7)")));
     };
@@ -137,18 +141,6 @@ pub fn parse_override(arg: &str) -> Result<(String, Value), InputError> {
                 ))
             }
         }
-    }
-}
-
-fn type_name(v: &Value) -> &'static str {
-    match v {
-        Value::String(_) => "a string",
-        Value::Integer(_) => "an integer",
-        Value::Float(_) => "a float",
-        Value::Boolean(_) => "a boolean",
-        Value::Datetime(_) => "a datetime",
-        Value::Array(_) => "an array",
-        Value::Table(_) => "a table",
     }
 }
 
