@@ -40,6 +40,7 @@ pub mod control;
 pub mod error;
 pub mod metrics;
 pub mod plant;
+pub mod plot;
 pub mod report;
 pub mod runner;
 pub mod scenario;

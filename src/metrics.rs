@@ -128,6 +128,7 @@ pub struct Metrics {
     /// Stick-slip suppressed: the bit never sticks in the window and
     /// `ssi <= SUPPRESSION_SSI` (0.1).
     pub suppressed: bool,
+    pub tracking_error: Option<f64>,
 }
 
 /// Mechanical energy balance over a window, J:
@@ -332,6 +333,7 @@ pub fn compute(trace: &Trace, window: (f64, f64)) -> Result<Metrics, MetricsErro
         surface_speed_max,
         surface_speed_min,
         suppressed,
+        tracking_error: None,
     })
 }
 

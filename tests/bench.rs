@@ -6,8 +6,10 @@ use std::path::{Path, PathBuf};
 use serde_json::Value;
 use stickslip::control::ControllerSpec;
 use stickslip::error::Error;
+use stickslip::plot::{self, HeatGrid, HeatMap, Series};
 use stickslip::report::bench::{self, bench, BenchConfig, TIMING_KEYS};
-use stickslip::report::plot::{self, HeatGrid, Series};
+use stickslip::report::bench::{BenchReport, BenchRow, Outcome, VERDICT_MAP_NAME};
+use stickslip::report::verdict::Verdict;
 use stickslip::scenario::controller_from_toml_str;
 use stickslip::sim::Trace;
 
@@ -165,7 +167,7 @@ fn bench_outputs_are_identical_for_one_and_two_jobs() {
     // And the masking is not hiding everything: the physics columns are there.
     assert!(masked_md(&o1.join("benchmark.md")).contains("stick-slip"));
     // The plots do not depend on timing at all.
-    for f in ["plots/bench-ssi.svg", "plots/bench-speeds-bare.svg", "plots/bench-speeds-instrumented.svg"] {
+    for f in [VERDICT_MAP_NAME, "plots/bench-speeds-bare.svg", "plots/bench-speeds-instrumented.svg"] {
         assert_eq!(std::fs::read(o1.join(f)).unwrap(), std::fs::read(o2.join(f)).unwrap(), "{f}");
     }
     let _ = std::fs::remove_dir_all(&dir);
@@ -270,11 +272,17 @@ fn markdown_has_one_ranked_table_per_scenario_and_the_summary() {
     let out = dir.join("out");
     let rep = bench(&cfg(&sd, &cd, &out, 2)).unwrap();
     let md = std::fs::read_to_string(out.join("benchmark.md")).unwrap();
-    assert!(md.lines().nth(2).unwrap().contains("Timing columns vary run to run"));
-    assert_eq!(md.matches("\n| # | controller | verdict | ssi |").count(), 2);
-    assert!(md.contains("\n## bare\n") && md.contains("\n## instrumented\n"));
+    // The page opens with the verdict map, then the wins table, then the scenarios.
+    let first_content = md.lines().skip(1).find(|l| !l.trim().is_empty()).unwrap();
+    assert!(
+        first_content.starts_with("![") && first_content.ends_with(&format!("({VERDICT_MAP_NAME})")),
+        "{first_content}"
+    );
+    let pos = |needle: &str| md.find(needle).unwrap_or_else(|| panic!("no {needle:?} in\n{md}"));
+    assert!(pos("\n## Wins\n") < pos("\n## bare\n") && pos("\n## bare\n") < pos("\n## instrumented\n"));
+    assert!(md.contains("Timing columns vary run to run"));
+    assert_eq!(md.matches("\n| # | controller | verdict | ssi | tracking error (%) |").count(), 2);
     assert!(md.contains("(max w_b − min w_b) / (2·mean w_b)"));
-    assert!(md.contains("\n## Wins\n"));
     assert!(md.contains("Slowest pair"));
     // Each scenario says which controllers suppress stick-slip, or that none does.
     let verdict_lines = md
@@ -282,16 +290,116 @@ fn markdown_has_one_ranked_table_per_scenario_and_the_summary() {
         .filter(|l| l.starts_with("Suppress stick-slip here: ") || *l == "No controller suppresses stick-slip here.")
         .count();
     assert_eq!(verdict_lines, 2);
-    // Ranking: within each table, ok rows are ordered suppressed first, then by ssi.
+    // Ranking: within each table, ok rows are ordered suppressed first, then by ssi
+    // (no speed_ref in `bare`; in `instrumented` every suppressing row is compared on tracking first).
     for sc in &rep.scenarios {
         let ranked = bench::ranked(&rep, sc);
-        let keys: Vec<(bool, f64)> = ranked
+        let keys: Vec<(bool, bool, f64)> = ranked
             .iter()
             .filter_map(|r| r.summary())
-            .map(|s| (!s.metrics.suppressed, if s.metrics.ssi.is_finite() { s.metrics.ssi } else { f64::INFINITY }))
+            .map(|s| {
+                let m = &s.metrics;
+                let off = m.suppressed && m.tracking_error.is_some_and(|e| !(e.abs() <= 1e-3));
+                (!m.suppressed, off, if m.ssi.is_finite() { m.ssi } else { f64::INFINITY })
+            })
             .collect();
-        assert!(keys.windows(2).all(|w| w[0].0.cmp(&w[1].0).then(w[0].1.total_cmp(&w[1].1)).is_le()), "{keys:?}");
+        assert!(
+            keys.windows(2).all(|w| w[0]
+                .0
+                .cmp(&w[1].0)
+                .then(w[0].1.cmp(&w[1].1))
+                .then(w[0].2.total_cmp(&w[1].2))
+                .is_le()),
+            "{keys:?}"
+        );
+        // n/a rows after every finished row.
+        let first_na = ranked.iter().position(|r| r.summary().is_none()).unwrap_or(ranked.len());
+        assert!(ranked[first_na..].iter().all(|r| r.summary().is_none()));
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A finished row of `rep` re-labelled as a suppressing controller `name` with the
+/// given tracking error, ssi and energy per radian.
+fn suppressing(rep: &BenchReport, name: &str, tracking: Option<f64>, ssi: f64, e_rad: f64) -> BenchRow {
+    let mut row = rep.rows.iter().find(|r| r.summary().is_some()).unwrap().clone();
+    row.controller = name.to_string();
+    if let Outcome::Ok(s) = &mut row.outcome {
+        let m = &mut s.metrics;
+        m.bit_sticks = false;
+        m.stick_fraction = 0.0;
+        m.ssi = ssi;
+        m.suppressed = true;
+        m.tracking_error = tracking;
+        m.energy_per_rad = Some(e_rad);
+    }
+    row
+}
+
+#[test]
+fn ranking_puts_tracking_before_ssi_and_energy() {
+    let dir = temp_dir("rank");
+    let (sd, cd, _) = inputs(&dir);
+    let rep = bench::run_matrix(
+        &bench::load_inputs(&cfg(&sd, &cd, &dir.join("out"), 2)).unwrap().0,
+        &bench::load_inputs(&cfg(&sd, &cd, &dir.join("out"), 2)).unwrap().1,
+        Some(2),
+        false,
+    )
+    .unwrap();
+    // Tracking at 0.05% beats tracking at 0.5% although the latter has lower energy
+    // (it runs slow) and a lower ssi.
+    let close = suppressing(&rep, "close", Some(5e-4), 0.02, 4000.0);
+    let slow = suppressing(&rep, "slow", Some(-5e-3), 0.01, 3900.0);
+    assert_eq!(bench::rank_cmp(&close, &slow), std::cmp::Ordering::Less);
+    // At equal tracking: ssi, then energy per radian.
+    let close2 = suppressing(&rep, "close2", Some(-9e-4), 0.01, 4100.0);
+    assert_eq!(bench::rank_cmp(&close2, &close), std::cmp::Ordering::Less);
+    let close3 = suppressing(&rep, "close3", Some(1e-4), 0.01, 4050.0);
+    assert_eq!(bench::rank_cmp(&close3, &close2), std::cmp::Ordering::Less);
+    // A stick-slip row ranks after every suppressing one, whatever its energy.
+    let mut sticking = suppressing(&rep, "sticking", Some(0.0), 0.5, 1.0);
+    if let Outcome::Ok(s) = &mut sticking.outcome {
+        s.metrics.bit_sticks = true;
+        s.metrics.suppressed = false;
+        s.metrics.stick_fraction = 0.2;
+    }
+    assert_eq!(bench::rank_cmp(&slow, &sticking), std::cmp::Ordering::Less);
+    let failed = BenchRow { outcome: Outcome::Failed("diverged".into()), trace: None, ..close.clone() };
+    let na = BenchRow { outcome: Outcome::NotApplicable("no sensor".into()), trace: None, ..close.clone() };
+    assert_eq!(bench::rank_cmp(&sticking, &na), std::cmp::Ordering::Less);
+    assert_eq!(bench::rank_cmp(&na, &failed), std::cmp::Ordering::Less);
+    // Through ranked() and the Markdown of a constructed report.
+    let rows: Vec<BenchRow> = [&failed, &slow, &sticking, &close, &na]
+        .iter()
+        .enumerate()
+        .map(|(k, r)| BenchRow { scenario: "s".into(), controller: format!("c{k}-{}", r.controller), ..(*r).clone() })
+        .collect();
+    let report = BenchReport {
+        scenarios: vec!["s".into()],
+        controllers: rows.iter().map(|r| r.controller.clone()).collect(),
+        rows,
+        wall_seconds: 0.0,
+        jobs: 1,
+        files: vec![],
+    };
+    let order: Vec<&str> = bench::ranked(&report, "s").iter().map(|r| r.controller.as_str()).collect();
+    assert_eq!(order, ["c3-close", "c1-slow", "c2-sticking", "c4-close", "c0-close"]);
+    let md = bench::benchmark_md(&report);
+    let l = md.lines().find(|l| l.starts_with("| 1 | c3-close |")).expect(&md);
+    assert!(l.contains("| suppressed | 0.0200 | +0.050 |"), "{l}");
+    let l = md.lines().find(|l| l.starts_with("| 2 | c1-slow |")).unwrap();
+    assert!(l.contains("| -0.500 |"), "{l}");
+    assert!(md.contains("| – | c0-close | failed: diverged |"));
+    // The verdict map: one cell per pair, ranked first starred.
+    let grid = stickslip::report::markdown::verdict_map(&report);
+    let texts: Vec<&str> = grid.cells.iter().map(|c| c.text.as_str()).collect();
+    assert_eq!(texts, ["failed", "0.010", "0.500", "★ 0.020", "n/a"]);
+    let classes: Vec<Verdict> = grid.cells.iter().map(|c| Verdict::ALL[c.class]).collect();
+    assert_eq!(
+        classes,
+        [Verdict::Failed, Verdict::Suppressed, Verdict::StickSlip, Verdict::Suppressed, Verdict::NotApplicable]
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -311,13 +419,21 @@ fn bench_plots_are_well_formed_svg() {
     assert_eq!(svgs.len(), 3, "{svgs:?}");
     for f in svgs {
         let s = std::fs::read_to_string(f).unwrap();
-        well_formed(&s);
+        if f.ends_with(VERDICT_MAP_NAME) {
+            assert!(s.starts_with("<svg") && s.trim_end().ends_with("</svg>"));
+        } else {
+            well_formed(&s);
+        }
     }
     let speeds = std::fs::read_to_string(out.join("plots/bench-speeds-bare.svg")).unwrap();
     assert!(speeds.contains("stroke-dasharray"), "surface speed is dashed");
-    assert!(speeds.contains("ol-7.4") && speeds.contains("time (s)") && speeds.contains("rad/s"));
-    let bars = std::fs::read_to_string(out.join("plots/bench-ssi.svg")).unwrap();
-    assert!(bars.contains("<rect") && bars.contains("instrumented"));
+    assert!(speeds.contains("ol-7.4: stick-slip") && speeds.contains("time (s)") && speeds.contains("rad/s"));
+    assert!(speeds.contains("metrics window"));
+    let map = std::fs::read_to_string(out.join(VERDICT_MAP_NAME)).unwrap();
+    assert!(map.contains("<rect") && map.contains("instrumented") && map.contains("ol-7.4"));
+    for v in Verdict::ALL {
+        assert!(map.contains(v.label()), "legend lacks {v}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -325,16 +441,14 @@ fn bench_plots_are_well_formed_svg() {
 fn generic_line_plot_and_heat_map() {
     let dir = temp_dir("generic");
     let sine: Vec<(f64, f64)> = (0..500).map(|i| (i as f64 * 0.01, (i as f64 * 0.01).sin())).collect();
-    let p = dir.join("line.svg");
-    plot::line_plot(
-        &p,
+    let s = plot::line_plot_svg(
         "sine",
         "t (s)",
         "y",
         &[Series::line("sin", sine.clone()).color(plot::palette(0)), Series::line("dashed", sine).dashed()],
+        plot::SIZE,
     )
     .unwrap();
-    let s = std::fs::read_to_string(&p).unwrap();
     well_formed(&s);
     assert_eq!(s.matches("stroke-dasharray").count(), 2, "one dashed polyline plus its legend sample");
 
@@ -343,11 +457,22 @@ fn generic_line_plot_and_heat_map() {
     let grid =
         HeatGrid { x: x.clone(), y: y.clone(), values, value_label: "x·y".into(), range: None, classes: vec![] };
     let boundary = Series::line("boundary", x.iter().map(|&v| (v, 4.5 - v * 0.2)).collect()).width(2);
-    let hp = dir.join("heat.svg");
-    plot::heat_map(&hp, "product", "x", "y", &grid, &[boundary]).unwrap();
-    let h = std::fs::read_to_string(&hp).unwrap();
+    let map = |title: &str, grid: HeatGrid, overlay: Vec<Series>| HeatMap {
+        title: title.into(),
+        subtitle: String::new(),
+        x_label: "x".into(),
+        y_label: "y".into(),
+        grid,
+        overlay,
+        notes: vec!["a note".into()],
+        size: (900, 640),
+    };
+    let h = plot::heat_map_svg(&map("product", grid.clone(), vec![boundary])).unwrap();
     well_formed(&h);
-    assert!(h.matches("<rect").count() >= 200);
+    // 200 cells, of which the x = 0 column (all 0) is one merged run: 191 cell
+    // rectangles plus the 64 of the colour bar.
+    assert!(h.matches("<rect").count() >= 191 + 64, "{}", h.matches("<rect").count());
+    assert!(h.contains("boundary") && h.contains("a note"));
     // Discrete classes.
     let classes = HeatGrid {
         values: (0..200).map(|k| (k % 3) as f64).collect(),
@@ -358,12 +483,22 @@ fn generic_line_plot_and_heat_map() {
         ],
         ..grid.clone()
     };
-    plot::heat_map(&hp, "classes", "x", "y", &classes, &[]).unwrap();
-    let h = std::fs::read_to_string(&hp).unwrap();
+    let h = plot::heat_map_svg(&map("classes", classes.clone(), vec![])).unwrap();
     assert!(h.contains("stick-slip"));
+    // A 1000 x 1000 class map of two regions stays small: runs along y are merged.
+    let n = 1000;
+    let big = HeatGrid {
+        x: (0..n).map(|i| i as f64).collect(),
+        y: (0..n).map(|j| j as f64).collect(),
+        values: (0..n * n).map(|k| if k / n > k % n { 1.0 } else { 0.0 }).collect(),
+        ..classes
+    };
+    let h = plot::heat_map_svg(&map("big", big, vec![])).unwrap();
+    let rects = h.matches("<rect").count();
+    assert!((2 * n..2 * n + 50).contains(&rects), "{rects} rectangles");
     // A wrong value count is an error, not a panic.
     let bad = HeatGrid { values: vec![1.0; 3], ..grid };
-    assert!(plot::heat_map(&hp, "bad", "x", "y", &bad, &[]).is_err());
+    assert!(plot::heat_map_svg(&map("bad", bad, vec![])).is_err());
     let _ = std::fs::remove_dir_all(&dir);
 }
 

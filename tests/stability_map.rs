@@ -148,9 +148,9 @@ fn csv_and_svg_writers() {
         assert_eq!(f[2], if r.stable() { "true" } else { "false" });
         assert_eq!(f[6].parse::<f64>().unwrap(), r.max_real);
     }
-    let svg = map.to_svg();
+    let svg = map.to_svg().unwrap();
     assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
-    assert!(svg.contains("<polyline"), "boundary curve drawn");
+    assert!(svg.matches("stroke=\"#1F3A93\"").count() >= 2, "boundary curve drawn (and its legend sample)");
     assert!(svg.contains("Wob_crit"));
     let dir = std::env::temp_dir().join(format!("stickslip-stab-{}", std::process::id()));
     let (c, s) = map.write(&dir).unwrap();
@@ -168,7 +168,7 @@ fn coulomb_laws_are_used_through_their_slopes_and_said_so() {
     let map = stability_map(&spec, axis("omega", 0.5, 2.0, 4), axis("wob", 0.0, 1e5, 5)).unwrap();
     assert_eq!(map.notes.len(), 1, "{:?}", map.notes);
     assert!(map.notes[0].contains("rotary-table") && map.notes[0].contains("coulomb"));
-    assert!(map.to_svg().contains("note: rotary-table"));
+    assert!(map.to_svg().unwrap().contains("note: rotary-table"));
 }
 
 #[test]
@@ -248,7 +248,7 @@ fn speed_of_a_million_point_map() {
     let csv = map.to_csv();
     let t_csv = t.elapsed().as_secs_f64();
     let t = std::time::Instant::now();
-    let svg = map.to_svg();
+    let svg = map.to_svg().unwrap();
     let t_svg = t.elapsed().as_secs_f64();
     println!(
         "10^6-point map: compute {t_map:.3} s, CSV {t_csv:.3} s ({} MB), SVG {t_svg:.3} s ({} kB), {} threads",

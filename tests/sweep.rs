@@ -271,11 +271,12 @@ u = 1000
         }
     }
     let svg = heat_map_from_csv(&csv, "ssi", Some(&spec), Some("open-loop")).unwrap();
-    assert!(svg.contains("<polyline"), "boundary overlay expected");
+    // The overlay: a dashed curve with its legend entry.
+    assert!(svg.contains("stroke-dasharray") && svg.contains("analytic boundary"), "boundary overlay expected");
     // Other keys: no overlay.
     let csv2 = csv.replace("operation.speed_ref", "plant.c_b");
     let svg2 = heat_map_from_csv(&csv2, "ssi", Some(&spec), Some("open-loop")).unwrap();
-    assert!(!svg2.contains("<polyline"));
+    assert!(!svg2.contains("stroke-dasharray") && !svg2.contains("analytic boundary"));
 }
 
 /// Benchmark, not a test: 100 x 100 open-loop runs of 100 s of the laboratory plant.

@@ -20,17 +20,17 @@
 //!
 //! Grid order: Omega is the first (slowest) axis, Wob the second.
 
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
-use super::{push_num, AnalysisError, Frame, GridAxis};
-use crate::error::InputError;
+use super::{push_num, AnalysisError, GridAxis};
+use crate::error::{Error, InputError};
 use crate::plant::linear::{
     critical_wob, slip_jacobian, CharPoly, LinearError, Stability, StabilityCheck, MARGINAL_REL_TOL,
 };
 use crate::plant::{BitFriction, Friction, PlantParams, SlipLaw};
+use crate::plot::{heat_map_svg, HeatGrid, HeatMap, Series};
 use crate::report::write_atomic;
 use crate::scenario::ScenarioSpec;
 
@@ -222,100 +222,53 @@ impl StabilityMap {
         String::from_utf8(out).unwrap_or_default()
     }
 
-    /// SVG map in the style of Fig. 5: Omega (x) against Wob (y), stable region light,
-    /// unstable region dark (marginal points in grey), and the analytic boundary
-    /// Wob_crit(Omega) as a red curve. Cells are merged along Wob runs, so the file
-    /// stays small for fine grids.
-    pub fn to_svg(&self) -> String {
-        let (tw, th) = (760.0, 560.0);
-        let f = Frame {
-            x0: self.omega.start,
-            x1: if self.omega.n > 1 { self.omega.stop } else { self.omega.start + 1.0 },
-            y0: self.wob.start,
-            y1: if self.wob.n > 1 { self.wob.stop } else { self.wob.start + 1.0 },
-            left: 90.0,
-            top: 50.0,
-            width: 520.0,
-            height: 430.0,
+    /// SVG map in the style of Fig. 5 (drawn by [`crate::plot::heat_map_svg`]): Omega
+    /// (x) against Wob (y), stable points light green, unstable red, marginal grey,
+    /// and the analytic boundary Wob_crit(Omega) as a blue curve; the notes in the
+    /// footer. Runs of equal verdict along Wob are merged, so the file stays small
+    /// for fine grids.
+    pub fn to_svg(&self) -> Result<String, Error> {
+        let class = |v: Stability| match v {
+            Stability::Stable => 0.0,
+            Stability::Unstable => 1.0,
+            Stability::Marginal => 2.0,
         };
-        let subtitle = format!(
-            "model (11), friction laws {} (table) / {} (bit); corrected (16)-(17); {} x {} points, {} stable",
-            self.rotary.law.name(),
-            self.bit.law.name(),
-            self.omega.n,
-            self.wob.n,
-            self.stable_count()
-        );
-        let mut s =
-            f.open(tw, th, &format!("Stability of the slip equilibrium: {} (Fig. 5)", self.scenario), &subtitle);
-        // Cell edges: midpoints between grid values.
-        let edges = |ax: &GridAxis, lo: f64, hi: f64| -> Vec<f64> {
-            let v = ax.values();
-            let mut e = Vec::with_capacity(v.len() + 1);
-            e.push(lo);
-            for k in 1..v.len() {
-                e.push(0.5 * (v[k - 1] + v[k]));
-            }
-            e.push(hi);
-            e
+        let (nx, ny) = (self.omega.n, self.wob.n);
+        let mut values = Vec::with_capacity(nx * ny);
+        for j in 0..ny {
+            values.extend((0..nx).map(|i| class(self.at(i, j).verdict)));
+        }
+        let boundary: Vec<(f64, f64)> =
+            self.boundary(400).into_iter().map(|(o, c)| (o, c.unwrap_or(f64::NAN))).collect();
+        let map = HeatMap {
+            title: format!("Stability of the slip equilibrium: {} (Fig. 5)", self.scenario),
+            subtitle: format!(
+                "model (11), friction laws {} (table) / {} (bit); corrected (16)-(17); {} x {} points, {} stable",
+                self.rotary.law.name(),
+                self.bit.law.name(),
+                nx,
+                ny,
+                self.stable_count()
+            ),
+            x_label: "equilibrium speed Omega (rad/s)".into(),
+            y_label: "weight on bit Wob (N)".into(),
+            grid: HeatGrid {
+                x: self.omega.values(),
+                y: self.wob.values(),
+                values,
+                value_label: "verdict (17)".into(),
+                range: None,
+                classes: vec![
+                    ("stable".into(), (207, 232, 207)),
+                    ("unstable".into(), (217, 83, 79)),
+                    ("marginal".into(), (154, 154, 154)),
+                ],
+            },
+            overlay: vec![Series::line("Wob_crit(Omega), analytic boundary", boundary).color((31, 58, 147)).width(2)],
+            notes: self.notes.iter().map(|n| format!("note: {n}")).collect(),
+            size: (900, 640),
         };
-        let hx =
-            if self.omega.n > 1 { 0.5 * (self.omega.stop - self.omega.start) / (self.omega.n - 1) as f64 } else { 0.5 };
-        let hy = if self.wob.n > 1 { 0.5 * (self.wob.stop - self.wob.start) / (self.wob.n - 1) as f64 } else { 0.5 };
-        let xe = edges(&self.omega, f.x0 - hx, f.x1 + hx);
-        let ye = edges(&self.wob, f.y0 - hy, f.y1 + hy);
-        let color = |v: Stability| match v {
-            Stability::Stable => "#cfe8cf",
-            Stability::Marginal => "#9a9a9a",
-            Stability::Unstable => "#d9534f",
-        };
-        let _ = writeln!(s, r#"<g clip-path="url(#plot)" shape-rendering="crispEdges">"#);
-        for i in 0..self.omega.n {
-            let (xa, xb) = (f.px(xe[i]), f.px(xe[i + 1]));
-            let mut j = 0;
-            while j < self.wob.n {
-                let v = self.at(i, j).verdict;
-                let mut k = j + 1;
-                while k < self.wob.n && self.at(i, k).verdict == v {
-                    k += 1;
-                }
-                s.push_str(&f.cell(xa, f.py(ye[k]), xb, f.py(ye[j]), color(v)));
-                j = k;
-            }
-        }
-        let _ = writeln!(s, "</g>");
-        let pts: Vec<(f64, f64)> = self.boundary(400).into_iter().map(|(o, c)| (o, c.unwrap_or(f64::NAN))).collect();
-        s.push_str(&f.polyline(&pts, r##"stroke="#1f3a93" stroke-width="2""##));
-        s.push_str(&f.axes("equilibrium speed Omega (rad/s)", "weight on bit Wob (N)"));
-        // Legend.
-        let lx = f.left + f.width + 16.0;
-        let mut ly = f.top + 10.0;
-        for (c, label) in [("#cfe8cf", "stable (17)"), ("#d9534f", "unstable"), ("#9a9a9a", "marginal")] {
-            let _ = writeln!(
-                s,
-                r#"<rect x="{lx:.1}" y="{ly:.1}" width="14" height="14" fill="{c}" stroke="black" stroke-width="0.5"/>"#
-            );
-            let _ = writeln!(s, r#"<text x="{:.1}" y="{:.1}">{label}</text>"#, lx + 20.0, ly + 11.0);
-            ly += 22.0;
-        }
-        let _ = writeln!(
-            s,
-            r##"<line x1="{lx:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="#1f3a93" stroke-width="2"/>"##,
-            ly + 7.0,
-            lx + 14.0,
-            ly + 7.0
-        );
-        let _ = writeln!(s, r#"<text x="{:.1}" y="{:.1}">Wob_crit(Omega)</text>"#, lx + 20.0, ly + 11.0);
-        for (k, n) in self.notes.iter().enumerate() {
-            let _ = writeln!(
-                s,
-                r##"<text x="10" y="{:.1}" font-size="10" fill="#444">note: {}</text>"##,
-                th - 28.0 + 12.0 * k as f64,
-                super::xml_escape(n)
-            );
-        }
-        s.push_str("</svg>\n");
-        s
+        heat_map_svg(&map)
     }
 
     /// Writes `stability.csv` and `stability.svg` into `dir` (atomically); returns their paths.
@@ -323,7 +276,7 @@ impl StabilityMap {
         let csv = dir.join("stability.csv");
         let svg = dir.join("stability.svg");
         write_atomic(&csv, self.to_csv().as_bytes())?;
-        write_atomic(&svg, self.to_svg().as_bytes())?;
+        write_atomic(&svg, self.to_svg()?.as_bytes())?;
         Ok((csv, svg))
     }
 }

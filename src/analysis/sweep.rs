@@ -45,10 +45,11 @@ use rayon::prelude::*;
 use serde::ser::{self, Impossible, Serialize};
 use toml::{Table, Value};
 
-use super::{colormap, fmt_num, AnalysisError, Frame, GridAxis, Shard};
+use super::{fmt_num, AnalysisError, GridAxis, Shard};
 use crate::control::ControllerSpec;
 use crate::error::{Error, InputError};
 use crate::plant::linear::{critical_wob, SlipModel};
+use crate::plot::{heat_map_svg, HeatGrid, HeatMap, Series};
 use crate::report::{write_atomic, RunSummary};
 use crate::runner::{self, ControllerChoice};
 use crate::scenario::{self, ScenarioSpec, SET_ORIGIN};
@@ -609,91 +610,45 @@ pub fn heat_map_from_csv(
             z[yi * xs.len() + xi] = num(&r[mcol]);
         }
     }
-    let finite: Vec<f64> = z.iter().copied().filter(|v| v.is_finite()).collect();
-    let (zmin, zmax) = finite.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-
-    let span = |v: &[f64]| -> (f64, f64, f64) {
-        let h = if v.len() > 1 { 0.5 * (v[v.len() - 1] - v[0]) / (v.len() - 1) as f64 } else { 0.5 };
-        (v[0] - h, v[v.len() - 1] + h, h)
-    };
     if xs.is_empty() || ys.is_empty() {
         return Err(InputError::file("sweep CSV", "no rows"));
     }
-    let (x0, x1, _) = span(&xs);
-    let (y0, y1, _) = span(&ys);
-    let f = Frame { x0, x1, y0, y1, left: 90.0, top: 50.0, width: 520.0, height: 430.0 };
-    let (tw, th) = (780.0, 560.0);
+    let half = |v: &[f64]| if v.len() > 1 { 0.5 * (v[v.len() - 1] - v[0]) / (v.len() - 1) as f64 } else { 0.5 };
+    let xr = (xs[0] - half(&xs), xs[xs.len() - 1] + half(&xs));
+    let yr = (ys[0] - half(&ys), ys[ys.len() - 1] + half(&ys));
     let scen = recs
         .first()
         .and_then(|r| header.iter().position(|c| c == "scenario").map(|c| r[c].clone()))
         .unwrap_or_default();
-    let mut sub = format!("{} x {} points", xs.len(), ys.len());
-    if !fixed.is_empty() {
-        for (c, v) in &fixed {
-            let _ = write!(sub, ", {} = {}", header[*c], fmt_num(*v));
-        }
+    let mut subtitle = format!("{} x {} points", xs.len(), ys.len());
+    for (c, v) in &fixed {
+        let _ = write!(subtitle, ", {} = {}", header[*c], fmt_num(*v));
     }
-    let mut s = f.open(tw, th, &format!("{metric} over {} ({scen})", keys[..keys.len().min(2)].join(" x ")), &sub);
-    let edges = |v: &[f64], lo: f64, hi: f64| -> Vec<f64> {
-        let mut e = vec![lo];
-        for k in 1..v.len() {
-            e.push(0.5 * (v[k - 1] + v[k]));
-        }
-        e.push(hi);
-        e
-    };
-    let xe = edges(&xs, x0, x1);
-    let ye = edges(&ys, y0, y1);
-    let _ = writeln!(s, r#"<g clip-path="url(#plot)" shape-rendering="crispEdges">"#);
-    for yi in 0..ys.len() {
-        for xi in 0..xs.len() {
-            let v = z[yi * xs.len() + xi];
-            let fill = if v.is_finite() {
-                colormap(if zmax > zmin { (v - zmin) / (zmax - zmin) } else { 0.5 })
-            } else {
-                "#bbbbbb".to_string()
-            };
-            s.push_str(&f.cell(f.px(xe[xi]), f.py(ye[yi + 1]), f.px(xe[xi + 1]), f.py(ye[yi]), &fill));
-        }
-    }
-    let _ = writeln!(s, "</g>");
-    let mut overlay = false;
+    let mut overlay = Vec::new();
     if let (Some(spec), true) = (spec, keys.len() >= 2) {
-        if let Some(pts) = boundary_overlay(spec, &keys[0], &keys[1], controller_kind, (x0, x1), (y0, y1)) {
-            s.push_str(&f.polyline(&pts, r#"stroke="white" stroke-width="3.5""#));
-            s.push_str(&f.polyline(&pts, r#"stroke="black" stroke-width="1.8" stroke-dasharray="6 3""#));
-            overlay = true;
+        if let Some(pts) = boundary_overlay(spec, &keys[0], &keys[1], controller_kind, xr, yr) {
+            overlay.push(Series::line("", pts.clone()).color((255, 255, 255)).width(4));
+            overlay.push(
+                Series::line(
+                    "analytic boundary Wob_crit(Omega) of the slip equilibrium, model (11), corrected (16)-(17)",
+                    pts,
+                )
+                .width(2)
+                .dashed(),
+            );
         }
     }
-    s.push_str(&f.axes(&keys[0], if keys.len() >= 2 { &keys[1] } else { "" }));
-    // Colour bar.
-    let (bx, by, bh) = (f.left + f.width + 20.0, f.top, f.height);
-    for k in 0..50 {
-        let t = 1.0 - k as f64 / 49.0;
-        let _ = writeln!(
-            s,
-            r#"<rect x="{bx:.1}" y="{:.2}" width="16" height="{:.2}" fill="{}"/>"#,
-            by + bh * k as f64 / 50.0,
-            bh / 50.0 + 0.5,
-            colormap(t)
-        );
-    }
-    let lab = |v: f64| if v.is_finite() { format!("{v:.4}") } else { "-".into() };
-    let _ = writeln!(s, r#"<text x="{:.1}" y="{:.1}">{}</text>"#, bx + 22.0, by + 10.0, lab(zmax));
-    let _ = writeln!(s, r#"<text x="{:.1}" y="{:.1}">{}</text>"#, bx + 22.0, by + bh, lab(zmin));
-    let _ = writeln!(s, r#"<text x="{:.1}" y="{:.1}">{}</text>"#, bx, by + bh + 20.0, super::xml_escape(metric));
-    let _ = writeln!(
-        s,
-        r##"<text x="10" y="{:.1}" font-size="10" fill="#444">grey: failed run or non-finite value{}</text>"##,
-        th - 14.0,
-        if overlay {
-            "; dashed: analytic boundary Wob_crit(Omega) of the slip equilibrium, model (11), corrected (16)-(17)"
-        } else {
-            ""
-        }
-    );
-    s.push_str("</svg>\n");
-    Ok(s)
+    let map = HeatMap {
+        title: format!("{metric} over {} ({scen})", keys[..keys.len().min(2)].join(" x ")),
+        subtitle,
+        x_label: keys[0].clone(),
+        y_label: if keys.len() >= 2 { keys[1].clone() } else { String::new() },
+        grid: HeatGrid { x: xs, y: ys, values: z, value_label: metric.to_string(), range: None, classes: vec![] },
+        overlay,
+        notes: vec!["grey: failed run or non-finite value".into()],
+        size: (900, 640),
+    };
+    heat_map_svg(&map).map_err(|e| InputError::file("sweep CSV", format!("heat map of `{metric}`: {e}")))
 }
 
 /// The analytic overlay (in plot coordinates), if the keys allow one.

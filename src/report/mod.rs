@@ -3,8 +3,9 @@
 //! never leaves a truncated output.
 
 pub mod bench;
+pub mod markdown;
 pub mod paper;
-pub mod plot;
+pub mod verdict;
 
 use std::io::Write;
 use std::path::Path;
@@ -77,15 +78,8 @@ impl RunSummary {
         let m = &self.metrics;
         let opt =
             |v: Option<f64>| v.map(|x| format!("{x:.4}")).unwrap_or_else(|| "inf (bit sticks or reverses)".into());
-        let verdict = if m.stick_fraction >= 1.0 {
-            "bit stuck throughout the window (string at rest: no sustained motion)"
-        } else if m.suppressed {
-            "no stick-slip (bit never sticks, SSI <= 0.1)"
-        } else if m.bit_sticks {
-            "STICK-SLIP (bit sticks in the window)"
-        } else {
-            "torsional oscillation (SSI > 0.1, no sticking)"
-        };
+        let v = verdict::Verdict::of(m);
+        let verdict = format!("{} ({})", v.label(), v.meaning());
         let mut s = String::new();
         let mut line = |k: &str, v: String| s.push_str(&format!("  {k:<24} {v}\n"));
         line("scenario", self.scenario.clone());

@@ -15,7 +15,8 @@ use crate::analysis::GridAxis;
 use crate::error::{Error, InputError};
 use crate::metrics::Metrics;
 use crate::plant::linear::{critical_wob, SlipModel};
-use crate::report::plot::{line_plot, palette, Series};
+use crate::plot::{line_plot_svg, palette, Series, SIZE};
+use crate::report::verdict::Verdict;
 use crate::report::write_atomic;
 use crate::runner;
 use crate::scenario::ScenarioSpec;
@@ -88,26 +89,14 @@ fn trace_plot(path: &Path, title: &str, tr: &Trace) -> Result<(), Error> {
     let mut s_tab = Series::line("rotary table w_r (dashed)", table);
     s_tab.color = palette(3);
     s_tab.dashed = true;
-    line_plot(path, title, "t (s)", "angular velocity (rad/s)", &[s_tab, s_bit])
-}
-
-fn verdict(m: &Metrics) -> &'static str {
-    if m.stick_fraction >= 1.0 {
-        "string at rest (bit stuck for good)"
-    } else if m.suppressed {
-        "no stick-slip (steady slip)"
-    } else if m.bit_sticks {
-        "stick-slip"
-    } else {
-        "oscillation without sticking"
-    }
+    write_atomic(path, line_plot_svg(title, "t (s)", "angular velocity (rad/s)", &[s_tab, s_bit], SIZE)?.as_bytes())
 }
 
 fn metrics_row(s: &mut String, label: &str, claim: &str, m: &Metrics) {
     let _ = writeln!(
         s,
         "| {label} | {claim} | {} | {:.4} | {:.4} | {:.3} | {:.3} | {} |",
-        verdict(m),
+        Verdict::of(m).label(),
         m.stick_fraction,
         m.bit_speed_mean,
         m.bit_speed_max,
@@ -269,7 +258,7 @@ pub fn paper_report(cfg: &PaperConfig) -> Result<String, Error> {
     let wob_axis = GridAxis::new("wob", 0.0, 60_000.0, 200, "wob=0:60000:200")?;
     let map = stability_map(&base, omega_axis, wob_axis).map_err(|e| InputError::file("remark2", e.to_string()))?;
     let fig5 = cfg.out.join("paper-fig5.svg");
-    write_atomic(&fig5, map.to_svg().as_bytes())?;
+    write_atomic(&fig5, map.to_svg()?.as_bytes())?;
     write_atomic(&cfg.out.join("paper-fig5.csv"), map.to_csv().as_bytes())?;
     let _ = writeln!(
         md,

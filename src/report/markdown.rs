@@ -1,0 +1,386 @@
+//! Rendering of a [`BenchReport`]: the ranking, `benchmark.md` and its SVG plots
+//! (the verdict map and one small-multiples speed figure per scenario).
+//!
+//! # Ranking (within a scenario)
+//! Finished runs first, then n/a, then failed rows. Among finished runs: suppressing
+//! controllers ([`Verdict::Suppressed`]) first; among those, the ones that track the
+//! speed set-point within [`TRACKING_TOL`] (|tracking_error| <= 1e-3, i.e. mean bit
+//! speed within 0.1% of `speed_ref`) before those that do not (no set-point: every
+//! row tracks); then smaller ssi; then smaller energy_per_rad (missing or non-finite
+//! last); then controller name. Energy is only compared at equal tracking: a
+//! controller that runs slow dissipates less and must not win by it.
+
+use std::cmp::Ordering;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use super::bench::{BenchReport, BenchRow, Outcome};
+use super::verdict::Verdict;
+use super::write_atomic;
+use crate::metrics::SUPPRESSION_SSI;
+use crate::plot::{self, CategoryGrid, Cell, Panel, Series, SmallMultiples};
+
+/// Tracking tolerance of the ranking: |tracking_error| <= 1e-3 (0.1% of the set-point).
+pub const TRACKING_TOL: f64 = 1e-3;
+
+/// File name of the verdict map (scenarios x controllers), relative to the output directory.
+pub const VERDICT_MAP_NAME: &str = "plots/bench-verdicts.svg";
+
+/// The verdict of a row: from the metrics of a finished run, else n/a or failed.
+pub fn row_verdict(r: &BenchRow) -> Verdict {
+    match &r.outcome {
+        Outcome::Ok(s) => Verdict::of(&s.metrics),
+        Outcome::NotApplicable(_) => Verdict::NotApplicable,
+        Outcome::Failed(_) => Verdict::Failed,
+    }
+}
+
+/// True when a row tracks its set-point within [`TRACKING_TOL`] (or there is none).
+fn tracks(r: &BenchRow) -> bool {
+    r.summary().is_some_and(|s| s.metrics.tracking_error.is_none_or(|e| e.abs() <= TRACKING_TOL))
+}
+
+/// The ranking order of the module docs.
+pub fn rank_cmp(a: &BenchRow, b: &BenchRow) -> Ordering {
+    let finite = |x: f64| if x.is_finite() { x } else { f64::INFINITY };
+    let key = |r: &BenchRow| {
+        let class = match r.outcome {
+            Outcome::Ok(_) => 0u8,
+            Outcome::NotApplicable(_) => 1,
+            Outcome::Failed(_) => 2,
+        };
+        let sup = r.suppressed();
+        match r.summary() {
+            Some(s) => (
+                class,
+                !sup,
+                sup && !tracks(r),
+                finite(s.metrics.ssi),
+                s.metrics.energy_per_rad.map(finite).unwrap_or(f64::INFINITY),
+            ),
+            None => (class, true, false, f64::INFINITY, f64::INFINITY),
+        }
+    };
+    let (ka, kb) = (key(a), key(b));
+    ka.0.cmp(&kb.0)
+        .then(ka.1.cmp(&kb.1))
+        .then(ka.2.cmp(&kb.2))
+        .then(ka.3.total_cmp(&kb.3))
+        .then(ka.4.total_cmp(&kb.4))
+        .then(a.controller.cmp(&b.controller))
+}
+
+/// The rows of `scenario`, ranked (see the module docs).
+pub fn ranked<'a>(report: &'a BenchReport, scenario: &str) -> Vec<&'a BenchRow> {
+    let mut rows = report.scenario_rows(scenario);
+    rows.sort_by(|a, b| rank_cmp(a, b));
+    rows
+}
+
+/// The first-ranked finished row of `scenario`, if any.
+fn first(report: &BenchReport, scenario: &str) -> Option<String> {
+    ranked(report, scenario).first().filter(|r| r.summary().is_some()).map(|r| r.controller.clone())
+}
+
+fn num(x: f64, digits: usize) -> String {
+    if x.is_finite() {
+        format!("{x:.digits$}")
+    } else if x > 0.0 {
+        "∞".into()
+    } else {
+        "–".into()
+    }
+}
+
+fn md_cell(s: &str) -> String {
+    s.replace('|', "\\|").replace('\n', " ")
+}
+
+/// File name of a scenario's speed plot, relative to the output directory.
+pub fn speeds_plot_name(scenario: &str) -> String {
+    format!("plots/bench-speeds-{}.svg", plot::file_safe(scenario))
+}
+
+/// Wins per controller, sorted by scenarios suppressed, then ranked first, then name.
+fn wins_table(report: &BenchReport, s: &mut String) {
+    let firsts: Vec<String> = report.scenarios.iter().filter_map(|n| first(report, n)).collect();
+    let mut lines: Vec<(usize, usize, &String, String)> = report
+        .controllers
+        .iter()
+        .map(|c| {
+            let mine: Vec<&BenchRow> = report.rows.iter().filter(|r| &r.controller == c).collect();
+            let count = |v: Verdict| mine.iter().filter(|r| row_verdict(r) == v).count();
+            let sup = count(Verdict::Suppressed);
+            let fst = firsts.iter().filter(|f| *f == c).count();
+            let ok = mine.iter().filter(|r| r.summary().is_some()).count();
+            let line = format!(
+                "| {} | {sup} | {fst} | {} | {} | {} | {} | {ok} | {} | {} |",
+                md_cell(c),
+                count(Verdict::Oscillation),
+                count(Verdict::StickSlip),
+                count(Verdict::Stuck),
+                mine.iter().filter(|r| r.suppressed() && !tracks(r)).count(),
+                count(Verdict::NotApplicable),
+                count(Verdict::Failed),
+            );
+            (sup, fst, c, line)
+        })
+        .collect();
+    lines.sort_by(|a, b| b.0.cmp(&a.0).then(b.1.cmp(&a.1)).then(a.2.cmp(b.2)));
+    let _ = writeln!(
+        s,
+        "| controller | suppressed | ranked first | oscillation | stick-slip | stuck | suppressed off set-point | runs ok | n/a | failed |"
+    );
+    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for (_, _, _, line) in lines {
+        let _ = writeln!(s, "{line}");
+    }
+}
+
+/// `benchmark.md`. Layout: the verdict map (scenarios x controllers, colour =
+/// verdict, text = ssi) first; the wins table; the conventions; one section per
+/// scenario with its ranked table (verdict, ssi, tracking error, ...), the line naming
+/// the controllers that suppress stick-slip (or saying none does) and its speed
+/// figure; the cost section. The update-time columns and the wall-time lines vary run
+/// to run; everything else is deterministic.
+pub fn benchmark_md(report: &BenchReport) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# Benchmark: every controller on every scenario");
+    let _ = writeln!(s);
+    let _ = writeln!(
+        s,
+        "![verdict of every controller (columns) on every scenario (rows); cell text: ssi, ★ ranked first]({VERDICT_MAP_NAME})"
+    );
+    let _ = writeln!(s);
+    let _ = writeln!(s, "## Wins");
+    let _ = writeln!(s);
+    wins_table(report, &mut s);
+    let _ = writeln!(s);
+    let _ = writeln!(
+        s,
+        "Generated by `stickslip bench`: {} scenarios x {} controllers. Timing columns vary run to run \
+         (update time, µs, and the wall-time lines); everything else is deterministic and identical for any `--jobs`.",
+        report.scenarios.len(),
+        report.controllers.len()
+    );
+    let _ = writeln!(s);
+    let _ = writeln!(
+        s,
+        "Conventions, over the scenario's metrics window: ssi = (max w_b − min w_b) / (2·mean w_b) (the industry \
+         stick-slip index; some codes use (max − min)/mean, twice this value). Verdicts: **suppressed** = the bit \
+         never sticks and ssi ≤ {SUPPRESSION_SSI}; **oscillation** = the bit never sticks but ssi > {SUPPRESSION_SSI}; \
+         **stick-slip** = the bit sticks during part of the window; **stuck** = the bit is stuck for the whole window \
+         (string at rest); **n/a** = the scenario lacks a signal or actuator the controller needs; **failed** = the run \
+         stopped with an error. tracking error = (mean w_b − speed_ref)/speed_ref, in %. Ranking: suppressing \
+         controllers first; among them those tracking the set-point within 0.1% (|tracking error| ≤ 0.1%) before \
+         those that do not; then by ssi; then by energy_per_rad (energy is only compared at equal tracking: running \
+         slow is not efficiency). speed_ratio = max w_b / min w_b (∞ when the bit sticks). Units: rad/s, N·m, J/rad."
+    );
+    for name in &report.scenarios {
+        scenario_section(report, name, &mut s);
+    }
+    let _ = writeln!(s);
+    let _ = writeln!(s, "## Cost");
+    let _ = writeln!(s);
+    let sum: f64 = report.rows.iter().filter_map(|r| r.summary().map(|x| x.wall_seconds)).sum();
+    let _ = writeln!(
+        s,
+        "Total wall time: {:.3} s for {} runs on {} threads (sum of simulation times {:.3} s).",
+        report.wall_seconds,
+        report.rows.len(),
+        report.jobs,
+        sum
+    );
+    let _ = writeln!(s);
+    match report.slowest() {
+        Some((sc, c, w)) => {
+            let _ = writeln!(s, "Slowest pair (wall time): {sc} x {c}, {w:.3} s.");
+        }
+        None => {
+            let _ = writeln!(s, "Slowest pair (wall time): none (no run finished).");
+        }
+    }
+    s
+}
+
+fn scenario_section(report: &BenchReport, name: &str, s: &mut String) {
+    let _ = writeln!(s);
+    let _ = writeln!(s, "## {name}");
+    let _ = writeln!(s);
+    let _ = writeln!(
+        s,
+        "| # | controller | verdict | ssi | tracking error (%) | stick_fraction | speed_ratio | bit speed mean (rad/s) | energy_per_rad (J/rad) | torque rms (N·m) | at torque limit (s) | update median (µs) | update max (µs) | fallbacks |"
+    );
+    let _ = writeln!(s, "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    let rows = ranked(report, name);
+    let mut rank = 0;
+    for r in &rows {
+        match &r.outcome {
+            Outcome::Ok(x) => {
+                rank += 1;
+                let m = &x.metrics;
+                let _ = writeln!(
+                    s,
+                    "| {rank} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                    md_cell(&r.controller),
+                    Verdict::of(m).label(),
+                    num(m.ssi, 4),
+                    m.tracking_error.map(|e| format!("{:+.3}", 100.0 * e)).unwrap_or_else(|| "–".into()),
+                    num(m.stick_fraction, 4),
+                    m.speed_ratio.map(|v| num(v, 3)).unwrap_or_else(|| "∞".into()),
+                    num(m.bit_speed_mean, 4),
+                    m.energy_per_rad.map(|v| num(v, 4)).unwrap_or_else(|| "–".into()),
+                    num(m.torque_rms, 4),
+                    num(x.time_at_limit, 2),
+                    num(x.update_time_median_us, 2),
+                    num(x.update_time_max_us, 2),
+                    x.fallbacks
+                );
+            }
+            Outcome::NotApplicable(why) | Outcome::Failed(why) => {
+                let _ = writeln!(
+                    s,
+                    "| – | {} | {}: {} | | | | | | | | | | | |",
+                    md_cell(&r.controller),
+                    row_verdict(r).label(),
+                    md_cell(why)
+                );
+            }
+        }
+    }
+    let winners: Vec<&str> = rows.iter().filter(|r| r.suppressed()).map(|r| r.controller.as_str()).collect();
+    let _ = writeln!(s);
+    if winners.is_empty() {
+        let _ = writeln!(s, "No controller suppresses stick-slip here.");
+    } else {
+        let _ = writeln!(s, "Suppress stick-slip here: {}.", winners.join(", "));
+    }
+    let _ = writeln!(s);
+    let _ = writeln!(
+        s,
+        "![bit (solid) and surface (dashed) speed per controller, metrics window shaded, {name}]({})",
+        speeds_plot_name(name)
+    );
+}
+
+// ---------------------------------------------------------------------------------
+// Plots.
+
+/// Text of a verdict-map cell: the ssi of a finished run (★: ranked first), else
+/// `n/a` / `failed`.
+fn cell_text(r: &BenchRow, is_first: bool) -> String {
+    match r.summary() {
+        Some(x) => {
+            let ssi = x.metrics.ssi;
+            let v = if !ssi.is_finite() {
+                "∞".to_string()
+            } else if ssi < 10.0 {
+                format!("{ssi:.3}")
+            } else {
+                format!("{ssi:.0}")
+            };
+            if is_first {
+                format!("★ {v}")
+            } else {
+                v
+            }
+        }
+        None => row_verdict(r).label().to_string(),
+    }
+}
+
+/// The verdict map: scenarios (rows) x controllers (columns), colour = verdict.
+pub fn verdict_map(report: &BenchReport) -> CategoryGrid {
+    let mut cells = Vec::with_capacity(report.scenarios.len() * report.controllers.len());
+    for sc in &report.scenarios {
+        let best = first(report, sc);
+        for c in &report.controllers {
+            let row = report.rows.iter().find(|r| &r.scenario == sc && &r.controller == c);
+            cells.push(match row {
+                Some(r) => {
+                    let v = row_verdict(r);
+                    Cell {
+                        class: Verdict::ALL.iter().position(|x| *x == v).unwrap_or(usize::MAX),
+                        text: cell_text(r, best.as_deref() == Some(c.as_str())),
+                    }
+                }
+                None => Cell { class: usize::MAX, text: String::new() },
+            });
+        }
+    }
+    CategoryGrid {
+        title: "Verdict per scenario and controller".into(),
+        subtitle: format!(
+            "cell text: ssi = (max − min)/(2·mean) of the bit speed over the metrics window; suppressed = no sticking and ssi ≤ {SUPPRESSION_SSI}; ★ ranked first"
+        ),
+        rows: report.scenarios.clone(),
+        columns: report.controllers.clone(),
+        cells,
+        classes: Verdict::ALL.iter().map(|v| (v.label().to_string(), v.color())).collect(),
+    }
+}
+
+/// One scenario's speeds as small multiples: a panel per controller (matrix order),
+/// all on the same axes, bit speed solid, surface speed dashed, the metrics window
+/// shaded; n/a and failed rows get an empty panel saying so. `None` when no run of
+/// the scenario finished.
+pub fn speed_panels(report: &BenchReport, scenario: &str) -> Option<SmallMultiples> {
+    let (bit, surface) = (plot::palette(0), plot::palette(1));
+    let mut panels = Vec::new();
+    let mut any = false;
+    for c in &report.controllers {
+        let Some(r) = report.rows.iter().find(|r| r.scenario == scenario && &r.controller == c) else { continue };
+        let v = row_verdict(r);
+        let (title, series, shade, note) = match (&r.trace, r.summary()) {
+            (Some(tr), Some(x)) => {
+                any = true;
+                let pts = |w: &[f64]| tr.t.iter().copied().zip(w.iter().copied()).collect::<Vec<_>>();
+                (
+                    format!("{c}: {v}, ssi {}", num(x.metrics.ssi, 3)),
+                    vec![
+                        Series::line("", pts(&tr.w_r)).color(surface).dashed(),
+                        Series::line("", pts(&tr.w_b)).color(bit),
+                    ],
+                    tr.window,
+                    String::new(),
+                )
+            }
+            _ => (format!("{c}: {v}"), Vec::new(), None, format!("{v}: no trace")),
+        };
+        panels.push(Panel { title, series, shade, note });
+    }
+    if !any {
+        return None;
+    }
+    let columns = if panels.len() <= 4 { panels.len().clamp(1, 2) } else { 3 };
+    Some(SmallMultiples {
+        title: format!("{scenario}: bit and surface speed per controller (same axes)"),
+        x_label: "time (s)".into(),
+        y_label: "speed (rad/s)".into(),
+        panels,
+        columns,
+        legend: vec![
+            Series::line("bit speed w_b", Vec::new()).color(bit),
+            Series::line("surface speed w_r (dashed)", Vec::new()).color(surface).dashed(),
+        ],
+        shade_label: "metrics window".into(),
+        width: 1200,
+        panel_height: 210,
+    })
+}
+
+/// Writes the plots: the verdict map ([`VERDICT_MAP_NAME`]) and, per scenario with a
+/// finished run, its speed small multiples ([`speeds_plot_name`]). Returns the paths.
+pub fn write_plots(report: &BenchReport, out: &Path) -> Result<Vec<PathBuf>, crate::error::Error> {
+    let mut files = Vec::new();
+    let p = out.join(VERDICT_MAP_NAME);
+    write_atomic(&p, plot::category_grid_svg(&verdict_map(report))?.as_bytes())?;
+    files.push(p);
+    for name in &report.scenarios {
+        let Some(sm) = speed_panels(report, name) else { continue };
+        let p = out.join(speeds_plot_name(name));
+        write_atomic(&p, plot::small_multiples_svg(&sm)?.as_bytes())?;
+        files.push(p);
+    }
+    Ok(files)
+}

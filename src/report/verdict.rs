@@ -1,0 +1,161 @@
+//! The one verdict of a run, used by `run` (text summary), `bench` (tables, heat map)
+//! and `report` (paper tables). Definitions (DESIGN.md "Metrics"), all over the
+//! scenario's metrics window `[t0, t1]`:
+//!
+//! - **suppressed**: the bit never sticks (at no instant of the window) and
+//!   ssi = (max w_b − min w_b)/(2·mean w_b) <= [`SUPPRESSION_SSI`] (0.1);
+//! - **oscillation**: the bit never sticks but ssi > 0.1 (a torsional oscillation
+//!   without sticking; includes a bit that turns back, where ssi is infinite);
+//! - **stick-slip**: the bit sticks at some instant of the window but not for all of it;
+//! - **stuck**: the bit is stuck for the whole window (stick fraction 1 to within
+//!   [`STUCK_FRACTION`]): the string is at rest, mean bit speed 0, nothing is drilled;
+//! - **n/a**: the scenario lacks what the controller needs (no run);
+//! - **failed**: the run stopped with an error (e.g. divergence, chattering).
+
+use crate::metrics::Metrics;
+#[cfg(doc)]
+use crate::metrics::SUPPRESSION_SSI;
+
+/// Stick fraction at or above which the bit counts as stuck for the whole window
+/// (1 − 1e-9: absorbs round-off in summing the stuck intervals).
+pub const STUCK_FRACTION: f64 = 1.0 - 1e-9;
+
+/// The verdict of one scenario x controller run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Verdict {
+    /// No sticking in the window and ssi <= 0.1.
+    Suppressed,
+    /// No sticking, ssi > 0.1.
+    Oscillation,
+    /// The bit sticks during part of the window.
+    StickSlip,
+    /// The bit is stuck for the whole window.
+    Stuck,
+    /// Not run: the scenario lacks a signal or actuator the controller needs.
+    NotApplicable,
+    /// The run failed.
+    Failed,
+}
+
+impl Verdict {
+    /// Every verdict, in legend order.
+    pub const ALL: [Verdict; 6] = [
+        Verdict::Suppressed,
+        Verdict::Oscillation,
+        Verdict::StickSlip,
+        Verdict::Stuck,
+        Verdict::NotApplicable,
+        Verdict::Failed,
+    ];
+
+    /// The verdict of a finished run from its metrics.
+    pub fn of(m: &Metrics) -> Verdict {
+        if m.stick_fraction >= STUCK_FRACTION {
+            Verdict::Stuck
+        } else if m.suppressed {
+            Verdict::Suppressed
+        } else if m.bit_sticks {
+            Verdict::StickSlip
+        } else {
+            Verdict::Oscillation
+        }
+    }
+
+    /// Short name used in every table: `suppressed`, `oscillation`, `stick-slip`,
+    /// `stuck`, `n/a`, `failed`.
+    pub fn label(self) -> &'static str {
+        match self {
+            Verdict::Suppressed => "suppressed",
+            Verdict::Oscillation => "oscillation",
+            Verdict::StickSlip => "stick-slip",
+            Verdict::Stuck => "stuck",
+            Verdict::NotApplicable => "n/a",
+            Verdict::Failed => "failed",
+        }
+    }
+
+    /// What the verdict means, one phrase (for the text summary and the legends).
+    pub fn meaning(self) -> &'static str {
+        match self {
+            Verdict::Suppressed => "no stick-slip: the bit never sticks in the window and ssi <= 0.1",
+            Verdict::Oscillation => "torsional oscillation: the bit never sticks but ssi > 0.1",
+            Verdict::StickSlip => "the bit sticks during part of the window",
+            Verdict::Stuck => "the bit is stuck for the whole window (string at rest)",
+            Verdict::NotApplicable => "the scenario lacks a signal or actuator the controller needs",
+            Verdict::Failed => "the run stopped with an error",
+        }
+    }
+
+    /// Colour of the verdict in plots (RGB).
+    pub fn color(self) -> (u8, u8, u8) {
+        match self {
+            Verdict::Suppressed => (102, 189, 99),
+            Verdict::Oscillation => (254, 224, 139),
+            Verdict::StickSlip => (215, 48, 39),
+            Verdict::Stuck => (84, 39, 136),
+            Verdict::NotApplicable => (236, 236, 236),
+            Verdict::Failed => (40, 40, 40),
+        }
+    }
+
+    /// True for [`Verdict::Suppressed`].
+    pub fn suppressed(self) -> bool {
+        self == Verdict::Suppressed
+    }
+}
+
+impl std::fmt::Display for Verdict {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.label())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::metrics::SUPPRESSION_SSI;
+
+    fn m(bit_sticks: bool, stick_fraction: f64, ssi: f64) -> Metrics {
+        Metrics {
+            speed_ratio: None,
+            bit_sticks,
+            ssi,
+            stick_fraction,
+            energy: 0.0,
+            energy_per_rad: None,
+            bit_speed_max: 0.0,
+            bit_speed_min: 0.0,
+            bit_speed_mean: 0.0,
+            surface_speed_mean: 0.0,
+            torque_peak: 0.0,
+            torque_rms: 0.0,
+            mode_switches: 0,
+            stick_slip_period: None,
+            stick_slip_frequency: None,
+            surface_speed_max: 0.0,
+            surface_speed_min: 0.0,
+            suppressed: !bit_sticks && ssi <= SUPPRESSION_SSI,
+            tracking_error: None,
+        }
+    }
+
+    #[test]
+    fn definitions() {
+        assert_eq!(Verdict::of(&m(false, 0.0, 0.1)), Verdict::Suppressed);
+        assert_eq!(Verdict::of(&m(false, 0.0, 0.1000001)), Verdict::Oscillation);
+        assert_eq!(Verdict::of(&m(false, 0.0, f64::INFINITY)), Verdict::Oscillation);
+        // A zero-length stick counts: the bit sticks at an instant of the window.
+        assert_eq!(Verdict::of(&m(true, 0.0, 0.01)), Verdict::StickSlip);
+        assert_eq!(Verdict::of(&m(true, 0.5, 1.2)), Verdict::StickSlip);
+        assert_eq!(Verdict::of(&m(true, 1.0, f64::INFINITY)), Verdict::Stuck);
+        assert_eq!(Verdict::of(&m(true, 1.0 - 1e-12, f64::INFINITY)), Verdict::Stuck);
+        assert_eq!(Verdict::of(&m(true, 1.0 - 1e-6, 50.0)), Verdict::StickSlip);
+        // Agrees with Metrics::suppressed.
+        for (s, f, x) in [(false, 0.0, 0.05), (false, 0.0, 0.5), (true, 0.3, 0.05)] {
+            let mm = m(s, f, x);
+            assert_eq!(Verdict::of(&mm).suppressed(), mm.suppressed);
+        }
+        let labels: Vec<&str> = Verdict::ALL.iter().map(|v| v.label()).collect();
+        assert_eq!(labels, ["suppressed", "oscillation", "stick-slip", "stuck", "n/a", "failed"]);
+    }
+}
