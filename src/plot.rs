@@ -528,21 +528,21 @@ pub fn heat_map_svg(h: &HeatMap) -> Result<String, Error> {
             .draw(&Rectangle::new([(xr.0, yr.0), (xr.1, yr.1)], BLACK.stroke_width(1)))
             .map_err(|e| pe(&e))?;
 
-        let (_, plot_h) = chart.plotting_area().dim_in_pixel();
         let top = 10;
         if grid.classes.is_empty() {
             side.draw(&Text::new(grid.value_label.clone(), (4, top + 6), text_style(14, BLACK_RGB, HPos::Left)))
                 .map_err(|e| pe(&e))?;
-            let bar_area = side.margin(top as u32 + 22, 48 + 10 + 22, 4, 0);
+            let (bar_area, _) = side.margin(top as u32 + 22, 48 + 10 + 22, 4, 0).split_horizontally(26 + 76);
             let mut bar = ChartBuilder::on(&bar_area)
                 .margin_top(0)
                 .margin_bottom(0)
-                .set_label_area_size(LabelAreaPosition::Right, 80)
+                .set_label_area_size(LabelAreaPosition::Right, 76)
                 .build_cartesian_2d(0.0..1.0, vlo..vhi)
                 .map_err(|e| pe(&e))?;
             bar.configure_mesh()
                 .disable_mesh()
                 .disable_x_axis()
+                .set_all_tick_mark_size(5)
                 .y_label_formatter(&|v| fmt_tick(*v))
                 .label_style((FONT, 13))
                 .draw()
@@ -555,7 +555,6 @@ pub fn heat_map_svg(h: &HeatMap) -> Result<String, Error> {
                 Rectangle::new([(0.0, a), (1.0, b)], RGBColor(r, g, bl).filled())
             }))
             .map_err(|e| pe(&e))?;
-            let _ = plot_h;
         } else {
             let style = text_style(14, BLACK_RGB, HPos::Left);
             side.draw(&Text::new(grid.value_label.clone(), (4, top + 6), style.clone())).map_err(|e| pe(&e))?;
@@ -619,6 +618,8 @@ pub struct SmallMultiples {
     pub legend: Vec<Series>,
     /// Legend text of the shaded interval; empty: no entry.
     pub shade_label: String,
+    /// A line of small text under the x label (e.g. what has no panel); empty: none.
+    pub footer: String,
     /// Figure width, px; the height follows from the rows.
     pub width: u32,
     /// Height of one panel, px.
@@ -634,7 +635,8 @@ pub fn small_multiples_svg(sm: &SmallMultiples) -> Result<String, Error> {
     let xr = span(pts().filter(|p| p.1.is_finite()).map(|p| p.0), 0.0);
     let yr = span(pts().filter(|p| p.0.is_finite()).map(|p| p.1), 0.05);
     let pe = |e: &dyn std::fmt::Display| plot_err(&sm.title, e);
-    let (head_h, foot_h, left_w) = (66u32, 26u32, 24u32);
+    let (head_h, left_w) = (66u32, 24u32);
+    let foot_h = if sm.footer.is_empty() { 30 } else { 50 };
     let size = (sm.width, head_h + rows as u32 * sm.panel_height + foot_h);
     let mut buf = String::new();
     {
@@ -662,14 +664,18 @@ pub fn small_multiples_svg(sm: &SmallMultiples) -> Result<String, Error> {
         let fw = foot.dim_in_pixel().0 as i32;
         foot.draw(&Text::new(sm.x_label.clone(), (fw / 2, 10), text_style(15, BLACK_RGB, HPos::Center)))
             .map_err(|e| pe(&e))?;
+        if !sm.footer.is_empty() {
+            foot.draw(&Text::new(sm.footer.clone(), (12, 34), text_style(14, (68, 68, 68), HPos::Left)))
+                .map_err(|e| pe(&e))?;
+        }
         let cells = panels_area.split_evenly((rows, cols));
         for (p, area) in sm.panels.iter().zip(cells.iter()) {
             let mut chart = ChartBuilder::on(area)
-                .caption(p.title.as_str(), (FONT, 14))
+                .caption(p.title.as_str(), (FONT, 15))
                 .margin(6)
-                .margin_right(14)
-                .x_label_area_size(24)
-                .y_label_area_size(50)
+                .margin_right(22)
+                .x_label_area_size(26)
+                .y_label_area_size(52)
                 .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
                 .map_err(|e| pe(&e))?;
             chart
@@ -680,7 +686,7 @@ pub fn small_multiples_svg(sm: &SmallMultiples) -> Result<String, Error> {
                 .bold_line_style(RGBColor(236, 236, 236))
                 .x_label_formatter(&|v| fmt_tick(*v))
                 .y_label_formatter(&|v| fmt_tick(*v))
-                .label_style((FONT, 12))
+                .label_style((FONT, 14))
                 .draw()
                 .map_err(|e| pe(&e))?;
             if let Some((a, b)) = p.shade {

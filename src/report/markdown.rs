@@ -320,36 +320,48 @@ pub fn verdict_map(report: &BenchReport) -> CategoryGrid {
     }
 }
 
-/// One scenario's speeds as small multiples: a panel per controller (matrix order),
-/// all on the same axes, bit speed solid, surface speed dashed, the metrics window
-/// shaded; n/a and failed rows get an empty panel saying so. `None` when no run of
-/// the scenario finished.
+/// One scenario's speeds as small multiples: a panel per controller that ran
+/// (matrix order), all on the same axes, bit speed solid, surface speed dashed, the
+/// metrics window shaded; failed rows get an empty panel with the start of the error;
+/// n/a rows are listed in the footer. `None` when no run of the scenario finished.
 pub fn speed_panels(report: &BenchReport, scenario: &str) -> Option<SmallMultiples> {
     let (bit, surface) = (plot::palette(0), plot::palette(1));
     let mut panels = Vec::new();
-    let mut any = false;
+    let mut na = Vec::new();
     for c in &report.controllers {
         let Some(r) = report.rows.iter().find(|r| r.scenario == scenario && &r.controller == c) else { continue };
         let v = row_verdict(r);
-        let (title, series, shade, note) = match (&r.trace, r.summary()) {
-            (Some(tr), Some(x)) => {
-                any = true;
+        match (&r.trace, &r.outcome) {
+            (Some(tr), Outcome::Ok(x)) => {
                 let pts = |w: &[f64]| tr.t.iter().copied().zip(w.iter().copied()).collect::<Vec<_>>();
-                (
-                    format!("{c}: {v}, ssi {}", num(x.metrics.ssi, 3)),
-                    vec![
+                panels.push(Panel {
+                    title: format!("{c}: {v}, ssi {}", num(x.metrics.ssi, 3)),
+                    series: vec![
                         Series::line("", pts(&tr.w_r)).color(surface).dashed(),
                         Series::line("", pts(&tr.w_b)).color(bit),
                     ],
-                    tr.window,
-                    String::new(),
-                )
+                    shade: tr.window,
+                    note: String::new(),
+                });
             }
-            _ => (format!("{c}: {v}"), Vec::new(), None, format!("{v}: no trace")),
-        };
-        panels.push(Panel { title, series, shade, note });
+            (_, Outcome::NotApplicable(_)) => na.push(c.as_str()),
+            (_, outcome) => {
+                let why = match outcome {
+                    Outcome::Failed(why) => why.as_str(),
+                    _ => "no trace",
+                };
+                let short: String = why.chars().take(44).collect();
+                let ell = if why.chars().count() > 44 { "…" } else { "" };
+                panels.push(Panel {
+                    title: format!("{c}: {v}"),
+                    series: Vec::new(),
+                    shade: None,
+                    note: format!("{short}{ell}"),
+                });
+            }
+        }
     }
-    if !any {
+    if !panels.iter().any(|p| !p.series.is_empty()) {
         return None;
     }
     let columns = if panels.len() <= 4 { panels.len().clamp(1, 2) } else { 3 };
@@ -360,12 +372,13 @@ pub fn speed_panels(report: &BenchReport, scenario: &str) -> Option<SmallMultipl
         panels,
         columns,
         legend: vec![
-            Series::line("bit speed w_b", Vec::new()).color(bit),
+            Series::line("bit speed w_b (solid)", Vec::new()).color(bit),
             Series::line("surface speed w_r (dashed)", Vec::new()).color(surface).dashed(),
         ],
         shade_label: "metrics window".into(),
+        footer: if na.is_empty() { String::new() } else { format!("not run here (n/a): {}", na.join(", ")) },
         width: 1200,
-        panel_height: 210,
+        panel_height: 220,
     })
 }
 
