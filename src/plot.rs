@@ -762,8 +762,23 @@ pub fn category_grid_svg(g: &CategoryGrid) -> Result<String, Error> {
     const LABEL: u32 = 14;
     const CELL_TEXT: u32 = 14;
     let max_w = |v: &mut dyn Iterator<Item = &String>, size| v.map(|s| text_w(s, size)).max().unwrap_or(0);
-    let cell_w =
-        (max_w(&mut g.columns.iter(), LABEL).max(max_w(&mut g.cells.iter().map(|c| &c.text), CELL_TEXT)) + 14).max(64);
+    let text_cell = (max_w(&mut g.cells.iter().map(|c| &c.text), CELL_TEXT) + 14).max(64);
+    // Column names wider than the cell text are broken after the hyphen nearest their
+    // middle (`mpc-downhole` -> `mpc-` / `downhole`).
+    let split = |name: &str| -> Vec<String> {
+        match name.match_indices('-').min_by_key(|(i, _)| i.abs_diff(name.len() / 2)) {
+            Some((i, _)) if i + 1 < name.len() => vec![name[..=i].to_string(), name[i + 1..].to_string()],
+            _ => vec![name.to_string()],
+        }
+    };
+    // The narrowest width that holds every name, broken where needed; names that fit
+    // stay on one line.
+    let need = g.columns.iter().flat_map(|n| split(n)).map(|p| text_w(&p, LABEL) + 10).max().unwrap_or(0);
+    let width0 = text_cell.max(need);
+    let heads: Vec<Vec<String>> =
+        g.columns.iter().map(|n| if text_w(n, LABEL) + 10 > width0 { split(n) } else { vec![n.clone()] }).collect();
+    let cell_w = text_cell.max(max_w(&mut heads.iter().flatten(), LABEL) + 10);
+    let head_lines = heads.iter().map(Vec::len).max().unwrap_or(1) as i32;
     let cell_h = 24;
     let row_label_w = max_w(&mut g.rows.iter(), LABEL) + 20;
     // Legend entries, wrapped to the table width.
@@ -782,7 +797,7 @@ pub fn category_grid_svg(g: &CategoryGrid) -> Result<String, Error> {
     }
     let head_h = if g.subtitle.is_empty() { 34 } else { 52 };
     let legend_h = 10 + 24 * (line + 1);
-    let col_head_h = 28;
+    let col_head_h = 10 + 18 * head_lines;
     let top = head_h + legend_h + col_head_h;
     let height = top + cell_h * nr as i32 + 14;
     let pe = |e: &dyn std::fmt::Display| plot_err(&g.title, e);
@@ -801,9 +816,13 @@ pub fn category_grid_svg(g: &CategoryGrid) -> Result<String, Error> {
         }
         let x0 = 12 + row_label_w;
         let col_style = text_style(LABEL, BLACK_RGB, HPos::Center);
-        for (c, name) in g.columns.iter().enumerate() {
+        for (c, lines) in heads.iter().enumerate() {
             let xc = x0 + cell_w * c as i32 + cell_w / 2;
-            root.draw(&Text::new(name.clone(), (xc, top - col_head_h / 2), col_style.clone())).map_err(|e| pe(&e))?;
+            let y_last = top - 14;
+            for (k, line) in lines.iter().enumerate() {
+                let y = y_last - 18 * (lines.len() - 1 - k) as i32;
+                root.draw(&Text::new(line.clone(), (xc, y), col_style.clone())).map_err(|e| pe(&e))?;
+            }
         }
         let row_style = text_style(LABEL, BLACK_RGB, HPos::Right);
         for (r, name) in g.rows.iter().enumerate() {

@@ -299,7 +299,7 @@ fn markdown_has_one_ranked_table_per_scenario_and_the_summary() {
             .filter_map(|r| r.summary())
             .map(|s| {
                 let m = &s.metrics;
-                let off = m.suppressed && m.tracking_error.is_some_and(|e| !(e.abs() <= 1e-3));
+                let off = m.suppressed && m.tracking_error.is_some_and(|e| e.abs() > 1e-3 || e.is_nan());
                 (!m.suppressed, off, if m.ssi.is_finite() { m.ssi } else { f64::INFINITY })
             })
             .collect();
