@@ -164,6 +164,7 @@ fn json_field_names_are_the_contract() {
         "surface_speed_max",
         "surface_speed_min",
         "suppressed",
+        "tracking_error",
     ];
     let mut got = keys.clone();
     got.sort();
