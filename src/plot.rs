@@ -253,8 +253,15 @@ fn plot_err(title: &str, e: impl std::fmt::Display) -> Error {
     Error::Io { path: format!("plot `{title}`"), source: std::io::Error::other(e.to_string()) }
 }
 
-fn finish(svg: String) -> String {
-    svg.replace(DASH_MARK, DASH_ATTR)
+/// Draws with `f` on a white SVG canvas of `size` px and returns the document (dash
+/// markers rewritten); a drawing error names the plot `title`.
+fn render(size: (u32, u32), title: &str, f: impl FnOnce(&Area<'_>) -> DrawResult) -> Result<String, Error> {
+    let mut buf = String::new();
+    {
+        let root = SVGBackend::with_string(&mut buf, size).into_drawing_area();
+        root.fill(&WHITE).and_then(|_| f(&root)).and_then(|_| root.present()).map_err(|e| plot_err(title, e))?;
+    }
+    Ok(buf.replace(DASH_MARK, DASH_ATTR))
 }
 
 /// Range of finite values with padding; degenerate or empty ranges are widened.
@@ -337,18 +344,13 @@ pub fn line_plot_svg(
     let pts = || series.iter().flat_map(|s| s.points.iter());
     let xr = span(pts().filter(|p| p.1.is_finite()).map(|p| p.0), 0.0);
     let yr = span(pts().filter(|p| p.0.is_finite()).map(|p| p.1), 0.05);
-    let pe = |e: &dyn std::fmt::Display| plot_err(title, e);
-    let mut buf = String::new();
-    {
-        let root = SVGBackend::with_string(&mut buf, size).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| pe(&e))?;
+    render(size, title, |root| {
         let mut chart = ChartBuilder::on(&root)
             .caption(title, (FONT, 19))
             .margin(14)
             .x_label_area_size(48)
             .y_label_area_size(74)
-            .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
-            .map_err(|e| pe(&e))?;
+            .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)?;
         chart
             .configure_mesh()
             .x_desc(x_label)
@@ -358,9 +360,8 @@ pub fn line_plot_svg(
             .light_line_style(RGBColor(238, 238, 238))
             .label_style((FONT, 14))
             .axis_desc_style((FONT, 15))
-            .draw()
-            .map_err(|e| pe(&e))?;
-        draw_series(&mut chart, series, xr, yr).map_err(|e| pe(&e))?;
+            .draw()?;
+        draw_series(&mut chart, series, xr, yr)?;
         if series.iter().any(|s| !s.label.is_empty()) {
             chart
                 .configure_series_labels()
@@ -368,12 +369,10 @@ pub fn line_plot_svg(
                 .background_style(WHITE.mix(0.85))
                 .border_style(BLACK)
                 .label_font((FONT, 14))
-                .draw()
-                .map_err(|e| pe(&e))?;
+                .draw()?;
         }
-        root.present().map_err(|e| pe(&e))?;
-    }
-    Ok(finish(buf))
+        Ok(())
+    })
 }
 
 // ---------------------------------------------------------------------------------
@@ -477,16 +476,12 @@ pub fn heat_map_svg(h: &HeatMap) -> Result<String, Error> {
     };
     let labelled: Vec<&Series> = h.overlay.iter().filter(|s| !s.label.is_empty()).collect();
     let footer_lines = usize::from(!labelled.is_empty()) + h.notes.len();
-    let pe = |e: &dyn std::fmt::Display| plot_err(&h.title, e);
     let size = h.size;
     let side_w = 190u32.min(size.0 / 3);
     let footer_h = 8 + 19 * footer_lines as u32;
-    let mut buf = String::new();
-    {
-        let root = SVGBackend::with_string(&mut buf, size).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| pe(&e))?;
+    render(size, &h.title, |root| {
         let (head, rest) = root.split_vertically(if h.subtitle.is_empty() { 34 } else { 52 });
-        draw_header(&head, &h.title, &h.subtitle).map_err(|e| pe(&e))?;
+        draw_header(&head, &h.title, &h.subtitle)?;
         let (body, foot) = rest.split_vertically(rest.dim_in_pixel().1.saturating_sub(footer_h));
         let (main, side) = body.split_horizontally(size.0 - side_w);
         let mut chart = ChartBuilder::on(&main)
@@ -494,8 +489,7 @@ pub fn heat_map_svg(h: &HeatMap) -> Result<String, Error> {
             .margin_right(16)
             .x_label_area_size(48)
             .y_label_area_size(84)
-            .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
-            .map_err(|e| pe(&e))?;
+            .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)?;
         chart
             .configure_mesh()
             .disable_mesh()
@@ -505,8 +499,7 @@ pub fn heat_map_svg(h: &HeatMap) -> Result<String, Error> {
             .y_label_formatter(&|v| fmt_tick(*v))
             .label_style((FONT, 14))
             .axis_desc_style((FONT, 15))
-            .draw()
-            .map_err(|e| pe(&e))?;
+            .draw()?;
         let mut cells = Vec::new();
         for i in 0..nx {
             let mut j = 0;
@@ -520,50 +513,42 @@ pub fn heat_map_svg(h: &HeatMap) -> Result<String, Error> {
                 j = k;
             }
         }
-        chart.draw_series(cells).map_err(|e| pe(&e))?;
-        draw_series(&mut chart, &h.overlay, xr, yr).map_err(|e| pe(&e))?;
+        chart.draw_series(cells)?;
+        draw_series(&mut chart, &h.overlay, xr, yr)?;
         // The frame over the cells.
-        chart
-            .plotting_area()
-            .draw(&Rectangle::new([(xr.0, yr.0), (xr.1, yr.1)], BLACK.stroke_width(1)))
-            .map_err(|e| pe(&e))?;
+        chart.plotting_area().draw(&Rectangle::new([(xr.0, yr.0), (xr.1, yr.1)], BLACK.stroke_width(1)))?;
 
         let top = 10;
         if grid.classes.is_empty() {
-            side.draw(&Text::new(grid.value_label.clone(), (4, top + 6), text_style(14, BLACK_RGB, HPos::Left)))
-                .map_err(|e| pe(&e))?;
+            side.draw(&Text::new(grid.value_label.clone(), (4, top + 6), text_style(14, BLACK_RGB, HPos::Left)))?;
             let (bar_area, _) = side.margin(top as u32 + 22, 48 + 10 + 22, 4, 0).split_horizontally(26 + 76);
             let mut bar = ChartBuilder::on(&bar_area)
                 .margin_top(0)
                 .margin_bottom(0)
                 .set_label_area_size(LabelAreaPosition::Right, 76)
-                .build_cartesian_2d(0.0..1.0, vlo..vhi)
-                .map_err(|e| pe(&e))?;
+                .build_cartesian_2d(0.0..1.0, vlo..vhi)?;
             bar.configure_mesh()
                 .disable_mesh()
                 .disable_x_axis()
                 .set_all_tick_mark_size(5)
                 .y_label_formatter(&|v| fmt_tick(*v))
                 .label_style((FONT, 13))
-                .draw()
-                .map_err(|e| pe(&e))?;
+                .draw()?;
             let n = 64;
             bar.draw_series((0..n).map(|k| {
                 let a = vlo + (vhi - vlo) * k as f64 / n as f64;
                 let b = vlo + (vhi - vlo) * (k + 1) as f64 / n as f64;
                 let (r, g, bl) = viridis((k as f64 + 0.5) / n as f64);
                 Rectangle::new([(0.0, a), (1.0, b)], RGBColor(r, g, bl).filled())
-            }))
-            .map_err(|e| pe(&e))?;
+            }))?;
         } else {
             let style = text_style(14, BLACK_RGB, HPos::Left);
-            side.draw(&Text::new(grid.value_label.clone(), (4, top + 6), style.clone())).map_err(|e| pe(&e))?;
+            side.draw(&Text::new(grid.value_label.clone(), (4, top + 6), style.clone()))?;
             for (k, (label, (r, g, b))) in grid.classes.iter().enumerate() {
                 let y = top + 32 + 24 * k as i32;
-                side.draw(&Rectangle::new([(4, y - 8), (20, y + 8)], RGBColor(*r, *g, *b).filled()))
-                    .map_err(|e| pe(&e))?;
-                side.draw(&Rectangle::new([(4, y - 8), (20, y + 8)], BLACK.stroke_width(1))).map_err(|e| pe(&e))?;
-                side.draw(&Text::new(label.clone(), (27, y), style.clone())).map_err(|e| pe(&e))?;
+                side.draw(&Rectangle::new([(4, y - 8), (20, y + 8)], RGBColor(*r, *g, *b).filled()))?;
+                side.draw(&Rectangle::new([(4, y - 8), (20, y + 8)], BLACK.stroke_width(1)))?;
+                side.draw(&Text::new(label.clone(), (27, y), style.clone()))?;
             }
         }
 
@@ -571,17 +556,16 @@ pub fn heat_map_svg(h: &HeatMap) -> Result<String, Error> {
         if !labelled.is_empty() {
             let mut x = 10;
             for s in &labelled {
-                x = legend_entry(&foot, s, (x, y)).map_err(|e| pe(&e))?;
+                x = legend_entry(&foot, s, (x, y))?;
             }
             y += 19;
         }
         for n in &h.notes {
-            foot.draw(&Text::new(n.clone(), (10, y), text_style(13, (68, 68, 68), HPos::Left))).map_err(|e| pe(&e))?;
+            foot.draw(&Text::new(n.clone(), (10, y), text_style(13, (68, 68, 68), HPos::Left)))?;
             y += 19;
         }
-        root.present().map_err(|e| pe(&e))?;
-    }
-    Ok(finish(buf))
+        Ok(())
+    })
 }
 
 // ---------------------------------------------------------------------------------
@@ -634,39 +618,31 @@ pub fn small_multiples_svg(sm: &SmallMultiples) -> Result<String, Error> {
     let pts = || sm.panels.iter().flat_map(|p| p.series.iter().flat_map(|s| s.points.iter()));
     let xr = span(pts().filter(|p| p.1.is_finite()).map(|p| p.0), 0.0);
     let yr = span(pts().filter(|p| p.0.is_finite()).map(|p| p.1), 0.05);
-    let pe = |e: &dyn std::fmt::Display| plot_err(&sm.title, e);
     let (head_h, left_w) = (66u32, 24u32);
     let foot_h = if sm.footer.is_empty() { 30 } else { 50 };
     let size = (sm.width, head_h + rows as u32 * sm.panel_height + foot_h);
-    let mut buf = String::new();
-    {
-        let root = SVGBackend::with_string(&mut buf, size).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| pe(&e))?;
+    render(size, &sm.title, |root| {
         let (head, rest) = root.split_vertically(head_h);
-        draw_header(&head, &sm.title, "").map_err(|e| pe(&e))?;
+        draw_header(&head, &sm.title, "")?;
         // Legend line.
         let mut x = 12;
         for s in &sm.legend {
-            x = legend_entry(&head, s, (x, 48)).map_err(|e| pe(&e))?;
+            x = legend_entry(&head, s, (x, 48))?;
         }
         if !sm.shade_label.is_empty() {
-            head.draw(&Rectangle::new([(x, 41), (x + 26, 55)], RGBColor(226, 226, 226).filled()))
-                .map_err(|e| pe(&e))?;
-            head.draw(&Text::new(sm.shade_label.clone(), (x + 32, 48), text_style(14, BLACK_RGB, HPos::Left)))
-                .map_err(|e| pe(&e))?;
+            head.draw(&Rectangle::new([(x, 41), (x + 26, 55)], RGBColor(226, 226, 226).filled()))?;
+            head.draw(&Text::new(sm.shade_label.clone(), (x + 32, 48), text_style(14, BLACK_RGB, HPos::Left)))?;
         }
         let (grid_area, foot) = rest.split_vertically(rows as u32 * sm.panel_height);
         let (ylab, panels_area) = grid_area.split_horizontally(left_w);
         let (yw, yh) = ylab.dim_in_pixel();
         let rot = TextStyle::from((FONT, 15).into_font().transform(FontTransform::Rotate270))
             .pos(Pos::new(HPos::Center, VPos::Center));
-        ylab.draw(&Text::new(sm.y_label.clone(), (yw as i32 / 2, yh as i32 / 2), rot)).map_err(|e| pe(&e))?;
+        ylab.draw(&Text::new(sm.y_label.clone(), (yw as i32 / 2, yh as i32 / 2), rot))?;
         let fw = foot.dim_in_pixel().0 as i32;
-        foot.draw(&Text::new(sm.x_label.clone(), (fw / 2, 10), text_style(15, BLACK_RGB, HPos::Center)))
-            .map_err(|e| pe(&e))?;
+        foot.draw(&Text::new(sm.x_label.clone(), (fw / 2, 10), text_style(15, BLACK_RGB, HPos::Center)))?;
         if !sm.footer.is_empty() {
-            foot.draw(&Text::new(sm.footer.clone(), (12, 34), text_style(14, (68, 68, 68), HPos::Left)))
-                .map_err(|e| pe(&e))?;
+            foot.draw(&Text::new(sm.footer.clone(), (12, 34), text_style(14, (68, 68, 68), HPos::Left)))?;
         }
         let cells = panels_area.split_evenly((rows, cols));
         for (p, area) in sm.panels.iter().zip(cells.iter()) {
@@ -676,8 +652,7 @@ pub fn small_multiples_svg(sm: &SmallMultiples) -> Result<String, Error> {
                 .margin_right(22)
                 .x_label_area_size(26)
                 .y_label_area_size(52)
-                .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
-                .map_err(|e| pe(&e))?;
+                .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)?;
             chart
                 .configure_mesh()
                 .x_labels(6)
@@ -687,35 +662,30 @@ pub fn small_multiples_svg(sm: &SmallMultiples) -> Result<String, Error> {
                 .x_label_formatter(&|v| fmt_tick(*v))
                 .y_label_formatter(&|v| fmt_tick(*v))
                 .label_style((FONT, 14))
-                .draw()
-                .map_err(|e| pe(&e))?;
+                .draw()?;
             if let Some((a, b)) = p.shade {
                 let (a, b) = (a.max(xr.0), b.min(xr.1));
                 if b > a {
-                    chart
-                        .draw_series(std::iter::once(Rectangle::new(
-                            [(a, yr.0), (b, yr.1)],
-                            RGBColor(226, 226, 226).mix(0.7).filled(),
-                        )))
-                        .map_err(|e| pe(&e))?;
+                    chart.draw_series(std::iter::once(Rectangle::new(
+                        [(a, yr.0), (b, yr.1)],
+                        RGBColor(226, 226, 226).mix(0.7).filled(),
+                    )))?;
                 }
             }
             let unlabelled: Vec<Series> =
                 p.series.iter().map(|s| Series { label: String::new(), ..s.clone() }).collect();
-            draw_series(&mut chart, &unlabelled, xr, yr).map_err(|e| pe(&e))?;
+            draw_series(&mut chart, &unlabelled, xr, yr)?;
             if !p.note.is_empty() {
                 let pa = chart.plotting_area();
                 let (w, h) = pa.dim_in_pixel();
                 let base = pa.get_base_pixel();
                 let ab = area.get_base_pixel();
                 let centre = (base.0 - ab.0 + w as i32 / 2, base.1 - ab.1 + h as i32 / 2);
-                area.draw(&Text::new(p.note.clone(), centre, text_style(15, (90, 90, 90), HPos::Center)))
-                    .map_err(|e| pe(&e))?;
+                area.draw(&Text::new(p.note.clone(), centre, text_style(15, (90, 90, 90), HPos::Center)))?;
             }
         }
-        root.present().map_err(|e| pe(&e))?;
-    }
-    Ok(finish(buf))
+        Ok(())
+    })
 }
 
 // ---------------------------------------------------------------------------------
@@ -800,19 +770,14 @@ pub fn category_grid_svg(g: &CategoryGrid) -> Result<String, Error> {
     let col_head_h = 10 + 18 * head_lines;
     let top = head_h + legend_h + col_head_h;
     let height = top + cell_h * nr as i32 + 14;
-    let pe = |e: &dyn std::fmt::Display| plot_err(&g.title, e);
-    let mut buf = String::new();
-    {
-        let root = SVGBackend::with_string(&mut buf, (width as u32, height as u32)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| pe(&e))?;
-        draw_header(&root, &g.title, &g.subtitle).map_err(|e| pe(&e))?;
+    render((width as u32, height as u32), &g.title, |root| {
+        draw_header(&root, &g.title, &g.subtitle)?;
         let label = text_style(LABEL, BLACK_RGB, HPos::Left);
         for (x, line, text, (r, gg, b)) in placed {
             let y = head_h + 12 + 24 * line;
-            root.draw(&Rectangle::new([(x, y - 8), (x + 22, y + 8)], RGBColor(r, gg, b).filled()))
-                .map_err(|e| pe(&e))?;
-            root.draw(&Rectangle::new([(x, y - 8), (x + 22, y + 8)], BLACK.stroke_width(1))).map_err(|e| pe(&e))?;
-            root.draw(&Text::new(text, (x + 28, y), label.clone())).map_err(|e| pe(&e))?;
+            root.draw(&Rectangle::new([(x, y - 8), (x + 22, y + 8)], RGBColor(r, gg, b).filled()))?;
+            root.draw(&Rectangle::new([(x, y - 8), (x + 22, y + 8)], BLACK.stroke_width(1)))?;
+            root.draw(&Text::new(text, (x + 28, y), label.clone()))?;
         }
         let x0 = 12 + row_label_w;
         let col_style = text_style(LABEL, BLACK_RGB, HPos::Center);
@@ -821,31 +786,27 @@ pub fn category_grid_svg(g: &CategoryGrid) -> Result<String, Error> {
             let y_last = top - 14;
             for (k, line) in lines.iter().enumerate() {
                 let y = y_last - 18 * (lines.len() - 1 - k) as i32;
-                root.draw(&Text::new(line.clone(), (xc, y), col_style.clone())).map_err(|e| pe(&e))?;
+                root.draw(&Text::new(line.clone(), (xc, y), col_style.clone()))?;
             }
         }
         let row_style = text_style(LABEL, BLACK_RGB, HPos::Right);
         for (r, name) in g.rows.iter().enumerate() {
             let y = top + cell_h * r as i32;
-            root.draw(&Text::new(name.clone(), (x0 - 8, y + cell_h / 2), row_style.clone())).map_err(|e| pe(&e))?;
+            root.draw(&Text::new(name.clone(), (x0 - 8, y + cell_h / 2), row_style.clone()))?;
             for c in 0..nc {
                 let cell = &g.cells[r * nc + c];
                 let bg = g.classes.get(cell.class).map(|k| k.1).unwrap_or(NO_DATA);
                 let x = x0 + cell_w * c as i32;
-                root.draw(&Rectangle::new([(x, y), (x + cell_w, y + cell_h)], RGBColor(bg.0, bg.1, bg.2).filled()))
-                    .map_err(|e| pe(&e))?;
-                root.draw(&Rectangle::new([(x, y), (x + cell_w, y + cell_h)], WHITE.stroke_width(1)))
-                    .map_err(|e| pe(&e))?;
+                root.draw(&Rectangle::new([(x, y), (x + cell_w, y + cell_h)], RGBColor(bg.0, bg.1, bg.2).filled()))?;
+                root.draw(&Rectangle::new([(x, y), (x + cell_w, y + cell_h)], WHITE.stroke_width(1)))?;
                 if !cell.text.is_empty() {
                     let st = text_style(CELL_TEXT, text_on(bg), HPos::Center);
-                    root.draw(&Text::new(cell.text.clone(), (x + cell_w / 2, y + cell_h / 2), st))
-                        .map_err(|e| pe(&e))?;
+                    root.draw(&Text::new(cell.text.clone(), (x + cell_w / 2, y + cell_h / 2), st))?;
                 }
             }
         }
-        root.present().map_err(|e| pe(&e))?;
-    }
-    Ok(finish(buf))
+        Ok(())
+    })
 }
 
 #[cfg(test)]
