@@ -59,6 +59,7 @@ pub mod error;
 pub mod io;
 pub mod metrics;
 pub mod plant;
+pub mod plot;
 pub mod report;
 pub mod sim;
 pub mod spec;
