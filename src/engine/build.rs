@@ -2,30 +2,15 @@
 //! the plain [`SimSetup`] (the simulator knows no file) and the [`ControlContext`]
 //! (what the controller is told: the `[nominal]` plant where the scenario gives one).
 
-use crate::control::{ControlContext, Requirements, WobLimits};
+use crate::control::{ControlContext, WobLimits};
 use crate::sim::actuators::{TorqueLimits, WobHoist};
 use crate::sim::sensors::{BitSpeedSensorConfig, SensorConfig};
-use crate::sim::setup::{Envelope, OperatingValues, Schedule, ScheduleStep, SimSetup, SolverSetup, Timing};
+use crate::sim::setup::{Envelope, SimSetup, SolverSetup, Timing};
 use crate::spec::{ScenarioSpec, SolverKind};
 
 /// The simulator setup of a scenario.
 pub fn sim_setup(spec: &ScenarioSpec) -> SimSetup {
-    let op = &spec.operation;
-    let schedule = Schedule {
-        initial: OperatingValues { wob: op.wob, mu_s: spec.bit.mu_s, mu_c: spec.bit.mu_c, speed_ref: op.speed_ref },
-        steps: op
-            .steps
-            .iter()
-            .map(|s| ScheduleStep {
-                at: s.at,
-                ramp: s.ramp.unwrap_or(0.0),
-                wob: s.wob,
-                mu_s: s.mu_s,
-                mu_c: s.mu_c,
-                speed_ref: s.speed_ref,
-            })
-            .collect(),
-    };
+    let schedule = spec.schedule();
     let sn = &spec.sensors;
     let sensors = SensorConfig {
         bit_speed: sn.bit_speed.map(|b| BitSpeedSensorConfig { delay: b.delay, noise_std: b.noise_std }),
@@ -87,28 +72,4 @@ pub fn control_context(spec: &ScenarioSpec) -> ControlContext {
             max: w.max,
         }),
     }
-}
-
-/// Checks that the scenario provides the signals a controller needs: the error is the
-/// missing scenario key and a message saying how to add it.
-pub fn check_requirements(spec: &ScenarioSpec, r: Requirements, kind: &str) -> Result<(), (&'static str, String)> {
-    if r.bit_speed && spec.sensors.bit_speed.is_none() {
-        return Err((
-            "sensors.bit_speed",
-            format!("controller kind `{kind}` needs a downhole bit-speed sensor: add `bit_speed = {{ delay = ..., noise_std = ... }}` to [sensors]"),
-        ));
-    }
-    if r.speed_ref && spec.operation.speed_ref.is_none() {
-        return Err((
-            "operation.speed_ref",
-            format!("controller kind `{kind}` needs a speed reference: set operation.speed_ref (rad/s)"),
-        ));
-    }
-    if r.wob_actuator && spec.wob_actuator.is_none() {
-        return Err((
-            "actuators.wob",
-            format!("controller kind `{kind}` commands the WOB: add an [actuators.wob] table"),
-        ));
-    }
-    Ok(())
 }

@@ -166,7 +166,7 @@ pub struct NotApplicable {
     /// The scenario file.
     pub file: String,
     /// The scenario key that is missing (`sensors.bit_speed`, `operation.speed_ref`, ...).
-    pub key: &'static str,
+    pub key: String,
     /// What is missing and how to add it.
     pub reason: String,
 }
@@ -174,7 +174,7 @@ pub struct NotApplicable {
 impl NotApplicable {
     /// As an input error (for `run`, where a missing signal is bad input: exit 2).
     pub fn to_input_error(&self) -> InputError {
-        InputError::key(self.file.clone(), self.key, self.reason.clone())
+        InputError::key(self.file.clone(), self.key.clone(), self.reason.clone())
     }
 }
 
@@ -205,8 +205,12 @@ pub struct EngineOptions {
 pub fn run_one(job: &Job, opts: &LoopOptions) -> RunStatus {
     let spec = &job.scenario;
     let r = job.requires();
-    if let Err((key, reason)) = build::check_requirements(spec, r, &job.kind()) {
-        return RunStatus::NotApplicable(NotApplicable { file: spec.file.clone(), key, reason });
+    if let Err(e) = spec.check_requirements_of(r, &job.kind(), &spec.file) {
+        return RunStatus::NotApplicable(NotApplicable {
+            file: e.file,
+            key: e.key.unwrap_or_default(),
+            reason: e.message,
+        });
     }
     let setup = sim_setup(spec);
     let ctx = control_context(spec);

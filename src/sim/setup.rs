@@ -83,7 +83,8 @@ pub struct Schedule {
 
 impl Schedule {
     /// The values in force at `t`: every step with `at <= t` applied in order, ramps
-    /// interpolated linearly between the previous value and the step's.
+    /// interpolated linearly between the previous value and the step's (a speed
+    /// reference set by a ramp with none before it jumps; the spec layer rejects that).
     pub fn at(&self, t: f64) -> OperatingValues {
         let mut p = self.initial;
         for st in self.steps.iter().take_while(|s| s.at <= t) {
@@ -99,7 +100,7 @@ impl Schedule {
                 p.mu_c = v;
             }
             if let Some(v) = st.speed_ref {
-                p.speed_ref = Some(blend(p.speed_ref.unwrap_or(0.0), v));
+                p.speed_ref = Some(p.speed_ref.map_or(v, |from| blend(from, v)));
             }
         }
         p

@@ -83,9 +83,10 @@ pub use types::{
     MAX_STRING_ELEMENTS,
 };
 
-use crate::control::ControllerSpec;
+use crate::control::{ControllerSpec, Requirements};
 use crate::error::{InputError, InputErrorKind, ParamError};
 use crate::plant::{BitFriction, Friction, PlantParams};
+use crate::sim::setup::{Schedule, ScheduleStep};
 use de::{de_failure, finite, Seg};
 use locate::{parse_table, Blame};
 use overrides::apply_override;
@@ -334,8 +335,12 @@ impl ScenarioSpec {
     /// sensor, speed reference, WOB actuator). `file` is the file to blame (the
     /// scenario, or the controller file given with `--controller`).
     pub fn check_requirements(&self, controller: &ControllerSpec, file: &str) -> Result<(), InputError> {
-        let r = controller.requires();
-        let kind = controller.kind();
+        self.check_requirements_of(controller.requires(), controller.kind(), file)
+    }
+
+    /// [`ScenarioSpec::check_requirements`] for any controller (a registered kind or a
+    /// factory): `r` what it needs, `kind` how the message names it.
+    pub fn check_requirements_of(&self, r: Requirements, kind: &str, file: &str) -> Result<(), InputError> {
         if r.bit_speed && self.sensors.bit_speed.is_none() {
             return Err(InputError::key(
                 file,
@@ -394,37 +399,33 @@ impl ScenarioSpec {
         }
     }
 
+    /// The operating schedule of the run (initial `[operation]` values and the steps),
+    /// as the simulator takes it.
+    pub fn schedule(&self) -> Schedule {
+        let op = &self.operation;
+        Schedule {
+            initial: OperatingPoint { wob: op.wob, mu_s: self.bit.mu_s, mu_c: self.bit.mu_c, speed_ref: op.speed_ref },
+            steps: op
+                .steps
+                .iter()
+                .map(|s| ScheduleStep {
+                    at: s.at,
+                    ramp: s.ramp.unwrap_or(0.0),
+                    wob: s.wob,
+                    mu_s: s.mu_s,
+                    mu_c: s.mu_c,
+                    speed_ref: s.speed_ref,
+                })
+                .collect(),
+        }
+    }
+
     /// Operating values scheduled at time `t`: the `[operation]` values with every step
     /// whose `at <= t` applied in order. A step with `ramp` moves `wob` and `speed_ref`
     /// linearly from the values in force before it, reaching the new values at
-    /// `at + ramp` (exactly); `mu_s`, `mu_c` jump at `at`.
+    /// `at + ramp` (exactly); `mu_s`, `mu_c` jump at `at` ([`Schedule::at`]).
     pub fn operating_point_at(&self, t: f64) -> OperatingPoint {
-        let mut p = OperatingPoint {
-            wob: self.operation.wob,
-            mu_s: self.bit.mu_s,
-            mu_c: self.bit.mu_c,
-            speed_ref: self.operation.speed_ref,
-        };
-        let towards = |from: f64, to: f64, frac: f64| if frac >= 1.0 { to } else { from + (to - from) * frac };
-        for st in self.operation.steps.iter().take_while(|s| s.at <= t) {
-            let frac = match st.ramp {
-                Some(r) if t < st.at + r => (t - st.at) / r,
-                _ => 1.0,
-            };
-            if let Some(v) = st.wob {
-                p.wob = towards(p.wob, v, frac);
-            }
-            if let Some(v) = st.mu_s {
-                p.mu_s = v;
-            }
-            if let Some(v) = st.mu_c {
-                p.mu_c = v;
-            }
-            if let Some(v) = st.speed_ref {
-                p.speed_ref = Some(p.speed_ref.map_or(v, |from| towards(from, v, frac)));
-            }
-        }
-        p
+        self.schedule().at(t)
     }
 
     /// Bit friction coefficients in force at time `t` (mu_s, mu_c after the steps).

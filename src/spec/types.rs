@@ -359,18 +359,9 @@ impl OperationSpec {
     }
 }
 
-/// The operating values scheduled at a time (after applying the steps up to it).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct OperatingPoint {
-    /// Weight on bit (set-point when a WOB actuator is installed), N.
-    pub wob: f64,
-    /// Static bit friction coefficient.
-    pub mu_s: f64,
-    /// Coulomb bit friction coefficient.
-    pub mu_c: f64,
-    /// Speed reference, rad/s.
-    pub speed_ref: Option<f64>,
-}
+/// The operating values scheduled at a time (after applying the steps up to it): the
+/// simulator's type.
+pub use crate::sim::setup::OperatingValues as OperatingPoint;
 
 /// `[sensors]`; every key optional.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
