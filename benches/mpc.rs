@@ -1,6 +1,7 @@
 //! Criterion benchmark of one MPC update (Kalman estimation + Clarabel QP) with the
-//! default `controllers/mpc.toml` (horizon 1.2 torsional periods), on a realistic
-//! closed-loop measurement sequence.
+//! default `controllers/mpc.toml` (horizon 1.2 torsional periods) and
+//! `controllers/mpc-wob.toml` (torque and WOB), on realistic closed-loop measurement
+//! sequences.
 //!
 //! `cargo bench --bench mpc`. The sequence is recorded once from the closed loop of
 //! `scenarios/lab-coulomb-speed12.toml` (stick-slip in open loop; the MPC starts the
@@ -8,9 +9,13 @@
 //! iteration replays the next sample of the sequence on a controller that has seen
 //! all the previous ones, so the QPs solved are exactly those of the closed loop
 //! (the replayed `motor_torque` is the recorded one). Before criterion runs, one full
-//! replay is timed per update and the median, p99 and max are printed (the issue's
-//! targets: median <= 150 us, p99 <= 400 us). On a loaded machine use instruction
-//! counts instead: `valgrind --tool=callgrind target/release/deps/mpc-* --replay-only`.
+//! replay is timed per update with the bench thread's CPU time
+//! (`clock_gettime(CLOCK_THREAD_CPUTIME_ID)`, Linux; wall time elsewhere), so that other
+//! processes on a loaded machine do not enter, and the median, p99 and max are printed
+//! with the Clarabel iterations per solve (issue 9's targets: torque-only median <= 60
+//! us and p99 <= 150 us, mpc-wob median <= 150 us). Criterion's own figures are wall
+//! time of the bench thread (`Instant`). `cargo bench --bench mpc -- --replay-only`
+//! prints the replay figures only.
 
 use std::path::Path;
 use std::time::Instant;
@@ -20,6 +25,40 @@ use stickslip::control::mpc::Mpc;
 use stickslip::control::{ControlContext, Controller, Measurement, Tick};
 use stickslip::scenario::{load_controller, ScenarioSpec};
 use stickslip::sim::{self, LoopOptions};
+
+/// CPU time of the calling thread, s (Linux: `clock_gettime(CLOCK_THREAD_CPUTIME_ID)`,
+/// from the C library std already links; elsewhere wall time).
+#[cfg(all(target_os = "linux", target_pointer_width = "64"))]
+fn thread_cpu_seconds() -> f64 {
+    #[repr(C)]
+    struct Timespec {
+        tv_sec: i64,
+        tv_nsec: i64,
+    }
+    extern "C" {
+        fn clock_gettime(clock: i32, tp: *mut Timespec) -> i32;
+    }
+    const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
+    let mut t = Timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `t` is a valid, writable timespec; the clock id is Linux's constant.
+    let rc = unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    if rc == 0 {
+        t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+    } else {
+        wall_seconds()
+    }
+}
+
+#[cfg(not(all(target_os = "linux", target_pointer_width = "64")))]
+fn thread_cpu_seconds() -> f64 {
+    wall_seconds()
+}
+
+fn wall_seconds() -> f64 {
+    use std::sync::OnceLock;
+    static T0: OnceLock<Instant> = OnceLock::new();
+    T0.get_or_init(Instant::now).elapsed().as_secs_f64()
+}
 
 /// Records every (tick, measurement) the controller sees in a closed-loop run.
 struct Recorder {
@@ -49,13 +88,13 @@ struct Sequence {
     controller: stickslip::control::ControllerSpec,
 }
 
-fn record(scenario: &str, duration: f64) -> Sequence {
-    let (_, spec_c) = load_controller(Path::new("controllers/mpc.toml")).expect("controller file");
+fn record(scenario: &str, controller: &str, duration: f64) -> Sequence {
+    let (_, spec_c) = load_controller(Path::new(&format!("controllers/{controller}.toml"))).expect("controller file");
     let sets = vec![format!("sim.duration={duration}"), format!("sim.window=[{},{duration}]", duration / 2.0)];
     let spec = ScenarioSpec::load(Path::new(&format!("scenarios/{scenario}.toml")), &sets).expect("scenario");
     let mut rec = Recorder { inner: spec_c.build("mpc"), ctx: None, seq: Vec::new() };
     sim::run(&spec, &mut rec, &LoopOptions { time_updates: false }).expect("closed loop runs");
-    Sequence { label: scenario.to_string(), ctx: rec.ctx.unwrap(), seq: rec.seq, controller: spec_c }
+    Sequence { label: format!("{controller} on {scenario}"), ctx: rec.ctx.unwrap(), seq: rec.seq, controller: spec_c }
 }
 
 fn fresh(s: &Sequence) -> Box<dyn Controller> {
@@ -69,9 +108,9 @@ fn replay_times(s: &Sequence) -> Vec<f64> {
     let mut c = fresh(s);
     let mut t = Vec::with_capacity(s.seq.len());
     for (tick, y) in &s.seq {
-        let t0 = Instant::now();
+        let t0 = thread_cpu_seconds();
         black_box(c.update(*tick, y));
-        t.push(t0.elapsed().as_secs_f64() * 1e6);
+        t.push((thread_cpu_seconds() - t0) * 1e6);
     }
     t
 }
@@ -83,7 +122,12 @@ fn pct(v: &mut [f64], q: f64) -> f64 {
 
 fn main() {
     let replay_only = std::env::args().any(|a| a == "--replay-only");
-    let seqs = [record("lab-coulomb-speed12", 100.0), record("field-exp-speed3", 150.0)];
+    let seqs = [
+        record("lab-coulomb-speed12", "mpc", 100.0),
+        record("field-exp-speed3", "mpc", 150.0),
+        record("field-low-speed1", "mpc", 150.0),
+        record("lab-wob-actuator", "mpc-wob", 100.0),
+    ];
     for s in &seqs {
         let mut mpc = Mpc::new(
             "mpc",
@@ -98,10 +142,11 @@ fn main() {
         }
         let st = mpc.stats();
         println!(
-            "{}: {} solves, {:.2} iterations per solve, {} fallbacks, Clarabel solve time mean {:.1} us",
+            "{}: {} solves, Clarabel iterations per solve mean {:.2} max {}, {} fallbacks, Clarabel solve time mean {:.1} us (wall)",
             s.label,
             st.solves,
             st.iterations as f64 / st.solves.max(1) as f64,
+            st.iterations_max,
             st.fallbacks,
             st.solve_time_total / st.solves.max(1) as f64 * 1e6
         );
@@ -109,12 +154,13 @@ fn main() {
         let mut t = replay_times(s);
         let n = t.len();
         println!(
-            "{}: {} updates, Ts = {} s, horizon N = {} samples, {} moves: update median {:.1} us, p99 {:.1} us, max {:.1} us",
+            "{}: {} updates, Ts = {} s, horizon N = {} samples, {} moves, {} QP rows: update thread CPU time median {:.1} us, p99 {:.1} us, max {:.1} us",
             s.label,
             n,
             s.ctx.sample_time,
             d.horizon(),
             d.blocks.len(),
+            mpc.qp().unwrap().rows(),
             pct(&mut t, 0.5),
             pct(&mut t, 0.99),
             pct(&mut t, 1.0)
@@ -124,7 +170,7 @@ fn main() {
         return;
     }
     let mut crit = Criterion::default().configure_from_args();
-    let mut g = crit.benchmark_group("mpc update (estimation + QP), controllers/mpc.toml");
+    let mut g = crit.benchmark_group("mpc update (estimation + QP)");
     for s in &seqs {
         g.bench_function(s.label.as_str(), |b| {
             let mut c = fresh(s);

@@ -1,9 +1,10 @@
-//! MPC (issue 4): prediction model, Kalman filter, QP vs. finite-horizon LQ, constraints,
-//! solver-failure fallback, and the laboratory stick-slip scenario.
+//! MPC (issues 4 and 9): prediction model, Kalman filter, QP vs. finite-horizon LQ,
+//! constraints, solver-failure fallback and break-away, offset-free tracking on
+//! exponential friction, prediction against the nonlinear plant, and the scenarios.
 
-use nalgebra::{Cholesky, DMatrix, DVector, Vector4};
+use nalgebra::{Cholesky, DMatrix, DVector};
 use stickslip::control::mpc::estimator::{dare_residual, Estimator, NoiseModel};
-use stickslip::control::mpc::model::{PredictionModel, WB};
+use stickslip::control::mpc::model::{FrictionTangent, PredictionModel, State, DB, NX, PHI, WB, WR};
 use stickslip::control::mpc::{Mpc, MpcSpec};
 use stickslip::control::{ControlContext, Controller, ControllerSpec};
 use stickslip::plant::PlantParams;
@@ -39,7 +40,13 @@ fn lab_ctx(ts: f64, speed_ref: f64) -> ControlContext {
         rotary_friction: (0.3, 0.05),
         bit_friction: (8.0, 5.0),
         rotary_law: stickslip::plant::Friction::coulomb(0.3, 0.05),
-        bit_law: stickslip::plant::BitFriction { mu_s: 0.8, mu_c: 0.5, r_b: 0.1, law: stickslip::plant::SlipLaw::Coulomb, d_v: stickslip::plant::friction::DEFAULT_D_V },
+        bit_law: stickslip::plant::BitFriction {
+            mu_s: 0.8,
+            mu_c: 0.5,
+            r_b: 0.1,
+            law: stickslip::plant::SlipLaw::Coulomb,
+            d_v: stickslip::plant::friction::DEFAULT_D_V,
+        },
         sample_time: ts,
         speed_ref: Some(speed_ref),
         wob: 100.0,
@@ -63,7 +70,7 @@ fn zoh_matches_integration_of_the_continuous_model() {
     let ctx = lab_ctx(0.01, 5.0);
     for ts in [0.01, 0.1, 0.7] {
         let model = PredictionModel::from_context(&ControlContext { sample_time: ts, ..ctx.clone() }, 5.0);
-        let x0 = Vector4::new(4.0, 70.0, 6.5, 0.3);
+        let x0 = State::from_column_slice(&[4.0, 70.0, 6.5, 0.1, 0.3]);
         let u = 6.3;
         // RK4 with 20 000 substeps on x' = A x + B u + e.
         let n = 20_000;
@@ -82,8 +89,8 @@ fn zoh_matches_integration_of_the_continuous_model() {
     }
     // The equilibrium is a fixed point of the discrete model (affine terms included).
     let model = PredictionModel::from_context(&ctx, 5.0);
-    let xe = model.equilibrium(5.0, 0.4);
-    let ue = model.holding_input(5.0, 0.4);
+    let xe = model.equilibrium(5.0, (0.1, 0.4));
+    let ue = model.holding_input(5.0, (0.1, 0.4));
     assert!((model.step(&xe, ue) - xe).amax() < 1e-10);
 }
 
@@ -105,27 +112,60 @@ fn first_move_equals_finite_horizon_lq_when_constraints_are_inactive() {
     let r = 5.0;
     let ws2 = design.speed_scale.powi(2);
     let us2 = design.input_scale.powi(2);
-    // Augmented LQ system.
-    let nx = 6;
+    // Augmented LQ system xi = (x (5), u_prev, 1).
+    let nx = NX + 2;
+    let (iu, i1) = (NX, NX + 1);
     let mut a = DMatrix::<f64>::zeros(nx, nx);
-    a.view_mut((0, 0), (4, 4)).copy_from(&model.a);
-    for i in 0..4 {
-        a[(i, 4)] = model.b[i];
-        a[(i, 5)] = model.e[i];
+    a.view_mut((0, 0), (NX, NX)).copy_from(&model.a);
+    for i in 0..NX {
+        a[(i, iu)] = model.b[i];
+        a[(i, i1)] = model.e[i];
     }
-    a[(4, 4)] = 1.0;
-    a[(5, 5)] = 1.0;
+    a[(iu, iu)] = 1.0;
+    a[(i1, i1)] = 1.0;
     let mut b = DMatrix::<f64>::zeros(nx, 1);
-    for i in 0..4 {
+    for i in 0..NX {
         b[(i, 0)] = model.b[i];
     }
-    b[(4, 0)] = 1.0;
-    let cr = DMatrix::from_row_slice(1, nx, &[1.0, 0.0, 0.0, 0.0, 0.0, -r]);
-    let cb = DMatrix::from_row_slice(1, nx, &[0.0, 0.0, 1.0, 0.0, 0.0, -r]);
+    b[(iu, 0)] = 1.0;
+    let mut cr = DMatrix::<f64>::zeros(1, nx);
+    cr[(0, WR)] = 1.0;
+    cr[(0, i1)] = -r;
+    let mut cb = DMatrix::<f64>::zeros(1, nx);
+    cb[(0, WB)] = 1.0;
+    cb[(0, i1)] = -r;
     let q = (cr.transpose() * &cr) * (design.q_surface / (n as f64 * ws2))
         + (cb.transpose() * &cb) * (design.q_bit / (n as f64 * ws2));
     let rr = DMatrix::from_element(1, 1, design.r_move / us2);
-    let mut p = q.clone();
+    // Terminal cost (x_N - x_s)' P_f (x_N - x_s) on (w_r, phi, w_b), x_s the slip
+    // equilibrium at r under d_b. P_f is checked against its own Riccati equation
+    // (control DARE of the 3-state slip model, R = r_move/(N u_s^2)) and written here as
+    // a quadratic form in xi.
+    let pf = DMatrix::from_fn(3, 3, |i, j| mpc.qp().unwrap().terminal[(i, j)]);
+    assert!(pf.norm() > 0.0, "terminal cost is on by default");
+    let a3 = DMatrix::from_fn(3, 3, |i, j| model.a[(i, j)]);
+    let b3 = DMatrix::from_fn(3, 1, |i, _| model.b[i]);
+    let mut q3 = DMatrix::<f64>::zeros(3, 3);
+    q3[(WR, WR)] = design.q_surface / (n as f64 * ws2);
+    q3[(WB, WB)] = design.q_bit / (n as f64 * ws2);
+    let r3 = design.r_move / (n as f64 * us2);
+    let s3 = (b3.transpose() * &pf * &b3)[0] + r3;
+    let pf_rhs = a3.transpose() * &pf * &a3 - a3.transpose() * &pf * &b3 * (b3.transpose() * &pf * &a3) / s3 + &q3;
+    assert!(
+        (&pf_rhs - &pf).norm() <= 1e-7 * pf.norm(),
+        "control DARE residual {:e}",
+        (&pf_rhs - &pf).norm() / pf.norm()
+    );
+    let pm = &model.params;
+    let mut e = DMatrix::<f64>::zeros(3, nx);
+    e[(WR, WR)] = 1.0;
+    e[(WR, i1)] = -r;
+    e[(WB, WB)] = 1.0;
+    e[(WB, i1)] = -r;
+    e[(PHI, PHI)] = 1.0;
+    e[(PHI, DB)] = -1.0 / pm.k;
+    e[(PHI, i1)] = -((pm.c_b + model.bit.slope) * r + model.bit.offset(model.omega0)) / pm.k;
+    let mut p = &q + e.transpose() * &pf * &e;
     for _ in 1..n {
         let s = &rr + b.transpose() * &p * &b;
         let k = s.try_inverse().unwrap() * b.transpose() * &p * &a;
@@ -133,14 +173,14 @@ fn first_move_equals_finite_horizon_lq_when_constraints_are_inactive() {
     }
     let k0 = (&rr + b.transpose() * &p * &b).try_inverse().unwrap() * b.transpose() * &p * &a;
     let cases = [
-        (Vector4::new(5.2, 70.0, 4.4, 0.1), 6.0),
-        (Vector4::new(4.6, 71.5, 5.9, -0.2), 6.4),
-        (Vector4::new(5.0, 70.55, 5.0, 0.0), 6.1),
+        (State::from_column_slice(&[5.2, 70.0, 4.4, 0.05, 0.1]), 6.0),
+        (State::from_column_slice(&[4.6, 71.5, 5.9, -0.1, -0.2]), 6.4),
+        (State::from_column_slice(&[5.0, 70.55, 5.0, 0.0, 0.0]), 6.1),
     ];
     let mut qp_moves = vec![0.0; mpc.qp().unwrap().moves()];
     let mut max_move = 0.0_f64;
     for (x0, u_prev) in cases {
-        let xi = DVector::from_column_slice(&[x0[0], x0[1], x0[2], x0[3], u_prev, 1.0]);
+        let xi = DVector::from_column_slice(&[x0[0], x0[1], x0[2], x0[3], x0[4], u_prev, 1.0]);
         let du_lq = -(&k0 * &xi)[0];
         let info = mpc.qp_mut().unwrap().solve(&x0, u_prev, r, &mut qp_moves);
         assert_eq!(info.status, clarabel::solver::SolverStatus::Solved);
@@ -180,32 +220,41 @@ fn update_time_lab() {
 fn kalman_statistics(delay: Option<usize>, seed: u64) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
     let ctx = lab_ctx(0.01, 5.0);
     let model = PredictionModel::from_context(&ctx, 5.0);
-    let noise = NoiseModel { speed: 0.05, torque: 0.08, bit_speed: 0.1, process_torque: 0.05, disturbance_rate: 0.5 };
-    let mut est = Estimator::new(&model, &noise, delay);
+    let noise = NoiseModel {
+        speed: 0.05,
+        torque: 0.08,
+        bit_speed: 0.1,
+        process_torque: 0.05,
+        disturbance_rate: 0.5,
+        rotary_disturbance_rate: 0.1,
+        bias_rate: 0.01,
+    };
+    let mut est = Estimator::new(&model, &noise, delay).expect("detectable, DARE solvable");
     assert!(dare_residual(&est.a, &est.c, &est.q, &est.r, &est.p_pred) < 1e-9, "DARE residual");
     let n = est.a.nrows();
     let ny = est.outputs();
     let chol = Cholesky::new(&est.q + DMatrix::identity(n, n) * 1e-18).expect("Q PSD").l();
     let mut g = Gaussian::new(seed);
     let mut x = DVector::zeros(n);
-    let xe = model.equilibrium(5.0, 0.0);
-    for i in 0..4 {
+    let xe = model.equilibrium(5.0, (0.0, 0.0));
+    for i in 0..NX {
         x[i] = xe[i];
     }
-    for i in 4..n {
+    for i in NX..NX + delay.unwrap_or(0) {
         x[i] = xe[WB];
     }
-    let u = model.holding_input(5.0, 0.0);
-    // Wrong initial estimate: d off by 1 N·m, twist off by 5 rad.
+    let u = model.holding_input(5.0, (0.0, 0.0));
+    // Wrong initial estimate: d_r, d_b off by 1 N·m, twist off by 5 rad.
     let mut x_hat = x.clone();
     x_hat[3] += 1.0;
+    x_hat[4] += 1.0;
     x_hat[1] -= 5.0;
     est.set_state(&x_hat);
     let r_std = [noise.speed, noise.torque, noise.bit_speed];
     let steps = 120_000;
     let burn = 20_000;
-    let mut sum = [0.0; 4];
-    let mut sum2 = [0.0; 4];
+    let mut sum = [0.0; NX];
+    let mut sum2 = [0.0; NX];
     for k in 0..steps {
         let w = &chol * DVector::from_fn(n, |_, _| g.sample(1.0));
         x = &est.a * &x + &est.b * u + &est.e + w;
@@ -213,7 +262,7 @@ fn kalman_statistics(delay: Option<usize>, seed: u64) -> (Vec<f64>, Vec<f64>, Ve
         est.update(u, &y);
         if k >= burn {
             let e = est.augmented_state() - &x;
-            for i in 0..4 {
+            for i in 0..NX {
                 sum[i] += e[i];
                 sum2[i] += e[i] * e[i];
             }
@@ -221,8 +270,8 @@ fn kalman_statistics(delay: Option<usize>, seed: u64) -> (Vec<f64>, Vec<f64>, Ve
     }
     let m = (steps - burn) as f64;
     let mean: Vec<f64> = sum.iter().map(|s| s / m).collect();
-    let var: Vec<f64> = (0..4).map(|i| sum2[i] / m - mean[i] * mean[i]).collect();
-    let theory: Vec<f64> = (0..4).map(|i| est.p_filt[(i, i)]).collect();
+    let var: Vec<f64> = (0..NX).map(|i| sum2[i] / m - mean[i] * mean[i]).collect();
+    let theory: Vec<f64> = (0..NX).map(|i| est.p_filt[(i, i)]).collect();
     (mean, var, theory)
 }
 
@@ -230,7 +279,7 @@ fn kalman_statistics(delay: Option<usize>, seed: u64) -> (Vec<f64>, Vec<f64>, Ve
 fn kalman_filter_converges_with_the_designed_error_statistics() {
     for (delay, seed) in [(None, 7_u64), (Some(0), 11), (Some(20), 13)] {
         let (mean, var, theory) = kalman_statistics(delay, seed);
-        for i in 0..4 {
+        for i in 0..NX {
             let ratio = var[i] / theory[i];
             assert!(
                 (0.8..1.25).contains(&ratio),
@@ -392,7 +441,8 @@ fn mpc_downhole_with_a_delayed_bit_speed() {
     for (bit_noise, surface_noise) in [(0.0, 0.0), (0.05, 0.0), (0.05, 0.02)] {
         let (mpc, m) = run_downhole(file, 0.5, bit_noise, surface_noise);
         assert_eq!(mpc.estimator().unwrap().delay, Some(5));
-        assert_eq!(mpc.estimator().unwrap().a.nrows(), 9);
+        // 5 model states, 5 delay registers, the bit-speed bias
+        assert_eq!(mpc.estimator().unwrap().a.nrows(), 11);
         println!(
             "downhole noise ({bit_noise}, {surface_noise}): sticks {} ssi {:.3e} stats {:?}",
             m.bit_sticks,
@@ -440,7 +490,7 @@ fn controller_files_parse_and_validate() {
 /// scenarios it suppresses stick-slip where the torque-only MPC does not, the WOB stays
 /// in the band and within the hoist's rate, and the torque within its bounds.
 #[test]
-fn mpc_wob_suppresses_where_torque_only_mpc_does_not() {
+fn mpc_wob_suppresses_stick_slip_within_the_wob_band() {
     let wob_file = include_str!("../controllers/mpc-wob.toml");
     let spec_w = mpc_spec(wob_file);
     assert!(ControllerSpec::Mpc(spec_w.clone()).requires().wob_actuator);
@@ -484,13 +534,12 @@ fn mpc_wob_suppresses_where_torque_only_mpc_does_not() {
             prev_w = tr.wob[i];
         }
         assert!(out.diagnostics.fallbacks * 100 <= mpc.stats().solves, "{:?}", mpc.stats());
-        // torque only on the same scenario: on the field case (1 rad/s, unstable slip
-        // equilibrium) stick-slip stays; on the lab case the torque-only file suppresses too
+        // torque only on the same scenario: with the friction-aware model (issue 9) the
+        // torque-only file also holds the unstable slip equilibrium of the field case
+        // (1 rad/s), and the lab case
         let (_, _, m0) = run(mpc_spec(MPC_TOML));
         println!("{name} mpc: sticks {} ssi {:.3}", m0.bit_sticks, m0.ssi);
-        if name == "field-wob-actuator" {
-            assert!(m0.bit_sticks, "{name}: the torque-only MPC was expected to fail here");
-        }
+        assert!(!m0.bit_sticks && m0.ssi <= 0.1, "{name}: torque-only ssi {}", m0.ssi);
     }
 }
 
@@ -510,4 +559,217 @@ fn set_line(text: &str, key: &str, line: &str) -> String {
         .collect();
     assert!(hit, "no `{key}` line to replace");
     out.join("\n")
+}
+
+/// Runs `controllers/mpc.toml` (or `text`) on the shipped scenario `name` with overrides.
+fn run_scenario(
+    name: &str,
+    text: &str,
+    sets: &[String],
+) -> (Mpc, RunOutput, stickslip::metrics::Metrics, ScenarioSpec) {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(format!("{name}.toml"));
+    let spec = ScenarioSpec::load(&path, sets).expect("scenario parses");
+    let mut mpc = Mpc::new("mpc", mpc_spec(text));
+    let out = sim::run(&spec, &mut mpc, &LoopOptions::default()).expect("run completes");
+    let m = stickslip::metrics::compute(&out.trace, spec.sim.window).expect("metrics");
+    (mpc, out, m, spec)
+}
+
+/// Issue 9 item 1: offset-free on a plant with exponential slip laws (9) at both ends
+/// (field set of Remark 2; the rotary law alone leaves 16.8 N·m at 3 rad/s that a single
+/// bit-side disturbance cannot explain). With the two integrating disturbances the mean
+/// bit speed is within 1e-3 of the set-point, at 3 rad/s (stable slip equilibrium) and at
+/// 1 rad/s (unstable slip equilibrium, bit friction slope -593 N·m·s/rad against c_b = 20),
+/// surface sensing only.
+#[test]
+fn offset_free_on_exponential_rotary_and_bit_friction() {
+    for (name, r) in [("field-exp-speed3", 3.0), ("field-low-speed1", 1.0)] {
+        let (mpc, out, m, spec) = run_scenario(name, MPC_TOML, &[]);
+        let err = (m.bit_speed_mean - r) / r;
+        println!(
+            "{name}: sticks {} ssi {:.3e} mean {:.7} (error {err:.2e}) E/rad {:?} fallbacks {} stats {:?}",
+            m.bit_sticks,
+            m.ssi,
+            m.bit_speed_mean,
+            m.energy_per_rad,
+            out.diagnostics.fallbacks,
+            mpc.stats()
+        );
+        assert!(matches!(spec.rotary.law, stickslip::plant::SlipLaw::Exponential { .. }));
+        assert!(matches!(spec.bit.law, stickslip::plant::SlipLaw::Exponential { .. }));
+        assert!(!m.bit_sticks && m.ssi <= 0.1, "{name}: sticks {} ssi {}", m.bit_sticks, m.ssi);
+        assert!(err.abs() <= 1e-3, "{name}: tracking error {err:e}");
+        // The estimated disturbances explain the model's error at the set-point: the sum
+        // equals what the tangent model misses of the true friction at r (zero here, the
+        // nominal laws are the true ones, so both are small against the torque scale).
+        let x = mpc.estimator().unwrap().state();
+        assert!((x[3] + x[4]).abs() < 1e-2 * 4720.0, "d_r + d_b = {}", x[3] + x[4]);
+    }
+}
+
+/// Issue 9 item 2: the linearised model (tangents of the nominal exponential laws at the
+/// set-point, ZOH) against an independent RK4 integration of the nonlinear slip dynamics
+/// (11) over one horizon, from a slip state off the equilibrium (w_r + 0.15, w_b - 0.3
+/// rad/s, twist + 0.2 rad) under a varying input. Stated bound: the error e = x_nl - x_lin
+/// obeys e' = A e + rho with rho the linearisation remainder, |rho_i| <= (1/2) max|f_i''|
+/// delta_i^2 / J_i (delta_i the largest speed deviation from Omega_0 on the trajectory),
+/// so |e(t)| <= int_0^t ||exp(A s)|| ds · |rho|_max. The Coulomb-tangent model (slopes 0,
+/// what the MPC used before) is shown to be far worse on the same trajectory.
+#[test]
+fn linearised_prediction_matches_the_nonlinear_plant_over_one_horizon() {
+    let p = PlantParams::field_remark2();
+    let rot = stickslip::plant::Friction::exponential(400.0, 150.0, 0.9);
+    let bitlaw = stickslip::plant::BitFriction {
+        mu_s: 0.8,
+        mu_c: 0.5,
+        r_b: 0.108,
+        law: stickslip::plant::SlipLaw::Exponential { gamma: 0.9 },
+        d_v: stickslip::plant::friction::DEFAULT_D_V,
+    };
+    let wob = 50_000.0;
+    let bit = bitlaw.at_wob(wob);
+    let (r, ts) = (3.0, 0.05);
+    let ctx = ControlContext {
+        plant: p,
+        rotary_friction: (rot.t_s, rot.t_c),
+        bit_friction: (bit.t_s, bit.t_c),
+        rotary_law: rot,
+        bit_law: bitlaw,
+        sample_time: ts,
+        speed_ref: Some(r),
+        wob,
+        u_range: (f64::NEG_INFINITY, f64::INFINITY),
+        du_max: f64::INFINITY,
+        bit_speed_delay: None,
+        wob_actuator: None,
+    };
+    let model = PredictionModel::from_context(&ctx, r);
+    assert!((model.bit.slope - bit.slip_slope(r)).abs() < 1e-12 && model.bit.slope < -50.0);
+    let coulomb = PredictionModel::new(
+        &p,
+        FrictionTangent { level: rot.slip(r), slope: 0.0 },
+        FrictionTangent { level: bit.slip(r), slope: 0.0 },
+        r,
+        ts,
+    );
+    let n = 125; // one horizon of controllers/mpc.toml at Ts = 0.05 s (1.2 periods)
+    let mut x0 = model.equilibrium(r, (0.0, 0.0));
+    x0[WR] += 0.15;
+    x0[WB] -= 0.3;
+    x0[PHI] += 0.2;
+    let u_hold = model.holding_input(r, (0.0, 0.0));
+    let u_at = |k: usize| u_hold + 300.0 * (k as f64 * ts * 0.8).sin();
+    // nonlinear slip dynamics (both inertias slipping forward)
+    let rhs = |x: &[f64; 3], u: f64| {
+        let t_s = p.k * x[1] + p.c * (x[0] - x[2]);
+        [
+            (p.k_m * u - t_s - p.c_r * x[0] - rot.slip(x[0])) / p.j_r,
+            x[0] - x[2],
+            (t_s - p.c_b * x[2] - bit.slip(x[2])) / p.j_b,
+        ]
+    };
+    let mut xn = [x0[WR], x0[PHI], x0[WB]];
+    let (mut xl, mut xc) = (x0, x0);
+    let (mut err, mut err_c, mut dr, mut db) = (0.0_f64, 0.0_f64, 0.0_f64, 0.0_f64);
+    let (mut wmin, mut wmax) = (f64::INFINITY, 0.0_f64);
+    let sub = 200;
+    let h = ts / sub as f64;
+    for k in 0..n {
+        let u = u_at(k);
+        for _ in 0..sub {
+            let add = |a: &[f64; 3], b: &[f64; 3], s: f64| [a[0] + s * b[0], a[1] + s * b[1], a[2] + s * b[2]];
+            let k1 = rhs(&xn, u);
+            let k2 = rhs(&add(&xn, &k1, h / 2.0), u);
+            let k3 = rhs(&add(&xn, &k2, h / 2.0), u);
+            let k4 = rhs(&add(&xn, &k3, h), u);
+            for i in 0..3 {
+                xn[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            }
+            assert!(xn[0] > 0.0 && xn[2] > 0.0, "stays in slip");
+            dr = dr.max((xn[0] - r).abs());
+            db = db.max((xn[2] - r).abs());
+            wmin = wmin.min(xn[0].min(xn[2]));
+            wmax = wmax.max(xn[0].max(xn[2]));
+        }
+        xl = model.step(&xl, u);
+        xc = coulomb.step(&xc, u);
+        err = err.max((xl[WB] - xn[2]).abs());
+        err_c = err_c.max((xc[WB] - xn[2]).abs());
+    }
+    // a-priori bound from the remainder
+    let f2 = |f: &stickslip::plant::Friction| match f.law {
+        stickslip::plant::SlipLaw::Exponential { gamma } => (f.t_s - f.t_c) * gamma * gamma * (-gamma * wmin).exp(),
+        _ => unreachable!(),
+    };
+    let rho = ((0.5 * f2(&rot) * dr * dr / p.j_r).powi(2) + (0.5 * f2(&bit) * db * db / p.j_b).powi(2)).sqrt();
+    let a3 = model.ac.fixed_view::<3, 3>(0, 0).into_owned();
+    let hh = ts / 10.0;
+    let integral: f64 = (0..10 * n)
+        .map(|j| (a3 * (j as f64 * hh)).exp().norm().max((a3 * ((j + 1) as f64 * hh)).exp().norm()) * hh)
+        .sum();
+    let bound = integral * rho;
+    println!(
+        "max |w_b error| over {n} steps: tangent model {err:.4e}, Coulomb-tangent {err_c:.4e} rad/s; bound {bound:.4e} (deviations w_r {dr:.3}, w_b {db:.3}, speeds in [{wmin:.3}, {wmax:.3}])"
+    );
+    assert!(db > 0.25, "the trajectory leaves the linearisation point");
+    assert!(err <= bound, "error {err} above the stated bound {bound}");
+    assert!(err <= 0.02 * r, "tangent model within 2 % of the set-point: {err}");
+    assert!(err_c >= 3.0 * err, "the slopes matter: Coulomb-tangent error {err_c} vs {err}");
+}
+
+/// Issue 9 item 4: from rest, with every Clarabel solve failing (iteration limit 1), the
+/// safe fallback alone ramps the torque within the rate and range bounds towards the
+/// break-away input and brings the bit into slip (field-low-speed1 and the lab case).
+#[test]
+fn breakaway_from_rest_with_every_solve_failing() {
+    let text = set_line(MPC_TOML, "max_iter", "max_iter = 1");
+    for name in ["field-low-speed1", "lab-coulomb-speed12"] {
+        let (mpc, out, _m, spec) =
+            run_scenario(name, &text, &["sim.duration=60.0".into(), "sim.window=[30.0,60.0]".into()]);
+        let st = mpc.stats();
+        let (lo, hi, du) = mpc.bounds();
+        let tr = &out.trace;
+        let r = spec.operation.speed_ref.unwrap();
+        let w_max = tr.w_b.iter().copied().fold(0.0, f64::max);
+        let advanced = tr.phi_b[tr.len() - 1] - tr.phi_b[0];
+        println!(
+            "{name}: bit speed max {w_max:.3} rad/s, bit angle advanced {advanced:.1} rad, break-away input {:.2}, stats {st:?}",
+            mpc.breakaway_input()
+        );
+        assert_eq!(st.fallbacks, st.solves, "every solve fails");
+        assert_eq!(st.safe_fallbacks, st.fallbacks, "no plan ever solved");
+        assert!(st.breakaway_fallbacks > 0);
+        assert!(w_max > 0.5 * r, "{name}: the bit was broken free ({w_max})");
+        assert!(advanced > 0.5 * r * 60.0 * 0.2, "{name}: the bit turns ({advanced} rad)");
+        let mut prev = 0.0;
+        for i in 0..tr.len() {
+            if tr.is_event[i] || i + 1 == tr.len() {
+                continue;
+            }
+            assert!(tr.u[i] >= lo - 1e-9 && tr.u[i] <= hi + 1e-9, "u = {} at {}", tr.u[i], tr.t[i]);
+            assert!((tr.u[i] - prev).abs() <= du * (1.0 + 1e-9) + 1e-12, "rate at {}", tr.t[i]);
+            prev = tr.u[i];
+        }
+    }
+}
+
+/// An update before reset never sends a silent zero: it holds the measured motor torque
+/// and counts as a fallback.
+#[test]
+fn update_before_reset_holds_the_measured_torque_and_counts() {
+    let mut mpc = Mpc::new("mpc", mpc_spec(MPC_TOML));
+    let y = stickslip::control::Measurement {
+        surface_speed: 1.0,
+        surface_angle: 0.0,
+        surface_torque: 3.0,
+        motor_torque: 6.5,
+        wob: 100.0,
+        bit_speed: None,
+    };
+    let c = mpc.update(stickslip::control::Tick { k: 0, t: 0.0, speed_ref: Some(5.0) }, &y);
+    assert_eq!(c.u, 6.5);
+    let d = mpc.diagnostics();
+    assert_eq!(d.fallbacks, 1);
+    assert!(d.values.iter().any(|(k, v)| *k == "updates_before_reset" && *v == 1.0));
+    assert!(d.values.iter().all(|(k, _)| k.chars().all(|c| c.is_ascii_lowercase() || c == '_')));
 }

@@ -56,8 +56,8 @@ fn ctx() -> ControlContext {
 fn reported_solve_time_is_this_solves_time() {
     let mut mpc = Mpc::new("mpc", mpc_spec(&set_line(MPC_TOML, "time_limit", "time_limit = 1.0")));
     mpc.reset(&ctx()).unwrap();
-    let x0 = mpc.model().unwrap().equilibrium(5.0, 0.0);
-    let u0 = mpc.model().unwrap().holding_input(5.0, 0.0);
+    let x0 = mpc.model().unwrap().equilibrium(5.0, (0.0, 0.0));
+    let u0 = mpc.model().unwrap().holding_input(5.0, (0.0, 0.0));
     let qp = mpc.qp_mut().unwrap();
     let mut moves = vec![0.0; qp.moves()];
     let mut worst_excess = f64::NEG_INFINITY;

@@ -170,11 +170,14 @@ impl Controller for DOskil {
         let r = ctx.speed_ref.filter(|r| *r > 0.0).unwrap_or(1.0);
         let mut model = PredictionModel::from_context(ctx, r);
         if ctx.wob > 0.0 {
-            model = model.with_wob_gain(ctx.bit_friction.1 / ctx.wob);
+            let beta = model.bit.level / ctx.wob;
+            model = model.with_wob_gain(beta);
         }
         let delay =
             self.spec.use_bit_speed.then(|| (ctx.bit_speed_delay.unwrap_or(0.0) / ctx.sample_time).round() as usize);
-        self.estimator = Some(Estimator::new(&model, &noise_model(&self.spec.estimator, ctx), delay));
+        let est = Estimator::new(&model, &noise_model(&self.spec.estimator, ctx), delay)
+            .map_err(|m| ControlError::new(&self.name, format!("observer: {m}")))?;
+        self.estimator = Some(est);
         self.model = Some(model);
         self.core = Some(self.spec.speed.core(ctx));
         self.ctx = Some(ctx.clone());
@@ -207,7 +210,7 @@ impl Controller for DOskil {
                 est.predict_wob(u_prev, v_prev);
             }
         } else if finite {
-            est.initialise(model, &self.y[..ny]);
+            est.initialise(model, &self.y[..ny], u_prev);
         }
         let w_b = if est.is_initialised() { est.state()[WB] } else { y.surface_speed };
         self.last_estimate = w_b;

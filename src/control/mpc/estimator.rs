@@ -1,29 +1,40 @@
 //! Offset-free state estimation for the MPC: a steady-state Kalman filter on the
-//! prediction model augmented with the bit-torque disturbance d (a random walk), from
-//! the surface speed and the surface string torque, and optionally the delayed downhole
-//! bit speed.
+//! prediction model augmented with as many integrating disturbances as measured
+//! outputs: the rotary-side and bit-side torque disturbances d_r, d_b (random walks) for
+//! the surface speed and the surface string torque, and, with the downhole sensor, a
+//! bias d_s of the bit-speed channel (random walk) for the third output.
+//!
+//! # Offset-free condition (detectability)
+//! With n_d = n_y integrating disturbances the augmented pair (A_aug, C_aug) is
+//! detectable iff (A, C) is detectable and rank [[I - A, -B_d], [C, C_d]] = n + n_d
+//! (Pannocchia & Rawlings 2003). [`Estimator::new`] checks detectability directly by the
+//! Hautus test on every eigenvalue of A_aug with |lambda| >= 1 (rank [lambda I - A; C] =
+//! n by singular values) and refuses a design that fails it. At a steady state of the
+//! filter the innovation is then zero, so the estimated outputs equal the measured ones
+//! and the estimated w_b equals the true one (the string is rigid at steady state: w_b =
+//! w_r, measured), whatever friction the true plant has.
 //!
 //! # Delay
 //! A bit speed delivered at t_k but captured at t_k - D Ts is handled by state
 //! augmentation: a shift register s_1..s_D with s_1[k+1] = w_b[k], s_j[k+1] = s_{j-1}[k],
-//! and the measurement is s_D (w_b itself when D = 0). The filter is then an ordinary
-//! Kalman filter on the augmented state; the current w_b is estimated consistently
-//! with the old measurement and the surface signals.
+//! and the measurement is s_D + d_s (w_b + d_s when D = 0).
 //!
 //! # Noise model and gain
-//! Process noise: white torque noise on each inertia (N·m/sqrt(Hz)) and a random-walk
-//! rate on d, discretised exactly by Van Loan's method; measurement noise: independent,
-//! per channel. The steady-state a-priori covariance P solves the filter DARE
+//! Process noise: white torque noise on each inertia (N·m/sqrt(Hz)) and random-walk
+//! rates on d_r, d_b (N·m/sqrt(s)) and d_s (rad/s/sqrt(s)), discretised exactly by Van
+//! Loan's method; measurement noise: independent, per channel. The steady-state a-priori
+//! covariance P solves the filter DARE
 //! P = A P A' - A P C' (C P C' + R)^-1 C P A' + Q, computed by Riccati doubling
 //! iterations (structure-preserving doubling, quadratic convergence) with a fall back
-//! to the plain Riccati recursion; the gain is L = P C' (C P C' + R)^-1 and the filter
-//! is x[k|k] = x[k|k-1] + L (y_k - C x[k|k-1]), x[k+1|k] = A x[k|k] + B u_k + e.
+//! to the plain Riccati recursion; a P that is not finite or leaves a relative residual
+//! above 1e-7 is an error. The gain is L = P C' (C P C' + R)^-1 and the filter is
+//! x[k|k] = x[k|k-1] + L (y_k - C x[k|k-1]), x[k+1|k] = A x[k|k] + B u_k + e.
 
-use nalgebra::{DMatrix, DVector, Matrix4, SMatrix, Vector4};
+use nalgebra::{Complex, DMatrix, DVector, SMatrix};
 
-type Matrix8 = SMatrix<f64, 8, 8>;
+use super::model::{PredictionModel, State, StateMatrix, DB, DR, NX, PHI, WB, WR};
 
-use super::model::{PredictionModel, DIST, PHI, WB, WR};
+type Matrix10 = SMatrix<f64, 10, 10>;
 
 /// Noise levels of the filter (standard deviations).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -36,14 +47,18 @@ pub struct NoiseModel {
     pub bit_speed: f64,
     /// Process torque noise on each inertia, N·m/sqrt(Hz) (continuous white noise intensity^(1/2)).
     pub process_torque: f64,
-    /// Random-walk rate of the bit-torque disturbance, N·m/sqrt(s).
+    /// Random-walk rate of the bit-side torque disturbance d_b, N·m/sqrt(s).
     pub disturbance_rate: f64,
+    /// Random-walk rate of the rotary-side torque disturbance d_r, N·m/sqrt(s).
+    pub rotary_disturbance_rate: f64,
+    /// Random-walk rate of the bit-speed sensor bias d_s, rad/s/sqrt(s).
+    pub bias_rate: f64,
 }
 
-/// Steady-state Kalman filter on the (possibly delay-augmented) model.
+/// Steady-state Kalman filter on the (possibly delay- and bias-augmented) model.
 #[derive(Debug, Clone)]
 pub struct Estimator {
-    /// Augmented transition matrix (n x n), n = 4 + delay.
+    /// Augmented transition matrix (n x n), n = 5 + delay (+ 1 bias with the bit channel).
     pub a: DMatrix<f64>,
     /// Augmented input column.
     pub b: DVector<f64>,
@@ -73,22 +88,22 @@ pub struct Estimator {
 
 /// Van Loan: exact discrete covariance of continuous white noise with intensity W
 /// through x' = A x + w over `ts`: Q = int_0^ts exp(A s) W exp(A' s) ds.
-fn van_loan(ac: &Matrix4<f64>, w: &Matrix4<f64>, ts: f64) -> Matrix4<f64> {
-    let mut m = Matrix8::zeros();
-    m.fixed_view_mut::<4, 4>(0, 0).copy_from(&(-ac));
-    m.fixed_view_mut::<4, 4>(0, 4).copy_from(w);
-    m.fixed_view_mut::<4, 4>(4, 4).copy_from(&ac.transpose());
+fn van_loan(ac: &StateMatrix, w: &StateMatrix, ts: f64) -> StateMatrix {
+    let mut m = Matrix10::zeros();
+    m.fixed_view_mut::<NX, NX>(0, 0).copy_from(&(-ac));
+    m.fixed_view_mut::<NX, NX>(0, NX).copy_from(w);
+    m.fixed_view_mut::<NX, NX>(NX, NX).copy_from(&ac.transpose());
     let f = (m * ts).exp();
-    let f12 = f.fixed_view::<4, 4>(0, 4).into_owned();
-    let f22 = f.fixed_view::<4, 4>(4, 4).into_owned();
+    let f12 = f.fixed_view::<NX, NX>(0, NX).into_owned();
+    let f22 = f.fixed_view::<NX, NX>(NX, NX).into_owned();
     let q = f22.transpose() * f12;
     (q + q.transpose()) * 0.5
 }
 
-/// Relative residual of the filter DARE at `p`.
+/// Relative residual of the filter DARE at `p` (infinite when C P C' + R is singular).
 pub fn dare_residual(a: &DMatrix<f64>, c: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMatrix<f64>, p: &DMatrix<f64>) -> f64 {
     let s = c * p * c.transpose() + r;
-    let s_inv = s.clone().try_inverse().unwrap_or_else(|| DMatrix::from_element(s.nrows(), s.ncols(), f64::NAN));
+    let Some(s_inv) = s.try_inverse() else { return f64::INFINITY };
     let apc = a * p * c.transpose();
     let rhs = a * p * a.transpose() - &apc * s_inv * apc.transpose() + q;
     (rhs - p).norm() / p.norm().max(1e-300)
@@ -99,10 +114,16 @@ pub fn dare_residual(a: &DMatrix<f64>, c: &DMatrix<f64>, q: &DMatrix<f64>, r: &D
 /// Doubling: with A_0 = A', G_0 = C' R^-1 C, H_0 = Q and W = I + G_k H_k,
 /// A_{k+1} = A_k W^-1 A_k, G_{k+1} = G_k + A_k W^-1 G_k A_k', H_{k+1} = H_k + A_k' H_k W^-1 A_k;
 /// H_k -> P. If the doubling does not converge (residual > 1e-9), the plain recursion
-/// is iterated from the doubling's last iterate (at most 200 000 steps).
-pub fn solve_dare(a: &DMatrix<f64>, c: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMatrix<f64>) -> DMatrix<f64> {
+/// is iterated from the doubling's last iterate (at most 200 000 steps). An error when R
+/// is singular or no finite P with a relative residual <= 1e-7 is found.
+pub fn solve_dare(
+    a: &DMatrix<f64>,
+    c: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+) -> Result<DMatrix<f64>, String> {
     let n = a.nrows();
-    let r_inv = r.clone().try_inverse().expect("measurement covariance must be invertible");
+    let r_inv = r.clone().try_inverse().ok_or("measurement covariance R is singular (a noise level is 0)")?;
     let mut ak = a.transpose();
     let mut gk = c.transpose() * r_inv * c;
     let mut hk = q.clone();
@@ -121,85 +142,137 @@ pub fn solve_dare(a: &DMatrix<f64>, c: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMat
             break;
         }
     }
-    if hk.iter().all(|v| v.is_finite()) && dare_residual(a, c, q, r, &hk) <= 1e-9 {
-        return hk;
+    let finite = |m: &DMatrix<f64>| m.iter().all(|v| v.is_finite());
+    if finite(&hk) && dare_residual(a, c, q, r, &hk) <= 1e-9 {
+        return Ok(hk);
     }
     // Plain Riccati recursion.
-    let mut p = if hk.iter().all(|v| v.is_finite()) { hk } else { q.clone() };
+    let mut p = if finite(&hk) { hk } else { q.clone() };
     for _ in 0..200_000 {
         let s = c * &p * c.transpose() + r;
-        let s_inv = s.try_inverse().expect("innovation covariance must be invertible");
+        let Some(s_inv) = s.try_inverse() else { break };
         let apc = a * &p * c.transpose();
         let next = a * &p * a.transpose() - &apc * s_inv * apc.transpose() + q;
         let next = (&next + next.transpose()) * 0.5;
         let d = (&next - &p).norm();
         p = next;
-        if d <= 1e-13 * p.norm() {
+        if !finite(&p) || d <= 1e-13 * p.norm() {
             break;
         }
     }
-    p
+    let res = dare_residual(a, c, q, r, &p);
+    if finite(&p) && res <= 1e-7 {
+        Ok(p)
+    } else {
+        Err(format!("the filter Riccati equation has no stabilising solution (relative residual {res:.3e})"))
+    }
+}
+
+/// Hautus test: (A, C) is detectable iff rank [lambda I - A; C] = n for every eigenvalue
+/// lambda of A with |lambda| >= 1. Returns the first undetectable eigenvalue, if any.
+pub fn undetectable_mode(a: &DMatrix<f64>, c: &DMatrix<f64>) -> Option<Complex<f64>> {
+    let n = a.nrows();
+    let ny = c.nrows();
+    let scale = a.norm().max(c.norm()).max(1.0);
+    for lam in a.complex_eigenvalues().iter() {
+        if lam.norm() < 1.0 - 1e-9 {
+            continue;
+        }
+        let mut m = DMatrix::<Complex<f64>>::zeros(n + ny, n);
+        for i in 0..n {
+            for j in 0..n {
+                m[(i, j)] = Complex::new(-a[(i, j)], 0.0);
+            }
+            m[(i, i)] += *lam;
+        }
+        for i in 0..ny {
+            for j in 0..n {
+                m[(n + i, j)] = Complex::new(c[(i, j)], 0.0);
+            }
+        }
+        let sv = m.singular_values();
+        let smin = sv.iter().copied().fold(f64::INFINITY, f64::min);
+        if smin <= 1e-9 * scale {
+            return Some(*lam);
+        }
+    }
+    None
 }
 
 impl Estimator {
     /// Builds the filter for `model`; `bit_delay` is the downhole channel's delay in
-    /// samples (None when the bit speed is not used).
-    pub fn new(model: &PredictionModel, noise: &NoiseModel, bit_delay: Option<usize>) -> Self {
+    /// samples (None when the bit speed is not used). An error when the augmented model
+    /// is not detectable or the filter DARE has no stabilising solution.
+    pub fn new(model: &PredictionModel, noise: &NoiseModel, bit_delay: Option<usize>) -> Result<Self, String> {
         let dly = bit_delay.unwrap_or(0);
-        let n = 4 + dly;
+        let bias = usize::from(bit_delay.is_some());
+        let n = NX + dly + bias;
         let ny = if bit_delay.is_some() { 3 } else { 2 };
         let mut a = DMatrix::zeros(n, n);
-        a.view_mut((0, 0), (4, 4)).copy_from(&model.a);
+        a.view_mut((0, 0), (NX, NX)).copy_from(&model.a);
         if dly > 0 {
-            a[(4, WB)] = 1.0;
+            a[(NX, WB)] = 1.0;
             for j in 1..dly {
-                a[(4 + j, 4 + j - 1)] = 1.0;
+                a[(NX + j, NX + j - 1)] = 1.0;
             }
         }
+        if bias == 1 {
+            a[(n - 1, n - 1)] = 1.0;
+        }
         let mut b = DVector::zeros(n);
-        b.rows_mut(0, 4).copy_from(&model.b);
+        b.rows_mut(0, NX).copy_from(&model.b);
         let mut e = DVector::zeros(n);
-        e.rows_mut(0, 4).copy_from(&model.e);
+        e.rows_mut(0, NX).copy_from(&model.e);
         let mut b_wob = DVector::zeros(n);
-        b_wob.rows_mut(0, 4).copy_from(&model.bw);
+        b_wob.rows_mut(0, NX).copy_from(&model.bw);
         let mut c = DMatrix::zeros(ny, n);
-        c.view_mut((0, 0), (1, 4)).copy_from(&model.c_surface_speed());
-        c.view_mut((1, 0), (1, 4)).copy_from(&model.c_surface_torque());
+        c.view_mut((0, 0), (1, NX)).copy_from(&model.c_surface_speed());
+        c.view_mut((1, 0), (1, NX)).copy_from(&model.c_surface_torque());
         if bit_delay.is_some() {
             if dly == 0 {
                 c[(2, WB)] = 1.0;
             } else {
-                c[(2, n - 1)] = 1.0;
+                c[(2, NX + dly - 1)] = 1.0;
             }
+            c[(2, n - 1)] = 1.0; // bias d_s
         }
-        // Continuous noise intensity: torque noise on both inertias, random walk on d.
+        // Continuous noise intensity: torque noise on both inertias, random walks on d_r, d_b.
         let p = &model.params;
-        let mut g = Matrix4::zeros();
+        let mut g = StateMatrix::zeros();
         g[(WR, WR)] = 1.0 / p.j_r;
         g[(WB, WB)] = 1.0 / p.j_b;
-        g[(DIST, DIST)] = 1.0;
-        let wdiag = Matrix4::from_diagonal(&Vector4::new(
-            noise.process_torque.powi(2),
-            0.0,
-            noise.process_torque.powi(2),
-            noise.disturbance_rate.powi(2),
-        ));
-        let q4 = van_loan(&model.ac, &(g * wdiag * g.transpose()), model.ts);
+        g[(DR, DR)] = 1.0;
+        g[(DB, DB)] = 1.0;
+        let mut wd = State::zeros();
+        wd[WR] = noise.process_torque.powi(2);
+        wd[WB] = noise.process_torque.powi(2);
+        wd[DR] = noise.rotary_disturbance_rate.powi(2);
+        wd[DB] = noise.disturbance_rate.powi(2);
+        let q5 = van_loan(&model.ac, &(g * StateMatrix::from_diagonal(&wd) * g.transpose()), model.ts);
         let mut q = DMatrix::zeros(n, n);
-        q.view_mut((0, 0), (4, 4)).copy_from(&q4);
+        q.view_mut((0, 0), (NX, NX)).copy_from(&q5);
+        if bias == 1 {
+            q[(n - 1, n - 1)] = noise.bias_rate.powi(2) * model.ts;
+        }
         let mut r = DMatrix::zeros(ny, ny);
         r[(0, 0)] = noise.speed.powi(2);
         r[(1, 1)] = noise.torque.powi(2);
         if ny == 3 {
             r[(2, 2)] = noise.bit_speed.powi(2);
         }
-        let p_pred = solve_dare(&a, &c, &q, &r);
+        if let Some(l) = undetectable_mode(&a, &c) {
+            return Err(format!(
+                "the disturbance-augmented model is not detectable from the {ny} measured outputs (mode lambda = {:.6}{:+.6}i)",
+                l.re, l.im
+            ));
+        }
+        let p_pred = solve_dare(&a, &c, &q, &r)?;
         let s = &c * &p_pred * c.transpose() + &r;
-        let s_inv = s.try_inverse().expect("innovation covariance must be invertible");
+        let s_inv = s.try_inverse().ok_or("innovation covariance C P C' + R is singular")?;
         let gain = &p_pred * c.transpose() * s_inv;
         let p_filt = (DMatrix::identity(n, n) - &gain * &c) * &p_pred;
         let p_filt = (&p_filt + p_filt.transpose()) * 0.5;
-        Self {
+        Ok(Self {
             a,
             b,
             e,
@@ -215,7 +288,7 @@ impl Estimator {
             tmp: DVector::zeros(n),
             innov: DVector::zeros(ny),
             initialised: false,
-        }
+        })
     }
 
     /// Number of measurement channels (2 or 3).
@@ -235,32 +308,52 @@ impl Estimator {
         self.initialised = true;
     }
 
+    /// Sets the model part (w_r, phi, w_b, d_r, d_b) of the estimate, keeping the rest.
+    pub fn set_model_state(&mut self, x: &State) {
+        self.x.rows_mut(0, NX).copy_from(x);
+    }
+
     /// The augmented state estimate x[k|k].
     pub fn augmented_state(&self) -> &DVector<f64> {
         &self.x
     }
 
-    /// The model state estimate (w_r, phi, w_b, d) at the current sample.
-    pub fn state(&self) -> Vector4<f64> {
-        Vector4::new(self.x[0], self.x[1], self.x[2], self.x[3])
+    /// The model state estimate (w_r, phi, w_b, d_r, d_b) at the current sample.
+    pub fn state(&self) -> State {
+        State::from_iterator(self.x.iter().take(NX).copied())
+    }
+
+    /// The estimated bias of the bit-speed channel, rad/s (0 without it).
+    pub fn bit_speed_bias(&self) -> f64 {
+        if self.delay.is_some() {
+            self.x[self.x.len() - 1]
+        } else {
+            0.0
+        }
     }
 
     /// Initial estimate from one measurement `y` (surface speed, surface torque[, bit
-    /// speed]) with the model parameters: w_r = y_0, w_b = bit speed (or w_r), twist from
-    /// the torque, and d chosen so that the bit is momentarily in torque balance.
-    pub fn initialise(&mut self, model: &PredictionModel, y: &[f64]) {
+    /// speed]) and the input `u` applied before (input units): w_r = y_0, w_b = bit speed
+    /// (or w_r), twist from the torque, and (d_r, d_b) chosen so that both inertias are
+    /// momentarily in torque balance.
+    pub fn initialise(&mut self, model: &PredictionModel, y: &[f64], u: f64) {
         let p = &model.params;
         let wr = y[0];
         let wb = if y.len() > 2 { y[2] } else { wr };
         let phi = (y[1] - p.c * (wr - wb)) / p.k;
-        let d = p.k * phi + p.c * (wr - wb) - (p.c_b + model.bit.slope) * wb - model.bit.offset(model.omega0);
+        let t_string = p.k * phi + p.c * (wr - wb);
+        let d_b = t_string - p.c_b * wb - model.bit.at(wb, model.omega0);
+        let u = if u.is_finite() { u } else { 0.0 };
+        let d_r = p.k_m * u - t_string - p.c_r * wr - model.rotary.at(wr, model.omega0);
         self.x.fill(0.0);
         self.x[WR] = wr;
         self.x[PHI] = phi;
         self.x[WB] = wb;
-        self.x[DIST] = d;
-        for j in 4..self.x.len() {
-            self.x[j] = wb;
+        self.x[DR] = d_r;
+        self.x[DB] = d_b;
+        let regs = self.delay.unwrap_or(0);
+        for j in 0..regs {
+            self.x[NX + j] = wb;
         }
         self.initialised = true;
     }

@@ -2,21 +2,45 @@
 //! Clarabel every sample, with offset-free Kalman estimation from the surface signals
 //! (and, optionally, the delayed downhole bit speed).
 //!
-//! - [`model`]: the reduced slip model (11) with the corrected linearisation (16), the
-//!   affine Coulomb terms and a bit-torque disturbance; exact ZOH discretisation.
-//! - [`estimator`]: steady-state Kalman filter (DARE), delay by state augmentation.
-//! - [`qp`]: condensed QP (move blocking, hard u and du bounds, soft w_b >= w_min),
-//!   Clarabel solver built once, q and b updated each sample.
+//! - [`model`]: the reduced slip model (11) with the corrected linearisation (16) of the
+//!   *nominal friction laws* (law, T_s, T_c, gamma at both ends, from the context), two
+//!   integrating torque disturbances (rotary and bit side); exact ZOH discretisation.
+//! - [`estimator`]: steady-state Kalman filter (DARE) with as many integrating
+//!   disturbances as measured outputs (d_r, d_b; plus the bit-speed sensor bias with the
+//!   downhole channel), detectability checked; delay by state augmentation.
+//! - [`qp`]: condensed QP (move blocking, hard u and du bounds, soft w_b >= w_min at every
+//!   prediction step, terminal cost from the DARE of the linearised model), Clarabel
+//!   solver built once per linearisation, q and b updated each sample.
 //!
-//! Everything plant-specific is derived from the [`ControlContext`] (nominal plant,
-//! friction levels, sample time, speed reference, actuator limits), so a controller file
-//! works on any scenario. The context carries friction *levels* only, so the model uses
-//! Coulomb slip laws (slopes d_r = d_b = 0); the disturbance state absorbs the rest.
+//! # Linearisation
+//! The slip laws are linearised at the speed the string is going to: the set-point
+//! (slip equilibrium w_r = w_b = r), and at the WOB measured. The model (and with it the
+//! filter gain, the QP matrices and the Clarabel solver) is rebuilt when the set-point
+//! changes or, torque-only, when the measured WOB moves by more than 2 % from the WOB of
+//! the linearisation; the estimate is carried over with the disturbances re-expressed
+//! so that the total friction torque at the estimated speeds is unchanged. (Not a
+//! successive linearisation along the previous plan: that needs a new P and A, hence a
+//! new KKT factorisation pattern setup, every sample, which the 60 us budget does not
+//! allow with Clarabel; between rebuilds the disturbance states absorb the curvature of
+//! the law away from the set-point.)
 //!
-//! Failure handling: a solve whose status is not `Solved` (or whose solution is not
-//! finite) applies the next move of the previous plan; once that plan is used up, a
-//! safe fallback (the model's holding input for the reference, rate-limited and
-//! clipped to the bounds). Each such sample counts in [`Controller::fallbacks`].
+//! # Steady-state target
+//! Each sample the target speed is the set-point r unless the input holding it under
+//! the current disturbance estimate, u_s = holding_input(r, d), lies outside [u_min,
+//! u_max]; then u_s is clipped and the target is the slip equilibrium that input holds
+//! (when the equilibrium branch is statically stable, damping sum > 0), so the QP
+//! tracks a reachable steady state instead of winding up against the bound.
+//!
+//! # Failure handling
+//! A solve whose status is not `Solved` (or whose solution is not finite) applies the
+//! next move of the previous plan; once that plan is used up, a safe fallback: a ramp
+//! at the rate bound, within the range bounds, towards the model's holding input for the
+//! reference, or, while the estimated bit speed is below half the reference (the bit
+//! stuck or about to stick), towards 1.05 times the nominal break-away input (T_s,r +
+//! T_s,b)/k_m, so that the bit is broken free even if every solve fails. Each such
+//! sample counts in the diagnostics' `fallbacks`. An `update` before `reset` (no plant
+//! known) holds the measured motor torque (taking k_m = 1) and counts as a fallback and
+//! in `updates_before_reset`: never a silent zero torque.
 
 pub mod estimator;
 pub mod model;
@@ -25,9 +49,11 @@ pub mod qp;
 use serde::Deserialize;
 
 use self::estimator::{Estimator, NoiseModel};
-use self::model::{torsional_period, PredictionModel, DIST};
+use self::model::{torsional_period, PredictionModel, State, DB, DR, WB};
 use self::qp::{geometric_blocks, Qp, QpDesign, SolveInfo, SolverOptions, WobDesign};
-use super::{Command, ControlContext, ControlError, Controller, ControllerDiagnostics, Measurement, Requirements, Tick};
+use super::{
+    Command, ControlContext, ControlError, Controller, ControllerDiagnostics, Measurement, Requirements, Tick,
+};
 use crate::error::ParamError;
 use clarabel::solver::SolverStatus;
 
@@ -56,7 +82,13 @@ fn d_bit_speed_min() -> f64 {
     0.3
 }
 fn d_soft_points() -> usize {
-    5
+    0
+}
+fn d_soft_rows_per_period() -> f64 {
+    8.0
+}
+fn d_terminal_weight() -> f64 {
+    1.0
 }
 fn d_u_max_factor() -> f64 {
     2.5
@@ -84,8 +116,15 @@ pub struct EstimatorSpec {
     pub bit_speed_noise: f64,
     /// Process torque noise on each inertia / T_s, per sqrt(Hz). Default 0.01.
     pub process_torque: f64,
-    /// Disturbance random-walk rate / T_s, per sqrt(s). Default 1.0.
+    /// Random-walk rate of the bit-side torque disturbance d_b / T_s, per sqrt(s). Default 1.0.
     pub disturbance_rate: f64,
+    /// Random-walk rate of the rotary-side torque disturbance d_r / T_s, per sqrt(s).
+    /// Default 0.05: the top-drive friction is small and slow next to the bit's, so the
+    /// filter explains fast torque changes at the bit and keeps d_r for the steady part.
+    pub rotary_disturbance_rate: f64,
+    /// Random-walk rate of the bit-speed sensor bias d_s / w_s, per sqrt(s) (downhole
+    /// channel only). Default 0.01.
+    pub bias_rate: f64,
 }
 
 impl Default for EstimatorSpec {
@@ -96,6 +135,8 @@ impl Default for EstimatorSpec {
             bit_speed_noise: 0.02,
             process_torque: 0.01,
             disturbance_rate: 1.0,
+            rotary_disturbance_rate: 0.05,
+            bias_rate: 0.01,
         }
     }
 }
@@ -116,6 +157,9 @@ pub struct SolverSpec {
     /// results is `max_iter`, because a wall-clock limit that binds makes a run depend
     /// on machine load (same input, same output).
     pub time_limit: f64,
+    /// Clarabel's iterative refinement of the KKT solves. Default false (see
+    /// [`SolverOptions::iterative_refinement`]).
+    pub iterative_refinement: bool,
 }
 
 impl Default for SolverSpec {
@@ -127,6 +171,7 @@ impl Default for SolverSpec {
             tol_feas: d.tol_feas,
             max_iter: d.max_iter,
             time_limit: d.time_limit,
+            iterative_refinement: d.iterative_refinement,
         }
     }
 }
@@ -165,9 +210,17 @@ pub struct MpcSpec {
     /// Quadratic slack penalty [100].
     #[serde(default = "d_slack_quadratic")]
     pub slack_quadratic: f64,
-    /// Prediction steps carrying the soft bound (evenly spaced) [5].
+    /// Prediction steps carrying the soft bound (evenly spaced); 0 = the whole horizon,
+    /// `soft_rows_per_period` rows per torsional period (every step when Ts is coarser) [0].
     #[serde(default = "d_soft_points")]
     pub soft_points: usize,
+    /// Soft-bound rows per torsional period when `soft_points` = 0 [8].
+    #[serde(default = "d_soft_rows_per_period")]
+    pub soft_rows_per_period: f64,
+    /// Weight of the terminal cost from the DARE of the linearised model (1 = the LQR
+    /// tail's cost, 0 = no terminal cost) [1].
+    #[serde(default = "d_terminal_weight")]
+    pub terminal_weight: f64,
     /// Lower input bound (intersected with the actuator's) [max(actuator u_min, 0)].
     #[serde(default)]
     pub u_min: Option<f64>,
@@ -238,7 +291,8 @@ impl MpcSpec {
         )?;
         nonneg("slack_linear", self.slack_linear)?;
         pos("slack_quadratic", self.slack_quadratic)?;
-        ParamError::check("soft_points", self.soft_points as f64, self.soft_points >= 1, "must be >= 1")?;
+        nonneg("terminal_weight", self.terminal_weight)?;
+        pos("soft_rows_per_period", self.soft_rows_per_period)?;
         if let Some(v) = self.u_min {
             ParamError::check("u_min", v, true, "must be finite")?;
         }
@@ -261,6 +315,8 @@ impl MpcSpec {
         pos("estimator.bit_speed_noise", e.bit_speed_noise)?;
         nonneg("estimator.process_torque", e.process_torque)?;
         pos("estimator.disturbance_rate", e.disturbance_rate)?;
+        pos("estimator.bias_rate", e.bias_rate)?;
+        pos("estimator.rotary_disturbance_rate", e.rotary_disturbance_rate)?;
         let s = &self.solver;
         pos("solver.tol_gap_abs", s.tol_gap_abs)?;
         pos("solver.tol_gap_rel", s.tol_gap_rel)?;
@@ -281,14 +337,19 @@ impl MpcSpec {
 pub struct MpcStats {
     /// Solves attempted.
     pub solves: u64,
-    /// Fallbacks (status other than Solved, or a non-finite solution).
+    /// Fallbacks (status other than Solved, a non-finite solution, no estimate, or an
+    /// update before reset).
     pub fallbacks: u64,
     /// Fallbacks that used the previous plan.
     pub plan_fallbacks: u64,
-    /// Fallbacks that used the safe holding input.
+    /// Fallbacks that used the safe ramp (holding or break-away input).
     pub safe_fallbacks: u64,
+    /// Safe fallbacks that ramped towards the break-away input.
+    pub breakaway_fallbacks: u64,
     /// Interior-point iterations summed over the solves.
     pub iterations: u64,
+    /// Most interior-point iterations of one solve.
+    pub iterations_max: u32,
     /// Largest soft-constraint slack of a solved plan, rad/s.
     pub max_slack: f64,
     /// Solved samples with a slack above 1e-6 rad/s.
@@ -305,12 +366,21 @@ pub struct MpcStats {
     pub solve_time_total: f64,
     /// Largest Clarabel solve time of one solve, s.
     pub solve_time_max: f64,
+    /// Models rebuilt after reset (set-point or WOB changes).
+    pub relinearisations: u64,
+    /// Rebuilds that failed (the previous model was kept).
+    pub relinearisation_failures: u64,
+    /// Solves whose steady-state target was limited by the input bounds.
+    pub target_limited: u64,
+    /// Updates received before the first reset.
+    pub updates_before_reset: u64,
 }
 
 /// The MPC controller.
 pub struct Mpc {
     name: String,
     spec: MpcSpec,
+    ctx: Option<ControlContext>,
     model: Option<PredictionModel>,
     estimator: Option<Estimator>,
     qp: Option<Qp>,
@@ -323,12 +393,17 @@ pub struct Mpc {
     stats: MpcStats,
     last_info: Option<SolveInfo>,
     speed_ref: f64,
+    target: f64,
     bounds: (f64, f64, f64),
     last_u: f64,
     /// WOB input: (nominal Wob_0, lag factor alpha = 1 - exp(-Ts/tau)) when in use.
     wob: Option<(f64, f64)>,
     /// Per-sample plan of the applied WOB deviation (with `plan`).
     wob_plan: Vec<f64>,
+    /// Delay of the bit-speed channel in samples (None: not used).
+    delay: Option<usize>,
+    /// Last measured WOB, N.
+    wob_meas: f64,
 }
 
 impl std::fmt::Debug for Mpc {
@@ -343,6 +418,7 @@ impl Mpc {
         Self {
             name: name.to_string(),
             spec,
+            ctx: None,
             model: None,
             estimator: None,
             qp: None,
@@ -353,10 +429,13 @@ impl Mpc {
             stats: MpcStats::default(),
             last_info: None,
             speed_ref: 1.0,
+            target: 1.0,
             bounds: (0.0, 1.0, 1.0),
             last_u: 0.0,
             wob: None,
             wob_plan: Vec::new(),
+            delay: None,
+            wob_meas: 0.0,
         }
     }
 
@@ -400,6 +479,11 @@ impl Mpc {
         self.bounds
     }
 
+    /// Target speed of the last solve, rad/s (the set-point unless the input bounds limit it).
+    pub fn target_speed(&self) -> f64 {
+        self.target
+    }
+
     /// The QP design the spec gives on `ctx` (bounds, blocks, weights, scales).
     pub fn design(spec: &MpcSpec, ctx: &ControlContext, model: &PredictionModel) -> QpDesign {
         let ts = ctx.sample_time;
@@ -412,12 +496,11 @@ impl Mpc {
         let u_max = spec.u_max.unwrap_or(u_max_default).min(ctx.u_range.1);
         let u_max = if u_max > u_min { u_max } else { u_min + 1e-9 * t_scale.max(1.0) };
         let du = spec.du_max.unwrap_or(spec.du_max_factor * (u_max - u_min)).min(ctx.du_max);
+        let period = torsional_period(model);
         let blocks = match &spec.blocks {
             Some(b) => b.clone(),
             None => {
-                let n = spec
-                    .horizon
-                    .unwrap_or_else(|| (spec.horizon_periods * torsional_period(model) / ts).ceil().max(1.0) as usize);
+                let n = spec.horizon.unwrap_or_else(|| (spec.horizon_periods * period / ts).ceil().max(1.0) as usize);
                 geometric_blocks(n, spec.moves)
             }
         };
@@ -430,6 +513,8 @@ impl Mpc {
             slack_quadratic: spec.slack_quadratic,
             bit_speed_min_frac: spec.bit_speed_min,
             soft_points: spec.soft_points,
+            soft_spacing: ((period / (spec.soft_rows_per_period * ts)).floor() as usize).max(1),
+            terminal_weight: spec.terminal_weight,
             u_min,
             u_max,
             du_step: du * ts,
@@ -441,6 +526,7 @@ impl Mpc {
                 tol_feas: spec.solver.tol_feas,
                 max_iter: spec.solver.max_iter,
                 time_limit: spec.solver.time_limit,
+                iterative_refinement: spec.solver.iterative_refinement,
             },
             wob: match (spec.use_wob, &ctx.wob_actuator) {
                 (true, Some(w)) => Some(WobDesign {
@@ -461,30 +547,62 @@ impl Mpc {
         noise_model(&spec.estimator, ctx)
     }
 
-    /// The prediction model the spec gives on `ctx` (with the WOB input when `use_wob`
-    /// and the scenario has a WOB actuator).
+    /// The prediction model the spec gives on `ctx`, linearised at `omega0` and the
+    /// context's WOB (with the WOB input when `use_wob` and the scenario has a WOB actuator).
     pub fn prediction_model(spec: &MpcSpec, ctx: &ControlContext, omega0: f64) -> PredictionModel {
-        let model = PredictionModel::from_context(ctx, omega0);
-        if spec.use_wob && ctx.wob_actuator.is_some() && ctx.wob > 0.0 {
-            model.with_wob_gain(ctx.bit_friction.1 / ctx.wob)
+        Self::prediction_model_at(spec, ctx, omega0, ctx.wob)
+    }
+
+    /// [`Self::prediction_model`] at weight on bit `wob`, N.
+    pub fn prediction_model_at(spec: &MpcSpec, ctx: &ControlContext, omega0: f64, wob: f64) -> PredictionModel {
+        let model = PredictionModel::from_context_at(ctx, omega0, wob);
+        if spec.use_wob && ctx.wob_actuator.is_some() && wob > 0.0 {
+            let beta = model.bit.level / wob;
+            model.with_wob_gain(beta)
         } else {
             model
         }
+    }
+
+    /// Builds model, filter and QP at speed `omega0` and WOB `wob` (all or nothing).
+    fn build(&mut self, omega0: f64, wob: f64) -> Result<(), ControlError> {
+        let ctx = self.ctx.as_ref().ok_or_else(|| ControlError::new(&self.name, "no context"))?;
+        let err = |m: String| ControlError::new(&self.name, m);
+        let model = Self::prediction_model_at(&self.spec, ctx, omega0, wob);
+        let design = Self::design(&self.spec, ctx, &model);
+        let mut est = Estimator::new(&model, &Self::noise(&self.spec, ctx), self.delay)
+            .map_err(|m| err(format!("estimator at {omega0} rad/s: {m}")))?;
+        let qp = Qp::new(&model, design).map_err(|m| err(format!("QP at {omega0} rad/s: {m}")))?;
+        if let (Some(old), Some(old_est)) = (&self.model, &self.estimator) {
+            if old_est.is_initialised() {
+                est.set_state(old_est.augmented_state());
+                est.set_model_state(&model.transfer_state(old, &old_est.state()));
+            }
+        }
+        self.bounds = {
+            let d = qp.design();
+            (d.u_min, d.u_max, d.du_step)
+        };
+        self.moves = vec![0.0; qp.variables()];
+        self.model = Some(model);
+        self.estimator = Some(est);
+        self.qp = Some(qp);
+        Ok(())
     }
 }
 
 /// The estimator noise model of `e` on `ctx` (levels relative to the plant's scales).
 pub fn noise_model(e: &EstimatorSpec, ctx: &ControlContext) -> NoiseModel {
-    {
-        let t_scale = (ctx.rotary_friction.0 + ctx.bit_friction.0).max(1e-12);
-        let w_scale = ctx.speed_ref.filter(|r| *r > 0.0).unwrap_or(1.0);
-        NoiseModel {
-            speed: e.speed_noise * w_scale,
-            torque: e.torque_noise * t_scale,
-            bit_speed: e.bit_speed_noise * w_scale,
-            process_torque: e.process_torque * t_scale,
-            disturbance_rate: e.disturbance_rate * t_scale,
-        }
+    let t_scale = (ctx.rotary_friction.0 + ctx.bit_friction.0).max(1e-12);
+    let w_scale = ctx.speed_ref.filter(|r| *r > 0.0).unwrap_or(1.0);
+    NoiseModel {
+        speed: e.speed_noise * w_scale,
+        torque: e.torque_noise * t_scale,
+        bit_speed: e.bit_speed_noise * w_scale,
+        process_torque: e.process_torque * t_scale,
+        disturbance_rate: e.disturbance_rate * t_scale,
+        rotary_disturbance_rate: e.rotary_disturbance_rate * t_scale,
+        bias_rate: e.bias_rate * w_scale,
     }
 }
 
@@ -507,15 +625,75 @@ impl Mpc {
         &self.wob_plan
     }
 
-    fn safe_input(&self, u_prev: f64) -> f64 {
+    /// Nominal break-away input (T_s,r + T_s,b at the measured WOB) / k_m.
+    pub fn breakaway_input(&self) -> f64 {
+        let Some(ctx) = &self.ctx else { return 0.0 };
+        let wob = if self.wob_meas.is_finite() && self.wob_meas > 0.0 { self.wob_meas } else { ctx.wob };
+        (ctx.rotary_law.t_s + ctx.bit_law.at_wob(wob).t_s) / ctx.plant.k_m
+    }
+
+    /// The safe input (see the module docs): a ramp at the rate bound from `u_prev`
+    /// towards the holding input, or towards 1.05 x the break-away input while the bit
+    /// is estimated below half the reference; within the range bounds.
+    fn safe_input(&mut self, u_prev: f64) -> f64 {
         let (lo, hi, du) = self.bounds;
-        let hold = match (&self.model, &self.estimator) {
-            (Some(m), Some(e)) => m.holding_input(self.speed_ref, e.state()[DIST]),
-            _ => u_prev,
+        let (hold, moving) = match (&self.model, &self.estimator) {
+            (Some(m), Some(e)) if e.is_initialised() => {
+                let x = e.state();
+                (m.holding_input(self.speed_ref, (x[DR], x[DB])), x[WB] >= 0.5 * self.speed_ref)
+            }
+            _ => (u_prev, false),
         };
         let hold = if hold.is_finite() { hold } else { u_prev };
+        let target = if moving {
+            hold
+        } else {
+            self.stats.breakaway_fallbacks += 1;
+            hold.max(1.05 * self.breakaway_input())
+        };
         let base = if u_prev.is_finite() { u_prev } else { lo.max(0.0).min(hi) };
-        hold.clamp(base - du, base + du).clamp(lo, hi)
+        target.clamp(base - du, base + du).clamp(lo, hi)
+    }
+
+    /// Steady-state target speed for set-point `r` under the disturbances of `x0`.
+    fn target_speed_for(&mut self, r: f64, x0: &State) -> f64 {
+        let (Some(m), (lo, hi, _)) = (&self.model, self.bounds) else { return r };
+        let d = (x0[DR], x0[DB]);
+        let u_s = m.holding_input(r, d);
+        if !u_s.is_finite() || (lo..=hi).contains(&u_s) || m.damping_sum() <= 0.0 {
+            return r;
+        }
+        match m.equilibrium_speed(u_s.clamp(lo, hi), d) {
+            Some(w) if w.is_finite() => {
+                self.stats.target_limited += 1;
+                w.max(0.0)
+            }
+            _ => r,
+        }
+    }
+
+    /// Rebuilds the model when the set-point or (torque-only) the measured WOB moved away
+    /// from the linearisation point.
+    fn maybe_relinearise(&mut self) {
+        let Some(m) = &self.model else { return };
+        let r = self.speed_ref;
+        let ref_moved = (r - m.omega0).abs() > 1e-9 * r.abs().max(1.0);
+        let wob_moved = self.wob.is_none()
+            && self.wob_meas.is_finite()
+            && self.wob_meas > 0.0
+            && (self.wob_meas - m.wob0).abs() > 0.02 * m.wob0.abs();
+        if !(ref_moved || wob_moved) {
+            return;
+        }
+        let wob = if wob_moved { self.wob_meas } else { m.wob0 };
+        match self.build(r, wob) {
+            Ok(()) => {
+                self.stats.relinearisations += 1;
+                self.plan.clear();
+                self.plan_pos = 0;
+            }
+            Err(_) => self.stats.relinearisation_failures += 1,
+        }
     }
 }
 
@@ -527,86 +705,100 @@ impl Controller for Mpc {
     fn reset(&mut self, ctx: &ControlContext) -> Result<(), ControlError> {
         let r = ctx.speed_ref.filter(|r| *r > 0.0).unwrap_or(1.0);
         self.speed_ref = r;
-        let model = Self::prediction_model(&self.spec, ctx, r);
-        let design = Self::design(&self.spec, ctx, &model);
-        self.wob = match (&design.wob, &ctx.wob_actuator) {
-            (Some(w), Some(a)) => Some((w.nominal, 1.0 - (-ctx.sample_time / a.time_constant).exp())),
+        self.target = r;
+        self.ctx = Some(ctx.clone());
+        self.model = None;
+        self.estimator = None;
+        self.qp = None;
+        self.wob = match (self.spec.use_wob, &ctx.wob_actuator) {
+            (true, Some(a)) => Some((ctx.wob, 1.0 - (-ctx.sample_time / a.time_constant).exp())),
             _ => None,
         };
-        self.wob_plan.clear();
-        self.bounds = (design.u_min, design.u_max, design.du_step);
-        let delay = self.spec.use_bit_speed.then(|| {
+        self.wob_meas = ctx.wob;
+        self.delay = self.spec.use_bit_speed.then(|| {
             let d = self.spec.bit_speed_delay.or(ctx.bit_speed_delay).unwrap_or(0.0);
             (d / ctx.sample_time).round() as usize
         });
-        let est = Estimator::new(&model, &Self::noise(&self.spec, ctx), delay);
-        let qp = Qp::new(&model, design);
-        self.moves = vec![0.0; qp.variables()];
+        self.build(r, ctx.wob)?;
+        self.wob_plan.clear();
         self.plan.clear();
         self.plan_pos = 0;
         self.stats = MpcStats::default();
         self.last_info = None;
         self.last_u = 0.0;
-        self.model = Some(model);
-        self.estimator = Some(est);
-        self.qp = Some(qp);
         Ok(())
     }
 
     fn update(&mut self, tick: Tick, y: &Measurement) -> Command {
-        let (Some(model), Some(est), Some(_)) = (&self.model, &mut self.estimator, &self.qp) else {
-            return Command::torque(0.0);
+        let Some(k_m) = self.model.as_ref().map(|m| m.params.k_m) else {
+            // No plant known (update before reset): hold the measured motor torque.
+            self.stats.updates_before_reset += 1;
+            self.stats.fallbacks += 1;
+            let u = if y.motor_torque.is_finite() { y.motor_torque } else { self.last_u };
+            self.last_u = u;
+            return Command::torque(u);
         };
         // The input applied over the last interval (after the actuator's limits); a
         // non-finite reading is replaced by the last command.
-        let u_meas = y.motor_torque / model.params.k_m;
+        let u_meas = y.motor_torque / k_m;
         let u_prev = if u_meas.is_finite() { u_meas } else { self.last_u };
         // The WOB applied over the last interval, as a deviation from the nominal.
         let v_prev = match self.wob {
             Some((w0, _)) if y.wob.is_finite() => y.wob - w0,
             _ => 0.0,
         };
+        if y.wob.is_finite() {
+            self.wob_meas = y.wob;
+        }
         self.y[0] = y.surface_speed;
         self.y[1] = y.surface_torque;
-        let ny = est.outputs();
-        if ny == 3 {
-            self.y[2] = y.bit_speed.unwrap_or(y.surface_speed);
-        }
-        let finite = self.y[..ny].iter().all(|v| v.is_finite());
-        if est.is_initialised() {
-            if finite {
-                est.update_wob(u_prev, v_prev, &self.y[..ny]);
-            } else {
-                est.predict_wob(u_prev, v_prev); // a bad reading: model prediction only
+        {
+            let (Some(model), Some(est)) = (&self.model, &mut self.estimator) else { unreachable!() };
+            let ny = est.outputs();
+            if ny == 3 {
+                self.y[2] = y.bit_speed.unwrap_or(y.surface_speed);
             }
-        } else if finite {
-            est.initialise(model, &self.y[..ny]);
+            let finite = self.y[..ny].iter().all(|v| v.is_finite());
+            if est.is_initialised() {
+                if finite {
+                    est.update_wob(u_prev, v_prev, &self.y[..ny]);
+                } else {
+                    est.predict_wob(u_prev, v_prev); // a bad reading: model prediction only
+                }
+            } else if finite {
+                est.initialise(model, &self.y[..ny], u_prev);
+            }
         }
         if let Some(r) = tick.speed_ref.filter(|r| *r > 0.0 && r.is_finite()) {
             self.speed_ref = r;
         }
-        if !est.is_initialised() {
+        self.maybe_relinearise();
+        let initialised = self.estimator.as_ref().is_some_and(|e| e.is_initialised());
+        if !initialised {
             self.stats.fallbacks += 1;
             self.stats.safe_fallbacks += 1;
             let u = self.safe_input(u_prev);
             self.last_u = u;
             return self.command(u, v_prev, None);
         }
-        let x0 = est.state();
-        let qp = self.qp.as_mut().expect("qp built");
-        let info = if x0.iter().all(|v| v.is_finite()) && u_prev.is_finite() {
-            qp.solve_wob(&x0, u_prev, v_prev, self.speed_ref, &mut self.moves)
-        } else {
-            SolveInfo::not_attempted()
+        let x0 = self.estimator.as_ref().map(|e| e.state()).unwrap_or_else(State::zeros);
+        let target = self.target_speed_for(self.speed_ref, &x0);
+        self.target = target;
+        let info = match self.qp.as_mut() {
+            Some(qp) if x0.iter().all(|v| v.is_finite()) && u_prev.is_finite() => {
+                qp.solve_wob(&x0, u_prev, v_prev, target, &mut self.moves)
+            }
+            _ => SolveInfo::not_attempted(),
         };
         self.stats.solves += 1;
         self.stats.iterations += info.iterations as u64;
+        self.stats.iterations_max = self.stats.iterations_max.max(info.iterations);
         self.stats.solve_time_total += info.solve_time;
         self.stats.solve_time_max = self.stats.solve_time_max.max(info.solve_time);
         self.last_info = Some(info);
         let ok = info.status == SolverStatus::Solved && self.moves.iter().all(|v| v.is_finite());
         let (lo, hi, du) = self.bounds;
-        if ok {
+        if let (true, Some(qp)) = (ok, self.qp.as_ref()) {
             self.stats.max_slack = self.stats.max_slack.max(info.slack);
             self.stats.last_slack = info.slack;
             if info.slack > 1e-6 {
@@ -658,6 +850,26 @@ impl Controller for Mpc {
     }
 
     fn diagnostics(&self) -> ControllerDiagnostics {
-        ControllerDiagnostics { fallbacks: self.stats.fallbacks, values: Vec::new() }
+        let s = &self.stats;
+        let solves = s.solves.max(1) as f64;
+        ControllerDiagnostics {
+            fallbacks: s.fallbacks,
+            values: vec![
+                ("qp_solves", s.solves as f64),
+                ("qp_iterations_mean", s.iterations as f64 / solves),
+                ("qp_iterations_max", s.iterations_max as f64),
+                ("qp_solve_time_mean_us", s.solve_time_total / solves * 1e6),
+                ("qp_solve_time_max_us", s.solve_time_max * 1e6),
+                ("slack_max", s.max_slack),
+                ("slack_active_samples", s.slack_active as f64),
+                ("plan_fallbacks", s.plan_fallbacks as f64),
+                ("safe_fallbacks", s.safe_fallbacks as f64),
+                ("breakaway_fallbacks", s.breakaway_fallbacks as f64),
+                ("relinearisations", s.relinearisations as f64),
+                ("relinearisation_failures", s.relinearisation_failures as f64),
+                ("target_limited_samples", s.target_limited as f64),
+                ("updates_before_reset", s.updates_before_reset as f64),
+            ],
+        }
     }
 }

@@ -13,10 +13,22 @@
 //! ```
 //! # Constraints (A v + slack = b, slack in the nonnegative cone)
 //! - hard: u_min <= u_j <= u_max for every block, |Delta_j| <= du_max Ts;
-//! - soft: w_b,i + s >= w_min at the selected prediction steps; s >= 0.
+//! - soft: w_b,i + s >= w_min over the whole horizon, at every h-th prediction step
+//!   (h = `soft_spacing`, by default the torsional period / 16, so that the bound is
+//!   checked at least 16 times per oscillation and a minimum between two rows is at
+//!   most 1 - cos(pi/16) = 2 % of the oscillation's amplitude below the rows) and at
+//!   step N (or at `soft_points` evenly spaced steps); s >= 0.
 //!
-//! Predictions are affine in theta = (x_0 (4), u_prev, 1, r, v_prev), so q = G theta and
-//! b = b_0 + K theta with G, K, b_0 precomputed.
+//! # Terminal cost
+//! J += (x_N - x_s)' P_f (x_N - x_s) on the physical states (w_r, phi, w_b), with x_s the
+//! slip equilibrium at the target speed r under the current disturbance estimate and
+//! P_f the solution of the control DARE of the linearised model
+//! P = A'PA - A'PB (R + B'PB)^-1 B'PA + Q, Q = the stage weights on (w_r, w_b), R =
+//! r_du/(N u_s^2) on (u - u_s): the cost of the LQR tail that would follow the horizon,
+//! so that a short horizon still sees the (possibly unstable) slip dynamics settle.
+//!
+//! Predictions are affine in theta = (x_0 (5), u_prev, 1, r, v_prev), so q = G theta and
+//! b = b_0 + K theta with G, K, b_0 precomputed (x_s is affine in r and d_b).
 //!
 //! # WOB as a second input (optional, [`WobDesign`])
 //! The decision vector becomes (Delta_1..Delta_M, Omega_1..Omega_M, s) with Omega_j the
@@ -32,16 +44,17 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
-use nalgebra::{DMatrix, DVector, RowDVector, SMatrix, Vector4};
+use nalgebra::{DMatrix, DVector, RowDVector, SMatrix};
 
-use super::model::{PredictionModel, WB, WR};
+use super::estimator::solve_dare;
+use super::model::{PredictionModel, State, DB, NX, PHI, WB, WR};
 
-/// Number of entries of theta = (x_0 (4), u_prev, 1, r, v_prev).
-pub const NTHETA: usize = 8;
-const TH_U: usize = 4;
-const TH_ONE: usize = 5;
-const TH_R: usize = 6;
-const TH_W: usize = 7;
+/// Number of entries of theta = (x_0 (5), u_prev, 1, r, v_prev).
+pub const NTHETA: usize = 9;
+const TH_U: usize = 5;
+const TH_ONE: usize = 6;
+const TH_R: usize = 7;
+const TH_W: usize = 8;
 
 /// The WOB input of the QP (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -73,11 +86,22 @@ pub struct SolverOptions {
     pub max_iter: u32,
     /// Time limit per solve, s.
     pub time_limit: f64,
+    /// Clarabel's iterative refinement of each KKT solve (off: the QP is scaled to O(1)
+    /// entries, the refinement does not change the iterates measurably and costs a
+    /// third of the solve time).
+    pub iterative_refinement: bool,
 }
 
 impl Default for SolverOptions {
     fn default() -> Self {
-        Self { tol_gap_abs: 1e-6, tol_gap_rel: 1e-6, tol_feas: 1e-6, max_iter: 50, time_limit: 1.0 }
+        Self {
+            tol_gap_abs: 1e-6,
+            tol_gap_rel: 1e-6,
+            tol_feas: 1e-6,
+            max_iter: 50,
+            time_limit: 1.0,
+            iterative_refinement: false,
+        }
     }
 }
 
@@ -98,8 +122,13 @@ pub struct QpDesign {
     pub slack_quadratic: f64,
     /// Soft lower bound on the bit speed as a fraction of the reference (w_min = f r).
     pub bit_speed_min_frac: f64,
-    /// Number of prediction steps carrying the soft bound (evenly spaced, last = N).
+    /// Number of prediction steps carrying the soft bound (evenly spaced, last = N);
+    /// 0: every `soft_spacing`-th step of the whole horizon, and the last.
     pub soft_points: usize,
+    /// Spacing of the soft-bound rows in samples when `soft_points` = 0 (1: every step).
+    pub soft_spacing: usize,
+    /// Weight of the DARE terminal cost (1: the LQR tail's cost; 0: none).
+    pub terminal_weight: f64,
     /// Input range.
     pub u_min: f64,
     /// Input range.
@@ -229,6 +258,9 @@ pub struct Qp {
     pub build_error: Option<String>,
     p_csc: CscMatrix<f64>,
     a_csc: CscMatrix<f64>,
+    /// Terminal weight P_f on (w_r, phi, w_b) (scaled by `terminal_weight`; zeros when off).
+    pub terminal: nalgebra::Matrix3<f64>,
+    soft_rows: usize,
 }
 
 impl std::fmt::Debug for Qp {
@@ -237,7 +269,7 @@ impl std::fmt::Debug for Qp {
     }
 }
 
-fn settings(o: &SolverOptions) -> DefaultSettings<f64> {
+fn settings(o: &SolverOptions) -> Result<DefaultSettings<f64>, String> {
     DefaultSettingsBuilder::default()
         .verbose(false)
         .presolve_enable(false)
@@ -247,8 +279,10 @@ fn settings(o: &SolverOptions) -> DefaultSettings<f64> {
         .tol_feas(o.tol_feas)
         .max_iter(o.max_iter)
         .time_limit(o.time_limit)
+        .iterative_refinement_enable(o.iterative_refinement)
+        .max_threads(1)
         .build()
-        .expect("valid clarabel settings")
+        .map_err(|e| format!("invalid Clarabel settings: {e}"))
 }
 
 /// Dense -> CSC without the exact zeros (structural: P and A are never updated, only
@@ -276,7 +310,7 @@ fn to_csc(m: &DMatrix<f64>, upper: bool) -> CscMatrix<f64> {
 
 impl Qp {
     /// Builds the QP for `model` and `design` (matrices and the Clarabel solver, once).
-    pub fn new(model: &PredictionModel, design: QpDesign) -> Self {
+    pub fn new(model: &PredictionModel, design: QpDesign) -> Result<Self, String> {
         let n = design.horizon();
         let m = design.blocks.len();
         let nin = if design.wob.is_some() { 2 } else { 1 };
@@ -288,18 +322,18 @@ impl Qp {
             acc += b;
         }
         // Predictions: x_i = S_i theta + T_i (Delta, Omega), i = 1..N.
-        let mut s_th = SMatrix::<f64, 4, NTHETA>::zeros();
-        s_th.fixed_view_mut::<4, 4>(0, 0).copy_from(&nalgebra::Matrix4::identity());
-        let mut s_dl = DMatrix::<f64>::zeros(4, nm);
+        let mut s_th = SMatrix::<f64, NX, NTHETA>::zeros();
+        s_th.fixed_view_mut::<NX, NX>(0, 0).copy_from(&super::model::StateMatrix::identity());
+        let mut s_dl = DMatrix::<f64>::zeros(NX, nm);
         let mut pred_f = DMatrix::zeros(2 * n, NTHETA);
         let mut pred_theta = DMatrix::zeros(2 * n, nm);
         let mut active = RowDVector::<f64>::zeros(m);
         // WOB-level rows: v_i = v_prev + active_i . Omega (for the q_w cost)
         let mut wob_rows = DMatrix::<f64>::zeros(n, m);
         let mut blk = 0;
-        let bv: Vector4<f64> = model.b;
-        let bw: Vector4<f64> = model.bw;
-        let a_dyn = DMatrix::from_column_slice(4, 4, model.a.as_slice());
+        let bv: State = model.b;
+        let bw: State = model.bw;
+        let a_dyn = DMatrix::from_column_slice(NX, NX, model.a.as_slice());
         for i in 0..n {
             while blk < m && starts[blk] <= i {
                 active[blk] = 1.0;
@@ -310,7 +344,7 @@ impl Qp {
             }
             // x_{i+1} = A x_i + B u_i + B_w v_i + e, u_i = u_prev + active . Delta
             let mut next_th = model.a * s_th;
-            for r in 0..4 {
+            for r in 0..NX {
                 next_th[(r, TH_U)] += bv[r];
                 next_th[(r, TH_ONE)] += model.e[r];
                 if nin == 2 {
@@ -318,9 +352,9 @@ impl Qp {
                 }
             }
             s_th = next_th;
-            let mut next_dl = DMatrix::<f64>::zeros(4, nm);
+            let mut next_dl = DMatrix::<f64>::zeros(NX, nm);
             next_dl.gemm(1.0, &a_dyn, &s_dl, 0.0);
-            for r in 0..4 {
+            for r in 0..NX {
                 for j in 0..m {
                     next_dl[(r, j)] += bv[r] * active[j];
                     if nin == 2 {
@@ -372,12 +406,50 @@ impl Qp {
                 g[(m + a, TH_W)] += qw * col;
             }
         }
+        // Terminal cost (see the module docs): e_N = E_th theta + E_dl Delta on (w_r, phi, w_b).
+        let terminal = if design.terminal_weight > 0.0 {
+            let a3 = DMatrix::from_fn(3, 3, |i, j| model.a[(i, j)]);
+            let b3t = DMatrix::from_fn(1, 3, |_, j| model.b[j]);
+            let mut q3 = DMatrix::<f64>::zeros(3, 3);
+            q3[(WR, WR)] = design.q_surface / (n as f64 * ws2);
+            q3[(WB, WB)] = design.q_bit / (n as f64 * ws2);
+            let r3 = DMatrix::from_element(1, 1, design.r_move / (n as f64 * us2));
+            let pf = solve_dare(&a3.transpose(), &b3t, &q3, &r3).map_err(|e| format!("terminal cost: control {e}"))?;
+            nalgebra::Matrix3::from_fn(|i, j| pf[(i, j)] * design.terminal_weight)
+        } else {
+            nalgebra::Matrix3::zeros()
+        };
+        if design.terminal_weight > 0.0 {
+            let p = &model.params;
+            let mut e_th = DMatrix::from_fn(3, NTHETA, |i, c| s_th[(i, c)]);
+            e_th[(WR, TH_R)] -= 1.0;
+            e_th[(WB, TH_R)] -= 1.0;
+            e_th[(PHI, TH_R)] -= (p.c_b + model.bit.slope) / p.k;
+            e_th[(PHI, TH_ONE)] -= model.bit.offset(model.omega0) / p.k;
+            e_th[(PHI, DB)] -= 1.0 / p.k;
+            let e_dl = s_dl.rows(0, 3).into_owned();
+            let pf = DMatrix::from_fn(3, 3, |i, j| terminal[(i, j)]);
+            let pe = &pf * &e_dl;
+            hessian += e_dl.transpose() * &pe * 2.0;
+            g += pe.transpose() * &e_th * 2.0;
+        }
         let hessian = (&hessian + hessian.transpose()) * 0.5;
 
         // Constraints.
-        let soft: Vec<usize> = (1..=design.soft_points.max(1))
-            .map(|j| ((j as f64 * n as f64 / design.soft_points.max(1) as f64).round() as usize).clamp(1, n))
-            .collect();
+        let soft: Vec<usize> = if design.soft_points == 0 || design.soft_points >= n {
+            let h = design.soft_spacing.max(1);
+            let mut v: Vec<usize> = (1..=n).filter(|i| (i - 1) % h == 0).collect();
+            if v.last() != Some(&n) {
+                v.push(n);
+            }
+            v
+        } else {
+            let sp = design.soft_points;
+            let mut v: Vec<usize> =
+                (1..=sp).map(|j| ((j as f64 * n as f64 / sp as f64).round() as usize).clamp(1, n)).collect();
+            v.dedup();
+            v
+        };
         let rows = 4 * nm + soft.len() + 1;
         let nv = nm + 1;
         let mut a = DMatrix::<f64>::zeros(rows, nv);
@@ -468,12 +540,10 @@ impl Qp {
         let cones = [SupportedConeT::NonnegativeConeT(rows)];
         let p_csc = to_csc(&p, true);
         let a_csc = to_csc(&a, false);
-        let (solver, build_error) =
-            match DefaultSolver::new(&p_csc, &q_buf, &a_csc, &b_buf, &cones, settings(&design.solver)) {
-                Ok(s) => (Some(s), None),
-                Err(e) => (None, Some(e.to_string())),
-            };
-        Self {
+        let solver = DefaultSolver::new(&p_csc, &q_buf, &a_csc, &b_buf, &cones, settings(&design.solver)?)
+            .map_err(|e| format!("Clarabel setup failed: {e}"))?;
+        let (solver, build_error) = (Some(solver), None);
+        Ok(Self {
             design,
             n_moves: m,
             starts,
@@ -492,7 +562,9 @@ impl Qp {
             build_error,
             p_csc,
             a_csc,
-        }
+            terminal,
+            soft_rows: soft.len(),
+        })
     }
 
     /// The design.
@@ -505,14 +577,11 @@ impl Qp {
         // Clarabel's settings are private after setup: rebuild the solver (same data).
         self.design.solver.time_limit = seconds;
         let cones = [SupportedConeT::NonnegativeConeT(self.b_buf.len())];
-        match DefaultSolver::new(
-            &self.p_csc,
-            &self.q_buf,
-            &self.a_csc,
-            &self.b_buf,
-            &cones,
-            settings(&self.design.solver),
-        ) {
+        let built = settings(&self.design.solver).and_then(|st| {
+            DefaultSolver::new(&self.p_csc, &self.q_buf, &self.a_csc, &self.b_buf, &cones, st)
+                .map_err(|e| e.to_string())
+        });
+        match built {
             Ok(s) => {
                 self.solver = Some(s);
                 self.build_error = None;
@@ -522,6 +591,16 @@ impl Qp {
                 self.build_error = Some(e.to_string());
             }
         }
+    }
+
+    /// Number of prediction steps carrying the soft bit-speed bound.
+    pub fn soft_rows(&self) -> usize {
+        self.soft_rows
+    }
+
+    /// Number of constraint rows of the QP.
+    pub fn rows(&self) -> usize {
+        self.b_buf.len()
     }
 
     /// Number of moves M per input (= blocks).
@@ -541,16 +620,16 @@ impl Qp {
 
     /// Solves for state estimate `x0`, previous input `u_prev`, reference `r`.
     /// On return `moves` holds Delta_1..Delta_M (undefined unless status is Solved).
-    pub fn solve(&mut self, x0: &Vector4<f64>, u_prev: f64, r: f64, moves: &mut [f64]) -> SolveInfo {
+    pub fn solve(&mut self, x0: &State, u_prev: f64, r: f64, moves: &mut [f64]) -> SolveInfo {
         self.solve_wob(x0, u_prev, 0.0, r, moves)
     }
 
     /// [`Self::solve`] with the applied WOB deviation `v_prev` = Wob - Wob_0 (N, ignored
     /// without a WOB input). On return `moves` holds Delta_1..Delta_M then, with a WOB
     /// input, Omega_1..Omega_M (length [`Self::variables`]).
-    pub fn solve_wob(&mut self, x0: &Vector4<f64>, u_prev: f64, v_prev: f64, r: f64, moves: &mut [f64]) -> SolveInfo {
+    pub fn solve_wob(&mut self, x0: &State, u_prev: f64, v_prev: f64, r: f64, moves: &mut [f64]) -> SolveInfo {
         let th = &mut self.theta;
-        th.fixed_view_mut::<4, 1>(0, 0).copy_from(x0);
+        th.fixed_view_mut::<NX, 1>(0, 0).copy_from(x0);
         th[TH_U] = u_prev;
         th[TH_ONE] = 1.0;
         th[TH_R] = r;
