@@ -20,9 +20,11 @@
 //! # Bit-speed observer
 //! The steady-state Kalman filter of the MPC ([`super::mpc::estimator`]) on the nominal
 //! model from surface speed and surface torque, with the WOB's effect on the bit
-//! friction as a known input (beta = T_c,b/Wob_0, see [`super::mpc::model`]) and an
-//! integrating disturbance for the rest; with `use_bit_speed` the downhole sensor is a
-//! third channel, its delay (from the context) handled by state augmentation.
+//! friction as a known input (beta = f_b(Omega)/Wob_0, the nominal bit law at the
+//! reference, see [`super::mpc::model`]; the model carries the tangents of the nominal
+//! slip laws at the reference) and integrating rotary- and bit-side disturbances for the
+//! rest; with `use_bit_speed` the downhole sensor is a third channel (plus its bias), its
+//! delay (from the context) handled by state augmentation.
 //!
 //! Needs a speed reference and `[actuators.wob]` (and the downhole sensor when
 //! `use_bit_speed`).

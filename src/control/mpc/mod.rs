@@ -782,7 +782,10 @@ impl Controller for Mpc {
             return self.command(u, v_prev, None);
         }
         let x0 = self.estimator.as_ref().map(|e| e.state()).unwrap_or_else(State::zeros);
-        let target = self.target_speed_for(self.speed_ref, &x0);
+        // the WOB deviation held now adds beta·v to the bit friction the target must hold
+        let mut x_t = x0;
+        x_t[DB] += self.model.as_ref().map_or(0.0, |m| m.wob_gain) * v_prev;
+        let target = self.target_speed_for(self.speed_ref, &x_t);
         self.target = target;
         let info = match self.qp.as_mut() {
             Some(qp) if x0.iter().all(|v| v.is_finite()) && u_prev.is_finite() => {

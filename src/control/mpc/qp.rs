@@ -21,7 +21,8 @@
 //!
 //! # Terminal cost
 //! J += (x_N - x_s)' P_f (x_N - x_s) on the physical states (w_r, phi, w_b), with x_s the
-//! slip equilibrium at the target speed r under the current disturbance estimate and
+//! slip equilibrium at the target speed r under the current disturbance estimate (and,
+//! with the WOB input, the final WOB deviation) and
 //! P_f the solution of the control DARE of the linearised model
 //! P = A'PA - A'PB (R + B'PB)^-1 B'PA + Q, Q = the stage weights on (w_r, w_b), R =
 //! r_du/(N u_s^2) on (u - u_s): the cost of the LQR tail that would follow the horizon,
@@ -427,7 +428,15 @@ impl Qp {
             e_th[(PHI, TH_R)] -= (p.c_b + model.bit.slope) / p.k;
             e_th[(PHI, TH_ONE)] -= model.bit.offset(model.omega0) / p.k;
             e_th[(PHI, DB)] -= 1.0 / p.k;
-            let e_dl = s_dl.rows(0, 3).into_owned();
+            let mut e_dl = s_dl.rows(0, 3).into_owned();
+            if nin == 2 {
+                // the equilibrium twist carries the bit friction beta·v_N of the final WOB
+                // deviation v_N = v_prev + sum_j Omega_j
+                e_th[(PHI, TH_W)] -= model.wob_gain / p.k;
+                for j in 0..m {
+                    e_dl[(PHI, m + j)] -= model.wob_gain / p.k;
+                }
+            }
             let pf = DMatrix::from_fn(3, 3, |i, j| terminal[(i, j)]);
             let pe = &pf * &e_dl;
             hessian += e_dl.transpose() * &pe * 2.0;
