@@ -20,9 +20,11 @@
 //! # Bit-speed observer
 //! The steady-state Kalman filter of the MPC ([`super::mpc::estimator`]) on the nominal
 //! model from surface speed and surface torque, with the WOB's effect on the bit
-//! friction as a known input (beta = T_c,b/Wob_0, see [`super::mpc::model`]) and an
-//! integrating disturbance for the rest; with `use_bit_speed` the downhole sensor is a
-//! third channel, its delay (from the context) handled by state augmentation.
+//! friction as a known input (beta = f_b(Omega)/Wob_0, the nominal bit law at the
+//! reference, see [`super::mpc::model`]; the model carries the tangents of the nominal
+//! slip laws at the reference) and integrating rotary- and bit-side disturbances for the
+//! rest; with `use_bit_speed` the downhole sensor is a third channel (plus its bias), its
+//! delay (from the context) handled by state augmentation.
 //!
 //! Needs a speed reference and `[actuators.wob]` (and the downhole sensor when
 //! `use_bit_speed`).
@@ -170,11 +172,14 @@ impl Controller for DOskil {
         let r = ctx.speed_ref.filter(|r| *r > 0.0).unwrap_or(1.0);
         let mut model = PredictionModel::from_context(ctx, r);
         if ctx.wob > 0.0 {
-            model = model.with_wob_gain(ctx.bit_friction.1 / ctx.wob);
+            let beta = model.bit.level / ctx.wob;
+            model = model.with_wob_gain(beta);
         }
         let delay =
             self.spec.use_bit_speed.then(|| (ctx.bit_speed_delay.unwrap_or(0.0) / ctx.sample_time).round() as usize);
-        self.estimator = Some(Estimator::new(&model, &noise_model(&self.spec.estimator, ctx), delay));
+        let est = Estimator::new(&model, &noise_model(&self.spec.estimator, ctx), delay)
+            .map_err(|m| ControlError::new(&self.name, format!("observer: {m}")))?;
+        self.estimator = Some(est);
         self.model = Some(model);
         self.core = Some(self.spec.speed.core(ctx));
         self.ctx = Some(ctx.clone());
@@ -207,7 +212,7 @@ impl Controller for DOskil {
                 est.predict_wob(u_prev, v_prev);
             }
         } else if finite {
-            est.initialise(model, &self.y[..ny]);
+            est.initialise(model, &self.y[..ny], u_prev);
         }
         let w_b = if est.is_initialised() { est.state()[WB] } else { y.surface_speed };
         self.last_estimate = w_b;
