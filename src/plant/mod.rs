@@ -4,6 +4,7 @@ pub mod drillstring;
 pub mod friction;
 pub mod linear;
 pub mod params;
+pub mod string;
 
 pub use drillstring::{Drillstring, HeldInput, Mode, Modes, NY};
 pub use friction::{BitFriction, Friction, SlipLaw};

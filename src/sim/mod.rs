@@ -6,6 +6,7 @@ pub mod events;
 pub mod integrator;
 pub mod noise;
 pub mod solver;
+pub mod string_solver;
 pub mod trace;
 
 pub use closed_loop::{run, run_with, Diagnostics, LoopOptions, RunOutput};
