@@ -338,7 +338,10 @@ pub fn compute(trace: &Trace, window: (f64, f64)) -> Result<Metrics, MetricsErro
 /// Energy balance of `trace` over `window` (s), strict version: same window rules as
 /// [`compute`] except that no minimum number of rows is required (only the values at
 /// the edges are used, interpolated linearly when an edge is not a row time).
-pub fn try_energy_balance(trace: &Trace, window: (f64, f64)) -> Result<EnergyBalance, MetricsError> {
+pub fn try_energy_balance(
+    trace: &Trace,
+    window: (f64, f64),
+) -> Result<EnergyBalance, MetricsError> {
     let sp = resolve(trace, window, 0)?;
     Ok(balance_between(trace, sp.t0, sp.t1))
 }

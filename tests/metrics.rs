@@ -17,15 +17,7 @@ fn mode(c: i8) -> Mode {
 
 /// A row at `t` with zero state, zero input and both inertias forward.
 fn base(t: f64) -> Row {
-    Row {
-        t,
-        y: [0.0; NY],
-        u: 0.0,
-        wob: 0.0,
-        string_torque: 0.0,
-        modes: Modes { r: Mode::Forward, b: Mode::Forward },
-        e_stored: 0.0,
-    }
+    Row { t, y: [0.0; NY], u: 0.0, wob: 0.0, string_torque: 0.0, modes: Modes { r: Mode::Forward, b: Mode::Forward }, e_stored: 0.0 }
 }
 
 /// Bit kinematics only: phi_b, w_b, bit mode code.

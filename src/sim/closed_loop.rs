@@ -286,7 +286,8 @@ pub fn run_with<S: PlantSolver>(
             let m = Measurement {
                 surface_speed: y[ix::W_R] + noise.sample(spec.sensors.surface_speed_noise_std),
                 surface_angle: y[ix::PHI_R],
-                surface_torque: solver.surface_torque() + noise.sample(spec.sensors.surface_torque_noise_std),
+                surface_torque: solver.surface_torque()
+                    + noise.sample(spec.sensors.surface_torque_noise_std),
                 motor_torque: spec.plant.k_m * st.u,
                 wob: st.wob,
                 bit_speed,

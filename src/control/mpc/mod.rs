@@ -27,9 +27,7 @@ use serde::Deserialize;
 use self::estimator::{Estimator, NoiseModel};
 use self::model::{torsional_period, PredictionModel, DIST};
 use self::qp::{geometric_blocks, Qp, QpDesign, SolveInfo, SolverOptions, WobDesign};
-use super::{
-    Command, ControlContext, ControlError, Controller, ControllerDiagnostics, Measurement, Requirements, Tick,
-};
+use super::{Command, ControlContext, ControlError, Controller, ControllerDiagnostics, Measurement, Requirements, Tick};
 use crate::error::ParamError;
 use clarabel::solver::SolverStatus;
 
