@@ -220,15 +220,22 @@ impl Chain {
         self.m.len()
     }
 
-    /// First-order system matrix of the linearised chain, state (phi_0..phi_N, w_0..w_N),
-    /// with both ends slipping and the slip-law slopes `slope_top`, `slope_bit`
+    /// First-order system matrix of the linearised chain in twist coordinates, state
+    /// (e_0..e_{N-1}, w_0..w_N) with the element twists e_j = phi_j - phi_{j+1} (the absolute
+    /// angle, a rigid-body coordinate, is left out so that no double zero eigenvalue is
+    /// formed), with both ends slipping and the slip-law slopes `slope_top`, `slope_bit`
     /// (df/d|w|, N·m·s/rad) acting as extra damping at node 0 and node N.
     pub fn linear_matrix(&self, slope_top: f64, slope_bit: f64) -> DMatrix<f64> {
         let n = self.nodes();
+        let ne = n - 1;
         let last = n - 1;
-        let mut a = DMatrix::zeros(2 * n, 2 * n);
+        let mut a = DMatrix::zeros(ne + n, ne + n);
+        for j in 0..ne {
+            a[(j, ne + j)] = 1.0;
+            a[(j, ne + j + 1)] = -1.0;
+        }
         for i in 0..n {
-            a[(i, n + i)] = 1.0;
+            let mi = self.m[i];
             let mut d = self.d[i];
             if i == 0 {
                 d += slope_top;
@@ -236,19 +243,20 @@ impl Chain {
             if i == last {
                 d += slope_bit;
             }
-            let mi = self.m[i];
-            let mut diag_k = 0.0;
-            let mut diag_c = d;
-            for j in [i.wrapping_sub(1), i + 1] {
-                if j < n {
-                    a[(n + i, j)] += self.k_e / mi;
-                    a[(n + i, n + j)] += self.c_e / mi;
-                    diag_k += self.k_e;
-                    diag_c += self.c_e;
-                }
+            let r = ne + i;
+            a[(r, ne + i)] -= d / mi;
+            if i > 0 {
+                // element i-1 pulls with k_e e_{i-1} + c_e (w_{i-1} - w_i)
+                a[(r, i - 1)] += self.k_e / mi;
+                a[(r, ne + i - 1)] += self.c_e / mi;
+                a[(r, ne + i)] -= self.c_e / mi;
             }
-            a[(n + i, i)] -= diag_k / mi;
-            a[(n + i, n + i)] -= diag_c / mi;
+            if i < last {
+                // element i pulls with -k_e e_i + c_e (w_{i+1} - w_i)
+                a[(r, i)] -= self.k_e / mi;
+                a[(r, ne + i + 1)] += self.c_e / mi;
+                a[(r, ne + i)] -= self.c_e / mi;
+            }
         }
         a
     }
@@ -256,8 +264,8 @@ impl Chain {
     /// Oscillatory modes of the linearised chain (see [`Chain::linear_matrix`]):
     /// (undamped natural frequency |lambda| in rad/s, damping ratio -Re(lambda)/|lambda|),
     /// one per complex-conjugate eigenvalue pair, ascending in frequency. Real eigenvalues
-    /// (the rigid-body mode: the zero angle eigenvalue and the speed mode damped to the
-    /// wellbore, and any overdamped mode) are left out.
+    /// (the rigid-body speed mode, zero or damped to the wellbore, and any overdamped mode)
+    /// are left out.
     pub fn linear_modes(&self, slope_top: f64, slope_bit: f64) -> Vec<(f64, f64)> {
         let a = self.linear_matrix(slope_top, slope_bit);
         let ev = a.complex_eigenvalues();

@@ -1,0 +1,76 @@
+//! Natural frequencies and damping ratios of the linearised plant (`stickslip modes`).
+//!
+//! Both ends are free to rotate: the top drive is a torque source (no speed loop), the
+//! bit slips, and each end's dry friction enters through the slope df/d|w| of its slip
+//! law at the operating point (0 for Coulomb laws), which adds to the end's viscous
+//! damping (the d_r, d_b of (16)). The first-order system of the chain
+//! ([`Chain::linear_matrix`], state: element twists and node speeds) is solved for its
+//! eigenvalues lambda; each complex pair gives one mode with natural frequency
+//! |lambda|/(2 pi) Hz and damping ratio -Re(lambda)/|lambda| (negative: the mode grows,
+//! as with velocity-weakening friction). Real eigenvalues are left out: the rigid-body
+//! mode (zero, or damped to the wellbore) and any overdamped mode.
+
+use serde::Serialize;
+
+use crate::plant::string::{Chain, StringParams};
+use crate::plant::PlantParams;
+
+/// One torsional mode.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ModeInfo {
+    /// Undamped natural frequency |lambda|/(2 pi), Hz.
+    pub frequency_hz: f64,
+    /// Damping ratio -Re(lambda)/|lambda| (dimensionless; < 0 for a growing mode).
+    pub damping_ratio: f64,
+}
+
+/// Slopes of the slip laws at the operating point, df/d|w| in N·m·s/rad
+/// ([`crate::plant::Friction::slip_slope`]); 0 for Coulomb laws.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FrictionSlopes {
+    /// Slope at the top drive (node 0), N·m·s/rad.
+    pub top: f64,
+    /// Slope at the bit (node N), N·m·s/rad.
+    pub bit: f64,
+}
+
+/// Modes of a chain, ascending in frequency, rigid mode left out.
+pub fn chain_modes(chain: &Chain, slopes: FrictionSlopes) -> Vec<ModeInfo> {
+    chain
+        .linear_modes(slopes.top, slopes.bit)
+        .into_iter()
+        .map(|(w, z)| ModeInfo { frequency_hz: w / (2.0 * std::f64::consts::PI), damping_ratio: z })
+        .collect()
+}
+
+/// Modes of the two-inertia model (4): one torsional mode.
+pub fn two_inertia_modes(p: &PlantParams, slopes: FrictionSlopes) -> Vec<ModeInfo> {
+    chain_modes(&Chain::two_inertia(p), slopes)
+}
+
+/// Modes of the n-element string (N of them when all are underdamped).
+pub fn string_modes(s: &StringParams, slopes: FrictionSlopes) -> Vec<ModeInfo> {
+    chain_modes(&s.chain(), slopes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn two_inertia_mode_is_the_free_free_frequency() {
+        let p = PlantParams::laboratory();
+        let m = two_inertia_modes(&p, FrictionSlopes::default());
+        assert_eq!(m.len(), 1);
+        // With damping, |lambda| of the torsional pair is still close to sqrt(k(J_r+J_b)/(J_r J_b)).
+        let undamped = PlantParams { c: 0.0, c_r: 0.0, c_b: 0.0, ..p };
+        let mu = two_inertia_modes(&undamped, FrictionSlopes::default());
+        let f = undamped.torsional_frequency() / (2.0 * std::f64::consts::PI);
+        assert!((mu[0].frequency_hz - f).abs() < 1e-10 * f);
+        assert!(mu[0].damping_ratio.abs() < 1e-10);
+        assert!(m[0].damping_ratio > 0.0);
+        // A negative slope beyond c_b makes the mode grow.
+        let grow = two_inertia_modes(&p, FrictionSlopes { top: 0.0, bit: -0.5 });
+        assert!(grow[0].damping_ratio < 0.0, "{grow:?}");
+    }
+}
