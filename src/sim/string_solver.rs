@@ -84,6 +84,12 @@ struct Point {
     modes: Modes,
 }
 
+impl Default for Point {
+    fn default() -> Self {
+        Point { t: 0.0, phi: Vec::new(), w: Vec::new(), e: [0.0; 3], modes: Modes { r: Mode::Stuck, b: Mode::Stuck } }
+    }
+}
+
 /// One Taylor step: coefficients scaled to θ ∈ [0, 1].
 #[derive(Debug, Clone)]
 struct Step {
@@ -121,6 +127,7 @@ struct Extrema {
 #[derive(Debug, Clone)]
 pub struct ChainSolver {
     chain: Chain,
+    inv_m: Vec<f64>,
     n: usize,
     norm: f64,
     h_max: f64,
@@ -141,8 +148,8 @@ pub struct ChainSolver {
     aux_bit: Vec<f64>,
     f_top: Vec<f64>,
     f_bit: Vec<f64>,
-    /// Bernstein conversion table: ratio[j][k] = C(j,k)/C(K,k) for the current K is built on demand.
-    bern: Vec<Vec<Vec<f64>>>,
+    /// Bernstein conversion tables, shared by all solvers.
+    bern: &'static [Vec<Vec<f64>>],
     /// Largest number of mode switches allowed between two reached stops.
     pub max_switches: usize,
 }
@@ -165,8 +172,9 @@ impl ChainSolver {
         let input = HeldInput { t_m: 0.0, rotary: Friction::none(), bit: Friction::none() };
         let modes = Modes { r: Mode::Stuck, b: Mode::Stuck };
         let cur = Point { t: 0.0, phi: vec![0.0; n], w: vec![0.0; n], e: [0.0; 3], modes };
-        let bern = (0..=K_MAX).map(bernstein_table).collect();
+        let bern = bernstein_tables();
         ChainSolver {
+            inv_m: chain.m.iter().map(|m| 1.0 / m).collect(),
             chain,
             n,
             norm,
@@ -279,10 +287,7 @@ impl ChainSolver {
                 if k == 0 {
                     aux[0] = (-gamma * s * w[0]).exp();
                 } else {
-                    let mut acc = 0.0;
-                    for j in 1..=k {
-                        acc += j as f64 * w[j] * aux[k - j];
-                    }
+                    let acc: f64 = (1..=k).map(|j| j as f64 * w[j] * aux[k - j]).sum();
                     aux[k] = -gamma * s * acc / k as f64;
                 }
                 s * (if k == 0 { f.t_c } else { 0.0 } + dt * aux[k])
@@ -293,11 +298,8 @@ impl ChainSolver {
                 if k == 0 {
                     aux[0] = 1.0 / d0;
                 } else {
-                    let mut acc = 0.0;
-                    for j in 1..=k {
-                        acc += gamma * s * w[j] * aux[k - j];
-                    }
-                    aux[k] = -acc / d0;
+                    let acc: f64 = (1..=k).map(|j| w[j] * aux[k - j]).sum();
+                    aux[k] = -gamma * s * acc / d0;
                 }
                 s * (if k == 0 { f.t_c } else { 0.0 } + dt * aux[k])
             }
@@ -362,21 +364,36 @@ impl ChainSolver {
             let cur = &cur[base..];
             let (phi, w) = cur.split_at(n);
             let (nphi, nw) = next[..n2].split_at_mut(n);
-            for i in 0..n {
-                nphi[i] = w[i] * inv;
+            for (a, b) in nphi.iter_mut().zip(w) {
+                *a = b * inv;
             }
-            for i in 0..n {
-                let mut acc = -ch.d[i] * w[i];
-                if i > 0 {
-                    acc += ke * (phi[i - 1] - phi[i]) + ce * (w[i - 1] - w[i]);
+            let im = &self.inv_m;
+            let d = &ch.d;
+            // End nodes.
+            nw[0] = (ke * (phi[1] - phi[0]) + ce * (w[1] - w[0]) - d[0] * w[0]) * inv * im[0];
+            nw[last] =
+                (ke * (phi[last - 1] - phi[last]) + ce * (w[last - 1] - w[last]) - d[last] * w[last]) * inv * im[last];
+            // Interior nodes (banded: three neighbours), no branches.
+            if last > 1 {
+                let it = nw[1..last]
+                    .iter_mut()
+                    .zip(phi.windows(3))
+                    .zip(w.windows(3))
+                    .zip(im[1..last].iter().zip(&d[1..last]));
+                if ce == 0.0 {
+                    for (((out, p3), w3), (imi, di)) in it {
+                        *out = (ke * ((p3[0] - p3[1]) + (p3[2] - p3[1])) - di * w3[1]) * (inv * imi);
+                    }
+                } else {
+                    for (((out, p3), w3), (imi, di)) in it {
+                        *out = (ke * ((p3[0] - p3[1]) + (p3[2] - p3[1])) + ce * ((w3[0] - w3[1]) + (w3[2] - w3[1]))
+                            - di * w3[1])
+                            * (inv * imi);
+                    }
                 }
-                if i < last {
-                    acc += ke * (phi[i + 1] - phi[i]) + ce * (w[i + 1] - w[i]);
-                }
-                nw[i] = acc * inv / ch.m[i];
             }
-            nw[0] += ((if o == 0 { self.input.t_m } else { 0.0 }) - ft) * inv / ch.m[0];
-            nw[last] -= fb * inv / ch.m[last];
+            nw[0] += ((if o == 0 { self.input.t_m } else { 0.0 }) - ft) * inv * im[0];
+            nw[last] -= fb * inv * im[last];
             if modes.r == Mode::Stuck {
                 nw[0] = 0.0;
             }
@@ -420,34 +437,40 @@ impl ChainSolver {
         // Energy polynomials.
         let coef = |node: usize, o: usize| c[o * n2 + n + node];
         let mut visc = vec![0.0; 2 * k + 2];
-        let mut sq = vec![0.0; 2 * k + 1];
-        let mut add_square = |get: &dyn Fn(usize) -> f64, weight: f64, visc: &mut Vec<f64>| {
-            if weight == 0.0 {
-                return;
-            }
-            let v: Vec<f64> = (0..=k).map(get).collect();
-            if v.iter().all(|&x| x == 0.0) {
-                return;
-            }
-            sq.iter_mut().for_each(|x| *x = 0.0);
-            for a in 0..=k {
-                if v[a] == 0.0 {
+        let mut v = vec![0.0; k + 1];
+        // ∫_0^θ weight·p(θ')² h dθ' for a speed (or speed-difference) polynomial p.
+        let add_square = |v: &[f64], weight: f64, visc: &mut [f64]| {
+            let top = match v.iter().rposition(|&x| x != 0.0) {
+                Some(t) => t,
+                None => return,
+            };
+            let wh = weight * h;
+            for a in 0..=top {
+                let va = v[a];
+                if va == 0.0 {
                     continue;
                 }
-                for b in 0..=k {
-                    sq[a + b] += v[a] * v[b];
+                visc[2 * a + 1] += wh * va * va / (2 * a + 1) as f64;
+                let two = 2.0 * wh * va;
+                for b in a + 1..=top {
+                    visc[a + b + 1] += two * v[b] / (a + b + 1) as f64;
                 }
-            }
-            for m in 0..=2 * k {
-                visc[m + 1] += weight * h * sq[m] / (m + 1) as f64;
             }
         };
         for i in 0..n {
-            add_square(&|o| coef(i, o), ch.d[i], &mut visc);
+            if ch.d[i] != 0.0 {
+                for (o, x) in v.iter_mut().enumerate() {
+                    *x = coef(i, o);
+                }
+                add_square(&v, ch.d[i], &mut visc);
+            }
         }
         if ce != 0.0 {
             for i in 0..last {
-                add_square(&|o| coef(i, o) - coef(i + 1, o), ce, &mut visc);
+                for (o, x) in v.iter_mut().enumerate() {
+                    *x = coef(i, o) - coef(i + 1, o);
+                }
+                add_square(&v, ce, &mut visc);
             }
         }
         let mut fric = Vec::new();
@@ -577,16 +600,19 @@ impl ChainSolver {
             p.phi.copy_from_slice(&s.c[..n]);
             p.w.copy_from_slice(&s.c[n..n2]);
         } else {
-            let mut y = vec![0.0; n2];
-            y.copy_from_slice(&s.c[s.k * n2..(s.k + 1) * n2]);
+            let top = &s.c[s.k * n2..(s.k + 1) * n2];
+            p.phi.copy_from_slice(&top[..n]);
+            p.w.copy_from_slice(&top[n..]);
             for o in (0..s.k).rev() {
                 let row = &s.c[o * n2..(o + 1) * n2];
-                for (yj, cj) in y.iter_mut().zip(row) {
-                    *yj = *yj * th + cj;
+                if th == 1.0 {
+                    p.phi.iter_mut().zip(&row[..n]).for_each(|(y, c)| *y += c);
+                    p.w.iter_mut().zip(&row[n..]).for_each(|(y, c)| *y += c);
+                } else {
+                    p.phi.iter_mut().zip(&row[..n]).for_each(|(y, c)| *y = *y * th + c);
+                    p.w.iter_mut().zip(&row[n..]).for_each(|(y, c)| *y = *y * th + c);
                 }
             }
-            p.phi.copy_from_slice(&y[..n]);
-            p.w.copy_from_slice(&y[n..]);
         }
         let horner = |v: &[f64]| v.iter().rev().fold(0.0, |acc, c| acc * th + c);
         let dphi0 = p.phi[0] - s.phi0_top;
@@ -594,7 +620,6 @@ impl ChainSolver {
         p.e[0] = s.e0[0] + self.input.t_m * dphi0;
         p.e[1] = s.e0[1] + horner(&s.visc);
         p.e[2] = s.e0[2] + s.f_const.0 * dphi0 + s.f_const.1 * dphin + horner(&s.fric);
-        p.modes = self.cur.modes;
     }
 
     fn eval(&self, s: &Step, th: f64) -> Point {
@@ -694,6 +719,12 @@ impl ChainSolver {
     }
 }
 
+/// The Bernstein conversion tables for degrees 0..=K_MAX, built once.
+fn bernstein_tables() -> &'static [Vec<Vec<f64>>] {
+    static TABLES: std::sync::OnceLock<Vec<Vec<Vec<f64>>>> = std::sync::OnceLock::new();
+    TABLES.get_or_init(|| (0..=K_MAX).map(bernstein_table).collect())
+}
+
 /// Bernstein conversion table for degree k: t[j][i] = C(j,i)/C(k,i).
 fn bernstein_table(k: usize) -> Vec<Vec<f64>> {
     let binom = |a: usize, b: usize| -> f64 {
@@ -773,9 +804,27 @@ fn first_reach(bc: &[f64], a: f64, b: f64, q: &[f64], depth: usize) -> Option<f6
     if bc[0] >= 0.0 {
         return Some(a);
     }
+    let changes = bc.windows(2).filter(|w| (w[0] < 0.0) != (w[1] < 0.0)).count();
     let m = 0.5 * (a + b);
-    if depth >= 60 || m <= a || m >= b {
-        return if horner(q, b) >= 0.0 { Some(b) } else { None };
+    if changes == 1 || depth >= 60 || m <= a || m >= b {
+        // One sign change of the Bernstein coefficients: exactly one root on [a, b]
+        // (q(a) < 0 <= q(b)); bisection on q itself.
+        if horner(q, b) < 0.0 {
+            return None;
+        }
+        let (mut lo, mut hi) = (a, b);
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            if mid <= lo || mid >= hi {
+                break;
+            }
+            if horner(q, mid) >= 0.0 {
+                hi = mid
+            } else {
+                lo = mid
+            }
+        }
+        return Some(hi);
     }
     let (l, r) = split_half(bc);
     first_reach(&l, a, m, q, depth + 1).or_else(|| first_reach(&r, m, b, q, depth + 1))
@@ -919,8 +968,10 @@ impl PlantSolver for ChainSolver {
                 self.step = Some(s);
                 return Ok(self.finish(p, Stop::Reached));
             }
-            // Continue from the end of the step.
-            self.cur = self.eval(&s, 1.0);
+            // Continue from the end of the step (modes unchanged).
+            let mut p = std::mem::take(&mut self.cur);
+            self.eval_into(&s, 1.0, &mut p);
+            self.cur = p;
             if !self.cur.phi.iter().chain(&self.cur.w).all(|v| v.is_finite()) {
                 return Err(SimError::NonFinite { t: t1, state: self.state4() });
             }
