@@ -139,16 +139,53 @@ fn field_string_sticks_and_closes_the_energy_balance() {
     }
 }
 
-/// The timing case (exponential law, no distributed damping, N = 60, 300 s): prints the
-/// wall time; the criterion bench `benches/string.rs` measures it properly.
+/// CPU time of this thread (user + system), s, from /proc (Linux; 0 elsewhere). Used to
+/// print timings that machine load does not inflate; nothing is asserted on them.
+fn thread_cpu_seconds() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/thread-self/stat") else { return 0.0 };
+    let after = stat.rsplit(')').next().unwrap_or("");
+    let f: Vec<&str> = after.split_whitespace().collect();
+    let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (ticks(11) + ticks(12)) / 100.0
+}
+
+/// The timing case (exponential law, no distributed damping, N = 60, 300 s) and the
+/// Fig. 3 u = 7.4 run with both solvers: prints CPU times per run (the criterion bench
+/// `benches/string.rs` measures wall time). No timed assertion.
 #[test]
 fn timing_case_runs() {
     let spec = field_string_spec("exponential", u_hold(), &[]);
-    let mut solver = ChainSolver::for_string(&string_of(&spec, 60, 0.0));
-    let t0 = std::time::Instant::now();
-    let out = run_solver(&mut solver, &spec);
-    eprintln!("timing case: {:.4} s wall, {:?}", t0.elapsed().as_secs_f64(), out.stats);
+    let sp = string_of(&spec, 60, 0.0);
+    let reps = 5;
+    let c0 = thread_cpu_seconds();
+    let mut out = None;
+    for _ in 0..reps {
+        let mut solver = ChainSolver::for_string(&sp);
+        out = Some(run_solver(&mut solver, &spec));
+    }
+    let out = out.unwrap();
+    eprintln!("string N=60 300 s: {:.4} s CPU per run, {:?}", (thread_cpu_seconds() - c0) / reps as f64, out.stats);
     assert!(metrics_of(&out, &spec).bit_sticks);
+
+    let fig3 = scenario("paper-fig3-u7.4", &["sim.duration=100", "sim.window=[50,100]"]);
+    let reps = 300;
+    let c0 = thread_cpu_seconds();
+    for _ in 0..reps {
+        let settings = Settings { rtol: fig3.sim.rtol, atol: fig3.sim.atol, ..Settings::default() };
+        run_solver(&mut EventSolver::new(fig3.plant, settings), &fig3);
+    }
+    let c1 = thread_cpu_seconds();
+    for _ in 0..reps {
+        run_solver(&mut ChainSolver::two_inertia(&fig3.plant), &fig3);
+    }
+    let c2 = thread_cpu_seconds();
+    let (a, b) = ((c1 - c0) / reps as f64, (c2 - c1) / reps as f64);
+    eprintln!(
+        "fig3 u7.4 100 s: EventSolver {:.3} ms, ChainSolver {:.3} ms CPU per run (ratio {:.2})",
+        a * 1e3,
+        b * 1e3,
+        a / b
+    );
 }
 
 #[test]

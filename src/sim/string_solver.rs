@@ -173,6 +173,11 @@ impl ChainSolver {
         let modes = Modes { r: Mode::Stuck, b: Mode::Stuck };
         let cur = Point { t: 0.0, phi: vec![0.0; n], w: vec![0.0; n], e: [0.0; 3], modes };
         let bern = bernstein_tables();
+        // Small chains (the two-inertia model): shorter steps of lower degree are cheaper
+        // to evaluate at the many samples inside one step.
+        if n <= 8 {
+            lo = lo.min(2.0);
+        }
         ChainSolver {
             inv_m: chain.m.iter().map(|m| 1.0 / m).collect(),
             chain,
@@ -287,7 +292,7 @@ impl ChainSolver {
                 if k == 0 {
                     aux[0] = (-gamma * s * w[0]).exp();
                 } else {
-                    let acc: f64 = (1..=k).map(|j| j as f64 * w[j] * aux[k - j]).sum();
+                    let acc = conv(&w[1..=k], &aux[..k], true);
                     aux[k] = -gamma * s * acc / k as f64;
                 }
                 s * (if k == 0 { f.t_c } else { 0.0 } + dt * aux[k])
@@ -298,7 +303,7 @@ impl ChainSolver {
                 if k == 0 {
                     aux[0] = 1.0 / d0;
                 } else {
-                    let acc: f64 = (1..=k).map(|j| w[j] * aux[k - j]).sum();
+                    let acc = conv(&w[1..=k], &aux[..k], false);
                     aux[k] = -gamma * s * acc / d0;
                 }
                 s * (if k == 0 { f.t_c } else { 0.0 } + dt * aux[k])
@@ -320,9 +325,14 @@ impl ChainSolver {
         let nl_top = modes.r != Mode::Stuck && Self::is_decaying(&self.input.rotary);
         let nl_bit = modes.b != Mode::Stuck && Self::is_decaying(&self.input.bit);
         let mut h = self.h_max.min(limit);
+        // Smallest degree meeting the truncation bound at rho = norm·h (incremental form of
+        // tail_bound: t = rho^{k+1}/(k+1)!).
+        let rho = self.norm * h;
         let mut k = 1;
-        while k < K_MAX && tail_bound(self.norm * h, k) > TOL {
+        let mut t = rho * rho / 2.0;
+        while k < K_MAX && t / (1.0 - (rho / (k + 2) as f64).min(0.999_999)) > TOL {
             k += 1;
+            t *= rho / (k + 1) as f64;
         }
         if nl_top || nl_bit {
             k = k.max(K_MIN_NONLINEAR);
@@ -375,20 +385,20 @@ impl ChainSolver {
                 (ke * (phi[last - 1] - phi[last]) + ce * (w[last - 1] - w[last]) - d[last] * w[last]) * inv * im[last];
             // Interior nodes (banded: three neighbours), no branches.
             if last > 1 {
-                let it = nw[1..last]
-                    .iter_mut()
-                    .zip(phi.windows(3))
-                    .zip(w.windows(3))
-                    .zip(im[1..last].iter().zip(&d[1..last]));
+                let len = last - 1;
+                let (pm, pc, pp) = (&phi[..len], &phi[1..=len], &phi[2..len + 2]);
+                let (wm, wc, wp) = (&w[..len], &w[1..=len], &w[2..len + 2]);
+                let (imv, dv) = (&im[1..=len], &d[1..=len]);
+                let out = &mut nw[1..=len];
                 if ce == 0.0 {
-                    for (((out, p3), w3), (imi, di)) in it {
-                        *out = (ke * ((p3[0] - p3[1]) + (p3[2] - p3[1])) - di * w3[1]) * (inv * imi);
+                    for i in 0..len {
+                        out[i] = (ke * ((pm[i] - pc[i]) + (pp[i] - pc[i])) - dv[i] * wc[i]) * (inv * imv[i]);
                     }
                 } else {
-                    for (((out, p3), w3), (imi, di)) in it {
-                        *out = (ke * ((p3[0] - p3[1]) + (p3[2] - p3[1])) + ce * ((w3[0] - w3[1]) + (w3[2] - w3[1]))
-                            - di * w3[1])
-                            * (inv * imi);
+                    for i in 0..len {
+                        out[i] = (ke * ((pm[i] - pc[i]) + (pp[i] - pc[i])) + ce * ((wm[i] - wc[i]) + (wp[i] - wc[i]))
+                            - dv[i] * wc[i])
+                            * (inv * imv[i]);
                     }
                 }
             }
@@ -429,7 +439,8 @@ impl ChainSolver {
             self.f_bit[o] *= p;
             p *= h;
         }
-        if !c.iter().all(|v| v.is_finite()) {
+        // A non-finite value anywhere propagates into the highest order.
+        if !c[k * n2..].iter().chain(&c[..n2]).all(|v| v.is_finite()) {
             return Err(SimError::NonFinite { t: self.cur.t, state: self.state4() });
         }
         self.steps += 1;
@@ -445,15 +456,16 @@ impl ChainSolver {
                 None => return,
             };
             let wh = weight * h;
+            let r = recip();
             for a in 0..=top {
                 let va = v[a];
                 if va == 0.0 {
                     continue;
                 }
-                visc[2 * a + 1] += wh * va * va / (2 * a + 1) as f64;
+                visc[2 * a + 1] += wh * va * va * r[2 * a + 1];
                 let two = 2.0 * wh * va;
                 for b in a + 1..=top {
-                    visc[a + b + 1] += two * v[b] / (a + b + 1) as f64;
+                    visc[a + b + 1] += two * v[b] * r[a + b + 1];
                 }
             }
         };
@@ -473,6 +485,7 @@ impl ChainSolver {
                 add_square(&v, ce, &mut visc);
             }
         }
+        trim(&mut visc);
         let mut fric = Vec::new();
         if nl_top || nl_bit {
             fric = vec![0.0; 2 * k + 2];
@@ -481,13 +494,16 @@ impl ChainSolver {
                 if !on {
                     continue;
                 }
+                let r = recip();
                 for a in 0..=k {
+                    let hf = h * f[a];
                     for b in 0..=k {
-                        fric[a + b + 1] += h * f[a] * coef(node, b) / (a + b + 1) as f64;
+                        fric[a + b + 1] += hf * coef(node, b) * r[a + b + 1];
                     }
                 }
             }
         }
+        trim(&mut fric);
         let f_const = (
             if nl_top || modes.r == Mode::Stuck { 0.0 } else { self.f_top[0] },
             if nl_bit || modes.b == Mode::Stuck { 0.0 } else { self.f_bit[0] },
@@ -719,6 +735,12 @@ impl ChainSolver {
     }
 }
 
+/// Reciprocals 1/m for m = 0..=2·K_MAX+2 (entry 0 unused).
+fn recip() -> &'static [f64] {
+    static R: std::sync::OnceLock<Vec<f64>> = std::sync::OnceLock::new();
+    R.get_or_init(|| (0..2 * K_MAX + 3).map(|m| if m == 0 { 0.0 } else { 1.0 / m as f64 }).collect())
+}
+
 /// The Bernstein conversion tables for degrees 0..=K_MAX, built once.
 fn bernstein_tables() -> &'static [Vec<Vec<f64>>] {
     static TABLES: std::sync::OnceLock<Vec<Vec<Vec<f64>>>> = std::sync::OnceLock::new();
@@ -756,6 +778,27 @@ fn split_half(b: &[f64]) -> (Vec<f64>, Vec<f64>) {
         }
     }
     (left, right)
+}
+
+/// Drops trailing coefficients below 1e-18 of the largest (no effect on the value at |θ| <= 1
+/// beyond round-off), so that evaluations at samples cost less.
+fn trim(v: &mut Vec<f64>) {
+    let big = v.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+    while v.len() > 1 && v.last().is_some_and(|x| x.abs() <= 1e-18 * big) {
+        v.pop();
+    }
+}
+
+/// Σ_{j=1}^{k} (j·)w_j·a_{k-j} with w = (w_1..w_k), a = (a_0..a_{k-1}), four partial sums.
+#[inline]
+fn conv(w: &[f64], a: &[f64], weighted: bool) -> f64 {
+    let k = w.len();
+    let mut acc = [0.0; 4];
+    for j in 0..k {
+        let f = if weighted { (j + 1) as f64 } else { 1.0 };
+        acc[j % 4] += f * w[j] * a[k - 1 - j];
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
 
 fn horner(p: &[f64], x: f64) -> f64 {
@@ -962,9 +1005,19 @@ impl PlantSolver for ChainSolver {
             }
             if t_stop <= t1 {
                 let th = if t_stop == t1 { 1.0 } else { (t_stop - s.t0) / s.h };
+                self.switches_since_reached = 0;
+                if self.ext.max.is_none() && self.ext.min.is_none() {
+                    // No extremum to report: evaluate in place.
+                    let mut p = std::mem::take(&mut self.cur);
+                    self.eval_into(&s, th, &mut p);
+                    p.t = t_stop;
+                    self.ext.w_start = p.w[self.n - 1];
+                    self.cur = p;
+                    self.step = Some(s);
+                    return Ok(Stop::Reached);
+                }
                 let mut p = self.eval(&s, th);
                 p.t = t_stop;
-                self.switches_since_reached = 0;
                 self.step = Some(s);
                 return Ok(self.finish(p, Stop::Reached));
             }
