@@ -18,10 +18,13 @@
 //! Linear part (every mode with Coulomb laws, hence all of the paper's Coulomb cases):
 //! in the energy norm ||A|| <= a = [`Chain::norm_bound`], so the remainder of the degree-K
 //! series over a step h obeys ||R_K|| <= rho^{K+1}/(K+1)! / (1 - rho/(K+2)) (||x_0|| + h||b||)
-//! with rho = a·h. The solver takes h <= rho_max/a and the smallest K <= 40 with that bound
-//! <= 2^-53: the propagation is exact to rounding (relative ~1e-16 per step, about e^rho·eps
-//! after cancellation in the sum, rho <= 5.9). Decaying laws: the friction series is
-//! checked with the standard Jorba-Zou estimate |F_K| h^K <= 1e-16·max(T_s, 1 N·m) on
+//! with rho = a·h. The solver takes h <= rho_max/a (rho_max = 6.56, the largest rho for which
+//! the bound at K = 40 is <= 1.1e-16; 2.0 for chains of at most 8 nodes, whose many samples
+//! per step are cheaper to evaluate on a lower degree) and the smallest K <= 40 meeting the
+//! bound: the propagation is exact to rounding. The largest Taylor term is at most
+//! max_k rho^k/k! <= 80 times ||x||, so rounding in the sum costs at most ~1e-14 relative per
+//! step (far less for the slow modes that carry the energy). Decaying laws: the friction
+//! series is checked with the standard Jorba-Zou estimate |F_K| h^K <= 1e-16·max(T_s, 1 N·m) on
 //! its last two coefficients (the step is shortened until it holds), an asymptotic, not a
 //! rigorous, bound of the truncation error of the friction input.
 //!
@@ -42,6 +45,9 @@
 //! Energies: E_in = ∫T_m w_0 dt = T_m·Δphi_0 and (Coulomb) ∫T_f w dt = T_f·Δphi are exact;
 //! the viscous dissipation ∫Σ d_i w_i² + c_e Σ(w_i - w_{i+1})² dt and the decaying-law
 //! friction work are integrated exactly on the step polynomials (products of the series).
+
+// Index loops over parallel coefficient arrays read better than zipped iterators here.
+#![allow(clippy::needless_range_loop)]
 
 use std::collections::VecDeque;
 
