@@ -7,8 +7,11 @@
 //! ([`Chain::linear_matrix`], state: element twists and node speeds) is solved for its
 //! eigenvalues lambda; each complex pair gives one mode with natural frequency
 //! |lambda|/(2 pi) Hz and damping ratio -Re(lambda)/|lambda| (negative: the mode grows,
-//! as with velocity-weakening friction). Real eigenvalues are left out: the rigid-body
-//! mode (zero, or damped to the wellbore) and any overdamped mode.
+//! as with velocity-weakening friction). The real eigenvalue of smallest magnitude is the
+//! rigid-body mode (zero, or damped to the wellbore) and is left out (unless it grows); any other real
+//! eigenvalue (an overdamped mode, or one that friction makes grow without oscillating) is
+//! reported with frequency |lambda|/(2 pi) and damping ratio +1 (decaying) or -1 (growing),
+//! as MATLAB's `damp` does, so that an unstable linearisation is never hidden.
 
 use serde::Serialize;
 
@@ -69,8 +72,19 @@ mod tests {
         assert!((mu[0].frequency_hz - f).abs() < 1e-10 * f);
         assert!(mu[0].damping_ratio.abs() < 1e-10);
         assert!(m[0].damping_ratio > 0.0);
-        // A negative slope beyond c_b makes the mode grow.
-        let grow = two_inertia_modes(&p, FrictionSlopes { top: 0.0, bit: -0.5 });
-        assert!(grow[0].damping_ratio < 0.0, "{grow:?}");
+        // A slope beyond c_b (lab: c_b = 0.03) makes a mode grow.
+        for slope in [-0.05, -0.5] {
+            let grow = two_inertia_modes(&p, FrictionSlopes { top: 0.0, bit: slope });
+            assert!(grow.iter().any(|m| m.damping_ratio < 0.0), "{slope}: {grow:?}");
+        }
+        // Field set (Remark 2) at its velocity-weakening slope: an oscillating growing mode
+        // (REFERENCES: poles 0.465 ± 0.938i at -593 N·m·s/rad).
+        let f = two_inertia_modes(&PlantParams::field_remark2(), FrictionSlopes { top: 0.0, bit: -593.0 });
+        let w = (0.465f64.powi(2) + 0.938f64.powi(2)).sqrt();
+        assert!(
+            f.iter().any(|m| (m.frequency_hz * 2.0 * std::f64::consts::PI - w).abs() < 0.01 * w
+                && (m.damping_ratio + 0.465 / w).abs() < 0.01),
+            "{f:?}"
+        );
     }
 }

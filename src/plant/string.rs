@@ -261,23 +261,36 @@ impl Chain {
         a
     }
 
-    /// Oscillatory modes of the linearised chain (see [`Chain::linear_matrix`]):
-    /// (undamped natural frequency |lambda| in rad/s, damping ratio -Re(lambda)/|lambda|),
-    /// one per complex-conjugate eigenvalue pair, ascending in frequency. Real eigenvalues
-    /// (the rigid-body speed mode, zero or damped to the wellbore, and any overdamped mode)
-    /// are left out.
+    /// Modes of the linearised chain (see [`Chain::linear_matrix`]): (undamped natural
+    /// frequency |lambda| in rad/s, damping ratio -Re(lambda)/|lambda|), one per
+    /// complex-conjugate eigenvalue pair, ascending in frequency. Of the real eigenvalues,
+    /// the one of smallest magnitude is the rigid-body speed mode (zero, or damped to the
+    /// wellbore) and is left out unless it grows; any other real eigenvalue (an overdamped mode, or a mode
+    /// that velocity-weakening friction makes grow without oscillating) is reported as
+    /// (|lambda|, -sign(lambda)), i.e. damping ratio +1 (decaying) or -1 (growing), as
+    /// MATLAB's `damp` does.
     pub fn linear_modes(&self, slope_top: f64, slope_bit: f64) -> Vec<(f64, f64)> {
         let a = self.linear_matrix(slope_top, slope_bit);
         let ev = a.complex_eigenvalues();
         let scale = ev.iter().map(|z| z.norm()).fold(0.0, f64::max).max(1e-300);
+        let tol = 1e-9 * scale;
         let mut out: Vec<(f64, f64)> = ev
             .iter()
-            .filter(|z| z.im > 1e-9 * scale)
+            .filter(|z| z.im > tol)
             .map(|z| {
                 let r = z.norm();
                 (r, -z.re / r)
             })
             .collect();
+        let mut reals: Vec<f64> = ev.iter().filter(|z| z.im.abs() <= tol).map(|z| z.re).collect();
+        reals.sort_by(|x, y| x.abs().total_cmp(&y.abs()));
+        // The rigid-body mode never grows: a positive real eigenvalue is always reported.
+        let skip = usize::from(reals.first().is_some_and(|&re| re <= tol));
+        for &re in reals.iter().skip(skip) {
+            if re != 0.0 {
+                out.push((re.abs(), -re.signum()));
+            }
+        }
         out.sort_by(|x, y| x.0.total_cmp(&y.0));
         out
     }
