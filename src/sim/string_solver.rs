@@ -545,7 +545,8 @@ impl ChainSolver {
         let k = s.k;
         let ch = &self.chain;
         let mut best: Option<(f64, GuardKind)> = None;
-        let mut g = vec![0.0; k + 1];
+        let mut gbuf = [0.0; K_MAX + 1];
+        let g = &mut gbuf[..=k];
         for (body, mode, node, fr) in [
             (Body::Rotary, self.cur.modes.r, 0, &self.input.rotary),
             (Body::Bit, self.cur.modes.b, last, &self.input.bit),
@@ -556,7 +557,7 @@ impl ChainSolver {
                     for o in 0..=k {
                         g[o] = -sgn * s.c[o * n2 + n + node];
                     }
-                    if let Some(th) = crossing(&g, EPS_SPEED, &self.bern[k]) {
+                    if let Some(th) = crossing(g, EPS_SPEED, &self.bern[k]) {
                         if best.is_none_or(|(b, _)| th < b) {
                             best = Some((th, GuardKind::ZeroSpeed(body)));
                         }
@@ -564,7 +565,8 @@ impl ChainSolver {
                 }
                 Mode::Stuck => {
                     let j = if node == 0 { 1 } else { node - 1 };
-                    let mut te = vec![0.0; k + 1];
+                    let mut tebuf = [0.0; K_MAX + 1];
+                    let te = &mut tebuf[..=k];
                     for o in 0..=k {
                         let b = o * n2;
                         te[o] = ch.k_e * (s.c[b + j] - s.c[b + node]) + ch.c_e * (s.c[b + n + j] - s.c[b + n + node])
@@ -580,7 +582,7 @@ impl ChainSolver {
                             g[o] = sgn * te[o];
                         }
                         g[0] -= fr.t_s;
-                        if let Some(th) = crossing(&g, eps, &self.bern[k]) {
+                        if let Some(th) = crossing(g, eps, &self.bern[k]) {
                             if best.is_none_or(|(b, _)| th < b) {
                                 best = Some((th, GuardKind::Release(body, dir)));
                             }
@@ -600,7 +602,7 @@ impl ChainSolver {
             return out; // |d(0)| > Σ_{k>=1}|d_k|: one sign on [0, 1]
         }
         let b = to_bernstein(d, &self.bern[d.len() - 1]);
-        isolate_roots(&b, 0.0, 1.0, d, &mut out, 0);
+        isolate_roots(&b[..d.len()], 0.0, 1.0, d, &mut out, 0);
         out.retain(|&th| th > 0.0 && th < upto);
         out.sort_by(f64::total_cmp);
         out.dedup();
@@ -765,17 +767,26 @@ fn bernstein_table(k: usize) -> Vec<Vec<f64>> {
     (0..=k).map(|j| (0..=j).map(|i| binom(j, i) / binom(k, i)).collect()).collect()
 }
 
-/// Bernstein coefficients on [0, 1] of a power-basis polynomial.
-fn to_bernstein(p: &[f64], table: &[Vec<f64>]) -> Vec<f64> {
-    (0..p.len()).map(|j| (0..=j).map(|i| table[j][i] * p[i]).sum()).collect()
+/// Bernstein coefficients on [0, 1] of a power-basis polynomial (first `p.len()` entries).
+fn to_bernstein(p: &[f64], table: &[Vec<f64>]) -> Buf {
+    let mut out = [0.0; K_MAX + 1];
+    for (j, o) in out.iter_mut().enumerate().take(p.len()) {
+        let row = &table[j];
+        *o = row.iter().zip(p).map(|(t, c)| t * c).sum();
+    }
+    out
 }
 
-/// De Casteljau split at 1/2: (left, right) Bernstein coefficients.
-fn split_half(b: &[f64]) -> (Vec<f64>, Vec<f64>) {
+/// Fixed-capacity coefficient buffer (degree <= K_MAX).
+type Buf = [f64; K_MAX + 1];
+
+/// De Casteljau split at 1/2: (left, right) Bernstein coefficients (first `b.len()` entries).
+fn split_half(b: &[f64]) -> (Buf, Buf) {
     let n = b.len();
-    let mut work = b.to_vec();
-    let mut left = vec![0.0; n];
-    let mut right = vec![0.0; n];
+    let mut work = [0.0; K_MAX + 1];
+    work[..n].copy_from_slice(b);
+    let mut left = [0.0; K_MAX + 1];
+    let mut right = [0.0; K_MAX + 1];
     for r in 0..n {
         left[r] = work[0];
         right[n - 1 - r] = work[n - 1 - r];
@@ -822,10 +833,13 @@ fn crossing(g: &[f64], eps: f64, table: &[Vec<f64>]) -> Option<f64> {
     if g[0] >= eps {
         return Some(0.0);
     }
-    let mut q = g.to_vec();
+    let n = g.len();
+    let mut q = [0.0; K_MAX + 1];
+    q[..n].copy_from_slice(g);
     q[0] -= eps;
-    let b = to_bernstein(&q, table);
-    let reach = first_reach(&b, 0.0, 1.0, &q, 0)?;
+    let q = &q[..n];
+    let b = to_bernstein(q, table);
+    let reach = first_reach(&b[..n], 0.0, 1.0, q, 0)?;
     // Zero crossing of g in [0, reach]: g(lo) <= 0 < g(hi).
     let (mut lo, mut hi) = (0.0_f64, reach);
     if horner(g, lo) > 0.0 {
@@ -876,7 +890,8 @@ fn first_reach(bc: &[f64], a: f64, b: f64, q: &[f64], depth: usize) -> Option<f6
         return Some(hi);
     }
     let (l, r) = split_half(bc);
-    first_reach(&l, a, m, q, depth + 1).or_else(|| first_reach(&r, m, b, q, depth + 1))
+    let n = bc.len();
+    first_reach(&l[..n], a, m, q, depth + 1).or_else(|| first_reach(&r[..n], m, b, q, depth + 1))
 }
 
 /// Roots (sign changes) of polynomial `p` on [a, b], given its Bernstein coefficients there.
@@ -907,8 +922,9 @@ fn isolate_roots(bc: &[f64], a: f64, b: f64, p: &[f64], out: &mut Vec<f64>, dept
     }
     let m = 0.5 * (a + b);
     let (l, r) = split_half(bc);
-    isolate_roots(&l, a, m, p, out, depth + 1);
-    isolate_roots(&r, m, b, p, out, depth + 1);
+    let n = bc.len();
+    isolate_roots(&l[..n], a, m, p, out, depth + 1);
+    isolate_roots(&r[..n], m, b, p, out, depth + 1);
 }
 
 impl PlantSolver for ChainSolver {
