@@ -308,3 +308,13 @@ pub fn simulate(
 ) -> Result<RunOutput, crate::error::SimError> {
     sim::run(&sim_setup(spec), controller, &control_context(spec), opts)
 }
+
+/// [`simulate`] with a given plant solver (e.g. to compare two solvers on one scenario).
+pub fn simulate_with<S: crate::sim::PlantSolver>(
+    solver: &mut S,
+    spec: &ScenarioSpec,
+    controller: &mut dyn Controller,
+    opts: &LoopOptions,
+) -> Result<RunOutput, crate::error::SimError> {
+    sim::run_with(solver, &sim_setup(spec), controller, &control_context(spec), opts)
+}

@@ -9,6 +9,7 @@ pub mod noise;
 pub mod sensors;
 pub mod setup;
 pub mod solver;
+pub mod string_solver;
 pub mod trace;
 
 pub use closed_loop::{run, run_with, Diagnostics, LoopOptions, RunOutput};
