@@ -13,10 +13,10 @@ use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use stickslip::plant::string::StringParams;
-use stickslip::spec::ScenarioSpec;
-use stickslip::sim::Settings;
 use stickslip::sim::string_solver::ChainSolver;
+use stickslip::sim::Settings;
 use stickslip::sim::{EventSolver, LoopOptions};
+use stickslip::spec::ScenarioSpec;
 
 /// The field string case as a scenario (the string data are in [`StringParams::field_5in_3000m`]).
 pub const FIELD_STRING: &str = r#"name = "string-field-3000m"

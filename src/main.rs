@@ -116,6 +116,17 @@ enum Cmd {
         #[arg(long)]
         paper_only: bool,
     },
+    /// Natural frequencies (Hz) and damping ratios of the linearised plant, rigid mode left out.
+    Modes {
+        /// Scenario file (two-inertia or string plant).
+        scenario: PathBuf,
+        /// Override a scenario key (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Print {"modes": [{"frequency_hz": .., "damping_ratio": ..}, ...]}.
+        #[arg(long)]
+        json: bool,
+    },
     /// Print the slip equilibria (12)-(14) and the eigenvalues of (16) with the verdict.
     Equilibrium {
         /// Scenario file (TOML); the controller must be open-loop (its u is used).
@@ -187,6 +198,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             cmd_run(&scenario, controller.as_deref(), &set, out.as_deref(), json)
         }
         Cmd::Equilibrium { scenario, set, u } => cmd_equilibrium(&scenario, &set, u),
+        Cmd::Modes { scenario, set, json } => cmd_modes(&scenario, &set, json),
         Cmd::Bench { scenarios, controllers, out, jobs } => cmd_bench(scenarios, controllers, out, jobs),
         Cmd::Stability { scenario, omega, wob, out } => cmd_stability(&scenario, &omega, &wob, &out),
         Cmd::Sweep { scenario, grid, controller, out, metric, shard, jobs } => {
@@ -236,6 +248,21 @@ fn cmd_run(
         print!("{summary_json}");
     } else {
         print!("{}", fin.summary.to_text());
+    }
+    Ok(())
+}
+
+fn cmd_modes(scenario: &Path, set: &[String], json: bool) -> Result<(), Failure> {
+    let spec = ScenarioSpec::load(scenario, set)?;
+    let r = analysis::modes::scenario_modes(&spec)?;
+    if json {
+        println!("{}", serde_json::json!({ "modes": r.modes }));
+        return Ok(());
+    }
+    println!("scenario {} ({}): {}", spec.name, spec.file, r.operating_point);
+    println!("{:>4} {:>14} {:>14}", "mode", "frequency_hz", "damping_ratio");
+    for (i, m) in r.modes.iter().enumerate() {
+        println!("{:>4} {:>14.6} {:>14.6}", i + 1, m.frequency_hz, m.damping_ratio);
     }
     Ok(())
 }

@@ -35,6 +35,7 @@ fn ctx(plant: PlantParams, speed_ref: f64) -> ControlContext {
         du_max: f64::INFINITY,
         bit_speed_delay: None,
         wob_actuator: None,
+        string: None,
     }
 }
 

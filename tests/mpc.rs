@@ -54,6 +54,7 @@ fn lab_ctx(ts: f64, speed_ref: f64) -> ControlContext {
         du_max: f64::INFINITY,
         bit_speed_delay: None,
         wob_actuator: None,
+        string: None,
     }
 }
 
@@ -648,6 +649,7 @@ fn linearised_prediction_matches_the_nonlinear_plant_over_one_horizon() {
         du_max: f64::INFINITY,
         bit_speed_delay: None,
         wob_actuator: None,
+        string: None,
     };
     let model = PredictionModel::from_context(&ctx, r);
     assert!((model.bit.slope - bit.slip_slope(r)).abs() < 1e-12 && model.bit.slope < -50.0);

@@ -9,10 +9,10 @@ use stickslip::metrics::{self, energy_balance, Metrics};
 use stickslip::plant::drillstring::ix;
 use stickslip::plant::string::StringParams;
 use stickslip::plant::{HeldInput, PlantParams, NY};
-use stickslip::spec::ScenarioSpec;
-use stickslip::sim::Settings;
 use stickslip::sim::string_solver::ChainSolver;
+use stickslip::sim::Settings;
 use stickslip::sim::{EventSolver, LoopOptions, PlantSolver, RunOutput, Stop};
+use stickslip::spec::ScenarioSpec;
 
 fn opts() -> LoopOptions {
     LoopOptions { time_updates: false }

@@ -15,8 +15,10 @@
 
 use serde::Serialize;
 
+use crate::error::InputError;
 use crate::plant::string::{Chain, StringParams};
-use crate::plant::PlantParams;
+use crate::plant::{PlantParams, SlipLaw};
+use crate::spec::ScenarioSpec;
 
 /// One torsional mode.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -87,4 +89,45 @@ mod tests {
             "{f:?}"
         );
     }
+}
+
+/// The modes of a scenario's plant at its operating point, and how that point was chosen.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioModes {
+    /// Ascending modes, rigid mode left out.
+    pub modes: Vec<ModeInfo>,
+    /// The operating point the slopes were taken at, in words.
+    pub operating_point: String,
+}
+
+/// Modes of the scenario's plant (two-inertia or string) linearised with both ends free
+/// to rotate: the top drive a torque source, the rotary table and the bit slipping with
+/// the slopes of their laws at the operating speed `operation.speed_ref` (bit friction
+/// at `operation.wob`). With Coulomb laws at both ends the slopes are 0 and no
+/// operating speed is needed; a decaying law without a speed reference is an error
+/// naming `operation.speed_ref`.
+pub fn scenario_modes(spec: &ScenarioSpec) -> Result<ScenarioModes, InputError> {
+    let bit = spec.bit.at_wob(spec.operation.wob);
+    let coulomb = matches!(spec.rotary.law, SlipLaw::Coulomb) && matches!(bit.law, SlipLaw::Coulomb);
+    let (slopes, operating_point) = match (spec.operation.speed_ref, coulomb) {
+        (_, true) => {
+            (FrictionSlopes { top: 0.0, bit: 0.0 }, "Coulomb laws at both ends: friction slopes 0".to_string())
+        }
+        (Some(w), false) => {
+            let s = FrictionSlopes { top: spec.rotary.slip_slope(w), bit: bit.slip_slope(w) };
+            (s, format!("slipping at {w} rad/s: friction slopes {:.6} (top), {:.6} (bit) N·m·s/rad", s.top, s.bit))
+        }
+        (None, false) => {
+            return Err(InputError::key(
+                spec.file.clone(),
+                "operation.speed_ref",
+                "modes of a decaying friction law need the operating speed: set operation.speed_ref (rad/s)",
+            ))
+        }
+    };
+    let modes = match &spec.string {
+        Some(s) => string_modes(&crate::engine::build::string_params(s, &spec.plant), slopes),
+        None => two_inertia_modes(&spec.plant, slopes),
+    };
+    Ok(ScenarioModes { modes, operating_point })
 }

@@ -66,6 +66,23 @@ pub struct ControlContext {
     pub bit_speed_delay: Option<f64>,
     /// The WOB actuator (None when the scenario has no `[actuators.wob]`).
     pub wob_actuator: Option<WobLimits>,
+    /// What a rig engineer knows of the string on the n-element plant (None on the
+    /// two-inertia model). `plant` is then its equivalent two-inertia model.
+    pub string: Option<StringInfo>,
+}
+
+/// The nominal drill string as a controller sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StringInfo {
+    /// Characteristic torsional impedance of the pipe Z = J_p·sqrt(G·rho), N·m·s/rad.
+    pub impedance: f64,
+    /// Torsional wave travel time along the pipe L/c, s (c = sqrt(G/rho)).
+    pub travel_time: f64,
+    /// Lowest natural frequency of the lumped string (ends free), Hz.
+    pub lowest_mode_hz: f64,
+    /// Two-inertia model with the lowest mode matched (J_r, J_b plus half the pipe
+    /// inertia each; k from the matched frequency; c = 0).
+    pub equivalent: PlantParams,
 }
 
 /// Limits of the WOB actuator (`[actuators.wob]`): the hoist follows the set-point with a

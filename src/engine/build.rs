@@ -2,11 +2,13 @@
 //! the plain [`SimSetup`] (the simulator knows no file) and the [`ControlContext`]
 //! (what the controller is told: the `[nominal]` plant where the scenario gives one).
 
-use crate::control::{ControlContext, WobLimits};
+use crate::control::{ControlContext, StringInfo, WobLimits};
+use crate::plant::string::StringParams;
+use crate::plant::PlantParams;
 use crate::sim::actuators::{TorqueLimits, WobHoist};
 use crate::sim::sensors::{BitSpeedSensorConfig, SensorConfig};
 use crate::sim::setup::{Envelope, SimSetup, SolverSetup, Timing};
-use crate::spec::{ScenarioSpec, SolverKind};
+use crate::spec::{ScenarioSpec, SolverKind, StringSpec};
 
 /// The simulator setup of a scenario.
 pub fn sim_setup(spec: &ScenarioSpec) -> SimSetup {
@@ -27,6 +29,7 @@ pub fn sim_setup(spec: &ScenarioSpec) -> SimSetup {
     let a = &spec.actuator;
     let mut setup = SimSetup {
         plant: spec.plant,
+        string: spec.string.map(|s| string_params(&s, &spec.plant)),
         rotary: spec.rotary,
         bit: spec.bit,
         schedule,
@@ -48,13 +51,41 @@ pub fn sim_setup(spec: &ScenarioSpec) -> SimSetup {
     setup
 }
 
+/// The simulator's string from the `[string]` table and the `[plant]` end data.
+pub fn string_params(s: &StringSpec, ends: &PlantParams) -> StringParams {
+    StringParams {
+        length: s.length,
+        outer_diameter: s.outer_diameter,
+        inner_diameter: s.inner_diameter,
+        shear_modulus: s.shear_modulus,
+        density: s.density,
+        damping: s.damping,
+        elements: s.elements,
+        ..StringParams::field_5in_3000m()
+    }
+    .with_ends(ends)
+}
+
 /// The nominal context handed to controllers: the `[nominal]` values where the
 /// scenario gives them (plant-model mismatch), else the true plant's.
 pub fn control_context(spec: &ScenarioSpec) -> ControlContext {
     let bit0 = spec.nominal_bit().at_wob(spec.operation.wob);
     let rotary = spec.nominal_rotary();
+    // On the string, model-based designs get the equivalent two-inertia model (lowest
+    // mode matched) of the nominal string; the pipe data go in `string`.
+    let nominal = spec.nominal_plant();
+    let string = spec.string.map(|s| {
+        let sp = string_params(&s, &nominal);
+        StringInfo {
+            impedance: sp.impedance(),
+            travel_time: sp.travel_time(),
+            lowest_mode_hz: sp.lowest_mode_hz(),
+            equivalent: sp.equivalent_two_inertia(),
+        }
+    });
     ControlContext {
-        plant: spec.nominal_plant(),
+        plant: string.map_or(nominal, |s| s.equivalent),
+        string,
         rotary_friction: (rotary.t_s, rotary.t_c),
         bit_friction: (bit0.t_s, bit0.t_c),
         rotary_law: rotary,

@@ -232,8 +232,12 @@ pub fn run_one(job: &Job, opts: &LoopOptions) -> RunStatus {
 /// force at the window's end and the period 2π/ω of the plant's torsional mode (it
 /// sets the sliding window of `time_to_suppress` and `ssi_p95`).
 pub fn metrics_context(spec: &ScenarioSpec) -> metrics::MetricsContext {
-    let speed_ref = sim_setup(spec).schedule.at(spec.sim.window.1).speed_ref;
-    metrics::MetricsContext::new(speed_ref, std::f64::consts::TAU / spec.plant.torsional_frequency())
+    let speed_ref = spec.schedule().at(spec.sim.window.1).speed_ref;
+    let period = match &spec.string {
+        Some(s) => 1.0 / build::string_params(s, &spec.plant).lowest_mode_hz(),
+        None => std::f64::consts::TAU / spec.plant.torsional_frequency(),
+    };
+    metrics::MetricsContext::new(speed_ref, period)
 }
 
 /// Runs `jobs` on a pool of `opts.threads` threads; `post(index, status)` runs on the

@@ -13,6 +13,7 @@ use super::integrator::Settings;
 use super::sensors::{Sensors, TrueSignals};
 use super::setup::{Envelope, SimSetup, SolverSetup};
 use super::solver::{EventSolver, FixedStepSolver, PlantSolver, SolverStats, Stop};
+use super::string_solver::ChainSolver;
 use super::trace::{Row, Trace};
 use crate::control::{Command, ControlContext, Controller, Measurement, Tick};
 use crate::error::SimError;
@@ -97,6 +98,12 @@ pub fn run(
     ctx: &ControlContext,
     opts: &LoopOptions,
 ) -> Result<RunOutput, SimError> {
+    if let Some(sp) = &setup.string {
+        // The string is always integrated by the exact Taylor solver (the spec layer
+        // refuses the fixed-step solver for it).
+        let mut s = ChainSolver::for_string(sp);
+        return run_with(&mut s, setup, controller, ctx, opts);
+    }
     match setup.solver {
         SolverSetup::Event { rtol, atol } => {
             let settings = Settings { rtol, atol, ..Settings::default() };

@@ -5,6 +5,7 @@
 
 use super::actuators::{TorqueLimits, WobHoist};
 use super::sensors::SensorConfig;
+use crate::plant::string::StringParams;
 use crate::plant::{BitFriction, Friction, PlantParams};
 
 /// Which plant solver integrates the run.
@@ -140,8 +141,11 @@ pub const ENVELOPE_FACTOR: f64 = 100.0;
 /// Everything one closed-loop run needs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimSetup {
-    /// The simulated (true) plant.
+    /// The simulated (true) plant: the two-inertia model (4), or, with `string`, the
+    /// end data (J_r, J_b, c_r, c_b, k_m) of the n-element string.
     pub plant: PlantParams,
+    /// The n-element string (None: the two-inertia model of the paper).
+    pub string: Option<StringParams>,
     /// The simulated rotary friction.
     pub rotary: Friction,
     /// The simulated bit friction coefficients (mu's of the schedule override these).

@@ -220,6 +220,11 @@ impl ScenarioFile {
             }
             (PlantModel::String, Some(st)) => Some(st),
         };
+        if string.is_some() && sim.solver == super::SolverKind::FixedStep {
+            let msg = "\"fixed-step\" (the Karnopp RK4 of the two-inertia model) is not available with \
+                       plant.model = \"string\"; allowed: \"event\" (the exact Taylor solver of the string)";
+            return Err(broken("sim.solver", InputErrorKind::BadValue, msg));
+        }
         let (k, c) = match (&string, p.k, p.c) {
             (None, Some(k), Some(c)) => (k, c),
             (None, None, _) => {
