@@ -1,0 +1,1010 @@
+//! Python bindings of stickslip (module `stickslip._stickslip`, wrapped by the Python
+//! package `stickslip`): scenarios, runs through the ONE engine with built-in, file or
+//! Python controllers, the benchmark matrix, and a step-by-step stepper for the
+//! Gymnasium environment (`stickslip.gym`).
+//!
+//! A Python controller is a Rust [`Controller`] around a Python object: the loop calls
+//! `reset(ctx)` once and `update(tick, meas)` once per sample, with the same zero-order
+//! hold, sensors, delays, noise and actuator limits as any Rust law. A Python exception
+//! never unwinds through Rust: the controller stores it, returns a non-finite command
+//! (the loop stops the run with `SimError::BadCommand`) and the stored exception, with
+//! its traceback, is raised again from `run`.
+
+use std::cell::RefCell;
+use std::path::PathBuf;
+use std::sync::mpsc::{self, Receiver, Sender};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+
+use numpy::PyArray1;
+use pyo3::create_exception;
+use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList, PyString, PyTuple};
+
+use stickslip::control::{
+    Command, ControlContext, ControlError, Controller, ControllerFactory, Measurement, Requirements, Tick,
+};
+use stickslip::engine::columns::Layout;
+use stickslip::engine::{self, Cell, ControllerSource, EngineOptions, Job, RowView, RunStatus, StatusView};
+use stickslip::report::bench::{self, BenchReport, BenchRow, Outcome};
+use stickslip::sim::trace::Trace;
+use stickslip::sim::LoopOptions;
+// The one line to change if the scenario module is renamed.
+use stickslip::scenario::{self as spec_mod, BitSpeedSensor, ScenarioSpec};
+
+create_exception!(
+    stickslip,
+    SimulationError,
+    PyRuntimeError,
+    "A run failed: diverged, chattering, a bad command, or a controller design that cannot be built."
+);
+
+// ---------------------------------------------------------------------------------
+// Python exceptions raised inside a controller, per thread.
+//
+// The engine runs a job and then `post` on the same thread, so a controller's
+// exception is stored here by the controller and taken by whoever ran the job.
+
+struct Stashed {
+    err: PyErr,
+    /// Where it was raised, e.g. "update() at k = 12, t = 0.12 s".
+    context: String,
+}
+
+thread_local! {
+    static STASH: RefCell<Option<Stashed>> = const { RefCell::new(None) };
+}
+
+fn stash(err: PyErr, context: String) {
+    STASH.with(|s| {
+        let mut s = s.borrow_mut();
+        if s.is_none() {
+            *s = Some(Stashed { err, context });
+        }
+    });
+}
+
+fn take_stash() -> Option<Stashed> {
+    STASH.with(|s| s.borrow_mut().take())
+}
+
+fn clear_stash() {
+    let _ = take_stash();
+}
+
+// ---------------------------------------------------------------------------------
+// What a Python controller sees.
+
+/// What the controller is told when it is (re)started (the scenario's nominal plant,
+/// the loop's sample time and limits). Units SI: kg·m², N·m/rad, N·m·s/rad, s, rad/s, N.
+#[pyclass(frozen, get_all, module = "stickslip", name = "ControlContext")]
+#[derive(Clone)]
+struct PyContext {
+    /// Rotary-table inertia J_r, kg·m².
+    j_r: f64,
+    /// Bit inertia J_b, kg·m².
+    j_b: f64,
+    /// String stiffness k, N·m/rad.
+    k: f64,
+    /// String damping c, N·m·s/rad.
+    c: f64,
+    /// Rotary viscous damping c_r, N·m·s/rad.
+    c_r: f64,
+    /// Bit viscous damping c_b, N·m·s/rad.
+    c_b: f64,
+    /// Motor constant k_m (T_m = k_m u).
+    k_m: f64,
+    /// Nominal rotary friction (T_s,r, T_c,r), N·m.
+    rotary_friction: (f64, f64),
+    /// Nominal bit friction (T_s,b, T_c,b) at the initial WOB, N·m.
+    bit_friction: (f64, f64),
+    /// Nominal bit friction coefficients (mu_s, mu_c) and bit radius R_b, m.
+    mu_s: f64,
+    mu_c: f64,
+    r_b: f64,
+    /// Sample time Ts, s.
+    sample_time: f64,
+    /// Speed reference at start, rad/s (None without one).
+    speed_ref: Option<f64>,
+    /// WOB at start, N.
+    wob: f64,
+    /// Actuator range of u.
+    u_min: f64,
+    u_max: f64,
+    /// Rate limit |du/dt|, per second (inf when none).
+    du_max: f64,
+    /// Delay of the downhole bit-speed sensor, s (None without one).
+    bit_speed_delay: Option<f64>,
+    /// WOB actuator (time_constant s, rate_limit N/s, min N, max N), None without one.
+    wob_actuator: Option<(f64, f64, f64, f64)>,
+}
+
+impl From<&ControlContext> for PyContext {
+    fn from(c: &ControlContext) -> Self {
+        let p = &c.plant;
+        PyContext {
+            j_r: p.j_r,
+            j_b: p.j_b,
+            k: p.k,
+            c: p.c,
+            c_r: p.c_r,
+            c_b: p.c_b,
+            k_m: p.k_m,
+            rotary_friction: c.rotary_friction,
+            bit_friction: c.bit_friction,
+            mu_s: c.bit_law.mu_s,
+            mu_c: c.bit_law.mu_c,
+            r_b: c.bit_law.r_b,
+            sample_time: c.sample_time,
+            speed_ref: c.speed_ref,
+            wob: c.wob,
+            u_min: c.u_range.0,
+            u_max: c.u_range.1,
+            du_max: c.du_max,
+            bit_speed_delay: c.bit_speed_delay,
+            wob_actuator: c.wob_actuator.map(|w| (w.time_constant, w.rate_limit, w.min, w.max)),
+        }
+    }
+}
+
+#[pymethods]
+impl PyContext {
+    /// Capitalised aliases, as the scenario files spell them.
+    #[getter(J_r)]
+    fn cap_j_r(&self) -> f64 {
+        self.j_r
+    }
+    #[getter(J_b)]
+    fn cap_j_b(&self) -> f64 {
+        self.j_b
+    }
+    /// The actuator range (u_min, u_max).
+    #[getter]
+    fn u_range(&self) -> (f64, f64) {
+        (self.u_min, self.u_max)
+    }
+    fn __repr__(&self) -> String {
+        format!(
+            "ControlContext(J_r={}, J_b={}, k={}, c={}, c_r={}, c_b={}, k_m={}, sample_time={}, speed_ref={}, \
+             wob={}, u_range=({}, {}), du_max={})",
+            self.j_r,
+            self.j_b,
+            self.k,
+            self.c,
+            self.c_r,
+            self.c_b,
+            self.k_m,
+            self.sample_time,
+            opt(self.speed_ref),
+            self.wob,
+            self.u_min,
+            self.u_max,
+            self.du_max
+        )
+    }
+}
+
+/// An optional number as Python writes it.
+fn opt(v: Option<f64>) -> String {
+    v.map_or_else(|| "None".to_string(), |x| format!("{x:?}"))
+}
+
+/// The sample being processed: index k, time t = k·Ts (s), speed reference (rad/s or None).
+#[pyclass(frozen, get_all, module = "stickslip", name = "Tick")]
+#[derive(Clone, Copy)]
+struct PyTick {
+    k: u64,
+    t: f64,
+    speed_ref: Option<f64>,
+}
+
+#[pymethods]
+impl PyTick {
+    fn __repr__(&self) -> String {
+        format!("Tick(k={}, t={}, speed_ref={})", self.k, self.t, opt(self.speed_ref))
+    }
+}
+
+/// What the sensors deliver at a sample (the same fields as the Rust `Measurement`):
+/// surface_speed rad/s, surface_angle rad, surface_torque N·m, motor_torque N·m (applied
+/// during the last interval), wob N, bit_speed rad/s (None without a downhole sensor).
+#[pyclass(frozen, get_all, module = "stickslip", name = "Measurement")]
+#[derive(Clone, Copy)]
+struct PyMeasurement {
+    surface_speed: f64,
+    surface_angle: f64,
+    surface_torque: f64,
+    motor_torque: f64,
+    wob: f64,
+    bit_speed: Option<f64>,
+}
+
+impl From<&Measurement> for PyMeasurement {
+    fn from(m: &Measurement) -> Self {
+        PyMeasurement {
+            surface_speed: m.surface_speed,
+            surface_angle: m.surface_angle,
+            surface_torque: m.surface_torque,
+            motor_torque: m.motor_torque,
+            wob: m.wob,
+            bit_speed: m.bit_speed,
+        }
+    }
+}
+
+#[pymethods]
+impl PyMeasurement {
+    fn __repr__(&self) -> String {
+        format!(
+            "Measurement(surface_speed={}, surface_angle={}, surface_torque={}, motor_torque={}, wob={}, bit_speed={})",
+            self.surface_speed,
+            self.surface_angle,
+            self.surface_torque,
+            self.motor_torque,
+            self.wob,
+            opt(self.bit_speed)
+        )
+    }
+}
+
+// ---------------------------------------------------------------------------------
+// A Python controller in the Rust loop.
+
+/// The command a Python `update` returned: a number u, or a pair (u, wob) with wob a
+/// number or None.
+fn parse_command(r: &Bound<'_, PyAny>) -> PyResult<Command> {
+    if let Ok(u) = r.extract::<f64>() {
+        return Ok(Command::torque(u));
+    }
+    if let Ok((u, wob)) = r.extract::<(f64, Option<f64>)>() {
+        return Ok(Command { u, wob });
+    }
+    Err(PyTypeError::new_err(format!(
+        "update() must return a number u or a pair (u, wob), got {}",
+        r.repr().map(|s| s.to_string()).unwrap_or_else(|_| "?".into())
+    )))
+}
+
+struct PyController {
+    obj: Py<PyAny>,
+    update: Option<Py<PyAny>>,
+    name: String,
+    /// An error raised while building it (deepcopy), reported by `reset`.
+    pending: Option<PyErr>,
+    failed: bool,
+}
+
+impl Controller for PyController {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn reset(&mut self, ctx: &ControlContext) -> Result<(), ControlError> {
+        self.failed = false;
+        let res = Python::with_gil(|py| -> PyResult<()> {
+            if let Some(e) = self.pending.take() {
+                return Err(e);
+            }
+            let obj = self.obj.bind(py);
+            if obj.hasattr("reset")? {
+                obj.call_method1("reset", (PyContext::from(ctx),))?;
+            }
+            self.update = Some(obj.getattr("update")?.unbind());
+            Ok(())
+        });
+        res.map_err(|e| {
+            let msg = format!("Python exception in reset(): {e}");
+            stash(e, "reset()".into());
+            self.failed = true;
+            ControlError::new(self.name.clone(), msg)
+        })
+    }
+
+    fn update(&mut self, tick: Tick, y: &Measurement) -> Command {
+        if self.failed {
+            return Command::torque(f64::NAN);
+        }
+        let Some(update) = &self.update else {
+            return Command::torque(f64::NAN);
+        };
+        let res = Python::with_gil(|py| -> PyResult<Command> {
+            let t = PyTick { k: tick.k, t: tick.t, speed_ref: tick.speed_ref };
+            let r = update.call1(py, (t, PyMeasurement::from(y)))?;
+            parse_command(r.bind(py))
+        });
+        match res {
+            Ok(c) => c,
+            Err(e) => {
+                stash(e, format!("update() at k = {}, t = {} s", tick.k, tick.t));
+                self.failed = true;
+                Command::torque(f64::NAN)
+            }
+        }
+    }
+}
+
+/// Builds a [`PyController`] per run. `copy_per_run`: each run gets `copy.deepcopy` of
+/// the prototype (the bench runs jobs in parallel: no state is shared between runs).
+struct PyFactory {
+    proto: Py<PyAny>,
+    name: String,
+    requires: Requirements,
+    copy_per_run: bool,
+}
+
+impl PyFactory {
+    fn new(obj: &Bound<'_, PyAny>, copy_per_run: bool) -> PyResult<Self> {
+        if !obj.hasattr("update")? {
+            return Err(PyTypeError::new_err(format!(
+                "a controller is a path to a controller file or an object with update(tick, meas) \
+                 (and optionally reset(ctx)); got {}",
+                obj.repr()?
+            )));
+        }
+        let name = match obj.getattr("name") {
+            Ok(n) if n.is_instance_of::<PyString>() => n.extract::<String>()?,
+            _ => obj.get_type().name()?.to_string(),
+        };
+        let mut requires = Requirements::default();
+        if let Ok(r) = obj.getattr("requires") {
+            if !r.is_none() {
+                for item in r.try_iter()? {
+                    let s: String = item?.extract()?;
+                    match s.as_str() {
+                        "bit_speed" => requires.bit_speed = true,
+                        "speed_ref" => requires.speed_ref = true,
+                        "wob_actuator" => requires.wob_actuator = true,
+                        other => {
+                            return Err(PyValueError::new_err(format!(
+                                "controller `{name}`: requires item `{other}` unknown; allowed: bit_speed, \
+                                 speed_ref, wob_actuator"
+                            )))
+                        }
+                    }
+                }
+            }
+        }
+        Ok(PyFactory { proto: obj.clone().unbind(), name, requires, copy_per_run })
+    }
+}
+
+impl ControllerFactory for PyFactory {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn requires(&self) -> Requirements {
+        self.requires
+    }
+    fn build(&self) -> Box<dyn Controller> {
+        Python::with_gil(|py| {
+            let (obj, pending) = if self.copy_per_run {
+                match py.import("copy").and_then(|m| m.call_method1("deepcopy", (self.proto.bind(py),))) {
+                    Ok(o) => (o.unbind(), None),
+                    Err(e) => (self.proto.clone_ref(py), Some(e)),
+                }
+            } else {
+                (self.proto.clone_ref(py), None)
+            };
+            Box::new(PyController { obj, update: None, name: self.name.clone(), pending, failed: false })
+                as Box<dyn Controller>
+        })
+    }
+}
+
+// ---------------------------------------------------------------------------------
+// Scenarios.
+
+/// A validated scenario (a loaded TOML file with its overrides applied).
+#[pyclass(frozen, module = "stickslip", name = "Scenario")]
+struct PyScenario {
+    spec: Arc<ScenarioSpec>,
+}
+
+#[pymethods]
+impl PyScenario {
+    /// Scenario name (`name` key).
+    #[getter]
+    fn name(&self) -> &str {
+        &self.spec.name
+    }
+    /// The file it was loaded from.
+    #[getter]
+    fn file(&self) -> &str {
+        &self.spec.file
+    }
+    #[getter]
+    fn description(&self) -> &str {
+        &self.spec.description
+    }
+    /// sim.duration, s.
+    #[getter]
+    fn duration(&self) -> f64 {
+        self.spec.sim.duration
+    }
+    /// sim.sample_time, s.
+    #[getter]
+    fn sample_time(&self) -> f64 {
+        self.spec.sim.sample_time
+    }
+    /// sim.window (start, end), s.
+    #[getter]
+    fn window(&self) -> (f64, f64) {
+        self.spec.sim.window
+    }
+    /// operation.speed_ref, rad/s (None without one).
+    #[getter]
+    fn speed_ref(&self) -> Option<f64> {
+        self.spec.operation.speed_ref
+    }
+    /// operation.wob, N.
+    #[getter]
+    fn wob(&self) -> f64 {
+        self.spec.operation.wob
+    }
+    /// Actuator range (u_min, u_max).
+    #[getter]
+    fn u_range(&self) -> (f64, f64) {
+        (self.spec.actuator.u_min, self.spec.actuator.u_max)
+    }
+    /// True when the scenario installs a downhole bit-speed sensor.
+    #[getter]
+    fn has_bit_speed_sensor(&self) -> bool {
+        self.spec.sensors.bit_speed.is_some()
+    }
+    /// True when the scenario has a WOB actuator.
+    #[getter]
+    fn has_wob_actuator(&self) -> bool {
+        self.spec.wob_actuator.is_some()
+    }
+    /// The scenario's own controller kind.
+    #[getter]
+    fn controller_kind(&self) -> &str {
+        self.spec.controller.kind()
+    }
+    /// The context a controller is given on this scenario.
+    fn control_context(&self) -> PyContext {
+        PyContext::from(&engine::control_context(&self.spec))
+    }
+    fn __repr__(&self) -> String {
+        format!("Scenario(name={:?}, file={:?})", self.spec.name, self.spec.file)
+    }
+}
+
+/// A Python value as a TOML literal (for `--set KEY=VALUE`).
+fn toml_value(v: &Bound<'_, PyAny>, key: &str) -> PyResult<toml::Value> {
+    use pyo3::types::{PyBool, PyFloat, PyInt};
+    if v.is_instance_of::<PyBool>() {
+        return Ok(toml::Value::Boolean(v.extract()?));
+    }
+    if v.is_instance_of::<PyInt>() {
+        return Ok(toml::Value::Integer(v.extract()?));
+    }
+    if v.is_instance_of::<PyFloat>() {
+        return Ok(toml::Value::Float(v.extract()?));
+    }
+    if v.is_instance_of::<PyString>() {
+        return Ok(toml::Value::String(v.extract()?));
+    }
+    if let Ok(d) = v.downcast::<PyDict>() {
+        let mut t = toml::map::Map::new();
+        for (k, x) in d.iter() {
+            let k: String = k.extract()?;
+            let val = toml_value(&x, key)?;
+            t.insert(k, val);
+        }
+        return Ok(toml::Value::Table(t));
+    }
+    if v.is_instance_of::<PyList>() || v.is_instance_of::<PyTuple>() {
+        let items: PyResult<Vec<toml::Value>> = v.try_iter()?.map(|x| toml_value(&x?, key)).collect();
+        return Ok(toml::Value::Array(items?));
+    }
+    if let Ok(x) = v.extract::<f64>() {
+        return Ok(toml::Value::Float(x)); // numpy scalars and other numbers
+    }
+    Err(PyTypeError::new_err(format!(
+        "override `{key}`: value {} is not a bool, number, string, list or dict",
+        v.repr()?
+    )))
+}
+
+/// Overrides as `KEY=VALUE` strings: a dict {key: value} or a list of "KEY=VALUE".
+fn override_strings(overrides: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<String>> {
+    let Some(o) = overrides else { return Ok(Vec::new()) };
+    if o.is_none() {
+        return Ok(Vec::new());
+    }
+    if let Ok(d) = o.downcast::<PyDict>() {
+        let mut out = Vec::with_capacity(d.len());
+        for (k, v) in d.iter() {
+            let k: String = k.extract()?;
+            let lit = toml_value(&v, &k)?;
+            out.push(format!("{k}={lit}"));
+        }
+        return Ok(out);
+    }
+    o.try_iter()?.map(|x| x?.extract::<String>()).collect()
+}
+
+fn input_error(e: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// Loads and validates a scenario file, with `overrides` ({"operation.wob": 90.0} or
+/// ["operation.wob=90"]) applied as the CLI's `--set`. Bad input raises ValueError with
+/// the CLI's message (file, key, line, rule).
+#[pyfunction]
+#[pyo3(signature = (path, overrides=None))]
+fn load_scenario(path: PathBuf, overrides: Option<&Bound<'_, PyAny>>) -> PyResult<PyScenario> {
+    let sets = override_strings(overrides)?;
+    let spec = ScenarioSpec::load(&path, &sets).map_err(input_error)?;
+    Ok(PyScenario { spec: Arc::new(spec) })
+}
+
+// ---------------------------------------------------------------------------------
+// Results.
+
+fn cell_into(d: &Bound<'_, PyDict>, key: &str, c: Cell) -> PyResult<()> {
+    match c {
+        Cell::Null => d.set_item(key, d.py().None()),
+        Cell::Bool(b) => d.set_item(key, b),
+        Cell::Int(i) => d.set_item(key, i),
+        Cell::Num(x) => d.set_item(key, x),
+        Cell::Text(s) => d.set_item(key, s),
+        Cell::List(l) => d.set_item(key, l),
+    }
+}
+
+fn row_dict<'py>(py: Python<'py>, layout: &Layout, view: &RowView) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (name, cell) in layout.header().into_iter().zip(layout.cells(view)) {
+        cell_into(&d, name, cell)?;
+    }
+    Ok(d)
+}
+
+fn trace_dict<'py>(py: Python<'py>, tr: &Trace) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let f = |name: &str, v: &Vec<f64>| d.set_item(name, PyArray1::from_slice(py, v));
+    f("t", &tr.t)?;
+    f("phi_r", &tr.phi_r)?;
+    f("w_r", &tr.w_r)?;
+    f("phi_b", &tr.phi_b)?;
+    f("w_b", &tr.w_b)?;
+    f("u", &tr.u)?;
+    f("string_torque", &tr.string_torque)?;
+    d.set_item("mode_r", PyArray1::from_slice(py, &tr.mode_r))?;
+    d.set_item("mode_b", PyArray1::from_slice(py, &tr.mode_b))?;
+    f("wob", &tr.wob)?;
+    f("e_in", &tr.e_in)?;
+    f("e_visc", &tr.e_visc)?;
+    f("e_fric", &tr.e_fric)?;
+    d.set_item("event", PyArray1::from_slice(py, &tr.is_event))?;
+    f("t_m", &tr.t_m)?;
+    f("e_stored", &tr.e_stored)?;
+    Ok(d)
+}
+
+/// A finished run: `metrics` (dict, the keys and values of `stickslip run --json`;
+/// non-finite numbers stay floats where the JSON has null), `trace` (dict of numpy
+/// arrays named as the trace CSV columns: every row, sample and event rows, with
+/// `event` True for rows between samples), `summary` (the CLI's text), `warnings`.
+#[pyclass(frozen, get_all, module = "stickslip", name = "RunResult")]
+struct PyRunResult {
+    scenario: String,
+    controller: String,
+    metrics: Py<PyDict>,
+    trace: Py<PyDict>,
+    summary: String,
+    warnings: Vec<String>,
+}
+
+#[pymethods]
+impl PyRunResult {
+    fn __repr__(&self) -> String {
+        format!("RunResult(scenario={:?}, controller={:?})", self.scenario, self.controller)
+    }
+}
+
+/// Raises a stored controller exception (with a note saying where it was raised).
+fn reraise(py: Python<'_>, s: Stashed, scenario: &str) -> PyErr {
+    let note = format!("raised by the Python controller in {} of scenario `{scenario}`", s.context);
+    let _ = s.err.value(py).call_method1("add_note", (note,)); // Python >= 3.11
+    s.err
+}
+
+enum Choice {
+    Scenario,
+    File(PathBuf),
+    Object(Arc<PyFactory>),
+}
+
+fn controller_choice(c: Option<&Bound<'_, PyAny>>, copy_per_run: bool) -> PyResult<Choice> {
+    let Some(c) = c else { return Ok(Choice::Scenario) };
+    if c.is_none() {
+        return Ok(Choice::Scenario);
+    }
+    if c.is_instance_of::<PyString>() || c.hasattr("__fspath__")? {
+        return Ok(Choice::File(c.extract::<PathBuf>()?));
+    }
+    Ok(Choice::Object(Arc::new(PyFactory::new(c, copy_per_run)?)))
+}
+
+/// Runs a scenario with its own controller (`controller=None`), a controller file (path),
+/// or a Python object with `update(tick, meas)` (and optionally `reset(ctx)`, `name`,
+/// `requires`). `controller_overrides` (dict or "controller.KEY=VALUE" list) apply to a
+/// controller file as the CLI's `--set controller.*`. Raises ValueError on bad input
+/// (same messages as the CLI), SimulationError on a failed run, and re-raises an
+/// exception of a Python controller with its traceback.
+#[pyfunction]
+#[pyo3(signature = (scenario, controller=None, controller_overrides=None, time_updates=true))]
+fn run(
+    py: Python<'_>,
+    scenario: &PyScenario,
+    controller: Option<&Bound<'_, PyAny>>,
+    controller_overrides: Option<&Bound<'_, PyAny>>,
+    time_updates: bool,
+) -> PyResult<PyRunResult> {
+    let spec = scenario.spec.clone();
+    let opts = LoopOptions { time_updates };
+    let choice = controller_choice(controller, false)?;
+    let csets = override_strings(controller_overrides)?;
+    let (job, python) = match choice {
+        Choice::Scenario => (Job::new(spec.clone(), ControllerSource::Scenario), false),
+        Choice::File(p) => {
+            let (name, cspec) = spec_mod::load_controller_with(&p, &csets).map_err(input_error)?;
+            (Job::new(spec.clone(), ControllerSource::Spec(cspec)).labelled(name), false)
+        }
+        Choice::Object(f) => (Job::new(spec.clone(), ControllerSource::Factory(f)), true),
+    };
+    clear_stash();
+    // A Python controller runs with the GIL held on this thread (each call re-enters it
+    // cheaply); a Rust one releases it.
+    let status = if python { engine::run_one(&job, &opts) } else { py.allow_threads(|| engine::run_one(&job, &opts)) };
+    if let Some(s) = take_stash() {
+        return Err(reraise(py, s, &spec.name));
+    }
+    let fin = match status {
+        RunStatus::Ok(f) => f,
+        RunStatus::NotApplicable(na) => return Err(input_error(na.to_input_error())),
+        RunStatus::Failed(stickslip::error::Error::Input(e)) => return Err(input_error(e)),
+        RunStatus::Failed(e) => return Err(SimulationError::new_err(e.to_string())),
+    };
+    let view = RowView { scenario: &spec.name, controller: &job.label, status: StatusView::Ok(&fin.summary) };
+    let layout = Layout::full([view]);
+    Ok(PyRunResult {
+        scenario: spec.name.clone(),
+        controller: job.label.clone(),
+        metrics: row_dict(py, &layout, &view)?.unbind(),
+        trace: trace_dict(py, &fin.output.trace)?.unbind(),
+        summary: fin.summary.to_text(),
+        warnings: fin.summary.warnings.clone(),
+    })
+}
+
+// ---------------------------------------------------------------------------------
+// Bench.
+
+fn expand(item: &Bound<'_, PyAny>, what: &str, default: &str) -> PyResult<Vec<PathBuf>> {
+    let p: PathBuf = item.extract()?;
+    bench::expand_paths(&[p], default, what).map_err(input_error)
+}
+
+/// Runs every scenario x controller (the baseline = each scenario's own controller
+/// first, then the controllers in order) on `jobs` threads and returns the rows as
+/// dicts with benchmark.csv's columns, in matrix order. `scenarios`: paths of files or
+/// directories, or Scenario objects; `controllers`: paths of files or directories, or
+/// Python controller objects (each run gets a deep copy). A failed run is a row with
+/// status "failed" and the reason (for a Python exception: where and what).
+#[pyfunction]
+#[pyo3(signature = (scenarios, controllers, jobs=None))]
+fn bench_rows<'py>(
+    py: Python<'py>,
+    scenarios: &Bound<'py, PyAny>,
+    controllers: &Bound<'py, PyAny>,
+    jobs: Option<usize>,
+) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    let mut specs: Vec<Arc<ScenarioSpec>> = Vec::new();
+    for item in scenarios.try_iter()? {
+        let item = item?;
+        if let Ok(s) = item.downcast::<PyScenario>() {
+            specs.push(s.get().spec.clone());
+            continue;
+        }
+        for f in expand(&item, "scenario", bench::DEFAULT_SCENARIOS)? {
+            specs.push(Arc::new(ScenarioSpec::load(&f, &[]).map_err(input_error)?));
+        }
+    }
+    let mut seen = std::collections::HashMap::new();
+    for s in &specs {
+        if let Some(prev) = seen.insert(s.name.clone(), s.file.clone()) {
+            return Err(PyValueError::new_err(format!(
+                "{}: key `name`: scenario name `{}` is also used by {prev}: benchmark rows need distinct names",
+                s.file, s.name
+            )));
+        }
+    }
+    let mut ctrls: Vec<(String, ControllerSource)> = vec![(bench::BASELINE.to_string(), ControllerSource::Scenario)];
+    for item in controllers.try_iter()? {
+        let item = item?;
+        match controller_choice(Some(&item), true)? {
+            Choice::Scenario => {}
+            Choice::File(_) => {
+                for f in expand(&item, "controller", bench::DEFAULT_CONTROLLERS)? {
+                    let (stem, spec) = spec_mod::load_controller(&f).map_err(input_error)?;
+                    ctrls.push((stem, ControllerSource::Spec(spec)));
+                }
+            }
+            Choice::Object(f) => ctrls.push((f.name.clone(), ControllerSource::Factory(f))),
+        }
+    }
+    let mut seen = std::collections::HashSet::new();
+    for (n, _) in &ctrls {
+        if !seen.insert(n.clone()) {
+            return Err(PyValueError::new_err(format!(
+                "controller name `{n}` is used twice: benchmark rows need distinct controller names \
+                 (give a Python controller a `name` attribute)"
+            )));
+        }
+    }
+    let list: Vec<Job> = specs
+        .iter()
+        .flat_map(|s| ctrls.iter().map(move |(name, c)| Job::new(s.clone(), c.clone()).labelled(name)))
+        .collect();
+    let opts = EngineOptions { threads: jobs, ..EngineOptions::default() };
+    let rows = py.allow_threads(|| {
+        engine::run_many(&list, &opts, &engine::Silent, |i, status| {
+            let job = &list[i];
+            let stashed = take_stash();
+            let outcome = match status {
+                RunStatus::Ok(fin) => Outcome::Ok(Box::new(fin.summary)),
+                RunStatus::NotApplicable(na) => Outcome::NotApplicable(na.reason),
+                RunStatus::Failed(e) => match stashed {
+                    Some(s) => Outcome::Failed(format!("Python exception in {}: {}", s.context, s.err)),
+                    None => Outcome::Failed(e.to_string()),
+                },
+            };
+            BenchRow { scenario: job.scenario.name.clone(), controller: job.label.clone(), outcome, trace: None }
+        })
+    });
+    let rows = rows.map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    let report = BenchReport {
+        scenarios: specs.iter().map(|s| s.name.clone()).collect(),
+        controllers: ctrls.iter().map(|(n, _)| n.clone()).collect(),
+        rows,
+        wall_seconds: 0.0,
+        jobs: 0,
+        files: Vec::new(),
+    };
+    let layout = bench::layout(&report);
+    report.rows.iter().map(|r| row_dict(py, &layout, &r.view())).collect()
+}
+
+// ---------------------------------------------------------------------------------
+// Step-by-step: the loop on a worker thread, the controller bridged by channels.
+
+enum Msg {
+    Obs(Tick, Measurement),
+    Done(RunStatus),
+}
+
+/// The controller of a stepped run: hands each measurement to the environment and
+/// blocks until its action arrives. A closed channel (the environment was reset,
+/// closed or dropped) gives a non-finite command, which ends the run.
+struct ChannelController {
+    obs: Sender<Msg>,
+    act: Receiver<Command>,
+}
+
+impl Controller for ChannelController {
+    fn name(&self) -> &str {
+        "agent"
+    }
+    fn reset(&mut self, _ctx: &ControlContext) -> Result<(), ControlError> {
+        Ok(())
+    }
+    fn update(&mut self, tick: Tick, y: &Measurement) -> Command {
+        if self.obs.send(Msg::Obs(tick, *y)).is_err() {
+            return Command::torque(f64::NAN);
+        }
+        self.act.recv().unwrap_or(Command::torque(f64::NAN))
+    }
+}
+
+struct ChannelFactory {
+    ends: Mutex<Option<(Sender<Msg>, Receiver<Command>)>>,
+}
+
+impl ControllerFactory for ChannelFactory {
+    fn name(&self) -> &str {
+        "agent"
+    }
+    fn requires(&self) -> Requirements {
+        Requirements::default()
+    }
+    fn build(&self) -> Box<dyn Controller> {
+        let ends = self.ends.lock().ok().and_then(|mut g| g.take());
+        match ends {
+            Some((obs, act)) => Box::new(ChannelController { obs, act }),
+            None => {
+                // Built twice: a controller that stops the run at once.
+                let (obs, _) = mpsc::channel();
+                let (_, act) = mpsc::channel();
+                Box::new(ChannelController { obs, act })
+            }
+        }
+    }
+}
+
+struct Session {
+    act: Option<Sender<Command>>,
+    obs: Mutex<Receiver<Msg>>, // a Mutex so that a blocking recv can release the GIL
+
+    worker: Option<JoinHandle<()>>,
+    spec: Arc<ScenarioSpec>,
+}
+
+impl Session {
+    fn close(&mut self) {
+        self.act = None; // the controller's recv fails: the run stops at the next sample
+        if let Ok(rx) = self.obs.lock() {
+            while rx.recv().is_ok() {} // until the worker has dropped its sender
+        }
+        if let Some(w) = self.worker.take() {
+            let _ = w.join();
+        }
+    }
+}
+
+impl Drop for Session {
+    fn drop(&mut self) {
+        self.close();
+    }
+}
+
+/// One stepped run of a scenario (used by `stickslip.gym.StickSlipEnv`): the Rust loop
+/// runs on a worker thread; `next()` returns the next sample's (tick, measurement) or
+/// the end of the run, `act(u, wob)` sends the command for the current sample.
+#[pyclass(module = "stickslip", name = "Stepper")]
+struct PyStepper {
+    session: Mutex<Option<Session>>,
+}
+
+#[pymethods]
+impl PyStepper {
+    /// Starts a run of `scenario`. `seed` replaces the scenario's sensor-noise seed;
+    /// `ideal_bit_sensor`: install a noiseless, undelayed bit-speed sensor where the
+    /// scenario has none (a zero-noise channel draws no random numbers and a zero delay
+    /// adds no solver stop, so the run is otherwise unchanged).
+    #[new]
+    #[pyo3(signature = (scenario, seed=None, ideal_bit_sensor=false))]
+    fn new(scenario: &PyScenario, seed: Option<u64>, ideal_bit_sensor: bool) -> Self {
+        let mut spec = (*scenario.spec).clone();
+        if let Some(s) = seed {
+            spec.sensors.seed = s;
+        }
+        if ideal_bit_sensor && spec.sensors.bit_speed.is_none() {
+            spec.sensors.bit_speed = Some(BitSpeedSensor { delay: 0.0, noise_std: 0.0 });
+        }
+        let spec = Arc::new(spec);
+        let (obs_tx, obs_rx) = mpsc::channel();
+        let (act_tx, act_rx) = mpsc::channel();
+        let factory = Arc::new(ChannelFactory { ends: Mutex::new(Some((obs_tx.clone(), act_rx))) });
+        let job = Job::new(spec.clone(), ControllerSource::Factory(factory));
+        let worker = std::thread::spawn(move || {
+            let status = engine::run_one(&job, &LoopOptions { time_updates: false });
+            drop(job);
+            let _ = obs_tx.send(Msg::Done(status));
+        });
+        PyStepper {
+            session: Mutex::new(Some(Session {
+                act: Some(act_tx),
+                obs: Mutex::new(obs_rx),
+                worker: Some(worker),
+                spec,
+            })),
+        }
+    }
+
+    /// The next event: ("obs", tick, meas), or ("done", status, reason, metrics, last)
+    /// where status is "ok" / "failed", metrics the run's metrics dict (None when
+    /// failed) and last the final trace row as a dict (t, w_r, w_b, string_torque,
+    /// t_m, wob, mode_b), None when failed.
+    fn next<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let mut guard = self.session.lock().map_err(|_| PyRuntimeError::new_err("stepper poisoned"))?;
+        let Some(sess) = guard.as_mut() else { return Err(PyRuntimeError::new_err("stepper is closed")) };
+        let obs = &sess.obs;
+        let msg = py.allow_threads(|| obs.lock().map_err(|_| mpsc::RecvError).and_then(|rx| rx.recv()));
+        match msg {
+            Ok(Msg::Obs(tick, m)) => {
+                let t = PyTick { k: tick.k, t: tick.t, speed_ref: tick.speed_ref };
+                PyTuple::new(
+                    py,
+                    [
+                        "obs".into_pyobject(py)?.into_any(),
+                        Bound::new(py, t)?.into_any(),
+                        Bound::new(py, PyMeasurement::from(&m))?.into_any(),
+                    ],
+                )
+            }
+            Ok(Msg::Done(status)) => {
+                let spec = sess.spec.clone();
+                let none = || py.None().into_bound(py);
+                let (metrics, last, reason) = match &status {
+                    RunStatus::Ok(fin) => {
+                        let view =
+                            RowView { scenario: &spec.name, controller: "agent", status: StatusView::Ok(&fin.summary) };
+                        let metrics = row_dict(py, &Layout::full([view]), &view)?.into_any();
+                        let tr = &fin.output.trace;
+                        let i = tr.t.len().saturating_sub(1);
+                        let last = PyDict::new(py);
+                        if !tr.t.is_empty() {
+                            last.set_item("t", tr.t[i])?;
+                            last.set_item("w_r", tr.w_r[i])?;
+                            last.set_item("w_b", tr.w_b[i])?;
+                            last.set_item("string_torque", tr.string_torque[i])?;
+                            last.set_item("t_m", tr.t_m[i])?;
+                            last.set_item("wob", tr.wob[i])?;
+                            last.set_item("mode_b", tr.mode_b[i])?;
+                        }
+                        (metrics, last.into_any(), none())
+                    }
+                    other => (none(), none(), other.reason().unwrap_or_default().into_pyobject(py)?.into_any()),
+                };
+                PyTuple::new(
+                    py,
+                    [
+                        "done".into_pyobject(py)?.into_any(),
+                        status.label().into_pyobject(py)?.into_any(),
+                        reason,
+                        metrics,
+                        last,
+                    ],
+                )
+            }
+            Err(_) => Err(PyRuntimeError::new_err("the stepped run has ended")),
+        }
+    }
+
+    /// Sends the command of the current sample (u; wob set-point N or None).
+    #[pyo3(signature = (u, wob=None))]
+    fn act(&self, u: f64, wob: Option<f64>) -> PyResult<()> {
+        let guard = self.session.lock().map_err(|_| PyRuntimeError::new_err("stepper poisoned"))?;
+        let sess = guard.as_ref().ok_or_else(|| PyRuntimeError::new_err("stepper is closed"))?;
+        let tx = sess.act.as_ref().ok_or_else(|| PyRuntimeError::new_err("stepper is closed"))?;
+        tx.send(Command { u, wob }).map_err(|_| PyRuntimeError::new_err("the stepped run has ended"))
+    }
+
+    /// Stops the run and joins the worker thread (idempotent; also on garbage collection).
+    fn close(&self, py: Python<'_>) {
+        let sess = self.session.lock().ok().and_then(|mut g| g.take());
+        if let Some(s) = sess {
+            py.allow_threads(move || drop(s));
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------
+
+/// The column names of every result row (run metrics and bench rows) that are timing
+/// measurements (they vary run to run).
+fn timing_keys() -> Vec<&'static str> {
+    engine::columns::timing_names().collect()
+}
+
+#[pymodule]
+fn _stickslip(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(load_scenario, m)?)?;
+    m.add_function(wrap_pyfunction!(run, m)?)?;
+    m.add_function(wrap_pyfunction!(bench_rows, m)?)?;
+    m.add_class::<PyScenario>()?;
+    m.add_class::<PyRunResult>()?;
+    m.add_class::<PyContext>()?;
+    m.add_class::<PyTick>()?;
+    m.add_class::<PyMeasurement>()?;
+    m.add_class::<PyStepper>()?;
+    m.add("SimulationError", m.py().get_type::<SimulationError>())?;
+    m.add("TIMING_KEYS", timing_keys())?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

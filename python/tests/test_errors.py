@@ -1,0 +1,133 @@
+"""Bad input raises ValueError with the CLI's message; a Python controller's exception
+stops the run and propagates with its traceback; nothing panics across the boundary."""
+
+import math
+import traceback
+
+import pytest
+
+import stickslip as ss
+
+SC = "scenarios/lab-exp-speed12.toml"
+SHORT = {"sim.duration": 2.0, "sim.window": [0.0, 2.0]}
+
+
+def cli_error(cli, *args):
+    p = cli(*args, check=False)
+    assert p.returncode == 2, p.stderr
+    line = p.stderr.strip().splitlines()[-1]
+    assert line.startswith("error: ")
+    return line[len("error: "):]
+
+
+def test_bad_value_is_a_value_error_with_the_cli_message(cli):
+    with pytest.raises(ValueError) as e:
+        ss.load_scenario(SC, overrides={"plant.k": -1.0})
+    assert str(e.value) == cli_error(cli, "run", SC, "--set", "plant.k=-1.0")
+    assert "plant.k" in str(e.value)
+
+
+def test_unknown_key_and_broken_file_match_the_cli(cli, tmp_path):
+    with pytest.raises(ValueError) as e:
+        ss.load_scenario(SC, overrides={"plant.kk": 1.0})
+    assert str(e.value) == cli_error(cli, "run", SC, "--set", "plant.kk=1.0")
+    bad = tmp_path / "bad.toml"
+    bad.write_text(open(SC).read().replace("k = 0.073", "k = \"stiff\""))
+    with pytest.raises(ValueError) as e:
+        ss.load_scenario(bad)
+    msg = str(e.value)
+    assert msg == cli_error(cli, "run", bad)
+    assert str(bad) in msg and "plant.k" in msg and "line" in msg
+    with pytest.raises(ValueError) as e:
+        ss.load_scenario(tmp_path / "missing.toml")
+    assert str(e.value) == cli_error(cli, "run", tmp_path / "missing.toml")
+
+
+def test_bad_controller_file_and_missing_signal_match_the_cli(cli, tmp_path):
+    sc = ss.load_scenario(SC)
+    f = tmp_path / "bad-pid.toml"
+    f.write_text('kind = "pid"\nbandwidth = -2.0\n')
+    with pytest.raises(ValueError) as e:
+        ss.run(sc, controller=str(f))
+    assert str(e.value) == cli_error(cli, "run", SC, "--controller", f)
+    # mpc-downhole needs a bit-speed sensor this scenario lacks.
+    with pytest.raises(ValueError) as e:
+        ss.run(sc, controller="controllers/mpc-downhole.toml")
+    assert str(e.value) == cli_error(cli, "run", SC, "--controller", "controllers/mpc-downhole.toml")
+    assert "sensors.bit_speed" in str(e.value)
+
+
+class Boom:
+    def __init__(self, at):
+        self.at = at
+
+    def reset(self, ctx):
+        pass
+
+    def update(self, tick, meas):
+        if tick.k == self.at:
+            return self.explode(tick)
+        return 9.5
+
+    def explode(self, tick):
+        raise ZeroDivisionError(f"boom at k = {tick.k}")
+
+
+def test_exception_in_update_propagates_with_its_traceback():
+    sc = ss.load_scenario(SC, overrides=SHORT)
+    with pytest.raises(ZeroDivisionError, match="boom at k = 7") as e:
+        ss.run(sc, controller=Boom(7))
+    frames = [f.name for f in e.traceback]
+    assert "update" in frames and "explode" in frames
+    text = "".join(traceback.format_exception(e.type, e.value, e.tb))
+    assert "raise ZeroDivisionError" in text
+    # Where it happened, as a note (Python >= 3.11).
+    if hasattr(e.value, "__notes__"):
+        assert "update() at k = 7, t = 0.07 s" in e.value.__notes__[0]
+    # The library is still usable afterwards.
+    assert ss.run(sc).metrics["status"] == "ok"
+
+
+def test_exception_in_reset_propagates():
+    class BadReset:
+        def reset(self, ctx):
+            raise KeyError("no gains")
+
+        def update(self, tick, meas):
+            return 0.0
+
+    with pytest.raises(KeyError, match="no gains"):
+        ss.run(ss.load_scenario(SC, overrides=SHORT), controller=BadReset())
+
+
+def test_bad_return_values():
+    class Text:
+        def update(self, tick, meas):
+            return "seven"
+
+    class Nan:
+        def update(self, tick, meas):
+            return math.nan
+
+    sc = ss.load_scenario(SC, overrides=SHORT)
+    with pytest.raises(TypeError, match="must return a number u or a pair"):
+        ss.run(sc, controller=Text())
+    with pytest.raises(ss.SimulationError, match="non-finite"):
+        ss.run(sc, controller=Nan())
+    with pytest.raises(TypeError, match="update"):
+        ss.run(sc, controller=object())
+
+
+def test_failed_python_run_is_a_failed_bench_row():
+    sc = ss.load_scenario(SC, overrides=SHORT)
+    boom = Boom(3)
+    boom.name = "boom"
+    rows = ss.bench([sc], [boom])
+    assert [r["status"] for r in rows] == ["ok", "failed"]
+    assert "ZeroDivisionError: boom at k = 3" in rows[1]["reason"] and "update() at k = 3" in rows[1]["reason"]
+    assert rows[1]["ssi"] is None
+
+
+def test_bad_overrides_type():
+    with pytest.raises(TypeError, match="operation.wob"):
+        ss.load_scenario(SC, overrides={"operation.wob": object()})
