@@ -187,3 +187,28 @@ def test_readme_example_runs():
 
     r = ss.run(sc, controller=MyLaw())
     assert r.metrics["controller"] == "MyLaw"
+
+
+def test_python_controller_commands_the_wob_actuator():
+    """(u, wob) drives the hoist of [actuators.wob] (lag 0.5 s, rate 100 N/s, band [30, 100] N)."""
+    sc = ss.load_scenario("scenarios/lab-wob-actuator.toml", overrides={"sim.duration": 10.0, "sim.window": [0, 10]})
+
+    class Hoist:
+        def __init__(self, wob):
+            self.wob = wob
+
+        def update(self, tick, meas):
+            return (9.5201, self.wob)
+
+    plain = ss.run(sc)
+    same = ss.run(sc, controller=Hoist(None))  # (u, None): the scenario's WOB schedule
+    np.testing.assert_array_equal(same.trace["wob"], plain.trace["wob"])
+    assert np.all(plain.trace["wob"] == 100.0)
+    for target, reached in ((50.0, 50.0), (10.0, 30.0)):  # below the band: clipped to its min
+        r = ss.run(sc, controller=Hoist(target))
+        rows = ~r.trace["event"]
+        w = r.trace["wob"][rows]
+        assert np.all(np.diff(w) <= 0.0)  # moves monotonically toward the set-point
+        assert np.all(np.abs(np.diff(w)) <= 100.0 * sc.sample_time * (1 + 1e-12))  # rate limit
+        assert abs(w[-1] - reached) < 1e-3 * reached  # 0.5 s lag: settled after 10 s
+        assert w.min() >= reached - 1e-9

@@ -131,3 +131,23 @@ def test_failed_python_run_is_a_failed_bench_row():
 def test_bad_overrides_type():
     with pytest.raises(TypeError, match="operation.wob"):
         ss.load_scenario(SC, overrides={"operation.wob": object()})
+
+
+def test_requirements_of_a_python_controller():
+    class NeedsBitSpeed:
+        name = "needs-bit-speed"
+        requires = ["bit_speed"]
+
+        def update(self, tick, meas):
+            return 9.5
+
+    sc = ss.load_scenario(SC, overrides=SHORT)
+    with pytest.raises(ValueError, match="sensors.bit_speed"):
+        ss.run(sc, controller=NeedsBitSpeed())
+    rows = ss.bench([sc], [NeedsBitSpeed()])
+    assert rows[1]["status"] == "n/a" and "bit-speed sensor" in rows[1]["reason"]
+    downhole = ss.load_scenario("scenarios/field-downhole-delay.toml", overrides=SHORT)
+    assert ss.run(downhole, controller=NeedsBitSpeed()).metrics["status"] == "ok"
+    NeedsBitSpeed.requires = ["telepathy"]
+    with pytest.raises(ValueError, match="telepathy"):
+        ss.run(sc, controller=NeedsBitSpeed())
