@@ -172,21 +172,30 @@ def test_bench_mixes_files_directories_and_python_objects():
     assert len(many) == 2 * len({r["scenario"] for r in many})
 
 
-def test_readme_example_runs():
-    sc = ss.load_scenario("scenarios/lab-exp-speed12.toml", overrides={"operation.wob": 90.0})
-    r = ss.run(sc, controller="controllers/pid-soft.toml")
-    assert 0.0 <= r.metrics["stick_fraction"] <= 1.0 and r.metrics["ssi"] > 0
-    assert r.trace["t"].shape == r.trace["w_b"].shape
+def test_readme_example_runs(tmp_path, capsys):
+    """The example of python/README.md, as written, with the bench's directories cut to
+    one scenario and one controller file (the full matrix takes a minute)."""
+    import pathlib
+    import shutil
 
-    class MyLaw:
-        def reset(self, ctx):
-            self.u = ctx.rotary_friction[1] + ctx.bit_friction[1] + (ctx.c_r + ctx.c_b) * ctx.speed_ref
-
-        def update(self, tick, meas):
-            return self.u
-
-    r = ss.run(sc, controller=MyLaw())
-    assert r.metrics["controller"] == "MyLaw"
+    text = (pathlib.Path(__file__).parents[1] / "README.md").read_text()
+    code = text.split("```python\n", 1)[1].split("```", 1)[0]
+    (tmp_path / "sc").mkdir()
+    (tmp_path / "ct").mkdir()
+    shutil.copy(SC, tmp_path / "sc")
+    shutil.copy("controllers/pid-soft.toml", tmp_path / "ct")
+    assert '"scenarios/"' in code and '"controllers/"' in code
+    code = code.replace('"scenarios/"', repr(str(tmp_path / "sc"))).replace('"controllers/"', repr(str(tmp_path / "ct")))
+    env = {}
+    exec(compile(code, "README.md", "exec"), env)
+    r, rows = env["r"], env["rows"]
+    assert r.metrics["controller"] == "MyLaw" and r.metrics["status"] == "ok"
+    assert [x["controller"] for x in rows] == ["baseline", "pid-soft", "MyLaw"]
+    # MyLaw holds the slip-equilibrium torque (12) at Wob = 90 N: T_c,r + mu_c R_b Wob + (c_r + c_b) Ω
+    # = 2 + 0.5·0.1·90 + 0.21·12 = 9.02 N·m, from the first sample on.
+    np.testing.assert_allclose(r.trace["u"][~r.trace["event"]][:-1], 9.02, rtol=1e-12)
+    out = capsys.readouterr().out.split()
+    assert out[2] == "3" and out[3] == "lab-exp-speed12"
 
 
 def test_python_controller_commands_the_wob_actuator():
