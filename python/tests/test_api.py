@@ -221,3 +221,25 @@ def test_python_controller_commands_the_wob_actuator():
         assert np.all(np.abs(np.diff(w)) <= 100.0 * sc.sample_time * (1 + 1e-12))  # rate limit
         assert abs(w[-1] - reached) < 1e-3 * reached  # 0.5 s lag: settled after 10 s
         assert w.min() >= reached - 1e-9
+
+
+def test_structured_overrides_and_controller_overrides_match_the_cli(cli):
+    over = {"sensors.bit_speed": {"delay": 0.1, "noise_std": 0.0}, "sim.window": (100, 200), "sim.duration": 200}
+    sc = ss.load_scenario(SC, overrides=over)
+    assert sc.has_bit_speed_sensor and sc.control_context().bit_speed_delay == 0.1 and sc.window == (100.0, 200.0)
+    r = ss.run(sc, controller="controllers/pid-soft.toml", controller_overrides={"controller.bandwidth": 2.0})
+    ref = cli_json(
+        cli,
+        "run",
+        SC,
+        "--set",
+        "sensors.bit_speed={delay=0.1, noise_std=0.0}",
+        "--set",
+        "sim.window=[100,200]",
+        "--controller",
+        "controllers/pid-soft.toml",
+        "--set",
+        "controller.bandwidth=2.0",
+    )
+    assert {k: json_value(v) for k, v in non_timing(r.metrics).items()} == non_timing(ref)
+    assert r.metrics["ssi"] != ss.run(sc, controller="controllers/pid-soft.toml").metrics["ssi"]
