@@ -31,7 +31,7 @@ use stickslip::report::bench::{self, BenchReport, BenchRow, Outcome};
 use stickslip::sim::trace::Trace;
 use stickslip::sim::LoopOptions;
 // The one line to change if the scenario module is renamed.
-use stickslip::scenario::{self as spec_mod, BitSpeedSensor, ScenarioSpec};
+use stickslip::spec::{self as spec_mod, BitSpeedSensor, ScenarioSpec};
 
 create_exception!(
     stickslip,
