@@ -39,8 +39,6 @@ use std::collections::BTreeSet;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use toml::{Table, Value};
-
 use super::{fmt_num, AnalysisError, GridAxis, Shard};
 use crate::control::ControllerSpec;
 use crate::engine::{
@@ -51,7 +49,7 @@ use crate::io::write_atomic;
 use crate::plant::linear::{critical_wob, SlipModel};
 use crate::plot::{heat_map_svg, HeatGrid, HeatMap, Series};
 use crate::sim::LoopOptions;
-use crate::spec::{self, ScenarioSpec, SET_ORIGIN};
+use crate::spec::{ControllerSource as ControllerFile, ScenarioSource, ScenarioSpec, SET_ORIGIN};
 
 /// File name used in errors about grid values.
 const GRID_ORIGIN: &str = "--grid";
@@ -114,20 +112,12 @@ fn toml_number(v: f64) -> String {
     }
 }
 
-fn toml_value(v: f64) -> Value {
-    if v.fract() == 0.0 && v.abs() < 1e15 {
-        Value::Integer(v as i64)
-    } else {
-        Value::Float(v)
-    }
-}
-
-/// What the sweep needs to build the run of one point.
+/// What the sweep needs to build the run of one point: the parsed scenario (and
+/// controller) tables; each point applies its grid values to them as `--set` overrides
+/// (no text is written or re-read).
 struct Builder {
-    text: String,
-    file: String,
-    /// Controller file: (stem, file name, parsed table).
-    controller: Option<(String, String, Table)>,
+    scenario: ScenarioSource,
+    controller: Option<ControllerFile>,
     axes: Vec<GridAxis>,
 }
 
@@ -144,70 +134,34 @@ impl Builder {
     }
 
     fn build(&self, values: &[f64]) -> Result<(ScenarioSpec, Option<(String, ControllerSpec)>), InputError> {
-        let overrides: Vec<String> = self
+        let (controller_sets, scenario_sets): (Vec<String>, Vec<String>) = self
             .axes
             .iter()
             .zip(values)
-            .filter(|(a, _)| !self.is_controller_key(&a.key))
-            .map(|(a, v)| format!("{}={}", a.key, toml_number(*v)))
-            .collect();
-        let spec = ScenarioSpec::from_toml_str(&self.text, &self.file, &overrides).map_err(regrid)?;
+            .map(|(a, v)| (self.is_controller_key(&a.key), format!("{}={}", a.key, toml_number(*v))))
+            .partition_map_bool();
+        let spec = self.scenario.with_overrides(&scenario_sets).map_err(regrid)?;
         let choice = match &self.controller {
             None => None,
-            Some((stem, file, table)) => {
-                let mut t = table.clone();
-                for (a, v) in self.axes.iter().zip(values) {
-                    if let Some(field) = a.key.strip_prefix("controller.") {
-                        set_path(&mut t, field, toml_value(*v))
-                            .map_err(|m| InputError::key(GRID_ORIGIN, a.key.clone(), m))?;
-                    }
-                }
-                let text = toml::to_string(&t).map_err(|e| {
-                    InputError::key(GRID_ORIGIN, "controller", format!("cannot write the controller table: {e}"))
-                })?;
-                let spec: ControllerSpec = spec::controller_from_toml_str(&text, file).map_err(|mut e| {
-                    if let Some(k) = &e.key {
-                        if self.axes.iter().any(|a| a.key.strip_prefix("controller.") == Some(k.as_str())) {
-                            e.file = GRID_ORIGIN.into();
-                            e.key = Some(format!("controller.{k}"));
-                            e.line = None;
-                        }
-                    }
-                    e
-                })?;
-                Some((stem.clone(), spec))
-            }
+            Some(c) => Some((c.stem.clone(), c.with_overrides(&controller_sets).map_err(regrid)?)),
         };
-        if let Some((_, c)) = &choice {
-            spec.check_requirements(c, file_of(&self.controller))?;
+        if let (Some((_, c)), Some(src)) = (&choice, &self.controller) {
+            spec.check_requirements(c, &src.file)?;
         }
         Ok((spec, choice))
     }
 }
 
-fn file_of(c: &Option<(String, String, Table)>) -> &str {
-    c.as_ref().map(|c| c.1.as_str()).unwrap_or("")
+/// Splits (flag, item) pairs into (items with the flag, items without).
+trait PartitionBool {
+    fn partition_map_bool(self) -> (Vec<String>, Vec<String>);
 }
 
-/// Sets `path` (dotted) in `t` to `v`, creating tables on the way.
-fn set_path(t: &mut Table, path: &str, v: Value) -> Result<(), String> {
-    let mut segs = path.split('.').peekable();
-    let mut cur = t;
-    while let Some(seg) = segs.next() {
-        if seg.is_empty() {
-            return Err(format!("`{path}` is not a dotted key"));
-        }
-        if segs.peek().is_none() {
-            cur.insert(seg.to_string(), v);
-            return Ok(());
-        }
-        let next = cur.entry(seg.to_string()).or_insert_with(|| Value::Table(Table::new()));
-        cur = match next {
-            Value::Table(t) => t,
-            _ => return Err(format!("`{seg}` is not a table")),
-        };
+impl<I: Iterator<Item = (bool, String)>> PartitionBool for I {
+    fn partition_map_bool(self) -> (Vec<String>, Vec<String>) {
+        let (yes, no): (Vec<_>, Vec<_>) = self.partition(|(f, _)| *f);
+        (yes.into_iter().map(|(_, s)| s).collect(), no.into_iter().map(|(_, s)| s).collect())
     }
-    Ok(())
 }
 
 /// How a sweep runs: which shard, how many threads.
@@ -234,10 +188,8 @@ pub fn sweep(
 ) -> Result<SweepTable, AnalysisError> {
     let (shard, jobs) = (opts.shard, opts.jobs);
     let t0 = std::time::Instant::now();
-    let file = base.display().to_string();
-    let text = std::fs::read_to_string(base)
-        .map_err(|e| InputError::file(file.clone(), format!("cannot read scenario file: {e}")))?;
-    let base_spec = ScenarioSpec::from_toml_str(&text, &file, &[])?;
+    let scenario = ScenarioSource::read(base)?;
+    let base_spec = scenario.with_overrides(&[])?;
     if axes.is_empty() {
         return Err(InputError::file(GRID_ORIGIN, "no --grid axis given (need at least one KEY=START:STOP:N)").into());
     }
@@ -255,17 +207,12 @@ pub fn sweep(
     let controller = match controller {
         None => None,
         Some(p) => {
-            let (stem, _) = spec::load_controller(p)?;
-            let cfile = p.display().to_string();
-            let ctext = std::fs::read_to_string(p)
-                .map_err(|e| InputError::file(cfile.clone(), format!("cannot read controller file: {e}")))?;
-            let table: Table = ctext.parse().map_err(|e: toml::de::Error| {
-                InputError::file(cfile.clone(), format!("invalid TOML: {}", e.message()))
-            })?;
-            Some((stem, cfile, table))
+            let src = ControllerFile::read(p)?;
+            src.with_overrides(&[])?;
+            Some(src)
         }
     };
-    let builder = Builder { text, file, controller, axes: axes.to_vec() };
+    let builder = Builder { scenario, controller, axes: axes.to_vec() };
 
     // Corners first: bad keys or values fail before anything runs.
     let d = axes.len();

@@ -21,7 +21,7 @@ use crate::plant::linear::{critical_wob, SlipModel};
 use crate::plot::{line_plot_svg, palette, Series, SIZE};
 use crate::report::verdict::Verdict;
 use crate::sim::{LoopOptions, Trace};
-use crate::spec::ScenarioSpec;
+use crate::spec::{ScenarioSource, ScenarioSpec};
 
 /// Where the report reads from and writes to.
 #[derive(Debug, Clone)]
@@ -64,15 +64,12 @@ fn bisect(
     extra: &[String],
     pred: &dyn Fn(&Metrics) -> bool,
 ) -> Result<(f64, f64), Error> {
-    // The file is read once; each step applies its overrides to the parsed text.
-    let path = cfg.scenarios.join(format!("{name}.toml"));
-    let file = path.display().to_string();
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| InputError::file(file.clone(), format!("cannot read scenario file: {e}")))?;
+    // The file is read and parsed once; each step applies its overrides to the table.
+    let source = ScenarioSource::read(&cfg.scenarios.join(format!("{name}.toml")))?;
     let eval = |v: f64| -> Result<bool, Error> {
         let mut sets = extra.to_vec();
         sets.push(format!("{key}={v}"));
-        Ok(pred(&run_metrics(&ScenarioSpec::from_toml_str(&text, &file, &sets)?)?.0))
+        Ok(pred(&run_metrics(&source.with_overrides(&sets)?)?.0))
     };
     let (flo, fhi) = (eval(lo)?, eval(hi)?);
     if flo == fhi {
