@@ -673,15 +673,18 @@ impl Mpc {
     }
 
     /// Rebuilds the model when the set-point or (torque-only) the measured WOB moved away
-    /// from the linearisation point.
+    /// from the linearisation point by more than [`RELINEARISE_SHIFT`] (relative). A
+    /// ramped set-point is thus followed in 2% steps, not rebuilt every sample; between
+    /// rebuilds the target calculation uses the exact set-point and the disturbance
+    /// states absorb the small model error (offset-free).
     fn maybe_relinearise(&mut self) {
         let Some(m) = &self.model else { return };
         let r = self.speed_ref;
-        let ref_moved = (r - m.omega0).abs() > 1e-9 * r.abs().max(1.0);
+        let ref_moved = (r - m.omega0).abs() > RELINEARISE_SHIFT * r.abs().max(1e-9);
         let wob_moved = self.wob.is_none()
             && self.wob_meas.is_finite()
             && self.wob_meas > 0.0
-            && (self.wob_meas - m.wob0).abs() > 0.02 * m.wob0.abs();
+            && (self.wob_meas - m.wob0).abs() > RELINEARISE_SHIFT * m.wob0.abs();
         if !(ref_moved || wob_moved) {
             return;
         }
@@ -696,6 +699,10 @@ impl Mpc {
         }
     }
 }
+
+/// Relative move of the set-point or the measured WOB away from the linearisation point
+/// that triggers a rebuild of the prediction model (2%).
+pub const RELINEARISE_SHIFT: f64 = 0.02;
 
 impl Controller for Mpc {
     fn name(&self) -> &str {
