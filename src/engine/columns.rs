@@ -204,9 +204,16 @@ pub fn column(name: &str) -> Option<&'static Column> {
     COLUMNS.iter().find(|c| c.name == name)
 }
 
-/// Names of the timing columns (vary run to run).
+/// Names of the timing columns of [`COLUMNS`] (vary run to run).
 pub fn timing_names() -> impl Iterator<Item = &'static str> {
     COLUMNS.iter().filter(|c| c.timing).map(|c| c.name)
+}
+
+/// True when a column or controller-diagnostics key is a time measurement (varies run to
+/// run): a timing column of [`COLUMNS`], or a diagnostics key ending in `_us` or
+/// `_seconds` (e.g. the MPC's `qp_solve_time_mean_us`).
+pub fn is_timing(name: &str) -> bool {
+    column(name).map_or(name.ends_with("_us") || name.ends_with("_seconds"), |c| c.timing)
 }
 
 /// The controller-diagnostics keys of a set of rows (after [`COLUMNS`]), sorted.

@@ -182,6 +182,15 @@ pub fn benchmark_md(report: &BenchReport) -> String {
     let _ = writeln!(s);
     let _ = writeln!(s, "## Cost");
     let _ = writeln!(s);
+    let _ = writeln!(
+        s,
+        "Controller update times (`update_time_median_us`, `_p99_us`, `_max_us`) are the CPU time of the \
+         loop's thread around each `update` call (`CLOCK_THREAD_CPUTIME_ID`, about 0.1 µs resolution; the \
+         clock reads themselves cost about 0.2 µs, the floor of the trivial laws), so preemption by other \
+         processes does not enter them; they still vary slightly run to run. Wall time is kept for the \
+         simulation as a whole (`wall_seconds`)."
+    );
+    let _ = writeln!(s);
     let sum: f64 = report.rows.iter().filter_map(|r| r.summary().map(|x| x.wall_seconds)).sum();
     let _ = writeln!(
         s,
