@@ -53,6 +53,20 @@ impl Mode {
             Mode::Stuck => 0.0,
         }
     }
+    /// The mode consistent with speed `w`, external torque `t_e` and static limit `t_s`,
+    /// given the previous mode: a slipping inertia keeps its direction while w != 0; at
+    /// w = 0 a stuck (or new) inertia stays stuck until |T_e| exceeds T_s and then slips
+    /// towards T_e; a slipping inertia at exactly w = 0 (start of a slip) keeps slipping.
+    pub fn consistent(w: f64, t_e: f64, t_s: f64, prev: Option<Mode>) -> Mode {
+        if w != 0.0 {
+            return Mode::slip_towards(w);
+        }
+        match prev {
+            Some(Mode::Stuck) | None if t_e.abs() > t_s => Mode::slip_towards(t_e),
+            Some(Mode::Stuck) | None => Mode::Stuck,
+            Some(m) => m,
+        }
+    }
     /// Integer code used in CSV output: 1 forward, -1 backward, 0 stuck.
     pub fn code(self) -> i8 {
         match self {

@@ -94,23 +94,7 @@ fn state4(y: &[f64; NY]) -> [f64; 4] {
 /// at w = 0 an inertia is stuck if |T_e| <= T_s and otherwise slips towards T_e.
 pub fn consistent_modes(plant: &Drillstring, y: &[f64], prev: Option<Modes>) -> Modes {
     let te = plant.external_torques(y);
-    let pick = |w: f64, t_e: f64, t_s: f64, prev: Option<Mode>| {
-        if w != 0.0 {
-            return Mode::slip_towards(w);
-        }
-        match prev {
-            // A stuck inertia stays stuck until |T_e| exceeds T_s.
-            Some(Mode::Stuck) | None => {
-                if t_e.abs() > t_s {
-                    Mode::slip_towards(t_e)
-                } else {
-                    Mode::Stuck
-                }
-            }
-            // A slipping inertia at exactly w = 0 (start of a slip) keeps slipping.
-            Some(m) => m,
-        }
-    };
+    let pick = Mode::consistent;
     Modes {
         r: pick(y[ix::W_R], te.0, plant.input.rotary.t_s, prev.map(|m| m.r)),
         b: pick(y[ix::W_B], te.1, plant.input.bit.t_s, prev.map(|m| m.b)),

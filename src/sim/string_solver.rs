@@ -257,21 +257,7 @@ impl ChainSolver {
     }
 
     fn consistent(&self, p: &Point, prev: Option<Modes>) -> Modes {
-        let pick = |w: f64, t_e: f64, t_s: f64, prev: Option<Mode>| {
-            if w != 0.0 {
-                return Mode::slip_towards(w);
-            }
-            match prev {
-                Some(Mode::Stuck) | None => {
-                    if t_e.abs() > t_s {
-                        Mode::slip_towards(t_e)
-                    } else {
-                        Mode::Stuck
-                    }
-                }
-                Some(m) => m,
-            }
-        };
+        let pick = Mode::consistent;
         let last = self.last();
         let ter = self.ext_torque(&p.phi, &p.w, 0);
         let teb = self.ext_torque(&p.phi, &p.w, last);
