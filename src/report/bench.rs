@@ -419,5 +419,6 @@ pub fn write_outputs(report: &BenchReport, out: &Path) -> Result<Vec<PathBuf>, E
     put("benchmark.csv", to_csv(report)?)?;
     put("benchmark.md", benchmark_md(report))?;
     files.extend(write_plots(report, out)?);
+    files.push(super::string_compare::write_string_compare(report, out)?);
     Ok(files)
 }

@@ -5,6 +5,7 @@
 pub mod bench;
 pub mod markdown;
 pub mod paper;
+pub mod string_compare;
 pub mod verdict;
 
 use crate::sim::Trace;

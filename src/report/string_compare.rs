@@ -1,0 +1,237 @@
+//! `string-vs-two-inertia.md`: every controller's verdict on a 2-DOF scenario `X`
+//! against the same scenario on the n-element string, `string-X`.
+//!
+//! A pair is any two scenarios of the benchmark named `X` and `string-X` (prefix
+//! [`STRING_PREFIX`]). The shipped mirrors (`scenarios/string-field-*.toml`) give the
+//! string the 2-DOF static stiffness (k = G·J_p/L, so L = G·J_p/k for the 5" pipe) and
+//! end inertias J_r − J_pipe/2, J_b − J_pipe/2 (J_pipe = rho·J_p·L), so the equivalent
+//! two-inertia model the controllers are designed on is close to the 2-DOF plant; what
+//! differs is what the one-mode model leaves out: the higher torsional modes and the
+//! travelling waves. Each pair gets one table (rows: the controllers of the benchmark, in
+//! its order; columns: verdict, ssi and tracking error on both plants, and whether the
+//! verdict changed), then a summary of the changes over all pairs.
+//!
+//! Verdicts are [`Verdict`] (suppressed, oscillation, stick-slip, stuck, n/a, failed);
+//! a verdict is *changed* when the two labels differ (n/a on both is the same).
+//! ssi = (max w_b − min w_b)/(2·mean w_b) over the window (dimensionless); tracking
+//! error = (mean w_b − speed_ref)/speed_ref, in % ("–" without a set-point).
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use super::bench::{BenchReport, BenchRow};
+use super::markdown::row_verdict;
+use super::verdict::Verdict;
+use crate::error::Error;
+use crate::io::write_atomic;
+
+/// File name of the comparison, relative to the output directory.
+pub const STRING_COMPARE_NAME: &str = "string-vs-two-inertia.md";
+/// Name prefix of the string mirror of a 2-DOF scenario.
+pub const STRING_PREFIX: &str = "string-";
+
+/// One controller on one scenario pair.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairLine {
+    /// Controller name (as in the benchmark).
+    pub controller: String,
+    /// Verdict on the 2-DOF scenario (`n/a` when the row is missing).
+    pub two_inertia: Verdict,
+    /// Verdict on the string scenario (`n/a` when the row is missing).
+    pub string: Verdict,
+    /// ssi on (2-DOF, string); `None` unless the run finished.
+    pub ssi: (Option<f64>, Option<f64>),
+    /// Tracking error (dimensionless) on (2-DOF, string); `None` without a run or a set-point.
+    pub tracking: (Option<f64>, Option<f64>),
+}
+
+impl PairLine {
+    /// True when the two verdicts differ.
+    pub fn changed(&self) -> bool {
+        self.two_inertia != self.string
+    }
+}
+
+/// One scenario pair: the 2-DOF name, the string name and one line per controller.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairComparison {
+    /// The 2-DOF scenario `X`.
+    pub two_inertia: String,
+    /// Its string mirror `string-X`.
+    pub string: String,
+    /// One line per controller, in the benchmark's controller order.
+    pub lines: Vec<PairLine>,
+}
+
+impl PairComparison {
+    /// The lines whose verdict changed.
+    pub fn changed(&self) -> impl Iterator<Item = &PairLine> {
+        self.lines.iter().filter(|l| l.changed())
+    }
+}
+
+/// The scenario pairs (`X`, `string-X`) of the report, in the report's scenario order of `X`.
+pub fn pairs(report: &BenchReport) -> Vec<(String, String)> {
+    report
+        .scenarios
+        .iter()
+        .filter(|x| !x.starts_with(STRING_PREFIX))
+        .filter_map(|x| {
+            let s = format!("{STRING_PREFIX}{x}");
+            report.scenarios.contains(&s).then(|| (x.clone(), s))
+        })
+        .collect()
+}
+
+/// Every pair of the report, compared controller by controller.
+pub fn compare(report: &BenchReport) -> Vec<PairComparison> {
+    let find = |scenario: &str, controller: &str| -> Option<&BenchRow> {
+        report.rows.iter().find(|r| r.scenario == scenario && r.controller == controller)
+    };
+    let verdict = |r: Option<&BenchRow>| r.map_or(Verdict::NotApplicable, row_verdict);
+    let ssi = |r: Option<&BenchRow>| r.and_then(|r| r.summary()).map(|s| s.metrics.ssi);
+    let tracking = |r: Option<&BenchRow>| r.and_then(|r| r.summary()).and_then(|s| s.metrics.tracking_error);
+    pairs(report)
+        .into_iter()
+        .map(|(x, s)| {
+            let lines = report
+                .controllers
+                .iter()
+                .map(|c| {
+                    let (a, b) = (find(&x, c), find(&s, c));
+                    PairLine {
+                        controller: c.clone(),
+                        two_inertia: verdict(a),
+                        string: verdict(b),
+                        ssi: (ssi(a), ssi(b)),
+                        tracking: (tracking(a), tracking(b)),
+                    }
+                })
+                .collect();
+            PairComparison { two_inertia: x, string: s, lines }
+        })
+        .collect()
+}
+
+fn ssi_cell(x: Option<f64>) -> String {
+    match x {
+        Some(v) if v.is_finite() => format!("{v:.4}"),
+        Some(_) => "∞".into(),
+        None => "–".into(),
+    }
+}
+
+fn tracking_cell(x: Option<f64>) -> String {
+    x.map(|e| format!("{:+.3}", 100.0 * e)).unwrap_or_else(|| "–".into())
+}
+
+fn md_cell(s: &str) -> String {
+    s.replace('|', "\\|").replace('\n', " ")
+}
+
+/// The Markdown of [`STRING_COMPARE_NAME`]: header, one table per pair, summary.
+pub fn string_compare_md(report: &BenchReport) -> String {
+    let cmp = compare(report);
+    let mut s = String::new();
+    let _ = writeln!(s, "# Controllers on the 2-DOF model and on the n-element string");
+    let _ = writeln!(s);
+    let _ = writeln!(
+        s,
+        "Each 2-DOF scenario `X` of the benchmark that has a string mirror `string-X` (same static \
+         stiffness k = G·J_p/L, end inertias reduced by half the pipe inertia each, same friction, \
+         operation, sensors, nominal design and window; see the scenario files) gets one table: \
+         each controller's verdict on both plants, the stick-slip index ssi = (max w_b − min w_b)/(2·mean w_b) \
+         and the tracking error (mean w_b − speed_ref)/speed_ref in % over the window, and **changed** \
+         where the verdict differs. Verdicts: suppressed (no sticking, ssi <= 0.1), oscillation \
+         (no sticking, ssi > 0.1), stick-slip, stuck, n/a (not run), failed. Generated by `stickslip bench`."
+    );
+    if cmp.is_empty() {
+        let _ = writeln!(s);
+        let _ = writeln!(s, "No scenario pair (`X`, `string-X`) in this benchmark.");
+        return s;
+    }
+    for p in &cmp {
+        let _ = writeln!(s);
+        let _ = writeln!(s, "## {} vs {}", md_cell(&p.two_inertia), md_cell(&p.string));
+        let _ = writeln!(s);
+        let _ = writeln!(
+            s,
+            "| controller | verdict 2-DOF | verdict string | ssi 2-DOF | ssi string | tracking error 2-DOF (%) | tracking error string (%) | changed |"
+        );
+        let _ = writeln!(s, "|---|---|---|---:|---:|---:|---:|---|");
+        for l in &p.lines {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                md_cell(&l.controller),
+                l.two_inertia.label(),
+                l.string.label(),
+                ssi_cell(l.ssi.0),
+                ssi_cell(l.ssi.1),
+                tracking_cell(l.tracking.0),
+                tracking_cell(l.tracking.1),
+                if l.changed() { "**changed**" } else { "" }
+            );
+        }
+    }
+    summary(&cmp, &mut s);
+    s
+}
+
+fn summary(cmp: &[PairComparison], s: &mut String) {
+    let total: usize = cmp.iter().map(|p| p.lines.len()).sum();
+    let changed: usize = cmp.iter().map(|p| p.changed().count()).sum();
+    let _ = writeln!(s);
+    let _ = writeln!(s, "## Summary");
+    let _ = writeln!(s);
+    let _ =
+        writeln!(s, "{changed} of {total} verdicts change from the 2-DOF model to the string ({} pairs).", cmp.len());
+    let _ = writeln!(s);
+    for p in cmp {
+        let list: Vec<String> = p
+            .changed()
+            .map(|l| format!("{} ({} → {})", md_cell(&l.controller), l.two_inertia.label(), l.string.label()))
+            .collect();
+        let what = if list.is_empty() { "no verdict changes".to_string() } else { list.join(", ") };
+        let _ = writeln!(s, "- `{}` → `{}`: {what}.", p.two_inertia, p.string);
+    }
+    // Transitions over all pairs, and per controller.
+    let mut moves: BTreeMap<(Verdict, Verdict), usize> = BTreeMap::new();
+    let mut per: Vec<(String, usize, usize)> = Vec::new();
+    for p in cmp {
+        for l in &p.lines {
+            if l.changed() {
+                *moves.entry((l.two_inertia, l.string)).or_default() += 1;
+            }
+            match per.iter_mut().find(|e| e.0 == l.controller) {
+                Some(e) => {
+                    e.1 += usize::from(l.changed());
+                    e.2 += 1;
+                }
+                None => per.push((l.controller.clone(), usize::from(l.changed()), 1)),
+            }
+        }
+    }
+    if !moves.is_empty() {
+        let _ = writeln!(s);
+        let _ = writeln!(s, "| 2-DOF verdict | string verdict | count |");
+        let _ = writeln!(s, "|---|---|---:|");
+        for ((a, b), n) in &moves {
+            let _ = writeln!(s, "| {} | {} | {n} |", a.label(), b.label());
+        }
+    }
+    let _ = writeln!(s);
+    let _ = writeln!(s, "| controller | verdicts changed | pairs |");
+    let _ = writeln!(s, "|---|---:|---:|");
+    for (c, n, m) in &per {
+        let _ = writeln!(s, "| {} | {n} | {m} |", md_cell(c));
+    }
+}
+
+/// Writes [`string_compare_md`] to `out/`[`STRING_COMPARE_NAME`] (atomically) and returns the path.
+pub fn write_string_compare(report: &BenchReport, out: &Path) -> Result<PathBuf, Error> {
+    let p = out.join(STRING_COMPARE_NAME);
+    write_atomic(&p, string_compare_md(report).as_bytes())?;
+    Ok(p)
+}
