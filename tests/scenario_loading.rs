@@ -890,3 +890,17 @@ fn controller_source_overrides() {
     let e = ControllerSource::parse("kind = \"pid\"\nkp = \"x\"\n", "p.toml").unwrap().with_overrides(&[]).unwrap_err();
     assert_eq!((e.key.as_deref(), e.line), (Some("kp"), Some(2)));
 }
+
+/// Regression (found by the string2 work): `[nominal] k` on a string plant was accepted
+/// and silently ignored (the controller is told the equivalent model of the string).
+#[test]
+fn nominal_k_or_c_on_a_string_plant_is_an_error() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/string-field-3000m.toml");
+    for key in ["k", "c"] {
+        let e = ScenarioSpec::load(&path, &[format!("nominal.{key}=400")]).unwrap_err();
+        assert_eq!(e.key.as_deref(), Some(format!("nominal.{key}").as_str()), "{e}");
+        assert!(e.message.contains("plant.model = \"string\""), "{e}");
+    }
+    // Other nominal keys stay allowed.
+    ScenarioSpec::load(&path, &["nominal.J_b=450".to_string()]).unwrap();
+}

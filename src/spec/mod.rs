@@ -307,6 +307,19 @@ impl ScenarioSpec {
     /// nominal key). Keys dotted from the root.
     fn validate_nominal(&self) -> Result<(), InputError> {
         let n = &self.nominal;
+        if self.string.is_some() {
+            // On the string the controller is told the equivalent two-inertia model of
+            // the nominal string: k and c follow from [string], so a nominal k or c
+            // would be silently ignored.
+            for (key, given) in [("k", n.k.is_some()), ("c", n.c.is_some())] {
+                if given {
+                    let msg = "not allowed with plant.model = \"string\": the controller is told the equivalent \
+                               two-inertia model of the string (k and c follow from [string]); allowed nominal keys \
+                               here: J_r, J_b, c_r, c_b, k_m, T_s_r, T_c_r, mu_s, mu_c";
+                    return Err(types::broken(format!("nominal.{key}"), InputErrorKind::BadValue, msg.to_string()));
+                }
+            }
+        }
         self.nominal_plant().validate().map_err(|e| param_error(e, "nominal"))?;
         let out =
             |key: &str, msg: String| Err(types::broken(format!("nominal.{key}"), InputErrorKind::OutOfRange, msg));
