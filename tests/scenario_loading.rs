@@ -879,15 +879,15 @@ fn unknown_key_lines_in_nested_and_inline_tables() {
 
 #[test]
 fn controller_source_overrides() {
-    use stickslip::spec::ControllerSource;
-    let src = ControllerSource::parse("kind = \"open-loop\"\nu = 7\n", "dir/my-open.toml").unwrap();
+    use stickslip::spec::ControllerFile;
+    let src = ControllerFile::parse("kind = \"open-loop\"\nu = 7\n", "dir/my-open.toml").unwrap();
     assert_eq!(src.stem, "my-open");
     assert_eq!(open_loop_u(&src.with_overrides(&["controller.u=8.3".into()]).unwrap()), 8.3);
     assert_eq!(open_loop_u(&src.with_overrides(&[]).unwrap()), 7.0);
     let e = src.with_overrides(&["controller.bandwidth=5".into()]).unwrap_err();
     assert_eq!((e.file.as_str(), e.key.as_deref()), ("--set", Some("controller.bandwidth")));
     assert!(e.message.contains("unknown key `bandwidth` for kind `open-loop`, allowed: u"), "{e}");
-    let e = ControllerSource::parse("kind = \"pid\"\nkp = \"x\"\n", "p.toml").unwrap().with_overrides(&[]).unwrap_err();
+    let e = ControllerFile::parse("kind = \"pid\"\nkp = \"x\"\n", "p.toml").unwrap().with_overrides(&[]).unwrap_err();
     assert_eq!((e.key.as_deref(), e.line), (Some("kp"), Some(2)));
 }
 

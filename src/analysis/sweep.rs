@@ -49,7 +49,7 @@ use crate::io::write_atomic;
 use crate::plant::linear::{critical_wob, SlipModel};
 use crate::plot::{heat_map_svg, HeatGrid, HeatMap, Series};
 use crate::sim::LoopOptions;
-use crate::spec::{ControllerSource as ControllerFile, ScenarioSource, ScenarioSpec, SET_ORIGIN};
+use crate::spec::{ControllerFile, ScenarioSource, ScenarioSpec, SET_ORIGIN};
 
 /// File name used in errors about grid values.
 const GRID_ORIGIN: &str = "--grid";

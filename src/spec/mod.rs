@@ -187,7 +187,7 @@ impl ScenarioSource {
 /// A parsed controller file (a TOML table with `kind` plus that kind's fields, the same
 /// as a scenario's `[controller]`), before overrides.
 #[derive(Debug, Clone)]
-pub struct ControllerSource {
+pub struct ControllerFile {
     /// Path (or name) of the file, for messages.
     pub file: String,
     /// The file stem: the name the controller is reported by.
@@ -197,7 +197,7 @@ pub struct ControllerSource {
     text: Option<Arc<str>>,
 }
 
-impl ControllerSource {
+impl ControllerFile {
     /// Reads and parses a controller file.
     pub fn read(path: &Path) -> Result<Self, InputError> {
         let file = path.display().to_string();
@@ -466,7 +466,7 @@ pub fn load_controller(path: &Path) -> Result<(String, ControllerSpec), InputErr
 /// scenario: `controller.u=8.3` (every key must start with `controller.`; see
 /// [`split_controller_overrides`] to separate them from the scenario's).
 pub fn load_controller_with(path: &Path, overrides: &[String]) -> Result<(String, ControllerSpec), InputError> {
-    let source = ControllerSource::read(path)?;
+    let source = ControllerFile::read(path)?;
     let spec = source.with_overrides(overrides)?;
     Ok((source.stem, spec))
 }
@@ -477,13 +477,13 @@ pub fn controller_from_toml_str(text: &str, file: &str) -> Result<ControllerSpec
 }
 
 /// Parses and validates controller-file text with `controller.KEY=VALUE` overrides
-/// (see [`ControllerSource::with_overrides`]).
+/// (see [`ControllerFile::with_overrides`]).
 pub fn controller_from_toml_str_with(
     text: &str,
     file: &str,
     overrides: &[String],
 ) -> Result<ControllerSpec, InputError> {
-    ControllerSource::parse(text, file)?.with_overrides(overrides)
+    ControllerFile::parse(text, file)?.with_overrides(overrides)
 }
 
 // ---------------------------------------------------------------------------------
