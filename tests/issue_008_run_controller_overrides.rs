@@ -63,17 +63,9 @@ fn open_loop_file_override_applies_to_the_file() {
     let f = dir.join("my-open-loop.toml");
     std::fs::write(&f, "kind = \"open-loop\"\nu = 7.4\n").unwrap();
     let s = repo("scenarios/paper-fig3-u7.4.toml");
-    let args = |u: Option<&str>| {
-        let mut a = vec!["run", s.to_str().unwrap(), "--controller", f.to_str().unwrap(), "--json"];
-        if let Some(u) = u {
-            a.extend(["--set", u]);
-        }
-        a.iter().map(|x| x.to_string()).collect::<Vec<_>>()
-    };
-    let a: Vec<String> = args(None);
-    let b: Vec<String> = args(Some("controller.u=8.3"));
-    let ja = json_of(&run(&a.iter().map(String::as_str).collect::<Vec<_>>()));
-    let jb = json_of(&run(&b.iter().map(String::as_str).collect::<Vec<_>>()));
+    let (s, f) = (s.to_str().unwrap(), f.to_str().unwrap());
+    let ja = json_of(&run(&["run", s, "--controller", f, "--json"]));
+    let jb = json_of(&run(&["run", s, "--controller", f, "--json", "--set", "controller.u=8.3"]));
     // u = 7.4 sticks (Fig. 3 (2)); u = 8.3 is above the upper critical input: no stick-slip.
     assert_eq!(ja["bit_sticks"], true);
     assert_eq!(jb["bit_sticks"], false);

@@ -134,12 +134,15 @@ impl Builder {
     }
 
     fn build(&self, values: &[f64]) -> Result<(ScenarioSpec, Option<(String, ControllerSpec)>), InputError> {
-        let (controller_sets, scenario_sets): (Vec<String>, Vec<String>) = self
-            .axes
-            .iter()
-            .zip(values)
-            .map(|(a, v)| (self.is_controller_key(&a.key), format!("{}={}", a.key, toml_number(*v))))
-            .partition_map_bool();
+        let (mut controller_sets, mut scenario_sets) = (Vec::new(), Vec::new());
+        for (a, v) in self.axes.iter().zip(values) {
+            let set = format!("{}={}", a.key, toml_number(*v));
+            if self.is_controller_key(&a.key) {
+                controller_sets.push(set)
+            } else {
+                scenario_sets.push(set)
+            }
+        }
         let spec = self.scenario.with_overrides(&scenario_sets).map_err(regrid)?;
         let choice = match &self.controller {
             None => None,
@@ -149,18 +152,6 @@ impl Builder {
             spec.check_requirements(c, &src.file)?;
         }
         Ok((spec, choice))
-    }
-}
-
-/// Splits (flag, item) pairs into (items with the flag, items without).
-trait PartitionBool {
-    fn partition_map_bool(self) -> (Vec<String>, Vec<String>);
-}
-
-impl<I: Iterator<Item = (bool, String)>> PartitionBool for I {
-    fn partition_map_bool(self) -> (Vec<String>, Vec<String>) {
-        let (yes, no): (Vec<_>, Vec<_>) = self.partition(|(f, _)| *f);
-        (yes.into_iter().map(|(_, s)| s).collect(), no.into_iter().map(|(_, s)| s).collect())
     }
 }
 

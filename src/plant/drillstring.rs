@@ -62,9 +62,19 @@ impl Mode {
             return Mode::slip_towards(w);
         }
         match prev {
-            Some(Mode::Stuck) | None if t_e.abs() > t_s => Mode::slip_towards(t_e),
-            Some(Mode::Stuck) | None => Mode::Stuck,
+            Some(Mode::Stuck) | None => Mode::at_rest(t_e, t_s),
             Some(m) => m,
+        }
+    }
+
+    /// The mode of an inertia at w = 0 under external torque `t_e` with static limit
+    /// `t_s`: stuck while |T_e| <= T_s, else slipping towards T_e (also the rule at a
+    /// zero-speed event of a slipping inertia: stick, or reverse).
+    pub fn at_rest(t_e: f64, t_s: f64) -> Mode {
+        if t_e.abs() <= t_s {
+            Mode::Stuck
+        } else {
+            Mode::slip_towards(t_e)
         }
     }
     /// Integer code used in CSV output: 1 forward, -1 backward, 0 stuck.

@@ -273,7 +273,7 @@ impl EventSolver {
                     Body::Rotary => (te.0, self.plant.input.rotary.t_s),
                     Body::Bit => (te.1, self.plant.input.bit.t_s),
                 };
-                let new = if t_e.abs() <= t_s { Mode::Stuck } else { Mode::slip_towards(t_e) };
+                let new = Mode::at_rest(t_e, t_s);
                 match body {
                     Body::Rotary => m.r = new,
                     Body::Bit => m.b = new,

@@ -650,7 +650,7 @@ impl ChainSolver {
                 };
                 p.w[node] = 0.0;
                 let te = self.ext_torque(&p.phi, &p.w, node);
-                let new = if te.abs() <= t_s { Mode::Stuck } else { Mode::slip_towards(te) };
+                let new = Mode::at_rest(te, t_s);
                 match body {
                     Body::Rotary => m.r = new,
                     Body::Bit => m.b = new,
