@@ -279,13 +279,13 @@ pub fn run_with<S: PlantSolver>(
         while step_times.get(next_op).is_some_and(|&a| a <= t_k) {
             next_op += 1;
         }
+        let op = schedule.at(t_k);
         if setup.wob_hoist.is_none() {
-            st.wob = schedule.at(t_k).wob;
+            st.wob = op.wob;
         }
         let y = solver.state();
         check_envelope(&setup.envelope, t_k, &y, setup.plant.k_m * st.u)?;
         if k < n {
-            let op = schedule.at(t_k);
             let r = sensors.read(TrueSignals {
                 surface_speed: y[ix::W_R],
                 surface_torque: solver.surface_torque(),
