@@ -59,8 +59,6 @@ const MAX_ENTRIES: usize = 32;
 /// A guard functional ℓ·z (+ constant) tested on the Hermite cubic.
 #[derive(Debug, Clone)]
 struct Test {
-    /// ℓ, D entries.
-    row: Vec<f64>,
     /// ||ℓÃ³||_E*, the factor of the Hermite error bound.
     c4: f64,
     /// What the test excludes.
@@ -79,18 +77,27 @@ enum What {
 }
 
 /// The cached exact propagator of one mode over one step length.
+///
+/// Everything a step needs is linear in the start state z_0, so it is one stacked matrix
+/// G (column-major, [`Entry::rows`] rows × D) applied by D axpys (vectorised): rows
+/// [0, 2n) Φ = exp(Ã h) (the new angles and speeds), [2n, 4n) Ã (v_0 = z_0'), [4n, 6n)
+/// ÃΦ (v_1 = z'(h)), [6n, 6n + D) Van Loan's dissipation matrix M, then per guard test
+/// ℓ, ℓÃ, ℓΦ, ℓÃΦ (g and g' at both ends of the step).
 #[derive(Debug, Clone)]
 struct Entry {
     modes: Modes,
     h: f64,
-    /// exp(Ã h), D×D row-major.
-    phi: Vec<f64>,
-    /// Van Loan's dissipation matrix, D×D row-major.
-    m: Vec<f64>,
-    /// Ã, D×D row-major.
-    a: Vec<f64>,
+    /// G by blocks of [`LANES`] rows, each block column-major.
+    g: Vec<f64>,
+    rows: usize,
     tests: Vec<Test>,
 }
+
+/// Rows of G for the largest chain: 6n + D + 4·3 with n = MAX_NODES, D = 2n + 2, padded
+/// to whole blocks.
+const MAX_ROWS: usize = (6 * MAX_NODES + 2 * MAX_NODES + 2 + 12).div_ceil(LANES) * LANES;
+/// Rows of G evaluated together (kept in registers).
+const LANES: usize = 4;
 
 /// The cache of propagators and the fast-path step.
 #[derive(Debug, Clone)]
@@ -100,6 +107,8 @@ pub(crate) struct AffineCache {
     entries: Vec<Entry>,
     /// (modes, h) seen once: a length that recurs (the sample period) gets an entry.
     seen: Vec<(Modes, f64)>,
+    /// The entry used last (looked at first: consecutive samples share one).
+    last: usize,
 }
 
 /// The cached step length standing for h: h rounded to single precision, so that the
@@ -122,15 +131,6 @@ fn matmul(a: &[f64], b: &[f64], d: usize) -> Vec<f64> {
         }
     }
     c
-}
-
-#[inline(always)]
-fn dotd<const D: usize>(a: &[f64; D], b: &[f64; D]) -> f64 {
-    let mut s = 0.0;
-    for i in 0..D {
-        s += a[i] * b[i];
-    }
-    s
 }
 
 /// exp(c) of a d×d row-major matrix: scaling to ||c||_1 <= 1/4, Taylor degree 12 (evaluated by
@@ -179,7 +179,7 @@ impl AffineCache {
         if n > MAX_NODES {
             return None;
         }
-        Some(AffineCache { chain: chain.clone(), n, entries: Vec::new(), seen: Vec::new() })
+        Some(AffineCache { chain: chain.clone(), n, entries: Vec::new(), seen: Vec::new(), last: 0 })
     }
 
     /// True when the modes are affine under `input`: each end stuck or under the Coulomb law.
@@ -266,9 +266,15 @@ impl AffineCache {
                 q[r * d + p] -= ch.c_e;
             }
         }
+        // F12 is linear in Q: scaling Q by a power of two alpha (exact) to the size of Ã keeps
+        // ||C|| from being set by the damping (c_r h = 42 on the paper's plant), which would
+        // cost ~8 more squarings of the 2D×2D exponential; M is divided by alpha below.
+        let norm1 = |v: &[f64]| (0..d).map(|j| (0..d).map(|i| v[i * d + j].abs()).sum::<f64>()).fold(0.0, f64::max);
+        let (na, nq) = (norm1(&a), norm1(&q));
+        let alpha = if nq > 0.0 && na > 0.0 { 2f64.powi((na / nq).log2().round() as i32) } else { 1.0 };
         for i in 0..d {
             for j in 0..d {
-                c[i * d2 + d + j] = q[i * d + j] * h;
+                c[i * d2 + d + j] = q[i * d + j] * alpha * h;
             }
         }
         let f = expm(&c, d2);
@@ -277,7 +283,7 @@ impl AffineCache {
         for i in 0..d {
             for j in 0..d {
                 phi[i * d + j] = f[(d + i) * d2 + d + j];
-                f12[i * d + j] = f[i * d2 + d + j];
+                f12[i * d + j] = f[i * d2 + d + j] / alpha;
             }
         }
         let mut m = vec![0.0; d * d];
@@ -295,19 +301,22 @@ impl AffineCache {
             }
         }
         // Guard functionals.
-        let mut tests = Vec::new();
+        let mut ells: Vec<(Vec<f64>, What)> = Vec::new();
         let unit = |k: usize| {
             let mut r = vec![0.0; d];
             r[k] = 1.0;
             r
         };
-        let times_a = |r: &[f64]| -> Vec<f64> { (0..d).map(|j| (0..d).map(|k| r[k] * a[k * d + j]).sum()).collect() };
+        // Row vector times a D×D row-major matrix.
+        let times = |r: &[f64], mat: &[f64]| -> Vec<f64> {
+            (0..d).map(|j| (0..d).map(|k| r[k] * mat[k * d + j]).sum()).collect()
+        };
         for (end, mode, node) in [(0, modes.r, 0), (1, modes.b, last)] {
-            let (row, what) = match mode {
+            match mode {
                 Mode::Forward | Mode::Backward => {
                     let mut r = unit(n + node);
                     r[n + node] = -mode.sign();
-                    (r, What::Speed)
+                    ells.push((r, What::Speed));
                 }
                 Mode::Stuck => {
                     // T_e = k_e (phi_j - phi_i) + c_e (w_j - w_i) - d_i w_i + tau_i.
@@ -318,20 +327,45 @@ impl AffineCache {
                     r[n + j] += ch.c_e;
                     r[n + node] -= ch.c_e + ch.d[node];
                     r[2 * n + end] = 1.0;
-                    (r, What::Release(end))
+                    ells.push((r, What::Release(end)));
                 }
-            };
-            tests.push(Test { row, c4: 0.0, what });
+            }
         }
         if modes.b != Mode::Stuck {
-            tests.push(Test { row: times_a(&unit(n + last)), c4: 0.0, what: What::NoExtremum });
+            ells.push((times(&unit(n + last), &a), What::NoExtremum));
         }
-        for t in &mut tests {
-            let r3 = times_a(&times_a(&times_a(&t.row)));
-            // Safety factor 2 over the bound (round-off in the products).
-            t.c4 = 2.0 * self.dual_norm(&r3);
+        let tests = ells
+            .iter()
+            .map(|(row, what)| {
+                let r3 = times(&times(&times(row, &a), &a), &a);
+                // Safety factor 2 over the bound (round-off in the products).
+                Test { c4: 2.0 * self.dual_norm(&r3), what: *what }
+            })
+            .collect();
+        // The stacked matrix G (see [`Entry`]), built row-major, stored column-major.
+        let a_phi = matmul(&a, &phi, d);
+        let mut rows: Vec<Vec<f64>> = Vec::new();
+        rows.extend((0..2 * n).map(|i| phi[i * d..(i + 1) * d].to_vec()));
+        rows.extend((0..2 * n).map(|i| a[i * d..(i + 1) * d].to_vec()));
+        rows.extend((0..2 * n).map(|i| a_phi[i * d..(i + 1) * d].to_vec()));
+        rows.extend((0..d).map(|i| m[i * d..(i + 1) * d].to_vec()));
+        for (row, _) in &ells {
+            let la = times(row, &a);
+            rows.push(row.clone());
+            rows.push(times(row, &phi));
+            rows.push(la.clone());
+            rows.push(times(&la, &phi));
         }
-        Entry { modes, h, phi, m, a, tests }
+        // Padded to whole blocks of LANES rows; block b holds its rows column by column.
+        let nr = rows.len().div_ceil(LANES) * LANES;
+        debug_assert!(nr <= MAX_ROWS);
+        let mut g = vec![0.0; nr * d];
+        for (i, r) in rows.iter().enumerate() {
+            for j in 0..d {
+                g[(i / LANES) * LANES * d + j * LANES + i % LANES] = r[j];
+            }
+        }
+        Entry { modes, h, g, rows: nr, tests }
     }
 
     /// Starts a new run with an empty cache, so that a run's result does not depend on what
@@ -345,7 +379,11 @@ impl AffineCache {
 
     fn entry(&mut self, modes: Modes, h: f64) -> Option<usize> {
         let h = canonical(h);
+        if self.entries.get(self.last).is_some_and(|e| e.modes == modes && e.h == h) {
+            return Some(self.last);
+        }
         if let Some(i) = self.entries.iter().position(|e| e.modes == modes && e.h == h) {
+            self.last = i;
             return Some(i);
         }
         if self.entries.len() >= MAX_ENTRIES {
@@ -401,9 +439,6 @@ impl AffineCache {
         let n = self.n;
         debug_assert_eq!(D, 2 * n + 2);
         let e = &self.entries[k];
-        let (phi_rows, _) = e.phi.as_chunks::<D>();
-        let (a_rows, _) = e.a.as_chunks::<D>();
-        let (m_rows, _) = e.m.as_chunks::<D>();
         let (phi, w) = x;
         // Angles relative to node 0: a rigid rotation is in the kernel of Ã and of every
         // guard row (springs act on twists only), so this changes nothing in exact
@@ -418,16 +453,26 @@ impl AffineCache {
         z0[n..2 * n].copy_from_slice(w);
         z0[2 * n] = input.t_m - f.0;
         z0[2 * n + 1] = -f.1;
+        // out = G z0, a block of LANES rows at a time held in registers (z0[0] = 0 exactly:
+        // column 0 is skipped).
+        let nr = e.rows;
+        let mut buf = [0.0; MAX_ROWS];
+        let out = &mut buf[..nr];
+        for (o, blk) in out.chunks_exact_mut(LANES).zip(e.g.chunks_exact(LANES * D)) {
+            let mut acc = [0.0; LANES];
+            for j in 1..D {
+                let zj = z0[j];
+                for l in 0..LANES {
+                    acc[l] += blk[j * LANES + l] * zj;
+                }
+            }
+            o.copy_from_slice(&acc);
+        }
         let mut z1 = z0;
-        let mut v0 = [0.0; D];
-        let mut v1 = [0.0; D];
-        for (z, r) in z1.iter_mut().zip(phi_rows).take(2 * n) {
-            *z = dotd(r, &z0);
-        }
-        for ((p, q), r) in v0.iter_mut().zip(v1.iter_mut()).zip(a_rows).take(2 * n) {
-            *p = dotd(r, &z0);
-            *q = dotd(r, &z1);
-        }
+        z1[..2 * n].copy_from_slice(&out[..2 * n]);
+        let v0 = &out[2 * n..4 * n];
+        let v1 = &out[4 * n..6 * n];
+        let mz = &out[6 * n..6 * n + D];
         // ||v_0||_E.
         let ch = &self.chain;
         let mut vn = 0.0;
@@ -440,11 +485,8 @@ impl AffineCache {
         let h_c = e.h;
         let delta = h - h_c;
         let h4 = h_c.powi(4) / 384.0 * vn.sqrt();
-        for t in &e.tests {
-            let (r, _) = t.row.as_chunks::<D>();
-            let r = &r[0];
-            let (g0, g1) = (dotd(r, &z0), dotd(r, &z1));
-            let (d0, d1) = (dotd(r, &v0), dotd(r, &v1));
+        for (t, gd) in e.tests.iter().zip(out[6 * n + D..].chunks_exact(4)) {
+            let (g0, g1, d0, d1) = (gd[0], gd[1], gd[2], gd[3]);
             let (b1, b2) = (g0 + h_c * d0 / 3.0, g1 - h_c * d1 / 3.0);
             let bound = t.c4 * h4 + (delta * d1).abs();
             let hi = g0.max(g1).max(b1.max(b2)) + bound;
@@ -463,11 +505,10 @@ impl AffineCache {
             }
         }
         // Dissipation z0ᵀ M z0.
-        let mut mz = [0.0; D];
-        for (p, r) in mz.iter_mut().zip(m_rows) {
-            *p = dotd(r, &z0);
+        let mut e_visc = 0.0;
+        for (p, z) in mz.iter().zip(&z0) {
+            e_visc += p * z;
         }
-        let mut e_visc = dotd(&mz, &z0);
         if delta != 0.0 {
             for i in 0..2 * n {
                 z1[i] += delta * v1[i];
