@@ -522,10 +522,16 @@ impl ChainSolver {
                     continue;
                 }
                 let r = recip();
+                // The end's speed column, contiguous, so the inner loop vectorises.
+                let mut wcol = [0.0; K_MAX + 1];
+                for (b, x) in wcol[..=k].iter_mut().enumerate() {
+                    *x = coef(node, b);
+                }
                 for a in 0..=k {
                     let hf = h * f[a];
-                    for b in 0..=k {
-                        fric[a + b + 1] += hf * coef(node, b) * r[a + b + 1];
+                    let (out, rr) = (&mut fric[a + 1..a + k + 2], &r[a + 1..a + k + 2]);
+                    for ((o, w), q) in out.iter_mut().zip(&wcol[..=k]).zip(rr) {
+                        *o += hf * w * q;
                     }
                 }
             }
