@@ -491,8 +491,11 @@ impl ChainSolver {
                 }
                 visc[2 * a + 1] += wh * va * va * r[2 * a + 1];
                 let two = 2.0 * wh * va;
-                for b in a + 1..=top {
-                    visc[a + b + 1] += two * v[b] * r[a + b + 1];
+                // b = a+1..=top as zipped slices (no bounds checks: the loop vectorises;
+                // each visc entry still receives its terms in the same order).
+                let (out, rr) = (&mut visc[2 * a + 2..a + top + 2], &r[2 * a + 2..a + top + 2]);
+                for ((o, vb), q) in out.iter_mut().zip(&v[a + 1..=top]).zip(rr) {
+                    *o += two * vb * q;
                 }
             }
         };
