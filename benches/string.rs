@@ -13,18 +13,22 @@
 //!   (`sim.solver = "exact"`; target 5x faster than DOPRI5).
 //!
 //! After the criterion groups the bench prints the median CPU time of each case over 30
-//! runs and the DOPRI5 / exact ratio.
+//! runs and the DOPRI5 / exact ratio, and the loop alone: the same `simulate_with` with a
+//! plant solver that does nothing ([`Frozen`]: it holds its state), i.e. the part of
+//! every run's time that no plant solver can remove (sensors, controller call, actuator,
+//! envelope check, trace). DOPRI5 / (loop alone) bounds the ratio any solver can reach.
 
 use std::path::Path;
 use std::time::Duration;
 
 use criterion::measurement::{Measurement, ValueFormatter};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use stickslip::plant::{HeldInput, NY};
+use stickslip::error::SimError;
+use stickslip::plant::{HeldInput, Mode, Modes, NY};
 use stickslip::sim::closed_loop::cpu_time::thread_cpu_seconds;
 use stickslip::sim::string_solver::ChainSolver;
 use stickslip::sim::Settings;
-use stickslip::sim::{EventSolver, LoopOptions, PlantSolver, Stop};
+use stickslip::sim::{EventSolver, LoopOptions, PlantSolver, SolverStats, Stop};
 use stickslip::spec::ScenarioSpec;
 
 /// CPU time of the calling thread, in ns.
@@ -88,6 +92,53 @@ fn median_cpu(n: usize, mut f: impl FnMut()) -> f64 {
         .collect();
     v.sort_by(f64::total_cmp);
     v[n / 2]
+}
+
+/// A plant solver that does nothing: it jumps to every stop with its state held (both
+/// bodies slipping forward at 1 rad/s). With it a run measures the loop alone.
+struct Frozen {
+    t: f64,
+    y: [f64; NY],
+    input: HeldInput,
+}
+
+impl PlantSolver for Frozen {
+    fn reset(&mut self, t0: f64, _t_end: f64, y0: [f64; NY], input: HeldInput) -> Modes {
+        (self.t, self.input) = (t0, input);
+        self.y = y0;
+        self.y[1] = 1.0;
+        self.y[3] = 1.0;
+        self.modes()
+    }
+    fn set_input(&mut self, input: HeldInput) -> bool {
+        self.input = input;
+        false
+    }
+    fn advance(&mut self, t_stop: f64) -> Result<Stop, SimError> {
+        self.t = t_stop;
+        Ok(Stop::Reached)
+    }
+    fn time(&self) -> f64 {
+        self.t
+    }
+    fn state(&self) -> [f64; NY] {
+        self.y
+    }
+    fn modes(&self) -> Modes {
+        Modes { r: Mode::Forward, b: Mode::Forward }
+    }
+    fn stats(&self) -> SolverStats {
+        SolverStats::default()
+    }
+    fn input(&self) -> HeldInput {
+        self.input
+    }
+    fn surface_torque(&self) -> f64 {
+        0.0
+    }
+    fn stored_energy(&self) -> f64 {
+        0.0
+    }
 }
 
 fn fig3() -> ScenarioSpec {
@@ -184,12 +235,21 @@ fn bench(c: &mut Criterion<CpuTime>) {
     let t_taylor = median_cpu(n, || {
         std::hint::black_box(run_taylor());
     });
+    let t_loop = median_cpu(n, || {
+        let mut ctrl = spec.controller.build("open-loop");
+        let mut s = Frozen { t: 0.0, y: [0.0; NY], input };
+        std::hint::black_box(stickslip::engine::simulate_with(&mut s, &spec, ctrl.as_mut(), &opts).unwrap());
+    });
     println!("median CPU time (thread), s:");
     println!("  string N=60 300 s:           {t_string:.4} (target < 0.1)");
     println!("  fig3 100 s DOPRI5 simulate:  {t_dopri:.6}  (EventSolver via simulate_with: {t_dopri_s:.6})");
     println!("  fig3 100 s exact simulate:   {t_exact:.6}");
     println!("  fig3 100 s Taylor only:      {t_taylor:.6}");
     println!("  ratio DOPRI5 / exact:        {:.2} (target >= 5)", t_dopri / t_exact);
+    println!(
+        "  loop alone (a solver that does nothing): {t_loop:.6}; no solver can beat DOPRI5 by more than {:.2}x",
+        t_dopri / t_loop
+    );
     println!(
         "  solvers alone (advance over the 1000 samples): DOPRI5 {s_dopri:.6}, exact {s_exact:.6}, ratio {:.2}",
         s_dopri / s_exact
