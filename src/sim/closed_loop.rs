@@ -200,6 +200,16 @@ impl LoopState<'_> {
 /// Divergence check at a sample: a non-finite state, or a speed or the applied torque
 /// outside the envelope, is a typed failure naming the time, quantity and value.
 fn check_envelope(env: &Envelope, t: f64, y: &[f64; NY], t_m: f64) -> Result<(), SimError> {
+    // The common case in a few comparisons; the named checks below only when one fails.
+    let within = |v: f64, limit: f64| v.is_finite() && v.abs() <= limit;
+    if within(y[ix::W_R], env.speed)
+        && within(y[ix::W_B], env.speed)
+        && within(t_m, env.torque)
+        && y[ix::PHI_R].is_finite()
+        && y[ix::PHI_B].is_finite()
+    {
+        return Ok(());
+    }
     let checks = [
         ("surface speed w_r (rad/s)", y[ix::W_R], env.speed),
         ("bit speed w_b (rad/s)", y[ix::W_B], env.speed),
