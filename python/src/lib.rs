@@ -16,7 +16,7 @@ use std::sync::mpsc::{self, Receiver, Sender};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 
-use numpy::PyArray1;
+use numpy::{PyArray1, PyArrayMethods};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
@@ -582,13 +582,19 @@ fn trace_dict<'py>(py: Python<'py>, tr: &Trace) -> PyResult<Bound<'py, PyDict>> 
     d.set_item("event", PyArray1::from_slice(py, &tr.is_event))?;
     f("t_m", &tr.t_m)?;
     f("e_stored", &tr.e_stored)?;
+    if tr.nodes > 0 {
+        // String runs: node speeds w_0..w_N, one row per trace row (the CSV's w_node_j).
+        let w = PyArray1::from_slice(py, &tr.w_nodes).reshape([tr.len(), tr.nodes])?;
+        d.set_item("w_nodes", w)?;
+    }
     Ok(d)
 }
 
 /// A finished run: `metrics` (dict, the keys and values of `stickslip run --json`;
 /// non-finite numbers stay floats where the JSON has null), `trace` (dict of numpy
 /// arrays named as the trace CSV columns: every row, sample and event rows, with
-/// `event` True for rows between samples), `summary` (the CLI's text), `warnings`.
+/// `event` True for rows between samples; string runs add `w_nodes`, the node speeds as
+/// a (rows, N + 1) array), `summary` (the CLI's text), `warnings`.
 #[pyclass(frozen, get_all, module = "stickslip", name = "RunResult")]
 struct PyRunResult {
     scenario: String,

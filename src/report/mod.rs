@@ -56,13 +56,22 @@ impl RunSummary {
 }
 
 /// The time-series CSV of DESIGN.md: `t,phi_r,w_r,phi_b,w_b,u,string_torque,mode_r,mode_b`
-/// followed by `wob,e_in,e_visc,e_fric,event`. All rows (samples and events).
+/// followed by `wob,e_in,e_visc,e_fric,event`. All rows (samples and events). A string
+/// run (`[plant] model = "string"`) appends the node speeds `w_node_0 .. w_node_N`, rad/s
+/// (node 0 the top drive, equal to `w_r`; node N the bit, equal to `w_b`); the
+/// two-inertia CSV has no further column.
 pub fn trace_csv(trace: &Trace) -> String {
-    let mut s = String::with_capacity(trace.len() * 120);
-    s.push_str("t,phi_r,w_r,phi_b,w_b,u,string_torque,mode_r,mode_b,wob,e_in,e_visc,e_fric,event\n");
+    use std::fmt::Write as _;
+    let mut s = String::with_capacity(trace.len() * (120 + 20 * trace.nodes));
+    s.push_str("t,phi_r,w_r,phi_b,w_b,u,string_torque,mode_r,mode_b,wob,e_in,e_visc,e_fric,event");
+    for j in 0..trace.nodes {
+        let _ = write!(s, ",w_node_{j}");
+    }
+    s.push('\n');
     for i in 0..trace.len() {
-        s.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+        let _ = write!(
+            s,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             trace.t[i],
             trace.phi_r[i],
             trace.w_r[i],
@@ -77,7 +86,11 @@ pub fn trace_csv(trace: &Trace) -> String {
             trace.e_visc[i],
             trace.e_fric[i],
             u8::from(trace.is_event[i])
-        ));
+        );
+        for w in trace.node_speeds(i).unwrap_or_default() {
+            let _ = write!(s, ",{w}");
+        }
+        s.push('\n');
     }
     s
 }

@@ -176,7 +176,11 @@ impl LoopState<'_> {
             modes: s.modes(),
             e_stored: s.stored_energy(),
         };
-        self.trace.push(&row, self.setup.plant.k_m, is_event);
+        let k_m = self.setup.plant.k_m;
+        match s.string_node_speeds() {
+            Some(w) => self.trace.push_with_nodes(&row, k_m, is_event, w),
+            None => self.trace.push(&row, k_m, is_event),
+        }
     }
 
     fn advance<S: PlantSolver>(&mut self, s: &mut S, t: f64) -> Result<(), SimError> {

@@ -71,6 +71,13 @@ pub trait PlantSolver {
     fn surface_torque(&self) -> f64;
     /// Energy stored in the plant (kinetic + elastic), J, at the current state.
     fn stored_energy(&self) -> f64;
+    /// Speeds of the n-element string's nodes w_0..w_N at the current time, rad/s (node 0
+    /// the top drive, equal to w_r; node N the bit, equal to w_b), recorded in the trace
+    /// and written as extra CSV columns. `None` (the default) for the two-inertia model,
+    /// whose two speeds are in [`PlantSolver::state`].
+    fn string_node_speeds(&self) -> Option<&[f64]> {
+        None
+    }
 }
 
 /// The plant in fixed modes, as an [`Rhs`] for the integrator.

@@ -194,6 +194,11 @@ pub struct ChainSolver {
     pub affine_fast_path: bool,
     /// Largest number of mode switches allowed between two reached stops.
     pub max_switches: usize,
+    /// Report the node speeds through [`PlantSolver::string_node_speeds`] (the trace
+    /// records them, the CSV carries them). True from [`ChainSolver::for_string`]; false
+    /// from [`ChainSolver::new`] and [`ChainSolver::two_inertia`], whose trace and CSV are
+    /// the two-inertia ones.
+    pub reports_nodes: bool,
 }
 
 impl ChainSolver {
@@ -239,12 +244,13 @@ impl ChainSolver {
             affine,
             affine_fast_path: true,
             max_switches: 1000,
+            reports_nodes: false,
         }
     }
 
     /// The solver of the n-element string.
     pub fn for_string(p: &StringParams) -> Self {
-        Self::new(p.chain())
+        Self { reports_nodes: true, ..Self::new(p.chain()) }
     }
 
     /// The solver of the two-inertia model (4) (the chain with one element).
@@ -1206,5 +1212,8 @@ impl PlantSolver for ChainSolver {
     }
     fn stored_energy(&self) -> f64 {
         self.chain.stored_energy(&self.cur.phi, &self.cur.w)
+    }
+    fn string_node_speeds(&self) -> Option<&[f64]> {
+        self.reports_nodes.then_some(self.cur.w.as_slice())
     }
 }

@@ -1,6 +1,10 @@
 //! Recorded trajectory, columnar. Rows are written at every sample instant and at
 //! every mode switch (event), so piecewise quantities (stuck time) are exact between
 //! rows: the modes of a row hold until the next row.
+//!
+//! A run on the n-element string also records the speeds of its N + 1 nodes on every
+//! row (one flat vector, [`Trace::node_speeds`]); two-inertia runs record none and pay
+//! nothing for it.
 
 use crate::plant::drillstring::ix;
 use crate::plant::{Mode, Modes, NY};
@@ -61,6 +65,13 @@ pub struct Trace {
     /// True for rows written between sample instants: at a mode switch, or at a local
     /// extremum of the bit speed (so that speed extrema are exact, not sampled).
     pub is_event: Vec<bool>,
+    /// Number of nodes N + 1 whose speeds are recorded in `w_nodes` (string runs); 0 for
+    /// the two-inertia model.
+    pub nodes: usize,
+    /// Node speeds w_0..w_N of every row, rad/s, row after row: row i is
+    /// `w_nodes[i * nodes..(i + 1) * nodes]` ([`Trace::node_speeds`]). Node 0 equals
+    /// `w_r` and node N equals `w_b`, bit for bit. Empty when `nodes` is 0.
+    pub w_nodes: Vec<f64>,
 }
 
 impl Trace {
@@ -84,6 +95,8 @@ impl Trace {
             e_fric: v(),
             e_stored: v(),
             is_event: Vec::with_capacity(n),
+            nodes: 0,
+            w_nodes: Vec::new(),
         }
     }
 
@@ -100,6 +113,26 @@ impl Trace {
     /// Appends a row. `k_m` converts u to motor torque.
     #[inline]
     pub fn push(&mut self, row: &Row, k_m: f64, is_event: bool) {
+        debug_assert!(self.nodes == 0, "a row without node speeds in a string trace");
+        self.push_row(row, k_m, is_event);
+    }
+
+    /// Appends a row of a string run with its node speeds w_0..w_N, rad/s. Every row of
+    /// a string trace goes through here, with the same number of nodes.
+    #[inline]
+    pub fn push_with_nodes(&mut self, row: &Row, k_m: f64, is_event: bool, w_nodes: &[f64]) {
+        if self.is_empty() {
+            // First row: the stride, and room for as many rows as the other columns.
+            self.nodes = w_nodes.len();
+            self.w_nodes.reserve(self.t.capacity() * w_nodes.len());
+        }
+        debug_assert!(w_nodes.len() == self.nodes && self.w_nodes.len() == self.len() * self.nodes);
+        self.w_nodes.extend_from_slice(w_nodes);
+        self.push_row(row, k_m, is_event);
+    }
+
+    #[inline]
+    fn push_row(&mut self, row: &Row, k_m: f64, is_event: bool) {
         let y = &row.y;
         self.t.push(row.t);
         self.phi_r.push(y[ix::PHI_R]);
@@ -117,6 +150,12 @@ impl Trace {
         self.e_fric.push(y[ix::E_FRIC]);
         self.e_stored.push(row.e_stored);
         self.is_event.push(is_event);
+    }
+
+    /// Node speeds w_0..w_N of row `i`, rad/s (string runs); `None` for the two-inertia
+    /// model.
+    pub fn node_speeds(&self, i: usize) -> Option<&[f64]> {
+        (self.nodes > 0).then(|| &self.w_nodes[i * self.nodes..(i + 1) * self.nodes])
     }
 
     /// Bit mode of row `i`.
