@@ -337,7 +337,7 @@ pub fn line_plot_svg(
     let xr = span(pts().filter(|p| p.1.is_finite()).map(|p| p.0), 0.0);
     let yr = span(pts().filter(|p| p.0.is_finite()).map(|p| p.1), 0.05);
     render(size, title, |root| {
-        let mut chart = ChartBuilder::on(&root)
+        let mut chart = ChartBuilder::on(root)
             .caption(title, (FONT, 19))
             .margin(14)
             .x_label_area_size(48)
@@ -760,7 +760,7 @@ pub fn category_grid_svg(g: &CategoryGrid) -> Result<String, Error> {
     let top = head_h + legend_h + col_head_h;
     let height = top + cell_h * nr as i32 + 14;
     render((width as u32, height as u32), &g.title, |root| {
-        draw_header(&root, &g.title, &g.subtitle)?;
+        draw_header(root, &g.title, &g.subtitle)?;
         let label = text_style(LABEL, BLACK_RGB, HPos::Left);
         for (x, line, text, (r, gg, b)) in placed {
             let y = head_h + 12 + 24 * line;

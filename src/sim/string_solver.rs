@@ -510,7 +510,7 @@ impl ChainSolver {
                 for (o, x) in v.iter_mut().enumerate() {
                     *x = coef(i, o);
                 }
-                add_square(&v, ch.d[i], &mut visc);
+                add_square(v, ch.d[i], &mut visc);
             }
         }
         if ce != 0.0 {
@@ -518,7 +518,7 @@ impl ChainSolver {
                 for (o, x) in v.iter_mut().enumerate() {
                     *x = coef(i, o) - coef(i + 1, o);
                 }
-                add_square(&v, ce, &mut visc);
+                add_square(v, ce, &mut visc);
             }
         }
         trim(&mut visc);
