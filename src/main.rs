@@ -236,6 +236,21 @@ fn cmd_modes(scenario: &Path, set: &[String], json: bool) -> anyhow::Result<()> 
     for (i, m) in r.modes.iter().enumerate() {
         println!("{:>4} {:>14.6} {:>14.6}", i + 1, m.frequency_hz, m.damping_ratio);
     }
+    if let Some(m) = analysis::modes::matched_top(&spec) {
+        println!(
+            "matched top at {} rad/s: Z + c_b + f_b' = {:.1} + {:.1} + ({:.1}) = {:+.1} N·m·s/rad ({})",
+            m.speed,
+            m.impedance,
+            m.bit_damping,
+            m.bit_slope,
+            m.margin(),
+            if m.margin() > 0.0 {
+                "a top drive that absorbs the up-going wave holds the bit slipping"
+            } else {
+                "no top drive that makes the top a matched damper can hold the bit at this speed"
+            }
+        );
+    }
     Ok(())
 }
 

@@ -115,6 +115,16 @@ fn one_element_string_keeps_every_verdict_and_an_edited_row_is_marked_changed() 
     assert!(md.contains("0 of 2 verdicts change"), "{md}");
     assert!(md.lines().filter(|l| l.starts_with("| ")).all(|l| !l.contains("**changed**")), "{md}");
     assert!(!md.contains("## y vs"), "an unpaired scenario gets no table");
+    // The matched-top table: one row, the string scenario, by hand: Z = J_p·sqrt(G·rho),
+    // f_b'(1) = −γ(T_s − T_c)e^{−γ·1} with T = mu·Wob·R_b (exponential law (9)), c_b = 20.
+    let jp = std::f64::consts::PI / 32.0 * (OD.powi(4) - ID.powi(4));
+    let z = jp * (G * RHO).sqrt();
+    let slope = -0.9 * (0.8 - 0.5) * 50000.0 * 0.108 * (-0.9f64).exp();
+    let row = md.lines().find(|l| l.starts_with("| string-x |")).expect("matched-top row");
+    let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+    assert_eq!(cells[6], format!("{:+.1}", z + 20.0 + slope), "{row}");
+    assert_eq!(cells[7], "none", "open loop sticks: {row}");
+    assert!(z + 20.0 + slope < 0.0, "1 rad/s on the field bit is below the matched-top margin");
 
     // Make the string run of `open` a suppressing one: the only changed line.
     let row = rep.rows.iter_mut().find(|r| r.scenario == "string-x" && r.controller == "open").unwrap();

@@ -201,6 +201,10 @@ fn a_matched_top_holds_the_bit_where_z_exceeds_the_negative_friction_slope_and_n
         assert!((slope - f.slip_slope(om)).abs() < 1e-9 * slope.abs(), "{name}: slope {slope}");
         let margin = sp.impedance() + sp.c_b + slope;
         assert_eq!(margin > 0.0, stable, "{name}: margin {margin}");
+        // The library's margin (`stickslip modes`, the string comparison report) is this one.
+        let lib = stickslip::analysis::modes::matched_top(&spec).expect("a string scenario with a set-point");
+        assert_eq!(lib.speed, om);
+        assert!((lib.margin() - margin).abs() < 1e-9 * margin.abs(), "{name}: library margin {}", lib.margin());
         let mut ch = sp.chain();
         ch.m[0] = 0.5 * sp.element_inertia();
         ch.d[0] = sp.impedance();

@@ -781,6 +781,7 @@ fn bench_rows<'py>(
         wall_seconds: 0.0,
         jobs: 0,
         files: Vec::new(),
+        matched_top: Default::default(),
     };
     let layout = bench::layout(&report);
     report.rows.iter().map(|r| row_dict(py, &layout, &r.view())).collect()

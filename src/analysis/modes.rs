@@ -98,3 +98,54 @@ pub fn scenario_modes(spec: &ScenarioSpec) -> Result<ScenarioModes, InputError> 
     };
     Ok(ScenarioModes { modes, operating_point })
 }
+
+/// The bit's slip equilibrium behind a matched (non-reflecting) top drive, on a string
+/// plant: the pipe impedance Z, the bit's viscous c_b and the slope of its slip law at the
+/// operating speed, and their sum, the margin.
+///
+/// Derivation (lossless pipe, the worst case: mud damping only adds to the margin). A
+/// top drive whose impedance equals the pipe's, Z = J_p·sqrt(G·rho), reflects no part of
+/// an up-going torsional wave, so, seen from the bit, the pipe is a semi-infinite line: a
+/// bit speed perturbation δw_b launches a wave whose torque on the bit is −Z·δw_b and
+/// nothing comes back. The bit's equation (4) linearised about slipping at Ω is then
+/// J_b·δẇ_b = −(Z + c_b + f_b'(Ω))·δw_b with f_b' = d(slip torque)/d|w| at Ω (< 0 for the
+/// velocity-weakening laws (8), (9); 0 for Coulomb (5)), so the equilibrium holds exactly
+/// when the margin Z + c_b + f_b'(Ω) > 0. A negative margin means that no surface
+/// controller which makes the top a matched damper can hold the bit at that speed (it
+/// can only be helped by more bit damping or a higher speed). Checked numerically in
+/// tests/string_controllers.rs against the lumped chain's eigenvalues.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MatchedTop {
+    /// Operating speed Ω: the speed reference in force at the end of the metrics window, rad/s.
+    pub speed: f64,
+    /// Pipe impedance Z, N·m·s/rad.
+    pub impedance: f64,
+    /// Bit viscous damping c_b, N·m·s/rad.
+    pub bit_damping: f64,
+    /// Slope f_b'(Ω) of the bit's slip law, N·m·s/rad (friction coefficients and WOB of the
+    /// schedule at the window end).
+    pub bit_slope: f64,
+}
+
+impl MatchedTop {
+    /// Z + c_b + f_b'(Ω), N·m·s/rad: positive when a matched top holds the bit slipping at Ω.
+    pub fn margin(&self) -> f64 {
+        self.impedance + self.bit_damping + self.bit_slope
+    }
+}
+
+/// [`MatchedTop`] of a string scenario (None for the two-inertia model or without a speed
+/// reference). The speed, WOB and bit friction coefficients are those in force at the end
+/// of the metrics window (what the metrics score).
+pub fn matched_top(spec: &ScenarioSpec) -> Option<MatchedTop> {
+    let s = spec.string.as_ref()?;
+    let op = spec.schedule().at(spec.sim.window.1);
+    let speed = op.speed_ref?;
+    let bit = crate::plant::BitFriction { mu_s: op.mu_s, mu_c: op.mu_c, ..spec.bit }.at_wob(op.wob);
+    Some(MatchedTop {
+        speed,
+        impedance: crate::engine::build::string_params(s, &spec.plant).impedance(),
+        bit_damping: spec.plant.c_b,
+        bit_slope: bit.slip_slope(speed),
+    })
+}

@@ -25,7 +25,7 @@
 //! println!("{} rows, written to {}", report.rows.len(), cfg.out.display());
 //! ```
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -131,6 +131,10 @@ pub struct BenchReport {
     pub jobs: usize,
     /// Files written by [`bench()`] (empty from [`run_matrix`]).
     pub files: Vec<PathBuf>,
+    /// The bit behind a matched top drive ([`crate::analysis::modes::matched_top`]: the
+    /// margin Z + c_b + f_b'(Ω)) of each string scenario with a speed reference, by scenario
+    /// name; shown in the string comparison.
+    pub matched_top: BTreeMap<String, crate::analysis::modes::MatchedTop>,
 }
 
 impl BenchReport {
@@ -277,6 +281,11 @@ pub fn run_matrix(inputs: &BenchInputs, jobs: Option<usize>, observer: &dyn Obse
         wall_seconds,
         jobs: threads,
         files: Vec::new(),
+        matched_top: inputs
+            .scenarios
+            .iter()
+            .filter_map(|s| crate::analysis::modes::matched_top(s).map(|m| (s.name.clone(), m)))
+            .collect(),
     })
 }
 

@@ -165,7 +165,47 @@ pub fn string_compare_md(report: &BenchReport) -> String {
         }
     }
     summary(&cmp, &mut s);
+    matched_top_table(report, &mut s);
     s
+}
+
+/// Every string scenario's matched-top margin beside the controllers that suppress there.
+fn matched_top_table(report: &BenchReport, s: &mut String) {
+    if report.matched_top.is_empty() {
+        return;
+    }
+    out!(
+        s,
+        "\n## Can a matched top drive hold the bit?\n\n\
+         For each string scenario of the benchmark: the bit's slip equilibrium behind a top drive that \
+         absorbs the up-going torsional wave (impedance matched to the pipe, Z = J_p·sqrt(G·rho)) is \
+         stable when the margin Z + c_b + f_b'(Ω) > 0, f_b'(Ω) being the slope of the bit's slip law at the \
+         set-point Ω in force at the window end (negative for velocity weakening). The pipe is taken \
+         lossless (mud damping only adds to the margin). A negative margin means that no surface \
+         controller which makes the top a matched damper can hold the bit at that speed \
+         (`stickslip modes` prints the same numbers; derivation in `analysis::modes::MatchedTop`).\n\n\
+         | string scenario | Ω (rad/s) | Z | c_b | f_b'(Ω) | margin (N·m·s/rad) | suppressed by |\n\
+         |---|---:|---:|---:|---:|---:|---|"
+    );
+    for (name, m) in &report.matched_top {
+        let by: Vec<&str> = report
+            .rows
+            .iter()
+            .filter(|r| &r.scenario == name && row_verdict(r) == Verdict::Suppressed)
+            .map(|r| r.controller.as_str())
+            .collect();
+        out!(
+            s,
+            "| {} | {} | {:.1} | {:.1} | {:.1} | {:+.1} | {} |",
+            md_cell(name),
+            num(m.speed, 4),
+            m.impedance,
+            m.bit_damping,
+            m.bit_slope,
+            m.margin(),
+            if by.is_empty() { "none".to_string() } else { by.join(", ") }
+        );
+    }
 }
 
 /// The summary: changes per pair, transitions over all pairs, changes per controller.

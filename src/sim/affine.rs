@@ -10,7 +10,9 @@
 //! besides the chain's own (F the signed Coulomb friction of a slipping end, 0 when stuck),
 //! constant over the step (tau' = 0). Stuck ends have their phi and w rows zeroed (w = 0
 //! exactly). Over a step h:
-//! * state: z(h) = Φ(h) z_0 with Φ = exp(Ã h), cached per (modes, h): a D×D mat-vec per step;
+//! * state: z(h) = Φ(h) z_0 with Φ = exp(Ã h), cached per (modes, h); everything a step
+//!   needs (state, z' at both ends, dissipation, guard values and slopes) is linear in z_0,
+//!   so a step is one mat-vec with a stacked matrix (see [`Entry`]);
 //! * viscous dissipation ∫_0^h Σ d_i w_i² + c_e Σ (w_i - w_{i+1})² dt = z_0ᵀ M(h) z_0 with
 //!   M = ∫_0^h exp(Ãᵀs) Q exp(Ãs) ds from Van Loan's block exponential ("Computing integrals
 //!   involving the matrix exponential", IEEE TAC 23 (1978)): exp([[-Ãᵀ, Q], [0, Ã]] h) =
