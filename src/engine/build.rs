@@ -54,17 +54,7 @@ pub fn sim_setup(spec: &ScenarioSpec) -> SimSetup {
 
 /// The simulator's string from the `[string]` table and the `[plant]` end data.
 pub fn string_params(s: &StringSpec, ends: &PlantParams) -> StringParams {
-    StringParams {
-        length: s.length,
-        outer_diameter: s.outer_diameter,
-        inner_diameter: s.inner_diameter,
-        shear_modulus: s.shear_modulus,
-        density: s.density,
-        damping: s.damping,
-        elements: s.elements,
-        ..StringParams::field_5in_3000m()
-    }
-    .with_ends(ends)
+    s.params(ends)
 }
 
 /// The nominal context handed to controllers: the `[nominal]` values where the

@@ -9,6 +9,7 @@
 use std::time::Instant;
 
 use super::actuators::TorqueActuator;
+use super::chain_fixed::ChainFixedStepSolver;
 use super::integrator::Settings;
 use super::sensors::{Sensors, TrueSignals};
 use super::setup::{Envelope, SimSetup, SolverSetup};
@@ -99,10 +100,18 @@ pub fn run(
     opts: &LoopOptions,
 ) -> Result<RunOutput, SimError> {
     if let Some(sp) = &setup.string {
-        // The string is always integrated by the exact Taylor solver (the spec layer
-        // refuses the fixed-step solver for it).
-        let mut s = ChainSolver::for_string(sp);
-        return run_with(&mut s, setup, controller, ctx, opts);
+        return match setup.solver {
+            SolverSetup::FixedStep { h } => {
+                let mut s = ChainFixedStepSolver::for_string(sp, h);
+                let out = run_with(&mut s, setup, controller, ctx, opts)?;
+                Ok(with_band_warning(out, setup, h))
+            }
+            // "event" and "exact" both run the string on its exact Taylor solver.
+            SolverSetup::Event { .. } | SolverSetup::Exact => {
+                let mut s = ChainSolver::for_string(sp);
+                run_with(&mut s, setup, controller, ctx, opts)
+            }
+        };
     }
     match setup.solver {
         SolverSetup::Exact => {
@@ -116,25 +125,32 @@ pub fn run(
         }
         SolverSetup::FixedStep { h } => {
             let mut s = FixedStepSolver::new(setup.plant, h);
-            let mut out = run_with(&mut s, setup, controller, ctx, opts)?;
-            let worst = band_resolving_step(setup);
-            if h > worst {
-                out.warnings.insert(
-                    0,
-                    format!(
-                        "{}: sim.step = {h:e} s cannot resolve the Karnopp band (needs step <= D_v·J/T_s = {worst:e} s): \
-                         an explicit step jumps over |w| < D_v and the bit may never stick; \
-                         reduce sim.step or raise D_v, or use solver = \"event\"",
-                        setup.origin
-                    ),
-                );
-            }
-            Ok(out)
+            let out = run_with(&mut s, setup, controller, ctx, opts)?;
+            Ok(with_band_warning(out, setup, h))
         }
     }
 }
 
-/// Largest fixed step resolving the Karnopp band over the run (largest WOB of the schedule).
+/// Puts the Karnopp band warning first when the fixed step `h` (s) cannot resolve the band.
+fn with_band_warning(mut out: RunOutput, setup: &SimSetup, h: f64) -> RunOutput {
+    let worst = band_resolving_step(setup);
+    if h > worst {
+        out.warnings.insert(
+            0,
+            format!(
+                "{}: sim.step = {h:e} s cannot resolve the Karnopp band (needs step <= D_v·J/T_s = {worst:e} s): \
+                 an explicit step jumps over |w| < D_v and the bit may never stick; \
+                 reduce sim.step or raise D_v, or use solver = \"event\"",
+                setup.origin
+            ),
+        );
+    }
+    out
+}
+
+/// Largest fixed step resolving the Karnopp band over the run (largest WOB of the
+/// schedule): min over the ends of D_v·J/T_s, with J the end node's inertia on the string
+/// (J_r + J_e/2 at node 0, J_b + J_e/2 at node N).
 pub fn band_resolving_step(setup: &SimSetup) -> f64 {
     let mut worst = f64::INFINITY;
     let mut wobs = vec![setup.schedule.initial.wob];
@@ -142,10 +158,15 @@ pub fn band_resolving_step(setup: &SimSetup) -> f64 {
     if let Some(a) = &setup.wob_hoist {
         wobs.push(a.max);
     }
+    let chain = setup.string.as_ref().map(|sp| sp.chain());
     for (i, &w) in wobs.iter().enumerate() {
         let t = if i == 0 { 0.0 } else { setup.timing.duration };
         let input = HeldInput { t_m: 0.0, rotary: setup.rotary, bit: setup.bit_coefficients_at(t).at_wob(w) };
-        worst = worst.min(FixedStepSolver::max_resolving_step(&setup.plant, &input));
+        let step = match &chain {
+            Some(c) => ChainFixedStepSolver::max_resolving_step(c, &input),
+            None => FixedStepSolver::max_resolving_step(&setup.plant, &input),
+        };
+        worst = worst.min(step);
     }
     worst
 }

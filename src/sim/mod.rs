@@ -3,6 +3,7 @@
 
 pub mod actuators;
 pub(crate) mod affine;
+pub mod chain_fixed;
 pub mod closed_loop;
 pub(crate) mod events;
 pub(crate) mod integrator;
@@ -13,6 +14,7 @@ pub mod solver;
 pub mod string_solver;
 pub mod trace;
 
+pub use chain_fixed::ChainFixedStepSolver;
 pub use closed_loop::{run, run_with, Diagnostics, LoopOptions, RunOutput};
 pub use integrator::Settings;
 pub use setup::{Envelope, Schedule, ScheduleStep, SimSetup, SolverSetup, Timing};

@@ -191,12 +191,6 @@ impl ScenarioFile {
             }
             (_, string) => string,
         };
-        if string.is_some() && sim.solver == super::SolverKind::FixedStep {
-            let msg = "\"fixed-step\" (the Karnopp RK4 of the two-inertia model) is not available with \
-                       plant.model = \"string\"; allowed: \"event\" or \"exact\" (both run the string on its exact \
-                       Taylor solver)";
-            return Err(broken("sim.solver", BadValue, msg));
-        }
         let (k, c) = match (&string, p.k, p.c) {
             (None, Some(k), Some(c)) => (k, c),
             (None, None, _) => {

@@ -6,7 +6,8 @@
 use serde::Deserialize;
 
 use crate::error::{InputError, InputErrorKind};
-use crate::plant::BitFriction;
+use crate::plant::string::StringParams;
+use crate::plant::{BitFriction, PlantParams};
 
 /// Default relative tolerance of the event solver.
 pub const DEFAULT_RTOL: f64 = 1e-10;
@@ -75,9 +76,12 @@ pub enum SolverKind {
     #[default]
     Event,
     /// `"exact"`: the exact chain solver (cached matrix exponentials for Coulomb laws,
-    /// Taylor series otherwise) on the two-inertia model too; the string always uses it.
+    /// Taylor series otherwise) on the two-inertia model too; on the string `"event"`
+    /// selects it as well.
     Exact,
-    /// `"fixed-step"`: fixed-step RK4 on the literal Karnopp model with band D_v.
+    /// `"fixed-step"`: fixed-step RK4 on the literal Karnopp model with band D_v (the
+    /// two-inertia model or the string; on the string `step` must be below RK4's
+    /// stability limit of its highest mode).
     FixedStep,
 }
 
@@ -251,6 +255,22 @@ impl StringSpec {
     /// Mass moment of inertia of the whole pipe rho·J_p·L, kg·m².
     pub fn pipe_inertia(&self) -> f64 {
         self.density * self.polar_moment() * self.length
+    }
+
+    /// The simulator's string: this pipe with the end data (J_r, J_b, c_r, c_b, k_m) of
+    /// `[plant]` (`ends`).
+    pub fn params(&self, ends: &PlantParams) -> StringParams {
+        StringParams {
+            length: self.length,
+            outer_diameter: self.outer_diameter,
+            inner_diameter: self.inner_diameter,
+            shear_modulus: self.shear_modulus,
+            density: self.density,
+            damping: self.damping,
+            elements: self.elements,
+            ..StringParams::field_5in_3000m()
+        }
+        .with_ends(ends)
     }
 
     /// Checks the rules of `[string]` (keys relative to it).
