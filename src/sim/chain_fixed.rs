@@ -160,6 +160,8 @@ pub struct ChainFixedStepSolver {
     k: Vec<f64>,
     acc: Vec<f64>,
     stage: Vec<f64>,
+    /// Element torques of a right-hand side (N entries).
+    elem: Vec<f64>,
     modes: Modes,
     steps: u64,
     events: u64,
@@ -183,6 +185,7 @@ impl ChainFixedStepSolver {
             k: vec![0.0; len],
             acc: vec![0.0; len],
             stage: vec![0.0; len],
+            elem: vec![0.0; n - 1],
             modes: Modes { r: Mode::Stuck, b: Mode::Stuck },
             steps: 0,
             events: 0,
@@ -229,36 +232,65 @@ impl ChainFixedStepSolver {
         (self.input.t_m - top - c.d[0] * w[0], bot - c.d[l] * w[l])
     }
 
-    /// Right-hand side of the chain with Karnopp friction at both ends (module docs).
+    /// Right-hand side of the chain with Karnopp friction at both ends (module docs);
+    /// `s` (N entries) receives the element torques s_j, N·m.
+    ///
+    /// The two viscous sums run on four interleaved partial sums (element j, node i into
+    /// lane j mod 4, i mod 4; the lanes added in order, elements first), which breaks the
+    /// serial dependency of one accumulator; for N = 1 this is the 2-DOF's
+    /// c(w_r - w_b)² + c_r w_r² + c_b w_b² operation for operation (the empty lanes add +0).
     #[inline(always)]
-    fn rhs(&self, y: &[f64], dy: &mut [f64]) {
+    fn rhs(&self, y: &[f64], dy: &mut [f64], s: &mut [f64]) {
         let (n, c) = (self.n, &self.chain);
         let l = n - 1;
         let (phi, w) = (&y[..n], &y[n..2 * n]);
-        let te = self.external_torques(y);
+        let (ce, ke) = (c.c_e, c.k_e);
+        let mut ev = [0.0; 4];
+        let m = n - 1;
+        let (wa, wb, pa, pb) = (&w[..m], &w[1..], &phi[..m], &phi[1..]);
+        let full = m / 4 * 4;
+        for ((((sc, wa), wb), pa), pb) in s[..full]
+            .chunks_exact_mut(4)
+            .zip(wa.chunks_exact(4))
+            .zip(wb.chunks_exact(4))
+            .zip(pa.chunks_exact(4))
+            .zip(pb.chunks_exact(4))
+        {
+            for q in 0..4 {
+                let dwj = wa[q] - wb[q];
+                sc[q] = ce * dwj + ke * (pa[q] - pb[q]);
+                ev[q] += ce * dwj * dwj;
+            }
+        }
+        for j in full..m {
+            let dwj = wa[j] - wb[j];
+            s[j] = ce * dwj + ke * (pa[j] - pb[j]);
+            ev[j - full] += ce * dwj * dwj;
+        }
+        // External torques as Drillstring::external_torques (eq. (6) for N = 1).
+        let te = (self.input.t_m - s[0] - c.d[0] * w[0], s[l - 1] - c.d[l] * w[l]);
         let tf0 = self.input.rotary.karnopp(w[0], te.0);
         let tfn = self.input.bit.karnopp(w[l], te.1);
         dy[..n].copy_from_slice(w);
         let (dw, de) = dy[n..].split_at_mut(n);
         dw[0] = (te.0 - tf0) / c.m[0];
-        let mut visc = 0.0;
-        // Element torques s_{i-1}, s_i along the chain; interior nodes in between.
-        let mut s_prev = c.c_e * (w[0] - w[1]) + c.k_e * (phi[0] - phi[1]);
-        let d0 = w[0] - w[1];
-        visc += c.c_e * d0 * d0;
-        for i in 1..l {
-            let dwi = w[i] - w[i + 1];
-            let s = c.c_e * dwi + c.k_e * (phi[i] - phi[i + 1]);
-            dw[i] = (s_prev - s - c.d[i] * w[i]) * self.inv_m[i];
-            visc += c.c_e * dwi * dwi;
-            s_prev = s;
+        let inner = dw[1..l].iter_mut().zip(s.windows(2)).zip(&c.d[1..l]).zip(&w[1..l]).zip(&self.inv_m[1..l]);
+        for ((((a, sw), d), wi), im) in inner {
+            *a = (sw[0] - sw[1] - d * wi) * im;
         }
         dw[l] = (te.1 - tfn) / c.m[l];
-        for (d, w) in c.d.iter().zip(w) {
-            visc += d * w * w;
+        let mut nv = [0.0; 4];
+        let full = n / 4 * 4;
+        for (dc, wc) in c.d[..full].chunks_exact(4).zip(w[..full].chunks_exact(4)) {
+            for q in 0..4 {
+                nv[q] += dc[q] * wc[q] * wc[q];
+            }
+        }
+        for i in full..n {
+            nv[i - full] += c.d[i] * w[i] * w[i];
         }
         de[0] = self.input.t_m * w[0];
-        de[1] = visc;
+        de[1] = ev[0] + ev[1] + ev[2] + ev[3] + nv[0] + nv[1] + nv[2] + nv[3];
         de[2] = tf0 * w[0] + tfn * w[l];
     }
 
@@ -268,28 +300,27 @@ impl ChainFixedStepSolver {
         let mut k = std::mem::take(&mut self.k);
         let mut acc = std::mem::take(&mut self.acc);
         let mut stage = std::mem::take(&mut self.stage);
-        self.rhs(&self.y, &mut k);
-        for i in 0..k.len() {
-            acc[i] = k[i];
-            stage[i] = self.y[i] + 0.5 * h * k[i];
+        let mut s = std::mem::take(&mut self.elem);
+        self.rhs(&self.y, &mut k, &mut s);
+        for ((a, st), (y, k)) in acc.iter_mut().zip(stage.iter_mut()).zip(self.y.iter().zip(&k)) {
+            *a = *k;
+            *st = y + 0.5 * h * k;
         }
-        self.rhs(&stage, &mut k);
-        for i in 0..k.len() {
-            acc[i] += 2.0 * k[i];
-            stage[i] = self.y[i] + 0.5 * h * k[i];
+        for c in [0.5 * h, h] {
+            self.rhs(&stage, &mut k, &mut s);
+            for ((a, st), (y, k)) in acc.iter_mut().zip(stage.iter_mut()).zip(self.y.iter().zip(&k)) {
+                *a += 2.0 * k;
+                *st = y + c * k;
+            }
         }
-        self.rhs(&stage, &mut k);
-        for i in 0..k.len() {
-            acc[i] += 2.0 * k[i];
-            stage[i] = self.y[i] + h * k[i];
-        }
-        self.rhs(&stage, &mut k);
-        for i in 0..k.len() {
-            self.y_new[i] = self.y[i] + h / 6.0 * (acc[i] + k[i]);
+        self.rhs(&stage, &mut k, &mut s);
+        for (out, (y, (a, k))) in self.y_new.iter_mut().zip(self.y.iter().zip(acc.iter().zip(&k))) {
+            *out = y + h / 6.0 * (a + k);
         }
         self.k = k;
         self.acc = acc;
         self.stage = stage;
+        self.elem = s;
     }
 
     /// Modes under the literal Karnopp band, as [`crate::plant::Drillstring::karnopp_modes`]:
