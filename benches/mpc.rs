@@ -93,7 +93,8 @@ fn record(scenario: &str, controller: &str, duration: f64) -> Sequence {
     let sets = vec![format!("sim.duration={duration}"), format!("sim.window=[{},{duration}]", duration / 2.0)];
     let spec = ScenarioSpec::load(Path::new(&format!("scenarios/{scenario}.toml")), &sets).expect("scenario");
     let mut rec = Recorder { inner: spec_c.build("mpc"), ctx: None, seq: Vec::new() };
-    stickslip::engine::simulate(&spec, &mut rec, &LoopOptions { time_updates: false }).expect("closed loop runs");
+    stickslip::engine::simulate(&spec, &mut rec, &LoopOptions { time_updates: false, record_nodes: true })
+        .expect("closed loop runs");
     Sequence { label: format!("{controller} on {scenario}"), ctx: rec.ctx.unwrap(), seq: rec.seq, controller: spec_c }
 }
 

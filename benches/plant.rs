@@ -17,7 +17,7 @@ fn load(sets: &[&str]) -> ScenarioSpec {
 }
 
 fn bench(c: &mut Criterion) {
-    let opts = LoopOptions { time_updates: false };
+    let opts = LoopOptions { time_updates: false, record_nodes: true };
     let mut g = c.benchmark_group("paper-fig3-u7.4, 100 s");
     for (label, sets) in [
         ("event rtol=1e-10 (scenario file, Ts=0.1)", vec![]),

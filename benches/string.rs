@@ -15,8 +15,10 @@
 //! After the criterion groups the bench prints the median CPU time of each case over 30
 //! runs and the DOPRI5 / exact ratio, and the loop alone: the same `simulate_with` with a
 //! plant solver that does nothing ([`Frozen`]: it holds its state), i.e. the part of
-//! every run's time that no plant solver can remove (sensors, controller call, actuator,
-//! envelope check, trace). DOPRI5 / (loop alone) bounds the ratio any solver can reach.
+//! every run's time that no plant solver can remove (setup and context, sensors,
+//! controller call, actuator, envelope check, trace). DOPRI5 / (loop alone) bounds the
+//! ratio any solver can reach; a loose bound: a real run also records its event and
+//! extremum rows (31 on Fig. 3), which `Frozen` does not produce.
 
 use std::path::Path;
 use std::time::Duration;
@@ -147,7 +149,7 @@ fn fig3() -> ScenarioSpec {
 }
 
 fn bench(c: &mut Criterion<CpuTime>) {
-    let opts = LoopOptions { time_updates: false };
+    let opts = LoopOptions { time_updates: false, record_nodes: true };
     let string = ScenarioSpec::load(Path::new("scenarios/string-field-3000m.toml"), &[]).expect("scenario");
     let run_string = || {
         let mut ctrl = string.controller.build("open-loop");

@@ -9,7 +9,7 @@ fn main() {
     let mut o: Vec<String> = vec!["sim.duration=100".into(), "sim.window=[50,100]".into()];
     o.extend(args.iter().skip(1).cloned());
     let spec = ScenarioSpec::load(Path::new("scenarios/paper-fig3-u7.4.toml"), &o).unwrap();
-    let opts = LoopOptions { time_updates: false };
+    let opts = LoopOptions { time_updates: false, record_nodes: true };
     let t = std::time::Instant::now();
     let mut steps = 0;
     for _ in 0..n {

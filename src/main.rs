@@ -204,7 +204,9 @@ fn cmd_run(
         Some(p) => load_controller_with(p, &controller_sets).map(|(name, c)| Some(NamedSpec::new(name, c)))?,
         None => None,
     };
-    let fin = engine::run(&spec, choice.as_ref(), &LoopOptions::default())?;
+    // The node speeds of a string go only to the time-series CSV of --out.
+    let fin =
+        engine::run(&spec, choice.as_ref(), &LoopOptions { record_nodes: out.is_some(), ..LoopOptions::default() })?;
     for w in &fin.summary.warnings {
         eprintln!("warning: {w}");
     }

@@ -35,7 +35,7 @@ fn probe(u: fn(u64) -> f64) -> (Probe, Log) {
     (Probe { log: log.clone(), u }, log)
 }
 
-const OPTS: LoopOptions = LoopOptions { time_updates: false };
+const OPTS: LoopOptions = LoopOptions { time_updates: false, record_nodes: true };
 
 #[test]
 fn controller_is_called_once_per_sample_and_its_command_is_held() {

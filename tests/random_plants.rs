@@ -31,7 +31,7 @@ proptest! {
             law(lr), t_sr * ratio_r, gamma_line(lr), law(lb), (mu_c + dmu).min(0.99), gamma_line(lb)
         );
         let spec = common::inline(&text, &[]);
-        match runner::run(&spec, None, &LoopOptions { time_updates: false }) {
+        match runner::run(&spec, None, &LoopOptions { time_updates: false, record_nodes: true }) {
             Ok(fin) => {
                 let tr = &fin.output.trace;
                 let eb = energy_balance(tr, (0.0, spec.sim.duration));

@@ -43,7 +43,7 @@ fn scenario_for(kind: &str, req: Requirements) -> ScenarioSpec {
 /// The one use of the current run path (to be replaced by the engine).
 fn run_closed_loop(spec: &ScenarioSpec, controller: &NamedSpec) -> Finished {
     let choice = runner::ControllerChoice { name: controller.name.clone(), spec: controller.spec.clone() };
-    runner::run(spec, Some(&choice), &LoopOptions { time_updates: false })
+    runner::run(spec, Some(&choice), &LoopOptions { time_updates: false, record_nodes: true })
         .unwrap_or_else(|e| panic!("{}: {e}", controller.name))
 }
 

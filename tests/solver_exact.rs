@@ -61,7 +61,7 @@ fn exact_solver_agrees_with_dopri5_on_the_paper_coulomb_cases() {
 #[test]
 fn cached_exponentials_and_taylor_series_agree() {
     let spec = scenario("paper-fig3-u7.4", &SETS);
-    let opts = LoopOptions { time_updates: false };
+    let opts = LoopOptions { time_updates: false, record_nodes: true };
     let go = |fast: bool| {
         let mut s = ChainSolver::two_inertia(&spec.plant);
         s.affine_fast_path = fast;
@@ -148,7 +148,7 @@ fn a_speed_dip_inside_one_step_is_found() {
 /// equal to a fresh solver's, whatever it ran before.
 #[test]
 fn a_reused_solver_gives_the_same_bits_as_a_fresh_one() {
-    let opts = LoopOptions { time_updates: false };
+    let opts = LoopOptions { time_updates: false, record_nodes: true };
     let a = scenario("paper-fig3-u7.4", &SETS);
     let b = scenario("paper-fig3-u8.1", &SETS);
     let go = |s: &mut ChainSolver, spec: &stickslip::spec::ScenarioSpec| {

@@ -367,7 +367,7 @@ fn z_torque_stabilises_the_linearised_damped_string_and_the_stiff_pi_does_not() 
 #[test]
 fn z_torque_suppresses_stick_slip_on_the_damped_string() {
     let spec = scenario("string-field-exp-speed3", &["string.damping=0.1"]);
-    let opts = LoopOptions { time_updates: false };
+    let opts = LoopOptions { time_updates: false, record_nodes: true };
     let run = |file: &str| {
         let choice = NamedSpec::new(file, file_ctrl(file));
         stickslip::engine::run(&spec, Some(&choice), &opts).unwrap_or_else(|e| panic!("{e}")).summary.metrics

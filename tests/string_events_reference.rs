@@ -1,5 +1,5 @@
 //! The string's stick/slip EVENTS against an independent hybrid reference integrator
-//! (issue 11, "event and reference integration agree"): an n-element string (N = 8..12)
+//! (issue 11, "event and reference integration agree"): an n-element string (N = 6..12)
 //! started from rest under a constant motor torque (open loop), run through several
 //! stick-slip cycles by [`ChainSolver`] (exact Taylor propagation, events located on the
 //! step polynomials) and by the reference below, which shares no code with the solver
@@ -310,8 +310,12 @@ impl Reference {
     }
 }
 
-fn solver_run(s: &StringParams, input: HeldInput, t_end: f64) -> Run {
+/// The solver's run, and the Taylor orders it summed (`SolverStats::rhs`): on chains of at
+/// most 8 nodes with Coulomb laws most steps are the cached exponentials of `sim::affine`
+/// (`fast`), which add none.
+fn solver_run(s: &StringParams, input: HeldInput, t_end: f64, fast: bool) -> (Run, u64) {
     let mut solver = ChainSolver::for_string(s);
+    solver.affine_fast_path = fast;
     let initial = solver.reset(0.0, t_end, [0.0; NY], input);
     let mut switches = Vec::new();
     loop {
@@ -324,7 +328,7 @@ fn solver_run(s: &StringParams, input: HeldInput, t_end: f64) -> Run {
     let y = solver.state();
     let end =
         Final { phi: solver.node_angles(), w: solver.node_speeds(), e: [y[ix::E_IN], y[ix::E_VISC], y[ix::E_FRIC]] };
-    Run { initial, switches, end }
+    (Run { initial, switches, end }, solver.stats().rhs)
 }
 
 /// Largest differences between two runs with the same mode sequence: event times (s),
@@ -395,7 +399,14 @@ fn check(name: &str, c: Case) {
         rotary: Friction { law: (c.law)(gamma), ..spec.rotary },
         bit: Friction { law: (c.law)(gamma), ..bit },
     };
-    let solver = solver_run(&s, input, c.t_end);
+    let (solver, orders) = solver_run(&s, input, c.t_end, true);
+    if c.elements < 8 && matches!(input.bit.law, SlipLaw::Coulomb) {
+        // The cached-exponential fast path served the run (fewer Taylor orders than the
+        // Taylor steps alone), so it is what the reference checks here.
+        let (_, taylor_orders) = solver_run(&s, input, c.t_end, false);
+        eprintln!("{name}: Taylor orders {orders} with the fast path, {taylor_orders} without");
+        assert!(2 * orders < taylor_orders, "{name}: the fast path served no steps ({orders} vs {taylor_orders})");
+    }
     let y0 = vec![0.0; 2 * (c.elements + 1) + 3];
     let refs: Vec<Run> =
         [H, 2.0 * H, 4.0 * H].iter().map(|&h| Reference { ch: lumped_chain(&s), input, h }.run(&y0, c.t_end)).collect();
@@ -470,6 +481,14 @@ fn light_top_drive_exponential_law_events_at_both_ends_agree_with_the_reference(
 fn light_top_drive_coulomb_law_events_at_both_ends_agree_with_the_reference() {
     let c = Case { elements: 8, j_r: 500.0, law: |_| SlipLaw::Coulomb, u: 3000.0, t_end: 40.0, top_events: true };
     check("J_r 500 coulomb N=8", c);
+}
+
+/// Coulomb laws (5) with a light top drive on a chain of 7 nodes: within the 8 nodes of
+/// the cached matrix exponentials of `sim::affine`, so the fast path is what is checked.
+#[test]
+fn coulomb_law_on_a_short_chain_checks_the_cached_exponentials() {
+    let c = Case { elements: 6, j_r: 500.0, law: |_| SlipLaw::Coulomb, u: 3000.0, t_end: 40.0, top_events: true };
+    check("J_r 500 coulomb N=6 (fast path)", c);
 }
 
 /// The quotient law (8) on the field string: bit stick-slip, 9 events.

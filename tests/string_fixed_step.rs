@@ -17,7 +17,7 @@ use stickslip::sim::{ChainFixedStepSolver, FixedStepSolver, LoopOptions, PlantSo
 use stickslip::spec::ScenarioSpec;
 
 fn opts() -> LoopOptions {
-    LoopOptions { time_updates: false }
+    LoopOptions { time_updates: false, record_nodes: true }
 }
 
 fn run_solver<S: PlantSolver>(s: &mut S, spec: &ScenarioSpec) -> RunOutput {

@@ -218,19 +218,28 @@ fn node_speeds_close_the_angular_momentum_balance_on_the_field_string() {
 
 fn run_solver(s: &mut ChainSolver, spec: &ScenarioSpec) -> RunOutput {
     let mut ctrl = spec.controller.build("open-loop");
-    let opts = LoopOptions { time_updates: false };
+    let opts = LoopOptions { time_updates: false, record_nodes: true };
     stickslip::engine::simulate_with(s, spec, ctrl.as_mut(), &opts).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// A short string (6 elements, 7 nodes: inside the cached-exponential fast path) with
 /// Coulomb laws is piecewise affine: the exact propagation by cached matrix exponentials
-/// and the Taylor series of the solver are two methods for the same trajectory, and every
-/// node's speed must agree at every sample.
+/// (with Van Loan's dissipation integral) and the Taylor series of the solver are two
+/// methods for the same trajectory: every node's speed and the energy quadratures must
+/// agree at every sample to round-off (measured 1.2e-12 of the largest speed and 8e-13 of
+/// E_in, the rounding of ~1,000 reuses of one exponential), without and with distributed
+/// damping (which enters the dissipation matrix).
 #[test]
 fn interior_node_speeds_agree_between_the_exponential_and_the_taylor_propagation() {
+    for damping in ["string.damping=0", "string.damping=0.05"] {
+        fast_and_taylor_agree(damping);
+    }
+}
+
+fn fast_and_taylor_agree(damping: &str) {
     let text = std::fs::read_to_string(repo("scenarios/string-field-3000m.toml")).unwrap();
     let coulomb = text.replace("law = \"exponential\"\ngamma = 0.9", "law = \"coulomb\"");
-    let spec = inline(&coulomb, &["string.elements=6", "sim.duration=60", "sim.window=[0, 60]"]);
+    let spec = inline(&coulomb, &["string.elements=6", "sim.duration=60", "sim.window=[0, 60]", damping]);
     let p = string_params(&spec);
     let mut fast = ChainSolver::for_string(&p);
     let mut taylor = ChainSolver::for_string(&p);
@@ -244,15 +253,25 @@ fn interior_node_speeds_agree_between_the_exponential_and_the_taylor_propagation
     assert_eq!(ia.len(), ib.len());
     let scale = ta.w_nodes.iter().fold(0.0_f64, |x, w| x.max(w.abs()));
     assert!(scale > 1.0, "the string turns: max node speed {scale}");
-    let mut worst: f64 = 0.0;
+    let e_scale = ta.e_in.iter().fold(0.0_f64, |x, e| x.max(e.abs()));
+    let (mut worst, mut worst_e): (f64, f64) = (0.0, 0.0);
     for (&i, &j) in ia.iter().zip(&ib) {
         assert_eq!(ta.t[i], tb.t[j]);
         for (x, y) in ta.node_speeds(i).unwrap().iter().zip(tb.node_speeds(j).unwrap()) {
             worst = worst.max((x - y).abs() / scale);
         }
+        for (x, y) in [(ta.e_in[i], tb.e_in[j]), (ta.e_visc[i], tb.e_visc[j]), (ta.e_fric[i], tb.e_fric[j])] {
+            worst_e = worst_e.max((x - y).abs() / e_scale);
+        }
     }
-    eprintln!("max node speed {scale:.4} rad/s, worst difference {worst:.2e} of it");
-    assert!(worst < 1e-7, "exponential and Taylor node speeds differ by {worst:e} of the max speed");
+    eprintln!(
+        "{damping}: max node speed {scale:.4} rad/s, worst difference {worst:.2e} of it; energies {worst_e:.2e} of E_in"
+    );
+    assert!(worst < 1e-10, "{damping}: exponential and Taylor node speeds differ by {worst:e} of the max speed");
+    assert!(worst_e < 1e-10, "{damping}: exponential and Taylor energies differ by {worst_e:e} of E_in");
+    if damping.ends_with("0.05") {
+        assert!(ta.e_visc.last().unwrap() > &(1e-3 * e_scale), "the distributed damping dissipates");
+    }
     assert!(a.stats.rhs < b.stats.rhs, "the fast path served steps: {:?} vs {:?}", a.stats, b.stats);
 }
 

@@ -15,7 +15,7 @@ use stickslip::sim::{EventSolver, LoopOptions, PlantSolver, RunOutput, Stop};
 use stickslip::spec::ScenarioSpec;
 
 fn opts() -> LoopOptions {
-    LoopOptions { time_updates: false }
+    LoopOptions { time_updates: false, record_nodes: true }
 }
 
 fn run_solver<S: PlantSolver>(s: &mut S, spec: &ScenarioSpec) -> RunOutput {

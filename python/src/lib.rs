@@ -652,7 +652,7 @@ fn run(
     time_updates: bool,
 ) -> PyResult<PyRunResult> {
     let spec = scenario.spec.clone();
-    let opts = LoopOptions { time_updates };
+    let opts = LoopOptions { time_updates, record_nodes: true };
     let choice = controller_choice(controller, false)?;
     let csets = override_strings(controller_overrides)?;
     let (job, python) = match choice {
@@ -757,7 +757,7 @@ fn bench_rows<'py>(
         .iter()
         .flat_map(|s| ctrls.iter().map(move |(name, c)| Job::new(s.clone(), c.clone()).labelled(name)))
         .collect();
-    let opts = EngineOptions { threads: jobs, ..EngineOptions::default() };
+    let opts = EngineOptions { threads: jobs, sim: LoopOptions { record_nodes: false, ..LoopOptions::default() } };
     let rows = py.allow_threads(|| {
         engine::run_many(&list, &opts, &engine::Silent, |i, status| {
             let job = &list[i];
@@ -899,7 +899,7 @@ impl PyStepper {
         let factory = Arc::new(ChannelFactory { ends: Mutex::new(Some((obs_tx.clone(), act_rx))) });
         let job = Job::new(spec.clone(), ControllerSource::Factory(factory));
         let worker = std::thread::spawn(move || {
-            let status = engine::run_one(&job, &LoopOptions { time_updates: false });
+            let status = engine::run_one(&job, &LoopOptions { time_updates: false, record_nodes: false });
             drop(job);
             let _ = obs_tx.send(Msg::Done(status));
         });

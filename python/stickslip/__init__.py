@@ -85,7 +85,9 @@ def run(
     ``--set controller.KEY=VALUE``. Returns a RunResult with ``metrics`` (the keys and
     values of ``run --json``; where the JSON has null for a non-finite number the dict
     keeps the float), ``trace`` (numpy arrays: every recorded row, sample rows and event
-    rows, ``trace["event"]`` True for the rows between samples), ``summary`` and
+    rows, ``trace["event"]`` True for the rows between samples; on a string run
+    ``trace["w_nodes"]``, the node speeds as a (rows, N + 1) array, the CSV's
+    ``w_node_j`` columns), ``summary`` and
     ``warnings``. Raises ValueError on bad input, SimulationError on a failed run, and
     re-raises an exception of a Python controller with its traceback.
     """

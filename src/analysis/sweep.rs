@@ -195,7 +195,7 @@ pub fn sweep(
     // Every point's spec is built (and validated) before anything runs.
     let jobs_list = points.iter().map(|&i| builder.job(&grid_point(axes, i))).collect::<Result<Vec<_>, _>>()?;
     let metric_columns: Vec<&'static Column> = sweep_columns().collect();
-    let opts = EngineOptions { threads: jobs, sim: LoopOptions { time_updates: false } };
+    let opts = EngineOptions { threads: jobs, sim: LoopOptions { time_updates: false, record_nodes: false } };
     let rows = engine::run_many(&jobs_list, &opts, observer, |k, status| {
         let job = &jobs_list[k];
         let (ok, cells, error) = match &status {

@@ -35,7 +35,7 @@ use crate::control::ControllerFactory;
 use crate::engine::columns::Layout;
 use crate::engine::{self, Cell, ControllerSource, EngineOptions, Job, Observer, RowView, RunStatus, Status};
 use crate::error::{Error, InputError};
-use crate::sim::Trace;
+use crate::sim::{LoopOptions, Trace};
 use crate::spec::{load_controller, ScenarioSpec};
 
 /// Default scenario directory.
@@ -255,7 +255,7 @@ pub fn run_matrix(inputs: &BenchInputs, jobs: Option<usize>, observer: &dyn Obse
         .iter()
         .flat_map(|s| inputs.controllers.iter().map(move |(name, c)| Job::new(s.clone(), c.clone()).labelled(name)))
         .collect();
-    let opts = EngineOptions { threads: jobs, ..EngineOptions::default() };
+    let opts = EngineOptions { threads: jobs, sim: LoopOptions { record_nodes: false, ..LoopOptions::default() } };
     let threads = engine::pool(jobs)?.current_num_threads();
     let (rows, wall_seconds) = engine::timed(|| {
         engine::run_many(&list, &opts, observer, |i, status| {

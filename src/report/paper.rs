@@ -37,7 +37,7 @@ impl Default for PaperConfig {
     }
 }
 
-const OPTS: LoopOptions = LoopOptions { time_updates: false };
+const OPTS: LoopOptions = LoopOptions { time_updates: false, record_nodes: false };
 
 fn load(cfg: &PaperConfig, name: &str) -> Result<ScenarioSpec, Error> {
     Ok(ScenarioSpec::load(&cfg.scenarios.join(format!("{name}.toml")), &[])?)

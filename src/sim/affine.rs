@@ -19,10 +19,19 @@
 //!   [[·, F12], [0, Φ]], M = Φᵀ F12;
 //! * input and Coulomb friction work T_m·Δphi_0, F·Δphi are exact in the solver.
 //!
-//! Both exponentials are computed once per (modes, h) by scaling and squaring of a
-//! degree-12 Taylor series (scaled to ||C||_1 <= 1/4: truncation below 3e-18 relative),
-//! so each is exact to a few units of round-off. Propagators are cached for h_c = h
-//! rounded to single precision (sample instants k·Ts carry round-off, so their steps
+//! Φ and F12 are blocks of one exponential, of Van Loan's 2D×2D matrix with Q scaled by a
+//! power of two alpha to the size of Ã (F12 is linear in Q, so M = Φᵀ F12 / alpha; exact,
+//! and the damping no longer sets the number of squarings), computed once per (modes, h)
+//! by scaling and squaring of a degree-12 Taylor series (scaled to ||C||_1 <= 1/4:
+//! truncation below 3e-18 relative), so Φ is exact to a few units of round-off. Reusing
+//! one Φ over many steps accumulates its rounding like any one-step method: against the
+//! independent RK4 reference of tests/string_events_reference.rs (40 s, 26 events) on a
+//! 7-node Coulomb chain: event times within 3.8e-13 s, end angles and energies 8e-15
+//! relative, speeds 1e-12; on an 8-node chain (a review's check, not a shipped test)
+//! 2.3e-12 s and 2e-13, against 3e-13 s and 8e-15 with the Taylor steps alone.
+//!
+//! Propagators are cached for h_c = h rounded to single precision (sample instants k·Ts
+//! carry round-off, so their steps
 //! differ in the last bits); the step h = h_c + δ, |δ| <= 2^-24 h, is completed with the
 //! first-order correction z(h_c + δ) = z(h_c) + δ z'(h_c), error <= δ²||Ã²z||/2, i.e.
 //! below 2^-49 (||Ã|| h)² relative: exact to rounding. A (modes, h_c) is propagated by
@@ -40,7 +49,8 @@
 //! wall). Hence |g - H| <= ||ℓÃ³||_E* ||v_0||_E h⁴/384 =: B (dual norm, ℓÃ³ being
 //! invariant under a rigid rotation; B is taken twice for the round-off of the products,
 //! which stays at the size of the twists because the step works on angles relative to
-//! node 0; plus |δ g'(h)| for the correction above). A guard is excluded when the Bernstein coefficients of H on [0, h]
+//! node 0; plus |δ g'(h)| for the correction above). A guard is excluded when the
+//! Bernstein coefficients of H on [0, h]
 //! stay below its threshold by more than B (the convex hull bounds H); the extremum test
 //! needs the bit acceleration free of sign changes likewise. A step that fails a test is
 //! not committed: the solver redoes it with its exact Taylor step, which locates the
@@ -81,10 +91,12 @@ enum What {
 /// The cached exact propagator of one mode over one step length.
 ///
 /// Everything a step needs is linear in the start state z_0, so it is one stacked matrix
-/// G (column-major, [`Entry::rows`] rows × D) applied by D axpys (vectorised): rows
+/// G ([`Entry::rows`] rows × D, by blocks of [`LANES`] rows) applied by D − 1 column
+/// updates (column 0 is skipped: z_0[0] = 0, angles being relative to node 0): rows
 /// [0, 2n) Φ = exp(Ã h) (the new angles and speeds), [2n, 4n) Ã (v_0 = z_0'), [4n, 6n)
 /// ÃΦ (v_1 = z'(h)), [6n, 6n + D) Van Loan's dissipation matrix M, then per guard test
-/// ℓ, ℓÃ, ℓΦ, ℓÃΦ (g and g' at both ends of the step).
+/// ℓ, ℓΦ, ℓÃ, ℓÃΦ, read as (g_0, g_1, g'_0, g'_1): g and g' at both ends of the step; the
+/// padding rows at the end are zero and never read.
 #[derive(Debug, Clone)]
 struct Entry {
     modes: Modes,

@@ -26,11 +26,17 @@ use crate::plant::{BitFriction, HeldInput, NY};
 pub struct LoopOptions {
     /// Time every controller update (two clock reads per sample). Default true.
     pub time_updates: bool,
+    /// Record the node speeds of an n-element string in the trace (`Trace::w_nodes`,
+    /// 8·(N+1) bytes per row: 3 MB for 300 s of a 60-element string, ~0.5 GB at the
+    /// 10,000-element limit). Default true (a single run's trace is complete); the bench,
+    /// sweeps and the paper reproduction turn it off, as they keep only decimated speed
+    /// traces. No effect on the two-inertia model.
+    pub record_nodes: bool,
 }
 
 impl Default for LoopOptions {
     fn default() -> Self {
-        Self { time_updates: true }
+        Self { time_updates: true, record_nodes: true }
     }
 }
 
@@ -184,6 +190,8 @@ struct LoopState<'a> {
     trace: Trace,
     u: f64,
     wob: f64,
+    /// [`LoopOptions::record_nodes`].
+    record_nodes: bool,
 }
 
 impl LoopState<'_> {
@@ -198,7 +206,7 @@ impl LoopState<'_> {
             e_stored: s.stored_energy(),
         };
         let k_m = self.setup.plant.k_m;
-        match s.string_node_speeds() {
+        match s.string_node_speeds().filter(|_| self.record_nodes) {
             Some(w) => self.trace.push_with_nodes(&row, k_m, is_event, w),
             None => self.trace.push(&row, k_m, is_event),
         }
@@ -268,7 +276,13 @@ pub fn run_with<S: PlantSolver>(
     y0[..4].copy_from_slice(&setup.initial);
     let schedule = &setup.schedule;
     let step_times: Vec<f64> = schedule.step_times().collect();
-    let mut st = LoopState { setup, trace: Trace::with_capacity(n as usize + 66), u: 0.0, wob: schedule.initial.wob };
+    let mut st = LoopState {
+        setup,
+        trace: Trace::with_capacity(n as usize + 66),
+        u: 0.0,
+        wob: schedule.initial.wob,
+        record_nodes: opts.record_nodes,
+    };
     let mut diag = Diagnostics::default();
     if opts.time_updates {
         diag.update_times_us.reserve(n as usize);

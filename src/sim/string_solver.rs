@@ -57,7 +57,8 @@
 //! the viscous dissipation ∫Σ d_i w_i² + c_e Σ(w_i - w_{i+1})² dt and the decaying-law
 //! friction work are integrated exactly on the step polynomials (products of the series).
 
-// Index loops over parallel coefficient arrays read better than zipped iterators here.
+// Index loops over parallel coefficient arrays read better than zipped iterators in most
+// places here (the two hot polynomial loops are zipped slices, so that they vectorise).
 #![allow(clippy::needless_range_loop)]
 
 use std::collections::VecDeque;

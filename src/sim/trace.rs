@@ -28,7 +28,8 @@ pub struct Row {
     pub e_stored: f64,
 }
 
-/// Columnar trajectory. All columns have the same length.
+/// Columnar trajectory. All per-row columns have the same length; a string run's
+/// `w_nodes` holds `nodes` entries per row (`len()·nodes`).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Trace {
     /// Time, s (non-decreasing; an event row may share its time with a sample row).
@@ -113,7 +114,7 @@ impl Trace {
     /// Appends a row. `k_m` converts u to motor torque.
     #[inline]
     pub fn push(&mut self, row: &Row, k_m: f64, is_event: bool) {
-        debug_assert!(self.nodes == 0, "a row without node speeds in a string trace");
+        assert!(self.nodes == 0, "a row without node speeds in a string trace");
         self.push_row(row, k_m, is_event);
     }
 
@@ -126,7 +127,10 @@ impl Trace {
             self.nodes = w_nodes.len();
             self.w_nodes.reserve(self.t.capacity() * w_nodes.len());
         }
-        debug_assert!(w_nodes.len() == self.nodes && self.w_nodes.len() == self.len() * self.nodes);
+        assert!(
+            w_nodes.len() == self.nodes && self.w_nodes.len() == self.len() * self.nodes,
+            "node speeds of a string row"
+        );
         self.w_nodes.extend_from_slice(w_nodes);
         self.push_row(row, k_m, is_event);
     }
@@ -165,17 +169,5 @@ impl Trace {
             1 => Mode::Forward,
             _ => Mode::Backward,
         }
-    }
-
-    /// Indices of the sample rows (not events) with t in [t0, t1], every `every`-th one:
-    /// the decimation used for CSV output and plots.
-    pub fn sample_rows(&self, t0: f64, t1: f64, every: usize) -> Vec<usize> {
-        let every = every.max(1);
-        (0..self.len())
-            .filter(|&i| !self.is_event[i] && self.t[i] >= t0 && self.t[i] <= t1)
-            .enumerate()
-            .filter(|(n, _)| n % every == 0)
-            .map(|(_, i)| i)
-            .collect()
     }
 }

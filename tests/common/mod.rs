@@ -16,7 +16,7 @@ pub fn scenario(name: &str, sets: &[&str]) -> ScenarioSpec {
 
 /// Runs a scenario with its own controller.
 pub fn run(spec: &ScenarioSpec) -> Finished {
-    runner::run(spec, None, &LoopOptions { time_updates: false }).unwrap_or_else(|e| panic!("{e}"))
+    runner::run(spec, None, &LoopOptions { time_updates: false, record_nodes: true }).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// A laboratory scenario (parameters (10)) written inline, with Coulomb friction at
