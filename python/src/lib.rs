@@ -659,7 +659,7 @@ fn run(
         Choice::Scenario => (Job::new(spec.clone(), ControllerSource::Scenario), false),
         Choice::File(p) => {
             let (name, cspec) = spec_mod::load_controller_with(&p, &csets).map_err(input_error)?;
-            (Job::new(spec.clone(), ControllerSource::Spec(cspec)).labelled(name), false)
+            (Job::new(spec.clone(), ControllerSource::Spec(Box::new(cspec))).labelled(name), false)
         }
         Choice::Object(f) => (Job::new(spec.clone(), ControllerSource::Factory(f)), true),
     };
@@ -738,7 +738,7 @@ fn bench_rows<'py>(
             Choice::File(_) => {
                 for f in expand(&item, "controller", bench::DEFAULT_CONTROLLERS)? {
                     let (stem, spec) = spec_mod::load_controller(&f).map_err(input_error)?;
-                    ctrls.push((stem, ControllerSource::Spec(spec)));
+                    ctrls.push((stem, ControllerSource::Spec(Box::new(spec))));
                 }
             }
             Choice::Object(f) => ctrls.push((f.name.clone(), ControllerSource::Factory(f))),

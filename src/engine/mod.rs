@@ -42,8 +42,9 @@ use crate::spec::ScenarioSpec;
 pub enum ControllerSource {
     /// The scenario's own `[controller]`.
     Scenario,
-    /// A registered kind (from a controller file, with its overrides applied).
-    Spec(ControllerSpec),
+    /// A registered kind (from a controller file, with its overrides applied); boxed, as a
+    /// spec (the MPC's settings) is much larger than the other variants.
+    Spec(Box<ControllerSpec>),
     /// A factory: a law defined outside the crate (or in another language).
     Factory(Arc<dyn ControllerFactory>),
 }
@@ -278,7 +279,7 @@ pub fn run(spec: &ScenarioSpec, choice: Option<&ControllerChoice>, opts: &LoopOp
     let spec = Arc::new(spec.clone());
     let job = match choice {
         None => Job::new(spec, ControllerSource::Scenario),
-        Some(c) => Job::new(spec, ControllerSource::Spec(c.spec.clone())).labelled(c.name.clone()),
+        Some(c) => Job::new(spec, ControllerSource::Spec(Box::new(c.spec.clone()))).labelled(c.name.clone()),
     };
     match run_one(&job, opts) {
         RunStatus::Ok(f) => Ok(*f),

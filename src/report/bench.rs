@@ -242,7 +242,7 @@ pub fn load_inputs(cfg: &BenchConfig) -> Result<BenchInputs, Error> {
             )
             .into());
         }
-        controllers.push((stem, ControllerSource::Spec(spec)));
+        controllers.push((stem, ControllerSource::Spec(Box::new(spec))));
     }
     Ok(BenchInputs { scenarios, controllers })
 }

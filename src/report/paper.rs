@@ -53,13 +53,16 @@ fn run_metrics(spec: &ScenarioSpec) -> Result<(Metrics, Trace), Error> {
     }
 }
 
+/// What [`bisection`] finds: f(lo) and the final bracket (lo, hi).
+type Bracket = (bool, (f64, f64));
+
 /// Bisection of a predicate `f` on [lo, hi] down to a bracket narrower than
 /// `rtol`·max(|hi|, 1e-3): (f(lo), final bracket), or `None` when f(lo) = f(hi).
 fn bisection(
     (mut lo, mut hi): (f64, f64),
     rtol: f64,
     f: impl Fn(f64) -> Result<bool, Error>,
-) -> Result<Option<(bool, (f64, f64))>, Error> {
+) -> Result<Option<Bracket>, Error> {
     let flo = f(lo)?;
     if flo == f(hi)? {
         return Ok(None);
