@@ -77,6 +77,16 @@ impl Mode {
             Mode::slip_towards(t_e)
         }
     }
+    /// The mode under the literal Karnopp band (5)/(7) of the fixed-step solvers, from speed
+    /// `w` and external torque `t_e`: stuck when |w| < D_v and |T_e| <= T_s, else slipping
+    /// in the direction of w (or of T_e inside the band).
+    pub fn karnopp(w: f64, t_e: f64, f: &Friction) -> Mode {
+        if w.abs() < f.d_v {
+            Mode::at_rest(t_e, f.t_s)
+        } else {
+            Mode::slip_towards(w)
+        }
+    }
     /// Integer code used in CSV output: 1 forward, -1 backward, 0 stuck.
     pub fn code(self) -> i8 {
         match self {
@@ -196,14 +206,10 @@ impl Drillstring {
     /// |T_e| <= T_s, else slipping in the direction of w (or of T_e inside the band).
     pub fn karnopp_modes(&self, y: &[f64]) -> Modes {
         let te = self.external_torques(y);
-        let m = |w: f64, t_e: f64, f: &Friction| {
-            if w.abs() < f.d_v {
-                Mode::at_rest(t_e, f.t_s)
-            } else {
-                Mode::slip_towards(w)
-            }
-        };
-        Modes { r: m(y[ix::W_R], te.0, &self.input.rotary), b: m(y[ix::W_B], te.1, &self.input.bit) }
+        Modes {
+            r: Mode::karnopp(y[ix::W_R], te.0, &self.input.rotary),
+            b: Mode::karnopp(y[ix::W_B], te.1, &self.input.bit),
+        }
     }
 
     /// Stored mechanical energy ½J_r w_r² + ½J_b w_b² + ½k(phi_r - phi_b)², J.

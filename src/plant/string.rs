@@ -209,6 +209,20 @@ pub struct Chain {
     pub c_e: f64,
 }
 
+/// The chain's start state from a two-body state y0 (layout of `drillstring::ix`): node
+/// angles and speeds interpolated linearly between the ends (node 0 at phi_r, w_r; node N
+/// at phi_b, w_b), the static twist of a string without distributed load. Writes the
+/// angles into `phi` and the speeds into `w` (both of length N + 1 >= 2).
+pub fn start_from_ends(y0: &[f64], phi: &mut [f64], w: &mut [f64]) {
+    use super::drillstring::ix;
+    let last = phi.len() - 1;
+    for (i, (p, v)) in phi.iter_mut().zip(w.iter_mut()).enumerate() {
+        let x = i as f64 / last as f64;
+        *p = y0[ix::PHI_R] + x * (y0[ix::PHI_B] - y0[ix::PHI_R]);
+        *v = y0[ix::W_R] + x * (y0[ix::W_B] - y0[ix::W_R]);
+    }
+}
+
 impl Chain {
     /// The two-inertia model (4) as a chain with one element.
     pub fn two_inertia(p: &PlantParams) -> Chain {

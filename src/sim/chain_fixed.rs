@@ -328,15 +328,8 @@ impl ChainFixedStepSolver {
     /// T_e inside the band).
     fn karnopp_modes(&self, y: &[f64]) -> Modes {
         let te = self.external_torques(y);
-        let m = |w: f64, t_e: f64, f: &Friction| {
-            if w.abs() < f.d_v {
-                Mode::at_rest(t_e, f.t_s)
-            } else {
-                Mode::slip_towards(w)
-            }
-        };
         let l = 2 * self.n - 1;
-        Modes { r: m(y[self.n], te.0, &self.input.rotary), b: m(y[l], te.1, &self.input.bit) }
+        Modes { r: Mode::karnopp(y[self.n], te.0, &self.input.rotary), b: Mode::karnopp(y[l], te.1, &self.input.bit) }
     }
 
     fn state_of(&self, y: &[f64]) -> [f64; NY] {
@@ -357,14 +350,10 @@ impl PlantSolver for ChainFixedStepSolver {
     /// exact chain solver does.
     fn reset(&mut self, t0: f64, _t_end: f64, y0: [f64; NY], input: HeldInput) -> Modes {
         let n = self.n;
-        let last = n - 1;
         self.input = input;
         self.t = t0;
-        for i in 0..n {
-            let x = i as f64 / last as f64;
-            self.y[i] = y0[ix::PHI_R] + x * (y0[ix::PHI_B] - y0[ix::PHI_R]);
-            self.y[n + i] = y0[ix::W_R] + x * (y0[ix::W_B] - y0[ix::W_R]);
-        }
+        let (phi, rest) = self.y.split_at_mut(n);
+        crate::plant::string::start_from_ends(&y0, phi, &mut rest[..n]);
         self.y[2 * n..].copy_from_slice(&y0[ix::E_IN..]);
         self.steps = 0;
         self.events = 0;

@@ -1064,17 +1064,10 @@ fn isolate_roots(bc: &[f64], a: f64, b: f64, pp: Poly, out: &mut Vec<f64>, depth
 
 impl PlantSolver for ChainSolver {
     fn reset(&mut self, t0: f64, t_end: f64, y0: [f64; NY], input: HeldInput) -> Modes {
-        let n = self.n;
-        let last = n - 1;
+        let last = self.n - 1;
         self.input = input;
         self.t_end = t_end;
-        // Nodes between the ends: angles and speeds interpolated linearly (the static
-        // twist of a string without distributed load).
-        for i in 0..n {
-            let x = i as f64 / last as f64;
-            self.cur.phi[i] = y0[ix::PHI_R] + x * (y0[ix::PHI_B] - y0[ix::PHI_R]);
-            self.cur.w[i] = y0[ix::W_R] + x * (y0[ix::W_B] - y0[ix::W_R]);
-        }
+        crate::plant::string::start_from_ends(&y0, &mut self.cur.phi, &mut self.cur.w);
         self.cur.t = t0;
         self.cur.e = [y0[ix::E_IN], y0[ix::E_VISC], y0[ix::E_FRIC]];
         self.step = None;
