@@ -6,28 +6,13 @@
 
 mod common;
 
-use std::process::Command;
-
 use common::*;
-use stickslip::metrics::{self, energy_balance, Metrics};
+use stickslip::metrics::{energy_balance, Metrics};
 use stickslip::plant::string::Chain;
 use stickslip::plant::{Friction, HeldInput, NY};
 use stickslip::sim::chain_fixed::max_stable_step;
-use stickslip::sim::{ChainFixedStepSolver, FixedStepSolver, LoopOptions, PlantSolver, RunOutput};
+use stickslip::sim::{ChainFixedStepSolver, FixedStepSolver, PlantSolver};
 use stickslip::spec::ScenarioSpec;
-
-fn opts() -> LoopOptions {
-    LoopOptions { time_updates: false, record_nodes: true }
-}
-
-fn run_solver<S: PlantSolver>(s: &mut S, spec: &ScenarioSpec) -> RunOutput {
-    let mut ctrl = spec.controller.build("open-loop");
-    stickslip::engine::simulate_with(s, spec, ctrl.as_mut(), &opts()).unwrap_or_else(|e| panic!("{e}"))
-}
-
-fn metrics_of(out: &RunOutput, spec: &ScenarioSpec) -> Metrics {
-    metrics::compute(&out.trace, spec.sim.window, &stickslip::engine::metrics_context(spec)).unwrap()
-}
 
 /// (a) On the one-element chain of the 2-DOF model (4) the chain solver performs the
 /// same floating-point operations as [`FixedStepSolver`] (external torques written as
@@ -217,10 +202,6 @@ fn the_rk4_stability_limit_is_sharp() {
         assert!(below <= 1.0 + 1e-9, "{elements}: {below}");
         assert!(above > 1e12, "{elements}: {above}");
     }
-}
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_stickslip"))
 }
 
 /// (d) The CLI: a step above the stability limit is an input error (exit 2) naming the

@@ -10,34 +10,18 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
-
 use common::*;
-use stickslip::plant::string::StringParams;
 use stickslip::sim::string_solver::ChainSolver;
-use stickslip::sim::{LoopOptions, RunOutput, Trace};
-use stickslip::spec::ScenarioSpec;
+use stickslip::sim::Trace;
 
 /// The two-inertia CSV header, unchanged by this feature (DESIGN.md "Outputs" plus the
 /// columns the CSV always had after them).
 const TWO_INERTIA_HEADER: &str = "t,phi_r,w_r,phi_b,w_b,u,string_torque,mode_r,mode_b,wob,e_in,e_visc,e_fric,event";
 
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
-
-fn tmpdir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("stickslip-nodes-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
 /// `stickslip run SCENARIO --out DIR [--set ...]`; returns the CSV text.
 fn cli_csv(scenario: &str, sets: &[&str], tag: &str) -> String {
     let dir = tmpdir(tag);
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_stickslip"));
+    let mut cmd = bin();
     cmd.arg("run").arg(repo(scenario)).arg("--out").arg(&dir);
     for s in sets {
         cmd.arg("--set").arg(s);
@@ -53,24 +37,6 @@ fn cli_csv(scenario: &str, sets: &[&str], tag: &str) -> String {
     let text = std::fs::read_to_string(&csv[0]).unwrap();
     let _ = std::fs::remove_dir_all(&dir);
     text
-}
-
-fn string_params(spec: &ScenarioSpec) -> StringParams {
-    let s = spec.string.as_ref().expect("a string scenario");
-    StringParams {
-        length: s.length,
-        outer_diameter: s.outer_diameter,
-        inner_diameter: s.inner_diameter,
-        shear_modulus: s.shear_modulus,
-        density: s.density,
-        damping: s.damping,
-        elements: s.elements,
-        j_r: spec.plant.j_r,
-        j_b: spec.plant.j_b,
-        c_r: spec.plant.c_r,
-        c_b: spec.plant.c_b,
-        k_m: spec.plant.k_m,
-    }
 }
 
 fn assert_ends_are_w_r_and_w_b(tr: &Trace, nodes: usize, what: &str) {
@@ -216,12 +182,6 @@ fn node_speeds_close_the_angular_momentum_balance_on_the_field_string() {
     assert!(worst < 1e-9, "momentum balance off by {worst:e} (relative to the impulses)");
 }
 
-fn run_solver(s: &mut ChainSolver, spec: &ScenarioSpec) -> RunOutput {
-    let mut ctrl = spec.controller.build("open-loop");
-    let opts = LoopOptions { time_updates: false, record_nodes: true };
-    stickslip::engine::simulate_with(s, spec, ctrl.as_mut(), &opts).unwrap_or_else(|e| panic!("{e}"))
-}
-
 /// A short string (6 elements, 7 nodes: inside the cached-exponential fast path) with
 /// Coulomb laws is piecewise affine: the exact propagation by cached matrix exponentials
 /// (with Van Loan's dissipation integral) and the Taylor series of the solver are two
@@ -240,7 +200,7 @@ fn fast_and_taylor_agree(damping: &str) {
     let text = std::fs::read_to_string(repo("scenarios/string-field-3000m.toml")).unwrap();
     let coulomb = text.replace("law = \"exponential\"\ngamma = 0.9", "law = \"coulomb\"");
     let spec = inline(&coulomb, &["string.elements=6", "sim.duration=60", "sim.window=[0, 60]", damping]);
-    let p = string_params(&spec);
+    let p = string_params_of(&spec);
     let mut fast = ChainSolver::for_string(&p);
     let mut taylor = ChainSolver::for_string(&p);
     taylor.affine_fast_path = false;

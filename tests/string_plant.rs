@@ -5,27 +5,14 @@
 mod common;
 
 use common::*;
-use stickslip::metrics::{self, energy_balance, Metrics};
+use stickslip::metrics::energy_balance;
 use stickslip::plant::drillstring::ix;
 use stickslip::plant::string::StringParams;
 use stickslip::plant::{HeldInput, PlantParams, NY};
 use stickslip::sim::string_solver::ChainSolver;
 use stickslip::sim::Settings;
-use stickslip::sim::{EventSolver, LoopOptions, PlantSolver, RunOutput, Stop};
+use stickslip::sim::{EventSolver, PlantSolver, Stop};
 use stickslip::spec::ScenarioSpec;
-
-fn opts() -> LoopOptions {
-    LoopOptions { time_updates: false, record_nodes: true }
-}
-
-fn run_solver<S: PlantSolver>(s: &mut S, spec: &ScenarioSpec) -> RunOutput {
-    let mut ctrl = spec.controller.build("open-loop");
-    stickslip::engine::simulate_with(s, spec, ctrl.as_mut(), &opts()).unwrap_or_else(|e| panic!("{e}"))
-}
-
-fn metrics_of(out: &RunOutput, spec: &ScenarioSpec) -> Metrics {
-    metrics::compute(&out.trace, spec.sim.window, &stickslip::engine::metrics_context(spec)).unwrap()
-}
 
 #[test]
 fn two_inertia_chain_agrees_with_the_dopri5_event_solver_on_fig3() {

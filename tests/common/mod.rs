@@ -1,11 +1,53 @@
 //! Shared helpers for the integration tests.
 #![allow(dead_code)]
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::process::Command;
 
 use stickslip::engine::{self as runner, Finished};
-use stickslip::sim::LoopOptions;
+use stickslip::metrics::{self, Metrics};
+use stickslip::plant::string::StringParams;
+use stickslip::sim::{LoopOptions, PlantSolver, RunOutput};
 use stickslip::spec::ScenarioSpec;
+
+/// A path inside the repository.
+pub fn repo(p: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
+}
+
+/// A fresh, empty temporary directory for one test (`tag` unique within the test binary).
+pub fn tmpdir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("stickslip-test-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The release-or-test build of the CLI.
+pub fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_stickslip"))
+}
+
+/// Untimed loop options (node speeds recorded).
+pub fn opts() -> LoopOptions {
+    LoopOptions { time_updates: false, record_nodes: true }
+}
+
+/// Runs a scenario with its own open-loop controller on a given plant solver.
+pub fn run_solver<S: PlantSolver>(s: &mut S, spec: &ScenarioSpec) -> RunOutput {
+    let mut ctrl = spec.controller.build("open-loop");
+    runner::simulate_with(s, spec, ctrl.as_mut(), &opts()).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The metrics of a run over the scenario's window.
+pub fn metrics_of(out: &RunOutput, spec: &ScenarioSpec) -> Metrics {
+    metrics::compute(&out.trace, spec.sim.window, &runner::metrics_context(spec)).unwrap()
+}
+
+/// The string of a string scenario, with the scenario's end parameters.
+pub fn string_params_of(spec: &ScenarioSpec) -> StringParams {
+    spec.string.as_ref().expect("a string scenario").params(&spec.plant)
+}
 
 /// Loads a scenario file of the repository with overrides.
 pub fn scenario(name: &str, sets: &[&str]) -> ScenarioSpec {
@@ -16,7 +58,7 @@ pub fn scenario(name: &str, sets: &[&str]) -> ScenarioSpec {
 
 /// Runs a scenario with its own controller.
 pub fn run(spec: &ScenarioSpec) -> Finished {
-    runner::run(spec, None, &LoopOptions { time_updates: false, record_nodes: true }).unwrap_or_else(|e| panic!("{e}"))
+    runner::run(spec, None, &opts()).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// A laboratory scenario (parameters (10)) written inline, with Coulomb friction at
