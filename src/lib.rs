@@ -58,6 +58,7 @@ pub mod analysis;
 pub mod control;
 pub mod engine;
 pub mod error;
+pub mod fmu;
 pub mod io;
 pub mod metrics;
 pub mod plant;

@@ -127,6 +127,20 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Export the scenario's plant (controller excluded) as an FMI 2.0 co-simulation FMU.
+    Fmu {
+        /// Scenario file (TOML); embedded in the FMU with its overrides.
+        scenario: PathBuf,
+        /// Override a scenario key (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Output file (.fmu), written atomically.
+        #[arg(long)]
+        out: PathBuf,
+        /// Print {"fmu", "fmi_version", "model_identifier", "guid", "variables"} as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Print the slip equilibria (12)-(14) and the eigenvalues of (16) with the verdict.
     Equilibrium {
         /// Scenario file (TOML); the controller must be open-loop (its u is used).
@@ -177,6 +191,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         }
         Cmd::Equilibrium { scenario, set, u } => cmd_equilibrium(&scenario, &set, u),
         Cmd::Modes { scenario, set, json } => cmd_modes(&scenario, &set, json),
+        Cmd::Fmu { scenario, set, out, json } => cmd_fmu(&scenario, &set, &out, json),
         Cmd::Bench { scenarios, controllers, out, jobs } => cmd_bench(scenarios, controllers, out, jobs),
         Cmd::Stability { scenario, omega, wob, out } => cmd_stability(&scenario, &omega, &wob, &out),
         Cmd::Sweep { scenario, grid, controller, out, metric, shard, jobs } => {
@@ -254,6 +269,90 @@ fn cmd_modes(scenario: &Path, set: &[String], json: bool) -> anyhow::Result<()> 
         );
     }
     Ok(())
+}
+
+fn cmd_fmu(scenario: &Path, set: &[String], out: &Path, json: bool) -> anyhow::Result<()> {
+    use stickslip::fmu;
+    let text = std::fs::read_to_string(scenario)
+        .map_err(|e| InputError::file(scenario.display().to_string(), format!("cannot read the scenario: {e}")))?;
+    let embedded =
+        fmu::Embedded { scenario_text: text, scenario_file: scenario.display().to_string(), overrides: set.to_vec() };
+    // Validate before looking for the library: a bad scenario is reported as such.
+    let spec = embedded.source()?.with_overrides(set)?;
+    let lib = fmu_library()?;
+    let bytes = std::fs::read(&lib).map_err(|e| Error::Io { path: lib.display().to_string(), source: e })?;
+    // An x86-64 ELF shared object (e_ident: 0x7f 'E' 'L' 'F', class 64, little endian; e_type 3 = ET_DYN; e_machine 62).
+    if !(bytes.len() > 20 && bytes[..6] == [0x7f, b'E', b'L', b'F', 2, 1] && bytes[16] == 3 && bytes[18] == 62) {
+        let msg = "is not a Linux x86-64 shared library (build it with `cargo build --release -p stickslip-fmu`)";
+        return Err(InputError::file(lib.display().to_string(), msg).into());
+    }
+    let zip = fmu::package(&embedded, &bytes)?;
+    write_atomic(out, &zip)?;
+    let id = fmu::model_identifier(&spec.name);
+    let names: Vec<&str> = fmu::variables(&spec).iter().map(|v| v.name).collect();
+    if json {
+        let j = serde_json::json!({
+            "fmu": out.display().to_string(), "fmi_version": "2.0", "kind": "co-simulation",
+            "model_identifier": id, "guid": embedded.guid(), "variables": names,
+        });
+        println!("{j}");
+    } else {
+        println!(
+            "wrote {} (FMI 2.0 co-simulation, binaries/linux64/{id}.so, {} variables: {})",
+            out.display(),
+            names.len(),
+            names.join(", ")
+        );
+    }
+    Ok(())
+}
+
+/// The FMU's shared library (the `stickslip-fmu` cdylib): `$STICKSLIP_FMU_LIBRARY`, else
+/// `libstickslip_fmu.so` beside this executable. Under `cargo run` (CARGO set, the
+/// executable in a cargo profile directory) it is first built (or found up to date) with
+/// `cargo build -p stickslip-fmu` for the same profile, so that the FMU always carries
+/// the library of the current sources.
+fn fmu_library() -> anyhow::Result<PathBuf> {
+    const NAME: &str = "libstickslip_fmu.so";
+    if let Some(p) = std::env::var_os("STICKSLIP_FMU_LIBRARY") {
+        return Ok(PathBuf::from(p));
+    }
+    let exe = std::env::current_exe().map_err(|e| InputError::file("stickslip", format!("cannot locate the executable: {e}")))?;
+    let dir = exe.parent().map(Path::to_path_buf).unwrap_or_default();
+    let lib = dir.join(NAME);
+    let profile = dir.file_name().and_then(|n| n.to_str()).unwrap_or("release").to_string();
+    let build_cmd = match profile.as_str() {
+        "release" => "cargo build --release -p stickslip-fmu".to_string(),
+        "debug" => "cargo build -p stickslip-fmu".to_string(),
+        p => format!("cargo build --profile {p} -p stickslip-fmu"),
+    };
+    if let (Some(cargo), Some(manifest)) = (std::env::var_os("CARGO"), std::env::var_os("CARGO_MANIFEST_DIR")) {
+        eprintln!("fmu: {build_cmd} (the FMU's shared library)");
+        let mut cmd = std::process::Command::new(cargo);
+        cmd.arg("build").arg("--quiet").arg("-p").arg("stickslip-fmu");
+        cmd.arg("--manifest-path").arg(Path::new(&manifest).join("Cargo.toml"));
+        match profile.as_str() {
+            "release" => {
+                cmd.arg("--release");
+            }
+            "debug" => {}
+            p => {
+                cmd.arg("--profile").arg(p);
+            }
+        }
+        let status = cmd.status().map_err(|e| anyhow::anyhow!("fmu: cannot run `{build_cmd}`: {e}"))?;
+        if !status.success() {
+            anyhow::bail!("fmu: `{build_cmd}` failed ({status})");
+        }
+    }
+    if !lib.is_file() {
+        let msg = format!(
+            "the FMU's shared library is not built: run `{build_cmd}` (it writes {NAME} beside the stickslip \
+             executable), or point STICKSLIP_FMU_LIBRARY at it"
+        );
+        return Err(InputError::file(lib.display().to_string(), msg).into());
+    }
+    Ok(lib)
 }
 
 fn cmd_equilibrium(scenario: &Path, set: &[String], u: Option<f64>) -> anyhow::Result<()> {
