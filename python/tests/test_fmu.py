@@ -313,3 +313,17 @@ def test_fmu_archive_layout(build_fmu):
         assert names == ["modelDescription.xml", f"binaries/linux64/{md.coSimulation.modelIdentifier}.so",
                          "resources/scenario.toml", "resources/stickslip-fmu.toml"]
         assert z.read("resources/scenario.toml") == (ROOT / FIG3).read_bytes()
+
+
+def test_readme_fmpy_example_runs(cli, build_fmu, capsys):
+    """The README's FMPy example, as written, on the FMU its `sh` line builds."""
+    readme = (ROOT / "README.md").read_text()
+    section = readme.split("## Use the plant in Simulink / OpenModelica / FMPy", 1)[1].split("\n## ", 1)[0]
+    sh = section.split("```sh\n", 1)[1].split("```", 1)[0].split()
+    assert sh[:4] == ["cargo", "run", "--release", "--"] and sh[-2] == "--out"
+    cli(*sh[4:])  # the same command on the built CLI
+    code = section.split("```python\n", 1)[1].split("```", 1)[0]
+    exec(compile(code, "README.md", "exec"), {})
+    printed = capsys.readouterr().out
+    line = next(l for l in printed.splitlines() if l.startswith("stick fraction"))
+    assert abs(float(line.split(":")[1].split("#")[0]) - 0.7719292756192094) < 1e-9, line

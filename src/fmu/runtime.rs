@@ -299,7 +299,8 @@ impl Instance {
             VarKind::TorqueCommand | VarKind::WobCommand => {
                 if !matches!(self.phase, Phase::Initialization | Phase::StepMode) {
                     return Err(FmuError::error(format!(
-                        "fmi2SetReal: input {} set in {}; inputs can be set in initialisation mode and step mode",
+                        "fmi2SetReal: input {} set in {}; inputs can be set in initialisation mode and step mode \
+                         (FMI 2.0: from fmi2EnterInitializationMode on; in FMPy pass inputs as input=, not start_values)",
                         v.name,
                         self.phase.name()
                     )));
