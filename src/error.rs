@@ -133,6 +133,23 @@ pub enum SimError {
         /// Time, s.
         t: f64,
     },
+    /// A steppable simulation was stepped after its end (or after a failure).
+    #[error("the simulation has ended at t = {t} s: no further step")]
+    Finished {
+        /// Time of the end, s.
+        t: f64,
+    },
+    /// `advance_to` was asked for an end time that is not after the current time or
+    /// beyond the run's duration.
+    #[error("advance_to({t_end}) at t = {t} s: the end must lie in (t, {duration}] s")]
+    BadStep {
+        /// Current time, s.
+        t: f64,
+        /// Requested end, s.
+        t_end: f64,
+        /// The run's duration, s.
+        duration: f64,
+    },
 }
 
 /// Any library error.

@@ -20,6 +20,7 @@
 
 pub mod build;
 pub mod columns;
+pub mod simulation;
 pub mod summary;
 
 use std::sync::Arc;
@@ -29,12 +30,13 @@ use rayon::prelude::*;
 
 pub use build::{control_context, sim_setup};
 pub use columns::{Cell, Column, RowView, Status, StatusView, COLUMNS};
+pub use simulation::Simulation;
 pub use summary::RunSummary;
 
 use crate::control::{Controller, ControllerFactory, ControllerSpec, Requirements};
 use crate::error::{Error, InputError};
 use crate::metrics;
-use crate::sim::{self, LoopOptions, RunOutput};
+use crate::sim::{self, LoopOptions, RunOutput, UpdateTimer};
 use crate::spec::ScenarioSpec;
 
 /// Where a job's controller comes from.
@@ -200,14 +202,19 @@ pub fn run_one(job: &Job, opts: &LoopOptions) -> RunStatus {
         });
     }
     let mut ctrl = job.build();
-    let output = match simulate(spec, ctrl.as_mut(), opts) {
-        Ok(o) => o,
+    let mut sim = match Simulation::new(spec, opts) {
+        Ok(s) => s,
         Err(e) => return RunStatus::Failed(e.into()),
     };
-    let m = match metrics::compute(&output.trace, spec.sim.window, &metrics_context(spec)) {
+    let mut timer = UpdateTimer::new(opts.time_updates, sim.samples());
+    if let Err(e) = sim.run_controller(ctrl.as_mut(), &mut timer) {
+        return RunStatus::Failed(e.into());
+    }
+    let m = match sim.metrics() {
         Ok(m) => m,
-        Err(e) => return RunStatus::Failed(InputError::key(spec.file.clone(), "sim.window", e.to_string()).into()),
+        Err(e) => return RunStatus::Failed(e),
     };
+    let output = sim.finish(Some(ctrl.as_ref()), timer);
     let eb = metrics::energy_balance(&output.trace, (0.0, spec.sim.duration));
     let summary = RunSummary::new(&spec.name, &job.label, m, &output, eb.relative);
     RunStatus::Ok(Box::new(Finished { output, summary }))

@@ -1,7 +1,9 @@
-//! THE loop, written once: at each sample instant measure, call the controller once,
-//! apply the actuator limits, hold the command (zero-order hold) and let the plant
-//! solver integrate to the next stop. Schedule steps (WOB, formation) and delayed
-//! sensor captures are stops too, so a transport delay is exact for any value.
+//! THE loop, written once, as a steppable simulation ([`Stepper`]): at each sample
+//! instant the sensors are read, the caller computes a command, the actuator limits are
+//! applied, the command is held (zero-order hold) and the plant solver integrates to
+//! the next sample. Schedule steps (WOB, formation) and delayed sensor captures are
+//! stops too, so a transport delay is exact for any value. A controller closes the loop
+//! with [`drive`]: `while !sim.done() { let c = ctrl.update(sim.tick(), &m); m = sim.step(c)? }`.
 //!
 //! Sample instants are t_k = k·Ts (no accumulated drift). The controller is called
 //! for k = 0 .. n-1 (n = floor(duration / Ts)); the last row is written at `duration`.
@@ -19,7 +21,7 @@ use super::trace::{Row, Trace};
 use crate::control::{Command, ControlContext, Controller, Measurement, Tick};
 use crate::error::SimError;
 use crate::plant::drillstring::ix;
-use crate::plant::{BitFriction, HeldInput, NY};
+use crate::plant::{HeldInput, Mode, Modes, NY};
 
 /// Options of a run that are not part of the scenario.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -97,6 +99,103 @@ pub struct RunOutput {
     pub warnings: Vec<String>,
 }
 
+
+/// A boxed plant solver (the solver a scenario selects, chosen at run time).
+pub type AnySolver = Box<dyn PlantSolver + Send>;
+
+impl<S: PlantSolver + ?Sized> PlantSolver for Box<S> {
+    fn reset(&mut self, t0: f64, t_end: f64, y0: [f64; NY], input: HeldInput) -> Modes {
+        (**self).reset(t0, t_end, y0, input)
+    }
+    fn set_input(&mut self, input: HeldInput) -> bool {
+        (**self).set_input(input)
+    }
+    fn advance(&mut self, t_stop: f64) -> Result<Stop, SimError> {
+        (**self).advance(t_stop)
+    }
+    fn time(&self) -> f64 {
+        (**self).time()
+    }
+    fn state(&self) -> [f64; NY] {
+        (**self).state()
+    }
+    fn modes(&self) -> Modes {
+        (**self).modes()
+    }
+    fn stats(&self) -> SolverStats {
+        (**self).stats()
+    }
+    fn input(&self) -> HeldInput {
+        (**self).input()
+    }
+    fn surface_torque(&self) -> f64 {
+        (**self).surface_torque()
+    }
+    fn stored_energy(&self) -> f64 {
+        (**self).stored_energy()
+    }
+    fn string_node_speeds(&self) -> Option<&[f64]> {
+        (**self).string_node_speeds()
+    }
+}
+
+impl<S: PlantSolver + ?Sized> PlantSolver for &mut S {
+    fn reset(&mut self, t0: f64, t_end: f64, y0: [f64; NY], input: HeldInput) -> Modes {
+        (**self).reset(t0, t_end, y0, input)
+    }
+    fn set_input(&mut self, input: HeldInput) -> bool {
+        (**self).set_input(input)
+    }
+    fn advance(&mut self, t_stop: f64) -> Result<Stop, SimError> {
+        (**self).advance(t_stop)
+    }
+    fn time(&self) -> f64 {
+        (**self).time()
+    }
+    fn state(&self) -> [f64; NY] {
+        (**self).state()
+    }
+    fn modes(&self) -> Modes {
+        (**self).modes()
+    }
+    fn stats(&self) -> SolverStats {
+        (**self).stats()
+    }
+    fn input(&self) -> HeldInput {
+        (**self).input()
+    }
+    fn surface_torque(&self) -> f64 {
+        (**self).surface_torque()
+    }
+    fn stored_energy(&self) -> f64 {
+        (**self).stored_energy()
+    }
+    fn string_node_speeds(&self) -> Option<&[f64]> {
+        (**self).string_node_speeds()
+    }
+}
+
+/// The plant solver a setup selects, with the warnings it implies (a fixed step that
+/// cannot resolve the Karnopp band).
+pub fn solver_for(setup: &SimSetup) -> (AnySolver, Vec<String>) {
+    let band = |h: f64| band_warning(setup, h).into_iter().collect();
+    if let Some(sp) = &setup.string {
+        return match setup.solver {
+            SolverSetup::FixedStep { h } => (Box::new(ChainFixedStepSolver::for_string(sp, h)), band(h)),
+            // "event" and "exact" both run the string on its exact Taylor solver.
+            SolverSetup::Event { .. } | SolverSetup::Exact => (Box::new(ChainSolver::for_string(sp)), Vec::new()),
+        };
+    }
+    match setup.solver {
+        SolverSetup::Exact => (Box::new(ChainSolver::two_inertia(&setup.plant)), Vec::new()),
+        SolverSetup::Event { rtol, atol } => {
+            let settings = Settings { rtol, atol, ..Settings::default() };
+            (Box::new(EventSolver::new(setup.plant, settings)), Vec::new())
+        }
+        SolverSetup::FixedStep { h } => (Box::new(FixedStepSolver::new(setup.plant, h)), band(h)),
+    }
+}
+
 /// Runs a setup with a controller, using the setup's solver. The controller is reset
 /// with `ctx` (what the controller is told: the nominal plant) before the first sample.
 pub fn run(
@@ -105,53 +204,536 @@ pub fn run(
     ctx: &ControlContext,
     opts: &LoopOptions,
 ) -> Result<RunOutput, SimError> {
-    if let Some(sp) = &setup.string {
-        return match setup.solver {
-            SolverSetup::FixedStep { h } => {
-                let mut s = ChainFixedStepSolver::for_string(sp, h);
-                let out = run_with(&mut s, setup, controller, ctx, opts)?;
-                Ok(with_band_warning(out, setup, h))
-            }
-            // "event" and "exact" both run the string on its exact Taylor solver.
-            SolverSetup::Event { .. } | SolverSetup::Exact => {
-                let mut s = ChainSolver::for_string(sp);
-                run_with(&mut s, setup, controller, ctx, opts)
-            }
-        };
+    let (solver, warnings) = solver_for(setup);
+    let mut out = run_with(solver, setup, controller, ctx, opts)?;
+    out.warnings.splice(0..0, warnings);
+    Ok(out)
+}
+
+/// Runs the loop with a given plant solver (`&mut S` lends one).
+pub fn run_with<S: PlantSolver>(
+    solver: S,
+    setup: &SimSetup,
+    controller: &mut dyn Controller,
+    ctx: &ControlContext,
+    opts: &LoopOptions,
+) -> Result<RunOutput, SimError> {
+    let mut sim = Stepper::with_solver(setup.clone(), solver, opts)?;
+    let mut timer = UpdateTimer::new(opts.time_updates, sim.samples());
+    drive(&mut sim, controller, ctx, &mut timer)?;
+    Ok(sim.into_output(Some(&*controller), timer))
+}
+
+/// Closes the loop: resets the controller with `ctx`, then
+/// `while !sim.done() { c = controller.update(tick, meas); meas = sim.step(c)? }`.
+/// On an error the simulation keeps its trace up to the failure.
+pub fn drive<S: PlantSolver>(
+    sim: &mut Stepper<S>,
+    controller: &mut dyn Controller,
+    ctx: &ControlContext,
+    timer: &mut UpdateTimer,
+) -> Result<(), SimError> {
+    controller.reset(ctx)?;
+    let mut meas = sim.measurement();
+    while !sim.done() {
+        let tick = sim.tick();
+        let cmd = timer.time(|| controller.update(tick, &meas));
+        meas = sim.step(cmd).map_err(|e| match e {
+            SimError::BadCommand { t, .. } => SimError::BadCommand { controller: controller.name().to_string(), t },
+            e => e,
+        })?;
     }
-    match setup.solver {
-        SolverSetup::Exact => {
-            let mut s = ChainSolver::two_inertia(&setup.plant);
-            run_with(&mut s, setup, controller, ctx, opts)
+    Ok(())
+}
+
+/// The sensor readings, as a controller sees them, at the simulation's time.
+fn measure<S: PlantSolver>(solver: &S, sensors: &mut Sensors, k: u64, t_m: f64, wob: f64) -> Measurement {
+    let y = solver.state();
+    let r = sensors.read_at(
+        k,
+        TrueSignals { surface_speed: y[ix::W_R], surface_torque: solver.surface_torque(), bit_speed: y[ix::W_B] },
+    );
+    Measurement {
+        surface_speed: r.surface_speed,
+        surface_angle: y[ix::PHI_R],
+        surface_torque: r.surface_torque,
+        motor_torque: t_m,
+        wob,
+        bit_speed: r.bit_speed,
+    }
+}
+
+/// The true plant of a [`Stepper`] at its current time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Truth {
+    /// Time, s.
+    pub t: f64,
+    /// Surface (rotary-table) angle phi_r, rad.
+    pub phi_r: f64,
+    /// Surface speed w_r, rad/s.
+    pub w_r: f64,
+    /// Bit angle phi_b, rad.
+    pub phi_b: f64,
+    /// Bit speed w_b, rad/s.
+    pub w_b: f64,
+    /// Surface mode (stuck, slipping forward or backward).
+    pub mode_r: Mode,
+    /// Bit mode.
+    pub mode_b: Mode,
+    /// Torque in the top of the string, N·m (eq. (6) on the two-inertia model).
+    pub string_torque: f64,
+    /// Applied motor input u held over the current interval (after the actuator limits).
+    pub u: f64,
+    /// Weight on bit in force, N.
+    pub wob: f64,
+}
+
+/// A closed-loop simulation that the caller steps: the plant solver, sensors (noise,
+/// delay queue), actuator limits, operating schedule and divergence envelope of one
+/// [`SimSetup`], without a controller. After construction it stands at t = 0 with the
+/// first measurement read; [`Stepper::step`] holds a command for one controller sample,
+/// [`Stepper::advance_to`] for any interval (co-simulation). An error (divergence,
+/// chattering, a non-finite command) ends the run; the trace up to it is kept.
+pub struct Stepper<S> {
+    setup: SimSetup,
+    solver: S,
+    sensors: Sensors,
+    torque: TorqueActuator,
+    step_times: Vec<f64>,
+    /// Index of the next schedule step not yet passed.
+    next_op: usize,
+    /// The latest grid sample k with k·Ts <= t (n at the end).
+    k: u64,
+    /// Number of controller samples n.
+    n: u64,
+    /// Applied motor input u held since the last sample.
+    u: f64,
+    /// Weight on bit in force, N.
+    wob: f64,
+    /// Speed reference in force at t, rad/s.
+    speed_ref: Option<f64>,
+    /// WOB set-point of the schedule at t (what a WOB command defaults to), N.
+    wob_set_point: f64,
+    meas: Measurement,
+    trace: Trace,
+    record_nodes: bool,
+    done: bool,
+    failed: bool,
+    /// Commands held so far (controller updates).
+    commands: u64,
+    time_at_limit: f64,
+    wob_time_at_limit: f64,
+    started: Instant,
+}
+
+impl<S: PlantSolver> Stepper<S> {
+    /// A simulation of `setup` on `solver`, at t = 0 with the first measurement read.
+    pub fn with_solver(setup: SimSetup, solver: S, opts: &LoopOptions) -> Result<Self, SimError> {
+        let started = Instant::now();
+        let n = setup.timing.samples();
+        let mut y0 = [0.0; NY];
+        y0[..4].copy_from_slice(&setup.initial);
+        let step_times: Vec<f64> = setup.schedule.step_times().collect();
+        let next_op = step_times.iter().position(|&a| a > 0.0).unwrap_or(step_times.len());
+        // The operating point at t = 0 (steps with at == 0 included).
+        let op0 = setup.schedule.at(0.0);
+        let wob = if setup.wob_hoist.is_none() { op0.wob } else { setup.schedule.initial.wob };
+        let mut sim = Stepper {
+            sensors: Sensors::new(setup.sensors),
+            torque: TorqueActuator::new(setup.torque),
+            trace: Trace::with_capacity(n as usize + 66),
+            record_nodes: opts.record_nodes,
+            step_times,
+            next_op,
+            k: 0,
+            n,
+            u: 0.0,
+            wob,
+            speed_ref: op0.speed_ref,
+            wob_set_point: op0.wob,
+            meas: Measurement {
+                surface_speed: 0.0,
+                surface_angle: 0.0,
+                surface_torque: 0.0,
+                motor_torque: 0.0,
+                wob,
+                bit_speed: None,
+            },
+            done: false,
+            failed: false,
+            commands: 0,
+            time_at_limit: 0.0,
+            wob_time_at_limit: 0.0,
+            started,
+            solver,
+            setup,
+        };
+        let input = sim.held_input(0.0);
+        sim.solver.reset(0.0, sim.setup.timing.duration, y0, input);
+        let t0 = sim.grid_time(0);
+        sim.guard(|s| s.arrive(t0, 0))?;
+        Ok(sim)
+    }
+
+    /// What the sensors deliver at [`Stepper::t`] (noise and delay included).
+    pub fn measurement(&self) -> Measurement {
+        self.meas
+    }
+
+    /// The sample the next command is for (k, t_k and the speed reference in force).
+    pub fn tick(&self) -> Tick {
+        Tick { k: self.k, t: self.t(), speed_ref: self.speed_ref }
+    }
+
+    /// Current time, s.
+    pub fn t(&self) -> f64 {
+        self.solver.time()
+    }
+
+    /// Whether the run reached its duration (or failed): no further step.
+    pub fn done(&self) -> bool {
+        self.done || self.failed
+    }
+
+    /// Whether the run ended with an error.
+    pub fn failed(&self) -> bool {
+        self.failed
+    }
+
+    /// Number of controller samples of the run, n = floor(duration / Ts).
+    pub fn samples(&self) -> u64 {
+        self.n
+    }
+
+    /// The setup being simulated.
+    pub fn setup(&self) -> &SimSetup {
+        &self.setup
+    }
+
+    /// The trajectory recorded so far (a row per sample and per event).
+    pub fn trace(&self) -> &Trace {
+        &self.trace
+    }
+
+    /// The plant solver (true state, modes, work counters).
+    pub fn solver(&self) -> &S {
+        &self.solver
+    }
+
+    /// The true plant at t (what no sensor corrupts): state, modes, string torque and
+    /// the inputs in force.
+    pub fn truth(&self) -> Truth {
+        let y = self.solver.state();
+        let modes = self.solver.modes();
+        Truth {
+            t: self.solver.time(),
+            phi_r: y[ix::PHI_R],
+            w_r: y[ix::W_R],
+            phi_b: y[ix::PHI_B],
+            w_b: y[ix::W_B],
+            mode_r: modes.r,
+            mode_b: modes.b,
+            string_torque: self.solver.surface_torque(),
+            u: self.u,
+            wob: self.wob,
         }
-        SolverSetup::Event { rtol, atol } => {
-            let settings = Settings { rtol, atol, ..Settings::default() };
-            let mut s = EventSolver::new(setup.plant, settings);
-            run_with(&mut s, setup, controller, ctx, opts)
+    }
+
+    /// Holds `cmd` over one controller sample [t_k, t_(k+1)) (the last interval ends at
+    /// `duration`): the torque actuator's rate limit acts over Ts, the WOB hoist (when
+    /// installed) takes `cmd.wob` as its set-point (the schedule's when `None`), events,
+    /// schedule steps and delayed captures inside are exact. Returns the measurement at
+    /// t_(k+1). A `cmd.wob` without a WOB actuator is ignored.
+    pub fn step(&mut self, cmd: Command) -> Result<Measurement, SimError> {
+        if self.done() {
+            return Err(SimError::Finished { t: self.t() });
         }
-        SolverSetup::FixedStep { h } => {
-            let mut s = FixedStepSolver::new(setup.plant, h);
-            let out = run_with(&mut s, setup, controller, ctx, opts)?;
-            Ok(with_band_warning(out, setup, h))
+        let ts = self.setup.timing.sample_time;
+        let t_k = self.t();
+        let interval = ts.min(self.setup.timing.duration - t_k);
+        let k_next = self.k + 1;
+        let t_next = self.grid_time(k_next);
+        self.guard(|s| {
+            s.hold(cmd, ts, interval)?;
+            s.arrive(t_next, k_next)
+        })?;
+        Ok(self.meas)
+    }
+
+    /// Holds `cmd` from t to any `t_end` (t < t_end <= duration): co-simulation with a
+    /// communication step that is not the scenario's sample time. Definitions then:
+    /// the torque actuator's rate limit acts over the interval h = t_end - t
+    /// (|u - u_prev| <= du_max·h) before the range; the WOB hoist takes one lag step of
+    /// length h; ramps of the schedule move the WOB at the communication points; events
+    /// and schedule steps inside are exact. The delayed bit-speed channel stays sampled
+    /// on the scenario's grid: the reading at t_end is w_b(k·Ts - d) for the latest
+    /// k·Ts <= t_end (held between grid samples); noise is drawn once per reading.
+    pub fn advance_to(&mut self, t_end: f64, cmd: Command) -> Result<Measurement, SimError> {
+        let t = self.t();
+        let duration = self.setup.timing.duration;
+        if self.done() {
+            return Err(SimError::Finished { t });
+        }
+        if !(t_end > t && t_end <= duration * (1.0 + 1e-12)) {
+            return Err(SimError::BadStep { t, t_end, duration });
+        }
+        let t_end = t_end.min(duration);
+        let ts = self.setup.timing.sample_time;
+        // The latest grid sample at or before t_end (within the grid's 1e-9 tolerance).
+        let k_end = ((t_end / ts + 1e-9).floor() as u64).min(self.n);
+        self.guard(|s| {
+            s.hold(cmd, t_end - t, t_end - t)?;
+            s.arrive(t_end, k_end)
+        })?;
+        Ok(self.meas)
+    }
+
+    /// Everything the run produced (the trace so far after a failure), with the
+    /// diagnostics of the controller that closed the loop (none when the caller stepped
+    /// it) and the update times of `timer`.
+    pub fn into_output(self, controller: Option<&dyn Controller>, timer: UpdateTimer) -> RunOutput {
+        let cd = controller.map(|c| c.diagnostics()).unwrap_or_default();
+        RunOutput {
+            stats: self.solver.stats(),
+            diagnostics: Diagnostics {
+                updates: self.commands,
+                update_times_us: timer.finish(),
+                fallbacks: cd.fallbacks,
+                time_at_limit: self.time_at_limit,
+                wob_time_at_limit: self.wob_time_at_limit,
+                controller: cd.values,
+            },
+            wall_seconds: self.started.elapsed().as_secs_f64(),
+            warnings: Vec::new(),
+            trace: self.trace,
+        }
+    }
+
+    /// The grid time of sample k: k·Ts, and `duration` for k = n.
+    fn grid_time(&self, k: u64) -> f64 {
+        if k < self.n {
+            k as f64 * self.setup.timing.sample_time
+        } else {
+            self.setup.timing.duration
+        }
+    }
+
+    fn guard(&mut self, f: impl FnOnce(&mut Self) -> Result<(), SimError>) -> Result<(), SimError> {
+        let r = f(self);
+        if r.is_err() {
+            self.failed = true;
+        }
+        r
+    }
+
+    /// Applies `cmd` at t through the actuators and records the sample row. `rate_dt`:
+    /// the interval of the rate limit and the WOB lag, s; `interval`: the interval
+    /// counted for the time at a limit, s.
+    fn hold(&mut self, cmd: Command, rate_dt: f64, interval: f64) -> Result<(), SimError> {
+        let t = self.t();
+        if !cmd.u.is_finite() || cmd.wob.is_some_and(|w| !w.is_finite()) {
+            return Err(SimError::BadCommand { controller: "command".to_string(), t });
+        }
+        self.commands += 1;
+        let applied = self.torque.apply(cmd.u, rate_dt);
+        if applied.at_limit {
+            self.time_at_limit += interval;
+        }
+        self.u = applied.value;
+        if let Some(h) = &self.setup.wob_hoist {
+            let w = h.step(self.wob, cmd.wob.unwrap_or(self.wob_set_point), rate_dt);
+            if w.at_limit {
+                self.wob_time_at_limit += rate_dt;
+            }
+            self.wob = w.value;
+        }
+        let _changed = self.solver.set_input(self.held_input(t)); // the sample row carries the new modes
+        self.record(false);
+        Ok(())
+    }
+
+    /// Integrates to `t_target` (grid sample `k`, n at the end) under the held input,
+    /// through schedule steps and delayed captures; then checks the envelope and reads
+    /// the sensors (at the end: records the last row).
+    fn arrive(&mut self, t_target: f64, k: u64) -> Result<(), SimError> {
+        let ts = self.setup.timing.sample_time;
+        let at_end = k >= self.n && t_target >= self.setup.timing.duration;
+        if at_end && self.n > 0 && t_target <= (self.n - 1) as f64 * ts {
+            self.k = k;
+            self.done = true;
+            return Ok(());
+        }
+        // Intermediate stops up to t_target: schedule steps and delayed sensor captures.
+        loop {
+            let t_op = self.step_times.get(self.next_op).copied().filter(|&a| a < t_target);
+            let t_cap = self.sensors.next_capture_before(t_target, ts, self.n);
+            let t_next = match (t_op, t_cap) {
+                (Some(a), Some(c)) => a.min(c),
+                (Some(a), None) => a,
+                (None, Some(c)) => c,
+                (None, None) => break,
+            };
+            self.advance_solver(t_next)?;
+            if t_cap == Some(t_next) {
+                self.sensors.capture(self.solver.state()[ix::W_B]);
+            }
+            if t_op == Some(t_next) {
+                self.next_op += 1;
+                if self.setup.wob_hoist.is_none() {
+                    self.wob = self.setup.schedule.at(t_next).wob;
+                }
+                if self.solver.set_input(self.held_input(t_next)) {
+                    self.record(true);
+                }
+            }
+        }
+        self.advance_solver(t_target)?;
+        // Steps scheduled exactly at t_target act before the measurement; ramps move the
+        // WOB once per sample.
+        while self.step_times.get(self.next_op).is_some_and(|&a| a <= t_target) {
+            self.next_op += 1;
+        }
+        let op = self.setup.schedule.at(t_target);
+        if self.setup.wob_hoist.is_none() {
+            self.wob = op.wob;
+        }
+        self.speed_ref = op.speed_ref;
+        self.wob_set_point = op.wob;
+        self.k = k;
+        let t_m = self.setup.plant.k_m * self.u;
+        check_envelope(&self.setup.envelope, t_target, &self.solver.state(), t_m)?;
+        self.meas = measure(&self.solver, &mut self.sensors, k, t_m, self.wob);
+        if at_end {
+            self.record(false);
+            self.done = true;
+        }
+        Ok(())
+    }
+
+    fn record(&mut self, is_event: bool) {
+        let s = &self.solver;
+        let row = Row {
+            t: s.time(),
+            y: s.state(),
+            u: self.u,
+            wob: self.wob,
+            string_torque: s.surface_torque(),
+            modes: s.modes(),
+            e_stored: s.stored_energy(),
+        };
+        let k_m = self.setup.plant.k_m;
+        match s.string_node_speeds().filter(|_| self.record_nodes) {
+            Some(w) => self.trace.push_with_nodes(&row, k_m, is_event, w),
+            None => self.trace.push(&row, k_m, is_event),
+        }
+    }
+
+    fn advance_solver(&mut self, t: f64) -> Result<(), SimError> {
+        loop {
+            match self.solver.advance(t)? {
+                Stop::Reached => return Ok(()),
+                Stop::Event { .. } | Stop::Extremum => self.record(true),
+            }
+        }
+    }
+
+    fn held_input(&self, t: f64) -> HeldInput {
+        HeldInput {
+            t_m: self.setup.plant.k_m * self.u,
+            rotary: self.setup.rotary,
+            bit: self.setup.bit_coefficients_at(t).at_wob(self.wob),
         }
     }
 }
 
-/// Puts the Karnopp band warning first when the fixed step `h` (s) cannot resolve the band.
-fn with_band_warning(mut out: RunOutput, setup: &SimSetup, h: f64) -> RunOutput {
+/// Controller update times without a system call per sample. Each update is timed by
+/// the monotonic clock (`Instant`, a vDSO read, ~20 ns); the thread's CPU clock (a
+/// system call) is read once per batch of up to 64 updates or 200 µs. A batch in which
+/// the thread was off its CPU (wall time exceeds CPU time by more than 5 µs: preempted
+/// by another process) is left out of the statistics, so that the update times stay
+/// those of an unloaded CPU under load (the same batches are kept whatever else runs);
+/// only when every batch was preempted are they all kept.
+#[derive(Debug)]
+pub struct UpdateTimer {
+    on: bool,
+    kept: Vec<f64>,
+    preempted: Vec<f64>,
+    batch: Vec<f64>,
+    batch_wall: Instant,
+    batch_cpu: f64,
+}
+
+/// Updates per batch of the [`UpdateTimer`].
+const BATCH_UPDATES: usize = 64;
+/// Wall time after which a batch of the [`UpdateTimer`] closes, s.
+const BATCH_SECONDS: f64 = 200e-6;
+/// Off-CPU time above which a batch counts as preempted, s.
+const PREEMPTED_SECONDS: f64 = 5e-6;
+
+impl UpdateTimer {
+    /// A timer for about `samples` updates; `on = false` only counts them.
+    pub fn new(on: bool, samples: u64) -> Self {
+        let cap = if on { samples as usize } else { 0 };
+        UpdateTimer {
+            on,
+            kept: Vec::with_capacity(cap),
+            preempted: Vec::new(),
+            batch: Vec::with_capacity(if on { BATCH_UPDATES } else { 0 }),
+            batch_wall: Instant::now(),
+            batch_cpu: if on { cpu_time::thread_cpu_seconds() } else { 0.0 },
+        }
+    }
+
+    /// Runs (and, when on, times) one controller update.
+    #[inline]
+    pub fn time(&mut self, update: impl FnOnce() -> Command) -> Command {
+        if !self.on {
+            return update();
+        }
+        let t0 = Instant::now();
+        let c = update();
+        let t1 = Instant::now();
+        self.batch.push((t1 - t0).as_secs_f64() * 1e6);
+        if self.batch.len() >= BATCH_UPDATES || (t1 - self.batch_wall).as_secs_f64() > BATCH_SECONDS {
+            self.close_batch();
+        }
+        c
+    }
+
+    fn close_batch(&mut self) {
+        let cpu = cpu_time::thread_cpu_seconds();
+        let wall = self.batch_wall.elapsed().as_secs_f64();
+        let off_cpu = wall - (cpu - self.batch_cpu);
+        let to = if off_cpu > PREEMPTED_SECONDS { &mut self.preempted } else { &mut self.kept };
+        to.append(&mut self.batch);
+        self.batch_wall = Instant::now();
+        self.batch_cpu = cpu;
+    }
+
+    /// The update times, µs (empty when off).
+    pub fn finish(mut self) -> Vec<f64> {
+        if !self.batch.is_empty() {
+            self.close_batch();
+        }
+        if self.kept.is_empty() {
+            self.preempted
+        } else {
+            self.kept
+        }
+    }
+}
+
+/// The Karnopp band warning when the fixed step `h` (s) cannot resolve the band.
+fn band_warning(setup: &SimSetup, h: f64) -> Option<String> {
     let worst = band_resolving_step(setup);
-    if h > worst {
-        out.warnings.insert(
-            0,
-            format!(
+    (h > worst).then(|| {
+        format!(
                 "{}: sim.step = {h:e} s cannot resolve the Karnopp band (needs step <= D_v·J/T_s = {worst:e} s): \
                  an explicit step jumps over |w| < D_v and the bit may never stick; \
                  reduce sim.step or raise D_v, or use solver = \"event\"",
-                setup.origin
-            ),
-        );
-    }
-    out
+            setup.origin
+        )
+    })
 }
 
 /// Largest fixed step resolving the Karnopp band over the run (largest WOB of the
@@ -175,59 +757,6 @@ pub fn band_resolving_step(setup: &SimSetup) -> f64 {
         worst = worst.min(step);
     }
     worst
-}
-
-impl SimSetup {
-    /// Bit friction coefficients in force at `t` (the schedule's mu_s, mu_c).
-    pub fn bit_coefficients_at(&self, t: f64) -> BitFriction {
-        let p = self.schedule.at(t);
-        BitFriction { mu_s: p.mu_s, mu_c: p.mu_c, ..self.bit }
-    }
-}
-
-struct LoopState<'a> {
-    setup: &'a SimSetup,
-    trace: Trace,
-    u: f64,
-    wob: f64,
-    /// [`LoopOptions::record_nodes`].
-    record_nodes: bool,
-}
-
-impl LoopState<'_> {
-    fn record<S: PlantSolver>(&mut self, s: &S, is_event: bool) {
-        let row = Row {
-            t: s.time(),
-            y: s.state(),
-            u: self.u,
-            wob: self.wob,
-            string_torque: s.surface_torque(),
-            modes: s.modes(),
-            e_stored: s.stored_energy(),
-        };
-        let k_m = self.setup.plant.k_m;
-        match s.string_node_speeds().filter(|_| self.record_nodes) {
-            Some(w) => self.trace.push_with_nodes(&row, k_m, is_event, w),
-            None => self.trace.push(&row, k_m, is_event),
-        }
-    }
-
-    fn advance<S: PlantSolver>(&mut self, s: &mut S, t: f64) -> Result<(), SimError> {
-        loop {
-            match s.advance(t)? {
-                Stop::Reached => return Ok(()),
-                Stop::Event { .. } | Stop::Extremum => self.record(s, true),
-            }
-        }
-    }
-
-    fn held_input(&self, t: f64) -> HeldInput {
-        HeldInput {
-            t_m: self.setup.plant.k_m * self.u,
-            rotary: self.setup.rotary,
-            bit: self.setup.bit_coefficients_at(t).at_wob(self.wob),
-        }
-    }
 }
 
 /// Divergence check at a sample: a non-finite state, or a speed or the applied torque
@@ -256,141 +785,6 @@ fn check_envelope(env: &Envelope, t: f64, y: &[f64; NY], t_m: f64) -> Result<(),
         }
     }
     Ok(())
-}
-
-/// Runs the loop with a given plant solver.
-pub fn run_with<S: PlantSolver>(
-    solver: &mut S,
-    setup: &SimSetup,
-    controller: &mut dyn Controller,
-    ctx: &ControlContext,
-    opts: &LoopOptions,
-) -> Result<RunOutput, SimError> {
-    let start = Instant::now();
-    let ts = setup.timing.sample_time;
-    let duration = setup.timing.duration;
-    let n = setup.timing.samples();
-    controller.reset(ctx)?;
-
-    let mut y0 = [0.0; NY];
-    y0[..4].copy_from_slice(&setup.initial);
-    let schedule = &setup.schedule;
-    let step_times: Vec<f64> = schedule.step_times().collect();
-    let mut st = LoopState {
-        setup,
-        trace: Trace::with_capacity(n as usize + 66),
-        u: 0.0,
-        wob: schedule.initial.wob,
-        record_nodes: opts.record_nodes,
-    };
-    let mut diag = Diagnostics::default();
-    if opts.time_updates {
-        diag.update_times_us.reserve(n as usize);
-    }
-    let mut sensors = Sensors::new(setup.sensors);
-    let mut torque = TorqueActuator::new(setup.torque);
-    let mut next_op = step_times.iter().position(|&a| a > 0.0).unwrap_or(step_times.len());
-
-    // The operating point at t = 0 (steps with at == 0 included).
-    if setup.wob_hoist.is_none() {
-        st.wob = schedule.at(0.0).wob;
-    }
-    solver.reset(0.0, duration, y0, st.held_input(0.0));
-
-    for k in 0..=n {
-        let t_k = if k < n { k as f64 * ts } else { duration };
-        if k == n && n > 0 && t_k <= (n - 1) as f64 * ts {
-            break;
-        }
-        // Intermediate stops up to t_k: schedule steps and delayed sensor captures.
-        loop {
-            let t_op = step_times.get(next_op).copied().filter(|&a| a < t_k);
-            let t_cap = sensors.next_capture_before(t_k, ts, n);
-            let t_next = match (t_op, t_cap) {
-                (Some(a), Some(c)) => a.min(c),
-                (Some(a), None) => a,
-                (None, Some(c)) => c,
-                (None, None) => break,
-            };
-            st.advance(solver, t_next)?;
-            if t_cap == Some(t_next) {
-                sensors.capture(solver.state()[ix::W_B]);
-            }
-            if t_op == Some(t_next) {
-                next_op += 1;
-                if setup.wob_hoist.is_none() {
-                    st.wob = schedule.at(t_next).wob;
-                }
-                if solver.set_input(st.held_input(t_next)) {
-                    st.record(solver, true);
-                }
-            }
-        }
-        st.advance(solver, t_k)?;
-        // Steps scheduled exactly at t_k act before the measurement; ramps move the
-        // WOB once per sample.
-        while step_times.get(next_op).is_some_and(|&a| a <= t_k) {
-            next_op += 1;
-        }
-        let op = schedule.at(t_k);
-        if setup.wob_hoist.is_none() {
-            st.wob = op.wob;
-        }
-        let y = solver.state();
-        check_envelope(&setup.envelope, t_k, &y, setup.plant.k_m * st.u)?;
-        if k < n {
-            let r = sensors.read(TrueSignals {
-                surface_speed: y[ix::W_R],
-                surface_torque: solver.surface_torque(),
-                bit_speed: y[ix::W_B],
-            });
-            let m = Measurement {
-                surface_speed: r.surface_speed,
-                surface_angle: y[ix::PHI_R],
-                surface_torque: r.surface_torque,
-                motor_torque: setup.plant.k_m * st.u,
-                wob: st.wob,
-                bit_speed: r.bit_speed,
-            };
-            let tick = Tick { k, t: t_k, speed_ref: op.speed_ref };
-            let cmd: Command = if opts.time_updates {
-                let t0 = cpu_time::thread_cpu_seconds();
-                let c = controller.update(tick, &m);
-                diag.update_times_us.push((cpu_time::thread_cpu_seconds() - t0) * 1e6);
-                c
-            } else {
-                controller.update(tick, &m)
-            };
-            diag.updates += 1;
-            if !cmd.u.is_finite() || cmd.wob.is_some_and(|w| !w.is_finite()) {
-                return Err(SimError::BadCommand { controller: controller.name().to_string(), t: t_k });
-            }
-            let applied = torque.apply(cmd.u, ts);
-            if applied.at_limit {
-                diag.time_at_limit += ts.min(duration - t_k);
-            }
-            st.u = applied.value;
-            if let Some(h) = &setup.wob_hoist {
-                let w = h.step(st.wob, cmd.wob.unwrap_or(op.wob), ts);
-                if w.at_limit {
-                    diag.wob_time_at_limit += ts;
-                }
-                st.wob = w.value;
-            }
-            let _changed = solver.set_input(st.held_input(t_k)); // the sample row carries the new modes
-        }
-        st.record(solver, false);
-    }
-    let cd = controller.diagnostics();
-    diag.fallbacks = cd.fallbacks;
-    diag.controller = cd.values;
-    Ok(RunOutput {
-        trace: st.trace,
-        stats: solver.stats(),
-        diagnostics: diag,
-        wall_seconds: start.elapsed().as_secs_f64(),
-        warnings: Vec::new(),
-    })
 }
 
 /// The calling thread's CPU time, so that controller update times do not include

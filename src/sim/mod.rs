@@ -15,7 +15,7 @@ pub mod string_solver;
 pub mod trace;
 
 pub use chain_fixed::ChainFixedStepSolver;
-pub use closed_loop::{run, run_with, Diagnostics, LoopOptions, RunOutput};
+pub use closed_loop::{drive, run, run_with, solver_for, AnySolver, Diagnostics, LoopOptions, RunOutput, Stepper, Truth, UpdateTimer};
 pub use integrator::Settings;
 pub use setup::{Envelope, Schedule, ScheduleStep, SimSetup, SolverSetup, Timing};
 pub use solver::{EventSolver, FixedStepSolver, PlantSolver, SolverStats, Stop};

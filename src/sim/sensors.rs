@@ -62,12 +62,14 @@ pub struct Sensors {
     noise: Gaussian,
     captures: VecDeque<f64>,
     next_capture: u64,
+    /// The last delayed bit speed read (held between grid samples).
+    held_bit: Option<f64>,
 }
 
 impl Sensors {
     /// Fresh sensors (noise seeded, empty delay queue).
     pub fn new(cfg: SensorConfig) -> Self {
-        Sensors { cfg, noise: Gaussian::new(cfg.seed), captures: VecDeque::new(), next_capture: 0 }
+        Sensors { cfg, noise: Gaussian::new(cfg.seed), captures: VecDeque::new(), next_capture: 0, held_bit: None }
     }
 
     /// The time of the next delayed capture, t_k - d for the next sample k not yet
@@ -84,12 +86,37 @@ impl Sensors {
         self.next_capture += 1;
     }
 
+    /// The readings at a time t with k·Ts <= t (k the latest grid sample due): the delayed
+    /// bit speed is the capture of sample k, w_b(k·Ts - d) (captures of earlier samples
+    /// are dropped; when sample k's capture was already read, or none was taken, the last
+    /// one read holds: the downhole channel is sampled on the scenario's grid). At a grid
+    /// instant, read once per sample, this is [`Sensors::read`].
+    pub fn read_at(&mut self, k: u64, s: TrueSignals) -> Readings {
+        let mut first = self.next_capture - self.captures.len() as u64;
+        while first < k && self.captures.len() > 1 {
+            self.captures.pop_front();
+            first += 1;
+        }
+        if first <= k {
+            if let Some(w) = self.captures.pop_front() {
+                self.held_bit = Some(w);
+            }
+        }
+        let held = self.held_bit;
+        self.read_with(held, s)
+    }
+
     /// The readings at a sample. Draw order (fixed for reproducibility): bit-speed
     /// noise, surface-speed noise, surface-torque noise; a channel with zero noise
     /// draws nothing.
     pub fn read(&mut self, s: TrueSignals) -> Readings {
+        let captured = self.captures.pop_front();
+        self.read_with(captured, s)
+    }
+
+    fn read_with(&mut self, captured: Option<f64>, s: TrueSignals) -> Readings {
         let bit_speed = self.cfg.bit_speed.map(|b| {
-            let w = self.captures.pop_front().unwrap_or(s.bit_speed);
+            let w = captured.unwrap_or(s.bit_speed);
             w + self.noise.sample(b.noise_std)
         });
         let surface_speed = s.surface_speed + self.noise.sample(self.cfg.surface_speed_noise_std);

@@ -195,3 +195,11 @@ impl Envelope {
         Envelope { speed: ENVELOPE_FACTOR * w_scale, torque }
     }
 }
+
+impl SimSetup {
+    /// Bit friction coefficients in force at `t` (the schedule's mu_s, mu_c).
+    pub fn bit_coefficients_at(&self, t: f64) -> BitFriction {
+        let p = self.schedule.at(t);
+        BitFriction { mu_s: p.mu_s, mu_c: p.mu_c, ..self.bit }
+    }
+}

@@ -1,0 +1,138 @@
+//! Criterion benchmark of one `Simulation::step`: the per-sample cost of the steppable
+//! loop (sensors, actuator limits, schedule, envelope check, the trace row, the command
+//! check) beyond the plant solver.
+//!
+//! `cargo bench --bench step`. Three timings per sample, all over the 1,000 samples of
+//! the Fig. 3 scenario (Ts = 0.1 s, 100 s) with the trivial law u = 7.4:
+//! - `loop only`: the [`Stepper`] on a solver that does no work (its `advance` reaches
+//!   the stop at once): the loop's own overhead per sample;
+//! - `Simulation::step`: the scenario's real solver, boxed as `Simulation` holds it;
+//! - `EventSolver alone`: the same solver advanced sample to sample with the same held
+//!   input changes, without the loop, so that the difference of the two is the overhead.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use stickslip::control::Command;
+use stickslip::engine::sim_setup;
+use stickslip::error::SimError;
+use stickslip::plant::{HeldInput, Mode, Modes, NY};
+use stickslip::sim::{solver_for, EventSolver, LoopOptions, PlantSolver, Settings, SolverStats, Stepper, Stop};
+use stickslip::spec::ScenarioSpec;
+
+/// A plant solver that does no work: time jumps to every stop, the state stays at rest.
+struct Idle {
+    t: f64,
+    y: [f64; NY],
+    input: Option<HeldInput>,
+}
+
+impl PlantSolver for Idle {
+    fn reset(&mut self, t0: f64, _t_end: f64, y0: [f64; NY], input: HeldInput) -> Modes {
+        self.t = t0;
+        self.y = y0;
+        self.input = Some(input);
+        self.modes()
+    }
+    fn set_input(&mut self, input: HeldInput) -> bool {
+        self.input = Some(input);
+        false
+    }
+    fn advance(&mut self, t_stop: f64) -> Result<Stop, SimError> {
+        self.t = t_stop;
+        Ok(Stop::Reached)
+    }
+    fn time(&self) -> f64 {
+        self.t
+    }
+    fn state(&self) -> [f64; NY] {
+        self.y
+    }
+    fn modes(&self) -> Modes {
+        Modes { r: Mode::Stuck, b: Mode::Stuck }
+    }
+    fn stats(&self) -> SolverStats {
+        SolverStats::default()
+    }
+    fn input(&self) -> HeldInput {
+        self.input.expect("reset before use")
+    }
+    fn surface_torque(&self) -> f64 {
+        0.0
+    }
+    fn stored_energy(&self) -> f64 {
+        0.0
+    }
+}
+
+const OPTS: LoopOptions = LoopOptions { time_updates: false, record_nodes: false };
+
+fn spec() -> ScenarioSpec {
+    let sets = ["sim.duration=100".to_string(), "sim.window=[50,100]".to_string()];
+    ScenarioSpec::load(Path::new("scenarios/paper-fig3-u7.4.toml"), &sets).expect("scenario")
+}
+
+/// Time per sample of `iters` samples, stepping fresh runs of 1,000 samples each.
+fn per_sample<S: PlantSolver>(iters: u64, mut make: impl FnMut() -> Stepper<S>) -> Duration {
+    let mut total = Duration::ZERO;
+    let mut left = iters;
+    while left > 0 {
+        let mut sim = make();
+        let t0 = Instant::now();
+        while left > 0 && !sim.done() {
+            std::hint::black_box(sim.step(Command::torque(7.4)).unwrap());
+            left -= 1;
+        }
+        total += t0.elapsed();
+    }
+    total
+}
+
+fn bench(c: &mut Criterion) {
+    let spec = spec();
+    let setup = sim_setup(&spec);
+    let mut g = c.benchmark_group("one sample of paper-fig3-u7.4 (Ts 0.1 s), u = 7.4");
+    g.bench_function("loop only (Stepper on a solver that does no work)", |b| {
+        b.iter_custom(|iters| {
+            per_sample(iters, || {
+                let idle = Idle { t: 0.0, y: [0.0; NY], input: None };
+                Stepper::with_solver(setup.clone(), idle, &OPTS).unwrap()
+            })
+        })
+    });
+    g.bench_function("Simulation::step (the scenario's event solver, boxed)", |b| {
+        // What `Simulation::new` builds: the setup's solver behind a box.
+        b.iter_custom(|iters| per_sample(iters, || Stepper::with_solver(setup.clone(), solver_for(&setup).0, &OPTS).unwrap()))
+    });
+    g.bench_function("EventSolver alone, sample to sample", |b| {
+        b.iter_custom(|iters| {
+            let settings = Settings { rtol: spec.sim.rtol, atol: spec.sim.atol, ..Settings::default() };
+            let ts = setup.timing.sample_time;
+            let n = setup.timing.samples();
+            let input = |t_m: f64| HeldInput { t_m, rotary: setup.rotary, bit: setup.bit_coefficients_at(0.0).at_wob(100.0) };
+            let mut total = Duration::ZERO;
+            let mut left = iters;
+            while left > 0 {
+                let mut s = EventSolver::new(setup.plant, settings);
+                s.reset(0.0, setup.timing.duration, [0.0; NY], input(0.0));
+                let t0 = Instant::now();
+                let mut k = 0;
+                while left > 0 && k < n {
+                    s.set_input(input(7.4));
+                    let t_next = if k + 1 < n { (k + 1) as f64 * ts } else { setup.timing.duration };
+                    while !matches!(s.advance(t_next).unwrap(), Stop::Reached) {}
+                    std::hint::black_box(s.state());
+                    k += 1;
+                    left -= 1;
+                }
+                total += t0.elapsed();
+            }
+            total
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
