@@ -108,6 +108,8 @@ pub trait Stepper: Send {
     /// Integrates to `t_end` (> time) with `cmd` held (zero-order hold), events inside
     /// located; a run that fails (diverges, chatters) is the error.
     fn advance_to(&mut self, t_end: f64, cmd: Command) -> Result<(), SimError>;
+    /// The last time the stepper can reach, s.
+    fn horizon(&self) -> f64;
 }
 
 /// Builds the stepper of a validated scenario; `horizon` is the last time the importer
@@ -283,6 +285,9 @@ impl Instance {
     fn ensure_stepper(&mut self) -> Result<(), FmuError> {
         if self.stepper.is_none() || self.dirty {
             let spec = self.spec()?;
+            // The run spans the scenario's duration, or the importer's stop time when later
+            // (the same duration as `stickslip run`, hence the same solver steps, whenever
+            // the importer stops within it).
             let horizon = self.stop_time.unwrap_or(spec.sim.duration).max(spec.sim.duration);
             self.stepper = Some((self.factory)(&spec, horizon)?);
             self.dirty = false;
@@ -399,23 +404,31 @@ impl Instance {
             target = k * self.sample_time;
         }
         if let Some(stop) = self.stop_time {
-            if target > stop * (1.0 + 1e-12) + 1e-12 {
+            if target > stop * (1.0 + 1e-12) + 1e-9 * self.sample_time {
                 return Err(FmuError::error(format!(
                     "fmi2DoStep: t + h = {target} is beyond the stopTime = {stop} given to fmi2SetupExperiment"
                 )));
             }
         }
-        let cmd = self.command();
-        let stepper = self.stepper.as_mut().expect("step mode has a stepper");
+        let cmd = {
+            let input = |k: VarKind| self.vars.iter().position(|v| v.kind == k).map(|i| self.values[i]);
+            Command { u: input(VarKind::TorqueCommand).unwrap_or(0.0), wob: input(VarKind::WobCommand) }
+        };
+        let stepper = self.stepper.as_mut().ok_or_else(|| FmuError::error("fmi2DoStep: no simulation"))?;
+        let horizon = stepper.horizon();
+        if (target - horizon).abs() <= 1e-9 * self.sample_time {
+            target = horizon;
+        }
+        if target > horizon {
+            return Err(FmuError::error(format!(
+                "fmi2DoStep: t + h = {target} is beyond the end of the run, t = {horizon} (the stopTime given to \
+                 fmi2SetupExperiment, else the scenario's sim.duration)"
+            )));
+        }
         stepper.advance_to(target, cmd).map_err(|e| {
             self.phase = Phase::Failed;
             FmuError::error(format!("fmi2DoStep from t = {now} to {target}: the run failed: {e}"))
         })
-    }
-
-    fn command(&self) -> Command {
-        let input = |k: VarKind| self.vars.iter().position(|v| v.kind == k).map(|i| self.values[i]);
-        Command { u: input(VarKind::TorqueCommand).unwrap_or(0.0), wob: input(VarKind::WobCommand) }
     }
 
     /// `fmi2Terminate`.
