@@ -327,3 +327,87 @@ def test_readme_fmpy_example_runs(cli, build_fmu, capsys):
     printed = capsys.readouterr().out
     line = next(l for l in printed.splitlines() if l.startswith("stick fraction"))
     assert abs(float(line.split(":")[1].split("#")[0]) - 0.7719292756192094) < 1e-9, line
+
+
+def fmu_loop(fmu, law, n, ts, outputs):
+    """Steps `fmu` n times by ts with `law(k, y) -> (u, wob or None)`, y the outputs read
+    at t_k; returns the outputs at t_0 .. t_n."""
+    md = fmpy.read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(str(fmu)),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="loop")
+    refs = [vr[o] for o in outputs]
+    slave.instantiate()
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    rows = [dict(zip(outputs, slave.getReal(refs)))]
+    for k in range(n):
+        u, wob = law(k, rows[-1])
+        slave.setReal([vr["u"]], [u])
+        if wob is not None:
+            slave.setReal([vr["wob_command"]], [wob])
+        slave.doStep(k * ts, ts)
+        rows.append(dict(zip(outputs, slave.getReal(refs))))
+    slave.terminate()
+    slave.freeInstance()
+    return {o: np.array([r[o] for r in rows]) for o in outputs}
+
+
+class Recorder:
+    """A Python controller for the stickslip package's loop: records what it measures."""
+
+    def __init__(self, law, fields):
+        self.law, self.fields, self.seen = law, fields, []
+
+    def update(self, tick, meas):
+        y = {f: getattr(meas, f) for f in self.fields}
+        self.seen.append(y)
+        u, wob = self.law(tick.k, y)
+        return u if wob is None else (u, wob)
+
+
+def test_delayed_noisy_bit_speed_is_what_the_loop_measures(build_fmu):
+    """field-downhole-delay: bit speed over a 4 s telemetry delay with noise 0.05 rad/s
+    (seed 5). The FMU's bit_speed_measured at each sample is the reading a controller in
+    stickslip's own loop gets, to the bit: same delay queue, same noise sequence."""
+    import stickslip as ss
+
+    sets = ("sim.duration=30", "sim.window=[10,30]")
+    sc = ss.load_scenario("scenarios/field-downhole-delay.toml", overrides=list(sets))
+    law = lambda k, y: (4310.7 + (50.0 * y["bit_speed"] if k > 100 else 0.0), None)  # uses the reading
+    rec = Recorder(law, ["bit_speed", "surface_speed", "surface_torque"])
+    r = ss.run(sc, controller=rec)
+    fmu = build_fmu("scenarios/field-downhole-delay.toml", *sets)
+    names = {"bit_speed": "bit_speed_measured", "surface_speed": "surface_speed", "surface_torque": "string_torque"}
+    f = fmu_loop(fmu, lambda k, y: law(k, {a: y[b] for a, b in names.items()}), 600, 0.05, list(names.values()) + ["w_b"])
+    for a, b in names.items():
+        np.testing.assert_array_equal(f[b][:600], [y[a] for y in rec.seen], err_msg=a)
+    # The true state: the trace's sample row is written after the new command is applied,
+    # the FMU's output before (the importer reads, then sets): where the command changes
+    # the event solver restarts from its dense output, a difference ~1e-10 rad/s.
+    sample = ~r.trace["event"].astype(bool)
+    np.testing.assert_allclose(f["w_b"], r.trace["w_b"][sample], rtol=0, atol=1e-9)
+    # The reading lags the true speed by the delay: 4 s = 80 samples (noise 0.05 rad/s).
+    lag = f["bit_speed_measured"][200:600] - f["w_b"][120:520]
+    assert np.std(lag) < 0.1 and np.max(np.abs(f["bit_speed_measured"][200:600] - f["w_b"][200:600])) > 0.5
+
+
+def test_wob_command_drives_the_hoist_as_in_the_loop(build_fmu):
+    """lab-wob-actuator: a WOB set-point stepped to 40 N at t = 5 s through the FMU's
+    wob_command gives the trajectory of the same command in stickslip's loop (hoist lag,
+    rate limit and band included), at every sample."""
+    import stickslip as ss
+
+    sets = ("sim.duration=20", "sim.window=[10,20]")
+    sc = ss.load_scenario(WOB, overrides=list(sets))
+    law = lambda k, y: (9.5201, 100.0 if k < 500 else 40.0)
+    r = ss.run(sc, controller=Recorder(law, ["wob"]))
+    f = fmu_loop(build_fmu(WOB, *sets), law, 2000, 0.01, ["wob", "w_b", "w_r"])
+    sample = ~r.trace["event"].astype(bool)
+    # A trace row holds the WOB in force from the row on; the FMU's `wob` at t_k is the
+    # WOB over the step that ended at t_k: one sample apart.
+    np.testing.assert_array_equal(f["wob"][1:], r.trace["wob"][sample][:-1])
+    for k in ("w_b", "w_r"):
+        np.testing.assert_allclose(f[k], r.trace[k][sample], rtol=0, atol=1e-9, err_msg=k)
+    assert f["wob"][-1] < 45.0 and f["wob"][400] == 100.0  # the hoist followed the set-point down
