@@ -487,3 +487,23 @@ pub fn resource_dir(uri: &str) -> Option<PathBuf> {
     }
     Some(PathBuf::from(String::from_utf8(out).ok()?))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::resource_dir;
+
+    #[test]
+    fn resource_uris() {
+        for (uri, path) in [
+            ("file:///tmp/x/resources", "/tmp/x/resources"),
+            ("file:/tmp/x/resources/", "/tmp/x/resources/"),
+            ("file://localhost/tmp/a%20b/resources", "/tmp/a b/resources"),
+            ("file:///tmp/100%25", "/tmp/100%"),
+            ("file:///tmp/50%", "/tmp/50%"),
+        ] {
+            assert_eq!(resource_dir(uri).unwrap().to_str().unwrap(), path, "{uri}");
+        }
+        assert!(resource_dir("http://x/y").is_none());
+        assert!(resource_dir("file://otherhost/y").is_none());
+    }
+}
