@@ -130,7 +130,8 @@ fn stepped(h: f64, every: usize) -> Vec<(f64, f64, f64, f64)> {
 fn any_communication_step_gives_the_same_trajectory() {
     // 0.1 s (the scenario's Ts) against 0.025 s and 0.5 s: the plant integrates
     // exactly with events inside each step, so the trajectory at the common instants
-    // (every 0.5 s) agrees to the event solver's tolerance, sticks included.
+    // (every 0.5 s) agrees to the event solver's tolerance, sticks included (measured:
+    // 1.4e-10 rad/s, 2.3e-12 s of stuck time, 1.4e-8 J of input work over 60 s).
     let a = stepped(0.1, 5);
     let b = stepped(0.025, 20);
     let c = stepped(0.5, 1);
@@ -139,10 +140,10 @@ fn any_communication_step_gives_the_same_trajectory() {
     assert!(stuck > 5.0, "the bit sticks in the first 30 s: {stuck}");
     for other in [&b, &c] {
         for (x, y) in a.iter().zip(other.iter()) {
-            assert!((x.0 - y.0).abs() <= 1e-6, "w_b {x:?} {y:?}");
-            assert!((x.1 - y.1).abs() <= 1e-6, "phi_b {x:?} {y:?}");
-            assert!((x.2 - y.2).abs() <= 1e-6, "stuck time {x:?} {y:?}");
-            assert!((x.3 - y.3).abs() <= 1e-6 * x.3.max(1.0), "energy {x:?} {y:?}");
+            assert!((x.0 - y.0).abs() <= 1e-8, "w_b {x:?} {y:?}");
+            assert!((x.1 - y.1).abs() <= 1e-8, "phi_b {x:?} {y:?}");
+            assert!((x.2 - y.2).abs() <= 1e-9, "stuck time {x:?} {y:?}");
+            assert!((x.3 - y.3).abs() <= 1e-9 * x.3.max(1.0), "energy {x:?} {y:?}");
         }
     }
     let params = instance(FIG3, &[]).variables().iter().filter(|v| matches!(v.kind, VarKind::Param(_))).count();

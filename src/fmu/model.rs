@@ -321,6 +321,12 @@ pub fn model_description(spec: &ScenarioSpec, guid: &str, model_identifier: &str
         let _ = writeln!(x, r#"    <Unit name="{name}"><BaseUnit{b}/></Unit>"#);
     }
     x.push_str("  </UnitDefinitions>\n");
+    // The categories the FMU logs under (every error is logged; logAll only with debug logging on).
+    x.push_str(
+        "  <LogCategories>\n    <Category name=\"logStatusError\" description=\"fmi2Error and fmi2Fatal: what went \
+         wrong, naming the variable or argument\"/>\n    <Category name=\"logAll\" description=\"Everything else \
+         (debug logging)\"/>\n  </LogCategories>\n",
+    );
     let _ = writeln!(
         x,
         r#"  <DefaultExperiment startTime="0.0" stopTime="{}" stepSize="{}"/>"#,
