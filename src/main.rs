@@ -320,25 +320,20 @@ fn fmu_library() -> anyhow::Result<PathBuf> {
     let exe = std::env::current_exe().map_err(|e| InputError::file("stickslip", format!("cannot locate the executable: {e}")))?;
     let dir = exe.parent().map(Path::to_path_buf).unwrap_or_default();
     let lib = dir.join(NAME);
-    let profile = dir.file_name().and_then(|n| n.to_str()).unwrap_or("release").to_string();
-    let build_cmd = match profile.as_str() {
-        "release" => "cargo build --release -p stickslip-fmu".to_string(),
-        "debug" => "cargo build -p stickslip-fmu".to_string(),
-        p => format!("cargo build --profile {p} -p stickslip-fmu"),
+    // A cargo profile directory (target/release, target/debug), or an installed binary.
+    let profile = dir.file_name().and_then(|n| n.to_str()).filter(|n| ["release", "debug"].contains(n));
+    let build_cmd = match profile {
+        Some("debug") => "cargo build -p stickslip-fmu",
+        _ => "cargo build --release -p stickslip-fmu",
     };
-    if let (Some(cargo), Some(manifest)) = (std::env::var_os("CARGO"), std::env::var_os("CARGO_MANIFEST_DIR")) {
+    let under_cargo = (std::env::var_os("CARGO"), std::env::var_os("CARGO_MANIFEST_DIR"), profile);
+    if let (Some(cargo), Some(manifest), Some(profile)) = under_cargo {
         eprintln!("fmu: {build_cmd} (the FMU's shared library)");
         let mut cmd = std::process::Command::new(cargo);
         cmd.arg("build").arg("--quiet").arg("-p").arg("stickslip-fmu");
         cmd.arg("--manifest-path").arg(Path::new(&manifest).join("Cargo.toml"));
-        match profile.as_str() {
-            "release" => {
-                cmd.arg("--release");
-            }
-            "debug" => {}
-            p => {
-                cmd.arg("--profile").arg(p);
-            }
+        if profile == "release" {
+            cmd.arg("--release");
         }
         let status = cmd.status().map_err(|e| anyhow::anyhow!("fmu: cannot run `{build_cmd}`: {e}"))?;
         if !status.success() {
@@ -347,8 +342,10 @@ fn fmu_library() -> anyhow::Result<PathBuf> {
     }
     if !lib.is_file() {
         let msg = format!(
-            "the FMU's shared library is not built: run `{build_cmd}` (it writes {NAME} beside the stickslip \
-             executable), or point STICKSLIP_FMU_LIBRARY at it"
+            "the FMU's shared library is not built: run `{build_cmd}` in the stickslip repository (it writes \
+             {NAME} into target/{}/, beside the stickslip executable built there), or point STICKSLIP_FMU_LIBRARY \
+             at it",
+            profile.unwrap_or("release")
         );
         return Err(InputError::file(lib.display().to_string(), msg).into());
     }
