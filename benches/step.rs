@@ -9,15 +9,19 @@
 //! - `Simulation::step`: the scenario's real solver, boxed as `Simulation` holds it;
 //! - `EventSolver alone`: the same solver advanced sample to sample with the same held
 //!   input changes, without the loop, so that the difference of the two is the overhead.
+//!
+//! Times are the thread's CPU time (read once per run of 1,000 samples), so that other
+//! processes on a loaded machine do not inflate them.
 
 use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use stickslip::control::Command;
 use stickslip::engine::sim_setup;
 use stickslip::error::SimError;
 use stickslip::plant::{HeldInput, Mode, Modes, NY};
+use stickslip::sim::closed_loop::cpu_time::thread_cpu_seconds;
 use stickslip::sim::{solver_for, EventSolver, LoopOptions, PlantSolver, Settings, SolverStats, Stepper, Stop};
 use stickslip::spec::ScenarioSpec;
 
@@ -79,12 +83,12 @@ fn per_sample<S: PlantSolver>(iters: u64, mut make: impl FnMut() -> Stepper<S>) 
     let mut left = iters;
     while left > 0 {
         let mut sim = make();
-        let t0 = Instant::now();
+        let t0 = thread_cpu_seconds();
         while left > 0 && !sim.done() {
             std::hint::black_box(sim.step(Command::torque(7.4)).unwrap());
             left -= 1;
         }
-        total += t0.elapsed();
+        total += Duration::from_secs_f64(thread_cpu_seconds() - t0);
     }
     total
 }
@@ -116,7 +120,7 @@ fn bench(c: &mut Criterion) {
             while left > 0 {
                 let mut s = EventSolver::new(setup.plant, settings);
                 s.reset(0.0, setup.timing.duration, [0.0; NY], input(0.0));
-                let t0 = Instant::now();
+                let t0 = thread_cpu_seconds();
                 let mut k = 0;
                 while left > 0 && k < n {
                     s.set_input(input(7.4));
@@ -126,7 +130,7 @@ fn bench(c: &mut Criterion) {
                     k += 1;
                     left -= 1;
                 }
-                total += t0.elapsed();
+                total += Duration::from_secs_f64(thread_cpu_seconds() - t0);
             }
             total
         })

@@ -1,7 +1,7 @@
 //! Python bindings of stickslip (module `stickslip._stickslip`, wrapped by the Python
 //! package `stickslip`): scenarios, runs through the ONE engine with built-in, file or
-//! Python controllers, the benchmark matrix, and a step-by-step stepper for the
-//! Gymnasium environment (`stickslip.gym`).
+//! Python controllers, the benchmark matrix, and the engine's steppable simulation
+//! (`stickslip.Simulation`, which the Gymnasium environment `stickslip.gym` steps).
 //!
 //! A Python controller is a Rust [`Controller`] around a Python object: the loop calls
 //! `reset(ctx)` once and `update(tick, meas)` once per sample, with the same zero-order
@@ -12,9 +12,7 @@
 
 use std::cell::RefCell;
 use std::path::PathBuf;
-use std::sync::mpsc::{self, Receiver, Sender};
-use std::sync::{Arc, Mutex};
-use std::thread::JoinHandle;
+use std::sync::Arc;
 
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::create_exception;
@@ -26,12 +24,14 @@ use stickslip::control::{
     Command, ControlContext, ControlError, Controller, ControllerFactory, Measurement, Requirements, Tick,
 };
 use stickslip::engine::columns::Layout;
-use stickslip::engine::{self, Cell, ControllerSource, EngineOptions, Job, RowView, RunStatus, StatusView};
+use stickslip::engine::{self, Cell, ControllerSource, EngineOptions, Job, RowView, RunStatus, Simulation, StatusView};
+use stickslip::plant::linear::SlipModel;
 use stickslip::report::bench::{self, BenchReport, BenchRow, Outcome};
 use stickslip::sim::trace::Trace;
 use stickslip::sim::LoopOptions;
 // The one line to change if the scenario module is renamed.
-use stickslip::spec::{self as spec_mod, BitSpeedSensor, ScenarioSpec};
+use stickslip::error::InputError;
+use stickslip::spec::{self as spec_mod, ScenarioSpec};
 
 create_exception!(
     stickslip,
@@ -273,6 +273,8 @@ struct PyController {
     /// An error raised while building it (deepcopy), reported by `reset`.
     pending: Option<PyErr>,
     failed: bool,
+    /// Whether the scenario has a WOB actuator (a (u, wob) command needs one).
+    wob_actuator: bool,
 }
 
 impl Controller for PyController {
@@ -282,6 +284,7 @@ impl Controller for PyController {
 
     fn reset(&mut self, ctx: &ControlContext) -> Result<(), ControlError> {
         self.failed = false;
+        self.wob_actuator = ctx.wob_actuator.is_some();
         let res = Python::with_gil(|py| -> PyResult<()> {
             if let Some(e) = self.pending.take() {
                 return Err(e);
@@ -311,7 +314,14 @@ impl Controller for PyController {
         let res = Python::with_gil(|py| -> PyResult<Command> {
             let t = PyTick { k: tick.k, t: tick.t, speed_ref: tick.speed_ref };
             let r = update.call1(py, (t, PyMeasurement::from(y)))?;
-            parse_command(r.bind(py))
+            let c = parse_command(r.bind(py))?;
+            match c.wob {
+                Some(w) if !self.wob_actuator => Err(PyValueError::new_err(format!(
+                    "update() returned (u, wob) with wob = {w} N, but the scenario has no WOB actuator: \
+                     return u alone, or add an [actuators.wob] table to the scenario"
+                ))),
+                _ => Ok(c),
+            }
         });
         match res {
             Ok(c) => c,
@@ -386,7 +396,7 @@ impl ControllerFactory for PyFactory {
             } else {
                 (self.proto.clone_ref(py), None)
             };
-            Box::new(PyController { obj, update: None, name: self.name.clone(), pending, failed: false })
+            Box::new(PyController { obj, update: None, name: self.name.clone(), pending, failed: false, wob_actuator: false })
                 as Box<dyn Controller>
         })
     }
@@ -466,6 +476,21 @@ impl PyScenario {
     fn control_context(&self) -> PyContext {
         PyContext::from(&engine::control_context(&self.spec))
     }
+    /// The motor input u that holds the slip equilibrium w_r = w_b = `speed` (rad/s;
+    /// default the speed reference) on the nominal plant: k_m^-1 [(c_r + c_b) Ω + f_r(Ω)
+    /// + f_b(Ω)], the friction laws' slip torques at the initial WOB.
+    #[pyo3(signature = (speed=None))]
+    fn holding_input(&self, speed: Option<f64>) -> PyResult<f64> {
+        let ctx = engine::control_context(&self.spec);
+        let omega = speed.or(ctx.speed_ref).ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "holding_input(speed): {} has no operation.speed_ref: pass speed (rad/s)",
+                self.spec.file
+            ))
+        })?;
+        let model = SlipModel::new(&ctx.plant, &ctx.rotary_law, &ctx.bit_law.at_wob(ctx.wob));
+        Ok(model.holding_input(omega.abs()))
+    }
     fn __repr__(&self) -> String {
         format!("Scenario(name={:?}, file={:?})", self.spec.name, self.spec.file)
     }
@@ -530,6 +555,16 @@ fn input_error(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
 
+/// An input error where an override is blamed on the Python argument `arg` (e.g.
+/// `load_scenario(overrides)`) instead of the CLI's `--set`.
+fn override_error(e: InputError, arg: &str) -> PyErr {
+    if e.file == spec_mod::SET_ORIGIN {
+        input_error(InputError { file: arg.to_string(), ..e })
+    } else {
+        input_error(e)
+    }
+}
+
 /// Loads and validates a scenario file, with `overrides` ({"operation.wob": 90.0} or
 /// ["operation.wob=90"]) applied as the CLI's `--set`. Bad input raises ValueError with
 /// the CLI's message (file, key, line, rule).
@@ -537,8 +572,37 @@ fn input_error(e: impl std::fmt::Display) -> PyErr {
 #[pyo3(signature = (path, overrides=None))]
 fn load_scenario(path: PathBuf, overrides: Option<&Bound<'_, PyAny>>) -> PyResult<PyScenario> {
     let sets = override_strings(overrides)?;
-    let spec = ScenarioSpec::load(&path, &sets).map_err(input_error)?;
+    let spec = ScenarioSpec::load(&path, &sets).map_err(|e| override_error(e, "load_scenario(overrides)"))?;
     Ok(PyScenario { spec: Arc::new(spec) })
+}
+
+/// The scenarios built into the package (the registered Gymnasium environments run
+/// them without the repository's scenarios/ folder): (name, TOML text).
+const BUILTIN_SCENARIOS: [(&str, &str); 2] = [
+    ("lab-exp-speed12", include_str!("../../scenarios/lab-exp-speed12.toml")),
+    ("field-downhole-delay", include_str!("../../scenarios/field-downhole-delay.toml")),
+];
+
+/// A scenario built into the package by name (`builtin_scenarios()` lists them), with
+/// `overrides` as for `load_scenario`.
+#[pyfunction]
+#[pyo3(signature = (name, overrides=None))]
+fn builtin_scenario(name: &str, overrides: Option<&Bound<'_, PyAny>>) -> PyResult<PyScenario> {
+    let sets = override_strings(overrides)?;
+    let (_, text) = BUILTIN_SCENARIOS.iter().find(|(n, _)| *n == name).ok_or_else(|| {
+        let known: Vec<&str> = BUILTIN_SCENARIOS.iter().map(|(n, _)| *n).collect();
+        PyValueError::new_err(format!("builtin_scenario(name): `{name}` unknown; built in: {}", known.join(", ")))
+    })?;
+    let file = format!("<builtin>/scenarios/{name}.toml");
+    let spec =
+        ScenarioSpec::from_toml_str(text, &file, &sets).map_err(|e| override_error(e, "builtin_scenario(overrides)"))?;
+    Ok(PyScenario { spec: Arc::new(spec) })
+}
+
+/// The names of the scenarios built into the package.
+#[pyfunction]
+fn builtin_scenarios() -> Vec<&'static str> {
+    BUILTIN_SCENARIOS.iter().map(|(n, _)| *n).collect()
 }
 
 // ---------------------------------------------------------------------------------
@@ -658,7 +722,8 @@ fn run(
     let (job, python) = match choice {
         Choice::Scenario => (Job::new(spec.clone(), ControllerSource::Scenario), false),
         Choice::File(p) => {
-            let (name, cspec) = spec_mod::load_controller_with(&p, &csets).map_err(input_error)?;
+            let (name, cspec) =
+                spec_mod::load_controller_with(&p, &csets).map_err(|e| override_error(e, "run(controller_overrides)"))?;
             (Job::new(spec.clone(), ControllerSource::Spec(Box::new(cspec))).labelled(name), false)
         }
         Choice::Object(f) => (Job::new(spec.clone(), ControllerSource::Factory(f)), true),
@@ -696,6 +761,24 @@ fn expand(item: &Bound<'_, PyAny>, what: &str, default: &str) -> PyResult<Vec<Pa
     bench::expand_paths(&[p], default, what).map_err(input_error)
 }
 
+/// The `jobs` argument: None (one thread per core) or an integer >= 1.
+fn jobs_arg(jobs: Option<&Bound<'_, PyAny>>) -> PyResult<Option<usize>> {
+    let Some(j) = jobs.filter(|j| !j.is_none()) else { return Ok(None) };
+    let bad = || {
+        PyValueError::new_err(format!(
+            "bench(jobs={}): jobs must be an integer >= 1 (worker threads) or None (one per core)",
+            j.repr().map(|r| r.to_string()).unwrap_or_else(|_| "?".into())
+        ))
+    };
+    if j.is_instance_of::<pyo3::types::PyBool>() {
+        return Err(bad());
+    }
+    match j.extract::<i64>() {
+        Ok(n) if n >= 1 => Ok(Some(n as usize)),
+        _ => Err(bad()),
+    }
+}
+
 /// Runs every scenario x controller (the baseline = each scenario's own controller
 /// first, then the controllers in order) on `jobs` threads and returns the rows as
 /// dicts with benchmark.csv's columns, in matrix order. `scenarios`: paths of files or
@@ -708,8 +791,9 @@ fn bench_rows<'py>(
     py: Python<'py>,
     scenarios: &Bound<'py, PyAny>,
     controllers: &Bound<'py, PyAny>,
-    jobs: Option<usize>,
+    jobs: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    let jobs = jobs_arg(jobs)?;
     let mut specs: Vec<Arc<ScenarioSpec>> = Vec::new();
     for item in scenarios.try_iter()? {
         let item = item?;
@@ -788,206 +872,228 @@ fn bench_rows<'py>(
 }
 
 // ---------------------------------------------------------------------------------
-// Step-by-step: the loop on a worker thread, the controller bridged by channels.
+// Step-by-step: the engine's steppable simulation, driven from Python.
 
-enum Msg {
-    Obs(Tick, Measurement),
-    Done(RunStatus),
-}
-
-/// The controller of a stepped run: hands each measurement to the environment and
-/// blocks until its action arrives. A closed channel (the environment was reset,
-/// closed or dropped) gives a non-finite command, which ends the run.
-struct ChannelController {
-    obs: Sender<Msg>,
-    act: Receiver<Command>,
-}
-
-impl Controller for ChannelController {
-    fn name(&self) -> &str {
-        "agent"
-    }
-    fn reset(&mut self, _ctx: &ControlContext) -> Result<(), ControlError> {
-        Ok(())
-    }
-    fn update(&mut self, tick: Tick, y: &Measurement) -> Command {
-        if self.obs.send(Msg::Obs(tick, *y)).is_err() {
-            return Command::torque(f64::NAN);
-        }
-        self.act.recv().unwrap_or(Command::torque(f64::NAN))
-    }
-}
-
-struct ChannelFactory {
-    ends: Mutex<Option<(Sender<Msg>, Receiver<Command>)>>,
-}
-
-impl ControllerFactory for ChannelFactory {
-    fn name(&self) -> &str {
-        "agent"
-    }
-    fn requires(&self) -> Requirements {
-        Requirements::default()
-    }
-    fn build(&self) -> Box<dyn Controller> {
-        let ends = self.ends.lock().ok().and_then(|mut g| g.take());
-        match ends {
-            Some((obs, act)) => Box::new(ChannelController { obs, act }),
-            None => {
-                // Built twice: a controller that stops the run at once.
-                let (obs, _) = mpsc::channel();
-                let (_, act) = mpsc::channel();
-                Box::new(ChannelController { obs, act })
-            }
-        }
-    }
-}
-
-struct Session {
-    act: Option<Sender<Command>>,
-    obs: Mutex<Receiver<Msg>>, // a Mutex so that a blocking recv can release the GIL
-
-    worker: Option<JoinHandle<()>>,
+/// The scenario's closed loop without a controller, stepped from Python (and by
+/// `stickslip.gym.StickSlipEnv`): `step(u)` or `step((u, wob))` holds the command over
+/// one controller sample and returns the measurement at the next sample as a dict;
+/// `advance_to(t_end, u)` holds it to any later time. `t`, `done`, `failed`, `metrics()`,
+/// `trace`, `truth()` (the true state and modes) and `measurement()`.
+#[pyclass(module = "stickslip", name = "Simulation", unsendable)]
+struct PySimulation {
+    sim: Simulation,
     spec: Arc<ScenarioSpec>,
+    /// The error that ended the run, if any.
+    error: Option<String>,
+    /// Trace rows before the last step's first row (for the stuck time of the step).
+    step_rows: usize,
 }
 
-impl Session {
-    fn close(&mut self) {
-        self.act = None; // the controller's recv fails: the run stops at the next sample
-        if let Ok(rx) = self.obs.lock() {
-            while rx.recv().is_ok() {} // until the worker has dropped its sender
-        }
-        if let Some(w) = self.worker.take() {
-            let _ = w.join();
-        }
+/// The command of a `step` argument: a number u or a pair (u, wob) (wob a number or
+/// None); a WOB set-point needs a WOB actuator, and every number must be finite.
+fn py_command(cmd: &Bound<'_, PyAny>, has_hoist: bool, file: &str) -> PyResult<Command> {
+    let c = parse_command(cmd).map_err(|_| {
+        PyTypeError::new_err(format!(
+            "step(cmd): cmd must be a number u or a pair (u, wob), got {}",
+            cmd.repr().map(|s| s.to_string()).unwrap_or_else(|_| "?".into())
+        ))
+    })?;
+    if !c.u.is_finite() {
+        return Err(PyValueError::new_err(format!("step(cmd): u = {} is not finite", c.u)));
+    }
+    match c.wob {
+        Some(w) if !has_hoist => Err(PyValueError::new_err(format!(
+            "step(cmd): a WOB set-point ({w} N) needs a WOB actuator, and {file} has no [actuators.wob]: \
+             pass u alone, or add an [actuators.wob] table to the scenario"
+        ))),
+        Some(w) if !w.is_finite() => Err(PyValueError::new_err(format!("step(cmd): wob = {w} is not finite"))),
+        _ => Ok(c),
     }
 }
 
-impl Drop for Session {
-    fn drop(&mut self) {
-        self.close();
+impl PySimulation {
+    fn measurement_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let m = self.sim.measurement();
+        let tick = self.sim.tick();
+        let d = PyDict::new(py);
+        d.set_item("t", tick.t)?;
+        d.set_item("k", tick.k)?;
+        d.set_item("speed_ref", tick.speed_ref)?;
+        d.set_item("surface_speed", m.surface_speed)?;
+        d.set_item("surface_angle", m.surface_angle)?;
+        d.set_item("surface_torque", m.surface_torque)?;
+        d.set_item("motor_torque", m.motor_torque)?;
+        d.set_item("wob", m.wob)?;
+        d.set_item("bit_speed", m.bit_speed)?;
+        Ok(d)
     }
-}
 
-/// One stepped run of a scenario (used by `stickslip.gym.StickSlipEnv`): the Rust loop
-/// runs on a worker thread; `next()` returns the next sample's (tick, measurement) or
-/// the end of the run, `act(u, wob)` sends the command for the current sample.
-#[pyclass(module = "stickslip", name = "Stepper")]
-struct PyStepper {
-    session: Mutex<Option<Session>>,
+    /// Holds `cmd` (to `t_end`, or for one sample), recording the error that ends a run.
+    fn advance(&mut self, cmd: &Bound<'_, PyAny>, t_end: Option<f64>) -> PyResult<()> {
+        if let Some(e) = &self.error {
+            return Err(SimulationError::new_err(format!("the run has failed: {e}")));
+        }
+        if self.sim.done() {
+            return Err(SimulationError::new_err(format!("the run has ended at t = {} s", self.sim.t())));
+        }
+        let c = py_command(cmd, self.spec.wob_actuator.is_some(), &self.spec.file)?;
+        self.step_rows = self.sim.trace().len();
+        let r = match t_end {
+            None => self.sim.step(c),
+            Some(t) => self.sim.advance_to(t, c),
+        };
+        r.map(|_| ()).map_err(|e| {
+            if let stickslip::error::SimError::BadStep { .. } = e {
+                return PyValueError::new_err(format!("advance_to(t_end): {e}"));
+            }
+            self.error = Some(e.to_string());
+            SimulationError::new_err(e.to_string())
+        })
+    }
 }
 
 #[pymethods]
-impl PyStepper {
-    /// Starts a run of `scenario`. `seed` replaces the scenario's sensor-noise seed;
-    /// `ideal_bit_sensor`: install a noiseless, undelayed bit-speed sensor where the
-    /// scenario has none (a zero-noise channel draws no random numbers and a zero delay
-    /// adds no solver stop, so the run is otherwise unchanged).
+impl PySimulation {
+    /// A simulation of `scenario` (a Scenario or a path) at t = 0. `seed` replaces the
+    /// scenario's sensor-noise seed.
     #[new]
-    #[pyo3(signature = (scenario, seed=None, ideal_bit_sensor=false))]
-    fn new(scenario: &PyScenario, seed: Option<u64>, ideal_bit_sensor: bool) -> Self {
-        let mut spec = (*scenario.spec).clone();
-        if let Some(s) = seed {
-            spec.sensors.seed = s;
-        }
-        if ideal_bit_sensor && spec.sensors.bit_speed.is_none() {
-            spec.sensors.bit_speed = Some(BitSpeedSensor { delay: 0.0, noise_std: 0.0 });
-        }
-        let spec = Arc::new(spec);
-        let (obs_tx, obs_rx) = mpsc::channel();
-        let (act_tx, act_rx) = mpsc::channel();
-        let factory = Arc::new(ChannelFactory { ends: Mutex::new(Some((obs_tx.clone(), act_rx))) });
-        let job = Job::new(spec.clone(), ControllerSource::Factory(factory));
-        let worker = std::thread::spawn(move || {
-            let status = engine::run_one(&job, &LoopOptions { time_updates: false, record_nodes: false });
-            drop(job);
-            let _ = obs_tx.send(Msg::Done(status));
-        });
-        PyStepper {
-            session: Mutex::new(Some(Session {
-                act: Some(act_tx),
-                obs: Mutex::new(obs_rx),
-                worker: Some(worker),
-                spec,
-            })),
-        }
-    }
-
-    /// The next event: ("obs", tick, meas), or ("done", status, reason, metrics, last)
-    /// where status is "ok" / "failed", metrics the run's metrics dict (None when
-    /// failed) and last the final trace row as a dict (t, w_r, w_b, string_torque,
-    /// t_m, wob, mode_b), None when failed.
-    fn next<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        let mut guard = self.session.lock().map_err(|_| PyRuntimeError::new_err("stepper poisoned"))?;
-        let Some(sess) = guard.as_mut() else { return Err(PyRuntimeError::new_err("stepper is closed")) };
-        let obs = &sess.obs;
-        let msg = py.allow_threads(|| obs.lock().map_err(|_| mpsc::RecvError).and_then(|rx| rx.recv()));
-        match msg {
-            Ok(Msg::Obs(tick, m)) => {
-                let t = PyTick { k: tick.k, t: tick.t, speed_ref: tick.speed_ref };
-                PyTuple::new(
-                    py,
-                    [
-                        "obs".into_pyobject(py)?.into_any(),
-                        Bound::new(py, t)?.into_any(),
-                        Bound::new(py, PyMeasurement::from(&m))?.into_any(),
-                    ],
-                )
+    #[pyo3(signature = (scenario, seed=None))]
+    fn new(scenario: &Bound<'_, PyAny>, seed: Option<u64>) -> PyResult<Self> {
+        let spec = match scenario.downcast::<PyScenario>() {
+            Ok(s) => s.get().spec.clone(),
+            Err(_) => {
+                let path: PathBuf = scenario.extract().map_err(|_| {
+                    PyTypeError::new_err("Simulation(scenario): scenario must be a Scenario or a path")
+                })?;
+                Arc::new(ScenarioSpec::load(&path, &[]).map_err(input_error)?)
             }
-            Ok(Msg::Done(status)) => {
-                let spec = sess.spec.clone();
-                let none = || py.None().into_bound(py);
-                let (metrics, last, reason) = match &status {
-                    RunStatus::Ok(fin) => {
-                        let view =
-                            RowView { scenario: &spec.name, controller: "agent", status: StatusView::Ok(&fin.summary) };
-                        let metrics = row_dict(py, &Layout::full([view]), &view)?.into_any();
-                        let tr = &fin.output.trace;
-                        let i = tr.t.len().saturating_sub(1);
-                        let last = PyDict::new(py);
-                        if !tr.t.is_empty() {
-                            last.set_item("t", tr.t[i])?;
-                            last.set_item("w_r", tr.w_r[i])?;
-                            last.set_item("w_b", tr.w_b[i])?;
-                            last.set_item("string_torque", tr.string_torque[i])?;
-                            last.set_item("t_m", tr.t_m[i])?;
-                            last.set_item("wob", tr.wob[i])?;
-                            last.set_item("mode_b", tr.mode_b[i])?;
-                        }
-                        (metrics, last.into_any(), none())
-                    }
-                    other => (none(), none(), other.reason().unwrap_or_default().into_pyobject(py)?.into_any()),
-                };
-                PyTuple::new(
-                    py,
-                    [
-                        "done".into_pyobject(py)?.into_any(),
-                        status.label().into_pyobject(py)?.into_any(),
-                        reason,
-                        metrics,
-                        last,
-                    ],
-                )
+        };
+        let spec = match seed {
+            Some(s) => {
+                let mut sp = (*spec).clone();
+                sp.sensors.seed = s;
+                Arc::new(sp)
             }
-            Err(_) => Err(PyRuntimeError::new_err("the stepped run has ended")),
-        }
+            None => spec,
+        };
+        let opts = LoopOptions { time_updates: false, record_nodes: true };
+        let sim = Simulation::new(&spec, &opts).map_err(|e| SimulationError::new_err(e.to_string()))?;
+        Ok(PySimulation { sim, spec, error: None, step_rows: 0 })
     }
 
-    /// Sends the command of the current sample (u; wob set-point N or None).
-    #[pyo3(signature = (u, wob=None))]
-    fn act(&self, u: f64, wob: Option<f64>) -> PyResult<()> {
-        let guard = self.session.lock().map_err(|_| PyRuntimeError::new_err("stepper poisoned"))?;
-        let sess = guard.as_ref().ok_or_else(|| PyRuntimeError::new_err("stepper is closed"))?;
-        let tx = sess.act.as_ref().ok_or_else(|| PyRuntimeError::new_err("stepper is closed"))?;
-        tx.send(Command { u, wob }).map_err(|_| PyRuntimeError::new_err("the stepped run has ended"))
+    /// Holds `cmd` (u, or (u, wob) with a WOB actuator) for one controller sample and
+    /// returns the measurement at the next sample: a dict with `t`, `k`, `speed_ref`
+    /// and the sensors' `surface_speed, surface_angle, surface_torque, motor_torque,
+    /// wob, bit_speed` (None without a downhole sensor). Raises SimulationError when the
+    /// run fails (the trace up to the failure stays), ValueError on a bad command.
+    fn step<'py>(&mut self, py: Python<'py>, cmd: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+        self.advance(cmd, None)?;
+        self.measurement_dict(py)
     }
 
-    /// Stops the run and joins the worker thread (idempotent; also on garbage collection).
-    fn close(&self, py: Python<'_>) {
-        let sess = self.session.lock().ok().and_then(|mut g| g.take());
-        if let Some(s) = sess {
-            py.allow_threads(move || drop(s));
-        }
+    /// Holds `cmd` from `t` to any `t_end` in (t, duration] (co-simulation): the rate
+    /// limit acts over t_end - t, events and schedule steps inside are exact, the delayed
+    /// bit-speed channel stays sampled on the scenario's grid. Returns the measurement at
+    /// `t_end`.
+    fn advance_to<'py>(&mut self, py: Python<'py>, t_end: f64, cmd: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+        self.advance(cmd, Some(t_end))?;
+        self.measurement_dict(py)
+    }
+
+    /// The measurement at `t` (the dict `step` returns).
+    fn measurement<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        self.measurement_dict(py)
+    }
+
+    /// The true plant at `t`: `t, phi_r, w_r, phi_b, w_b` (rad, rad/s), `mode_r, mode_b`
+    /// (1 slipping forward, -1 backward, 0 stuck), `string_torque` (N·m), `u` (applied,
+    /// after the actuator limits), `wob` (N), and `stuck_time`: how long the bit was stuck
+    /// during the last step, s.
+    fn truth<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let tr = self.sim.truth();
+        let d = PyDict::new(py);
+        d.set_item("t", tr.t)?;
+        d.set_item("phi_r", tr.phi_r)?;
+        d.set_item("w_r", tr.w_r)?;
+        d.set_item("phi_b", tr.phi_b)?;
+        d.set_item("w_b", tr.w_b)?;
+        d.set_item("mode_r", tr.mode_r.code())?;
+        d.set_item("mode_b", tr.mode_b.code())?;
+        d.set_item("string_torque", tr.string_torque)?;
+        d.set_item("u", tr.u)?;
+        d.set_item("wob", tr.wob)?;
+        d.set_item("stuck_time", self.stuck_time())?;
+        Ok(d)
+    }
+
+    /// How long the bit was stuck during the last step, s (exact: the modes of the trace
+    /// rows hold until the next row).
+    fn stuck_time(&self) -> f64 {
+        let tr = self.sim.trace();
+        let end = self.sim.t();
+        let rows = self.step_rows.min(tr.len())..tr.len();
+        rows.filter(|&i| tr.mode_b[i] == 0)
+            .map(|i| tr.t.get(i + 1).copied().unwrap_or(end).min(end) - tr.t[i])
+            .sum()
+    }
+
+    /// One step for `stickslip.gym` in one call, without dicts: holds u for one sample
+    /// and returns (surface_speed, surface_torque, motor_torque, wob, bit_speed or NaN,
+    /// speed_ref or NaN, t, true w_b, fraction of the step the bit was stuck).
+    fn gym_step(&mut self, py: Python<'_>, u: f64) -> PyResult<(f64, f64, f64, f64, f64, f64, f64, f64, f64)> {
+        let t0 = self.sim.t();
+        self.advance(&u.into_pyobject(py)?.into_any(), None)?;
+        let m = self.sim.measurement();
+        let t = self.sim.t();
+        let frac = if t > t0 { self.stuck_time() / (t - t0) } else { 0.0 };
+        Ok((
+            m.surface_speed,
+            m.surface_torque,
+            m.motor_torque,
+            m.wob,
+            m.bit_speed.unwrap_or(f64::NAN),
+            self.sim.tick().speed_ref.unwrap_or(f64::NAN),
+            t,
+            self.sim.truth().w_b,
+            frac,
+        ))
+    }
+
+    /// Time, s.
+    #[getter]
+    fn t(&self) -> f64 {
+        self.sim.t()
+    }
+
+    /// Whether the run reached its duration or failed.
+    #[getter]
+    fn done(&self) -> bool {
+        self.sim.done()
+    }
+
+    /// The error that ended the run (None while it runs or after a normal end).
+    #[getter]
+    fn error(&self) -> Option<String> {
+        self.error.clone()
+    }
+
+    /// The trace so far: the dict of numpy arrays of `RunResult.trace`.
+    #[getter]
+    fn trace<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        trace_dict(py, self.sim.trace())
+    }
+
+    /// The run's metrics over the scenario's window (the keys of `stickslip run --json`,
+    /// controller "python"), from the trace so far. Raises ValueError while the window is
+    /// not yet simulated.
+    fn metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let summary = self.sim.summary("python").map_err(input_error)?;
+        let view = RowView { scenario: &self.spec.name, controller: "python", status: StatusView::Ok(&summary) };
+        row_dict(py, &Layout::full([view]), &view)
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Simulation(scenario={:?}, t={}, done={})", self.spec.name, self.sim.t(), self.sim.done())
     }
 }
 
@@ -1004,12 +1110,14 @@ fn _stickslip(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(load_scenario, m)?)?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(bench_rows, m)?)?;
+    m.add_function(wrap_pyfunction!(builtin_scenario, m)?)?;
+    m.add_function(wrap_pyfunction!(builtin_scenarios, m)?)?;
     m.add_class::<PyScenario>()?;
     m.add_class::<PyRunResult>()?;
     m.add_class::<PyContext>()?;
     m.add_class::<PyTick>()?;
     m.add_class::<PyMeasurement>()?;
-    m.add_class::<PyStepper>()?;
+    m.add_class::<PySimulation>()?;
     m.add("SimulationError", m.py().get_type::<SimulationError>())?;
     m.add("TIMING_KEYS", timing_keys())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

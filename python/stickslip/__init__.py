@@ -19,6 +19,16 @@ N·m), ``mu_s, mu_c, r_b``, ``sample_time`` (s), ``speed_ref`` (rad/s or None), 
 ``wob_actuator`` ((time_constant, rate_limit, min, max) or None).
 ``tick`` has ``k, t, speed_ref``; ``meas`` has ``surface_speed, surface_angle,
 surface_torque, motor_torque, wob, bit_speed`` (None without a downhole sensor).
+
+The loop can also be stepped from Python, one controller sample at a time::
+
+    sim = ss.Simulation("scenarios/paper-fig3-u7.4.toml")
+    m = sim.measurement()                # dict: t, k, speed_ref and the sensor readings
+    while not sim.done:
+        m = sim.step(7.4)                # or sim.step((u, wob)) with a WOB actuator
+    sim.metrics()["stick_fraction"], sim.trace["w_b"], sim.truth()["mode_b"]
+
+``stickslip.gym`` wraps it as a Gymnasium environment (ids ``stickslip/LabExp12-v0``, ...).
 """
 
 from __future__ import annotations
@@ -32,10 +42,12 @@ from ._stickslip import (  # noqa: F401
     Measurement,
     RunResult,
     Scenario,
+    Simulation,
     SimulationError,
-    Stepper,
     Tick,
     __version__,
+    builtin_scenario,
+    builtin_scenarios,
 )
 from ._stickslip import bench_rows as _bench_rows
 from ._stickslip import load_scenario as _load_scenario
@@ -43,7 +55,10 @@ from ._stickslip import run as _run
 
 __all__ = [
     "load_scenario",
+    "builtin_scenario",
+    "builtin_scenarios",
     "run",
+    "Simulation",
     "bench",
     "Scenario",
     "RunResult",

@@ -1,37 +1,47 @@
 """A Gymnasium environment on the exact stickslip plant (needs ``pip install gymnasium``).
 
-One ``step`` is one controller sample: the action is the motor command u held over
-the next interval ``[t_k, t_k + Ts)`` (zero-order hold), applied through the
-scenario's actuator limits (range, rate), and the observation is what the scenario's
-sensors measure at the next sample (delays and seeded noise included). The Rust loop
-runs on a worker thread and waits at each sample for the action (no Python in the
-plant integration); ``reset`` and ``close`` stop that thread and join it.
+One ``step`` is one controller sample: the environment steps the engine's
+:class:`stickslip.Simulation` directly (no thread, no channel); the action is held over
+the next interval ``[t_k, t_k + Ts)`` (zero-order hold) through the scenario's actuator
+limits (range, rate), and the observation is what the scenario's sensors measure at the
+next sample (delays and seeded noise included).
 
-Observation (float32, unbounded Box), in ``env.observation_names`` order:
-``surface_speed`` (rad/s), ``surface_torque`` (N·m), ``motor_torque`` (N·m, applied
-during the last interval), ``wob`` (N), then ``bit_speed`` (rad/s) only where the
-scenario has a downhole sensor, and ``speed_ref`` (rad/s) where the scenario sets one.
+Registered ids (``import stickslip.gym`` registers them; the scenarios are built into
+the package)::
 
-Action (float32 Box, shape (1,)): u within ``[u_min, u_max]`` of the scenario. Where a
-bound is infinite the box is finite all the same: ``u_max = 2 (T_s,r + T_s,b +
-(c_r + c_b) Ω) / k_m`` (twice the torque that breaks both ends free and holds the
-slip equilibrium at Ω, nominal plant) and ``u_min = 0``; ``action_range=(lo, hi)``
-overrides it. The loop applies its own limits on top.
+    gymnasium.make("stickslip/LabExp12-v0")          # lab-exp-speed12, 20 s, Ts 0.01 s
+    gymnasium.make("stickslip/FieldDownhole-v0")     # field-downhole-delay, 60 s, Ts 0.05 s
+    gymnasium.make("stickslip/StickSlip-v0", scenario="scenarios/my.toml")  # any scenario
 
-Reward after each step, evaluated at the new sample with the bit speed w_b read by the
-downhole sensor (where the scenario has none, a hidden noiseless undelayed one, used
-only for the reward; it changes nothing else in the run)::
+Action (float32 Box [-1, 1], shape (1,)), normalised around the holding input: the motor
+command is ``u = u_hold + a * u_scale`` with ``u_hold`` the input that holds the slip
+equilibrium at the speed reference Ω on the nominal plant
+(``Scenario.holding_input()``: k_m^-1 [(c_r + c_b) Ω + f_r(Ω) + f_b(Ω)]) and ``u_scale``
+default ``u_hold`` (so a in [-1, 1] spans u in [0, 2 u_hold]); the loop applies the
+actuator's own limits on top.
 
-    r = -( tracking_weight * ((w_b - Ω) / Ω)**2
-           + stick_weight * [|w_b| < stick_speed]
-           + effort_weight * (u / u_scale)**2 )
+Observation (float32 Box [-bound, bound], default bound 10), scaled by the plant, in
+``env.observation_names`` order: ``surface_speed / Ω``, ``surface_torque / T_hold``,
+``motor_torque / T_hold`` (T_hold = k_m u_hold, the holding torque), ``wob / WOB_0``
+(the scenario's initial WOB), then ``bit_speed / Ω`` only where the scenario has a
+downhole sensor, and ``speed_ref / Ω`` where the scenario sets one; values beyond the
+bound are clipped (a run 10 times off its scales is far from any useful state).
 
-with Ω the speed reference in force (``target_speed`` where the scenario has none),
-``stick_speed`` default 0.05 |Ω| and u_scale the action box's upper bound. At the end of
-the scenario's duration the episode is *truncated* (a time limit; the last observation
-is the true state at t = duration, and ``info["metrics"]`` has the run's metrics, the
-keys of ``stickslip run --json``). A run that fails (diverged state) is *terminated*
-with reward ``-failure_penalty`` and ``info["reason"]``.
+Reward after each step, from the true plant over the step (the simulation knows it;
+the agent sees only the sensors)::
+
+    r = -( tracking_weight * e**2 + stick_weight * stuck + effort_weight * a**2 ),
+    e = clip((w_b - Ω) / Ω, -2, 2)
+
+with w_b the true bit speed at the new sample and ``stuck`` the fraction of the step
+during which the bit was stuck (exact, from the solver's mode switches). A bit that is
+stuck costs 2 per step (e = -1 plus the stick term); one that slips slowly just above
+zero costs only about 1: the reward tells "stuck" from "slipping slowly".
+
+At the end of the scenario's duration the episode is *truncated* (a time limit) and
+``info["metrics"]`` has the run's metrics (the keys of ``stickslip run --json``). A run
+that fails (diverged) is *terminated* with reward ``-failure_penalty`` and
+``info["reason"]``.
 
 Seeding: ``reset(seed=s)`` seeds ``self.np_random``, from which each episode draws the
 sensor-noise seed; the same seed gives the same episode bit for bit.
@@ -41,41 +51,49 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Any, Optional, Sequence, Tuple
+from typing import Any, Optional, Sequence
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from . import Scenario, Stepper, load_scenario
+from . import Scenario, Simulation, SimulationError, builtin_scenario, load_scenario
 
-__all__ = ["StickSlipEnv"]
+__all__ = ["StickSlipEnv", "ENV_IDS"]
 
 
 class StickSlipEnv(gymnasium.Env):
-    """One episode = one run of ``scenario`` (a Scenario or a path; ``overrides`` as for
-    ``load_scenario``), one step = one controller sample. See the module docs for the
-    observation, action, reward and episode end."""
+    """One episode = one run of ``scenario`` (a Scenario, a path, or with ``builtin`` the
+    name of a scenario built into the package; ``overrides`` as for ``load_scenario``),
+    one step = one controller sample. See the module docs for the observation, action,
+    reward and episode end."""
 
     metadata = {"render_modes": []}
 
     def __init__(
         self,
-        scenario: Any,
+        scenario: Any = None,
         overrides: Optional[Any] = None,
+        builtin: Optional[str] = None,
         tracking_weight: float = 1.0,
         stick_weight: float = 1.0,
         effort_weight: float = 0.0,
-        stick_speed: Optional[float] = None,
         target_speed: Optional[float] = None,
-        action_range: Optional[Tuple[float, float]] = None,
+        action_scale: Optional[float] = None,
+        observation_bound: float = 10.0,
         failure_penalty: float = 100.0,
     ):
         super().__init__()
-        if isinstance(scenario, Scenario):
+        if builtin is not None:
+            if scenario is not None:
+                raise ValueError("StickSlipEnv: pass either scenario or builtin, not both")
+            self.scenario = builtin_scenario(builtin, overrides)
+        elif isinstance(scenario, Scenario):
             if overrides:
-                raise ValueError("overrides apply to a scenario path; load the Scenario with them instead")
+                raise ValueError("StickSlipEnv(overrides): overrides apply to a scenario path; load the Scenario with them instead")
             self.scenario = scenario
+        elif scenario is None:
+            raise ValueError("StickSlipEnv(scenario): give a Scenario, a path, or builtin=NAME")
         else:
             self.scenario = load_scenario(os.fspath(scenario), overrides)
         sc = self.scenario
@@ -85,28 +103,23 @@ class StickSlipEnv(gymnasium.Env):
                 f"{sc.file}: StickSlipEnv needs a non-zero speed reference for the tracking reward: "
                 "set operation.speed_ref in the scenario or pass target_speed (rad/s)"
             )
+        self._omega0 = abs(float(omega))
         self._target = float(target_speed) if target_speed is not None else None
         self.tracking_weight = float(tracking_weight)
         self.stick_weight = float(stick_weight)
         self.effort_weight = float(effort_weight)
         self.failure_penalty = float(failure_penalty)
-        self.stick_speed = float(stick_speed) if stick_speed is not None else 0.05 * abs(omega)
 
         ctx = sc.control_context()
-        lo, hi = sc.u_range
-        if action_range is not None:
-            lo, hi = float(action_range[0]), float(action_range[1])
-        else:
-            hold = ctx.rotary_friction[0] + ctx.bit_friction[0] + (ctx.c_r + ctx.c_b) * abs(omega)
-            if not math.isfinite(hi):
-                hi = 2.0 * hold / ctx.k_m
-            if not math.isfinite(lo):
-                lo = 0.0
-        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-            raise ValueError(f"action range ({lo}, {hi}) must be finite with lo < hi")
-        self.action_space = spaces.Box(low=np.float32(lo), high=np.float32(hi), shape=(1,), dtype=np.float32)
-        self._u_scale = max(abs(lo), abs(hi))
+        self.u_hold = float(sc.holding_input(self._omega0))
+        self.u_scale = float(action_scale) if action_scale is not None else self.u_hold
+        if not (math.isfinite(self.u_scale) and self.u_scale > 0.0):
+            raise ValueError(f"StickSlipEnv(action_scale): {self.u_scale} must be finite and > 0")
+        self.action_space = spaces.Box(low=-1.0, high=1.0, shape=(1,), dtype=np.float32)
 
+        self._t_scale = ctx.k_m * self.u_hold
+        self._wob_scale = sc.wob if sc.wob > 0.0 else 1.0
+        self._bound = float(observation_bound)
         names = ["surface_speed", "surface_torque", "motor_torque", "wob"]
         self._sensor = sc.has_bit_speed_sensor
         if self._sensor:
@@ -115,15 +128,21 @@ class StickSlipEnv(gymnasium.Env):
         if self._has_ref:
             names.append("speed_ref")
         self.observation_names: Sequence[str] = tuple(names)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(len(names),), dtype=np.float32)
+        self._scales = np.array(
+            [self._omega0, self._t_scale, self._t_scale, self._wob_scale]
+            + ([self._omega0] if self._sensor else [])
+            + ([self._omega0] if self._has_ref else []),
+            dtype=np.float64,
+        )
+        self.observation_space = spaces.Box(-self._bound, self._bound, shape=(len(names),), dtype=np.float32)
 
-        self._stepper: Optional[Stepper] = None
+        self._sim: Optional[Simulation] = None
         self._obs: Optional[np.ndarray] = None
         self._done = True
 
     # -- helpers ---------------------------------------------------------------------
-    def _omega(self, speed_ref: Optional[float]) -> float:
-        return speed_ref if speed_ref is not None else self._target
+    def _omega(self, speed_ref: float) -> float:
+        return speed_ref if not math.isnan(speed_ref) else self._target
 
     def _observe(self, surface_speed, surface_torque, motor_torque, wob, bit_speed, speed_ref) -> np.ndarray:
         v = [surface_speed, surface_torque, motor_torque, wob]
@@ -131,60 +150,75 @@ class StickSlipEnv(gymnasium.Env):
             v.append(bit_speed)
         if self._has_ref:
             v.append(speed_ref)
-        return np.asarray(v, dtype=np.float32)
+        x = np.asarray(v, dtype=np.float64) / self._scales
+        return np.clip(x, -self._bound, self._bound).astype(np.float32)
 
-    def _reward(self, w_b: float, omega: float, u: float) -> float:
-        e = (w_b - omega) / omega
-        stuck = 1.0 if abs(w_b) < self.stick_speed else 0.0
-        return -(self.tracking_weight * e * e + self.stick_weight * stuck + self.effort_weight * (u / self._u_scale) ** 2)
+    def _reward(self, w_b: float, omega: float, stuck: float, a: float) -> float:
+        e = min(max((w_b - omega) / abs(omega), -2.0), 2.0)
+        return -(self.tracking_weight * e * e + self.stick_weight * stuck + self.effort_weight * a * a)
+
+    def command(self, action) -> float:
+        """The motor input u an action stands for: u_hold + a * u_scale (a clipped to [-1, 1])."""
+        a = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
+        return self.u_hold + min(max(a, -1.0), 1.0) * self.u_scale
 
     # -- gymnasium API ---------------------------------------------------------------
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
         super().reset(seed=seed)
-        self._close_stepper()
         sensor_seed = int(self.np_random.integers(0, 2**63 - 1))
-        self._stepper = Stepper(self.scenario, seed=sensor_seed, ideal_bit_sensor=True)
-        ev = self._stepper.next()
-        if ev[0] != "obs":
-            raise RuntimeError(f"{self.scenario.file}: the run ended before its first sample: {ev[2]}")
-        _, tick, m = ev
-        self._tick = tick
+        self._sim = Simulation(self.scenario, seed=sensor_seed)
+        m = self._sim.measurement()
         self._done = False
+        ref = m["speed_ref"] if m["speed_ref"] is not None else math.nan
+        self._ref = ref
         self._obs = self._observe(
-            m.surface_speed, m.surface_torque, m.motor_torque, m.wob, m.bit_speed, tick.speed_ref
+            m["surface_speed"], m["surface_torque"], m["motor_torque"], m["wob"], m["bit_speed"], ref
         )
-        return self._obs.copy(), {"t": tick.t, "k": tick.k}
+        return self._obs.copy(), {"t": m["t"]}
 
     def step(self, action):
-        if self._done or self._stepper is None:
+        if self._done or self._sim is None:
             raise RuntimeError("step() called on a finished episode: call reset() first")
-        u = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
-        self._stepper.act(u)
-        ev = self._stepper.next()
-        if ev[0] == "obs":
-            _, tick, m = ev
-            self._tick = tick
-            self._obs = self._observe(
-                m.surface_speed, m.surface_torque, m.motor_torque, m.wob, m.bit_speed, tick.speed_ref
-            )
-            r = self._reward(m.bit_speed, self._omega(tick.speed_ref), u)
-            return self._obs.copy(), r, False, False, {"t": tick.t, "k": tick.k}
-        _, status, reason, metrics, last = ev
-        self._done = True
-        self._close_stepper()
-        if status == "ok":
-            ref = self._tick.speed_ref
-            obs = self._observe(last["w_r"], last["string_torque"], last["t_m"], last["wob"], last["w_b"], ref)
-            self._obs = obs
-            r = self._reward(last["w_b"], self._omega(ref), u)
-            return obs.copy(), r, False, True, {"t": last["t"], "metrics": metrics}
-        return self._obs.copy(), -self.failure_penalty, True, False, {"t": self._tick.t, "reason": reason}
+        a = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
+        a = min(max(a, -1.0), 1.0)
+        u = self.u_hold + a * self.u_scale
+        try:
+            ss_, st, tm, wob, wb_meas, ref, t, w_b, stuck = self._sim.gym_step(u)
+        except SimulationError as e:
+            self._done = True
+            return self._obs.copy(), -self.failure_penalty, True, False, {"t": self._sim.t, "reason": str(e)}
+        self._ref = ref
+        self._obs = self._observe(ss_, st, tm, wob, wb_meas, ref)
+        r = self._reward(w_b, self._omega(ref), stuck, a)
+        if self._sim.done:
+            self._done = True
+            return self._obs.copy(), r, False, True, {"t": t, "metrics": self._sim.metrics()}
+        return self._obs.copy(), r, False, False, {"t": t}
 
-    def _close_stepper(self):
-        if self._stepper is not None:
-            self._stepper.close()
-            self._stepper = None
+    @property
+    def simulation(self) -> Optional[Simulation]:
+        """The episode's Simulation (its trace, truth and metrics)."""
+        return self._sim
 
     def close(self):
-        self._close_stepper()
+        self._sim = None
         super().close()
+
+
+#: The registered environment ids and what they run.
+ENV_IDS = {
+    "stickslip/LabExp12-v0": dict(builtin="lab-exp-speed12", overrides={"sim.duration": 20.0, "sim.window": [0.0, 20.0]}),
+    "stickslip/FieldDownhole-v0": dict(
+        builtin="field-downhole-delay", overrides={"sim.duration": 60.0, "sim.window": [0.0, 60.0]}
+    ),
+    "stickslip/StickSlip-v0": dict(),
+}
+
+
+def _register() -> None:
+    for env_id, kwargs in ENV_IDS.items():
+        if env_id not in gymnasium.registry:
+            gymnasium.register(id=env_id, entry_point="stickslip.gym:StickSlipEnv", kwargs=kwargs)
+
+
+_register()

@@ -215,8 +215,7 @@ pub fn run_one(job: &Job, opts: &LoopOptions) -> RunStatus {
         Err(e) => return RunStatus::Failed(e),
     };
     let output = sim.finish(Some(ctrl.as_ref()), timer);
-    let eb = metrics::energy_balance(&output.trace, (0.0, spec.sim.duration));
-    let summary = RunSummary::new(&spec.name, &job.label, m, &output, eb.relative);
+    let summary = RunSummary::new(&spec.name, &job.label, m, &output);
     RunStatus::Ok(Box::new(Finished { output, summary }))
 }
 

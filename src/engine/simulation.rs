@@ -33,7 +33,7 @@
 use std::ops::{Deref, DerefMut};
 
 use super::build::{control_context, sim_setup};
-use super::metrics_context;
+use super::{metrics_context, RunSummary};
 use crate::control::{ControlContext, Controller};
 use crate::error::{Error, InputError, SimError};
 use crate::metrics::{self, Metrics, MetricsContext};
@@ -44,6 +44,7 @@ use crate::spec::ScenarioSpec;
 pub struct Simulation {
     stepper: Stepper<AnySolver>,
     file: String,
+    name: String,
     window: (f64, f64),
     metrics: MetricsContext,
     context: ControlContext,
@@ -59,6 +60,7 @@ impl Simulation {
         Ok(Simulation {
             stepper: Stepper::with_solver(setup, solver, opts)?,
             file: spec.file.clone(),
+            name: spec.name.clone(),
             window: spec.sim.window,
             metrics: metrics_context(spec),
             context: control_context(spec),
@@ -81,6 +83,14 @@ impl Simulation {
     pub fn metrics(&self) -> Result<Metrics, Error> {
         metrics::compute(self.stepper.trace(), self.window, &self.metrics)
             .map_err(|e| InputError::key(self.file.clone(), "sim.window", e.to_string()).into())
+    }
+
+    /// The summary of the run so far (metrics over the window, solver work, warnings),
+    /// reported under the controller name `label`, as a row of `run --json`.
+    pub fn summary(&self, label: &str) -> Result<RunSummary, Error> {
+        let mut out = self.stepper.snapshot();
+        out.warnings = self.warnings.clone();
+        Ok(RunSummary::new(&self.name, label, self.metrics()?, &out))
     }
 
     /// The scenario's metrics window, s.

@@ -40,9 +40,11 @@ pub struct RunSummary {
 }
 
 impl RunSummary {
-    /// Assembles a summary.
-    pub fn new(scenario: &str, controller: &str, metrics: Metrics, out: &RunOutput, energy_rel: f64) -> Self {
+    /// Assembles a summary; the energy balance is closed over the whole trace.
+    pub fn new(scenario: &str, controller: &str, metrics: Metrics, out: &RunOutput) -> Self {
         let d = &out.diagnostics;
+        let end = out.trace.t.last().copied().unwrap_or(0.0);
+        let energy_rel = crate::metrics::energy_balance(&out.trace, (0.0, end)).relative;
         RunSummary {
             scenario: scenario.to_string(),
             controller: controller.to_string(),

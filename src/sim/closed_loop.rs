@@ -491,7 +491,17 @@ impl<S: PlantSolver> Stepper<S> {
     /// Everything the run produced (the trace so far after a failure), with the
     /// diagnostics of the controller that closed the loop (none when the caller stepped
     /// it) and the update times of `timer`.
-    pub fn into_output(self, controller: Option<&dyn Controller>, timer: UpdateTimer) -> RunOutput {
+    pub fn into_output(mut self, controller: Option<&dyn Controller>, timer: UpdateTimer) -> RunOutput {
+        let trace = std::mem::take(&mut self.trace);
+        self.output(controller, timer, trace)
+    }
+
+    /// The output so far (with a copy of the trace) of a run stepped without a controller.
+    pub fn snapshot(&self) -> RunOutput {
+        self.output(None, UpdateTimer::new(false, 0), self.trace.clone())
+    }
+
+    fn output(&self, controller: Option<&dyn Controller>, timer: UpdateTimer, trace: Trace) -> RunOutput {
         let cd = controller.map(|c| c.diagnostics()).unwrap_or_default();
         RunOutput {
             stats: self.solver.stats(),
@@ -505,7 +515,7 @@ impl<S: PlantSolver> Stepper<S> {
             },
             wall_seconds: self.started.elapsed().as_secs_f64(),
             warnings: Vec::new(),
-            trace: self.trace,
+            trace,
         }
     }
 
