@@ -7,13 +7,25 @@ u = 9.5201 N·m, once with the built-in `open-loop` and once with a trivial Pyth
 controller returning the same constant, `time_updates=False`, best of 7 wall times; the
 difference divided by the number of samples is the cost of one Python call (GIL
 re-entry, Tick and Measurement objects, the call, reading the float back). Also prints
-the loop's own CPU-time median of one update (time_updates=True), and the cost of one
-`StickSlipEnv.step` over a whole episode (when gymnasium is installed).
+the loop's own median of one update (time_updates=True), the cost of one
+`Simulation.step` from Python, and the cost of one `env.step` of the registered
+Gymnasium environment `stickslip/LabExp12-v0` over whole episodes (2,000 steps at
+Ts = 10 ms; when gymnasium is installed), best of 5 episodes.
+
+All times are the CPU time of the calling thread (`time.thread_time`; every run here
+runs on it), so that other processes on a loaded machine do not inflate them.
 """
 
+import os
+import sys
 import time
 
-import stickslip as ss
+# Run as `python python/overhead.py`, the script's folder (holding the package's
+# uncompiled sources) would shadow the installed package.
+_here = os.path.dirname(os.path.abspath(__file__))
+sys.path[:] = [p for p in sys.path if os.path.abspath(p or os.curdir) != _here]
+
+import stickslip as ss  # noqa: E402
 
 
 class Constant:
@@ -24,9 +36,9 @@ class Constant:
 def best(f, n=7):
     out = []
     for _ in range(n):
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         f()
-        out.append(time.perf_counter() - t0)
+        out.append(time.thread_time() - t0)
     return min(out)
 
 
@@ -38,25 +50,38 @@ def main():
     med_rs = ss.run(sc).metrics["update_time_median_us"]
     med_py = ss.run(sc, controller=Constant()).metrics["update_time_median_us"]
     print(f"samples per run: {samples}")
-    print(f"run wall time: Rust open-loop {t_rs * 1e3:.1f} ms, Python controller {t_py * 1e3:.1f} ms")
+    print(f"run CPU time: Rust open-loop {t_rs * 1e3:.1f} ms, Python controller {t_py * 1e3:.1f} ms")
     print(f"Python overhead per sample: {(t_py - t_rs) / samples * 1e6:.2f} us (goal <= 5 us)")
     print(f"loop-timed update median: Rust {med_rs:.2f} us, Python {med_py:.2f} us")
+    sim_steps = 2000
+
+    def stepped():
+        sim = ss.Simulation(sc)
+        for _ in range(sim_steps):
+            sim.step(9.5201)
+
+    t_sim = best(stepped, 5)
+    print(f"Simulation.step from Python: {t_sim / sim_steps * 1e6:.2f} us per step")
     try:
+        import gymnasium
         import numpy as np
-        from stickslip.gym import StickSlipEnv
+
+        import stickslip.gym  # noqa: F401  (registers the ids)
     except ImportError:
         return
-    env = StickSlipEnv(sc)
-    a = np.array([9.5201], dtype=np.float32)
+    env = gymnasium.make("stickslip/LabExp12-v0")
+    a = np.array([0.0], dtype=np.float32)
+    n = env.unwrapped.scenario.duration / env.unwrapped.scenario.sample_time
+    n = round(n)
 
     def episode():
         env.reset(seed=0)
-        for _ in range(samples):
+        for _ in range(n):
             env.step(a)
 
-    t_env = best(episode, 3)
+    t_env = best(episode, 5)
     env.close()
-    print(f"gymnasium env step (worker-thread loop, channel handoff): {t_env / samples * 1e6:.1f} us per step")
+    print(f"gymnasium env step (stickslip/LabExp12-v0, {n} steps per episode): {t_env / n * 1e6:.1f} us per step")
 
 
 if __name__ == "__main__":

@@ -928,6 +928,24 @@ impl PySimulation {
         Ok(d)
     }
 
+    fn gym_observation(&self, w_scale: f64, t_scale: f64, wob_scale: f64, bound: f64) -> Vec<f32> {
+        let m = self.sim.measurement();
+        let clip = |x: f64| x.clamp(-bound, bound) as f32;
+        let mut v = vec![
+            clip(m.surface_speed / w_scale),
+            clip(m.surface_torque / t_scale),
+            clip(m.motor_torque / t_scale),
+            clip(m.wob / wob_scale),
+        ];
+        if let Some(w) = m.bit_speed {
+            v.push(clip(w / w_scale));
+        }
+        if let Some(r) = self.sim.tick().speed_ref {
+            v.push(clip(r / w_scale));
+        }
+        v
+    }
+
     /// Holds `cmd` (to `t_end`, or for one sample), recording the error that ends a run.
     fn advance(&mut self, cmd: &Bound<'_, PyAny>, t_end: Option<f64>) -> PyResult<()> {
         if let Some(e) = &self.error {
@@ -1037,26 +1055,42 @@ impl PySimulation {
             .sum()
     }
 
-    /// One step for `stickslip.gym` in one call, without dicts: holds u for one sample
-    /// and returns (surface_speed, surface_torque, motor_torque, wob, bit_speed or NaN,
-    /// speed_ref or NaN, t, true w_b, fraction of the step the bit was stuck).
-    fn gym_step(&mut self, py: Python<'_>, u: f64) -> PyResult<(f64, f64, f64, f64, f64, f64, f64, f64, f64)> {
+    /// One step for `stickslip.gym` in one call: holds u for one sample and returns
+    /// (observation, speed_ref or NaN, t, true w_b, fraction of the step the bit was
+    /// stuck). The observation (float32) is surface speed / `w_scale`, surface torque
+    /// and motor torque / `t_scale`, WOB / `wob_scale`, then the bit speed / `w_scale`
+    /// where the scenario has a downhole sensor and the speed reference / `w_scale` where
+    /// it sets one, each clipped to [-bound, bound].
+    #[pyo3(signature = (u, w_scale, t_scale, wob_scale, bound))]
+    fn gym_step<'py>(
+        &mut self,
+        py: Python<'py>,
+        u: f64,
+        w_scale: f64,
+        t_scale: f64,
+        wob_scale: f64,
+        bound: f64,
+    ) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, f64, f64, f64)> {
         let t0 = self.sim.t();
         self.advance(&u.into_pyobject(py)?.into_any(), None)?;
-        let m = self.sim.measurement();
         let t = self.sim.t();
         let frac = if t > t0 { self.stuck_time() / (t - t0) } else { 0.0 };
-        Ok((
-            m.surface_speed,
-            m.surface_torque,
-            m.motor_torque,
-            m.wob,
-            m.bit_speed.unwrap_or(f64::NAN),
-            self.sim.tick().speed_ref.unwrap_or(f64::NAN),
-            t,
-            self.sim.truth().w_b,
-            frac,
-        ))
+        let obs = self.gym_observation(w_scale, t_scale, wob_scale, bound);
+        let speed_ref = self.sim.tick().speed_ref.unwrap_or(f64::NAN);
+        Ok((PyArray1::from_vec(py, obs), speed_ref, t, self.sim.truth().w_b, frac))
+    }
+
+    /// The observation of [`PySimulation::gym_step`] at `t` (for `reset`).
+    #[pyo3(signature = (w_scale, t_scale, wob_scale, bound))]
+    fn gym_observation_at<'py>(
+        &self,
+        py: Python<'py>,
+        w_scale: f64,
+        t_scale: f64,
+        wob_scale: f64,
+        bound: f64,
+    ) -> Bound<'py, PyArray1<f32>> {
+        PyArray1::from_vec(py, self.gym_observation(w_scale, t_scale, wob_scale, bound))
     }
 
     /// Time, s.

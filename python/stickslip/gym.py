@@ -128,12 +128,7 @@ class StickSlipEnv(gymnasium.Env):
         if self._has_ref:
             names.append("speed_ref")
         self.observation_names: Sequence[str] = tuple(names)
-        self._scales = np.array(
-            [self._omega0, self._t_scale, self._t_scale, self._wob_scale]
-            + ([self._omega0] if self._sensor else [])
-            + ([self._omega0] if self._has_ref else []),
-            dtype=np.float64,
-        )
+        self._obs_args = (self._omega0, self._t_scale, self._wob_scale, self._bound)
         self.observation_space = spaces.Box(-self._bound, self._bound, shape=(len(names),), dtype=np.float32)
 
         self._sim: Optional[Simulation] = None
@@ -141,18 +136,6 @@ class StickSlipEnv(gymnasium.Env):
         self._done = True
 
     # -- helpers ---------------------------------------------------------------------
-    def _omega(self, speed_ref: float) -> float:
-        return speed_ref if not math.isnan(speed_ref) else self._target
-
-    def _observe(self, surface_speed, surface_torque, motor_torque, wob, bit_speed, speed_ref) -> np.ndarray:
-        v = [surface_speed, surface_torque, motor_torque, wob]
-        if self._sensor:
-            v.append(bit_speed)
-        if self._has_ref:
-            v.append(speed_ref)
-        x = np.asarray(v, dtype=np.float64) / self._scales
-        return np.clip(x, -self._bound, self._bound).astype(np.float32)
-
     def _reward(self, w_b: float, omega: float, stuck: float, a: float) -> float:
         e = min(max((w_b - omega) / abs(omega), -2.0), 2.0)
         return -(self.tracking_weight * e * e + self.stick_weight * stuck + self.effort_weight * a * a)
@@ -167,33 +150,25 @@ class StickSlipEnv(gymnasium.Env):
         super().reset(seed=seed)
         sensor_seed = int(self.np_random.integers(0, 2**63 - 1))
         self._sim = Simulation(self.scenario, seed=sensor_seed)
-        m = self._sim.measurement()
         self._done = False
-        ref = m["speed_ref"] if m["speed_ref"] is not None else math.nan
-        self._ref = ref
-        self._obs = self._observe(
-            m["surface_speed"], m["surface_torque"], m["motor_torque"], m["wob"], m["bit_speed"], ref
-        )
-        return self._obs.copy(), {"t": m["t"]}
+        self._obs = self._sim.gym_observation_at(*self._obs_args)
+        return self._obs.copy(), {"t": 0.0}
 
     def step(self, action):
         if self._done or self._sim is None:
             raise RuntimeError("step() called on a finished episode: call reset() first")
-        a = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
-        a = min(max(a, -1.0), 1.0)
-        u = self.u_hold + a * self.u_scale
+        a = min(max(float(action[0]), -1.0), 1.0)
         try:
-            ss_, st, tm, wob, wb_meas, ref, t, w_b, stuck = self._sim.gym_step(u)
+            obs, ref, t, w_b, stuck = self._sim.gym_step(self.u_hold + a * self.u_scale, *self._obs_args)
         except SimulationError as e:
             self._done = True
             return self._obs.copy(), -self.failure_penalty, True, False, {"t": self._sim.t, "reason": str(e)}
-        self._ref = ref
-        self._obs = self._observe(ss_, st, tm, wob, wb_meas, ref)
-        r = self._reward(w_b, self._omega(ref), stuck, a)
+        self._obs = obs
+        r = self._reward(w_b, ref if ref == ref else self._target, stuck, a)
         if self._sim.done:
             self._done = True
-            return self._obs.copy(), r, False, True, {"t": t, "metrics": self._sim.metrics()}
-        return self._obs.copy(), r, False, False, {"t": t}
+            return obs.copy(), r, False, True, {"t": t, "metrics": self._sim.metrics()}
+        return obs.copy(), r, False, False, {"t": t}
 
     @property
     def simulation(self) -> Optional[Simulation]:

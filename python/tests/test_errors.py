@@ -21,16 +21,25 @@ def cli_error(cli, *args):
 
 
 def test_bad_value_is_a_value_error_with_the_cli_message(cli):
+    """The CLI's message, with the override blamed on the Python argument, not `--set`."""
     with pytest.raises(ValueError) as e:
         ss.load_scenario(SC, overrides={"plant.k": -1.0})
-    assert str(e.value) == cli_error(cli, "run", SC, "--set", "plant.k=-1.0")
+    msg = cli_error(cli, "run", SC, "--set", "plant.k=-1.0")
+    assert msg.startswith("--set")
+    assert str(e.value) == "load_scenario(overrides)" + msg[len("--set"):]
     assert "plant.k" in str(e.value)
+
+
+@pytest.mark.parametrize("jobs", [0, -1, 2.5, True, "2"])
+def test_bad_jobs_is_a_value_error_naming_the_argument(jobs):
+    with pytest.raises(ValueError, match=r"bench\(jobs=.*\): jobs must be an integer >= 1"):
+        ss.bench([SC], [], jobs=jobs)
 
 
 def test_unknown_key_and_broken_file_match_the_cli(cli, tmp_path):
     with pytest.raises(ValueError) as e:
         ss.load_scenario(SC, overrides={"plant.kk": 1.0})
-    assert str(e.value) == cli_error(cli, "run", SC, "--set", "plant.kk=1.0")
+    assert str(e.value) == cli_error(cli, "run", SC, "--set", "plant.kk=1.0").replace("--set", "load_scenario(overrides)", 1)
     bad = tmp_path / "bad.toml"
     bad.write_text(open(SC).read().replace("k = 0.073", "k = \"stiff\""))
     with pytest.raises(ValueError) as e:
