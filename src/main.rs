@@ -205,8 +205,23 @@ fn cmd_run(
         None => None,
     };
     // The node speeds of a string go only to the time-series CSV of --out.
-    let fin =
-        engine::run(&spec, choice.as_ref(), &LoopOptions { record_nodes: out.is_some(), ..LoopOptions::default() })?;
+    let opts = LoopOptions { record_nodes: out.is_some(), ..LoopOptions::default() };
+    let label = choice.as_ref().map_or_else(|| spec.controller.kind().to_string(), |c| c.name.clone());
+    let stem = format!("{}__{label}", spec.name);
+    let fin = match engine::run_keeping(&spec, choice.as_ref(), &opts) {
+        Ok(f) => f,
+        Err((e, partial)) => {
+            // A failed run with --out keeps what it has: the trace up to the failure and a
+            // JSON with the status and the reason.
+            if let (Some(dir), Some(p)) = (out, partial) {
+                let reason = e.to_string();
+                let view = RowView { scenario: &spec.name, controller: &label, status: StatusView::Failed(&reason) };
+                let json = Layout::full([view]).json_object(&view, 0) + "\n";
+                write_outputs(dir, &stem, &p.trace, &json)?;
+            }
+            return Err(e.into());
+        }
+    };
     for w in &fin.summary.warnings {
         eprintln!("warning: {w}");
     }
@@ -214,14 +229,23 @@ fn cmd_run(
         RowView { scenario: &spec.name, controller: &fin.summary.controller, status: StatusView::Ok(&fin.summary) };
     let summary_json = Layout::full([view]).json_object(&view, 0) + "\n";
     if let Some(dir) = out {
-        let stem = format!("{}__{}", spec.name, fin.summary.controller);
-        write_atomic(&dir.join(format!("{stem}.csv")), report::trace_csv(&fin.output.trace).as_bytes())?;
-        write_atomic(&dir.join(format!("{stem}.json")), summary_json.as_bytes())?;
+        write_outputs(dir, &stem, &fin.output.trace, &summary_json)?;
     }
     if json {
         print!("{summary_json}");
     } else {
         print!("{}", fin.summary.to_text());
+    }
+    Ok(())
+}
+
+/// Writes a run's trace CSV and summary JSON into `dir` as `STEM.csv` / `STEM.json` and
+/// says so on stderr (stdout holds the summary, JSON with --json).
+fn write_outputs(dir: &Path, stem: &str, trace: &stickslip::sim::Trace, json: &str) -> anyhow::Result<()> {
+    for (ext, bytes) in [("csv", report::trace_csv(trace).into_bytes()), ("json", json.as_bytes().to_vec())] {
+        let path = dir.join(format!("{stem}.{ext}"));
+        write_atomic(&path, &bytes)?;
+        eprintln!("wrote {}", path.display());
     }
     Ok(())
 }

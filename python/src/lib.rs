@@ -735,11 +735,10 @@ fn run(
     if let Some(s) = take_stash() {
         return Err(reraise(py, s, &spec.name));
     }
-    let fin = match status {
-        RunStatus::Ok(f) => f,
-        RunStatus::NotApplicable(na) => return Err(input_error(na.to_input_error())),
-        RunStatus::Failed(stickslip::error::Error::Input(e)) => return Err(input_error(e)),
-        RunStatus::Failed(e) => return Err(SimulationError::new_err(e.to_string())),
+    let fin = match status.into_result() {
+        Ok(f) => f,
+        Err(stickslip::error::Error::Input(e)) => return Err(input_error(e)),
+        Err(e) => return Err(SimulationError::new_err(e.to_string())),
     };
     let view = RowView { scenario: &spec.name, controller: &job.label, status: StatusView::Ok(&fin.summary) };
     let layout = Layout::full([view]);

@@ -131,12 +131,13 @@ pub enum RunStatus {
 }
 
 impl RunStatus {
-    /// `ok`, `n/a` or `failed`, as written in the result rows.
-    pub fn label(&self) -> &'static str {
+    /// The one conversion into a `Result`: a finished run, or the error (a missing signal
+    /// is an input error, exit 2; a failed run its own error).
+    pub fn into_result(self) -> Result<Finished, Error> {
         match self {
-            RunStatus::Ok(_) => "ok",
-            RunStatus::NotApplicable(_) => "n/a",
-            RunStatus::Failed(_) => "failed",
+            RunStatus::Ok(f) => Ok(*f),
+            RunStatus::NotApplicable(na) => Err(na.to_input_error().into()),
+            RunStatus::Failed(e) => Err(e),
         }
     }
 
@@ -193,30 +194,32 @@ pub struct EngineOptions {
 
 /// Runs one job on the calling thread.
 pub fn run_one(job: &Job, opts: &LoopOptions) -> RunStatus {
+    run_one_keeping(job, opts).0
+}
+
+/// [`run_one`], also returning a failed run's output up to the failure (its trace ends
+/// where the run blew up; `None` when it failed before the first sample or did not run).
+pub fn run_one_keeping(job: &Job, opts: &LoopOptions) -> (RunStatus, Option<RunOutput>) {
     let spec = &job.scenario;
     if let Err(e) = spec.check_requirements_of(job.requires(), &job.kind(), &spec.file) {
-        return RunStatus::NotApplicable(NotApplicable {
-            file: e.file,
-            key: e.key.unwrap_or_default(),
-            reason: e.message,
-        });
+        let na = NotApplicable { file: e.file, key: e.key.unwrap_or_default(), reason: e.message };
+        return (RunStatus::NotApplicable(na), None);
     }
     let mut ctrl = job.build();
     let mut sim = match Simulation::new(spec, opts) {
         Ok(s) => s,
-        Err(e) => return RunStatus::Failed(e.into()),
+        Err(e) => return (RunStatus::Failed(e.into()), None),
     };
     let mut timer = UpdateTimer::new(opts.time_updates, sim.samples());
-    if let Err(e) = sim.run_controller(ctrl.as_mut(), &mut timer) {
-        return RunStatus::Failed(e.into());
-    }
-    let m = match sim.metrics() {
-        Ok(m) => m,
-        Err(e) => return RunStatus::Failed(e),
-    };
+    let result = sim.run_controller(ctrl.as_mut(), &mut timer).map_err(Error::from).and_then(|()| sim.metrics());
     let output = sim.finish(Some(ctrl.as_ref()), timer);
-    let summary = RunSummary::new(&spec.name, &job.label, m, &output);
-    RunStatus::Ok(Box::new(Finished { output, summary }))
+    match result {
+        Ok(m) => {
+            let summary = RunSummary::new(&spec.name, &job.label, m, &output);
+            (RunStatus::Ok(Box::new(Finished { output, summary })), None)
+        }
+        Err(e) => (RunStatus::Failed(e), Some(output)),
+    }
 }
 
 /// What the metrics of a scenario's run are judged against: the speed reference in
@@ -282,15 +285,26 @@ pub use crate::control::NamedSpec as ControllerChoice;
 /// thread: [`run_one`] with the status turned into a `Result` (a missing signal is an
 /// input error, exit 2; a failed run is the run's error). For scripts and tests.
 pub fn run(spec: &ScenarioSpec, choice: Option<&ControllerChoice>, opts: &LoopOptions) -> Result<Finished, Error> {
+    let job = job_for(spec, choice);
+    run_one(&job, opts).into_result()
+}
+
+/// [`run`], keeping a failed run's output up to the failure (for `run --out`).
+pub fn run_keeping(
+    spec: &ScenarioSpec,
+    choice: Option<&ControllerChoice>,
+    opts: &LoopOptions,
+) -> Result<Finished, (Error, Option<RunOutput>)> {
+    let (status, partial) = run_one_keeping(&job_for(spec, choice), opts);
+    status.into_result().map_err(|e| (e, partial))
+}
+
+/// The job of one scenario with its own controller (`None`) or `choice`.
+fn job_for(spec: &ScenarioSpec, choice: Option<&ControllerChoice>) -> Job {
     let spec = Arc::new(spec.clone());
-    let job = match choice {
+    match choice {
         None => Job::new(spec, ControllerSource::Scenario),
         Some(c) => Job::new(spec, ControllerSource::Spec(Box::new(c.spec.clone()))).labelled(c.name.clone()),
-    };
-    match run_one(&job, opts) {
-        RunStatus::Ok(f) => Ok(*f),
-        RunStatus::NotApplicable(na) => Err(na.to_input_error().into()),
-        RunStatus::Failed(e) => Err(e),
     }
 }
 

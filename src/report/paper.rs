@@ -12,7 +12,7 @@ use std::sync::Arc;
 
 use crate::analysis::stability::stability_map;
 use crate::analysis::GridAxis;
-use crate::engine::{self, ControllerSource, Job, RunStatus};
+use crate::engine::{self, ControllerSource, Job};
 use crate::error::{Error, InputError};
 use crate::io::write_atomic;
 use crate::metrics::Metrics;
@@ -46,11 +46,8 @@ fn load(cfg: &PaperConfig, name: &str) -> Result<ScenarioSpec, Error> {
 /// Runs a scenario with its own controller through the engine.
 fn run_metrics(spec: &ScenarioSpec) -> Result<(Metrics, Trace), Error> {
     let job = Job::new(Arc::new(spec.clone()), ControllerSource::Scenario);
-    match engine::run_one(&job, &OPTS) {
-        RunStatus::Ok(f) => Ok((f.summary.metrics, f.output.trace)),
-        RunStatus::NotApplicable(na) => Err(na.to_input_error().into()),
-        RunStatus::Failed(e) => Err(e),
-    }
+    let f = engine::run_one(&job, &OPTS).into_result()?;
+    Ok((f.summary.metrics, f.output.trace))
 }
 
 /// What [`bisection`] finds: f(lo) and the final bracket (lo, hi).

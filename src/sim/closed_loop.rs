@@ -528,10 +528,15 @@ impl<S: PlantSolver> Stepper<S> {
         }
     }
 
+    /// Runs `f`; an error ends the run, with a last row at the state where it failed (so
+    /// that the trace shows what blew up).
     fn guard(&mut self, f: impl FnOnce(&mut Self) -> Result<(), SimError>) -> Result<(), SimError> {
         let r = f(self);
         if r.is_err() {
             self.failed = true;
+            if self.trace.t.last().is_none_or(|&t| t < self.solver.time()) {
+                self.record(true);
+            }
         }
         r
     }
