@@ -103,77 +103,47 @@ pub struct RunOutput {
 /// A boxed plant solver (the solver a scenario selects, chosen at run time).
 pub type AnySolver = Box<dyn PlantSolver + Send>;
 
-impl<S: PlantSolver + ?Sized> PlantSolver for Box<S> {
-    fn reset(&mut self, t0: f64, t_end: f64, y0: [f64; NY], input: HeldInput) -> Modes {
-        (**self).reset(t0, t_end, y0, input)
-    }
-    fn set_input(&mut self, input: HeldInput) -> bool {
-        (**self).set_input(input)
-    }
-    fn advance(&mut self, t_stop: f64) -> Result<Stop, SimError> {
-        (**self).advance(t_stop)
-    }
-    fn time(&self) -> f64 {
-        (**self).time()
-    }
-    fn state(&self) -> [f64; NY] {
-        (**self).state()
-    }
-    fn modes(&self) -> Modes {
-        (**self).modes()
-    }
-    fn stats(&self) -> SolverStats {
-        (**self).stats()
-    }
-    fn input(&self) -> HeldInput {
-        (**self).input()
-    }
-    fn surface_torque(&self) -> f64 {
-        (**self).surface_torque()
-    }
-    fn stored_energy(&self) -> f64 {
-        (**self).stored_energy()
-    }
-    fn string_node_speeds(&self) -> Option<&[f64]> {
-        (**self).string_node_speeds()
-    }
+/// A boxed or borrowed solver is a solver (the loop holds a `Box<dyn ..>` or lends one).
+macro_rules! forward_solver {
+    ($($ty:ty),*) => {$(
+        impl<S: PlantSolver + ?Sized> PlantSolver for $ty {
+            fn reset(&mut self, t0: f64, t_end: f64, y0: [f64; NY], input: HeldInput) -> Modes {
+                (**self).reset(t0, t_end, y0, input)
+            }
+            fn set_input(&mut self, input: HeldInput) -> bool {
+                (**self).set_input(input)
+            }
+            fn advance(&mut self, t_stop: f64) -> Result<Stop, SimError> {
+                (**self).advance(t_stop)
+            }
+            fn time(&self) -> f64 {
+                (**self).time()
+            }
+            fn state(&self) -> [f64; NY] {
+                (**self).state()
+            }
+            fn modes(&self) -> Modes {
+                (**self).modes()
+            }
+            fn stats(&self) -> SolverStats {
+                (**self).stats()
+            }
+            fn input(&self) -> HeldInput {
+                (**self).input()
+            }
+            fn surface_torque(&self) -> f64 {
+                (**self).surface_torque()
+            }
+            fn stored_energy(&self) -> f64 {
+                (**self).stored_energy()
+            }
+            fn string_node_speeds(&self) -> Option<&[f64]> {
+                (**self).string_node_speeds()
+            }
+        }
+    )*};
 }
-
-impl<S: PlantSolver + ?Sized> PlantSolver for &mut S {
-    fn reset(&mut self, t0: f64, t_end: f64, y0: [f64; NY], input: HeldInput) -> Modes {
-        (**self).reset(t0, t_end, y0, input)
-    }
-    fn set_input(&mut self, input: HeldInput) -> bool {
-        (**self).set_input(input)
-    }
-    fn advance(&mut self, t_stop: f64) -> Result<Stop, SimError> {
-        (**self).advance(t_stop)
-    }
-    fn time(&self) -> f64 {
-        (**self).time()
-    }
-    fn state(&self) -> [f64; NY] {
-        (**self).state()
-    }
-    fn modes(&self) -> Modes {
-        (**self).modes()
-    }
-    fn stats(&self) -> SolverStats {
-        (**self).stats()
-    }
-    fn input(&self) -> HeldInput {
-        (**self).input()
-    }
-    fn surface_torque(&self) -> f64 {
-        (**self).surface_torque()
-    }
-    fn stored_energy(&self) -> f64 {
-        (**self).stored_energy()
-    }
-    fn string_node_speeds(&self) -> Option<&[f64]> {
-        (**self).string_node_speeds()
-    }
-}
+forward_solver!(Box<S>, &mut S);
 
 /// The plant solver a setup selects, with the warnings it implies (a fixed step that
 /// cannot resolve the Karnopp band).
@@ -324,6 +294,8 @@ pub struct Stepper<S> {
     time_at_limit: f64,
     wob_time_at_limit: f64,
     started: Instant,
+    /// When the run reached its end or failed (the wall time stops there).
+    ended: Option<Instant>,
 }
 
 impl<S: PlantSolver> Stepper<S> {
@@ -365,6 +337,7 @@ impl<S: PlantSolver> Stepper<S> {
             time_at_limit: 0.0,
             wob_time_at_limit: 0.0,
             started,
+            ended: None,
             solver,
             setup,
         };
@@ -513,7 +486,7 @@ impl<S: PlantSolver> Stepper<S> {
                 wob_time_at_limit: self.wob_time_at_limit,
                 controller: cd.values,
             },
-            wall_seconds: self.started.elapsed().as_secs_f64(),
+            wall_seconds: (self.ended.unwrap_or_else(Instant::now) - self.started).as_secs_f64(),
             warnings: Vec::new(),
             trace,
         }
@@ -534,6 +507,7 @@ impl<S: PlantSolver> Stepper<S> {
         let r = f(self);
         if r.is_err() {
             self.failed = true;
+            self.ended = Some(Instant::now());
             if self.trace.t.last().is_none_or(|&t| t < self.solver.time()) {
                 self.record(true);
             }
@@ -576,6 +550,7 @@ impl<S: PlantSolver> Stepper<S> {
         if at_end && self.n > 0 && t_target <= (self.n - 1) as f64 * ts {
             self.k = k;
             self.done = true;
+            self.ended = Some(Instant::now());
             return Ok(());
         }
         // Intermediate stops up to t_target: schedule steps and delayed sensor captures.
@@ -621,6 +596,7 @@ impl<S: PlantSolver> Stepper<S> {
         if at_end {
             self.record(false);
             self.done = true;
+            self.ended = Some(Instant::now());
         }
         Ok(())
     }
