@@ -410,7 +410,7 @@ fn ranking_puts_tracking_before_ssi_and_energy() {
     assert!(l.contains("| -0.500 |"), "{l}");
     assert!(md.contains("| – | c0-close | failed: diverged |"));
     // The verdict map: one cell per pair, ranked first starred.
-    let grid = stickslip::report::markdown::verdict_map(&report);
+    let grid = stickslip::report::bench_plots::verdict_map(&report);
     let texts: Vec<&str> = grid.cells.iter().map(|c| c.text.as_str()).collect();
     assert_eq!(texts, ["failed", "0.010", "0.500", "★ 0.020", "n/a"]);
     let classes: Vec<Verdict> = grid.cells.iter().map(|c| Verdict::ALL[c.class]).collect();

@@ -1,5 +1,7 @@
 //! The benchmark: every scenario x every controller, run in parallel, reported as
-//! `benchmark.json`, `benchmark.csv`, `benchmark.md` and SVG plots.
+//! `benchmark.json`, `benchmark.csv`, `benchmark.md`, SVG plots and the string
+//! comparison. The data types and the run are [`super::matrix`] (re-exported here);
+//! this module writes the files.
 //!
 //! # Determinism
 //! Rows are collected in matrix order (scenarios sorted by file path, then
@@ -8,6 +10,8 @@
 //! Everything in the outputs is therefore identical across runs and `--jobs` counts
 //! except the timing fields (the timing columns of [`crate::engine::COLUMNS`] in JSON/CSV;
 //! the update-time columns and the wall-time lines of the Markdown, which says so).
+//! An existing `benchmark.{json,csv,md}` that differs from the new one only there is
+//! left as it is; the fresh times go to [`TIMING_NAME`] (see [`super::timing`]).
 //!
 //! # Row status
 //! - `ok`: the run finished; every metric is filled.
@@ -25,157 +29,17 @@
 //! println!("{} rows, written to {}", report.rows.len(), cfg.out.display());
 //! ```
 
-use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
-pub use super::markdown::{benchmark_md, rank_cmp, ranked, speeds_plot_name, write_plots, VERDICT_MAP_NAME};
-use super::{write_atomic, RunSummary};
-use crate::control::ControllerFactory;
-use crate::engine::columns::Layout;
-use crate::engine::{self, Cell, ControllerSource, EngineOptions, Job, Observer, RowView, RunStatus, Status};
-use crate::error::{Error, InputError};
-use crate::sim::{LoopOptions, Trace};
-use crate::spec::{load_controller, ScenarioSpec};
-
-/// Default scenario directory.
-pub const DEFAULT_SCENARIOS: &str = "scenarios";
-/// Default controller directory.
-pub const DEFAULT_CONTROLLERS: &str = "controllers";
-/// Default output directory.
-pub const DEFAULT_OUT: &str = "reports";
-/// Name of the baseline row of every scenario: the scenario's own `[controller]`
-/// (open loop at the set-point torque in the shipped scenarios). Listed first.
-pub const BASELINE: &str = "baseline";
-/// Points per plotted trace, at most (min/max decimation keeps the peaks).
-pub const PLOT_POINTS: usize = 3000;
-
-/// What to benchmark and where to write it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct BenchConfig {
-    /// Scenario files or directories (a directory stands for its `*.toml` files,
-    /// sorted). Empty: [`DEFAULT_SCENARIOS`].
-    pub scenarios: Vec<PathBuf>,
-    /// Controller files or directories. Empty: [`DEFAULT_CONTROLLERS`].
-    pub controllers: Vec<PathBuf>,
-    /// Output directory (created if missing).
-    pub out: PathBuf,
-    /// Worker threads; `None`: one per core.
-    pub jobs: Option<usize>,
-}
-
-impl Default for BenchConfig {
-    fn default() -> Self {
-        BenchConfig {
-            scenarios: vec![PathBuf::from(DEFAULT_SCENARIOS)],
-            controllers: vec![PathBuf::from(DEFAULT_CONTROLLERS)],
-            out: PathBuf::from(DEFAULT_OUT),
-            jobs: None,
-        }
-    }
-}
-
-/// Outcome of one scenario x controller pair: the summary of a finished run, or the reason.
-pub type Outcome = Status<Box<RunSummary>, String>;
-
-/// Decimated speed traces of one run, for plots.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct SpeedTrace {
-    /// Time, s.
-    pub t: Vec<f64>,
-    /// Bit speed, rad/s.
-    pub w_b: Vec<f64>,
-    /// Surface (rotary-table) speed, rad/s.
-    pub w_r: Vec<f64>,
-    /// The scenario's metrics window (t0, t1), s, shaded in the plots; `None`: unknown.
-    pub window: Option<(f64, f64)>,
-}
-
-/// One row of the benchmark.
-#[derive(Debug, Clone)]
-pub struct BenchRow {
-    /// Scenario name (its `name` key).
-    pub scenario: String,
-    /// Controller file stem.
-    pub controller: String,
-    /// What happened.
-    pub outcome: Outcome,
-    /// Decimated traces (ok rows only).
-    pub trace: Option<SpeedTrace>,
-}
-
-impl BenchRow {
-    /// The summary of an ok row.
-    pub fn summary(&self) -> Option<&RunSummary> {
-        self.outcome.summary()
-    }
-
-    /// True when the run finished and suppressed stick-slip.
-    pub fn suppressed(&self) -> bool {
-        self.summary().is_some_and(|s| s.metrics.suppressed)
-    }
-}
-
-/// The benchmark results, in matrix order.
-#[derive(Debug, Clone)]
-pub struct BenchReport {
-    /// Scenario names, in order.
-    pub scenarios: Vec<String>,
-    /// Controller stems, in order.
-    pub controllers: Vec<String>,
-    /// One row per scenario x controller, scenario-major.
-    pub rows: Vec<BenchRow>,
-    /// Wall time of the whole matrix (loading and writing excluded), s.
-    pub wall_seconds: f64,
-    /// Worker threads used.
-    pub jobs: usize,
-    /// Files written by [`bench()`] (empty from [`run_matrix`]).
-    pub files: Vec<PathBuf>,
-    /// The bit behind a matched top drive ([`crate::analysis::modes::matched_top`]: the
-    /// margin Z + c_b + f_b'(Ω)) of each string scenario with a speed reference, by scenario
-    /// name; shown in the string comparison.
-    pub matched_top: BTreeMap<String, crate::analysis::modes::MatchedTop>,
-}
-
-impl BenchReport {
-    /// The ok row with the largest simulation wall time: (scenario, controller, s).
-    pub fn slowest(&self) -> Option<(&str, &str, f64)> {
-        self.rows
-            .iter()
-            .filter_map(|r| r.summary().map(|s| (r.scenario.as_str(), r.controller.as_str(), s.wall_seconds)))
-            .max_by(|a, b| a.2.total_cmp(&b.2))
-    }
-}
-
-/// Expands files and directories into `*.toml` files. Directories contribute their
-/// `*.toml` files sorted by name; explicit files are kept in the order given.
-/// An empty `paths` means `default`. Missing paths and empty results are input errors.
-pub fn expand_paths(paths: &[PathBuf], default: &str, what: &str) -> Result<Vec<PathBuf>, Error> {
-    let defaults = [PathBuf::from(default)];
-    let paths = if paths.is_empty() { &defaults[..] } else { paths };
-    let mut out = Vec::new();
-    for p in paths {
-        let file = p.display().to_string();
-        if p.is_dir() {
-            let rd = std::fs::read_dir(p)
-                .map_err(|e| InputError::file(file.clone(), format!("cannot list {what} directory: {e}")))?;
-            let mut found: Vec<PathBuf> = rd
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|f| f.is_file() && f.extension().is_some_and(|x| x == "toml"))
-                .collect();
-            found.sort();
-            if found.is_empty() {
-                return Err(InputError::file(file, format!("no {what} files (*.toml) in this directory")).into());
-            }
-            out.extend(found);
-        } else if p.is_file() {
-            out.push(p.clone());
-        } else {
-            return Err(InputError::file(file, format!("no such {what} file or directory")).into());
-        }
-    }
-    Ok(out)
-}
+pub use super::bench_plots::{speeds_plot_name, write_plots, VERDICT_MAP_NAME};
+pub use super::markdown::benchmark_md;
+pub use super::matrix::*;
+pub use super::ranking::{rank_cmp, ranked};
+pub use super::timing::TIMING_NAME;
+use super::timing::{is_timing, write_unless_only_timing};
+use crate::engine::{self, Observer};
+use crate::error::Error;
+use crate::io::write_atomic;
 
 /// [`bench_observed`] without progress reports.
 pub fn bench(cfg: &BenchConfig) -> Result<BenchReport, Error> {
@@ -183,8 +47,7 @@ pub fn bench(cfg: &BenchConfig) -> Result<BenchReport, Error> {
 }
 
 /// Loads every scenario and controller, runs the matrix and writes all outputs to
-/// `cfg.out`: `benchmark.json`, `benchmark.csv`, `benchmark.md` and the plots in
-/// `plots/` (see [`write_outputs`]). Bad input files are [`Error::Input`]; a failed
+/// `cfg.out` (see [`write_outputs`]). Bad input files are [`Error::Input`]; a failed
 /// run is a `failed` row, not an error. Progress goes to `observer`.
 pub fn bench_observed(cfg: &BenchConfig, observer: &dyn Observer) -> Result<BenchReport, Error> {
     let inputs = load_inputs(cfg)?;
@@ -193,209 +56,43 @@ pub fn bench_observed(cfg: &BenchConfig, observer: &dyn Observer) -> Result<Benc
     Ok(report)
 }
 
-/// The scenarios and controllers of a benchmark (the columns of its matrix).
-#[derive(Debug, Clone)]
-pub struct BenchInputs {
-    /// Validated scenarios, in order.
-    pub scenarios: Vec<Arc<ScenarioSpec>>,
-    /// (reported name, controller), in order; the first is the [`BASELINE`].
-    pub controllers: Vec<(String, ControllerSource)>,
-}
-
-impl BenchInputs {
-    /// Adds a controller defined outside the crate, reported under its factory's name.
-    pub fn with_factory(mut self, f: Arc<dyn ControllerFactory>) -> Self {
-        self.controllers.push((f.name().to_string(), ControllerSource::Factory(f)));
-        self
-    }
-}
-
-/// Loads the scenario and controller files of `cfg` (directories expanded). Duplicate
-/// scenario names or controller stems are input errors (rows are keyed by them).
-pub fn load_inputs(cfg: &BenchConfig) -> Result<BenchInputs, Error> {
-    let sfiles = expand_paths(&cfg.scenarios, DEFAULT_SCENARIOS, "scenario")?;
-    let cfiles = expand_paths(&cfg.controllers, DEFAULT_CONTROLLERS, "controller")?;
-    let mut scenarios = Vec::with_capacity(sfiles.len());
-    let mut seen: HashMap<String, String> = HashMap::new();
-    for f in &sfiles {
-        let s = ScenarioSpec::load(f, &[])?;
-        if let Some(prev) = seen.insert(s.name.clone(), s.file.clone()) {
-            return Err(InputError::key(
-                s.file.clone(),
-                "name",
-                format!("scenario name `{}` is also used by {prev}: benchmark rows need distinct names", s.name),
-            )
-            .into());
-        }
-        scenarios.push(Arc::new(s));
-    }
-    let mut controllers = vec![(BASELINE.to_string(), ControllerSource::Scenario)];
-    let mut seen: HashMap<String, String> = HashMap::new();
-    seen.insert(BASELINE.to_string(), "the scenarios' own [controller]".to_string());
-    for f in &cfiles {
-        let (stem, spec) = load_controller(f)?;
-        let file = f.display().to_string();
-        if let Some(prev) = seen.insert(stem.clone(), file.clone()) {
-            return Err(InputError::file(
-                file,
-                format!("controller stem `{stem}` is also used by {prev}: benchmark rows need distinct file stems"),
-            )
-            .into());
-        }
-        controllers.push((stem, ControllerSource::Spec(Box::new(spec))));
-    }
-    Ok(BenchInputs { scenarios, controllers })
-}
-
-/// Runs every scenario x controller through the engine on `jobs` threads (`None`: one
-/// per core) and returns the rows in matrix order. Writes nothing.
-pub fn run_matrix(inputs: &BenchInputs, jobs: Option<usize>, observer: &dyn Observer) -> Result<BenchReport, Error> {
-    let list: Vec<Job> = inputs
-        .scenarios
-        .iter()
-        .flat_map(|s| inputs.controllers.iter().map(move |(name, c)| Job::new(s.clone(), c.clone()).labelled(name)))
-        .collect();
-    let opts = EngineOptions { threads: jobs, sim: LoopOptions { record_nodes: false, ..LoopOptions::default() } };
-    let threads = engine::pool(jobs)?.current_num_threads();
-    let (rows, wall_seconds) = engine::timed(|| {
-        engine::run_many(&list, &opts, observer, |i, status| {
-            let job = &list[i];
-            let (outcome, trace) = match status {
-                RunStatus::Ok(fin) => {
-                    let trace = SpeedTrace {
-                        window: Some(job.scenario.sim.window),
-                        ..decimate(&fin.output.trace, PLOT_POINTS)
-                    };
-                    (Outcome::Ok(Box::new(fin.summary)), Some(trace))
-                }
-                RunStatus::NotApplicable(na) => (Outcome::NotApplicable(na.reason), None),
-                RunStatus::Failed(e) => (Outcome::Failed(e.to_string()), None),
-            };
-            BenchRow { scenario: job.scenario.name.clone(), controller: job.label.clone(), outcome, trace }
-        })
-    });
-    Ok(BenchReport {
-        scenarios: inputs.scenarios.iter().map(|s| s.name.clone()).collect(),
-        controllers: inputs.controllers.iter().map(|(n, _)| n.clone()).collect(),
-        rows: rows?,
-        wall_seconds,
-        jobs: threads,
-        files: Vec::new(),
-        matched_top: inputs
-            .scenarios
-            .iter()
-            .filter_map(|s| crate::analysis::modes::matched_top(s).map(|m| (s.name.clone(), m)))
-            .collect(),
-    })
-}
-
-/// Min/max decimation of the speed columns to at most about `max_points` points:
-/// rows are split into buckets of consecutive rows and each bucket contributes its
-/// first row and the rows of its bit-speed extrema, in time order. Peaks and stuck
-/// intervals (w_b = 0) survive, which plain every-n-th decimation would lose.
-pub fn decimate(trace: &Trace, max_points: usize) -> SpeedTrace {
-    let n = trace.len();
-    let mut out = SpeedTrace::default();
-    let push = |out: &mut SpeedTrace, i: usize| {
-        out.t.push(trace.t[i]);
-        out.w_b.push(trace.w_b[i]);
-        out.w_r.push(trace.w_r[i]);
-    };
-    if n <= max_points.max(4) {
-        (0..n).for_each(|i| push(&mut out, i));
-        return out;
-    }
-    let buckets = (max_points / 3).max(1);
-    let size = n.div_ceil(buckets);
-    let mut start = 0;
-    while start < n {
-        let end = (start + size).min(n);
-        let (mut lo, mut hi) = (start, start);
-        for i in start..end {
-            if trace.w_b[i] < trace.w_b[lo] {
-                lo = i;
-            }
-            if trace.w_b[i] > trace.w_b[hi] {
-                hi = i;
-            }
-        }
-        let mut idx = [start, lo.min(hi), lo.max(hi)];
-        idx.sort_unstable();
-        let mut last = usize::MAX;
-        for i in idx {
-            if i != last {
-                push(&mut out, i);
-                last = i;
-            }
-        }
-        start = end;
-    }
-    if out.t.last() != trace.t.last() {
-        push(&mut out, n - 1);
-    }
-    out
-}
-
-// ---------------------------------------------------------------------------------
-// Rows as key/value lists (shared by JSON and CSV).
-
-impl BenchRow {
-    /// The row as the column model sees it.
-    pub fn view(&self) -> RowView<'_> {
-        RowView { scenario: &self.scenario, controller: &self.controller, status: self.outcome.view() }
-    }
-}
-
-/// The layout of the rows: every column of the model plus the controllers' diagnostics keys.
-pub fn layout(report: &BenchReport) -> Layout {
-    Layout::full(report.rows.iter().map(BenchRow::view))
-}
-
-/// `benchmark.json`: `{"rows": [...]}`, one object per scenario x controller, keys in
-/// [`layout`] order, non-finite numbers and missing values as `null`.
-pub fn to_json(report: &BenchReport) -> String {
+/// [`TIMING_NAME`]: `scenario,controller` and every timing column of the layout, one row per run.
+pub fn timing_csv(report: &BenchReport) -> Result<String, Error> {
     let lay = layout(report);
-    let mut s = String::from("{\n  \"rows\": [");
-    for (n, row) in report.rows.iter().enumerate() {
-        s.push_str(if n == 0 { "\n    " } else { ",\n    " });
-        s.push_str(&lay.json_object(&row.view(), 4));
-    }
-    s.push_str(if report.rows.is_empty() { "]\n}\n" } else { "\n  ]\n}\n" });
-    s
-}
-
-/// `benchmark.csv`: the rows and columns of [`to_json`]; missing -> empty field.
-pub fn to_csv(report: &BenchReport) -> Result<String, Error> {
-    let lay = layout(report);
+    let header = lay.header();
+    let keep: Vec<usize> = (0..header.len()).filter(|&i| i < 2 || is_timing(header[i])).collect();
     let err = |e: &dyn std::fmt::Display| Error::Io {
-        path: "benchmark.csv".into(),
+        path: TIMING_NAME.into(),
         source: std::io::Error::other(e.to_string()),
     };
     let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(lay.header()).map_err(|e| err(&e))?;
+    w.write_record(keep.iter().map(|&i| header[i])).map_err(|e| err(&e))?;
     for row in &report.rows {
-        w.write_record(lay.cells(&row.view()).iter().map(Cell::to_csv)).map_err(|e| err(&e))?;
+        let cells = lay.cells(&row.view());
+        w.write_record(keep.iter().map(|&i| cells[i].to_csv())).map_err(|e| err(&e))?;
     }
     Ok(String::from_utf8_lossy(&w.into_inner().map_err(|e| err(&e))?).into_owned())
 }
 
-// ---------------------------------------------------------------------------------
-// Files.
-
-/// Writes `benchmark.json`, `benchmark.csv`, `benchmark.md`, the verdict map and one
-/// speed figure per scenario ([`write_plots`]) into `out` (atomically, file by file). Returns the
-/// paths written.
+/// Writes into `out`: `benchmark.json`, `benchmark.csv`, `benchmark.md` (each only when
+/// missing or different outside the timing fields), [`TIMING_NAME`] (always), the
+/// verdict map and one speed figure per scenario ([`write_plots`]) and the string
+/// comparison; atomically, file by file. Returns the paths of the outputs (kept or
+/// written).
 pub fn write_outputs(report: &BenchReport, out: &Path) -> Result<Vec<PathBuf>, Error> {
     let mut files = Vec::new();
-    let mut put = |name: &str, text: String| -> Result<(), Error> {
+    for (name, text) in [
+        ("benchmark.json", to_json(report)),
+        ("benchmark.csv", to_csv(report)?),
+        ("benchmark.md", benchmark_md(report)),
+    ] {
         let p = out.join(name);
-        write_atomic(&p, text.as_bytes())?;
+        write_unless_only_timing(&p, &text)?;
         files.push(p);
-        Ok(())
-    };
-    put("benchmark.json", to_json(report))?;
-    put("benchmark.csv", to_csv(report)?)?;
-    put("benchmark.md", benchmark_md(report))?;
+    }
+    let p = out.join(TIMING_NAME);
+    write_atomic(&p, timing_csv(report)?.as_bytes())?;
+    files.push(p);
     files.extend(write_plots(report, out)?);
     files.push(super::string_compare::write_string_compare(report, out)?);
     Ok(files)

@@ -10,10 +10,20 @@ macro_rules! out {
     }};
 }
 
+// Imports inside report/ go one way (no circle): format, verdict, timing import no
+// sibling; matrix none; ranking -> matrix, verdict; bench_plots and markdown ->
+// matrix, ranking, format, verdict (markdown also -> bench_plots for file names);
+// string_compare -> matrix, ranking, format, verdict; bench -> all of these;
+// paper -> verdict.
 pub mod bench;
+pub mod bench_plots;
+pub mod format;
 pub mod markdown;
+pub mod matrix;
 pub mod paper;
+pub mod ranking;
 pub mod string_compare;
+pub mod timing;
 pub mod verdict;
 
 use crate::sim::Trace;

@@ -21,8 +21,9 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use super::bench::{BenchReport, BenchRow};
-use super::markdown::{md_cell, num, percent, row_verdict};
+use super::format::{md_cell, num, percent};
+use super::matrix::{BenchReport, BenchRow};
+use super::ranking::row_verdict;
 use super::verdict::Verdict;
 use crate::error::Error;
 use crate::io::write_atomic;
