@@ -11,9 +11,16 @@ the loop's own CPU-time median of one update (time_updates=True), and the cost o
 `StickSlipEnv.step` over a whole episode (when gymnasium is installed).
 """
 
+import os
+import sys
 import time
 
-import stickslip as ss
+# `python python/overhead.py` puts python/ first on sys.path, where the source folder
+# python/stickslip (without the compiled extension) would shadow the installed package.
+_here = os.path.dirname(os.path.abspath(__file__))
+sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _here]
+
+import stickslip as ss  # noqa: E402
 
 
 class Constant:
