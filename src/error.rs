@@ -110,6 +110,27 @@ pub enum SimError {
         /// State (phi_r, w_r, phi_b, w_b).
         state: [f64; 4],
     },
+    /// The plant is too stiff (or oscillates too fast) for the adaptive explicit
+    /// integrator to reach the end of the run: its step proposals stayed so small that the
+    /// rest of the run would need more than `budget` steps. `quantity` names the fastest
+    /// rate of the plant's linear part (the parameter to check).
+    #[error(
+        "stiff plant at t = {t:.4} s: the adaptive step stays at {h:.3e} s, {steps:.2e} more steps to the end \
+         (budget {budget:.0e}); fastest rate {quantity}; check these parameters (valid, but far outside \
+         drillstring scales)"
+    )]
+    Stiff {
+        /// Time, s.
+        t: f64,
+        /// The step size the integrator proposes, s.
+        h: f64,
+        /// Steps the rest of the run would need at that size.
+        steps: f64,
+        /// The budget they exceed.
+        budget: f64,
+        /// The fastest rate of the linear part and its parameters, e.g. `c_b/J_b = 1e12/0.0318 = 3.1e13 1/s`.
+        quantity: String,
+    },
     /// The controller could not be designed for the run's context.
     #[error(transparent)]
     Control(#[from] crate::control::ControlError),

@@ -175,8 +175,12 @@ pub struct SimSetup {
 impl Envelope {
     /// The envelope of a run, [`ENVELOPE_FACTOR`] times its physical scales:
     /// - speed scale: the largest of the schedule's largest speed reference, the
-    ///   initial speeds, and the viscous terminal speed T/(c_r + c_b) of the torque
-    ///   scale below (open-loop runs have no reference);
+    ///   initial speeds, the viscous terminal speed T/(c_r + c_b) of the torque
+    ///   scale T below (open-loop runs have no reference), and the speed amplitude of the
+    ///   twist oscillation that T excites, (T/k)·ω = T·sqrt((1/J_r + 1/J_b)/k), rad/s
+    ///   (twist T/k at the relative mode's ω = sqrt(k·(1/J_r + 1/J_b))). The last keeps the
+    ///   scale at the string's own when a huge damping makes T/(c_r + c_b) collapse
+    ///   (c_b = 1e12 gave 8e-12 rad/s and a "divergence" at 1.4 rad/s);
     /// - torque scale: the torque that holds the largest reference against friction
     ///   and damping, T_s,r + T_s,b(max WOB) + (c_r + c_b)·w_ref, or the largest finite
     ///   actuator bound where the scenario rates the actuator (then the actuator itself
@@ -189,7 +193,8 @@ impl Envelope {
         let hold = s.rotary.t_s + bit.t_s + damping * w_ref;
         let t_scale = hold.max(largest_command.unwrap_or(0.0).abs() * p.k_m);
         let w_init = s.initial[1].abs().max(s.initial[3].abs());
-        let w_scale = w_ref.max(w_init).max(t_scale / damping);
+        let twist = t_scale * ((1.0 / p.j_r + 1.0 / p.j_b) / p.k).sqrt();
+        let w_scale = w_ref.max(w_init).max(t_scale / damping).max(if twist.is_finite() { twist } else { 0.0 });
         let rated = s.torque.u_min.abs().max(s.torque.u_max.abs()) * p.k_m;
         let torque = if rated.is_finite() { rated * (1.0 + 1e-9) } else { ENVELOPE_FACTOR * t_scale };
         Envelope { speed: ENVELOPE_FACTOR * w_scale, torque }

@@ -143,6 +143,40 @@ pub struct EventSolver {
     land_on_stops: bool,
     /// Largest number of mode switches allowed between two reached stops.
     pub max_switches: usize,
+    /// Consecutive accepted steps whose proposal projects more than [`STEP_BUDGET`]
+    /// steps to the end of the run.
+    over_budget: usize,
+}
+
+/// Step budget of the event solver: a run whose step proposals, for
+/// [`OVER_BUDGET_STEPS`] accepted steps in a row, would need more than this many steps
+/// to reach its end fails as [`SimError::Stiff`] instead of running for hours. The
+/// shipped scenarios take 10^3-10^5 steps; 10^7 DOPRI5 steps of the 2-DOF model cost
+/// about 2 s.
+pub const STEP_BUDGET: f64 = 1e7;
+
+/// Accepted steps in a row over [`STEP_BUDGET`] before the run is declared stiff: a few
+/// small steps around an event or a breakaway are normal, a hundred in a row are not.
+pub const OVER_BUDGET_STEPS: usize = 100;
+
+/// The fastest rate of the linear part of model (4), 1/s, as text naming its
+/// parameters: the largest of c·(1/J_r + 1/J_b) (the coupling damper), c_r/J_r, c_b/J_b
+/// (the end dampers) and ω = sqrt(k·(1/J_r + 1/J_b)) (the spring's relative mode). An
+/// explicit method's step is bounded by its stability region (DOPRI5: h·λ <= 3.3 on the
+/// negative real axis), so the rate sets the smallest step a stiff run needs.
+pub fn fastest_rate(p: &PlantParams) -> (f64, String) {
+    let inv = 1.0 / p.j_r + 1.0 / p.j_b;
+    let rates = [
+        (p.c * inv, format!("c·(1/J_r + 1/J_b) with c = {:e}, J_r = {:e}, J_b = {:e}", p.c, p.j_r, p.j_b)),
+        (p.c_r / p.j_r, format!("c_r/J_r with c_r = {:e}, J_r = {:e}", p.c_r, p.j_r)),
+        (p.c_b / p.j_b, format!("c_b/J_b with c_b = {:e}, J_b = {:e}", p.c_b, p.j_b)),
+        (
+            (p.k * inv).sqrt(),
+            format!("sqrt(k·(1/J_r + 1/J_b)) with k = {:e}, J_r = {:e}, J_b = {:e}", p.k, p.j_r, p.j_b),
+        ),
+    ];
+    let (rate, what) = rates.into_iter().max_by(|a, b| a.0.total_cmp(&b.0)).expect("four rates");
+    (rate, format!("{what}: {rate:.3e} 1/s"))
 }
 
 impl EventSolver {
@@ -170,6 +204,7 @@ impl EventSolver {
             switches_since_reached: 0,
             land_on_stops: false,
             max_switches: 1000,
+            over_budget: 0,
         }
     }
 
@@ -306,6 +341,7 @@ impl PlantSolver for EventSolver {
         self.restarts = 0;
         self.switches_since_reached = 0;
         self.land_on_stops = false;
+        self.over_budget = 0;
         let modes = consistent_modes(&self.plant, &y0, None);
         self.set_modes(modes);
         modes
@@ -400,6 +436,19 @@ impl PlantSolver for EventSolver {
             let s = self.integ.step(&f, self.t, &self.y, &k1, limit).map_err(|e| self.failure(e))?;
             if !s.y1.iter().all(|v| v.is_finite()) {
                 return Err(SimError::NonFinite { t: s.t1(), state: state4(&s.y1) });
+            }
+            // The step budget: the controller's proposal (not a step cut to land on a
+            // stop) against the rest of the run.
+            let h = self.integ.h_next.unwrap_or(s.h).max(s.h);
+            let steps = (self.t_end - s.t1()) / h;
+            if steps > STEP_BUDGET {
+                self.over_budget += 1;
+                if self.over_budget >= OVER_BUDGET_STEPS {
+                    let quantity = fastest_rate(&self.params).1;
+                    return Err(SimError::Stiff { t: s.t1(), h, steps, budget: STEP_BUDGET, quantity });
+                }
+            } else {
+                self.over_budget = 0;
             }
             let ev = self.earliest_crossing(&s, 0.0);
             self.find_extrema(&s);
