@@ -9,7 +9,15 @@
 //! - [`small_multiples_svg`]: one panel per curve set, all on the same axes, with an
 //!   optional shaded x-interval per panel ([`SmallMultiples`]);
 //! - [`category_grid_svg`]: a table of coloured cells with text, rows x columns of
-//!   names, one colour per class ([`CategoryGrid`]).
+//!   names, one colour per class ([`CategoryGrid`]);
+//! - [`stacked_plot_svg`]: panels on top of each other sharing the x axis, each with its
+//!   own y axis ([`StackPanel`]), e.g. the speeds, torques and modes of one run.
+//!
+//! Dense curves: a series with more than [`ENVELOPE_DENSITY`] points per pixel column of
+//! its plot (a fast oscillation, which as a polyline renders as a solid band) is drawn as
+//! its envelope: per pixel column the min and max of its points (joined to the previous
+//! column's last point, so steep edges stay connected), filled translucent and outlined,
+//! so the reader sees the amplitude at every instant.
 //!
 //! Text: no font library is linked. plotters estimates label widths ("naive" layout)
 //! and the SVG carries `<text>` elements the viewer renders with its own sans-serif
@@ -32,8 +40,12 @@ use crate::error::{Error, InputError};
 pub type Rgb = (u8, u8, u8);
 /// Black.
 pub const BLACK_RGB: Rgb = (0, 0, 0);
-/// Grey of "no data" cells.
+/// Grey of "no data" cells (NaN values of a [`HeatGrid`]).
 pub const NO_DATA: Rgb = (215, 215, 215);
+/// Colour of +∞ cells of a continuous [`HeatGrid`] (a value that is undefined for a
+/// reason the caller states, e.g. a finished run whose metric is infinite): reddish
+/// purple of Okabe and Ito, outside viridis and distinct from [`NO_DATA`].
+pub const INFINITE: Rgb = (204, 121, 167);
 
 /// Opacity that marks a dashed line (rewritten into `stroke-dasharray`).
 const DASH_ALPHA: f64 = 0.998;
@@ -303,16 +315,77 @@ fn legend_entry(area: &Area<'_>, s: &Series, (x, y): (i32, i32)) -> Result<i32, 
     Ok(x + 32 + text_w(&s.label, 14) + 22)
 }
 
-/// Draws `series` clipped to the box `xr` x `yr`; labelled ones enter the chart's legend
-/// when `legend` is true.
+/// Points per pixel column above which a series is drawn as its min/max envelope.
+pub const ENVELOPE_DENSITY: usize = 3;
+
+/// Fill opacity of an envelope (not [`DASH_ALPHA`]).
+const ENVELOPE_ALPHA: f64 = 0.3;
+
+/// The min/max envelope of `points` over `columns` pixel columns of the box: (column
+/// centre x, min y, max y) for every column holding a point, each range extended to the
+/// previous column's last point; y clamped to the box. `None` when the series is not
+/// denser than [`ENVELOPE_DENSITY`] points per column.
+pub fn envelope(points: &[(f64, f64)], columns: usize, bx: (f64, f64), by: (f64, f64)) -> Option<Vec<(f64, f64, f64)>> {
+    let columns = columns.max(1);
+    let inside: Vec<(f64, f64)> =
+        points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite() && p.0 >= bx.0 && p.0 <= bx.1).collect();
+    if inside.len() <= ENVELOPE_DENSITY * columns || bx.1 <= bx.0 {
+        return None;
+    }
+    let dx = (bx.1 - bx.0) / columns as f64;
+    let mut out: Vec<(f64, f64, f64)> = Vec::new();
+    let (mut col, mut lo, mut hi) = (usize::MAX, 0.0f64, 0.0f64);
+    let mut prev_last: Option<f64> = None;
+    let mut last = 0.0;
+    let flush = |out: &mut Vec<(f64, f64, f64)>, col: usize, lo: f64, hi: f64| {
+        if col != usize::MAX {
+            out.push((bx.0 + (col as f64 + 0.5) * dx, lo.clamp(by.0, by.1), hi.clamp(by.0, by.1)));
+        }
+    };
+    for &(x, y) in &inside {
+        let c = (((x - bx.0) / dx) as usize).min(columns - 1);
+        if c != col {
+            flush(&mut out, col, lo, hi);
+            if col != usize::MAX {
+                prev_last = Some(last);
+            }
+            col = c;
+            lo = prev_last.map_or(y, |p| p.min(y));
+            hi = prev_last.map_or(y, |p| p.max(y));
+        }
+        lo = lo.min(y);
+        hi = hi.max(y);
+        last = y;
+    }
+    flush(&mut out, col, lo, hi);
+    Some(out)
+}
+
+/// Draws `series` clipped to the box `xr` x `yr` (dense ones as their [`envelope`]);
+/// labelled ones enter the chart's legend when `legend` is true.
 fn draw_series(
     chart: &mut Chart<'_, '_>,
     series: &[Series],
     (xr, yr): ((f64, f64), (f64, f64)),
     legend: bool,
 ) -> DrawResult {
+    let columns = chart.plotting_area().dim_in_pixel().0 as usize;
     for s in series {
         let style = s.style();
+        if let Some(env) = envelope(&s.points, columns, xr, yr) {
+            let (r, g, b) = s.color;
+            let upper: Vec<(f64, f64)> = env.iter().map(|e| (e.0, e.2)).collect();
+            let lower: Vec<(f64, f64)> = env.iter().map(|e| (e.0, e.1)).collect();
+            let mut ring = upper.clone();
+            ring.extend(lower.iter().rev());
+            let fill = RGBAColor(r, g, b, if s.dashed { ENVELOPE_ALPHA / 2.0 } else { ENVELOPE_ALPHA }).filled();
+            chart.draw_series(std::iter::once(Polygon::new(ring, fill)))?;
+            let anno = chart.draw_series([upper, lower].into_iter().map(|line| PathElement::new(line, style)))?;
+            if legend && !s.label.is_empty() {
+                anno.label(s.label.clone()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
+            }
+            continue;
+        }
         let segs = s.segments(xr, yr);
         let anno =
             chart.draw_series(segs.into_iter().filter(|s| s.len() > 1).map(|seg| PathElement::new(seg, style)))?;
@@ -377,7 +450,8 @@ pub struct HeatGrid {
     pub x: Vec<f64>,
     /// Cell centres along y (increasing), ny.
     pub y: Vec<f64>,
-    /// Values, row-major in y: `values[j * nx + i]` at `(x[i], y[j])`. NaN: no data (grey).
+    /// Values, row-major in y: `values[j * nx + i]` at `(x[i], y[j])`. NaN: no data
+    /// ([`NO_DATA`] grey); +∞ on a continuous scale: [`INFINITE`].
     pub values: Vec<f64>,
     /// Name of the value (colour-bar or legend title).
     pub value_label: String,
@@ -452,6 +526,9 @@ pub fn heat_map_svg(h: &HeatMap) -> Result<String, Error> {
     let (vlo, vhi) = grid.range.unwrap_or_else(|| span(grid.values.iter().copied(), 0.0));
     let vhi = if vhi > vlo { vhi } else { vlo + 1.0 };
     let color_of = |v: f64| -> Rgb {
+        if v == f64::INFINITY && grid.classes.is_empty() {
+            return INFINITE;
+        }
         if !v.is_finite() {
             return NO_DATA;
         }
@@ -535,7 +612,13 @@ pub fn heat_map_svg(h: &HeatMap) -> Result<String, Error> {
                 Rectangle::new([(0.0, a), (1.0, b)], RGBColor(r, g, bl).filled())
             }))?;
         } else {
-            for (k, (label, (r, g, b))) in grid.classes.iter().enumerate() {
+            // Only the classes that occur (no legend entry without a cell).
+            let used = grid
+                .classes
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| grid.values.iter().any(|v| v.is_finite() && v.round() == *k as f64));
+            for (k, (_, (label, (r, g, b)))) in used.enumerate() {
                 let y = top + 32 + 24 * k as i32;
                 side.draw(&Rectangle::new([(4, y - 8), (20, y + 8)], RGBColor(*r, *g, *b).filled()))?;
                 side.draw(&Rectangle::new([(4, y - 8), (20, y + 8)], BLACK.stroke_width(1)))?;
@@ -678,6 +761,63 @@ pub fn small_multiples_svg(sm: &SmallMultiples) -> Result<String, Error> {
 }
 
 // ---------------------------------------------------------------------------------
+// Stacked panels with a shared x axis.
+
+/// One panel of [`stacked_plot_svg`]: its own y axis and curves.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StackPanel {
+    /// y axis name.
+    pub y_label: String,
+    /// Curves; labelled ones are listed in the panel's legend.
+    pub series: Vec<Series>,
+}
+
+/// Panels stacked vertically, sharing the x range of all their finite points (each y
+/// range its own, padded by 5%), the x label under the bottom panel; `size` is the
+/// whole figure.
+pub fn stacked_plot_svg(title: &str, x_label: &str, panels: &[StackPanel], size: (u32, u32)) -> Result<String, Error> {
+    let pts = || panels.iter().flat_map(|p| p.series.iter().flat_map(|s| s.points.iter()));
+    let xr = span(pts().filter(|p| p.1.is_finite()).map(|p| p.0), 0.0);
+    render(size, title, |root| {
+        let (head, body) = root.split_vertically(34);
+        draw_header(&head, title, "")?;
+        let areas = body.split_evenly((panels.len().max(1), 1));
+        for (k, (p, area)) in panels.iter().zip(areas.iter()).enumerate() {
+            let yr = span(p.series.iter().flat_map(|s| s.points.iter()).filter(|q| q.0.is_finite()).map(|q| q.1), 0.05);
+            let bottom = k + 1 == panels.len();
+            let mut chart = ChartBuilder::on(area)
+                .margin(8)
+                .margin_right(18)
+                .x_label_area_size(if bottom { 44 } else { 22 })
+                .y_label_area_size(74)
+                .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)?;
+            let mut mesh = chart.configure_mesh();
+            mesh.y_desc(p.y_label.as_str())
+                .x_label_formatter(&|v| fmt_tick(*v))
+                .y_label_formatter(&|v| fmt_tick(*v))
+                .light_line_style(RGBColor(238, 238, 238))
+                .label_style((FONT, 13))
+                .axis_desc_style((FONT, 14));
+            if bottom {
+                mesh.x_desc(x_label);
+            }
+            mesh.draw()?;
+            draw_series(&mut chart, &p.series, (xr, yr), true)?;
+            if p.series.iter().any(|s| !s.label.is_empty()) {
+                chart
+                    .configure_series_labels()
+                    .position(SeriesLabelPosition::UpperRight)
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(BLACK)
+                    .label_font((FONT, 13))
+                    .draw()?;
+            }
+        }
+        Ok(())
+    })
+}
+
+// ---------------------------------------------------------------------------------
 // Category grid (a coloured table).
 
 /// One cell of a [`CategoryGrid`].
@@ -801,6 +941,30 @@ pub fn category_grid_svg(g: &CategoryGrid) -> Result<String, Error> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_dense_oscillation_becomes_its_envelope() {
+        // sin(2π·50 t) over 1 s at 10^4 points on 100 columns: every column spans the
+        // whole amplitude [-1, 1] (two periods per column).
+        let pts: Vec<(f64, f64)> = (0..10_000)
+            .map(|i| {
+                let t = i as f64 / 9_999.0;
+                (t, (2.0 * std::f64::consts::PI * 50.0 * t).sin())
+            })
+            .collect();
+        let env = envelope(&pts, 100, (0.0, 1.0), (-2.0, 2.0)).expect("dense");
+        assert_eq!(env.len(), 100);
+        for (x, lo, hi) in &env {
+            assert!(*lo < -0.99 && *hi > 0.99, "column at {x}: [{lo}, {hi}]");
+        }
+        // A slow sine at the same density: each column is a short piece of the curve.
+        let slow: Vec<(f64, f64)> = pts.iter().map(|&(t, _)| (t, (2.0 * std::f64::consts::PI * t).sin())).collect();
+        let env = envelope(&slow, 100, (0.0, 1.0), (-2.0, 2.0)).unwrap();
+        let widest = env.iter().map(|e| e.2 - e.1).fold(0.0, f64::max);
+        assert!(widest <= 2.0 * std::f64::consts::PI / 100.0 + 1e-9, "{widest}");
+        // Sparse: drawn as a line.
+        assert!(envelope(&pts[..250], 100, (0.0, 1.0), (-2.0, 2.0)).is_none());
+    }
 
     #[test]
     fn clipping_ends_on_the_edge() {

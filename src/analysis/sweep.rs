@@ -451,6 +451,10 @@ pub fn heat_map_from_csv(
     let ys = if keys.len() >= 2 { distinct(2) } else { vec![0.0] };
     let fixed: Vec<(usize, f64)> = (3..status).map(|c| (c, distinct(c).first().copied().unwrap_or(f64::NAN))).collect();
     let mut z = vec![f64::NAN; xs.len() * ys.len()];
+    // A finished run whose metric is not finite (ssi of a bit stuck for the whole
+    // window, speed_ratio of a bit that sticks) is +∞ (its own colour), not "failed".
+    let stuck_col = header.iter().position(|c| c == "stick_fraction");
+    let (mut failed, mut undefined, mut stuck) = (0usize, 0usize, 0usize);
     for r in &recs {
         if fixed.iter().any(|&(c, v)| num(&r[c]) != v) {
             continue;
@@ -458,7 +462,17 @@ pub fn heat_map_from_csv(
         let xi = xs.binary_search_by(|a| a.total_cmp(&num(&r[1])));
         let yi = if keys.len() >= 2 { ys.binary_search_by(|a| a.total_cmp(&num(&r[2]))) } else { Ok(0) };
         if let (Ok(xi), Ok(yi)) = (xi, yi) {
-            z[yi * xs.len() + xi] = num(&r[mcol]);
+            let v = num(&r[mcol]);
+            z[yi * xs.len() + xi] = if r[status] != "ok" {
+                failed += 1;
+                f64::NAN
+            } else if v.is_finite() {
+                v
+            } else {
+                undefined += 1;
+                stuck += usize::from(stuck_col.is_some_and(|c| num(&r[c]) >= 1.0 - 1e-9));
+                f64::INFINITY
+            };
         }
     }
     if xs.is_empty() || ys.is_empty() {
@@ -496,7 +510,21 @@ pub fn heat_map_from_csv(
         y_label: if keys.len() >= 2 { keys[1].clone() } else { String::new() },
         grid: HeatGrid { x: xs, y: ys, values: z, value_label: metric.to_string(), range: None, classes: vec![] },
         overlay,
-        notes: vec!["grey: failed run or non-finite value".into()],
+        notes: {
+            let mut notes = Vec::new();
+            if undefined > 0 {
+                let why = if stuck > 0 {
+                    format!(", {stuck} of them with the bit stuck for the whole window (a verdict, not a failure)")
+                } else {
+                    String::new()
+                };
+                notes.push(format!("pink: {metric} undefined on a finished run ({undefined} points{why})"));
+            }
+            if failed > 0 {
+                notes.push(format!("grey: failed or not applicable run ({failed} points)"));
+            }
+            notes
+        },
         size: (900, 640),
     };
     heat_map_svg(&map).map_err(|e| InputError::file("sweep CSV", format!("heat map of `{metric}`: {e}")))

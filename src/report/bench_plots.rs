@@ -24,11 +24,8 @@ pub fn speeds_plot_name(scenario: &str) -> String {
 /// `n/a` / `failed`.
 fn cell_text(r: &BenchRow, is_first: bool) -> String {
     let Some(x) = r.summary() else { return row_verdict(r).label().to_string() };
-    let v = match x.metrics.ssi {
-        ssi if !ssi.is_finite() => "∞".to_string(),
-        ssi if ssi < 10.0 => format!("{ssi:.3}"),
-        ssi => format!("{ssi:.0}"),
-    };
+    // Three decimals at any size, as in the speed panels' titles.
+    let v = num(x.metrics.ssi, 3);
     if is_first {
         format!("★ {v}")
     } else {

@@ -9,9 +9,21 @@ use super::verdict::Verdict;
 use crate::engine::Status;
 use crate::metrics::SUPPRESSION_SSI;
 
+/// Scenarios where at least two runs finished: only there does "ranked first" compare
+/// controllers (where one controller alone runs, e.g. the open-loop baseline of the
+/// paper scenarios, it is first by default).
+fn contested(report: &BenchReport) -> Vec<&String> {
+    report
+        .scenarios
+        .iter()
+        .filter(|n| report.rows.iter().filter(|r| &r.scenario == *n && r.summary().is_some()).count() >= 2)
+        .collect()
+}
+
 /// Wins per controller, sorted by scenarios suppressed, then ranked first, then name.
+/// "ranked first" counts only [`contested`] scenarios.
 fn wins_table(report: &BenchReport, s: &mut String) {
-    let firsts: Vec<String> = report.scenarios.iter().filter_map(|n| first(report, n)).collect();
+    let firsts: Vec<String> = contested(report).into_iter().filter_map(|n| first(report, n)).collect();
     let mut lines: Vec<(usize, usize, &String, String)> = report
         .controllers
         .iter()
@@ -36,6 +48,13 @@ fn wins_table(report: &BenchReport, s: &mut String) {
         })
         .collect();
     lines.sort_by(|a, b| b.0.cmp(&a.0).then(b.1.cmp(&a.1)).then(a.2.cmp(b.2)));
+    let n = contested(report).len();
+    out!(
+        s,
+        "\"ranked first\" counts the {n} of {} scenarios where at least two controllers finished a run \
+         (where one runs alone it is first by default).\n",
+        report.scenarios.len()
+    );
     out!(
         s,
         "| controller | suppressed | ranked first | oscillation | backspin | stick-slip | stuck | suppressed off set-point | runs ok | n/a | failed |\n\
@@ -108,6 +127,26 @@ pub fn benchmark_md(report: &BenchReport) -> String {
     s
 }
 
+/// The n/a rows of a scenario as one list, grouped by reason: "Not run here (n/a):
+/// d-oskil, mpc-downhole (no downhole bit-speed sensor); ...".
+fn na_list(rows: &[&BenchRow], s: &mut String) {
+    let mut groups: Vec<(&str, Vec<&str>)> = Vec::new();
+    for r in rows {
+        if let Status::NotApplicable(why) = &r.outcome {
+            match groups.iter_mut().find(|g| g.0 == why.as_str()) {
+                Some(g) => g.1.push(r.controller.as_str()),
+                None => groups.push((why.as_str(), vec![r.controller.as_str()])),
+            }
+        }
+    }
+    if groups.is_empty() {
+        return;
+    }
+    let parts: Vec<String> =
+        groups.iter().map(|(why, cs)| format!("{} ({})", md_cell(&cs.join(", ")), md_cell(why))).collect();
+    out!(s, "\nNot run here (n/a): {}.", parts.join("; "));
+}
+
 fn scenario_section(report: &BenchReport, name: &str, s: &mut String) {
     out!(
         s,
@@ -139,11 +178,13 @@ fn scenario_section(report: &BenchReport, name: &str, s: &mut String) {
                     x.fallbacks
                 );
             }
-            Status::NotApplicable(why) | Status::Failed(why) => {
+            Status::Failed(why) => {
                 out!(s, "| – | {c} | {}: {} | | | | | | | | | | | |", row_verdict(r).label(), md_cell(why));
             }
+            Status::NotApplicable(_) => {}
         }
     }
+    na_list(&rows, s);
     let winners: Vec<&str> = rows.iter().filter(|r| r.suppressed()).map(|r| r.controller.as_str()).collect();
     if winners.is_empty() {
         out!(s, "\nNo controller suppresses stick-slip here.\n");

@@ -14,7 +14,7 @@ macro_rules! out {
 // sibling; matrix none; ranking -> matrix, verdict; bench_plots and markdown ->
 // matrix, ranking, format, verdict (markdown also -> bench_plots for file names);
 // string_compare -> matrix, ranking, format, verdict; bench -> all of these;
-// paper -> verdict.
+// paper -> verdict; run_plot -> none.
 pub mod bench;
 pub mod bench_plots;
 pub mod format;
@@ -22,6 +22,7 @@ pub mod markdown;
 pub mod matrix;
 pub mod paper;
 pub mod ranking;
+pub mod run_plot;
 pub mod string_compare;
 pub mod timing;
 pub mod verdict;
@@ -29,14 +30,15 @@ pub mod verdict;
 use crate::sim::Trace;
 
 pub use crate::engine::RunSummary;
+
 pub use crate::io::write_atomic;
 
 impl RunSummary {
     /// A readable summary table.
     pub fn to_text(&self) -> String {
         let m = &self.metrics;
-        let opt =
-            |v: Option<f64>| v.map(|x| format!("{x:.4}")).unwrap_or_else(|| "inf (bit sticks or reverses)".into());
+        let f = format::fixed;
+        let opt = |v: Option<f64>| v.map(|x| f(x, 4)).unwrap_or_else(|| "inf (bit sticks or reverses)".into());
         let v = verdict::Verdict::of(m);
         let verdict = format!("{} ({})", v.label(), v.meaning());
         let mut s = String::new();
@@ -45,17 +47,17 @@ impl RunSummary {
         line("controller", self.controller.clone());
         line("verdict", verdict.to_string());
         line("speed_ratio (max/min)", opt(m.speed_ratio));
-        line("ssi", format!("{:.4}", m.ssi));
-        line("stick_fraction", format!("{:.4}", m.stick_fraction));
-        line("stick_slip_period", m.stick_slip_period.map(|p| format!("{p:.4} s")).unwrap_or_else(|| "-".into()));
+        line("ssi", f(m.ssi, 4));
+        line("stick_fraction", f(m.stick_fraction, 4));
+        line("stick_slip_period", m.stick_slip_period.map(|p| format!("{} s", f(p, 4))).unwrap_or_else(|| "-".into()));
         line(
             "bit speed min/mean/max",
-            format!("{:.4} / {:.4} / {:.4} rad/s", m.bit_speed_min, m.bit_speed_mean, m.bit_speed_max),
+            format!("{} / {} / {} rad/s", f(m.bit_speed_min, 4), f(m.bit_speed_mean, 4), f(m.bit_speed_max, 4)),
         );
-        line("surface_speed_mean", format!("{:.4} rad/s", m.surface_speed_mean));
-        line("torque peak / rms", format!("{:.4} / {:.4} N·m", m.torque_peak, m.torque_rms));
+        line("surface_speed_mean", format!("{} rad/s", f(m.surface_speed_mean, 4)));
+        line("torque peak / rms", format!("{} / {} N·m", f(m.torque_peak, 4), f(m.torque_rms, 4)));
         line("energy", format!("{:.6e} J", m.energy));
-        line("energy_per_rad", m.energy_per_rad.map(|e| format!("{e:.6} J/rad")).unwrap_or_else(|| "-".into()));
+        line("energy_per_rad", m.energy_per_rad.map(|e| format!("{} J/rad", f(e, 6))).unwrap_or_else(|| "-".into()));
         line("mode_switches", m.mode_switches.to_string());
         line("steps / events / rhs", format!("{} / {} / {}", self.steps, self.events, self.rhs_evaluations));
         line("energy balance (rel.)", format!("{:.2e}", self.energy_balance_relative));

@@ -112,14 +112,18 @@ impl Verdict {
         }
     }
 
-    /// Colour of the verdict in plots (RGB).
+    /// Colour of the verdict in plots (RGB): the colour-blind-safe palette of Okabe and
+    /// Ito ("Color Universal Design", 2008) for the five run verdicts, greys for n/a and
+    /// failed. Backspin (reddish purple) and stick-slip (vermillion) were two close reds;
+    /// tests/report_reading.rs checks every pair apart under simulated protanopia,
+    /// deuteranopia and tritanopia.
     pub fn color(self) -> (u8, u8, u8) {
         match self {
-            Verdict::Suppressed => (102, 189, 99),
-            Verdict::Oscillation => (254, 224, 139),
-            Verdict::Backspin => (244, 109, 67),
-            Verdict::StickSlip => (215, 48, 39),
-            Verdict::Stuck => (84, 39, 136),
+            Verdict::Suppressed => (0, 158, 115),
+            Verdict::Oscillation => (240, 228, 66),
+            Verdict::Backspin => (204, 121, 167),
+            Verdict::StickSlip => (213, 94, 0),
+            Verdict::Stuck => (0, 114, 178),
             Verdict::NotApplicable => (236, 236, 236),
             Verdict::Failed => (40, 40, 40),
         }
