@@ -217,6 +217,8 @@ fn cmd_run(
         let stem = format!("{}__{}", spec.name, fin.summary.controller);
         write_atomic(&dir.join(format!("{stem}.csv")), report::trace_csv(&fin.output.trace).as_bytes())?;
         write_atomic(&dir.join(format!("{stem}.json")), summary_json.as_bytes())?;
+        let title = format!("{} x {}: speeds, torques and modes", spec.name, fin.summary.controller);
+        report::run_plot::write_run_plot(&dir.join(format!("{stem}.svg")), &fin.output.trace, &title)?;
     }
     if json {
         print!("{summary_json}");
@@ -378,36 +380,100 @@ fn cmd_report(out: &Path, paper_only: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// A progress bar on stderr (only when stderr is a terminal): the engine's observer.
+/// Progress of a batch on stderr, the engine's observer: a bar with ETA when stderr is
+/// a terminal; otherwise (a pipe, a CI log) plain lines, one every [`PLAIN_EVERY`] or
+/// every 10% of the jobs, whichever comes first, and one at the end.
 struct Progress {
-    bar: ProgressBar,
+    what: String,
+    bar: Option<ProgressBar>,
+    plain: std::sync::Mutex<Plain>,
+}
+
+/// Plain progress lines: at most one per this interval (and one per 10% of the jobs).
+const PLAIN_EVERY: std::time::Duration = std::time::Duration::from_secs(5);
+
+struct Plain {
+    start: std::time::Instant,
+    last: std::time::Instant,
+    total: usize,
+    done: usize,
+    /// Last tenth (0..=10) printed.
+    tenth: usize,
 }
 
 impl Progress {
     fn new(what: &str) -> Self {
-        let bar = if std::io::stderr().is_terminal() {
-            ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr())
-        } else {
-            ProgressBar::hidden()
-        };
-        if let Ok(style) =
-            ProgressStyle::with_template(&format!("{what} [{{bar:30}}] {{pos}}/{{len}} {{elapsed}} {{wide_msg}}"))
-        {
-            bar.set_style(style.progress_chars("=> "));
-        }
-        Progress { bar }
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let bar = ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr());
+            if let Ok(style) = ProgressStyle::with_template(&format!(
+                "{what} [{{bar:30}}] {{pos}}/{{len}} {{elapsed}} elapsed, ETA {{eta}} {{wide_msg}}"
+            )) {
+                bar.set_style(style.progress_chars("=> "));
+            }
+            bar
+        });
+        let now = std::time::Instant::now();
+        let plain = Plain { start: now, last: now, total: 0, done: 0, tenth: 0 };
+        Progress { what: what.to_string(), bar, plain: std::sync::Mutex::new(plain) }
+    }
+}
+
+/// "12.3 s" / "4 min 05 s" / "1 h 02 min".
+fn human_secs(s: f64) -> String {
+    let s = s.max(0.0);
+    if s < 60.0 {
+        format!("{s:.1} s")
+    } else if s < 3600.0 {
+        format!("{} min {:02} s", (s / 60.0) as u64, (s % 60.0) as u64)
+    } else {
+        format!("{} h {:02} min", (s / 3600.0) as u64, ((s % 3600.0) / 60.0) as u64)
     }
 }
 
 impl Observer for Progress {
     fn started(&self, jobs: usize) {
-        self.bar.set_length(jobs as u64);
+        if let Some(bar) = &self.bar {
+            bar.set_length(jobs as u64);
+        } else if let Ok(mut p) = self.plain.lock() {
+            p.total = jobs;
+            eprintln!("{}: {jobs} runs", self.what);
+        }
     }
     fn job_done(&self, job: &Job, _status: &RunStatus) {
-        self.bar.set_message(format!("{} x {}", job.scenario.name, job.label));
-        self.bar.inc(1);
+        if let Some(bar) = &self.bar {
+            bar.set_message(format!("{} x {}", job.scenario.name, job.label));
+            bar.inc(1);
+            return;
+        }
+        let Ok(mut p) = self.plain.lock() else { return };
+        p.done += 1;
+        let now = std::time::Instant::now();
+        let tenth = if p.total > 0 { 10 * p.done / p.total } else { 0 };
+        if p.done < p.total && tenth <= p.tenth && now.duration_since(p.last) < PLAIN_EVERY {
+            return;
+        }
+        p.last = now;
+        p.tenth = tenth;
+        let elapsed = now.duration_since(p.start).as_secs_f64();
+        let eta = if p.done > 0 && p.done < p.total {
+            format!(", ETA {}", human_secs(elapsed * (p.total - p.done) as f64 / p.done as f64))
+        } else {
+            String::new()
+        };
+        let pct = if p.total > 0 { 100 * p.done / p.total } else { 100 };
+        eprintln!(
+            "{}: {}/{} ({pct}%) {} elapsed{eta}; last {} x {}",
+            self.what,
+            p.done,
+            p.total,
+            human_secs(elapsed),
+            job.scenario.name,
+            job.label
+        );
     }
     fn finished(&self) {
-        self.bar.finish_and_clear();
+        if let Some(bar) = &self.bar {
+            bar.finish_and_clear();
+        }
     }
 }
