@@ -944,12 +944,12 @@ mod tests {
 
     #[test]
     fn a_dense_oscillation_becomes_its_envelope() {
-        // sin(2π·50 t) over 1 s at 10^4 points on 100 columns: every column spans the
+        // sin(2π·200 t) over 1 s at 10^4 points on 100 columns: every column spans the
         // whole amplitude [-1, 1] (two periods per column).
         let pts: Vec<(f64, f64)> = (0..10_000)
             .map(|i| {
                 let t = i as f64 / 9_999.0;
-                (t, (2.0 * std::f64::consts::PI * 50.0 * t).sin())
+                (t, (2.0 * std::f64::consts::PI * 200.0 * t).sin())
             })
             .collect();
         let env = envelope(&pts, 100, (0.0, 1.0), (-2.0, 2.0)).expect("dense");

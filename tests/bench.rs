@@ -263,7 +263,9 @@ fn unmet_requirements_give_na_rows_not_errors() {
     assert!(r["ssi"].is_null());
     assert_eq!(r["suppressed"], false);
     let md = std::fs::read_to_string(out.join("benchmark.md")).unwrap();
-    assert!(md.contains("| needs | n/a: "), "{md}");
+    // n/a rows are one list per scenario (issue 21, item 7), not table rows.
+    assert!(md.contains("Not run here (n/a): needs ("), "{md}");
+    assert!(!md.contains("| needs | n/a"), "{md}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
