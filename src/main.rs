@@ -448,7 +448,7 @@ impl Observer for Progress {
         let Ok(mut p) = self.plain.lock() else { return };
         p.done += 1;
         let now = std::time::Instant::now();
-        let tenth = if p.total > 0 { 10 * p.done / p.total } else { 0 };
+        let tenth = (10 * p.done).checked_div(p.total).unwrap_or(0);
         if p.done < p.total && tenth <= p.tenth && now.duration_since(p.last) < PLAIN_EVERY {
             return;
         }
@@ -460,7 +460,7 @@ impl Observer for Progress {
         } else {
             String::new()
         };
-        let pct = if p.total > 0 { 100 * p.done / p.total } else { 100 };
+        let pct = (100 * p.done).checked_div(p.total).unwrap_or(100);
         eprintln!(
             "{}: {}/{} ({pct}%) {} elapsed{eta}; last {} x {}",
             self.what,
