@@ -10,7 +10,8 @@ What it does, from the repository root:
 2. Makes a fresh-clone layout: `git worktree add --detach` of HEAD (plus uncommitted
    changes of tracked files, through `git stash create`) in a temporary directory. Its
    `target/` is a symbolic link to this checkout's `target/`, so the dependencies are not
-   rebuilt (the workspace crates are: cargo sees the new files).
+   rebuilt (the workspace crates are: cargo sees the new files; an untracked source file
+   of this checkout is not in the copy, so commit or `git add` new files first).
 3. Runs every line of every ```sh block from the checkout's root with `bash -c`, in
    order, each with a time limit (default 600 s, `--timeout` or README_TEST_TIMEOUT),
    `target/py-venv/bin` first on PATH (the environment `python/run-tests.sh` creates, where
