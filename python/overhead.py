@@ -4,7 +4,7 @@
 
 Runs scenarios/lab-exp-speed12.toml (200 s at Ts = 10 ms: 20 000 samples) open loop at
 u = 9.5201 N·m, once with the built-in `open-loop` and once with a trivial Python
-controller returning the same constant, `time_updates=False`, best of 7 wall times; the
+controller returning the same constant, `time_updates=False`, best of 7 times; the
 difference divided by the number of samples is the cost of one Python call (GIL
 re-entry, Tick and Measurement objects, the call, reading the float back). Also prints
 the loop's own median of one update (time_updates=True), the cost of one
@@ -20,10 +20,10 @@ import os
 import sys
 import time
 
-# Run as `python python/overhead.py`, the script's folder (holding the package's
-# uncompiled sources) would shadow the installed package.
+# `python python/overhead.py` puts python/ first on sys.path, where the source folder
+# python/stickslip (without the compiled extension) would shadow the installed package.
 _here = os.path.dirname(os.path.abspath(__file__))
-sys.path[:] = [p for p in sys.path if os.path.abspath(p or os.curdir) != _here]
+sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _here]
 
 import stickslip as ss  # noqa: E402
 
