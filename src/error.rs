@@ -1,4 +1,9 @@
-//! Error types of the library. `anyhow` is used only in `main.rs`.
+//! The leaf error types of the library: a bad parameter ([`ParamError`]), bad input
+//! ([`InputError`], with the rule helpers every `validate()` uses), a controller that
+//! cannot be designed ([`ControlError`]) and a failed run ([`SimError`]). This module
+//! imports nothing of the crate, so every layer can use it; the crate-wide
+//! [`Error`](crate::Error) that wraps them is defined at the top, in `lib.rs`.
+//! `anyhow` is used only in `main.rs`.
 
 use thiserror::Error;
 
@@ -77,6 +82,67 @@ impl InputError {
         self.kind = kind;
         self
     }
+
+    /// An error on `key` (relative to the table being validated; no file yet) of `kind`.
+    pub fn rule(key: impl Into<String>, kind: InputErrorKind, message: impl Into<String>) -> Self {
+        Self::key("", key, message).with_kind(kind)
+    }
+
+    /// The same error with its key prefixed by `table` (`table.key`; see [`join_key`]).
+    pub fn within(self, table: &str) -> Self {
+        InputError { key: self.key.map(|k| join_key(table, &k)), ..self }
+    }
+}
+
+/// `table.key` (`key` alone when `table` is empty).
+pub fn join_key(table: &str, key: &str) -> String {
+    if table.is_empty() {
+        key.to_string()
+    } else {
+        format!("{table}.{key}")
+    }
+}
+
+/// The rules the `validate()` of the input types check; errors carry the key relative to
+/// the table being validated (the caller prefixes the table with [`InputError::within`]).
+pub mod rules {
+    use super::{InputError, InputErrorKind};
+
+    /// `Ok` when `v` is finite and `ok` holds, else an out-of-range error "`rule` (got v)".
+    pub fn check(key: &str, v: f64, ok: bool, rule: &str) -> Result<(), InputError> {
+        if v.is_finite() && ok {
+            Ok(())
+        } else {
+            Err(InputError::rule(key, InputErrorKind::OutOfRange, format!("{rule} (got {v})")))
+        }
+    }
+
+    /// [`check`] of `v > 0` ("must be finite and > 0 (unit)").
+    pub fn positive(key: &str, v: f64, unit: &str) -> Result<(), InputError> {
+        check(key, v, v > 0.0, &format!("must be finite and > 0 ({unit})"))
+    }
+
+    /// [`check`] of `v >= 0` ("must be finite and >= 0 (unit)").
+    pub fn nonneg(key: &str, v: f64, unit: &str) -> Result<(), InputError> {
+        check(key, v, v >= 0.0, &format!("must be finite and >= 0 ({unit})"))
+    }
+}
+
+/// A controller design that could not be built for the context it was given.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("controller `{controller}`: {message}")]
+pub struct ControlError {
+    /// Controller name.
+    pub controller: String,
+    /// What went wrong, with the numbers.
+    pub message: String,
+}
+
+impl ControlError {
+    /// An error of controller `name`.
+    pub fn new(controller: impl Into<String>, message: impl Into<String>) -> Self {
+        Self { controller: controller.into(), message: message.into() }
+    }
 }
 
 /// A simulation that could not be completed. Exit code 1.
@@ -112,7 +178,7 @@ pub enum SimError {
     },
     /// The controller could not be designed for the run's context.
     #[error(transparent)]
-    Control(#[from] crate::control::ControlError),
+    Control(#[from] ControlError),
     /// The run left its physical envelope (see `sim::setup::Envelope`): diverged.
     #[error("diverged at t = {t:.4} s ({quantity} = {value:e}, envelope {limit:e})")]
     Diverged {
@@ -132,24 +198,5 @@ pub enum SimError {
         controller: String,
         /// Time, s.
         t: f64,
-    },
-}
-
-/// Any library error.
-#[derive(Debug, Error)]
-pub enum Error {
-    /// Bad input (exit code 2).
-    #[error(transparent)]
-    Input(#[from] InputError),
-    /// Failed run (exit code 1).
-    #[error(transparent)]
-    Sim(#[from] SimError),
-    /// I/O while writing outputs (exit code 1).
-    #[error("{path}: {source}")]
-    Io {
-        /// Path being written or read.
-        path: String,
-        /// Underlying error.
-        source: std::io::Error,
     },
 }

@@ -66,6 +66,27 @@ pub mod report;
 pub mod sim;
 pub mod spec;
 
+/// Any library error: the leaf errors of [`error`] and I/O, wrapped at the top (every
+/// layer returns its own leaf error; the layers that write files or run batches return
+/// this one).
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// Bad input (exit code 2).
+    #[error(transparent)]
+    Input(#[from] error::InputError),
+    /// Failed run (exit code 1).
+    #[error(transparent)]
+    Sim(#[from] error::SimError),
+    /// I/O while writing outputs (exit code 1).
+    #[error("{path}: {source}")]
+    Io {
+        /// Path being written or read.
+        path: String,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+}
+
 /// What a script or a controller written outside the crate needs, in one import.
 pub mod prelude {
     pub use crate::control::{
@@ -75,7 +96,8 @@ pub mod prelude {
     pub use crate::engine::{
         run_many, run_one, ControllerSource, EngineOptions, Finished, Job, Observer, RunStatus, RunSummary, Silent,
     };
-    pub use crate::error::{Error, InputError, SimError};
+    pub use crate::error::{InputError, SimError};
+    pub use crate::Error;
     pub use crate::sim::LoopOptions;
     pub use crate::spec::{load_controller, load_controller_with, ScenarioSpec};
 }

@@ -26,7 +26,8 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use crate::error::{Error, InputError};
+use crate::error::InputError;
+use crate::Error;
 
 /// An RGB colour.
 pub type Rgb = (u8, u8, u8);

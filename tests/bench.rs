@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::Value;
 use stickslip::control::ControllerSpec;
-use stickslip::error::Error;
+use stickslip::Error;
 use stickslip::plot::{self, HeatGrid, HeatMap, Series};
 use stickslip::report::bench::{self, bench, BenchConfig};
 use stickslip::report::bench::{BenchReport, BenchRow, Outcome, VERDICT_MAP_NAME};

@@ -25,7 +25,8 @@ pub mod sweep;
 
 use thiserror::Error;
 
-use crate::error::{Error, InputError};
+use crate::error::InputError;
+use crate::Error;
 use crate::plant::linear::LinearError;
 
 pub use stability::{stability_map, StabilityMap, StabilityRow};

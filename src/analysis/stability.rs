@@ -25,7 +25,8 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 
 use super::{push_num, AnalysisError, GridAxis};
-use crate::error::{Error, InputError};
+use crate::error::InputError;
+use crate::Error;
 use crate::io::write_atomic;
 use crate::plant::linear::{
     common_verdict, critical_wob, eigen_verdict, slip_jacobian, CharPoly, LinearError, Stability, StabilityCheck,

@@ -35,6 +35,7 @@
 
 pub mod registry;
 
+pub use crate::error::ControlError;
 pub use registry::{ControllerKind, Design, Law};
 
 use crate::plant::{BitFriction, Friction, PlantParams};
@@ -166,23 +167,6 @@ pub trait Controller: Send {
     /// key/value pairs; they appear in `run --json` and the benchmark rows.
     fn diagnostics(&self) -> ControllerDiagnostics {
         ControllerDiagnostics::default()
-    }
-}
-
-/// A controller design that could not be built for the context it was given.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("controller `{controller}`: {message}")]
-pub struct ControlError {
-    /// Controller name.
-    pub controller: String,
-    /// What went wrong, with the numbers.
-    pub message: String,
-}
-
-impl ControlError {
-    /// An error of controller `name`.
-    pub fn new(controller: impl Into<String>, message: impl Into<String>) -> Self {
-        Self { controller: controller.into(), message: message.into() }
     }
 }
 

@@ -3,6 +3,8 @@
 //! (what the controller is told: the `[nominal]` plant where the scenario gives one).
 
 use crate::control::{ControlContext, StringInfo, WobLimits};
+use crate::error::{InputError, InputErrorKind};
+use crate::sim::chain_fixed::max_stable_step;
 use crate::plant::string::StringParams;
 use crate::plant::PlantParams;
 use crate::sim::actuators::{TorqueLimits, WobHoist};
@@ -50,6 +52,38 @@ pub fn sim_setup(spec: &ScenarioSpec) -> SimSetup {
     };
     setup.envelope = Envelope::for_setup(&setup, None);
     setup
+}
+
+/// The rules of a scenario that only its built solver knows, checked before the run
+/// ([`super::run_one`]); a breach is bad input (exit 2) naming `sim.step`.
+///
+/// The fixed step on the string: RK4 at a step beyond its stability limit for the
+/// string's highest torsional mode blows up (a run "diverged" for a reason that is the
+/// input's), so `sim.step` must be at most that limit
+/// ([`crate::sim::chain_fixed::max_stable_step`]).
+pub fn check_solver(spec: &ScenarioSpec) -> Result<(), InputError> {
+    let (Some(st), SolverKind::FixedStep, Some(h)) = (spec.string, spec.sim.solver, spec.sim.step) else {
+        return Ok(());
+    };
+    let lim = max_stable_step(&string_params(&st, &spec.plant).chain());
+    if h <= lim.step {
+        return Ok(());
+    }
+    // The limit shown rounded down to 4 significant digits (a safe value to copy).
+    let ex = lim.step.log10().floor();
+    let shown = format!("{:.3}e{ex}", (lim.step / 10f64.powf(ex) * 1e3).floor() / 1e3);
+    let how = if lim.exact { "" } else { " (a bound: exact eigenvalues are computed up to 160 nodes)" };
+    let msg = format!(
+        "= {h:e} s is above the stability limit {shown} s of classical RK4 on this {}-element string{how}: its highest \
+         torsional mode has |lambda| = {:.4e} rad/s ({:.4} Hz) and RK4 is stable only for h·lambda inside its \
+         stability region (|h·lambda| <= 2.83 on the imaginary axis); a larger step grows that mode without bound \
+         and the run diverges. Use sim.step <= {shown} s (and small enough to resolve the Karnopp band, \
+         D_v·J/T_s at each end), fewer string.elements, or solver = \"exact\"",
+        st.elements,
+        lim.lambda_max,
+        lim.lambda_max / (2.0 * std::f64::consts::PI),
+    );
+    Err(InputError::key(spec.file.clone(), "sim.step", msg).with_kind(InputErrorKind::OutOfRange))
 }
 
 /// The simulator's string from the `[string]` table and the `[plant]` end data.

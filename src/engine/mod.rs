@@ -32,7 +32,8 @@ pub use columns::{Cell, Column, RowView, Status, StatusView, COLUMNS};
 pub use summary::RunSummary;
 
 use crate::control::{Controller, ControllerFactory, ControllerSpec, Requirements};
-use crate::error::{Error, InputError};
+use crate::error::InputError;
+use crate::Error;
 use crate::metrics;
 use crate::sim::{self, LoopOptions, RunOutput};
 use crate::spec::ScenarioSpec;
@@ -192,6 +193,9 @@ pub struct EngineOptions {
 /// Runs one job on the calling thread.
 pub fn run_one(job: &Job, opts: &LoopOptions) -> RunStatus {
     let spec = &job.scenario;
+    if let Err(e) = build::check_solver(spec) {
+        return RunStatus::Failed(e.into());
+    }
     if let Err(e) = spec.check_requirements_of(job.requires(), &job.kind(), &spec.file) {
         return RunStatus::NotApplicable(NotApplicable {
             file: e.file,

@@ -34,7 +34,8 @@ use super::{write_atomic, RunSummary};
 use crate::control::ControllerFactory;
 use crate::engine::columns::Layout;
 use crate::engine::{self, Cell, ControllerSource, EngineOptions, Job, Observer, RowView, RunStatus, Status};
-use crate::error::{Error, InputError};
+use crate::error::InputError;
+use crate::Error;
 use crate::sim::{LoopOptions, Trace};
 use crate::spec::{load_controller, ScenarioSpec};
 

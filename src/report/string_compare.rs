@@ -24,7 +24,7 @@ use std::path::{Path, PathBuf};
 use super::bench::{BenchReport, BenchRow};
 use super::markdown::{md_cell, num, percent, row_verdict};
 use super::verdict::Verdict;
-use crate::error::Error;
+use crate::Error;
 use crate::io::write_atomic;
 use crate::metrics::Metrics;
 

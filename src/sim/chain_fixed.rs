@@ -26,7 +26,7 @@
 //!   region reaches 2√2 = 2.83 on the imaginary axis, 2.785 on the negative real axis and
 //!   2.6156 at its narrowest in the left half-plane, near 122.5°). The highest torsional
 //!   mode of an N-element chain is near 2N·c/L rad/s, so h must stay below about
-//!   1.4·L/(N·c) ([`max_stable_step`]); the spec layer refuses a larger `sim.step`.
+//!   1.4·L/(N·c) ([`max_stable_step`]); the engine refuses a larger `sim.step` before the run (`engine::build::check_solver`).
 //!
 //! [`FixedStepSolver::max_resolving_step`]: super::solver::FixedStepSolver::max_resolving_step
 

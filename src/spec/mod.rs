@@ -253,7 +253,6 @@ impl ScenarioSpec {
         self.rotary.validate().map_err(pe("friction.rotary"))?;
         self.bit.validate().map_err(pe("friction.bit"))?;
         self.validate_nominal()?;
-        self.validate_string_step()?;
         self.operation.validate(self.sim.duration, &self.bit).map_err(within("operation"))?;
         self.sensors.validate().map_err(within("sensors"))?;
         if let Some(w) = &self.wob_actuator {
@@ -269,37 +268,6 @@ impl ScenarioSpec {
             types::check(key, v, true, "must be a finite number").map_err(within("initial"))?;
         }
         Ok(())
-    }
-
-    /// The fixed step on the string (needs the built chain, hence here and not in
-    /// [`SimSpec::validate`]): RK4 at a step beyond its stability limit for the string's
-    /// highest torsional mode blows up (a run "diverged" for a reason that is the input's),
-    /// so `sim.step` must be at most that limit
-    /// ([`crate::sim::chain_fixed::max_stable_step`]). Keys dotted from the root.
-    fn validate_string_step(&self) -> Result<(), InputError> {
-        let (Some(st), SolverKind::FixedStep, Some(h)) = (self.string, self.sim.solver, self.sim.step) else {
-            return Ok(());
-        };
-        let sp = st.params(&self.plant);
-        let lim = crate::sim::chain_fixed::max_stable_step(&sp.chain());
-        if h <= lim.step {
-            return Ok(());
-        }
-        // The limit shown rounded down to 4 significant digits (a safe value to copy).
-        let ex = lim.step.log10().floor();
-        let shown = format!("{:.3}e{ex}", (lim.step / 10f64.powf(ex) * 1e3).floor() / 1e3);
-        let how = if lim.exact { "" } else { " (a bound: exact eigenvalues are computed up to 160 nodes)" };
-        let msg = format!(
-            "= {h:e} s is above the stability limit {shown} s of classical RK4 on this {}-element string{how}: its highest \
-             torsional mode has |lambda| = {:.4e} rad/s ({:.4} Hz) and RK4 is stable only for h·lambda inside its \
-             stability region (|h·lambda| <= 2.83 on the imaginary axis); a larger step grows that mode without bound \
-             and the run diverges. Use sim.step <= {shown} s (and small enough to resolve the Karnopp band, \
-             D_v·J/T_s at each end), fewer string.elements, or solver = \"exact\"",
-            st.elements,
-            lim.lambda_max,
-            lim.lambda_max / (2.0 * std::f64::consts::PI),
-        );
-        Err(broken("sim.step", InputErrorKind::OutOfRange, msg))
     }
 
     /// `[nominal]` against the true values (already valid, so a failure involves a
