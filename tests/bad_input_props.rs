@@ -4,6 +4,8 @@
 //! random `--set` arguments). The loader never panics, every error names a file, and it
 //! returns Ok only for a scenario that passes every validation rule.
 
+mod common;
+
 use proptest::prelude::*;
 use stickslip::spec::ScenarioSpec;
 use toml::{Table, Value};
@@ -11,7 +13,8 @@ use toml::{Table, Value};
 const FILE: &str = "prop.toml";
 
 /// A valid scenario exercising every table.
-const VALID: &str = r#"name = "prop"
+const VALID: &str = concat!(
+    r#"name = "prop"
 description = "every table"
 [sim]
 duration = 20.0
@@ -21,15 +24,9 @@ solver = "fixed-step"
 step = 0.001
 rtol = 1e-9
 atol = 1e-11
-[plant]
-J_r = 0.518
-J_b = 0.0318
-k = 0.073
-c = 0.0001
-c_r = 0.18
-c_b = 0.03
-k_m = 1.0
-u_min = -20.0
+"#,
+    common::lab_plant!(),
+    r#"u_min = -20.0
 u_max = 20.0
 du_max = 100.0
 [friction.rotary]
@@ -73,7 +70,8 @@ phi_r = 0.0
 w_r = 1.0
 phi_b = 0.0
 w_b = 1.0
-"#;
+"#
+);
 
 /// Independent check of what an accepted scenario must satisfy.
 fn assert_valid(s: &ScenarioSpec) {

@@ -3,6 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
+mod common;
+
 use serde_json::Value;
 use stickslip::control::ControllerSpec;
 use stickslip::Error;
@@ -18,36 +20,9 @@ fn TIMING_KEYS() -> Vec<&'static str> {
 }
 use stickslip::sim::Trace;
 
-const LAB: &str = r#"
-[plant]
-J_r = 0.518
-J_b = 0.0318
-k = 0.073
-c = 0.0001
-c_r = 0.18
-c_b = 0.03
-k_m = 1.0
-[friction.rotary]
-law = "coulomb"
-T_s = 0.3
-T_c = 0.05
-[friction.bit]
-law = "coulomb"
-mu_s = 0.8
-mu_c = 0.5
-R_b = 0.1
-[controller]
-kind = "open-loop"
-u = 7.4
-"#;
-
-/// A fresh temporary directory under the target dir (no extra dev-dependency).
-fn temp_dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("stickslip-bench-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+/// The lab's plant and friction and the open loop u = 7.4 (each scenario writes its own
+/// name, `[sim]` and `[operation]` before it).
+const LAB: &str = concat!(common::lab_tables!(), "[controller]\nkind = \"open-loop\"\nu = 7.4\n");
 
 /// A controller kind whose minimal file (`kind = "..."` alone) parses and needs a
 /// signal the bare scenario lacks (speed reference or downhole sensor), not the WOB
@@ -156,7 +131,7 @@ fn masked_md(path: &Path) -> String {
 
 #[test]
 fn bench_outputs_are_identical_for_one_and_two_jobs() {
-    let dir = temp_dir("jobs");
+    let dir = common::tmpdir("jobs");
     let (sd, cd, _) = inputs(&dir);
     let (o1, o2) = (dir.join("out1"), dir.join("out2"));
     let r1 = bench(&cfg(&sd, &cd, &o1, 1)).unwrap();
@@ -181,7 +156,7 @@ fn bench_outputs_are_identical_for_one_and_two_jobs() {
 
 #[test]
 fn benchmark_json_has_contract_keys_and_matrix_order() {
-    let dir = temp_dir("keys");
+    let dir = common::tmpdir("keys");
     let (sd, cd, _) = inputs(&dir);
     let out = dir.join("out");
     bench(&cfg(&sd, &cd, &out, 2)).unwrap();
@@ -246,7 +221,7 @@ fn benchmark_json_has_contract_keys_and_matrix_order() {
 
 #[test]
 fn unmet_requirements_give_na_rows_not_errors() {
-    let dir = temp_dir("na");
+    let dir = common::tmpdir("na");
     let (sd, cd, kind) = inputs(&dir);
     let out = dir.join("out");
     let rep = bench(&cfg(&sd, &cd, &out, 2)).unwrap();
@@ -269,7 +244,7 @@ fn unmet_requirements_give_na_rows_not_errors() {
 
 #[test]
 fn markdown_has_one_ranked_table_per_scenario_and_the_summary() {
-    let dir = temp_dir("md");
+    let dir = common::tmpdir("md");
     let (sd, cd, _) = inputs(&dir);
     let out = dir.join("out");
     let rep = bench(&cfg(&sd, &cd, &out, 2)).unwrap();
@@ -340,7 +315,7 @@ fn suppressing(rep: &BenchReport, name: &str, tracking: Option<f64>, ssi: f64, e
 
 #[test]
 fn ranking_puts_tracking_before_ssi_and_energy() {
-    let dir = temp_dir("rank");
+    let dir = common::tmpdir("rank");
     let (sd, cd, _) = inputs(&dir);
     let inputs = bench::load_inputs(&cfg(&sd, &cd, &dir.join("out"), 2)).unwrap();
     let rep = bench::run_matrix(&inputs, Some(2), &stickslip::engine::Silent).unwrap();
@@ -429,7 +404,7 @@ fn well_formed(svg: &str) {
 
 #[test]
 fn bench_plots_are_well_formed_svg() {
-    let dir = temp_dir("svg");
+    let dir = common::tmpdir("svg");
     let (sd, cd, _) = inputs(&dir);
     let out = dir.join("out");
     let rep = bench(&cfg(&sd, &cd, &out, 2)).unwrap();
@@ -467,7 +442,7 @@ fn bench_plots_are_well_formed_svg() {
 
 #[test]
 fn generic_line_plot_and_heat_map() {
-    let dir = temp_dir("generic");
+    let dir = common::tmpdir("generic");
     let sine: Vec<(f64, f64)> = (0..500).map(|i| (i as f64 * 0.01, (i as f64 * 0.01).sin())).collect();
     let s = plot::line_plot_svg(
         "sine",
@@ -556,7 +531,7 @@ fn decimation_keeps_extremes_and_bounds_points() {
 
 #[test]
 fn bad_inputs_are_input_errors() {
-    let dir = temp_dir("bad");
+    let dir = common::tmpdir("bad");
     let (sd, cd, _) = inputs(&dir);
     let out = dir.join("out");
     let missing = BenchConfig { scenarios: vec![dir.join("nope")], ..cfg(&sd, &cd, &out, 1) };

@@ -1,50 +1,13 @@
 //! The command-line contract: exit codes, messages naming file and key, outputs.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_stickslip"))
-}
+use std::path::Path;
 
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
+use common::{bin, repo, tmpdir};
 
-fn tmpdir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("stickslip-cli-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-const GOOD: &str = r#"name = "cli"
-[sim]
-duration = 20.0
-sample_time = 0.1
-window = [10.0, 20.0]
-[plant]
-J_r = 0.518
-J_b = 0.0318
-k = 0.073
-c = 0.0001
-c_r = 0.18
-c_b = 0.03
-[friction.rotary]
-law = "coulomb"
-T_s = 0.3
-T_c = 0.05
-[friction.bit]
-law = "coulomb"
-mu_s = 0.8
-mu_c = 0.5
-R_b = 0.1
-[operation]
-wob = 100.0
-[controller]
-kind = "open-loop"
-u = 7.4
-"#;
+const GOOD: &str =
+    common::lab!("name = \"cli\"\n[sim]\nduration = 20.0\nsample_time = 0.1\nwindow = [10.0, 20.0]\n");
 
 #[test]
 fn run_json_and_out() {

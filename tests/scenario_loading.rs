@@ -3,6 +3,8 @@
 
 use std::path::Path;
 
+mod common;
+
 use approx::assert_relative_eq;
 use stickslip::control::ControllerSpec;
 use stickslip::error::InputError;
@@ -12,36 +14,10 @@ use stickslip::spec::{load_controller, ScenarioSpec, SolverKind};
 const FILE: &str = "scenarios/contract-lab.toml";
 
 /// The scenario of `contract/check` (DESIGN.md "Files").
-const CONTRACT: &str = r#"name = "contract-lab"
-description = "laboratory plant of eq. (10), Coulomb friction (5), open loop"
-[sim]
-duration = 60.0
-sample_time = 0.01
-window = [30.0, 60.0]
-solver = "event"
-[plant]
-J_r = 0.518
-J_b = 0.0318
-k = 0.073
-c = 0.0001
-c_r = 0.18
-c_b = 0.03
-k_m = 1.0
-[friction.rotary]
-law = "coulomb"
-T_s = 0.3
-T_c = 0.05
-[friction.bit]
-law = "coulomb"
-mu_s = 0.8
-mu_c = 0.5
-R_b = 0.1
-[operation]
-wob = 100.0
-[controller]
-kind = "open-loop"
-u = 7.4
-"#;
+const CONTRACT: &str = common::lab!(
+    "name = \"contract-lab\"\ndescription = \"laboratory plant of eq. (10), Coulomb friction (5), open loop\"\n\
+     [sim]\nduration = 60.0\nsample_time = 0.01\nwindow = [30.0, 60.0]\nsolver = \"event\"\n"
+);
 
 fn load(text: &str, sets: &[&str]) -> Result<ScenarioSpec, InputError> {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();

@@ -28,7 +28,7 @@ mod common;
 use common::*;
 use nalgebra::Complex;
 use nalgebra::{DMatrix, DVector};
-use stickslip::control::pid::slip_torque;
+use stickslip::control::common::slip_torque;
 use stickslip::control::{ControlContext, Controller, ControllerSpec, Measurement, NamedSpec, Tick};
 use stickslip::engine::build::{control_context, string_params};
 use stickslip::plant::string::{Chain, StringParams};

@@ -3,41 +3,17 @@
 
 use std::path::{Path, PathBuf};
 
+mod common;
+
 use stickslip::analysis::sweep::{grid_len, heat_map_from_csv, SweepOptions};
 use stickslip::analysis::{merge, parse_grid, parse_shard, shard_from_lookup, sweep, AnalysisError, GridAxis, Shard};
 use stickslip::engine::Silent;
 
 /// Laboratory plant (10), Coulomb friction (5), open loop, 20 s (short runs).
-const LAB: &str = r#"name = "lab-short"
-description = "laboratory plant, Coulomb friction, open loop, 20 s"
-[sim]
-duration = 20.0
-sample_time = 0.01
-window = [10.0, 20.0]
-solver = "event"
-[plant]
-J_r = 0.518
-J_b = 0.0318
-k = 0.073
-c = 0.0001
-c_r = 0.18
-c_b = 0.03
-k_m = 1.0
-[friction.rotary]
-law = "coulomb"
-T_s = 0.3
-T_c = 0.05
-[friction.bit]
-law = "coulomb"
-mu_s = 0.8
-mu_c = 0.5
-R_b = 0.1
-[operation]
-wob = 100.0
-[controller]
-kind = "open-loop"
-u = 7.4
-"#;
+const LAB: &str = common::lab!(
+    "name = \"lab-short\"\ndescription = \"laboratory plant, Coulomb friction, open loop, 20 s\"\n\
+     [sim]\nduration = 20.0\nsample_time = 0.01\nwindow = [10.0, 20.0]\nsolver = \"event\"\n"
+);
 
 struct Tmp(PathBuf);
 impl Tmp {

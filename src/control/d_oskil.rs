@@ -34,7 +34,8 @@ use serde::Deserialize;
 use super::mpc::estimator::Estimator;
 use super::mpc::model::{PredictionModel, WB};
 use super::mpc::{noise_model, EstimatorSpec};
-use super::pid::{slip_torque, speed_ref, PidCore, PidSpec};
+use super::common::{slip_torque, speed_ref, PidCore};
+use super::pid::PidSpec;
 use super::{Command, ControlContext, ControlError, Design, Law, Measurement, Requirements, Tick};
 use crate::error::ParamError;
 

@@ -33,12 +33,13 @@
 //! in its own crate and is handed to the engine beside the registered kinds (which reach
 //! it as [`NamedSpec`]); nothing in `src/` changes.
 
+pub mod common;
 pub mod registry;
 
 pub use crate::error::ControlError;
 pub use registry::{ControllerKind, Design, Law};
 
-use crate::plant::{BitFriction, Friction, PlantParams};
+use crate::plant::{BitFriction, Friction, PlantParams, WobHoist};
 
 /// What a controller knows about the plant and the loop when it is (re)started.
 #[derive(Debug, Clone, PartialEq)]
@@ -69,7 +70,7 @@ pub struct ControlContext {
     /// Delay of the downhole bit-speed sensor, s (None when the scenario installs none).
     pub bit_speed_delay: Option<f64>,
     /// The WOB actuator (None when the scenario has no `[actuators.wob]`).
-    pub wob_actuator: Option<WobLimits>,
+    pub wob_actuator: Option<WobHoist>,
     /// What a rig engineer knows of the string on the n-element plant (None on the
     /// two-inertia model). `plant` is then its equivalent two-inertia model.
     pub string: Option<StringInfo>,
@@ -91,20 +92,6 @@ pub struct StringInfo {
     /// The top drive's own viscous loss c_r (node 0's `[plant] c_r`, without the mud
     /// damping the equivalent model lumps into its c_r), N·m·s/rad.
     pub top_damping: f64,
-}
-
-/// Limits of the WOB actuator (`[actuators.wob]`): the hoist follows the set-point with a
-/// first-order lag, rate-limited and clipped to the band, advanced once per sample.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct WobLimits {
-    /// Time constant of the lag, s.
-    pub time_constant: f64,
-    /// Rate limit, N/s.
-    pub rate_limit: f64,
-    /// Lowest WOB, N.
-    pub min: f64,
-    /// Highest WOB, N.
-    pub max: f64,
 }
 
 /// The sample being processed.
@@ -238,7 +225,7 @@ impl ControllerFactory for NamedSpec {
 }
 
 // The registry: one line per kind, `module::Variant(SpecType)`, the spec type implementing
-// [`ControllerKind`] in its module (the MPC's in `registry.rs`). Generates the modules,
+// [`ControllerKind`] in its module. Generates the modules,
 // `ControllerSpec` and its dispatch (see [`registry`]).
 registry::controllers! {
     /// Constant input u.

@@ -227,10 +227,6 @@ macro_rules! register {
 }
 pub(crate) use register;
 
-// Registration block of the MPC. It lives here rather than in `mpc/mod.rs` only because
-// that directory is edited separately at the moment; it belongs next to the law.
-register!(super::mpc::MpcSpec => super::mpc::Mpc, "mpc", "", |s| s.requires());
-
 #[cfg(test)]
 mod tests {
     use super::is_kebab_of;

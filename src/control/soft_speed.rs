@@ -74,7 +74,7 @@
 //!
 //! # Discretisation
 //! Integral: forward Euler ([`PidCore`]); acceleration: the pole-matched, ramp-exact
-//! filtered derivative [`super::pid::FilteredDerivative`] with time constant T_f
+//! filtered derivative [`super::common::FilteredDerivative`] with time constant T_f
 //! (T_f = 0: the plain interval-mean difference (ω_k − ω_{k−1})/Ts).
 //!
 //! # Default tuning from the nominal plant
@@ -102,7 +102,7 @@
 
 use serde::Deserialize;
 
-use super::pid::{check_fraction, check_opt, slip_torque, speed_ref, FilteredDerivative, PidCore, PlantScales};
+use super::common::{check_fraction, check_opt, slip_torque, speed_ref, FilteredDerivative, PidCore, PlantScales};
 use super::{Command, ControlContext, ControlError, Design, Law, Measurement, Tick};
 use crate::error::ParamError;
 

@@ -44,7 +44,7 @@
 
 use serde::Deserialize;
 
-use super::pid::{check_opt, feed_forward, speed_ref, stiff_pi, PidCore, PlantScales};
+use super::common::{check_opt, feed_forward, speed_ref, stiff_pi, PidCore, PlantScales};
 use super::{Command, ControlContext, ControlError, Design, Law, Measurement, Tick};
 use crate::error::ParamError;
 

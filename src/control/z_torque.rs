@@ -105,7 +105,7 @@
 
 use serde::Deserialize;
 
-use super::pid::{check_fraction, check_opt, feed_forward, speed_ref, stiff_pi, PidCore, PlantScales};
+use super::common::{check_fraction, check_opt, feed_forward, speed_ref, stiff_pi, PidCore, PlantScales};
 use super::soft_torque::BandPass;
 use super::{Command, ControlContext, ControlError, Design, Law, Measurement, Tick};
 use crate::error::ParamError;

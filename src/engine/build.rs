@@ -2,48 +2,31 @@
 //! the plain [`SimSetup`] (the simulator knows no file) and the [`ControlContext`]
 //! (what the controller is told: the `[nominal]` plant where the scenario gives one).
 
-use crate::control::{ControlContext, StringInfo, WobLimits};
+use crate::control::{ControlContext, StringInfo};
 use crate::error::{InputError, InputErrorKind};
 use crate::sim::chain_fixed::max_stable_step;
 use crate::plant::string::StringParams;
 use crate::plant::PlantParams;
-use crate::sim::actuators::{TorqueLimits, WobHoist};
-use crate::sim::sensors::{BitSpeedSensorConfig, SensorConfig};
 use crate::sim::setup::{Envelope, SimSetup, SolverSetup, Timing};
 use crate::spec::{ScenarioSpec, SolverKind, StringSpec};
 
 /// The simulator setup of a scenario.
 pub fn sim_setup(spec: &ScenarioSpec) -> SimSetup {
     let schedule = spec.schedule();
-    let sn = &spec.sensors;
-    let sensors = SensorConfig {
-        bit_speed: sn.bit_speed.map(|b| BitSpeedSensorConfig { delay: b.delay, noise_std: b.noise_std }),
-        surface_speed_noise_std: sn.surface_speed_noise_std,
-        surface_torque_noise_std: sn.surface_torque_noise_std,
-        surface_speed_bias: sn.surface_speed_bias,
-        surface_torque_bias: sn.surface_torque_bias,
-        seed: sn.seed,
-    };
     let solver = match spec.sim.solver {
         SolverKind::Event => SolverSetup::Event { rtol: spec.sim.rtol, atol: spec.sim.atol },
         SolverKind::FixedStep => SolverSetup::FixedStep { h: spec.sim.step.unwrap_or(spec.sim.sample_time) },
         SolverKind::Exact => SolverSetup::Exact,
     };
-    let a = &spec.actuator;
     let mut setup = SimSetup {
         plant: spec.plant,
         string: spec.string.map(|s| string_params(&s, &spec.plant)),
         rotary: spec.rotary,
         bit: spec.bit,
         schedule,
-        sensors,
-        torque: TorqueLimits { u_min: a.u_min, u_max: a.u_max, du_max: a.du_max },
-        wob_hoist: spec.wob_actuator.map(|w| WobHoist {
-            time_constant: w.time_constant,
-            rate_limit: w.rate_limit,
-            min: w.min,
-            max: w.max,
-        }),
+        sensors: spec.sensors,
+        torque: spec.actuator,
+        wob_hoist: spec.wob_actuator,
         initial: spec.initial,
         timing: Timing { duration: spec.sim.duration, sample_time: spec.sim.sample_time },
         solver,
@@ -122,11 +105,6 @@ pub fn control_context(spec: &ScenarioSpec) -> ControlContext {
         u_range: (spec.actuator.u_min, spec.actuator.u_max),
         du_max: spec.actuator.du_max,
         bit_speed_delay: spec.sensors.bit_speed.map(|b| b.delay),
-        wob_actuator: spec.wob_actuator.map(|w| WobLimits {
-            time_constant: w.time_constant,
-            rate_limit: w.rate_limit,
-            min: w.min,
-            max: w.max,
-        }),
+        wob_actuator: spec.wob_actuator,
     }
 }

@@ -1,23 +1,8 @@
 //! The actuators of the loop: the top-drive torque (range and rate limits, applied to
 //! the controller's command once per sample) and the WOB hoist (first-order lag,
-//! rate limit and band, advanced once per sample).
+//! rate limit and band, advanced once per sample; [`WobHoist::step`]).
 
-/// Limits of the torque actuator on the motor input u (T_m = k_m·u).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TorqueLimits {
-    /// Lower bound on u (default -inf).
-    pub u_min: f64,
-    /// Upper bound on u (default +inf).
-    pub u_max: f64,
-    /// Rate limit |du/dt|, input units per second (default +inf).
-    pub du_max: f64,
-}
-
-impl Default for TorqueLimits {
-    fn default() -> Self {
-        Self { u_min: f64::NEG_INFINITY, u_max: f64::INFINITY, du_max: f64::INFINITY }
-    }
-}
+pub use crate::plant::actuators::{Applied, TorqueLimits, WobHoist};
 
 /// The torque actuator's state: the input applied over the last interval.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -25,17 +10,6 @@ pub struct TorqueActuator {
     limits: TorqueLimits,
     prev: f64,
     started: bool,
-}
-
-/// The input an actuator applies for the next interval, and whether it was at a limit.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Applied {
-    /// Applied value.
-    pub value: f64,
-    /// The loop clamped the command, or the applied value sits on a range bound or
-    /// moved by the full rate (controllers that saturate their own output never ask
-    /// for more than the actuator gives, and still count as limited).
-    pub at_limit: bool,
 }
 
 impl TorqueActuator {
@@ -62,32 +36,6 @@ impl TorqueActuator {
         self.started = true;
         self.prev = u;
         Applied { value: u, at_limit: clamped || on_range || on_rate }
-    }
-}
-
-/// The WOB hoist: follows the set-point with a first-order lag, rate-limited and
-/// clipped to the band.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct WobHoist {
-    /// Lag time constant, s (> 0).
-    pub time_constant: f64,
-    /// Rate limit, N/s (> 0).
-    pub rate_limit: f64,
-    /// Lowest WOB, N.
-    pub min: f64,
-    /// Highest WOB, N.
-    pub max: f64,
-}
-
-impl WobHoist {
-    /// The WOB after one sample interval `ts` from `wob` towards `set_point`: the
-    /// exact ZOH step of the lag (alpha = 1 - exp(-ts/tau)), rate-limited, banded.
-    pub fn step(&self, wob: f64, set_point: f64, ts: f64) -> Applied {
-        let alpha = 1.0 - (-ts / self.time_constant).exp();
-        let step = alpha * (set_point - wob);
-        let lim = self.rate_limit * ts;
-        let next = (wob + step.clamp(-lim, lim)).clamp(self.min, self.max);
-        Applied { value: next, at_limit: (next - (wob + step)).abs() > 1e-12 * wob.abs().max(1.0) }
     }
 }
 

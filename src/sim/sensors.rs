@@ -5,32 +5,56 @@
 
 use std::collections::VecDeque;
 
-use super::noise::Gaussian;
+use serde::Deserialize;
 
-/// The downhole bit-speed sensor.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BitSpeedSensorConfig {
-    /// Transport (mud-pulse) delay d, s (>= 0).
+use super::noise::Gaussian;
+use crate::error::rules::{check, nonneg};
+use crate::error::InputError;
+
+/// The downhole bit-speed sensor (`[sensors] bit_speed = { delay, noise_std }`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BitSpeedSensor {
+    /// `delay`: transport (mud-pulse) delay d, s (>= 0), default 0.
     pub delay: f64,
-    /// Noise standard deviation, rad/s (>= 0).
+    /// `noise_std`: noise standard deviation, rad/s (>= 0), default 0.
     pub noise_std: f64,
 }
 
-/// Sensor configuration of a run.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+/// The sensors of a run: the `[sensors]` table of a scenario file (every key optional).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct SensorConfig {
-    /// Downhole bit-speed sensor, when installed.
-    pub bit_speed: Option<BitSpeedSensorConfig>,
-    /// Surface speed noise standard deviation, rad/s (default 0).
+    /// `bit_speed`: downhole bit-speed sensor, when installed (default none).
+    pub bit_speed: Option<BitSpeedSensor>,
+    /// `surface_speed_noise_std`: surface speed noise standard deviation, rad/s (>= 0),
+    /// default 0.
     pub surface_speed_noise_std: f64,
-    /// Surface torque noise standard deviation, N·m (default 0).
+    /// `surface_torque_noise_std`: surface torque noise standard deviation, N·m (>= 0),
+    /// default 0.
     pub surface_torque_noise_std: f64,
-    /// Constant offset of the surface speed reading, rad/s (default 0).
+    /// `surface_speed_bias`: constant offset of the surface speed reading, rad/s (any
+    /// sign), default 0.
     pub surface_speed_bias: f64,
-    /// Constant offset of the surface torque reading, N·m (default 0).
+    /// `surface_torque_bias`: constant offset of the surface torque reading, N·m (any
+    /// sign), default 0.
     pub surface_torque_bias: f64,
-    /// Seed of the noise generator (default 0).
+    /// `seed` of the noise generator (integer >= 0), default 0.
     pub seed: u64,
+}
+
+impl SensorConfig {
+    /// Checks `[sensors]` (keys relative to it): noise levels and delay >= 0, biases finite.
+    pub fn validate(&self) -> Result<(), InputError> {
+        if let Some(b) = self.bit_speed {
+            nonneg("delay", b.delay, "s").map_err(|e| e.within("bit_speed"))?;
+            nonneg("noise_std", b.noise_std, "rad/s").map_err(|e| e.within("bit_speed"))?;
+        }
+        nonneg("surface_speed_noise_std", self.surface_speed_noise_std, "rad/s")?;
+        nonneg("surface_torque_noise_std", self.surface_torque_noise_std, "N·m")?;
+        check("surface_speed_bias", self.surface_speed_bias, true, "must be a finite number (rad/s)")?;
+        check("surface_torque_bias", self.surface_torque_bias, true, "must be a finite number (N·m)")
+    }
 }
 
 /// The true signals at a sample instant, before the sensors.
@@ -119,7 +143,7 @@ mod tests {
 
     #[test]
     fn delayed_bit_speed_comes_from_the_queue_in_order() {
-        let bs = BitSpeedSensorConfig { delay: 0.25, noise_std: 0.0 };
+        let bs = BitSpeedSensor { delay: 0.25, noise_std: 0.0 };
         let mut s = Sensors::new(SensorConfig { bit_speed: Some(bs), ..SensorConfig::default() });
         // Ts = 0.1: captures for k = 0, 1, 2 are due at max(0, -0.25), max(0, -0.15), max(0, -0.05), then 0.05.
         assert_eq!(s.next_capture_before(0.0, 0.1, 10), Some(0.0));

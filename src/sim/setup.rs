@@ -3,6 +3,8 @@
 //! divergence envelope. Built by the spec layer from a scenario file; the simulator
 //! knows no file format.
 
+use serde::Deserialize;
+
 use super::actuators::{TorqueLimits, WobHoist};
 use super::sensors::SensorConfig;
 use crate::plant::string::StringParams;
@@ -43,23 +45,30 @@ impl Timing {
     }
 }
 
-/// One change of the operating values from time `at` on; values left `None` keep
-/// their previous value. With `ramp` the new `wob` and `speed_ref` are reached
-/// linearly over [at, at + ramp] (the friction coefficients jump at `at`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// One change of the operating values from time `at` on (a `[[operation.steps]]` entry
+/// of a scenario file); values left `None` keep their previous value. With `ramp` the
+/// new `wob` and `speed_ref` are reached linearly over [at, at + ramp] (the friction
+/// coefficients jump at `at`).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ScheduleStep {
-    /// Time, s.
+    /// `at`: time, s, in [0, duration), required.
     pub at: f64,
-    /// Ramp duration, s (0 = a jump).
-    pub ramp: f64,
-    /// New weight on bit, N.
+    /// `wob`: new weight on bit, N (> 0); default unchanged.
     pub wob: Option<f64>,
-    /// New static bit friction coefficient.
+    /// `mu_s`: new static bit friction coefficient (jumps at `at`, never ramped); default
+    /// unchanged.
     pub mu_s: Option<f64>,
-    /// New Coulomb bit friction coefficient.
+    /// `mu_c`: new Coulomb bit friction coefficient (jumps at `at`); default unchanged.
     pub mu_c: Option<f64>,
-    /// New speed reference, rad/s.
+    /// `speed_ref`: new speed reference, rad/s (> 0); default unchanged.
     pub speed_ref: Option<f64>,
+    /// `ramp` duration, s (> 0); default none (a jump). `wob` and `speed_ref` go linearly
+    /// from the value in force before `at` to the new value over [at, at + ramp]; the
+    /// ramp must end by the next step's `at`. A speed_ref ramp needs a speed_ref in force
+    /// before it. The loop applies the scheduled values per controller sample, so a WOB
+    /// ramp reaches the plant as a staircase at the sample time Ts.
+    pub ramp: Option<f64>,
 }
 
 /// The operating values in force at a time.
@@ -91,7 +100,10 @@ impl Schedule {
     pub fn at(&self, t: f64) -> OperatingValues {
         let mut p = self.initial;
         for st in self.steps.iter().take_while(|s| s.at <= t) {
-            let frac = if st.ramp > 0.0 { ((t - st.at) / st.ramp).clamp(0.0, 1.0) } else { 1.0 };
+            let frac = match st.ramp {
+                Some(r) if r > 0.0 => ((t - st.at) / r).clamp(0.0, 1.0),
+                _ => 1.0,
+            };
             let blend = |from: f64, to: f64| if frac >= 1.0 { to } else { from + frac * (to - from) };
             if let Some(v) = st.wob {
                 p.wob = blend(p.wob, v);

@@ -7,14 +7,13 @@ use serde::de::DeserializeOwned;
 use serde::Deserialize;
 
 use super::de::names_of;
-use super::types::{
-    broken, ActuatorLimits, NominalSpec, OperationSpec, SensorSpec, SimSpec, StringSpec, WobActuatorSpec,
-};
+use super::types::{broken, NominalSpec, OperationSpec, SimSpec, StringSpec};
 use super::ScenarioSpec;
 use crate::control::ControllerSpec;
 use crate::error::{InputError, InputErrorKind};
 use crate::plant::friction::DEFAULT_D_V;
-use crate::plant::{BitFriction, Friction, PlantParams, SlipLaw};
+use crate::plant::{BitFriction, Friction, PlantParams, SlipLaw, TorqueLimits, WobHoist};
+use crate::sim::sensors::SensorConfig;
 
 /// A scenario file (the keys, defaults and rules are documented on [`ScenarioSpec`]).
 /// Required tables are `Option` here so that a missing one is reported with its keys
@@ -31,7 +30,7 @@ pub(super) struct ScenarioFile {
     friction: Option<FrictionFile>,
     operation: Option<OperationSpec>,
     #[serde(default)]
-    sensors: SensorSpec,
+    sensors: SensorConfig,
     #[serde(default)]
     actuators: ActuatorsFile,
     controller: Option<ControllerSpec>,
@@ -127,7 +126,7 @@ struct BitFile {
 #[serde(deny_unknown_fields)]
 struct ActuatorsFile {
     /// Default none.
-    wob: Option<WobActuatorSpec>,
+    wob: Option<WobHoist>,
 }
 
 /// `[initial]`: each default 0.
@@ -206,7 +205,7 @@ impl ScenarioFile {
                 return Err(broken(if k.is_some() { "plant.k" } else { "plant.c" }, BadValue, msg));
             }
         };
-        let no = ActuatorLimits::default();
+        let no = TorqueLimits::default();
         let fr = required(self.friction, "friction")?;
         let rt = required(fr.rotary, "friction.rotary")?;
         let rotary = slip_law(rt.law, rt.gamma, "friction.rotary")?;
@@ -228,7 +227,7 @@ impl ScenarioFile {
             file: file.to_string(),
             sim,
             plant: PlantParams { j_r: p.J_r, j_b: p.J_b, k, c, c_r: p.c_r, c_b: p.c_b, k_m: p.k_m.unwrap_or(1.0) },
-            actuator: ActuatorLimits {
+            actuator: TorqueLimits {
                 u_min: p.u_min.unwrap_or(no.u_min),
                 u_max: p.u_max.unwrap_or(no.u_max),
                 du_max: p.du_max.unwrap_or(no.du_max),

@@ -54,15 +54,19 @@ use toml::{Table, Value};
 
 pub use overrides::{parse_override, split_controller_overrides};
 pub use types::{
-    ActuatorLimits, BitSpeedSensor, NominalSpec, OperatingPoint, OperationSpec, OperationStep, SensorSpec, SimSpec,
-    SolverKind, StringSpec, WobActuatorSpec, DEFAULT_ATOL, DEFAULT_RTOL, MAX_FIXED_STEPS, MAX_SAMPLES,
-    MAX_STRING_ELEMENTS,
+    NominalSpec, OperationSpec, SimSpec, SolverKind, StringSpec, DEFAULT_ATOL, DEFAULT_RTOL, MAX_FIXED_STEPS,
+    MAX_SAMPLES, MAX_STRING_ELEMENTS,
 };
+/// The parts of a scenario that are the simulator's own types (each the serde schema of
+/// its table, with its `validate()`), re-exported where the file format is described.
+pub use crate::plant::{TorqueLimits, WobHoist};
+pub use crate::sim::sensors::{BitSpeedSensor, SensorConfig};
+pub use crate::sim::setup::{OperatingValues, ScheduleStep};
 
 use crate::control::{ControllerSpec, Requirements};
 use crate::error::{InputError, InputErrorKind, ParamError};
 use crate::plant::{BitFriction, Friction, PlantParams};
-use crate::sim::setup::{Schedule, ScheduleStep};
+use crate::sim::setup::Schedule;
 use de::{de_failure, finite, Seg};
 use locate::parse_table;
 use overrides::apply_override;
@@ -87,7 +91,7 @@ pub struct ScenarioSpec {
     /// not allowed in the file then), so that 2-DOF consumers see the equivalent spring.
     pub plant: PlantParams,
     /// `[plant]` u_min, u_max, du_max (optional): the top-drive rating.
-    pub actuator: ActuatorLimits,
+    pub actuator: TorqueLimits,
     /// `[friction.rotary]`: torques T_s, T_c in N·m.
     pub rotary: Friction,
     /// `[friction.bit]`: coefficients; torques follow from the WOB.
@@ -95,9 +99,9 @@ pub struct ScenarioSpec {
     /// `[operation]`.
     pub operation: OperationSpec,
     /// `[sensors]`.
-    pub sensors: SensorSpec,
+    pub sensors: SensorConfig,
     /// `[actuators.wob]` (optional): WOB as a controlled input.
-    pub wob_actuator: Option<WobActuatorSpec>,
+    pub wob_actuator: Option<WobHoist>,
     /// `[controller]` (required): the default controller.
     pub controller: ControllerSpec,
     /// `[initial]` phi_r, w_r, phi_b, w_b (each optional, default 0: rest, no twist).
@@ -357,19 +361,15 @@ impl ScenarioSpec {
     /// as the simulator takes it.
     pub fn schedule(&self) -> Schedule {
         let (op, b) = (&self.operation, &self.bit);
-        let step = |s: &OperationStep| {
-            let OperationStep { at, wob, mu_s, mu_c, speed_ref, ramp } = *s;
-            ScheduleStep { at, ramp: ramp.unwrap_or(0.0), wob, mu_s, mu_c, speed_ref }
-        };
-        let initial = OperatingPoint { wob: op.wob, mu_s: b.mu_s, mu_c: b.mu_c, speed_ref: op.speed_ref };
-        Schedule { initial, steps: op.steps.iter().map(step).collect() }
+        let initial = OperatingValues { wob: op.wob, mu_s: b.mu_s, mu_c: b.mu_c, speed_ref: op.speed_ref };
+        Schedule { initial, steps: op.steps.clone() }
     }
 
     /// Operating values scheduled at time `t`: the `[operation]` values with every step
     /// whose `at <= t` applied in order. A step with `ramp` moves `wob` and `speed_ref`
     /// linearly from the values in force before it, reaching the new values at
     /// `at + ramp` (exactly); `mu_s`, `mu_c` jump at `at` ([`Schedule::at`]).
-    pub fn operating_point_at(&self, t: f64) -> OperatingPoint {
+    pub fn operating_point_at(&self, t: f64) -> OperatingValues {
         self.schedule().at(t)
     }
 

@@ -5,7 +5,11 @@
 
 use serde::Deserialize;
 
+pub(crate) use crate::error::join_key as join;
+pub(crate) use crate::error::rules::check;
+use crate::error::rules::{nonneg, positive};
 use crate::error::{InputError, InputErrorKind};
+use crate::sim::setup::ScheduleStep;
 use crate::plant::string::StringParams;
 use crate::plant::{BitFriction, PlantParams};
 
@@ -22,40 +26,12 @@ pub const MAX_STRING_ELEMENTS: usize = 10_000;
 
 /// An error on `key` (relative to the table being validated) breaking `rule`.
 pub(crate) fn broken(key: impl Into<String>, kind: InputErrorKind, message: impl Into<String>) -> InputError {
-    InputError::key("", key, message).with_kind(kind)
+    InputError::rule(key, kind, message)
 }
 
-/// `Ok` when `v` is finite and `ok` holds, else an out-of-range error "`rule` (got v)".
-pub(crate) fn check(key: &str, v: f64, ok: bool, rule: &str) -> Result<(), InputError> {
-    if v.is_finite() && ok {
-        Ok(())
-    } else {
-        Err(broken(key, InputErrorKind::OutOfRange, format!("{rule} (got {v})")))
-    }
-}
-
-/// [`check`] of `v > 0` ("must be finite and > 0 (unit)").
-fn positive(key: &str, v: f64, unit: &str) -> Result<(), InputError> {
-    check(key, v, v > 0.0, &format!("must be finite and > 0 ({unit})"))
-}
-
-/// [`check`] of `v >= 0` ("must be finite and >= 0 (unit)").
-fn nonneg(key: &str, v: f64, unit: &str) -> Result<(), InputError> {
-    check(key, v, v >= 0.0, &format!("must be finite and >= 0 ({unit})"))
-}
-
-/// `table.key` (`key` alone when `table` is empty).
-pub(crate) fn join(table: &str, key: &str) -> String {
-    if table.is_empty() {
-        key.to_string()
-    } else {
-        format!("{table}.{key}")
-    }
-}
-
-/// Prefixes the key of an error with `table` (see [`join`]).
+/// Prefixes the key of an error with `table` ([`InputError::within`]).
 fn within(table: &str) -> impl Fn(InputError) -> InputError + '_ {
-    move |e| InputError { key: e.key.map(|k| join(table, &k)), ..e }
+    move |e| e.within(table)
 }
 
 /// Of two keys `a`, `b` of which `broke` broke a rule, the one the input gave (the
@@ -178,45 +154,6 @@ impl SimSpec {
     }
 }
 
-/// Actuator limits on the motor input u (`[plant]` u_min, u_max, du_max): the top-drive
-/// rating.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ActuatorLimits {
-    /// Lower bound on u, default -inf.
-    pub u_min: f64,
-    /// Upper bound on u, default +inf (> u_min).
-    pub u_max: f64,
-    /// Rate limit |du/dt|, input units per second (> 0), default +inf.
-    pub du_max: f64,
-}
-
-impl Default for ActuatorLimits {
-    fn default() -> Self {
-        Self { u_min: f64::NEG_INFINITY, u_max: f64::INFINITY, du_max: f64::INFINITY }
-    }
-}
-
-const OMIT: &str = "; omit it for no limit";
-
-impl ActuatorLimits {
-    /// Checks u_min < u_max and du_max > 0 (keys relative to `[plant]`; infinite = no limit).
-    pub fn validate(&self) -> Result<(), InputError> {
-        let (lo, hi, rate) = (self.u_min, self.u_max, self.du_max);
-        let (key, msg) = match () {
-            _ if lo.is_nan() || lo == f64::INFINITY => ("u_min", format!("must be a finite number (got {lo}){OMIT}")),
-            _ if hi.is_nan() || hi == f64::NEG_INFINITY => {
-                ("u_max", format!("must be a finite number (got {hi}){OMIT}"))
-            }
-            _ if lo >= hi => ("u_max", format!("must be > plant.u_min = {lo} (got {hi})")),
-            _ if rate.is_nan() || rate <= 0.0 => {
-                ("du_max", format!("must be > 0, input units per second (got {rate})"))
-            }
-            _ => return Ok(()),
-        };
-        Err(broken(key, InputErrorKind::OutOfRange, msg))
-    }
-}
-
 /// `[string]` (with `plant.model = "string"`): the drill pipe of the n-element string
 /// model, split into `elements` equal lumped elements.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -300,30 +237,7 @@ pub struct OperationSpec {
     pub speed_ref: Option<f64>,
     /// `[[operation.steps]]`, strictly increasing in `at`; default none.
     #[serde(default)]
-    pub steps: Vec<OperationStep>,
-}
-
-/// One `[[operation.steps]]` entry: from time `at` on, the given values hold; with
-/// `ramp`, the new `wob` and `speed_ref` are reached linearly over [at, at + ramp].
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct OperationStep {
-    /// Time, s, in [0, duration), required.
-    pub at: f64,
-    /// New weight on bit, N (> 0); default unchanged.
-    pub wob: Option<f64>,
-    /// New static bit friction coefficient (jumps at `at`, never ramped); default unchanged.
-    pub mu_s: Option<f64>,
-    /// New Coulomb bit friction coefficient (jumps at `at`); default unchanged.
-    pub mu_c: Option<f64>,
-    /// New speed reference, rad/s (> 0); default unchanged.
-    pub speed_ref: Option<f64>,
-    /// Ramp duration, s (> 0); default none (a jump). `wob` and `speed_ref` go linearly
-    /// from the value in force before `at` to the new value over [at, at + ramp]; the
-    /// ramp must end by the next step's `at`. A speed_ref ramp needs a speed_ref in force
-    /// before it. The loop applies the scheduled values per controller sample, so a WOB
-    /// ramp reaches the plant as a staircase at the sample time Ts.
-    pub ramp: Option<f64>,
+    pub steps: Vec<ScheduleStep>,
 }
 
 impl OperationSpec {
@@ -378,79 +292,6 @@ impl OperationSpec {
             }
         }
         Ok(())
-    }
-}
-
-/// The operating values scheduled at a time (after applying the steps up to it): the
-/// simulator's type.
-pub use crate::sim::setup::OperatingValues as OperatingPoint;
-
-/// `[sensors]`; every key optional.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SensorSpec {
-    /// `bit_speed = { delay, noise_std }`: downhole bit-speed sensor, if installed
-    /// (default none).
-    pub bit_speed: Option<BitSpeedSensor>,
-    /// `surface_speed_noise_std`, rad/s (>= 0), default 0.
-    pub surface_speed_noise_std: f64,
-    /// `surface_torque_noise_std`, N·m (>= 0), default 0.
-    pub surface_torque_noise_std: f64,
-    /// `surface_speed_bias`: constant offset added to the measured surface speed, rad/s
-    /// (any sign), default 0.
-    pub surface_speed_bias: f64,
-    /// `surface_torque_bias`: constant offset added to the measured surface torque, N·m
-    /// (any sign), default 0.
-    pub surface_torque_bias: f64,
-    /// `seed` of the noise generator (integer >= 0), default 0.
-    pub seed: u64,
-}
-
-impl SensorSpec {
-    /// Checks `[sensors]` (keys relative to it): noise levels and delay >= 0, biases finite.
-    pub fn validate(&self) -> Result<(), InputError> {
-        if let Some(b) = self.bit_speed {
-            nonneg("delay", b.delay, "s").map_err(within("bit_speed"))?;
-            nonneg("noise_std", b.noise_std, "rad/s").map_err(within("bit_speed"))?;
-        }
-        nonneg("surface_speed_noise_std", self.surface_speed_noise_std, "rad/s")?;
-        nonneg("surface_torque_noise_std", self.surface_torque_noise_std, "N·m")?;
-        check("surface_speed_bias", self.surface_speed_bias, true, "must be a finite number (rad/s)")?;
-        check("surface_torque_bias", self.surface_torque_bias, true, "must be a finite number (N·m)")
-    }
-}
-
-/// Downhole bit-speed sensor.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct BitSpeedSensor {
-    /// `delay`, s (>= 0), default 0.
-    pub delay: f64,
-    /// `noise_std`, rad/s (>= 0), default 0.
-    pub noise_std: f64,
-}
-
-/// `[actuators.wob]`: WOB as a controlled input, first-order lag with rate limit and band.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct WobActuatorSpec {
-    /// `time_constant`, s (> 0), required.
-    pub time_constant: f64,
-    /// `rate_limit`, N/s (> 0), required.
-    pub rate_limit: f64,
-    /// `min`, N (> 0), required.
-    pub min: f64,
-    /// `max`, N (> min), required.
-    pub max: f64,
-}
-
-impl WobActuatorSpec {
-    /// Checks `[actuators.wob]` (keys relative to it).
-    pub fn validate(&self) -> Result<(), InputError> {
-        positive("time_constant", self.time_constant, "s")?;
-        positive("rate_limit", self.rate_limit, "N/s")?;
-        positive("min", self.min, "N")?;
-        check("max", self.max, self.max > self.min, "must be finite and > actuators.wob.min")
     }
 }
 

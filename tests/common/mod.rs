@@ -1,5 +1,5 @@
 //! Shared helpers for the integration tests.
-#![allow(dead_code)]
+#![allow(dead_code, unused_macros, unused_imports)]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -61,40 +61,48 @@ pub fn run(spec: &ScenarioSpec) -> Finished {
     runner::run(spec, None, &opts()).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// A laboratory scenario (parameters (10)) written inline, with Coulomb friction at
-/// both ends; `extra` is appended (TOML tables/keys that the base does not set).
+/// `[plant]` of the laboratory set (10) with c_b = 0.03 N·m·s/rad and k_m = 1, and
+/// Coulomb friction (5) at both ends (T_s,r = 0.3, T_c,r = 0.05 N·m; mu_s = 0.8,
+/// mu_c = 0.5, R_b = 0.1 m): the tests' lab, as a string literal (usable in `concat!`).
+macro_rules! lab_tables {
+    () => {
+        concat!(
+            $crate::common::lab_plant!(),
+            "[friction.rotary]\nlaw = \"coulomb\"\nT_s = 0.3\nT_c = 0.05\n\
+             [friction.bit]\nlaw = \"coulomb\"\nmu_s = 0.8\nmu_c = 0.5\nR_b = 0.1\n"
+        )
+    };
+}
+pub(crate) use lab_tables;
+
+/// `[plant]` of [`lab_tables`] alone (a literal; keys may follow it).
+macro_rules! lab_plant {
+    () => {
+        "[plant]\nJ_r = 0.518\nJ_b = 0.0318\nk = 0.073\nc = 0.0001\nc_r = 0.18\nc_b = 0.03\nk_m = 1.0\n"
+    };
+}
+pub(crate) use lab_plant;
+
+/// The one lab scenario of the tests (the contract's `contract-lab`): `head` (name,
+/// description, `[sim]`, as a literal), then [`lab_tables`], WOB 100 N and the open loop
+/// u = 7.4 N·m; a string literal.
+macro_rules! lab {
+    ($head:expr) => {
+        concat!($head, $crate::common::lab_tables!(), "[operation]\nwob = 100.0\n[controller]\nkind = \"open-loop\"\nu = 7.4\n")
+    };
+}
+pub(crate) use lab;
+
+/// The lab scenario of [`lab`] (20 s at Ts = 0.01 s, window [0, 20] s) with the friction
+/// levels `rotary` = (T_s,r, T_c,r) N·m and `bit_mu` = (mu_s, mu_c), the open-loop input
+/// `u`, and `extra` appended (tables the base does not set).
 pub fn lab_toml(rotary: (f64, f64), bit_mu: (f64, f64), u: f64, extra: &str) -> String {
-    format!(
-        r#"name = "lab"
-[sim]
-duration = 20.0
-sample_time = 0.01
-window = [0.0, 20.0]
-[plant]
-J_r = 0.518
-J_b = 0.0318
-k = 0.073
-c = 0.0001
-c_r = 0.18
-c_b = 0.03
-[friction.rotary]
-law = "coulomb"
-T_s = {}
-T_c = {}
-[friction.bit]
-law = "coulomb"
-mu_s = {}
-mu_c = {}
-R_b = 0.1
-[operation]
-wob = 100.0
-[controller]
-kind = "open-loop"
-u = {u}
-{extra}
-"#,
-        rotary.0, rotary.1, bit_mu.0, bit_mu.1
-    )
+    let lab = lab!("name = \"lab\"\n[sim]\nduration = 20.0\nsample_time = 0.01\nwindow = [0.0, 20.0]\n");
+    let text = lab
+        .replacen("T_s = 0.3\nT_c = 0.05", &format!("T_s = {}\nT_c = {}", rotary.0, rotary.1), 1)
+        .replacen("mu_s = 0.8\nmu_c = 0.5", &format!("mu_s = {}\nmu_c = {}", bit_mu.0, bit_mu.1), 1)
+        .replacen("u = 7.4\n", &format!("u = {u}\n"), 1);
+    format!("{text}{extra}\n")
 }
 
 /// Parses an inline scenario.

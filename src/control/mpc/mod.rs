@@ -184,41 +184,6 @@ impl Default for EstimatorSpec {
     }
 }
 
-/// Clarabel settings of the controller file (`[solver]`).
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SolverSpec {
-    /// Absolute gap tolerance. Default 1e-6.
-    pub tol_gap_abs: f64,
-    /// Relative gap tolerance. Default 1e-6.
-    pub tol_gap_rel: f64,
-    /// Feasibility tolerance. Default 1e-6.
-    pub tol_feas: f64,
-    /// Iteration limit. Default 50.
-    pub max_iter: u32,
-    /// Time limit per solve, s. Default 1.0: a safety net only; the budget that shapes
-    /// results is `max_iter`, because a wall-clock limit that binds makes a run depend
-    /// on machine load (same input, same output).
-    pub time_limit: f64,
-    /// Clarabel's iterative refinement of the KKT solves. Default false (see
-    /// [`SolverOptions::iterative_refinement`]).
-    pub iterative_refinement: bool,
-}
-
-impl Default for SolverSpec {
-    fn default() -> Self {
-        let d = SolverOptions::default();
-        Self {
-            tol_gap_abs: d.tol_gap_abs,
-            tol_gap_rel: d.tol_gap_rel,
-            tol_feas: d.tol_feas,
-            max_iter: d.max_iter,
-            time_limit: d.time_limit,
-            iterative_refinement: d.iterative_refinement,
-        }
-    }
-}
-
 /// `kind = "mpc"`. All fields optional; defaults in brackets.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -303,7 +268,7 @@ pub struct MpcSpec {
     pub estimator: EstimatorSpec,
     /// Clarabel settings.
     #[serde(default)]
-    pub solver: SolverSpec,
+    pub solver: SolverOptions,
 }
 
 impl MpcSpec {
@@ -362,13 +327,7 @@ impl MpcSpec {
         pos("estimator.disturbance_rate", e.disturbance_rate)?;
         pos("estimator.bias_rate", e.bias_rate)?;
         pos("estimator.rotary_disturbance_rate", e.rotary_disturbance_rate)?;
-        let s = &self.solver;
-        pos("solver.tol_gap_abs", s.tol_gap_abs)?;
-        pos("solver.tol_gap_rel", s.tol_gap_rel)?;
-        pos("solver.tol_feas", s.tol_feas)?;
-        ParamError::check("solver.max_iter", s.max_iter as f64, s.max_iter >= 1, "must be >= 1")?;
-        pos("solver.time_limit", s.time_limit)?;
-        Ok(())
+        self.solver.validate().map_err(|e| ParamError { key: format!("solver.{}", e.key), ..e })
     }
 
     /// Needs a speed reference; the bit-speed sensor when `use_bit_speed`.
@@ -376,6 +335,9 @@ impl MpcSpec {
         Requirements { bit_speed: self.use_bit_speed, speed_ref: true, wob_actuator: self.use_wob }
     }
 }
+
+// Registration (see `control/registry.rs`; the kind's line is in `control/mod.rs`).
+super::registry::register!(MpcSpec => Mpc, "mpc", "", |s| s.requires());
 
 /// Run statistics of the MPC (beyond the loop's diagnostics).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -574,14 +536,7 @@ impl Mpc {
             du_step: du * ts,
             speed_scale: w_scale,
             input_scale: t_scale / k_m,
-            solver: SolverOptions {
-                tol_gap_abs: spec.solver.tol_gap_abs,
-                tol_gap_rel: spec.solver.tol_gap_rel,
-                tol_feas: spec.solver.tol_feas,
-                max_iter: spec.solver.max_iter,
-                time_limit: spec.solver.time_limit,
-                iterative_refinement: spec.solver.iterative_refinement,
-            },
+            solver: spec.solver,
             wob: match (spec.use_wob, &ctx.wob_actuator) {
                 (true, Some(w)) => Some(WobDesign {
                     nominal: ctx.wob,

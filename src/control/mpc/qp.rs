@@ -50,6 +50,9 @@ use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
 use nalgebra::{DMatrix, DVector, SMatrix};
+use serde::Deserialize;
+
+use crate::error::ParamError;
 
 use super::estimator::solve_dare;
 use super::model::{PredictionModel, State, DB, NX, PHI, WB, WR};
@@ -78,18 +81,21 @@ pub struct WobDesign {
     pub r_wob: f64,
 }
 
-/// Clarabel settings exposed to controller files.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Clarabel settings: the `[solver]` table of an MPC controller file (every key optional).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct SolverOptions {
-    /// Absolute duality-gap tolerance.
+    /// Absolute duality-gap tolerance (> 0). Default 1e-6.
     pub tol_gap_abs: f64,
-    /// Relative duality-gap tolerance.
+    /// Relative duality-gap tolerance (> 0). Default 1e-6.
     pub tol_gap_rel: f64,
-    /// Feasibility tolerance.
+    /// Feasibility tolerance (> 0). Default 1e-6.
     pub tol_feas: f64,
-    /// Iteration limit.
+    /// Iteration limit (>= 1). Default 50.
     pub max_iter: u32,
-    /// Time limit per solve, s.
+    /// Time limit per solve, s (> 0). Default 1.0: a safety net only; the budget that
+    /// shapes results is `max_iter`, because a wall-clock limit that binds makes a run
+    /// depend on machine load (same input, same output).
     pub time_limit: f64,
     /// Clarabel's iterative refinement of each KKT solve (off: the QP is scaled to O(1)
     /// entries, the refinement does not change the iterates measurably and costs a
@@ -107,6 +113,19 @@ impl Default for SolverOptions {
             time_limit: 1.0,
             iterative_refinement: false,
         }
+    }
+}
+
+impl SolverOptions {
+    /// Checks the tolerances and the time limit > 0 and `max_iter` >= 1 (keys relative to
+    /// `[solver]`).
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let pos = |k: &str, v: f64| ParamError::check(k, v, v > 0.0, "must be finite and > 0");
+        pos("tol_gap_abs", self.tol_gap_abs)?;
+        pos("tol_gap_rel", self.tol_gap_rel)?;
+        pos("tol_feas", self.tol_feas)?;
+        ParamError::check("max_iter", self.max_iter as f64, self.max_iter >= 1, "must be >= 1")?;
+        pos("time_limit", self.time_limit)
     }
 }
 
