@@ -16,21 +16,28 @@
 //! on the dense output of an adaptive DOPRI5 ([`sim::EventSolver`]).
 //!
 //! ## Layout
-//! Each layer imports only those below it (no cycle):
+//! Each layer imports only those below it (no cycle; `python3 tools/check-import-cycles.py`
+//! checks every directory level, `cargo test --test import_cycles` runs it):
 //! ```text
 //! main.rs     CLI: parse, call the library, print; progress bars are engine observers
 //! report/     benchmark.md/.csv/.json, paper.md, string-vs-two-inertia (one verdict enum)
 //! analysis/   stability maps (Routh-Hurwitz (17)), sweeps + merge (through the engine), modes
 //! engine/     Job = scenario + controller source -> run_many -> RunStatus (ok / n/a / failed);
-//!             build.rs: spec -> SimSetup + ControlContext; columns.rs: the one column model
-//! spec/       scenario and controller files -> validated specs (serde); --set overrides
+//!             build.rs: spec -> SimSetup + ControlContext, and the rules only the built
+//!             solver knows; columns.rs: the one column model
+//! spec/       scenario and controller files -> validated specs (serde); --set overrides; a
+//!             table that is a simulator or controller type deserializes into that type
 //! metrics.rs  every metric over the window
 //! sim/        plant solvers (event-driven, fixed-step Karnopp, n-element string), THE closed
 //!             loop, sensors, actuators, SimSetup (plain data; knows no file format)
-//! control/    Controller trait, registry (a kind = one file + one line), the controllers
-//! plant/      physics: parameters, friction laws (5), (8), (9), model (4), string, linear (11)-(17)
+//! control/    Controller trait, registry (a kind = one file + one line), the controllers;
+//!             common.rs: the PID core and helpers the classical laws share
+//! plant/      physics: parameters, friction laws (5), (8), (9), model (4), string, linear
+//!             (11)-(17), the rig's actuators (TorqueLimits, WobHoist)
 //! plot.rs     the one SVG stack (plotters): line plots, heat maps, small multiples, category grids
-//! io.rs, error.rs   atomic output files; error types (Error wraps every layer's error)
+//! io.rs       atomic output files
+//! error.rs    the leaf error types (ParamError, InputError, ControlError, SimError); imports
+//!             nothing of the crate. [`Error`] (here, at the top) wraps them
 //! ```
 //! [`prelude`] re-exports what a script or an outside controller needs.
 //!
@@ -97,7 +104,7 @@ pub mod prelude {
         run_many, run_one, ControllerSource, EngineOptions, Finished, Job, Observer, RunStatus, RunSummary, Silent,
     };
     pub use crate::error::{InputError, SimError};
-    pub use crate::Error;
     pub use crate::sim::LoopOptions;
     pub use crate::spec::{load_controller, load_controller_with, ScenarioSpec};
+    pub use crate::Error;
 }

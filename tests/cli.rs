@@ -6,8 +6,7 @@ use std::path::Path;
 
 use common::{bin, repo, tmpdir};
 
-const GOOD: &str =
-    common::lab!("name = \"cli\"\n[sim]\nduration = 20.0\nsample_time = 0.1\nwindow = [10.0, 20.0]\n");
+const GOOD: &str = common::lab!("name = \"cli\"\n[sim]\nduration = 20.0\nsample_time = 0.1\nwindow = [10.0, 20.0]\n");
 
 #[test]
 fn run_json_and_out() {

@@ -26,8 +26,8 @@ pub mod sweep;
 use thiserror::Error;
 
 use crate::error::InputError;
-use crate::Error;
 use crate::plant::linear::LinearError;
+use crate::Error;
 
 pub use stability::{stability_map, StabilityMap, StabilityRow};
 pub use sweep::{merge, sweep, SweepRow, SweepTable};

@@ -174,7 +174,9 @@ pub(crate) fn check_opt(key: &str, v: Option<f64>, positive: bool) -> Result<(),
 /// the quantity it is a fraction of (for the message).
 pub(crate) fn check_fraction(key: &str, v: Option<f64>, closed: bool, of: &str) -> Result<(), ParamError> {
     match v {
-        Some(x) if closed => ParamError::check(key, x, (0.0..=1.0).contains(&x), &format!("must be in [0, 1] (fraction of {of})")),
+        Some(x) if closed => {
+            ParamError::check(key, x, (0.0..=1.0).contains(&x), &format!("must be in [0, 1] (fraction of {of})"))
+        }
         Some(x) => ParamError::check(key, x, (0.0..1.0).contains(&x), &format!("must be in [0, 1) (fraction of {of})")),
         None => Ok(()),
     }

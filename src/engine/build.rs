@@ -4,9 +4,9 @@
 
 use crate::control::{ControlContext, StringInfo};
 use crate::error::{InputError, InputErrorKind};
-use crate::sim::chain_fixed::max_stable_step;
 use crate::plant::string::StringParams;
 use crate::plant::PlantParams;
+use crate::sim::chain_fixed::max_stable_step;
 use crate::sim::setup::{Envelope, SimSetup, SolverSetup, Timing};
 use crate::spec::{ScenarioSpec, SolverKind, StringSpec};
 

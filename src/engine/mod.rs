@@ -33,10 +33,10 @@ pub use summary::RunSummary;
 
 use crate::control::{Controller, ControllerFactory, ControllerSpec, Requirements};
 use crate::error::InputError;
-use crate::Error;
 use crate::metrics;
 use crate::sim::{self, LoopOptions, RunOutput};
 use crate::spec::ScenarioSpec;
+use crate::Error;
 
 /// Where a job's controller comes from.
 #[derive(Clone)]

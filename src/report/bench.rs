@@ -35,9 +35,9 @@ use crate::control::ControllerFactory;
 use crate::engine::columns::Layout;
 use crate::engine::{self, Cell, ControllerSource, EngineOptions, Job, Observer, RowView, RunStatus, Status};
 use crate::error::InputError;
-use crate::Error;
 use crate::sim::{LoopOptions, Trace};
 use crate::spec::{load_controller, ScenarioSpec};
+use crate::Error;
 
 /// Default scenario directory.
 pub const DEFAULT_SCENARIOS: &str = "scenarios";

@@ -14,7 +14,6 @@ use crate::analysis::stability::stability_map;
 use crate::analysis::GridAxis;
 use crate::engine::{self, ControllerSource, Job, RunStatus};
 use crate::error::InputError;
-use crate::Error;
 use crate::io::write_atomic;
 use crate::metrics::Metrics;
 use crate::plant::linear::{critical_wob, SlipModel};
@@ -22,6 +21,7 @@ use crate::plot::{line_plot_svg, palette, xy, Series, SIZE};
 use crate::report::verdict::Verdict;
 use crate::sim::{LoopOptions, Trace};
 use crate::spec::{ScenarioSource, ScenarioSpec};
+use crate::Error;
 
 /// Where the report reads from and writes to.
 #[derive(Debug, Clone)]

@@ -7,7 +7,7 @@ use serde::de::DeserializeOwned;
 use serde::Deserialize;
 
 use super::de::names_of;
-use super::types::{broken, NominalSpec, OperationSpec, SimSpec, StringSpec};
+use super::types::{NominalSpec, OperationSpec, SimSpec, StringSpec};
 use super::ScenarioSpec;
 use crate::control::ControllerSpec;
 use crate::error::{InputError, InputErrorKind};
@@ -143,13 +143,13 @@ struct InitialFile {
 fn required<T: DeserializeOwned>(v: Option<T>, key: &str) -> Result<T, InputError> {
     v.ok_or_else(|| {
         let keys = names_of::<T>().join(", ");
-        broken(key, InputErrorKind::MissingKey, format!("missing required table; keys: {keys}"))
+        InputError::rule(key, InputErrorKind::MissingKey, format!("missing required table; keys: {keys}"))
     })
 }
 
 fn slip_law(law: Option<LawName>, gamma: Option<f64>, table: &str) -> Result<SlipLaw, InputError> {
     use InputErrorKind::{BadValue, MissingKey};
-    let fail = |key: &str, kind, msg: String| Err(broken(format!("{table}.{key}"), kind, msg));
+    let fail = |key: &str, kind, msg: String| Err(InputError::rule(format!("{table}.{key}"), kind, msg));
     match (law, gamma) {
         (None, _) => {
             fail("law", MissingKey, format!("missing required key; one of: {}", names_of::<LawName>().join(", ")))
@@ -181,28 +181,36 @@ impl ScenarioFile {
         let string = match (p.model, self.string) {
             (PlantModel::TwoInertia, Some(_)) => {
                 let msg = "only allowed with plant.model = \"string\" (the default model is \"two-inertia\")";
-                return Err(broken("string", BadValue, msg));
+                return Err(InputError::rule("string", BadValue, msg));
             }
             (PlantModel::String, None) => {
                 let keys = names_of::<StringSpec>().join(", ");
                 let msg = format!("missing required table: plant.model = \"string\" needs [string] with {keys}");
-                return Err(broken("string", MissingKey, msg));
+                return Err(InputError::rule("string", MissingKey, msg));
             }
             (_, string) => string,
         };
         let (k, c) = match (&string, p.k, p.c) {
             (None, Some(k), Some(c)) => (k, c),
             (None, None, _) => {
-                return Err(broken("plant.k", MissingKey, "missing required key: string stiffness, N·m/rad (> 0)"))
+                return Err(InputError::rule(
+                    "plant.k",
+                    MissingKey,
+                    "missing required key: string stiffness, N·m/rad (> 0)",
+                ))
             }
             (None, _, None) => {
-                return Err(broken("plant.c", MissingKey, "missing required key: string damping, N·m·s/rad (>= 0)"))
+                return Err(InputError::rule(
+                    "plant.c",
+                    MissingKey,
+                    "missing required key: string damping, N·m·s/rad (>= 0)",
+                ))
             }
             (Some(st), None, None) => (st.stiffness(), 0.0),
             (Some(_), k, _) => {
                 let msg = "not allowed with plant.model = \"string\": k and c follow from [string] \
                            (k = G·J_p/L, damping from string.damping)";
-                return Err(broken(if k.is_some() { "plant.k" } else { "plant.c" }, BadValue, msg));
+                return Err(InputError::rule(if k.is_some() { "plant.k" } else { "plant.c" }, BadValue, msg));
             }
         };
         let no = TorqueLimits::default();
@@ -214,7 +222,7 @@ impl ScenarioFile {
         let operation = required(self.operation, "operation")?;
         let controller = self.controller.ok_or_else(|| {
             let kinds = ControllerSpec::KINDS.join(", ");
-            broken(
+            InputError::rule(
                 "controller",
                 MissingKey,
                 format!("missing required table: the default controller, `kind` = one of {kinds}"),

@@ -52,25 +52,26 @@ use std::sync::Arc;
 use serde::de::DeserializeOwned;
 use toml::{Table, Value};
 
-pub use overrides::{parse_override, split_controller_overrides};
-pub use types::{
-    NominalSpec, OperationSpec, SimSpec, SolverKind, StringSpec, DEFAULT_ATOL, DEFAULT_RTOL, MAX_FIXED_STEPS,
-    MAX_SAMPLES, MAX_STRING_ELEMENTS,
-};
 /// The parts of a scenario that are the simulator's own types (each the serde schema of
 /// its table, with its `validate()`), re-exported where the file format is described.
 pub use crate::plant::{TorqueLimits, WobHoist};
 pub use crate::sim::sensors::{BitSpeedSensor, SensorConfig};
 pub use crate::sim::setup::{OperatingValues, ScheduleStep};
+pub use overrides::{parse_override, split_controller_overrides};
+pub use types::{
+    NominalSpec, OperationSpec, SimSpec, SolverKind, StringSpec, DEFAULT_ATOL, DEFAULT_RTOL, MAX_FIXED_STEPS,
+    MAX_SAMPLES, MAX_STRING_ELEMENTS,
+};
 
 use crate::control::{ControllerSpec, Requirements};
+use crate::error::join_key;
 use crate::error::{InputError, InputErrorKind, ParamError};
 use crate::plant::{BitFriction, Friction, PlantParams};
 use crate::sim::setup::Schedule;
 use de::{de_failure, finite, Seg};
 use locate::parse_table;
 use overrides::apply_override;
-use types::{broken, given, join};
+use types::given;
 
 /// The `file` of errors caused by a `--set` override.
 pub const SET_ORIGIN: &str = "--set";
@@ -245,10 +246,10 @@ impl ScenarioSpec {
 
     /// [`ScenarioSpec::validate`] with keys dotted from the root and no file.
     fn validate_in(&self) -> Result<(), InputError> {
-        let within = |table: &'static str| move |e: InputError| InputError { key: e.key.map(|k| join(table, &k)), ..e };
+        let within = |table: &'static str| move |e: InputError| e.within(table);
         let pe = |table: &'static str| move |e: ParamError| param_error(e, table);
         if self.name.trim().is_empty() {
-            return Err(broken("name", InputErrorKind::BadValue, "must be a non-empty string"));
+            return Err(InputError::rule("name", InputErrorKind::BadValue, "must be a non-empty string"));
         }
         self.sim.validate().map_err(within("sim"))?;
         self.string.map_or(Ok(()), |s| s.validate()).map_err(within("string"))?;
@@ -264,7 +265,7 @@ impl ScenarioSpec {
             let wob = self.operation.wob;
             if !(wob >= w.min && wob <= w.max) {
                 let msg = format!("must lie within the WOB actuator band [{}, {}] (got {wob})", w.min, w.max);
-                return Err(broken("operation.wob", InputErrorKind::OutOfRange, msg));
+                return Err(InputError::rule("operation.wob", InputErrorKind::OutOfRange, msg));
             }
         }
         self.controller.validate().map_err(pe("controller"))?;
@@ -285,10 +286,11 @@ impl ScenarioSpec {
             let msg = "not allowed with plant.model = \"string\": the controller is told the equivalent two-inertia \
                        model of the string (k and c follow from [string]); allowed nominal keys here: J_r, J_b, c_r, \
                        c_b, k_m, T_s_r, T_c_r, mu_s, mu_c";
-            return Err(broken(format!("nominal.{}", key.0), InputErrorKind::BadValue, msg));
+            return Err(InputError::rule(format!("nominal.{}", key.0), InputErrorKind::BadValue, msg));
         }
         self.nominal_plant().validate().map_err(|e| param_error(e, "nominal"))?;
-        let out = |key: String, msg: String| Err(broken(format!("nominal.{key}"), InputErrorKind::OutOfRange, msg));
+        let out =
+            |key: String, msg: String| Err(InputError::rule(format!("nominal.{key}"), InputErrorKind::OutOfRange, msg));
         let (r, b) = (self.nominal_rotary(), self.nominal_bit());
         if let Err(e) = r.validate() {
             // Friction names T_s / T_c; blame the nominal key that was given.
@@ -408,5 +410,5 @@ pub fn controller_from_toml_str(text: &str, file: &str) -> Result<ControllerSpec
 
 /// A [`ParamError`] of the table `table` (dotted from the root; "" for the root).
 pub(crate) fn param_error(e: ParamError, table: &str) -> InputError {
-    broken(join(table, &e.key), InputErrorKind::OutOfRange, format!("{} (got {})", e.rule, e.value))
+    InputError::rule(join_key(table, &e.key), InputErrorKind::OutOfRange, format!("{} (got {})", e.rule, e.value))
 }

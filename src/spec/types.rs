@@ -5,13 +5,12 @@
 
 use serde::Deserialize;
 
-pub(crate) use crate::error::join_key as join;
 pub(crate) use crate::error::rules::check;
 use crate::error::rules::{nonneg, positive};
 use crate::error::{InputError, InputErrorKind};
-use crate::sim::setup::ScheduleStep;
 use crate::plant::string::StringParams;
 use crate::plant::{BitFriction, PlantParams};
+use crate::sim::setup::ScheduleStep;
 
 /// Default relative tolerance of the event solver.
 pub const DEFAULT_RTOL: f64 = 1e-10;
@@ -23,11 +22,6 @@ pub const MAX_SAMPLES: f64 = 1e9;
 pub const MAX_FIXED_STEPS: f64 = 1e10;
 /// Largest allowed `string.elements`.
 pub const MAX_STRING_ELEMENTS: usize = 10_000;
-
-/// An error on `key` (relative to the table being validated) breaking `rule`.
-pub(crate) fn broken(key: impl Into<String>, kind: InputErrorKind, message: impl Into<String>) -> InputError {
-    InputError::rule(key, kind, message)
-}
 
 /// Prefixes the key of an error with `table` ([`InputError::within`]).
 fn within(table: &str) -> impl Fn(InputError) -> InputError + '_ {
@@ -118,16 +112,16 @@ impl SimSpec {
         check("sample_time", ts, ts > 0.0 && ts <= d, "must be finite, > 0 and <= sim.duration")?;
         if d / ts > MAX_SAMPLES {
             let msg = format!("duration / sample_time = {:e} samples; at most {MAX_SAMPLES:e} allowed", d / ts);
-            return Err(broken("sample_time", OutOfRange, msg));
+            return Err(InputError::rule("sample_time", OutOfRange, msg));
         }
         let (t0, t1) = self.window;
         if !(t0.is_finite() && t1.is_finite() && t0 >= 0.0 && t0 < t1 && t1 <= d) {
             let msg = format!("[{t0}, {t1}] must satisfy 0 <= t_start < t_end <= sim.duration = {d}");
-            return Err(broken("window", OutOfRange, msg));
+            return Err(InputError::rule("window", OutOfRange, msg));
         }
         if (t1 / ts + 1e-9).floor() - (t0 / ts - 1e-9).ceil() < 1.0 {
             let msg = format!("[{t0}, {t1}] must contain at least 2 sample instants (sample_time = {ts})");
-            return Err(broken("window", OutOfRange, msg));
+            return Err(InputError::rule("window", OutOfRange, msg));
         }
         for (key, v) in [("rtol", self.rtol), ("atol", self.atol)] {
             check(key, v, v > 0.0 && v <= 1e-2, "must be in (0, 1e-2]")?;
@@ -138,16 +132,16 @@ impl SimSpec {
         if self.solver == SolverKind::FixedStep {
             let Some(h) = self.step else {
                 let msg = "missing required key: solver = \"fixed-step\" needs a step (s)";
-                return Err(broken("step", InputErrorKind::MissingKey, msg));
+                return Err(InputError::rule("step", InputErrorKind::MissingKey, msg));
             };
             let ratio = ts / h;
             if (ratio - ratio.round()).abs() > 1e-9 * ratio {
                 let msg = format!("sample_time = {ts} must be an integer multiple of step = {h} (ratio {ratio})");
-                return Err(broken("step", InputErrorKind::BadValue, msg));
+                return Err(InputError::rule("step", InputErrorKind::BadValue, msg));
             }
             if d / h > MAX_FIXED_STEPS {
                 let msg = format!("duration / step = {:e} steps; at most {MAX_FIXED_STEPS:e} allowed", d / h);
-                return Err(broken("step", OutOfRange, msg));
+                return Err(InputError::rule("step", OutOfRange, msg));
             }
         }
         Ok(())
@@ -221,7 +215,7 @@ impl StringSpec {
         nonneg("damping", self.damping, "N·m·s/rad per metre")?;
         if self.elements == 0 || self.elements > MAX_STRING_ELEMENTS {
             let msg = format!("must be an integer in [1, {MAX_STRING_ELEMENTS}] (got {})", self.elements);
-            return Err(broken("elements", InputErrorKind::OutOfRange, msg));
+            return Err(InputError::rule("elements", InputErrorKind::OutOfRange, msg));
         }
         Ok(())
     }
@@ -253,14 +247,14 @@ impl OperationSpec {
         for (i, st) in self.steps.iter().enumerate() {
             let step = format!("steps[{i}]");
             let within = within(&step);
-            let rule = |key: &str, msg: String| Err(within(broken(key, BadValue, msg)));
+            let rule = |key: &str, msg: String| Err(within(InputError::rule(key, BadValue, msg)));
             check("at", st.at, st.at >= 0.0 && st.at < duration, "must be in [0, sim.duration)").map_err(&within)?;
             if let Some(prev) = i.checked_sub(1).map(|j| self.steps[j].at).filter(|&prev| st.at <= prev) {
                 return rule("at", format!("steps must be strictly increasing in `at` (got {} after {prev})", st.at));
             }
             if st.wob.is_none() && st.mu_s.is_none() && st.mu_c.is_none() && st.speed_ref.is_none() {
                 let msg = "a step must set at least one of wob, mu_s, mu_c, speed_ref besides `at`";
-                return Err(broken(step.clone(), InputErrorKind::MissingKey, msg));
+                return Err(InputError::rule(step.clone(), InputErrorKind::MissingKey, msg));
             }
             st.wob.map_or(Ok(()), |w| positive("wob", w, "N")).map_err(&within)?;
             st.speed_ref.map_or(Ok(()), |r| positive("speed_ref", r, "rad/s")).map_err(&within)?;
@@ -288,7 +282,7 @@ impl OperationSpec {
                 // Name the key this step sets (mu_s vs mu_c), whichever broke the rule.
                 let key = given(&e.key, ("mu_s", st.mu_s.is_some()), ("mu_c", st.mu_c.is_some()));
                 let msg = format!("after this step mu_s = {}, mu_c = {}: {} {}", bit.mu_s, bit.mu_c, e.key, e.rule);
-                return Err(within(broken(key, InputErrorKind::OutOfRange, msg)));
+                return Err(within(InputError::rule(key, InputErrorKind::OutOfRange, msg)));
             }
         }
         Ok(())

@@ -88,7 +88,11 @@ pub(crate) use lab_plant;
 /// u = 7.4 N·m; a string literal.
 macro_rules! lab {
     ($head:expr) => {
-        concat!($head, $crate::common::lab_tables!(), "[operation]\nwob = 100.0\n[controller]\nkind = \"open-loop\"\nu = 7.4\n")
+        concat!(
+            $head,
+            $crate::common::lab_tables!(),
+            "[operation]\nwob = 100.0\n[controller]\nkind = \"open-loop\"\nu = 7.4\n"
+        )
     };
 }
 pub(crate) use lab;
