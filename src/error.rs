@@ -1,9 +1,10 @@
-//! The leaf error types of the library: a bad parameter ([`ParamError`]), bad input
+//! The error types of the library: a bad parameter ([`ParamError`]), bad input
 //! ([`InputError`], with the rule helpers every `validate()` uses), a controller that
-//! cannot be designed ([`ControlError`]) and a failed run ([`SimError`]). This module
-//! imports nothing of the crate, so every layer can use it; the crate-wide
-//! [`Error`](crate::Error) that wraps them is defined at the top, in `lib.rs`.
-//! `anyhow` is used only in `main.rs`.
+//! cannot be designed ([`ControlError`]), a failed run ([`SimError`]), and [`Error`],
+//! which wraps them and I/O (also `stickslip::Error`). This module imports nothing of the
+//! crate, so every layer can use it without an import circle; an error that needs an
+//! upper layer's type belongs to that layer (an `Error` variant wrapping one would move
+//! `Error` up to the crate root). `anyhow` is used only in `main.rs`.
 
 use thiserror::Error;
 
@@ -198,5 +199,24 @@ pub enum SimError {
         controller: String,
         /// Time, s.
         t: f64,
+    },
+}
+
+/// Any library error.
+#[derive(Debug, Error)]
+pub enum Error {
+    /// Bad input (exit code 2).
+    #[error(transparent)]
+    Input(#[from] InputError),
+    /// Failed run (exit code 1).
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// I/O while writing outputs (exit code 1).
+    #[error("{path}: {source}")]
+    Io {
+        /// Path being written or read.
+        path: String,
+        /// Underlying error.
+        source: std::io::Error,
     },
 }

@@ -36,8 +36,8 @@
 //!             (11)-(17), the rig's actuators (TorqueLimits, WobHoist)
 //! plot.rs     the one SVG stack (plotters): line plots, heat maps, small multiples, category grids
 //! io.rs       atomic output files
-//! error.rs    the leaf error types (ParamError, InputError, ControlError, SimError); imports
-//!             nothing of the crate. [`Error`] (here, at the top) wraps them
+//! error.rs    the error types (ParamError, InputError, ControlError, SimError, and Error that
+//!             wraps them, also [`Error`] at the crate root); imports nothing of the crate
 //! ```
 //! [`prelude`] re-exports what a script or an outside controller needs.
 //!
@@ -73,26 +73,8 @@ pub mod report;
 pub mod sim;
 pub mod spec;
 
-/// Any library error: the leaf errors of [`error`] and I/O, wrapped at the top (every
-/// layer returns its own leaf error; the layers that write files or run batches return
-/// this one).
-#[derive(Debug, thiserror::Error)]
-pub enum Error {
-    /// Bad input (exit code 2).
-    #[error(transparent)]
-    Input(#[from] error::InputError),
-    /// Failed run (exit code 1).
-    #[error(transparent)]
-    Sim(#[from] error::SimError),
-    /// I/O while writing outputs (exit code 1).
-    #[error("{path}: {source}")]
-    Io {
-        /// Path being written or read.
-        path: String,
-        /// Underlying error.
-        source: std::io::Error,
-    },
-}
+/// Any library error (defined in [`error`] beside the leaf errors it wraps).
+pub use error::Error;
 
 /// What a script or a controller written outside the crate needs, in one import.
 pub mod prelude {

@@ -26,8 +26,7 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use crate::error::InputError;
-use crate::Error;
+use crate::error::{Error, InputError};
 
 /// An RGB colour.
 pub type Rgb = (u8, u8, u8);

@@ -45,7 +45,7 @@ proptest! {
                 }
             }
             // A typed simulation error is allowed (and reported); a panic is not.
-            Err(e) => prop_assert!(matches!(e, stickslip::Error::Sim(_)), "unexpected error: {e}\n{text}"),
+            Err(e) => prop_assert!(matches!(e, stickslip::error::Error::Sim(_)), "unexpected error: {e}\n{text}"),
         }
     }
 }

@@ -673,7 +673,7 @@ fn run(
     let fin = match status {
         RunStatus::Ok(f) => f,
         RunStatus::NotApplicable(na) => return Err(input_error(na.to_input_error())),
-        RunStatus::Failed(stickslip::Error::Input(e)) => return Err(input_error(e)),
+        RunStatus::Failed(stickslip::error::Error::Input(e)) => return Err(input_error(e)),
         RunStatus::Failed(e) => return Err(SimulationError::new_err(e.to_string())),
     };
     let view = RowView { scenario: &spec.name, controller: &job.label, status: StatusView::Ok(&fin.summary) };

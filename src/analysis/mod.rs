@@ -25,9 +25,8 @@ pub mod sweep;
 
 use thiserror::Error;
 
-use crate::error::InputError;
+use crate::error::{Error, InputError};
 use crate::plant::linear::LinearError;
-use crate::Error;
 
 pub use stability::{stability_map, StabilityMap, StabilityRow};
 pub use sweep::{merge, sweep, SweepRow, SweepTable};

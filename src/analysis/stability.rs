@@ -25,7 +25,7 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 
 use super::{push_num, AnalysisError, GridAxis};
-use crate::error::InputError;
+use crate::error::{Error, InputError};
 use crate::io::write_atomic;
 use crate::plant::linear::{
     common_verdict, critical_wob, eigen_verdict, slip_jacobian, CharPoly, LinearError, Stability, StabilityCheck,
@@ -34,7 +34,6 @@ use crate::plant::linear::{
 use crate::plant::{BitFriction, Friction, PlantParams, SlipLaw};
 use crate::plot::{heat_map_svg, HeatGrid, HeatMap, Series};
 use crate::spec::ScenarioSpec;
-use crate::Error;
 
 /// CSV header of a stability map (a user contract).
 pub const STABILITY_CSV_HEADER: &str = "omega,wob,stable,a1,a2,a3,max_real_eigenvalue";

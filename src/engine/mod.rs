@@ -32,11 +32,10 @@ pub use columns::{Cell, Column, RowView, Status, StatusView, COLUMNS};
 pub use summary::RunSummary;
 
 use crate::control::{Controller, ControllerFactory, ControllerSpec, Requirements};
-use crate::error::InputError;
+use crate::error::{Error, InputError};
 use crate::metrics;
 use crate::sim::{self, LoopOptions, RunOutput};
 use crate::spec::ScenarioSpec;
-use crate::Error;
 
 /// Where a job's controller comes from.
 #[derive(Clone)]

@@ -34,10 +34,9 @@ use super::{write_atomic, RunSummary};
 use crate::control::ControllerFactory;
 use crate::engine::columns::Layout;
 use crate::engine::{self, Cell, ControllerSource, EngineOptions, Job, Observer, RowView, RunStatus, Status};
-use crate::error::InputError;
+use crate::error::{Error, InputError};
 use crate::sim::{LoopOptions, Trace};
 use crate::spec::{load_controller, ScenarioSpec};
-use crate::Error;
 
 /// Default scenario directory.
 pub const DEFAULT_SCENARIOS: &str = "scenarios";

@@ -377,7 +377,7 @@ pub fn speed_panels(report: &BenchReport, scenario: &str) -> Option<SmallMultipl
 
 /// Writes the plots: the verdict map ([`VERDICT_MAP_NAME`]) and, per scenario with a
 /// finished run, its speed small multiples ([`speeds_plot_name`]). Returns the paths.
-pub fn write_plots(report: &BenchReport, out: &Path) -> Result<Vec<PathBuf>, crate::Error> {
+pub fn write_plots(report: &BenchReport, out: &Path) -> Result<Vec<PathBuf>, crate::error::Error> {
     let mut files = Vec::new();
     let p = out.join(VERDICT_MAP_NAME);
     write_atomic(&p, plot::category_grid_svg(&verdict_map(report))?.as_bytes())?;

@@ -13,7 +13,7 @@ use std::sync::Arc;
 use crate::analysis::stability::stability_map;
 use crate::analysis::GridAxis;
 use crate::engine::{self, ControllerSource, Job, RunStatus};
-use crate::error::InputError;
+use crate::error::{Error, InputError};
 use crate::io::write_atomic;
 use crate::metrics::Metrics;
 use crate::plant::linear::{critical_wob, SlipModel};
@@ -21,7 +21,6 @@ use crate::plot::{line_plot_svg, palette, xy, Series, SIZE};
 use crate::report::verdict::Verdict;
 use crate::sim::{LoopOptions, Trace};
 use crate::spec::{ScenarioSource, ScenarioSpec};
-use crate::Error;
 
 /// Where the report reads from and writes to.
 #[derive(Debug, Clone)]

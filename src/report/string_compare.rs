@@ -24,9 +24,9 @@ use std::path::{Path, PathBuf};
 use super::bench::{BenchReport, BenchRow};
 use super::markdown::{md_cell, num, percent, row_verdict};
 use super::verdict::Verdict;
+use crate::error::Error;
 use crate::io::write_atomic;
 use crate::metrics::Metrics;
-use crate::Error;
 
 /// File name of the comparison, relative to the output directory.
 pub const STRING_COMPARE_NAME: &str = "string-vs-two-inertia.md";
