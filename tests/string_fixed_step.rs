@@ -2,7 +2,7 @@
 //! ([`ChainFixedStepSolver`]): identical to the 2-DOF [`FixedStepSolver`] on the
 //! one-element chain, convergent to the exact solver as the band D_v and the step shrink,
 //! energy balance at the RK4 truncation level, RK4's stability limit real and enforced
-//! by the spec layer, and the CLI's exit codes and band warning.
+//! before the run (`engine::build::check_solver`), and the CLI's exit codes and band warning.
 
 mod common;
 
