@@ -238,7 +238,9 @@ fn unmet_requirements_give_na_rows_not_errors() {
     assert!(r["ssi"].is_null());
     assert_eq!(r["suppressed"], false);
     let md = std::fs::read_to_string(out.join("benchmark.md")).unwrap();
-    assert!(md.contains("| needs | n/a: "), "{md}");
+    // n/a rows are one list per scenario (issue 21, item 7), not table rows.
+    assert!(md.contains("Not run here (n/a): needs ("), "{md}");
+    assert!(!md.contains("| needs | n/a"), "{md}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -385,7 +387,7 @@ fn ranking_puts_tracking_before_ssi_and_energy() {
     assert!(l.contains("| -0.500 |"), "{l}");
     assert!(md.contains("| – | c0-close | failed: diverged |"));
     // The verdict map: one cell per pair, ranked first starred.
-    let grid = stickslip::report::markdown::verdict_map(&report);
+    let grid = stickslip::report::bench_plots::verdict_map(&report);
     let texts: Vec<&str> = grid.cells.iter().map(|c| c.text.as_str()).collect();
     assert_eq!(texts, ["failed", "0.010", "0.500", "★ 0.020", "n/a"]);
     let classes: Vec<Verdict> = grid.cells.iter().map(|c| Verdict::ALL[c.class]).collect();
