@@ -201,6 +201,9 @@ pub fn run_one(job: &Job, opts: &LoopOptions) -> RunStatus {
 /// where the run blew up; `None` when it failed before the first sample or did not run).
 pub fn run_one_keeping(job: &Job, opts: &LoopOptions) -> (RunStatus, Option<RunOutput>) {
     let spec = &job.scenario;
+    if let Err(e) = build::check_solver(spec) {
+        return RunStatus::Failed(e.into());
+    }
     if let Err(e) = spec.check_requirements_of(job.requires(), &job.kind(), &spec.file) {
         let na = NotApplicable { file: e.file, key: e.key.unwrap_or_default(), reason: e.message };
         return (RunStatus::NotApplicable(na), None);
