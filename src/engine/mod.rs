@@ -202,7 +202,7 @@ pub fn run_one(job: &Job, opts: &LoopOptions) -> RunStatus {
 pub fn run_one_keeping(job: &Job, opts: &LoopOptions) -> (RunStatus, Option<RunOutput>) {
     let spec = &job.scenario;
     if let Err(e) = build::check_solver(spec) {
-        return RunStatus::Failed(e.into());
+        return (RunStatus::Failed(e.into()), None);
     }
     if let Err(e) = spec.check_requirements_of(job.requires(), &job.kind(), &spec.file) {
         let na = NotApplicable { file: e.file, key: e.key.unwrap_or_default(), reason: e.message };
