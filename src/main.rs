@@ -230,13 +230,21 @@ fn cmd_modes(scenario: &Path, set: &[String], json: bool) -> anyhow::Result<()> 
     let spec = ScenarioSpec::load(scenario, set)?;
     let r = analysis::modes::scenario_modes(&spec)?;
     if json {
-        println!("{}", serde_json::json!({ "modes": r.modes }));
+        println!("{}", serde_json::json!({ "modes": r.modes, "real_roots": r.real_roots }));
         return Ok(());
     }
     println!("scenario {} ({}): {}", spec.name, spec.file, r.operating_point);
     println!("{:>4} {:>14} {:>14}", "mode", "frequency_hz", "damping_ratio");
     for (i, m) in r.modes.iter().enumerate() {
         println!("{:>4} {:>14.6} {:>14.6}", i + 1, m.frequency_hz, m.damping_ratio);
+    }
+    if !r.real_roots.is_empty() {
+        println!("real roots (not modes: no oscillation):");
+        println!("{:>4} {:>14} {:>16} {:>9}", "root", "rate_per_s", "time_constant_s", "");
+        for (i, q) in r.real_roots.iter().enumerate() {
+            let what = if q.growing { "growing" } else { "decaying" };
+            println!("{:>4} {:>14.6} {:>16.6} {:>9}", i + 1, q.rate_per_s, q.time_constant_s, what);
+        }
     }
     if let Some(m) = analysis::modes::matched_top(&spec) {
         println!(

@@ -3,12 +3,10 @@
 //! (what the controller is told: the `[nominal]` plant where the scenario gives one).
 
 use crate::control::{ControlContext, StringInfo, WobLimits};
-use crate::plant::string::StringParams;
-use crate::plant::PlantParams;
 use crate::sim::actuators::{TorqueLimits, WobHoist};
 use crate::sim::sensors::{BitSpeedSensorConfig, SensorConfig};
 use crate::sim::setup::{Envelope, SimSetup, SolverSetup, Timing};
-use crate::spec::{ScenarioSpec, SolverKind, StringSpec};
+use crate::spec::{ScenarioSpec, SolverKind};
 
 /// The simulator setup of a scenario.
 pub fn sim_setup(spec: &ScenarioSpec) -> SimSetup {
@@ -30,7 +28,7 @@ pub fn sim_setup(spec: &ScenarioSpec) -> SimSetup {
     let a = &spec.actuator;
     let mut setup = SimSetup {
         plant: spec.plant,
-        string: spec.string.map(|s| string_params(&s, &spec.plant)),
+        string: spec.string_plant(),
         rotary: spec.rotary,
         bit: spec.bit,
         schedule,
@@ -52,11 +50,6 @@ pub fn sim_setup(spec: &ScenarioSpec) -> SimSetup {
     setup
 }
 
-/// The simulator's string from the `[string]` table and the `[plant]` end data.
-pub fn string_params(s: &StringSpec, ends: &PlantParams) -> StringParams {
-    s.params(ends)
-}
-
 /// The nominal context handed to controllers: the `[nominal]` values where the
 /// scenario gives them (plant-model mismatch), else the true plant's.
 pub fn control_context(spec: &ScenarioSpec) -> ControlContext {
@@ -65,8 +58,8 @@ pub fn control_context(spec: &ScenarioSpec) -> ControlContext {
     // On the string, model-based designs get the equivalent two-inertia model (lowest
     // mode matched) of the nominal string; the pipe data go in `string`.
     let nominal = spec.nominal_plant();
-    let string = spec.string.map(|s| {
-        let sp = string_params(&s, &nominal);
+    let string = spec.string.as_ref().map(|s| {
+        let sp = s.clone().with_ends(&nominal);
         StringInfo {
             impedance: sp.impedance(),
             travel_time: sp.travel_time(),

@@ -218,8 +218,8 @@ pub fn run_one(job: &Job, opts: &LoopOptions) -> RunStatus {
 /// sets the sliding window of `time_to_suppress` and `ssi_p95`).
 pub fn metrics_context(spec: &ScenarioSpec) -> metrics::MetricsContext {
     let speed_ref = spec.schedule().at(spec.sim.window.1).speed_ref;
-    let period = match &spec.string {
-        Some(s) => 1.0 / build::string_params(s, &spec.plant).lowest_mode_hz(),
+    let period = match spec.string_plant() {
+        Some(s) => 1.0 / s.lowest_mode_hz(),
         None => std::f64::consts::TAU / spec.plant.torsional_frequency(),
     };
     metrics::MetricsContext::new(speed_ref, period)

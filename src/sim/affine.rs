@@ -220,8 +220,8 @@ impl AffineCache {
             a[r + n + i] -= ch.d[i] / mi;
             for j in [i.wrapping_sub(1), i + 1] {
                 if j < n {
-                    a[r + j] += ch.k_e / mi;
-                    a[r + i] -= ch.k_e / mi;
+                    a[r + j] += ch.k[i.min(j)] / mi;
+                    a[r + i] -= ch.k[i.min(j)] / mi;
                     a[r + n + j] += ch.c_e / mi;
                     a[r + n + i] -= ch.c_e / mi;
                 }
@@ -243,12 +243,12 @@ impl AffineCache {
         let mut s = 0.0;
         for i in 0..n - 1 {
             cum += row[i];
-            s += cum * cum / ch.k_e;
+            s += cum * cum / ch.k[i];
         }
         // The phi coefficients of ℓÃ³ sum to 0 up to round-off (a rigid rotation is not
         // seen); the residual is counted as if it were one more twist.
         cum += row[n - 1];
-        s += cum * cum / ch.k_e;
+        s += cum * cum / ch.k.iter().copied().fold(f64::INFINITY, f64::min);
         for i in 0..n {
             s += row[n + i] * row[n + i] / ch.m[i];
         }
@@ -336,8 +336,8 @@ impl AffineCache {
                     // T_e = k_e (phi_j - phi_i) + c_e (w_j - w_i) - d_i w_i + tau_i.
                     let j = if node == 0 { 1 } else { node - 1 };
                     let mut r = vec![0.0; d];
-                    r[j] += ch.k_e;
-                    r[node] -= ch.k_e;
+                    r[j] += ch.k[j.min(node)];
+                    r[node] -= ch.k[j.min(node)];
                     r[n + j] += ch.c_e;
                     r[n + node] -= ch.c_e + ch.d[node];
                     r[2 * n + end] = 1.0;
@@ -493,7 +493,7 @@ impl AffineCache {
         for i in 0..n {
             vn += ch.m[i] * v0[n + i] * v0[n + i];
             if i + 1 < n {
-                vn += ch.k_e * (v0[i] - v0[i + 1]).powi(2);
+                vn += ch.k[i] * (v0[i] - v0[i + 1]).powi(2);
             }
         }
         let h_c = e.h;

@@ -226,9 +226,9 @@ impl ChainFixedStepSolver {
     fn external_torques(&self, y: &[f64]) -> (f64, f64) {
         let (n, c) = (self.n, &self.chain);
         let (phi, w) = (&y[..n], &y[n..2 * n]);
-        let top = c.c_e * (w[0] - w[1]) + c.k_e * (phi[0] - phi[1]);
+        let top = c.c_e * (w[0] - w[1]) + c.k[0] * (phi[0] - phi[1]);
         let l = n - 1;
-        let bot = c.c_e * (w[l - 1] - w[l]) + c.k_e * (phi[l - 1] - phi[l]);
+        let bot = c.c_e * (w[l - 1] - w[l]) + c.k[l - 1] * (phi[l - 1] - phi[l]);
         (self.input.t_m - top - c.d[0] * w[0], bot - c.d[l] * w[l])
     }
 
@@ -244,27 +244,28 @@ impl ChainFixedStepSolver {
         let (n, c) = (self.n, &self.chain);
         let l = n - 1;
         let (phi, w) = (&y[..n], &y[n..2 * n]);
-        let (ce, ke) = (c.c_e, c.k_e);
+        let (ce, kv) = (c.c_e, &c.k);
         let mut ev = [0.0; 4];
         let m = n - 1;
         let (wa, wb, pa, pb) = (&w[..m], &w[1..], &phi[..m], &phi[1..]);
         let full = m / 4 * 4;
-        for ((((sc, wa), wb), pa), pb) in s[..full]
+        for (((((sc, wa), wb), pa), pb), kc) in s[..full]
             .chunks_exact_mut(4)
             .zip(wa.chunks_exact(4))
             .zip(wb.chunks_exact(4))
             .zip(pa.chunks_exact(4))
             .zip(pb.chunks_exact(4))
+            .zip(kv[..full].chunks_exact(4))
         {
             for q in 0..4 {
                 let dwj = wa[q] - wb[q];
-                sc[q] = ce * dwj + ke * (pa[q] - pb[q]);
+                sc[q] = ce * dwj + kc[q] * (pa[q] - pb[q]);
                 ev[q] += ce * dwj * dwj;
             }
         }
         for j in full..m {
             let dwj = wa[j] - wb[j];
-            s[j] = ce * dwj + ke * (pa[j] - pb[j]);
+            s[j] = ce * dwj + kv[j] * (pa[j] - pb[j]);
             ev[j - full] += ce * dwj * dwj;
         }
         // External torques as Drillstring::external_torques (eq. (6) for N = 1).
@@ -425,7 +426,7 @@ impl PlantSolver for ChainFixedStepSolver {
     /// Torque of the top element k_e (phi_0 - phi_1) + c_e (w_0 - w_1), N·m (eq. (6) for N = 1).
     fn surface_torque(&self) -> f64 {
         let (n, c) = (self.n, &self.chain);
-        c.k_e * (self.y[0] - self.y[1]) + c.c_e * (self.y[n] - self.y[n + 1])
+        c.k[0] * (self.y[0] - self.y[1]) + c.c_e * (self.y[n] - self.y[n + 1])
     }
     fn stored_energy(&self) -> f64 {
         let n = self.n;

@@ -287,7 +287,7 @@ impl ChainSolver {
     fn ext_torque(&self, phi: &[f64], w: &[f64], i: usize) -> f64 {
         let c = &self.chain;
         let j = if i == 0 { 1 } else { i - 1 };
-        let mut t = c.k_e * (phi[j] - phi[i]) + c.c_e * (w[j] - w[i]) - c.d[i] * w[i];
+        let mut t = c.k[i.min(j)] * (phi[j] - phi[i]) + c.c_e * (w[j] - w[i]) - c.d[i] * w[i];
         if i == 0 {
             t += self.input.t_m;
         }
@@ -379,7 +379,8 @@ impl ChainSolver {
             c[n + last] = 0.0;
         }
         let ch = &self.chain;
-        let (ke, ce) = (ch.k_e, ch.c_e);
+        let (ce, kv) = (ch.c_e, &ch.k);
+        let uniform = ch.uniform_k();
         // Stack buffers (no allocation per step).
         let mut wt = [0.0; K_MAX + 1];
         let mut wb = [0.0; K_MAX + 1];
@@ -413,9 +414,10 @@ impl ChainSolver {
             let im = &self.inv_m;
             let d = &ch.d;
             // End nodes.
-            nw[0] = (ke * (phi[1] - phi[0]) + ce * (w[1] - w[0]) - d[0] * w[0]) * inv * im[0];
-            nw[last] =
-                (ke * (phi[last - 1] - phi[last]) + ce * (w[last - 1] - w[last]) - d[last] * w[last]) * inv * im[last];
+            nw[0] = (kv[0] * (phi[1] - phi[0]) + ce * (w[1] - w[0]) - d[0] * w[0]) * inv * im[0];
+            nw[last] = (kv[last - 1] * (phi[last - 1] - phi[last]) + ce * (w[last - 1] - w[last]) - d[last] * w[last])
+                * inv
+                * im[last];
             // Interior nodes (banded: three neighbours), no branches.
             if last > 1 {
                 let len = last - 1;
@@ -423,11 +425,28 @@ impl ChainSolver {
                 let (wm, wc, wp) = (&w[..len], &w[1..=len], &w[2..len + 2]);
                 let (imv, dv) = (&im[1..=len], &d[1..=len]);
                 let out = &mut nw[1..=len];
-                if ce == 0.0 {
+                if let (None, true) = (uniform, ce == 0.0) {
+                    // Sections: k_{i-1} above node i, k_i below it.
+                    let (kl, kr) = (&kv[..len], &kv[1..=len]);
+                    for i in 0..len {
+                        out[i] = (kl[i] * (pm[i] - pc[i]) + kr[i] * (pp[i] - pc[i]) - dv[i] * wc[i]) * (inv * imv[i]);
+                    }
+                } else if let (None, false) = (uniform, ce == 0.0) {
+                    let (kl, kr) = (&kv[..len], &kv[1..=len]);
+                    for i in 0..len {
+                        out[i] = (kl[i] * (pm[i] - pc[i])
+                            + kr[i] * (pp[i] - pc[i])
+                            + ce * ((wm[i] - wc[i]) + (wp[i] - wc[i]))
+                            - dv[i] * wc[i])
+                            * (inv * imv[i]);
+                    }
+                } else if ce == 0.0 {
+                    let ke = kv[0];
                     for i in 0..len {
                         out[i] = (ke * ((pm[i] - pc[i]) + (pp[i] - pc[i])) - dv[i] * wc[i]) * (inv * imv[i]);
                     }
                 } else {
+                    let ke = kv[0];
                     for i in 0..len {
                         out[i] = (ke * ((pm[i] - pc[i]) + (pp[i] - pc[i])) + ce * ((wm[i] - wc[i]) + (wp[i] - wc[i]))
                             - dv[i] * wc[i])
@@ -609,7 +628,7 @@ impl ChainSolver {
                     let te = &mut tebuf[..=k];
                     for o in 0..=k {
                         let b = o * n2;
-                        te[o] = ch.k_e * (s.c[b + j] - s.c[b + node]) + ch.c_e * (s.c[b + n + j] - s.c[b + n + node])
+                        te[o] = ch.k[j.min(node)] * (s.c[b + j] - s.c[b + node]) + ch.c_e * (s.c[b + n + j] - s.c[b + n + node])
                             - ch.d[node] * s.c[b + n + node];
                     }
                     if node == 0 {
@@ -1211,7 +1230,7 @@ impl PlantSolver for ChainSolver {
     }
     fn surface_torque(&self) -> f64 {
         let c = &self.chain;
-        c.k_e * (self.cur.phi[0] - self.cur.phi[1]) + c.c_e * (self.cur.w[0] - self.cur.w[1])
+        c.k[0] * (self.cur.phi[0] - self.cur.phi[1]) + c.c_e * (self.cur.w[0] - self.cur.w[1])
     }
     fn stored_energy(&self) -> f64 {
         self.chain.stored_energy(&self.cur.phi, &self.cur.w)

@@ -8,7 +8,7 @@ use serde::Deserialize;
 
 use super::de::names_of;
 use super::types::{
-    broken, ActuatorLimits, NominalSpec, OperationSpec, SensorSpec, SimSpec, StringSpec, WobActuatorSpec,
+    broken, ActuatorLimits, NominalSpec, OperationSpec, SensorSpec, SimSpec, StringTable, WellTable, WobActuatorSpec,
 };
 use super::ScenarioSpec;
 use crate::control::ControllerSpec;
@@ -27,7 +27,8 @@ pub(super) struct ScenarioFile {
     description: String,
     sim: Option<SimSpec>,
     plant: Option<PlantFile>,
-    string: Option<StringSpec>,
+    string: Option<StringTable>,
+    well: Option<WellTable>,
     friction: Option<FrictionFile>,
     operation: Option<OperationSpec>,
     #[serde(default)]
@@ -185,12 +186,16 @@ impl ScenarioFile {
                 return Err(broken("string", BadValue, msg));
             }
             (PlantModel::String, None) => {
-                let keys = names_of::<StringSpec>().join(", ");
+                let keys = names_of::<StringTable>().join(", ");
                 let msg = format!("missing required table: plant.model = \"string\" needs [string] with {keys}");
                 return Err(broken("string", MissingKey, msg));
             }
             (_, string) => string,
         };
+        if let (None, Some(_)) = (&string, &self.well) {
+            let msg = "only allowed with plant.model = \"string\" ([well] is the path of the n-element string)";
+            return Err(broken("well", BadValue, msg));
+        }
         let (k, c) = match (&string, p.k, p.c) {
             (None, Some(k), Some(c)) => (k, c),
             (None, None, _) => {
@@ -199,7 +204,7 @@ impl ScenarioFile {
             (None, _, None) => {
                 return Err(broken("plant.c", MissingKey, "missing required key: string damping, N·m·s/rad (>= 0)"))
             }
-            (Some(st), None, None) => (st.stiffness(), 0.0),
+            (Some(_), None, None) => (f64::NAN, 0.0),
             (Some(_), k, _) => {
                 let msg = "not allowed with plant.model = \"string\": k and c follow from [string] \
                            (k = G·J_p/L, damping from string.damping)";
@@ -222,6 +227,13 @@ impl ScenarioFile {
             )
         })?;
         let i = self.initial;
+        let ends = PlantParams { j_r: p.J_r, j_b: p.J_b, k, c, c_r: p.c_r, c_b: p.c_b, k_m: p.k_m.unwrap_or(1.0) };
+        let string = match string {
+            Some(t) => Some(t.into_params(self.well, &ends)?),
+            None => None,
+        };
+        // On the string, k is the whole pipe's static stiffness G·J_p/L (sections in series).
+        let k = string.as_ref().map_or(k, |s| s.stiffness());
         Ok(ScenarioSpec {
             name: self.name,
             description: self.description,

@@ -55,7 +55,7 @@ use toml::{Table, Value};
 pub use overrides::{parse_override, split_controller_overrides};
 pub use types::{
     ActuatorLimits, BitSpeedSensor, NominalSpec, OperatingPoint, OperationSpec, OperationStep, SensorSpec, SimSpec,
-    SolverKind, StringSpec, WobActuatorSpec, DEFAULT_ATOL, DEFAULT_RTOL, MAX_FIXED_STEPS, MAX_SAMPLES,
+    SolverKind, StringTable, WellTable, SectionTable, WobActuatorSpec, DEFAULT_ATOL, DEFAULT_RTOL, MAX_FIXED_STEPS, MAX_SAMPLES,
     MAX_STRING_ELEMENTS,
 };
 
@@ -109,7 +109,7 @@ pub struct ScenarioSpec {
     pub nominal: NominalSpec,
     /// `[string]`: the pipe of the n-element string model; `Some` exactly when
     /// `plant.model = "string"` (default `"two-inertia"`, the paper's model (4): `None`).
-    pub string: Option<StringSpec>,
+    pub string: Option<crate::plant::string::StringParams>,
 }
 
 /// A parsed scenario file (or text), before overrides: build any number of specs from
@@ -232,6 +232,12 @@ impl ScenarioSpec {
         ScenarioSource::parse(text, file)?.with_overrides(overrides)
     }
 
+    /// The n-element string with the end data (J_r, J_b, c_r, c_b, k_m) of `plant` as it
+    /// is now (None for the two-inertia model): the simulator's string.
+    pub fn string_plant(&self) -> Option<crate::plant::string::StringParams> {
+        self.string.as_ref().map(|s| s.clone().with_ends(&self.plant))
+    }
+
     /// Checks every value rule of a typed spec (ranges, cross-field rules). Called by the
     /// loaders; call it again after changing a spec in code. Errors carry the dotted key
     /// and `file` = the spec's file (no line).
@@ -247,7 +253,7 @@ impl ScenarioSpec {
             return Err(broken("name", InputErrorKind::BadValue, "must be a non-empty string"));
         }
         self.sim.validate().map_err(within("sim"))?;
-        self.string.map_or(Ok(()), |s| s.validate()).map_err(within("string"))?;
+        self.string.as_ref().map_or(Ok(()), types::validate_string)?;
         self.plant.validate().map_err(pe("plant"))?;
         self.actuator.validate().map_err(within("plant"))?;
         self.rotary.validate().map_err(pe("friction.rotary"))?;
@@ -277,11 +283,14 @@ impl ScenarioSpec {
     /// so `sim.step` must be at most that limit
     /// ([`crate::sim::chain_fixed::max_stable_step`]). Keys dotted from the root.
     fn validate_string_step(&self) -> Result<(), InputError> {
-        let (Some(st), SolverKind::FixedStep, Some(h)) = (self.string, self.sim.solver, self.sim.step) else {
+        let (Some(st), SolverKind::FixedStep, Some(h)) = (self.string_plant(), self.sim.solver, self.sim.step) else {
             return Ok(());
         };
-        let sp = st.params(&self.plant);
-        let lim = crate::sim::chain_fixed::max_stable_step(&sp.chain());
+        if st.well.is_some() {
+            // The wellbore-friction solver checks its own step (crate::sim::well_solver).
+            return Ok(());
+        }
+        let lim = crate::sim::chain_fixed::max_stable_step(&st.chain());
         if h <= lim.step {
             return Ok(());
         }
@@ -309,7 +318,7 @@ impl ScenarioSpec {
         // On the string the controller is told the equivalent two-inertia model of the
         // nominal string: k and c follow from [string], so a nominal k or c would be
         // silently ignored.
-        if let (Some(_), Some(key)) = (self.string, [("k", n.k), ("c", n.c)].iter().find(|(_, v)| v.is_some())) {
+        if let (Some(_), Some(key)) = (&self.string, [("k", n.k), ("c", n.c)].iter().find(|(_, v)| v.is_some())) {
             let msg = "not allowed with plant.model = \"string\": the controller is told the equivalent two-inertia \
                        model of the string (k and c follow from [string]); allowed nominal keys here: J_r, J_b, c_r, \
                        c_b, k_m, T_s_r, T_c_r, mu_s, mu_c";

@@ -6,7 +6,7 @@
 use serde::Deserialize;
 
 use crate::error::{InputError, InputErrorKind};
-use crate::plant::string::StringParams;
+use crate::plant::string::{Section, StringParams, Well};
 use crate::plant::{BitFriction, PlantParams};
 
 /// Default relative tolerance of the event solver.
@@ -217,77 +217,160 @@ impl ActuatorLimits {
     }
 }
 
-/// `[string]` (with `plant.model = "string"`): the drill pipe of the n-element string
-/// model, split into `elements` equal lumped elements.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+/// `[string]` (with `plant.model = "string"`) as written in the file: either the uniform
+/// pipe keys (`length`, `outer_diameter`, `inner_diameter`, `shear_modulus`, `density`)
+/// or `[[string.sections]]` (top to bit), plus `damping` and `elements`. Converted once,
+/// with `[well]` and the end data of `[plant]`, into the crate's one string type
+/// [`StringParams`] ([`StringTable::into_params`]); nothing else reads this table.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct StringSpec {
-    /// `length` L, m (> 0), required.
-    pub length: f64,
-    /// `outer_diameter` OD, m (> 0), required.
-    pub outer_diameter: f64,
-    /// `inner_diameter` ID, m (0 <= ID < OD), required.
-    pub inner_diameter: f64,
-    /// `shear_modulus` G, Pa (> 0), required.
-    pub shear_modulus: f64,
-    /// `density` rho, kg/m³ (> 0), required.
-    pub density: f64,
+pub struct StringTable {
+    /// `length` L, m (> 0): uniform pipe (not with `sections`).
+    pub length: Option<f64>,
+    /// `outer_diameter` OD, m (> 0): uniform pipe.
+    pub outer_diameter: Option<f64>,
+    /// `inner_diameter` ID, m (0 <= ID < OD): uniform pipe.
+    pub inner_diameter: Option<f64>,
+    /// `shear_modulus` G, Pa (> 0): uniform pipe.
+    pub shear_modulus: Option<f64>,
+    /// `density` rho, kg/m³ (> 0): uniform pipe.
+    pub density: Option<f64>,
     /// `damping`: distributed viscous damping to the wellbore, N·m·s/rad per metre of
     /// pipe (>= 0), default 0.
     #[serde(default)]
     pub damping: f64,
-    /// `elements` N (integer, 1 <= N <= [`MAX_STRING_ELEMENTS`]), required.
+    /// `elements` N for the whole string (integer, number of sections <= N <=
+    /// [`MAX_STRING_ELEMENTS`]), required; shared among sections by length
+    /// ([`StringParams::section_elements`]).
     pub elements: usize,
+    /// `[[string.sections]]`, top to bit (instead of the uniform keys).
+    pub sections: Option<Vec<SectionTable>>,
 }
 
-impl StringSpec {
-    /// Polar moment of area J_p = pi/32·(OD^4 - ID^4), m^4.
-    pub fn polar_moment(&self) -> f64 {
-        std::f64::consts::PI / 32.0 * (self.outer_diameter.powi(4) - self.inner_diameter.powi(4))
-    }
+/// One `[[string.sections]]` entry (all keys required but `name`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SectionTable {
+    /// `name` (optional), e.g. "drill pipe".
+    pub name: Option<String>,
+    /// `length`, m (> 0).
+    pub length: f64,
+    /// `outer_diameter`, m (> 0).
+    pub outer_diameter: f64,
+    /// `inner_diameter`, m (0 <= ID < OD).
+    pub inner_diameter: f64,
+    /// `shear_modulus`, Pa (> 0).
+    pub shear_modulus: f64,
+    /// `density`, kg/m³ (> 0).
+    pub density: f64,
+}
 
-    /// Torsional stiffness of the whole pipe G·J_p/L, N·m/rad (the 2-DOF `k` it is
-    /// equivalent to in statics).
-    pub fn stiffness(&self) -> f64 {
-        self.shear_modulus * self.polar_moment() / self.length
-    }
+/// `[well]` (with `plant.model = "string"`): the survey and the wellbore friction
+/// ([`crate::plant::string::Well`]).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WellTable {
+    /// `survey = [[md_m, inclination_deg], ...]`, MD strictly increasing from 0,
+    /// inclination in [0, 180] degrees, required.
+    pub survey: Vec<[f64; 2]>,
+    /// `mud_density`, kg/m³ (>= 0, below the pipe's), default 0 (in air, as the paper).
+    #[serde(default)]
+    pub mud_density: f64,
+    /// `friction_static` mu (>= 0), required.
+    pub friction_static: f64,
+    /// `friction_ratio` f_rat = dynamic/static in (0, 1], required.
+    pub friction_ratio: f64,
+    /// `velocity_threshold`, rad/s (>= 0), default 0 = exact stick/slip.
+    #[serde(default)]
+    pub velocity_threshold: f64,
+}
 
-    /// Mass moment of inertia of the whole pipe rho·J_p·L, kg·m².
-    pub fn pipe_inertia(&self) -> f64 {
-        self.density * self.polar_moment() * self.length
+impl StringTable {
+    /// The string of this table, `[well]` and the end data of `[plant]`. Shape errors
+    /// (uniform keys mixed with sections, a uniform key missing) name the key, dotted
+    /// from the root; value ranges are left to [`StringParams::validate`].
+    pub fn into_params(self, well: Option<WellTable>, ends: &PlantParams) -> Result<StringParams, InputError> {
+        let uniform = [
+            ("length", self.length),
+            ("outer_diameter", self.outer_diameter),
+            ("inner_diameter", self.inner_diameter),
+            ("shear_modulus", self.shear_modulus),
+            ("density", self.density),
+        ];
+        let (sections, sectioned) = match self.sections {
+            Some(list) => {
+                if let Some((k, _)) = uniform.iter().find(|(_, v)| v.is_some()) {
+                    let msg = "not allowed beside [[string.sections]]: give the pipe either as the uniform keys or as sections";
+                    return Err(broken(format!("string.{k}"), InputErrorKind::BadValue, msg));
+                }
+                if list.is_empty() {
+                    return Err(broken("string.sections", InputErrorKind::BadValue, "needs at least one section"));
+                }
+                let secs = list
+                    .into_iter()
+                    .map(|t| Section {
+                        name: t.name,
+                        length: t.length,
+                        outer_diameter: t.outer_diameter,
+                        inner_diameter: t.inner_diameter,
+                        shear_modulus: t.shear_modulus,
+                        density: t.density,
+                    })
+                    .collect();
+                (secs, true)
+            }
+            None => {
+                let mut v = [0.0; 5];
+                for (slot, (k, val)) in v.iter_mut().zip(uniform) {
+                    *slot = val.ok_or_else(|| {
+                        let msg = "missing required key (m, Pa or kg/m³): the uniform pipe needs length, outer_diameter, \
+                                   inner_diameter, shear_modulus, density (or give [[string.sections]])";
+                        broken(format!("string.{k}"), InputErrorKind::MissingKey, msg)
+                    })?;
+                }
+                let sec = Section {
+                    name: None,
+                    length: v[0],
+                    outer_diameter: v[1],
+                    inner_diameter: v[2],
+                    shear_modulus: v[3],
+                    density: v[4],
+                };
+                (vec![sec], false)
+            }
+        };
+        let well = well.map(|w| Well {
+            survey: w.survey,
+            mud_density: w.mud_density,
+            friction_static: w.friction_static,
+            friction_ratio: w.friction_ratio,
+            velocity_threshold: w.velocity_threshold,
+        });
+        Ok(StringParams { sections, sectioned, damping: self.damping, elements: self.elements, well, ..StringParams::default() }
+            .with_ends(ends))
     }
+}
 
-    /// The simulator's string: this pipe with the end data (J_r, J_b, c_r, c_b, k_m) of
-    /// `[plant]` (`ends`).
-    pub fn params(&self, ends: &PlantParams) -> StringParams {
-        StringParams {
-            length: self.length,
-            outer_diameter: self.outer_diameter,
-            inner_diameter: self.inner_diameter,
-            shear_modulus: self.shear_modulus,
-            density: self.density,
-            damping: self.damping,
-            elements: self.elements,
-            ..StringParams::field_5in_3000m()
-        }
-        .with_ends(ends)
+/// Checks a string's value rules with the keys of the file (dotted from the root).
+pub(crate) fn validate_string(s: &StringParams) -> Result<(), InputError> {
+    if s.elements == 0 || s.elements > MAX_STRING_ELEMENTS {
+        let msg = format!("must be an integer in [1, {MAX_STRING_ELEMENTS}] (got {})", s.elements);
+        return Err(broken("string.elements", InputErrorKind::OutOfRange, msg));
     }
-
-    /// Checks the rules of `[string]` (keys relative to it).
-    pub fn validate(&self) -> Result<(), InputError> {
-        positive("length", self.length, "m")?;
-        let (od, id) = (self.outer_diameter, self.inner_diameter);
-        positive("outer_diameter", od, "m")?;
-        check("inner_diameter", id, id >= 0.0 && id < od, "must be finite, >= 0 and < string.outer_diameter (m)")?;
-        positive("shear_modulus", self.shear_modulus, "Pa")?;
-        positive("density", self.density, "kg/m³")?;
-        nonneg("damping", self.damping, "N·m·s/rad per metre")?;
-        if self.elements == 0 || self.elements > MAX_STRING_ELEMENTS {
-            let msg = format!("must be an integer in [1, {MAX_STRING_ELEMENTS}] (got {})", self.elements);
-            return Err(broken("elements", InputErrorKind::OutOfRange, msg));
-        }
-        Ok(())
-    }
+    s.validate().map_err(|e| {
+        let unit = if e.key.ends_with("shear_modulus") {
+            " (Pa)"
+        } else if e.key.ends_with("density") {
+            " (kg/m³)"
+        } else if e.key.ends_with("damping") {
+            " (N·m·s/rad per metre)"
+        } else if e.key.ends_with("length") || e.key.ends_with("diameter") {
+            " (m)"
+        } else {
+            ""
+        };
+        broken(e.key.clone(), InputErrorKind::OutOfRange, format!("{}{unit} (got {})", e.rule, e.value))
+    })
 }
 
 /// `[operation]`.
