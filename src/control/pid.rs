@@ -222,6 +222,11 @@ pub struct PidSpec {
     /// Add the nominal slip-equilibrium torque (c_r + c_b)·Ω + T_c,r + T_c,b
     /// (default true).
     pub feed_forward: Option<bool>,
+    /// Set-point filter time constant tau, s (> 0): the speed reference passes a
+    /// first-order lag r_f' = (r - r_f)/tau (discretised exactly at Ts, started at the
+    /// measured surface speed of the first sample), as the field top drive of the
+    /// Aarsnes-Shor open code (tau = 1 s). Default none (the reference unfiltered).
+    pub setpoint_filter: Option<f64>,
 }
 
 /// Checks an optional field: finite and (>= 0, or > 0 when `positive`).
@@ -253,6 +258,7 @@ impl PidSpec {
         check_opt("derivative", self.derivative, false)?;
         check_opt("filter_time", self.filter_time, true)?;
         check_opt("tracking_time", self.tracking_time, true)?;
+        check_opt("setpoint_filter", self.setpoint_filter, true)?;
         Ok(())
     }
 
@@ -283,15 +289,23 @@ pub struct PidLoop {
     /// The core in use.
     pub core: PidCore,
     ctx: ControlContext,
+    /// Filtered set-point (with `setpoint_filter`), rad/s; None before the first sample.
+    r_f: Option<f64>,
 }
 
 impl Design for PidLoop {
     type Spec = PidSpec;
     fn design(spec: &PidSpec, ctx: &ControlContext, _name: &str) -> Result<Self, ControlError> {
-        Ok(PidLoop { core: spec.core(ctx), ctx: ctx.clone() })
+        Ok(PidLoop { core: spec.core(ctx), ctx: ctx.clone(), r_f: None })
     }
     fn update(&mut self, spec: &PidSpec, tick: Tick, y: &Measurement) -> Command {
-        let r = speed_ref(&tick, &self.ctx);
+        let mut r = speed_ref(&tick, &self.ctx);
+        if let Some(tau) = spec.setpoint_filter {
+            let a = 1.0 - (-self.ctx.sample_time / tau).exp();
+            let rf = self.r_f.get_or_insert(y.surface_speed);
+            *rf += a * (r - *rf);
+            r = *rf;
+        }
         let ff = feed_forward(&self.ctx, spec.feed_forward, r);
         Command::torque(self.core.step(r - y.surface_speed, y.surface_speed, ff, y.motor_torque / self.ctx.plant.k_m))
     }

@@ -105,6 +105,9 @@ pub fn run(
     ctx: &ControlContext,
     opts: &LoopOptions,
 ) -> Result<RunOutput, SimError> {
+    if let Some(sp) = setup.string.as_ref().filter(|sp| sp.well.is_some()) {
+        return super::well_solver::run_well(sp, setup, controller, ctx, opts);
+    }
     if let Some(sp) = &setup.string {
         return match setup.solver {
             SolverSetup::FixedStep { h } => {

@@ -13,6 +13,7 @@ pub mod setup;
 pub mod solver;
 pub mod string_solver;
 pub mod trace;
+pub mod well_solver;
 
 pub use chain_fixed::ChainFixedStepSolver;
 pub use closed_loop::{run, run_with, Diagnostics, LoopOptions, RunOutput};

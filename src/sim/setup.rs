@@ -178,7 +178,8 @@ impl Envelope {
     ///   initial speeds, and the viscous terminal speed T/(c_r + c_b) of the torque
     ///   scale below (open-loop runs have no reference);
     /// - torque scale: the torque that holds the largest reference against friction
-    ///   and damping, T_s,r + T_s,b(max WOB) + (c_r + c_b)·w_ref, or the largest finite
+    ///   and damping, T_s,r + T_s,b(max WOB) + (c_r + c_b)·w_ref + the wellbore friction's
+    ///   break-off torque ∫F_c dx of a string in a `[well]` (Aarsnes & Shor (38)), or the largest finite
     ///   actuator bound where the scenario rates the actuator (then the actuator itself
     ///   bounds the torque and the factor does not apply).
     pub fn for_setup(s: &SimSetup, largest_command: Option<f64>) -> Envelope {
@@ -186,7 +187,8 @@ impl Envelope {
         let bit = BitFriction { mu_s: s.schedule.initial.mu_s, ..s.bit }.at_wob(s.schedule.max_wob());
         let damping = (p.c_r + p.c_b).max(1e-300);
         let w_ref = s.schedule.max_speed_ref().unwrap_or(0.0);
-        let hold = s.rotary.t_s + bit.t_s + damping * w_ref;
+        let side = s.string.as_ref().map_or(0.0, |sp| sp.break_off_torque());
+        let hold = s.rotary.t_s + bit.t_s + damping * w_ref + side;
         let t_scale = hold.max(largest_command.unwrap_or(0.0).abs() * p.k_m);
         let w_init = s.initial[1].abs().max(s.initial[3].abs());
         let w_scale = w_ref.max(w_init).max(t_scale / damping);

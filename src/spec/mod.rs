@@ -287,8 +287,18 @@ impl ScenarioSpec {
             return Ok(());
         };
         if st.well.is_some() {
-            // The wellbore-friction solver checks its own step (crate::sim::well_solver).
-            return Ok(());
+            let lim = crate::sim::well_solver::WellSolver::max_step_of(&st.chain());
+            if h <= lim {
+                return Ok(());
+            }
+            let msg = format!(
+                "= {h:e} s is above the stability limit {lim:e} s of the wellbore-friction solver on this {}-element \
+                 string (symplectic Euler needs h·omega_max < 2, with the CFL margin {}); leave sim.step out (the \
+                 solver then picks the largest stable step that divides sim.sample_time) or use fewer string.elements",
+                st.elements,
+                crate::sim::well_solver::CFL
+            );
+            return Err(broken("sim.step", InputErrorKind::OutOfRange, msg));
         }
         let lim = crate::sim::chain_fixed::max_stable_step(&st.chain());
         if h <= lim.step {

@@ -377,7 +377,7 @@ pub(crate) fn validate_string(s: &StringParams) -> Result<(), InputError> {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OperationSpec {
-    /// `wob`: weight on bit at start, N (> 0, required).
+    /// `wob`: weight on bit at start, N (>= 0, required; 0 = bit off bottom: no bit torque).
     pub wob: f64,
     /// `speed_ref`: surface speed reference at start, rad/s (> 0), optional (default none).
     pub speed_ref: Option<f64>,
@@ -415,7 +415,7 @@ impl OperationSpec {
     /// and bit friction `bit` valid after every step.
     pub fn validate(&self, duration: f64, bit: &BitFriction) -> Result<(), InputError> {
         use InputErrorKind::BadValue;
-        positive("wob", self.wob, "N")?;
+        nonneg("wob", self.wob, "N; 0 = bit off bottom, no bit torque")?;
         self.speed_ref.map_or(Ok(()), |r| positive("speed_ref", r, "rad/s"))?;
         let mut bit = *bit;
         let mut speed_ref = self.speed_ref;
@@ -431,7 +431,7 @@ impl OperationSpec {
                 let msg = "a step must set at least one of wob, mu_s, mu_c, speed_ref besides `at`";
                 return Err(broken(step.clone(), InputErrorKind::MissingKey, msg));
             }
-            st.wob.map_or(Ok(()), |w| positive("wob", w, "N")).map_err(&within)?;
+            st.wob.map_or(Ok(()), |w| nonneg("wob", w, "N; 0 = bit off bottom")).map_err(&within)?;
             st.speed_ref.map_or(Ok(()), |r| positive("speed_ref", r, "rad/s")).map_err(&within)?;
             if let Some(r) = st.ramp {
                 positive("ramp", r, "s").map_err(&within)?;

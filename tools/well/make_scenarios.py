@@ -1,0 +1,96 @@
+#!/usr/bin/env python3
+"""Writes the Well A scenarios (Aarsnes & Shor 2018, synthetic well) and the deviated
+versions of string scenarios: python3 tools/well/make_scenarios.py (from the repo root)."""
+import math
+
+SECTIONS = [("drill pipe", None, 0.146529, 0.123024, 61e9),
+            ("BHA 1", 19.08, .150167, .096799, 67e9),
+            ("BHA 2 (collar)", 10.24, .206375, .076200, 67e9),
+            ("BHA 3", 57.24, .150167, .096799, 67e9),
+            ("BHA 4 (collar)", 9.75, .206248, .069850, 67e9),
+            ("BHA 5", 95.40, .150167, .096799, 67e9),
+            ("BHA 6 (collar)", 38.75, .222392, .095964, 67e9)]
+PI_FIELD = ('kind = "pid"\nkp = 38000.0\nki = 100000.0\nkd = 0.0\nanti_windup = false\n'
+            'feed_forward = false\nsetpoint_filter = 1.0')
+COULOMB_BIT = 'law = "coulomb"\nmu_s = 0.5\nmu_c = 0.4\nR_b = 0.108'
+FIELD_BIT = 'law = "exponential"\ngamma = 0.9\nmu_s = 0.8\nmu_c = 0.5\nR_b = 0.108'
+
+
+def well_a(name, rpm, desc, wob=0.0, dur=60.0, window=None, bit=COULOMB_BIT, elements=250, threshold=1.0):
+    md = 3100.0
+    bha = sum(s[1] for s in SECTIONS[1:])
+    secs = ""
+    for (n, l, od, idd, g) in SECTIONS:
+        l = md - bha if l is None else l
+        secs += (f'\n[[string.sections]]\nname = "{n}"\nlength = {l:.2f}\nouter_diameter = {od}\n'
+                 f'inner_diameter = {idd}\nshear_modulus = {g:.4g}\ndensity = 7850.0\n')
+    w = rpm * 2 * math.pi / 60
+    window = window or [dur / 2, dur]
+    return f'''name = "{name}"
+description = """{desc}"""
+
+[sim]
+duration = {dur}
+sample_time = 0.01
+window = [{window[0]}, {window[1]}]
+
+[plant]
+model = "string"
+J_r = 2900.0
+J_b = 0.5
+c_r = 0.0
+c_b = 0.0
+k_m = 1.0
+
+[string]
+elements = {elements}
+damping = 0.0
+{secs}
+[well]
+survey = [[0.0, 0.0], [1500.0, 0.0], [2100.0, 60.0], [4000.0, 60.0]]
+mud_density = 0.0
+friction_static = 0.3
+friction_ratio = 0.65
+velocity_threshold = {threshold}
+
+[friction.rotary]
+law = "coulomb"
+T_s = 0.0
+T_c = 0.0
+
+[friction.bit]
+{bit}
+
+[operation]
+wob = {wob}
+speed_ref = {w:.6f}
+
+[controller]
+{PI_FIELD}
+'''
+
+
+COMMON = ("Well A of Aarsnes & Shor (2018), their synthetic well (Fig. 4; open code parameters_Synthetic_Case.m): "
+          "vertical to 1,500 m MD, build at 3 deg/30 m to 60 deg at 2,100 m, a 1,000 m 60 deg lateral: bit at 3,100 m MD "
+          "(REFERENCES 'Real wells'). Sections top to bit: 2,869.54 m of drill pipe (OD 0.146529, ID 0.123024 m, G 61 GPa) "
+          "over the 230.46 m BHA of six sections (lengths, OD, ID of the open code, G 67 GPa), rho 7850 kg/m3, in 250 "
+          "elements shared by length. Top drive J_TD = 2900 kg m2 (J_r), c_r = 0; bit J_b = 0.5 kg m2 (ASSUMED: a bit's "
+          "own inertia; the BHA inertia, ~74 kg m2, is in its sections), c_b = 0. Wellbore friction mu = 0.3, "
+          "f_rat = 0.65 (the open code's MAIN.m values), pipe in air (mud_density 0, as the paper), side torque per "
+          "metre mu g rho A sin(inc) r_o (the open code omits g; we keep it), velocity_threshold 1.0 rad/s (the open "
+          "code's synthetic-well band). Damping 0 (the paper's analytic (38)-(40) neglect viscous losses; the open "
+          "code's kt acts as ~0.04 N m s/rad per m at its 1,000-cell step and shrinks with the step). ")
+
+if __name__ == "__main__":
+    for rpm in (40, 60, 80):
+        desc = COMMON + (f"Off-bottom start-up (wob = 0: no bit torque) from rest to {rpm} rpm under the field top "
+                         "drive of the open code (PI on top-drive speed, Kp 38e3 N m s/rad, Ki 100e3 N m/rad, set-point "
+                         "through a 1 s first-order filter: controllers/td-pi-field.toml, also the [controller] here), "
+                         "60 s, sampled at 0.01 s as the open code. Distributed stiction alone drives stick-slip here "
+                         "(the paper's claim).")
+        open(f"scenarios/well-a-startup-{rpm}rpm.toml", "w").write(well_a(f"well-a-startup-{rpm}rpm", rpm, desc))
+    desc = COMMON + ("On bottom: the same well drilling at 60 rpm with wob = 50 kN and the field bit friction of this "
+                     "workbench's field set (exponential law (9), gamma 0.9 s/rad, mu_s 0.8, mu_c 0.5, R_b 0.108 m "
+                     "ASSUMED, as field-low-speed1), from rest under the field top drive, 120 s, window [60, 120] s.")
+    open("scenarios/well-a-on-bottom.toml", "w").write(
+        well_a("well-a-on-bottom", 60, desc, wob=50000.0, dur=120.0, window=[60.0, 120.0], bit=FIELD_BIT))
