@@ -25,7 +25,7 @@ fn undamped(n: usize) -> StringParams {
 
 /// The first `count` positive roots (rad/s) of the frequency equation, by scanning and bisection.
 fn analytic_roots(s: &StringParams, count: usize) -> Vec<f64> {
-    let (z, c, l) = (s.impedance(), s.wave_speed(), s.length);
+    let (z, c, l) = (s.impedance(), s.wave_speed(), s.length());
     let (jt, jb) = (s.j_r, s.j_b);
     let f = |w: f64| (jb + jt) * w * (w * l / c).cos() + (z - jb * jt * w * w / z) * (w * l / c).sin();
     let dw = 1e-4 * c / l;
@@ -107,7 +107,7 @@ fn string_with_one_element_has_the_two_inertia_mode() {
     let p = PlantParams {
         j_r: s.j_r + half,
         j_b: s.j_b + half,
-        k: s.element_stiffness(),
+        k: s.stiffness(),
         c: 0.0,
         c_r: 0.0,
         c_b: 0.0,
@@ -136,8 +136,17 @@ fn two_inertia_mode_is_the_free_free_frequency() {
     assert!(m[0].damping_ratio > 0.0);
     // A slope beyond c_b (lab: c_b = 0.03) makes a mode grow.
     for slope in [-0.05, -0.5] {
-        let grow = two_inertia_modes(&p, FrictionSlopes { top: 0.0, bit: slope });
-        assert!(grow.iter().any(|m| m.damping_ratio < 0.0), "{slope}: {grow:?}");
+        // Either an oscillatory mode with negative damping or a growing real root (listed
+        // apart from the modes since issue 21.4).
+        let (grow, roots) = stickslip::analysis::modes::chain_spectrum(
+            &stickslip::plant::string::Chain::two_inertia(&p),
+            FrictionSlopes { top: 0.0, bit: slope },
+        );
+        assert!(
+            grow.iter().any(|m| m.damping_ratio < 0.0) || roots.iter().any(|r| r.growing),
+            "{slope}: {grow:?} {roots:?}"
+        );
+        assert!(grow.iter().all(|m| m.damping_ratio.abs() < 1.0), "{grow:?}");
     }
     // Field set (Remark 2) at its velocity-weakening slope: an oscillating growing mode
     // (REFERENCES: poles 0.465 ± 0.938i at -593 N·m·s/rad).

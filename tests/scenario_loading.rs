@@ -312,7 +312,8 @@ fn bad_operation_steps() {
         "operation.steps[1].at",
         "strictly increasing",
     );
-    bad(load(&with("[[operation.steps]]\nat = 10\nwob = 0\n"), &[]), "operation.steps[0].wob", "> 0");
+    bad(load(&with("[[operation.steps]]\nat = 10\nwob = -1\n"), &[]), "operation.steps[0].wob", ">= 0");
+    load(&with("[[operation.steps]]\nat = 10\nwob = 0\n"), &[]).expect("wob = 0 is the bit off bottom");
     // mu_c above the (unchanged) mu_s = 0.8: the step's mu_c is to blame
     bad(load(&with("[[operation.steps]]\nat = 10\nmu_c = 0.9\n"), &[]), "operation.steps[0].mu_c", "mu_c");
     bad(load(&with("[[operation.steps]]\nat = 10\nmu_s = 1.2\n"), &[]), "operation.steps[0].mu_s", "(0, 1)");
@@ -414,8 +415,8 @@ fn non_physical_friction_values() {
     bad(load(&edit("mu_c", "mu_c = 0.9"), &[]), "friction.bit.mu_s", ">= mu_c");
     bad(load(&edit("R_b", "R_b = 0"), &[]), "friction.bit.R_b", "> 0");
     bad(load(&CONTRACT.replace("R_b = 0.1", "R_b = 0.1\nD_v = 0"), &[]), "friction.bit.D_v", "> 0");
-    bad(load(&edit("wob", "wob = 0"), &[]), "operation.wob", "> 0");
-    bad(load(&edit("wob", "wob = -100"), &[]), "operation.wob", "> 0");
+    load(&edit("wob", "wob = 0"), &[]).expect("wob = 0: bit off bottom");
+    bad(load(&edit("wob", "wob = -100"), &[]), "operation.wob", ">= 0");
 }
 
 #[test]
@@ -673,9 +674,10 @@ shear_modulus = 79.3e9\ndensity = 7850.0\nelements = 60\n";
 #[test]
 fn string_model_gives_the_equivalent_spring() {
     let s = load(&string_scenario(PIPE), &[]).unwrap();
-    let st = s.string.expect("model = string exposes [string]");
+    let st = s.string.clone().expect("model = string exposes [string]");
+    let sec = &st.sections[0];
     assert_eq!(
-        (st.length, st.outer_diameter, st.inner_diameter, st.shear_modulus, st.density, st.damping, st.elements),
+        (sec.length, sec.outer_diameter, sec.inner_diameter, sec.shear_modulus, sec.density, st.damping, st.elements),
         (3000.0, 0.127, 0.1086, 79.3e9, 7850.0, 0.0, 60)
     );
     // J_p = pi/32 (0.127^4 - 0.1086^4) = pi/32 (2.60144641e-4 - 1.39097492e-4) = 1.18837760e-5 m^4;
@@ -689,7 +691,8 @@ fn string_model_gives_the_equivalent_spring() {
     // The default model has no [string].
     assert!(load(CONTRACT, &[]).unwrap().string.is_none());
     let s = load(&string_scenario(&format!("{PIPE}damping = 0.5\n")), &["string.elements=1"]).unwrap();
-    assert_eq!((s.string.unwrap().damping, s.string.unwrap().elements), (0.5, 1));
+    let st = s.string.unwrap();
+    assert_eq!((st.damping, st.elements), (0.5, 1));
 }
 
 #[test]

@@ -30,7 +30,7 @@ use nalgebra::Complex;
 use nalgebra::{DMatrix, DVector};
 use stickslip::control::pid::slip_torque;
 use stickslip::control::{ControlContext, Controller, ControllerSpec, Measurement, NamedSpec, Tick};
-use stickslip::engine::build::{control_context, string_params};
+use stickslip::engine::build::control_context;
 use stickslip::plant::string::{Chain, StringParams};
 use stickslip::sim::LoopOptions;
 use stickslip::spec::{load_controller, ScenarioSpec};
@@ -54,7 +54,7 @@ struct LinearLoop {
 
 impl LinearLoop {
     fn new(spec: &ScenarioSpec) -> Self {
-        let sp: StringParams = string_params(spec.string.as_ref().expect("a string scenario"), &spec.plant);
+        let sp: StringParams = spec.string_plant().expect("a string scenario");
         let chain = sp.chain();
         let omega = spec.operation.speed_ref.expect("speed_ref");
         let bit = spec.bit.at_wob(spec.operation.wob);
@@ -86,14 +86,14 @@ impl LinearLoop {
         let mut x_eq = DVector::zeros(dim);
         for j in 0..ne {
             let below: f64 = (j + 1..n).map(|i| chain.d[i] * omega).sum::<f64>() + bit.slip(omega);
-            x_eq[j] = below / chain.k_e;
+            x_eq[j] = below / chain.k[0];
         }
         for i in 0..n {
             x_eq[ne + i] = omega;
         }
         let mut weights = DVector::zeros(dim);
         for j in 0..ne {
-            weights[j] = chain.k_e;
+            weights[j] = chain.k[0];
         }
         for i in 0..n {
             weights[ne + i] = chain.m[i];
@@ -104,7 +104,7 @@ impl LinearLoop {
             gamma_c,
             x_eq,
             weights,
-            k_e: chain.k_e,
+            k_e: chain.k[0],
             k_m: sp.k_m,
             ne,
             ts,
@@ -193,7 +193,7 @@ fn max_growth(ch: &Chain, slope_bit: f64) -> f64 {
 fn a_matched_top_holds_the_bit_where_z_exceeds_the_negative_friction_slope_and_not_below() {
     for (name, stable) in [("string-field-exp-speed3", true), ("string-field-3000m", false)] {
         let spec = scenario(name, &[]);
-        let sp = string_params(spec.string.as_ref().unwrap(), &spec.plant);
+        let sp = spec.string_plant().unwrap();
         let om = spec.operation.speed_ref.unwrap();
         let f = spec.bit.at_wob(spec.operation.wob);
         // f_b' = −γ (T_s − T_c) e^{−γΩ} for the exponential law (γ = 0.9), by hand.

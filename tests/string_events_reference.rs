@@ -45,7 +45,6 @@
 mod common;
 
 use common::scenario;
-use stickslip::engine::build::string_params;
 use stickslip::plant::drillstring::ix;
 use stickslip::plant::string::{Chain, StringParams};
 use stickslip::plant::{Friction, HeldInput, Mode, Modes, SlipLaw, NY};
@@ -90,16 +89,17 @@ struct Reference {
 /// plus c_r, c_b at the ends; no element damping.
 fn lumped_chain(s: &StringParams) -> Chain {
     let n = s.elements;
-    let jp = std::f64::consts::PI / 32.0 * (s.outer_diameter.powi(4) - s.inner_diameter.powi(4));
-    let je = s.density * jp * s.length / n as f64;
-    let de = s.damping * s.length / n as f64;
+    let sec = &s.sections[0];
+    let jp = std::f64::consts::PI / 32.0 * (sec.outer_diameter.powi(4) - sec.inner_diameter.powi(4));
+    let je = sec.density * jp * sec.length / n as f64;
+    let de = s.damping * sec.length / n as f64;
     let mut m = vec![je; n + 1];
     let mut d = vec![de; n + 1];
     m[0] = s.j_r + 0.5 * je;
     m[n] = s.j_b + 0.5 * je;
     d[0] = s.c_r + 0.5 * de;
     d[n] = s.c_b + 0.5 * de;
-    Chain { m, d, k_e: s.shear_modulus * jp * n as f64 / s.length, c_e: 0.0 }
+    Chain { m, d, k: vec![sec.shear_modulus * jp * n as f64 / sec.length; n], c_e: 0.0 }
 }
 
 /// Index of end `e` (0 top, 1 bit) among the nodes.
@@ -130,7 +130,7 @@ impl Reference {
         let n = self.n();
         let (phi, w) = (&y[..n], &y[n..2 * n]);
         let (i, j) = if e == 0 { (0, 1) } else { (n - 1, n - 2) };
-        let mut t = self.ch.k_e * (phi[j] - phi[i]) + self.ch.c_e * (w[j] - w[i]) - self.ch.d[i] * w[i];
+        let mut t = self.ch.k[0] * (phi[j] - phi[i]) + self.ch.c_e * (w[j] - w[i]) - self.ch.d[i] * w[i];
         if e == 0 {
             t += self.input.t_m;
         }
@@ -141,7 +141,7 @@ impl Reference {
     fn rhs(&self, modes: [Mode; 2], y: &[f64], dy: &mut [f64]) {
         let n = self.n();
         let last = n - 1;
-        let (k, c) = (self.ch.k_e, self.ch.c_e);
+        let (k, c) = (self.ch.k[0], self.ch.c_e);
         let (phi, w) = (&y[..n], &y[n..2 * n]);
         let mut visc = 0.0;
         let mut fric = 0.0;
@@ -387,7 +387,7 @@ fn check(name: &str, c: Case) {
     let elements = format!("string.elements={}", c.elements);
     let j_r = format!("plant.J_r={}", c.j_r);
     let spec = scenario("string-field-3000m", &[&elements, &j_r]);
-    let s = string_params(spec.string.as_ref().unwrap(), &spec.plant);
+    let s = spec.string_plant().unwrap();
     assert_eq!((s.elements, s.j_r), (c.elements, c.j_r));
     let gamma = match spec.rotary.law {
         SlipLaw::Exponential { gamma } => gamma,

@@ -171,11 +171,11 @@ fn energy_balance_closes_at_the_rk4_truncation_level() {
 fn the_rk4_stability_limit_is_sharp() {
     for elements in ["60", "10"] {
         let spec = scenario("string-field-3000m", &[&format!("string.elements={elements}")]);
-        let sp = stickslip::engine::build::string_params(spec.string.as_ref().unwrap(), &spec.plant);
+        let sp = spec.string_plant().unwrap();
         let lim = max_stable_step(&sp.chain());
         assert!(lim.exact);
         // The highest mode of the uniform lumped chain is near 2 sqrt(k_e/J_e) = 2Nc/L rad/s.
-        let guess = 2.0 * sp.elements as f64 * sp.wave_speed() / sp.length;
+        let guess = 2.0 * sp.elements as f64 * sp.wave_speed() / sp.length();
         assert!((lim.lambda_max / guess - 1.0).abs() < 0.05, "{elements}: {} vs {guess}", lim.lambda_max);
         let go = |h: f64| {
             let mut s = ChainFixedStepSolver::for_string(&sp, h);

@@ -270,8 +270,8 @@ fn two_inertia_runs_record_no_node_speeds_and_keep_the_csv_columns() {
 fn start_up_wave_travels_down_the_pipe_at_the_shear_wave_speed() {
     let spec = scenario("string-field-3000m", &["sim.duration=1", "sim.sample_time=0.005", "sim.window=[0, 1]"]);
     let s = spec.string.as_ref().unwrap();
-    let c = (s.shear_modulus / s.density).sqrt();
-    let dx = s.length / s.elements as f64;
+    let c = s.wave_speed();
+    let dx = s.length() / s.elements as f64;
     let fin = run(&spec);
     let tr = &fin.output.trace;
     let rows: Vec<usize> = (0..tr.len()).filter(|&i| !tr.is_event[i]).collect();

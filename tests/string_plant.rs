@@ -165,7 +165,7 @@ fn one_element_string_is_the_two_inertia_model() {
         let p2 = PlantParams {
             j_r: s.j_r + half,
             j_b: s.j_b + half,
-            k: s.shear_modulus * s.polar_moment() / s.length,
+            k: s.stiffness(),
             c: 0.0,
             c_r: s.c_r,
             c_b: s.c_b,
@@ -200,10 +200,10 @@ fn rk4_reference(s: &StringParams, input: &HeldInput, y0: (&[f64], &[f64]), t_en
             d[i] = w[i];
             let mut t = -ch.d[i] * w[i];
             if i > 0 {
-                t += ch.k_e * (phi[i - 1] - phi[i]);
+                t += ch.k[i - 1] * (phi[i - 1] - phi[i]);
             }
             if i < last {
-                t += ch.k_e * (phi[i + 1] - phi[i]);
+                t += ch.k[i] * (phi[i + 1] - phi[i]);
             }
             if i == 0 {
                 t += input.t_m - input.rotary.slip(w[0].abs()) * w[0].signum();
@@ -245,7 +245,7 @@ fn slipping_string_agrees_with_a_fine_rk4_reference() {
             bit: spec.bit_coefficients_at(0.0).at_wob(spec.operation.wob),
         };
         // Pre-twisted string turning at 3 rad/s: both ends keep slipping forward.
-        let twist = 3000.0 / (s.shear_modulus * s.polar_moment() / s.length);
+        let twist = 3000.0 / (s.stiffness());
         let mut y0 = [0.0; NY];
         y0[ix::PHI_R] = twist;
         y0[ix::W_R] = 3.0;

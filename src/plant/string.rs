@@ -384,6 +384,11 @@ impl StringParams {
         self.sections.iter().map(|s| s.density * s.polar_moment() * s.length).sum()
     }
 
+    /// Mean element inertia J_pipe/N, kg·m² (the element inertia of a uniform string).
+    pub fn element_inertia(&self) -> f64 {
+        self.pipe_inertia() / self.elements as f64
+    }
+
     /// Static torsional stiffness of the whole pipe (sections in series) 1/Σ L_s/(G_s J_p,s), N·m/rad.
     pub fn stiffness(&self) -> f64 {
         if let [s] = self.sections.as_slice() {
@@ -781,11 +786,13 @@ mod tests {
 
     #[test]
     fn validation_names_the_key() {
-        let bad = StringParams { inner_diameter: 0.2, ..StringParams::default() };
+        let mut bad = StringParams::default();
+        bad.sections[0].inner_diameter = 0.2;
         assert_eq!(bad.validate().unwrap_err().key, "string.inner_diameter");
         let bad = StringParams { elements: 0, ..StringParams::default() };
         assert_eq!(bad.validate().unwrap_err().key, "string.elements");
-        let bad = StringParams { density: -1.0, ..StringParams::default() };
+        let mut bad = StringParams::default();
+        bad.sections[0].density = -1.0;
         assert_eq!(bad.validate().unwrap_err().key, "string.density");
     }
 
@@ -794,7 +801,7 @@ mod tests {
         let s = StringParams::field_5in_3000m();
         let eq = s.equivalent_two_inertia();
         let f_eq = eq.torsional_frequency() / (2.0 * std::f64::consts::PI);
-        let undamped = StringParams { c_r: 0.0, c_b: 0.0, ..s };
+        let undamped = StringParams { c_r: 0.0, c_b: 0.0, ..s.clone() };
         assert!((f_eq - undamped.lowest_mode_hz()).abs() < 1e-9 * f_eq);
         assert!((eq.j_r + eq.j_b - s.j_r - s.j_b - s.pipe_inertia()).abs() < 1e-9);
         // The references put the lowest mode of a 3,000 m string near 0.14 Hz.

@@ -46,7 +46,7 @@ pub fn metrics_of(out: &RunOutput, spec: &ScenarioSpec) -> Metrics {
 
 /// The string of a string scenario, with the scenario's end parameters.
 pub fn string_params_of(spec: &ScenarioSpec) -> StringParams {
-    spec.string.as_ref().expect("a string scenario").params(&spec.plant)
+    spec.string_plant().expect("a string scenario")
 }
 
 /// Loads a scenario file of the repository with overrides.
