@@ -16,7 +16,7 @@ COULOMB_BIT = 'law = "coulomb"\nmu_s = 0.5\nmu_c = 0.4\nR_b = 0.108'
 FIELD_BIT = 'law = "exponential"\ngamma = 0.9\nmu_s = 0.8\nmu_c = 0.5\nR_b = 0.108'
 
 
-def well_a(name, rpm, desc, wob=0.0, dur=60.0, window=None, bit=COULOMB_BIT, elements=250, threshold=1.0):
+def well_a(name, rpm, desc, wob=0.0, dur=60.0, window=None, bit=COULOMB_BIT, elements=1000, threshold=1.0):
     md = 3100.0
     bha = sum(s[1] for s in SECTIONS[1:])
     secs = ""
@@ -73,7 +73,7 @@ speed_ref = {w:.6f}
 COMMON = ("Well A of Aarsnes & Shor (2018), their synthetic well (Fig. 4; open code parameters_Synthetic_Case.m): "
           "vertical to 1,500 m MD, build at 3 deg/30 m to 60 deg at 2,100 m, a 1,000 m 60 deg lateral: bit at 3,100 m MD "
           "(REFERENCES 'Real wells'). Sections top to bit: 2,869.54 m of drill pipe (OD 0.146529, ID 0.123024 m, G 61 GPa) "
-          "over the 230.46 m BHA of six sections (lengths, OD, ID of the open code, G 67 GPa), rho 7850 kg/m3, in 250 "
+          "over the 230.46 m BHA of six sections (lengths, OD, ID of the open code, G 67 GPa), rho 7850 kg/m3, in 1000 "
           "elements shared by length. Top drive J_TD = 2900 kg m2 (J_r), c_r = 0; bit J_b = 0.5 kg m2 (ASSUMED: a bit's "
           "own inertia; the BHA inertia, ~74 kg m2, is in its sections), c_b = 0. Wellbore friction mu = 0.3, "
           "f_rat = 0.65 (the open code's MAIN.m values), pipe in air (mud_density 0, as the paper), side torque per "
