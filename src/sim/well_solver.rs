@@ -60,7 +60,7 @@ use crate::plant::string::{Chain, StringParams};
 use crate::plant::{Friction, HeldInput, Mode, Modes, NY};
 
 /// Fraction of the stability limit h·omega_max < 2 the step uses.
-pub const CFL: f64 = 0.95;
+pub const CFL: f64 = 0.99;
 
 /// Mode switches of the ends reported as events per advance (the rest are only counted:
 /// a chattering end would otherwise flood the trace).
@@ -168,16 +168,48 @@ impl WellSolver {
         Modes { r: m(self.w[0]), b: m(self.w[self.w.len() - 1]) }
     }
 
+    /// The friction reaction of one node (module docs): returns (w^{n+1}, r, stuck).
+    /// `hm` = h/m_i, `s_lim` the static limit, `d_lev` the slip level, N·m.
+    #[inline(always)]
+    fn project(w: f64, v_free: f64, hm: f64, s_lim: f64, d_lev: f64, thr: f64) -> (f64, f64, bool) {
+        let r_stop = -v_free / hm;
+        if thr > 0.0 {
+            if w.abs() < thr {
+                if r_stop.abs() <= s_lim {
+                    return (0.0, r_stop, true);
+                }
+                let r = s_lim.copysign(r_stop);
+                return (v_free + hm * r, r, false);
+            }
+            let r = -d_lev.copysign(w);
+            return (v_free + hm * r, r, false);
+        }
+        if w != 0.0 {
+            let r_dyn = -d_lev.copysign(w);
+            let v_try = v_free + hm * r_dyn;
+            if v_try * w > 0.0 {
+                return (v_try, r_dyn, false);
+            }
+        }
+        if r_stop.abs() <= s_lim {
+            return (0.0, r_stop, true);
+        }
+        let r = -d_lev.copysign(v_free);
+        (v_free + hm * r, r, false)
+    }
+
     /// One step (module docs).
     fn step_once(&mut self) {
         let n = self.chain.nodes();
         let last = n - 1;
         let h = self.h;
-        let (k, d) = (&self.chain.k, &self.chain.d);
+        let thr = self.threshold;
+        let f_rat = self.f_rat;
+        let (k, d, m) = (&self.chain.k, &self.chain.d, &self.chain.m);
         let (phi, w) = (&self.phi, &self.w);
         let (mut e_in, mut e_visc, mut e_fric, mut e_side) = (0.0, 0.0, 0.0, 0.0);
-        let thr = self.threshold;
-        for i in 0..n {
+        // The two end nodes: motor torque and the end friction laws besides the side friction.
+        for i in [0, last] {
             let mut f = -d[i] * w[i];
             if i > 0 {
                 f += k[i - 1] * (phi[i - 1] - phi[i]);
@@ -185,66 +217,51 @@ impl WellSolver {
             if i < last {
                 f += k[i] * (phi[i + 1] - phi[i]);
             }
-            let mut ext = 0.0;
-            if i == 0 {
-                ext = self.input.t_m;
-            }
-            let (mut s_lim, mut d_lev) = (self.side[i], self.f_rat * self.side[i]);
-            let side_s = s_lim;
-            let wa = w[i].abs();
-            if i == 0 {
-                s_lim += self.input.rotary.t_s;
-                d_lev += self.input.rotary.slip(wa);
-            }
-            if i == last {
-                s_lim += self.input.bit.t_s;
-                d_lev += self.input.bit.slip(wa);
-            }
-            let mi = self.chain.m[i];
-            let v_free = w[i] + h * self.inv_m[i] * (f + ext);
-            let r_stop = -mi * v_free / h;
-            let r = if thr > 0.0 {
-                if wa < thr {
-                    r_stop.clamp(-s_lim, s_lim)
-                } else {
-                    -d_lev * w[i].signum()
-                }
-            } else if w[i] == 0.0 {
-                if r_stop.abs() <= s_lim {
-                    r_stop
-                } else {
-                    -d_lev * v_free.signum()
-                }
-            } else {
-                let r_dyn = -d_lev * w[i].signum();
-                let v_try = v_free + h * self.inv_m[i] * r_dyn;
-                if v_try * w[i] > 0.0 {
-                    r_dyn
-                } else if r_stop.abs() <= s_lim {
-                    r_stop
-                } else {
-                    -d_lev * v_free.signum()
-                }
-            };
-            let v_new = if r == r_stop { 0.0 } else { v_free + h * self.inv_m[i] * r };
-            self.w_new[i] = v_new;
-            let mean = 0.5 * (v_new + w[i]);
+            let ext = if i == 0 { self.input.t_m } else { 0.0 };
+            let end = if i == 0 { &self.input.rotary } else { &self.input.bit };
+            let side = self.side[i];
+            let s_lim = side + end.t_s;
+            let d_lev = f_rat * side + end.slip(w[i].abs());
+            let hm = h * self.inv_m[i];
+            let (v, r, stuck) = Self::project(w[i], w[i] + hm * (f + ext), hm, s_lim, d_lev, thr);
+            self.w_new[i] = v;
+            let mean = 0.5 * (v + w[i]);
             e_in += h * ext * mean;
             e_visc += h * d[i] * w[i] * mean;
             let work = -h * r * mean;
             e_fric += work;
-            if side_s > 0.0 {
-                // The side part of the reaction: exact when slipping (the levels add);
-                // in proportion to the static limits when stuck.
-                let side_share = if r == r_stop || (thr > 0.0 && wa < thr) {
-                    side_s / s_lim
+            if side > 0.0 {
+                // The side part: exact when slipping (the levels add); in proportion to
+                // the static limits when stuck or held by the band.
+                let share = if stuck || (thr > 0.0 && w[i].abs() < thr) {
+                    side / s_lim
                 } else if d_lev > 0.0 {
-                    self.f_rat * side_s / d_lev
+                    f_rat * side / d_lev
                 } else {
                     0.0
                 };
-                e_side += work * side_share;
+                e_side += work * share;
             }
+            if n == 1 {
+                break;
+            }
+        }
+        // Interior nodes: side friction only.
+        if last > 1 {
+            let (mut ev, mut ef) = (0.0, 0.0);
+            for i in 1..last {
+                let f = k[i - 1] * (phi[i - 1] - phi[i]) + k[i] * (phi[i + 1] - phi[i]) - d[i] * w[i];
+                let hm = h / m[i];
+                let side = self.side[i];
+                let (v, r, _) = Self::project(w[i], w[i] + hm * f, hm, side, f_rat * side, thr);
+                self.w_new[i] = v;
+                let mean = 0.5 * (v + w[i]);
+                ev += d[i] * w[i] * mean;
+                ef -= r * mean;
+            }
+            e_visc += h * ev;
+            e_fric += h * ef;
+            e_side += h * ef;
         }
         std::mem::swap(&mut self.phi_prev, &mut self.phi);
         // phi^{n+1} = phi^n + h w^{n+1} (phi^n is now in phi_prev).
