@@ -94,3 +94,55 @@ if __name__ == "__main__":
                      "ASSUMED, as field-low-speed1), from rest under the field top drive, 120 s, window [60, 120] s.")
     open("scenarios/well-a-on-bottom.toml", "w").write(
         well_a("well-a-on-bottom", 60, desc, wob=50000.0, dur=120.0, window=[60.0, 120.0], bit=FIELD_BIT))
+
+
+DEVIATED_SURVEY = "[[0.0, 0.0], [500.0, 0.0], [1400.0, 45.0], [4500.0, 45.0]]"
+DEVIATED_WELL = f'''[well]
+survey = {DEVIATED_SURVEY}
+mud_density = 1200.0
+friction_static = 0.25
+friction_ratio = 0.7
+velocity_threshold = 0.0
+'''
+DEVIATED_NOTE = ("Deviated well path (ASSUMED, a typical J-profile): vertical to 500 m MD, build at 1.5 deg/30 m to 45 deg "
+                 "at 1,400 m, 45 deg tangent beyond; wellbore friction mu = 0.25 (ASSUMED, within the 0.2-0.35 of "
+                 "water/oil-based mud in open hole), f_rat = 0.7 (ASSUMED), mud 1,200 kg/m3 (buoyancy), exact stick/slip "
+                 "(velocity_threshold 0); side torque per metre mu g (rho - rho_mud) A sin(inc) r_o at every node. ")
+
+
+def deviated(src, name, extra_desc, elements=None):
+    text = open(f"scenarios/{src}.toml").read()
+    text = text.replace(f'name = "{src}"', f'name = "{name}"', 1)
+    i = text.index('description = """') + len('description = """')
+    text = text[:i] + f"Deviated version of {src}: " + DEVIATED_NOTE + extra_desc + " Original: " + text[i:]
+    if elements:
+        import re
+        text = re.sub(r"(?m)^elements = \d+", f"elements = {elements}", text)
+    j = text.index("[friction.rotary]")
+    return text[:j] + DEVIATED_WELL + "\n" + text[j:]
+
+
+if __name__ == "__main__":
+    # Side friction of 3,000 m of 5 in. pipe on this path: F_c = 3.524 N m/m times
+    # ∫ sin(inc) = 335.6 + 1131.4 m: tau_m = 5,170 N m (38), slipping f_rat tau_m = 3,619 N m.
+    for src, u0 in (("string-field-3000m", 3680.3), ("string-startup-ramp", 3299.1)):
+        u = u0 + 3619.0
+        text = deviated(src, f"{src}-deviated", "Everything else as the vertical original (same pipe, ends, friction "
+                        "laws at the ends, operation), so that the vertical/deviated pair differ only by the well "
+                        f"path, its side friction and the open-loop torque: u = {u0} + 3619 = {u:.1f} N m, the "
+                        "original's plus the slipping side friction f_rat tau_m (tau_m = int F_c dx = 5,170 N m, (38); "
+                        "the vertical u would leave the whole string stuck).")
+        text = text.replace(f"u = {u0}", f"u = {u:.1f}")
+        open(f"scenarios/{src}-deviated.toml", "w").write(text)
+    # A deviated 4,500 m well drilling.
+    base = open("scenarios/string-field-3000m.toml").read()
+    text = deviated("string-field-3000m", "well-deviated-4500m-drilling",
+                    "4,500 m of 5 in. drill pipe (as string-field-3000m but 4,500 m, 150 elements) drilling at 50 kN "
+                    "WOB with the field bit friction of the field set (exponential law, gamma 0.9, mu_s 0.8, mu_c 0.5, "
+                    "R_b 0.108 m ASSUMED) under the field top drive PI of the Aarsnes-Shor open code "
+                    "(controllers/td-pi-field.toml) at 60 rpm, from rest; 120 s, window [60, 120] s.", elements=150)
+    text = text.replace("length = 3000.0", "length = 4500.0")
+    text = text.replace("speed_ref = 1.0", "speed_ref = 6.283185")
+    text = text.replace('[controller]\nkind = "open-loop"\nu = 3680.3', '[controller]\n' + PI_FIELD)
+    text = text.replace("duration = 300.0", "duration = 120.0").replace("window = [100.0, 300.0]", "window = [60.0, 120.0]")
+    open("scenarios/well-deviated-4500m-drilling.toml", "w").write(text)
