@@ -46,9 +46,12 @@ use crate::error::ParamError;
 pub const GRAVITY: f64 = 9.80665;
 
 /// One pipe section (`[[string.sections]]`, or the uniform `[string]` keys). All SI.
-#[derive(Debug, Clone, PartialEq)]
+/// Also the serde shape of one `[[string.sections]]` entry (every key required but `name`).
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Section {
     /// Optional name (e.g. "drill pipe", "collar"), for messages and reports.
+    #[serde(default)]
     pub name: Option<String>,
     /// Length L_s, m (> 0).
     pub length: f64,
@@ -621,27 +624,9 @@ impl Chain {
     /// (|lambda|, -sign(lambda)), i.e. damping ratio +1 (decaying) or -1 (growing), as
     /// MATLAB's `damp` does.
     pub fn linear_modes(&self, slope_top: f64, slope_bit: f64) -> Vec<(f64, f64)> {
-        let a = self.linear_matrix(slope_top, slope_bit);
-        let ev = a.complex_eigenvalues();
-        let scale = ev.iter().map(|z| z.norm()).fold(0.0, f64::max).max(1e-300);
-        let tol = 1e-9 * scale;
-        let mut out: Vec<(f64, f64)> = ev
-            .iter()
-            .filter(|z| z.im > tol)
-            .map(|z| {
-                let r = z.norm();
-                (r, -z.re / r)
-            })
-            .collect();
-        let mut reals: Vec<f64> = ev.iter().filter(|z| z.im.abs() <= tol).map(|z| z.re).collect();
-        reals.sort_by(|x, y| x.abs().total_cmp(&y.abs()));
-        // The rigid-body mode never grows: a positive real eigenvalue is always reported.
-        let skip = usize::from(reals.first().is_some_and(|&re| re <= tol));
-        for &re in reals.iter().skip(skip) {
-            if re != 0.0 {
-                out.push((re.abs(), -re.signum()));
-            }
-        }
+        let sp = self.spectrum(slope_top, slope_bit);
+        let mut out = sp.oscillatory;
+        out.extend(sp.real.iter().map(|&re| (re.abs(), -re.signum())));
         out.sort_by(|x, y| x.0.total_cmp(&y.0));
         out
     }

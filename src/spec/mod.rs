@@ -55,7 +55,7 @@ use toml::{Table, Value};
 pub use overrides::{parse_override, split_controller_overrides};
 pub use types::{
     ActuatorLimits, BitSpeedSensor, NominalSpec, OperatingPoint, OperationSpec, OperationStep, SensorSpec, SimSpec,
-    SolverKind, StringTable, WellTable, SectionTable, WobActuatorSpec, DEFAULT_ATOL, DEFAULT_RTOL, MAX_FIXED_STEPS, MAX_SAMPLES,
+    SolverKind, StringTable, WellTable, WobActuatorSpec, DEFAULT_ATOL, DEFAULT_RTOL, MAX_FIXED_STEPS, MAX_SAMPLES,
     MAX_STRING_ELEMENTS,
 };
 

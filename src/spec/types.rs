@@ -244,25 +244,7 @@ pub struct StringTable {
     /// ([`StringParams::section_elements`]).
     pub elements: usize,
     /// `[[string.sections]]`, top to bit (instead of the uniform keys).
-    pub sections: Option<Vec<SectionTable>>,
-}
-
-/// One `[[string.sections]]` entry (all keys required but `name`).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SectionTable {
-    /// `name` (optional), e.g. "drill pipe".
-    pub name: Option<String>,
-    /// `length`, m (> 0).
-    pub length: f64,
-    /// `outer_diameter`, m (> 0).
-    pub outer_diameter: f64,
-    /// `inner_diameter`, m (0 <= ID < OD).
-    pub inner_diameter: f64,
-    /// `shear_modulus`, Pa (> 0).
-    pub shear_modulus: f64,
-    /// `density`, kg/m³ (> 0).
-    pub density: f64,
+    pub sections: Option<Vec<Section>>,
 }
 
 /// `[well]` (with `plant.model = "string"`): the survey and the wellbore friction
@@ -306,18 +288,7 @@ impl StringTable {
                 if list.is_empty() {
                     return Err(broken("string.sections", InputErrorKind::BadValue, "needs at least one section"));
                 }
-                let secs = list
-                    .into_iter()
-                    .map(|t| Section {
-                        name: t.name,
-                        length: t.length,
-                        outer_diameter: t.outer_diameter,
-                        inner_diameter: t.inner_diameter,
-                        shear_modulus: t.shear_modulus,
-                        density: t.density,
-                    })
-                    .collect();
-                (secs, true)
+                (list, true)
             }
             None => {
                 let mut v = [0.0; 5];
