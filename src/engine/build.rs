@@ -4,11 +4,9 @@
 
 use crate::control::{ControlContext, StringInfo};
 use crate::error::{InputError, InputErrorKind};
-use crate::plant::string::StringParams;
-use crate::plant::PlantParams;
 use crate::sim::chain_fixed::max_stable_step;
 use crate::sim::setup::{Envelope, SimSetup, SolverSetup, Timing};
-use crate::spec::{ScenarioSpec, SolverKind, StringSpec};
+use crate::spec::{ScenarioSpec, SolverKind};
 
 /// The simulator setup of a scenario.
 pub fn sim_setup(spec: &ScenarioSpec) -> SimSetup {
@@ -20,7 +18,7 @@ pub fn sim_setup(spec: &ScenarioSpec) -> SimSetup {
     };
     let mut setup = SimSetup {
         plant: spec.plant,
-        string: spec.string.map(|s| string_params(&s, &spec.plant)),
+        string: spec.string_plant(),
         rotary: spec.rotary,
         bit: spec.bit,
         schedule,
@@ -45,10 +43,24 @@ pub fn sim_setup(spec: &ScenarioSpec) -> SimSetup {
 /// input's), so `sim.step` must be at most that limit
 /// ([`crate::sim::chain_fixed::max_stable_step`]).
 pub fn check_solver(spec: &ScenarioSpec) -> Result<(), InputError> {
-    let (Some(st), SolverKind::FixedStep, Some(h)) = (spec.string, spec.sim.solver, spec.sim.step) else {
+    let (Some(st), SolverKind::FixedStep, Some(h)) = (spec.string_plant(), spec.sim.solver, spec.sim.step) else {
         return Ok(());
     };
-    let lim = max_stable_step(&string_params(&st, &spec.plant).chain());
+    if st.well.is_some() {
+        let lim = crate::sim::well_solver::WellSolver::max_step_of(&st.chain());
+        if h <= lim {
+            return Ok(());
+        }
+        let msg = format!(
+            "= {h:e} s is above the stability limit {lim:e} s of the wellbore-friction solver on this {}-element \
+             string (symplectic Euler needs h·omega_max < 2, with the CFL margin {}); leave sim.step out (the \
+             solver then picks the largest stable step that divides sim.sample_time) or use fewer string.elements",
+            st.elements,
+            crate::sim::well_solver::CFL
+        );
+        return Err(InputError::key(spec.file.clone(), "sim.step", msg).with_kind(InputErrorKind::OutOfRange));
+    }
+    let lim = max_stable_step(&st.chain());
     if h <= lim.step {
         return Ok(());
     }
@@ -69,11 +81,6 @@ pub fn check_solver(spec: &ScenarioSpec) -> Result<(), InputError> {
     Err(InputError::key(spec.file.clone(), "sim.step", msg).with_kind(InputErrorKind::OutOfRange))
 }
 
-/// The simulator's string from the `[string]` table and the `[plant]` end data.
-pub fn string_params(s: &StringSpec, ends: &PlantParams) -> StringParams {
-    s.params(ends)
-}
-
 /// The nominal context handed to controllers: the `[nominal]` values where the
 /// scenario gives them (plant-model mismatch), else the true plant's.
 pub fn control_context(spec: &ScenarioSpec) -> ControlContext {
@@ -82,8 +89,8 @@ pub fn control_context(spec: &ScenarioSpec) -> ControlContext {
     // On the string, model-based designs get the equivalent two-inertia model (lowest
     // mode matched) of the nominal string; the pipe data go in `string`.
     let nominal = spec.nominal_plant();
-    let string = spec.string.map(|s| {
-        let sp = string_params(&s, &nominal);
+    let string = spec.string.as_ref().map(|s| {
+        let sp = s.clone().with_ends(&nominal);
         StringInfo {
             impedance: sp.impedance(),
             travel_time: sp.travel_time(),

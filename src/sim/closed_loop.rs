@@ -149,6 +149,10 @@ forward_solver!(Box<S>, &mut S);
 /// cannot resolve the Karnopp band).
 pub fn solver_for(setup: &SimSetup) -> (AnySolver, Vec<String>) {
     let band = |h: f64| band_warning(setup, h).into_iter().collect();
+    if let Some(sp) = setup.string.as_ref().filter(|sp| sp.well.is_some()) {
+        // A string in a well: time stepping with set-valued friction at every node.
+        return (Box::new(super::well_solver::solver_for_well(sp, setup)), Vec::new());
+    }
     if let Some(sp) = &setup.string {
         return match setup.solver {
             SolverSetup::FixedStep { h } => (Box::new(ChainFixedStepSolver::for_string(sp, h)), band(h)),

@@ -8,7 +8,7 @@ use serde::Deserialize;
 pub(crate) use crate::error::rules::check;
 use crate::error::rules::{nonneg, positive};
 use crate::error::{InputError, InputErrorKind};
-use crate::plant::string::StringParams;
+use crate::plant::string::{Section, StringParams, Well};
 use crate::plant::{BitFriction, PlantParams};
 use crate::sim::setup::ScheduleStep;
 
@@ -148,84 +148,138 @@ impl SimSpec {
     }
 }
 
-/// `[string]` (with `plant.model = "string"`): the drill pipe of the n-element string
-/// model, split into `elements` equal lumped elements.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+/// `[string]` (with `plant.model = "string"`) as written in the file: either the uniform
+/// pipe keys (`length`, `outer_diameter`, `inner_diameter`, `shear_modulus`, `density`)
+/// or `[[string.sections]]` (top to bit), plus `damping` and `elements`. Converted once,
+/// with `[well]` and the end data of `[plant]`, into the crate's one string type
+/// [`StringParams`] ([`StringTable::into_params`]); nothing else reads this table.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct StringSpec {
-    /// `length` L, m (> 0), required.
-    pub length: f64,
-    /// `outer_diameter` OD, m (> 0), required.
-    pub outer_diameter: f64,
-    /// `inner_diameter` ID, m (0 <= ID < OD), required.
-    pub inner_diameter: f64,
-    /// `shear_modulus` G, Pa (> 0), required.
-    pub shear_modulus: f64,
-    /// `density` rho, kg/m³ (> 0), required.
-    pub density: f64,
+pub struct StringTable {
+    /// `length` L, m (> 0): uniform pipe (not with `sections`).
+    pub length: Option<f64>,
+    /// `outer_diameter` OD, m (> 0): uniform pipe.
+    pub outer_diameter: Option<f64>,
+    /// `inner_diameter` ID, m (0 <= ID < OD): uniform pipe.
+    pub inner_diameter: Option<f64>,
+    /// `shear_modulus` G, Pa (> 0): uniform pipe.
+    pub shear_modulus: Option<f64>,
+    /// `density` rho, kg/m³ (> 0): uniform pipe.
+    pub density: Option<f64>,
     /// `damping`: distributed viscous damping to the wellbore, N·m·s/rad per metre of
     /// pipe (>= 0), default 0.
     #[serde(default)]
     pub damping: f64,
-    /// `elements` N (integer, 1 <= N <= [`MAX_STRING_ELEMENTS`]), required.
+    /// `elements` N for the whole string (integer, number of sections <= N <=
+    /// [`MAX_STRING_ELEMENTS`]), required; shared among sections by length
+    /// ([`StringParams::section_elements`]).
     pub elements: usize,
+    /// `[[string.sections]]`, top to bit (instead of the uniform keys).
+    pub sections: Option<Vec<Section>>,
 }
 
-impl StringSpec {
-    /// Polar moment of area J_p = pi/32·(OD^4 - ID^4), m^4.
-    pub fn polar_moment(&self) -> f64 {
-        std::f64::consts::PI / 32.0 * (self.outer_diameter.powi(4) - self.inner_diameter.powi(4))
-    }
+/// `[well]` (with `plant.model = "string"`): the survey and the wellbore friction
+/// ([`crate::plant::string::Well`]).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WellTable {
+    /// `survey = [[md_m, inclination_deg], ...]`, MD strictly increasing from 0,
+    /// inclination in [0, 180] degrees, required.
+    pub survey: Vec<[f64; 2]>,
+    /// `mud_density`, kg/m³ (>= 0, below the pipe's), default 0 (in air, as the paper).
+    #[serde(default)]
+    pub mud_density: f64,
+    /// `friction_static` mu (>= 0), required.
+    pub friction_static: f64,
+    /// `friction_ratio` f_rat = dynamic/static in (0, 1], required.
+    pub friction_ratio: f64,
+    /// `velocity_threshold`, rad/s (>= 0), default 0 = exact stick/slip.
+    #[serde(default)]
+    pub velocity_threshold: f64,
+}
 
-    /// Torsional stiffness of the whole pipe G·J_p/L, N·m/rad (the 2-DOF `k` it is
-    /// equivalent to in statics).
-    pub fn stiffness(&self) -> f64 {
-        self.shear_modulus * self.polar_moment() / self.length
+impl StringTable {
+    /// The string of this table, `[well]` and the end data of `[plant]`. Shape errors
+    /// (uniform keys mixed with sections, a uniform key missing) name the key, dotted
+    /// from the root; value ranges are left to [`StringParams::validate`].
+    pub fn into_params(self, well: Option<WellTable>, ends: &PlantParams) -> Result<StringParams, InputError> {
+        let uniform = [
+            ("length", self.length),
+            ("outer_diameter", self.outer_diameter),
+            ("inner_diameter", self.inner_diameter),
+            ("shear_modulus", self.shear_modulus),
+            ("density", self.density),
+        ];
+        let (sections, sectioned) = match self.sections {
+            Some(list) => {
+                if let Some((k, _)) = uniform.iter().find(|(_, v)| v.is_some()) {
+                    let msg = "not allowed beside [[string.sections]]: give the pipe either as the uniform keys or as sections";
+                    return Err(InputError::rule(format!("string.{k}"), InputErrorKind::BadValue, msg));
+                }
+                if list.is_empty() {
+                    return Err(InputError::rule("string.sections", InputErrorKind::BadValue, "needs at least one section"));
+                }
+                (list, true)
+            }
+            None => {
+                let mut v = [0.0; 5];
+                for (slot, (k, val)) in v.iter_mut().zip(uniform) {
+                    *slot = val.ok_or_else(|| {
+                        let msg = "missing required key (m, Pa or kg/m³): the uniform pipe needs length, outer_diameter, \
+                                   inner_diameter, shear_modulus, density (or give [[string.sections]])";
+                        InputError::rule(format!("string.{k}"), InputErrorKind::MissingKey, msg)
+                    })?;
+                }
+                let sec = Section {
+                    name: None,
+                    length: v[0],
+                    outer_diameter: v[1],
+                    inner_diameter: v[2],
+                    shear_modulus: v[3],
+                    density: v[4],
+                };
+                (vec![sec], false)
+            }
+        };
+        let well = well.map(|w| Well {
+            survey: w.survey,
+            mud_density: w.mud_density,
+            friction_static: w.friction_static,
+            friction_ratio: w.friction_ratio,
+            velocity_threshold: w.velocity_threshold,
+        });
+        Ok(StringParams { sections, sectioned, damping: self.damping, elements: self.elements, well, ..StringParams::default() }
+            .with_ends(ends))
     }
+}
 
-    /// Mass moment of inertia of the whole pipe rho·J_p·L, kg·m².
-    pub fn pipe_inertia(&self) -> f64 {
-        self.density * self.polar_moment() * self.length
+/// Checks a string's value rules with the keys of the file (dotted from the root).
+pub(crate) fn validate_string(s: &StringParams) -> Result<(), InputError> {
+    if s.elements == 0 || s.elements > MAX_STRING_ELEMENTS {
+        let msg = format!("must be an integer in [1, {MAX_STRING_ELEMENTS}] (got {})", s.elements);
+        return Err(InputError::rule("string.elements", InputErrorKind::OutOfRange, msg));
     }
-
-    /// The simulator's string: this pipe with the end data (J_r, J_b, c_r, c_b, k_m) of
-    /// `[plant]` (`ends`).
-    pub fn params(&self, ends: &PlantParams) -> StringParams {
-        StringParams {
-            length: self.length,
-            outer_diameter: self.outer_diameter,
-            inner_diameter: self.inner_diameter,
-            shear_modulus: self.shear_modulus,
-            density: self.density,
-            damping: self.damping,
-            elements: self.elements,
-            ..StringParams::field_5in_3000m()
-        }
-        .with_ends(ends)
-    }
-
-    /// Checks the rules of `[string]` (keys relative to it).
-    pub fn validate(&self) -> Result<(), InputError> {
-        positive("length", self.length, "m")?;
-        let (od, id) = (self.outer_diameter, self.inner_diameter);
-        positive("outer_diameter", od, "m")?;
-        check("inner_diameter", id, id >= 0.0 && id < od, "must be finite, >= 0 and < string.outer_diameter (m)")?;
-        positive("shear_modulus", self.shear_modulus, "Pa")?;
-        positive("density", self.density, "kg/m³")?;
-        nonneg("damping", self.damping, "N·m·s/rad per metre")?;
-        if self.elements == 0 || self.elements > MAX_STRING_ELEMENTS {
-            let msg = format!("must be an integer in [1, {MAX_STRING_ELEMENTS}] (got {})", self.elements);
-            return Err(InputError::rule("elements", InputErrorKind::OutOfRange, msg));
-        }
-        Ok(())
-    }
+    s.validate().map_err(|e| {
+        let unit = if e.key.ends_with("shear_modulus") {
+            " (Pa)"
+        } else if e.key.ends_with("density") {
+            " (kg/m³)"
+        } else if e.key.ends_with("damping") {
+            " (N·m·s/rad per metre)"
+        } else if e.key.ends_with("length") || e.key.ends_with("diameter") {
+            " (m)"
+        } else {
+            ""
+        };
+        InputError::rule(e.key.clone(), InputErrorKind::OutOfRange, format!("{}{unit} (got {})", e.rule, e.value))
+    })
 }
 
 /// `[operation]`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OperationSpec {
-    /// `wob`: weight on bit at start, N (> 0, required).
+    /// `wob`: weight on bit at start, N (>= 0, required; 0 = bit off bottom: no bit torque).
     pub wob: f64,
     /// `speed_ref`: surface speed reference at start, rad/s (> 0), optional (default none).
     pub speed_ref: Option<f64>,
@@ -240,7 +294,7 @@ impl OperationSpec {
     /// and bit friction `bit` valid after every step.
     pub fn validate(&self, duration: f64, bit: &BitFriction) -> Result<(), InputError> {
         use InputErrorKind::BadValue;
-        positive("wob", self.wob, "N")?;
+        nonneg("wob", self.wob, "N; 0 = bit off bottom, no bit torque")?;
         self.speed_ref.map_or(Ok(()), |r| positive("speed_ref", r, "rad/s"))?;
         let mut bit = *bit;
         let mut speed_ref = self.speed_ref;
@@ -256,7 +310,7 @@ impl OperationSpec {
                 let msg = "a step must set at least one of wob, mu_s, mu_c, speed_ref besides `at`";
                 return Err(InputError::rule(step.clone(), InputErrorKind::MissingKey, msg));
             }
-            st.wob.map_or(Ok(()), |w| positive("wob", w, "N")).map_err(&within)?;
+            st.wob.map_or(Ok(()), |w| nonneg("wob", w, "N; 0 = bit off bottom")).map_err(&within)?;
             st.speed_ref.map_or(Ok(()), |r| positive("speed_ref", r, "rad/s")).map_err(&within)?;
             if let Some(r) = st.ramp {
                 positive("ramp", r, "s").map_err(&within)?;
