@@ -209,7 +209,8 @@ fn cmd_run(
     let label = choice.as_ref().map_or_else(|| spec.controller.kind().to_string(), |c| c.name.clone());
     let fin = match engine::run_keeping(&spec, choice.as_ref(), &opts) {
         Ok(f) => f,
-        Err((e, partial)) => {
+        Err(failure) => {
+            let (e, partial) = *failure;
             // A failed run with --out keeps what it has: the trace up to the failure and a
             // JSON with the status and the reason.
             if let (Some(dir), Some(p)) = (out, partial) {

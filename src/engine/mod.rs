@@ -294,9 +294,9 @@ pub fn run_keeping(
     spec: &ScenarioSpec,
     choice: Option<&ControllerChoice>,
     opts: &LoopOptions,
-) -> Result<Finished, (Error, Option<RunOutput>)> {
+) -> Result<Finished, Box<(Error, Option<RunOutput>)>> {
     let (status, partial) = run_one_keeping(&job_for(spec, choice), opts);
-    status.into_result().map_err(|e| (e, partial))
+    status.into_result().map_err(|e| Box::new((e, partial)))
 }
 
 /// The job of one scenario with its own controller (`None`) or `choice`.
