@@ -90,7 +90,7 @@ fn assert_valid(s: &ScenarioSpec) {
     }
     assert!(!s.name.trim().is_empty());
     assert!(s.actuator.u_min < s.actuator.u_max && s.actuator.du_max > 0.0);
-    assert!(s.operation.wob.is_finite() && s.operation.wob > 0.0);
+    assert!(s.operation.wob.is_finite() && s.operation.wob >= 0.0); // 0 = bit off bottom (issue 18)
     let mut prev = f64::NEG_INFINITY;
     for st in &s.operation.steps {
         assert!(st.at > prev && st.at >= 0.0 && st.at < sim.duration);
@@ -99,7 +99,7 @@ fn assert_valid(s: &ScenarioSpec) {
         let b = s.bit_coefficients_at(st.at);
         b.validate().expect("bit friction after a step");
         let p = s.operating_point_at(st.at);
-        assert!(p.wob.is_finite() && p.wob > 0.0);
+        assert!(p.wob.is_finite() && p.wob >= 0.0);
     }
     assert!(s.initial.iter().all(|x| x.is_finite()));
     if let Some(b) = s.sensors.bit_speed {
