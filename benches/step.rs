@@ -107,14 +107,17 @@ fn bench(c: &mut Criterion) {
     });
     g.bench_function("Simulation::step (the scenario's event solver, boxed)", |b| {
         // What `Simulation::new` builds: the setup's solver behind a box.
-        b.iter_custom(|iters| per_sample(iters, || Stepper::with_solver(setup.clone(), solver_for(&setup).0, &OPTS).unwrap()))
+        b.iter_custom(|iters| {
+            per_sample(iters, || Stepper::with_solver(setup.clone(), solver_for(&setup).0, &OPTS).unwrap())
+        })
     });
     g.bench_function("EventSolver alone, sample to sample", |b| {
         b.iter_custom(|iters| {
             let settings = Settings { rtol: spec.sim.rtol, atol: spec.sim.atol, ..Settings::default() };
             let ts = setup.timing.sample_time;
             let n = setup.timing.samples();
-            let input = |t_m: f64| HeldInput { t_m, rotary: setup.rotary, bit: setup.bit_coefficients_at(0.0).at_wob(100.0) };
+            let input =
+                |t_m: f64| HeldInput { t_m, rotary: setup.rotary, bit: setup.bit_coefficients_at(0.0).at_wob(100.0) };
             let mut total = Duration::ZERO;
             let mut left = iters;
             while left > 0 {

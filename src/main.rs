@@ -360,7 +360,8 @@ fn fmu_library() -> anyhow::Result<PathBuf> {
     if let Some(p) = std::env::var_os("STICKSLIP_FMU_LIBRARY") {
         return Ok(PathBuf::from(p));
     }
-    let exe = std::env::current_exe().map_err(|e| InputError::file("stickslip", format!("cannot locate the executable: {e}")))?;
+    let exe = std::env::current_exe()
+        .map_err(|e| InputError::file("stickslip", format!("cannot locate the executable: {e}")))?;
     let dir = exe.parent().map(Path::to_path_buf).unwrap_or_default();
     let lib = dir.join(NAME);
     // A cargo profile directory (target/release, target/debug), or an installed binary.

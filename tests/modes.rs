@@ -104,15 +104,8 @@ fn friction_slope_and_damping_move_the_damping_ratio() {
 fn string_with_one_element_has_the_two_inertia_mode() {
     let s = undamped(1);
     let half = 0.5 * s.pipe_inertia();
-    let p = PlantParams {
-        j_r: s.j_r + half,
-        j_b: s.j_b + half,
-        k: s.stiffness(),
-        c: 0.0,
-        c_r: 0.0,
-        c_b: 0.0,
-        k_m: 1.0,
-    };
+    let p =
+        PlantParams { j_r: s.j_r + half, j_b: s.j_b + half, k: s.stiffness(), c: 0.0, c_r: 0.0, c_b: 0.0, k_m: 1.0 };
     let a = string_modes(&s, FrictionSlopes::default());
     let b = two_inertia_modes(&p, FrictionSlopes::default());
     assert_eq!(a.len(), 1);

@@ -72,7 +72,8 @@ fn the_delayed_channel_stays_on_the_sample_grid_under_advance_to() {
     // field-downhole-delay: bit speed delayed by d = 4 s, Ts = 0.05 s, noise 0.05 rad/s.
     // Without noise, the reading at any t is the true w_b at k·Ts - d, k·Ts the latest
     // grid sample <= t: compare with a stepped run's trace at the sample rows.
-    let spec = scenario("field-downhole-delay", &["sim.duration=20", "sim.window=[0,20]", "sensors.bit_speed.noise_std=0"]);
+    let spec =
+        scenario("field-downhole-delay", &["sim.duration=20", "sim.window=[0,20]", "sensors.bit_speed.noise_std=0"]);
     let u = 4310.7;
     let mut fine = Simulation::new(&spec, &opts()).unwrap();
     while !fine.done() {

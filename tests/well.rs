@@ -204,7 +204,10 @@ fn energy_balance_closes_with_side_friction() {
 #[test]
 fn well_a_converges_in_n() {
     let cycles = |n: usize| {
-        let spec = scenario("well-a-startup-60rpm", &[&format!("string.elements={n}"), "sim.duration=16", "sim.window=[0, 16]"]);
+        let spec = scenario(
+            "well-a-startup-60rpm",
+            &[&format!("string.elements={n}"), "sim.duration=16", "sim.window=[0, 16]"],
+        );
         let fin = common::run(&spec);
         let tr = &fin.output.trace;
         let rows: Vec<usize> = (0..tr.len()).filter(|&i| !tr.is_event[i]).collect();
@@ -244,8 +247,16 @@ fn well_a_converges_in_n() {
 fn bad_well_input_is_refused_naming_the_key() {
     let text = std::fs::read_to_string(repo("scenarios/well-a-startup-60rpm.toml")).unwrap();
     let cases = [
-        ("survey = [[0.0, 0.0], [1500.0, 0.0], [2100.0, 60.0], [4000.0, 60.0]]", "survey = [[0.0, 0.0], [1500.0, 0.0], [1400.0, 60.0]]", "well.survey[2]"),
-        ("survey = [[0.0, 0.0], [1500.0, 0.0], [2100.0, 60.0], [4000.0, 60.0]]", "survey = [[0.0, 0.0], [1500.0, 190.0]]", "well.survey[1]"),
+        (
+            "survey = [[0.0, 0.0], [1500.0, 0.0], [2100.0, 60.0], [4000.0, 60.0]]",
+            "survey = [[0.0, 0.0], [1500.0, 0.0], [1400.0, 60.0]]",
+            "well.survey[2]",
+        ),
+        (
+            "survey = [[0.0, 0.0], [1500.0, 0.0], [2100.0, 60.0], [4000.0, 60.0]]",
+            "survey = [[0.0, 0.0], [1500.0, 190.0]]",
+            "well.survey[1]",
+        ),
         ("friction_static = 0.3", "friction_static = -0.1", "well.friction_static"),
         ("friction_ratio = 0.65", "friction_ratio = 0.0", "well.friction_ratio"),
         ("friction_ratio = 0.65", "friction_ratio = 1.5", "well.friction_ratio"),

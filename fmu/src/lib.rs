@@ -232,7 +232,9 @@ pub unsafe extern "C" fn fmi2SetupExperiment(
     // The tolerance is the scenario's (sim.rtol, sim.atol): one FMU is one well, and the
     // importer's tolerance does not change the plant's exact event solver.
     unsafe {
-        with(c, "fmi2SetupExperiment", |i| i.setup_experiment(start_time, (stop_time_defined != 0).then_some(stop_time)))
+        with(c, "fmi2SetupExperiment", |i| {
+            i.setup_experiment(start_time, (stop_time_defined != 0).then_some(stop_time))
+        })
     }
 }
 
@@ -265,7 +267,10 @@ pub unsafe extern "C" fn fmi2Reset(c: *mut c_void) -> Fmi2Status {
 pub unsafe extern "C" fn fmi2GetReal(c: *mut c_void, vr: *const c_uint, n: usize, value: *mut f64) -> Fmi2Status {
     unsafe {
         with(c, "fmi2GetReal", |i| {
-            let (vr, out) = (slice(vr, n).ok_or_else(|| null("fmi2GetReal"))?, slice_mut(value, n).ok_or_else(|| null("fmi2GetReal"))?);
+            let (vr, out) = (
+                slice(vr, n).ok_or_else(|| null("fmi2GetReal"))?,
+                slice_mut(value, n).ok_or_else(|| null("fmi2GetReal"))?,
+            );
             for (r, o) in vr.iter().zip(out) {
                 *o = i.get_real(*r)?;
             }
@@ -278,8 +283,10 @@ pub unsafe extern "C" fn fmi2GetReal(c: *mut c_void, vr: *const c_uint, n: usize
 pub unsafe extern "C" fn fmi2GetInteger(c: *mut c_void, vr: *const c_uint, n: usize, value: *mut c_int) -> Fmi2Status {
     unsafe {
         with(c, "fmi2GetInteger", |i| {
-            let (vr, out) =
-                (slice(vr, n).ok_or_else(|| null("fmi2GetInteger"))?, slice_mut(value, n).ok_or_else(|| null("fmi2GetInteger"))?);
+            let (vr, out) = (
+                slice(vr, n).ok_or_else(|| null("fmi2GetInteger"))?,
+                slice_mut(value, n).ok_or_else(|| null("fmi2GetInteger"))?,
+            );
             for (r, o) in vr.iter().zip(out) {
                 *o = i.get_integer(*r)?;
             }
@@ -292,7 +299,8 @@ pub unsafe extern "C" fn fmi2GetInteger(c: *mut c_void, vr: *const c_uint, n: us
 pub unsafe extern "C" fn fmi2SetReal(c: *mut c_void, vr: *const c_uint, n: usize, value: *const f64) -> Fmi2Status {
     unsafe {
         with(c, "fmi2SetReal", |i| {
-            let (vr, v) = (slice(vr, n).ok_or_else(|| null("fmi2SetReal"))?, slice(value, n).ok_or_else(|| null("fmi2SetReal"))?);
+            let (vr, v) =
+                (slice(vr, n).ok_or_else(|| null("fmi2SetReal"))?, slice(value, n).ok_or_else(|| null("fmi2SetReal"))?);
             for (r, x) in vr.iter().zip(v) {
                 i.set_real(*r, *x)?;
             }
@@ -302,7 +310,12 @@ pub unsafe extern "C" fn fmi2SetReal(c: *mut c_void, vr: *const c_uint, n: usize
 }
 
 #[no_mangle]
-pub unsafe extern "C" fn fmi2SetInteger(c: *mut c_void, vr: *const c_uint, n: usize, _value: *const c_int) -> Fmi2Status {
+pub unsafe extern "C" fn fmi2SetInteger(
+    c: *mut c_void,
+    vr: *const c_uint,
+    n: usize,
+    _value: *const c_int,
+) -> Fmi2Status {
     unsafe {
         with(c, "fmi2SetInteger", |i| {
             for r in slice(vr, n).ok_or_else(|| null("fmi2SetInteger"))? {

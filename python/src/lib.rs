@@ -396,8 +396,14 @@ impl ControllerFactory for PyFactory {
             } else {
                 (self.proto.clone_ref(py), None)
             };
-            Box::new(PyController { obj, update: None, name: self.name.clone(), pending, failed: false, wob_actuator: false })
-                as Box<dyn Controller>
+            Box::new(PyController {
+                obj,
+                update: None,
+                name: self.name.clone(),
+                pending,
+                failed: false,
+                wob_actuator: false,
+            }) as Box<dyn Controller>
         })
     }
 }
@@ -594,8 +600,8 @@ fn builtin_scenario(name: &str, overrides: Option<&Bound<'_, PyAny>>) -> PyResul
         PyValueError::new_err(format!("builtin_scenario(name): `{name}` unknown; built in: {}", known.join(", ")))
     })?;
     let file = format!("<builtin>/scenarios/{name}.toml");
-    let spec =
-        ScenarioSpec::from_toml_str(text, &file, &sets).map_err(|e| override_error(e, "builtin_scenario(overrides)"))?;
+    let spec = ScenarioSpec::from_toml_str(text, &file, &sets)
+        .map_err(|e| override_error(e, "builtin_scenario(overrides)"))?;
     Ok(PyScenario { spec: Arc::new(spec) })
 }
 
@@ -722,8 +728,8 @@ fn run(
     let (job, python) = match choice {
         Choice::Scenario => (Job::new(spec.clone(), ControllerSource::Scenario), false),
         Choice::File(p) => {
-            let (name, cspec) =
-                spec_mod::load_controller_with(&p, &csets).map_err(|e| override_error(e, "run(controller_overrides)"))?;
+            let (name, cspec) = spec_mod::load_controller_with(&p, &csets)
+                .map_err(|e| override_error(e, "run(controller_overrides)"))?;
             (Job::new(spec.clone(), ControllerSource::Spec(Box::new(cspec))).labelled(name), false)
         }
         Choice::Object(f) => (Job::new(spec.clone(), ControllerSource::Factory(f)), true),
@@ -979,9 +985,9 @@ impl PySimulation {
         let spec = match scenario.downcast::<PyScenario>() {
             Ok(s) => s.get().spec.clone(),
             Err(_) => {
-                let path: PathBuf = scenario.extract().map_err(|_| {
-                    PyTypeError::new_err("Simulation(scenario): scenario must be a Scenario or a path")
-                })?;
+                let path: PathBuf = scenario
+                    .extract()
+                    .map_err(|_| PyTypeError::new_err("Simulation(scenario): scenario must be a Scenario or a path"))?;
                 Arc::new(ScenarioSpec::load(&path, &[]).map_err(input_error)?)
             }
         };
@@ -1012,7 +1018,12 @@ impl PySimulation {
     /// limit acts over t_end - t, events and schedule steps inside are exact, the delayed
     /// bit-speed channel stays sampled on the scenario's grid. Returns the measurement at
     /// `t_end`.
-    fn advance_to<'py>(&mut self, py: Python<'py>, t_end: f64, cmd: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+    fn advance_to<'py>(
+        &mut self,
+        py: Python<'py>,
+        t_end: f64,
+        cmd: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
         self.advance(cmd, Some(t_end))?;
         self.measurement_dict(py)
     }
@@ -1049,9 +1060,7 @@ impl PySimulation {
         let tr = self.sim.trace();
         let end = self.sim.t();
         let rows = self.step_rows.min(tr.len())..tr.len();
-        rows.filter(|&i| tr.mode_b[i] == 0)
-            .map(|i| tr.t.get(i + 1).copied().unwrap_or(end).min(end) - tr.t[i])
-            .sum()
+        rows.filter(|&i| tr.mode_b[i] == 0).map(|i| tr.t.get(i + 1).copied().unwrap_or(end).min(end) - tr.t[i]).sum()
     }
 
     /// One step for `stickslip.gym` in one call: holds u for one sample and returns

@@ -305,10 +305,5 @@ pub fn matched_top(spec: &ScenarioSpec) -> Option<MatchedTop> {
     let op = spec.schedule().at(spec.sim.window.1);
     let speed = op.speed_ref?;
     let bit = crate::plant::BitFriction { mu_s: op.mu_s, mu_c: op.mu_c, ..spec.bit }.at_wob(op.wob);
-    Some(MatchedTop {
-        speed,
-        impedance: s.impedance(),
-        bit_damping: spec.plant.c_b,
-        bit_slope: bit.slip_slope(speed),
-    })
+    Some(MatchedTop { speed, impedance: s.impedance(), bit_damping: spec.plant.c_b, bit_slope: bit.slip_slope(speed) })
 }

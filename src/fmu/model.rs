@@ -167,13 +167,33 @@ pub fn params(spec: &ScenarioSpec) -> Vec<(Param, f64, &'static str, &'static st
         v.push((p("plant.c", 0.0, false, inf, false), spec.plant.c, "N.m.s/rad", "Torsional damping of the string c"));
     }
     v.extend([
-        (p("plant.c_r", 0.0, false, inf, false), spec.plant.c_r, "N.m.s/rad", "Viscous damping at the rotary table c_r"),
+        (
+            p("plant.c_r", 0.0, false, inf, false),
+            spec.plant.c_r,
+            "N.m.s/rad",
+            "Viscous damping at the rotary table c_r",
+        ),
         (p("plant.c_b", 0.0, false, inf, false), spec.plant.c_b, "N.m.s/rad", "Viscous damping at the bit c_b"),
-        (p("friction.rotary.T_s", 0.0, false, inf, false), spec.rotary.t_s, "N.m", "Static rotary friction T_s,r (>= T_c,r)"),
+        (
+            p("friction.rotary.T_s", 0.0, false, inf, false),
+            spec.rotary.t_s,
+            "N.m",
+            "Static rotary friction T_s,r (>= T_c,r)",
+        ),
         (p("friction.rotary.T_c", 0.0, false, inf, false), spec.rotary.t_c, "N.m", "Coulomb rotary friction T_c,r"),
-        (p("friction.bit.mu_s", 0.0, true, 1.0, true), spec.bit.mu_s, "", "Static bit friction coefficient mu_s,b (>= mu_c,b)"),
+        (
+            p("friction.bit.mu_s", 0.0, true, 1.0, true),
+            spec.bit.mu_s,
+            "",
+            "Static bit friction coefficient mu_s,b (>= mu_c,b)",
+        ),
         (p("friction.bit.mu_c", 0.0, true, 1.0, true), spec.bit.mu_c, "", "Coulomb bit friction coefficient mu_c,b"),
-        (p("operation.wob", 0.0, false, inf, false), spec.operation.wob, "N", "Weight on bit at t = 0 (the set-point with a WOB actuator)"),
+        (
+            p("operation.wob", 0.0, false, inf, false),
+            spec.operation.wob,
+            "N",
+            "Weight on bit at t = 0 (the set-point with a WOB actuator)",
+        ),
     ]);
     v
 }
@@ -216,16 +236,52 @@ pub fn variables(spec: &ScenarioSpec) -> Vec<Variable> {
         ("string_torque", Signal::StringTorque, VarType::Real, Some("N.m"), "Measured torque in the top of the string"),
         ("motor_torque", Signal::MotorTorque, VarType::Real, Some("N.m"), "Motor torque applied over the last step"),
         ("wob", Signal::Wob, VarType::Real, Some("N"), "Weight on bit in force"),
-        ("bit_speed_measured", Signal::BitSpeedMeasured, VarType::Real, Some("rad/s"), "Downhole bit speed with the sensor's delay and noise"),
+        (
+            "bit_speed_measured",
+            Signal::BitSpeedMeasured,
+            VarType::Real,
+            Some("rad/s"),
+            "Downhole bit speed with the sensor's delay and noise",
+        ),
         ("w_r", Signal::WR, VarType::Real, Some("rad/s"), "True rotary speed"),
         ("w_b", Signal::WB, VarType::Real, Some("rad/s"), "True bit speed"),
         ("phi_r", Signal::PhiR, VarType::Real, Some("rad"), "True rotary angle"),
         ("phi_b", Signal::PhiB, VarType::Real, Some("rad"), "True bit angle"),
-        ("bit_speed_max", Signal::BitSpeedMax, VarType::Real, Some("rad/s"), "Largest true bit speed over the last communication step (exact: extrema inside the step are located)"),
-        ("bit_speed_min", Signal::BitSpeedMin, VarType::Real, Some("rad/s"), "Smallest true bit speed over the last communication step"),
-        ("bit_stuck_time", Signal::BitStuckTime, VarType::Real, Some("s"), "Time the bit has been stuck since the start"),
-        ("energy_input", Signal::EnergyInput, VarType::Real, Some("J"), "Input work, the integral of T_m w_r dt since the start"),
-        ("mode_r", Signal::ModeR, VarType::Integer, None, "Rotary-table mode: 1 slip forward, 0 stuck, -1 slip backward"),
+        (
+            "bit_speed_max",
+            Signal::BitSpeedMax,
+            VarType::Real,
+            Some("rad/s"),
+            "Largest true bit speed over the last communication step (exact: extrema inside the step are located)",
+        ),
+        (
+            "bit_speed_min",
+            Signal::BitSpeedMin,
+            VarType::Real,
+            Some("rad/s"),
+            "Smallest true bit speed over the last communication step",
+        ),
+        (
+            "bit_stuck_time",
+            Signal::BitStuckTime,
+            VarType::Real,
+            Some("s"),
+            "Time the bit has been stuck since the start",
+        ),
+        (
+            "energy_input",
+            Signal::EnergyInput,
+            VarType::Real,
+            Some("J"),
+            "Input work, the integral of T_m w_r dt since the start",
+        ),
+        (
+            "mode_r",
+            Signal::ModeR,
+            VarType::Integer,
+            None,
+            "Rotary-table mode: 1 slip forward, 0 stuck, -1 slip backward",
+        ),
         ("mode_b", Signal::ModeB, VarType::Integer, None, "Bit mode: 1 slip forward, 0 stuck, -1 slip backward"),
     ];
     for (i, (name, sig, ty, unit, desc)) in outputs.into_iter().enumerate() {

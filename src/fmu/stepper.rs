@@ -35,7 +35,15 @@ pub fn stepper(spec: &ScenarioSpec, horizon: f64) -> Result<Box<dyn Stepper>, Fm
         .map_err(|e| FmuError { status: FmuStatus::Error, message: format!("the initial state: {e}") })?;
     let y = sim.truth();
     let rows = sim.trace().t.len();
-    Ok(Box::new(SimStepper { rows, last_t: y.t, last_stuck: y.mode_b == Mode::Stuck, stuck: 0.0, max: y.w_b, min: y.w_b, sim }))
+    Ok(Box::new(SimStepper {
+        rows,
+        last_t: y.t,
+        last_stuck: y.mode_b == Mode::Stuck,
+        stuck: 0.0,
+        max: y.w_b,
+        min: y.w_b,
+        sim,
+    }))
 }
 
 struct SimStepper {

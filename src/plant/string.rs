@@ -166,7 +166,11 @@ impl Well {
             let (a, b) = (w[0], w[1]);
             let (ia, ib) = (self.inclination(a), self.inclination(b));
             // inc linear on [a, b]: ∫ sin = (b - a)·(cos ia - cos ib)/(ib - ia).
-            s += if (ib - ia).abs() > 1e-9 { (b - a) * (ia.cos() - ib.cos()) / (ib - ia) } else { (b - a) * (0.5 * (ia + ib)).sin() };
+            s += if (ib - ia).abs() > 1e-9 {
+                (b - a) * (ia.cos() - ib.cos()) / (ib - ia)
+            } else {
+                (b - a) * (0.5 * (ia + ib)).sin()
+            };
         }
         s
     }
@@ -185,12 +189,32 @@ impl Well {
     /// Checks `[well]` (keys dotted from the root).
     pub fn validate(&self, sections: &[Section]) -> Result<(), ParamError> {
         let s = &self.survey;
-        ParamError::check("well.survey", s.len() as f64, !s.is_empty(), "needs at least one station [md_m, inclination_deg]")?;
-        ParamError::check("well.survey", s[0][0], s[0][0] == 0.0, "the first station's measured depth must be 0 (the top drive)")?;
+        ParamError::check(
+            "well.survey",
+            s.len() as f64,
+            !s.is_empty(),
+            "needs at least one station [md_m, inclination_deg]",
+        )?;
+        ParamError::check(
+            "well.survey",
+            s[0][0],
+            s[0][0] == 0.0,
+            "the first station's measured depth must be 0 (the top drive)",
+        )?;
         for (i, p) in s.iter().enumerate() {
-            ParamError::check(&format!("well.survey[{i}]"), p[1], (0.0..=180.0).contains(&p[1]), "inclination must be in [0, 180] degrees")?;
+            ParamError::check(
+                &format!("well.survey[{i}]"),
+                p[1],
+                (0.0..=180.0).contains(&p[1]),
+                "inclination must be in [0, 180] degrees",
+            )?;
             if i > 0 {
-                ParamError::check(&format!("well.survey[{i}]"), p[0], p[0] > s[i - 1][0], "measured depth must increase strictly from station to station (m)")?;
+                ParamError::check(
+                    &format!("well.survey[{i}]"),
+                    p[0],
+                    p[0] > s[i - 1][0],
+                    "measured depth must increase strictly from station to station (m)",
+                )?;
             }
         }
         let mu = self.friction_static;
@@ -198,10 +222,20 @@ impl Well {
         let r = self.friction_ratio;
         ParamError::check("well.friction_ratio", r, r > 0.0 && r <= 1.0, "must be in (0, 1] (dynamic / static)")?;
         let v = self.velocity_threshold;
-        ParamError::check("well.velocity_threshold", v, v >= 0.0, "must be finite and >= 0 (rad/s; 0 = exact stick/slip)")?;
+        ParamError::check(
+            "well.velocity_threshold",
+            v,
+            v >= 0.0,
+            "must be finite and >= 0 (rad/s; 0 = exact stick/slip)",
+        )?;
         let md = self.mud_density;
         let lightest = sections.iter().map(|s| s.density).fold(f64::INFINITY, f64::min);
-        ParamError::check("well.mud_density", md, md >= 0.0 && md < lightest, "must be finite, >= 0 and below the pipe density (kg/m³)")
+        ParamError::check(
+            "well.mud_density",
+            md,
+            md >= 0.0 && md < lightest,
+            "must be finite, >= 0 and below the pipe density (kg/m³)",
+        )
     }
 }
 
@@ -263,7 +297,14 @@ impl StringParams {
     }
 
     /// A uniform string (one section) of this pipe with the other fields of `self`.
-    pub fn uniform(self, length: f64, outer_diameter: f64, inner_diameter: f64, shear_modulus: f64, density: f64) -> Self {
+    pub fn uniform(
+        self,
+        length: f64,
+        outer_diameter: f64,
+        inner_diameter: f64,
+        shear_modulus: f64,
+        density: f64,
+    ) -> Self {
         let sec = Section { name: None, length, outer_diameter, inner_diameter, shear_modulus, density };
         StringParams { sections: vec![sec], sectioned: false, ..self }
     }
@@ -287,7 +328,12 @@ impl StringParams {
     /// Checks every field. Keys are the scenario keys (`string.length`,
     /// `string.sections[1].length`, `plant.J_r`, `well.survey`, ...).
     pub fn validate(&self) -> Result<(), ParamError> {
-        ParamError::check("string.sections", self.sections.len() as f64, !self.sections.is_empty(), "needs at least one section")?;
+        ParamError::check(
+            "string.sections",
+            self.sections.len() as f64,
+            !self.sections.is_empty(),
+            "needs at least one section",
+        )?;
         for (i, s) in self.sections.iter().enumerate() {
             let key = if self.sectioned { format!("string.sections[{i}]") } else { "string".to_string() };
             s.validate(&key)?;
@@ -310,7 +356,10 @@ impl StringParams {
             "string.elements",
             self.elements as f64,
             self.elements >= self.sections.len(),
-            &format!("must be at least the number of sections ({}): every section needs an element", self.sections.len()),
+            &format!(
+                "must be at least the number of sections ({}): every section needs an element",
+                self.sections.len()
+            ),
         )?;
         self.well.as_ref().map_or(Ok(()), |w| w.validate(&self.sections))
     }

@@ -99,7 +99,6 @@ pub struct RunOutput {
     pub warnings: Vec<String>,
 }
 
-
 /// A boxed plant solver (the solver a scenario selects, chosen at run time).
 pub type AnySolver = Box<dyn PlantSolver + Send>;
 
@@ -723,7 +722,7 @@ fn band_warning(setup: &SimSetup, h: f64) -> Option<String> {
     let worst = band_resolving_step(setup);
     (h > worst).then(|| {
         format!(
-                "{}: sim.step = {h:e} s cannot resolve the Karnopp band (needs step <= D_v·J/T_s = {worst:e} s): \
+            "{}: sim.step = {h:e} s cannot resolve the Karnopp band (needs step <= D_v·J/T_s = {worst:e} s): \
                  an explicit step jumps over |w| < D_v and the bit may never stick; \
                  reduce sim.step or raise D_v, or use solver = \"event\"",
             setup.origin

@@ -16,7 +16,9 @@ pub mod trace;
 pub mod well_solver;
 
 pub use chain_fixed::ChainFixedStepSolver;
-pub use closed_loop::{drive, run, run_with, solver_for, AnySolver, Diagnostics, LoopOptions, RunOutput, Stepper, Truth, UpdateTimer};
+pub use closed_loop::{
+    drive, run, run_with, solver_for, AnySolver, Diagnostics, LoopOptions, RunOutput, Stepper, Truth, UpdateTimer,
+};
 pub use integrator::Settings;
 pub use setup::{Envelope, Schedule, ScheduleStep, SimSetup, SolverSetup, Timing};
 pub use solver::{EventSolver, FixedStepSolver, PlantSolver, SolverStats, Stop};

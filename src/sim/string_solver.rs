@@ -628,7 +628,8 @@ impl ChainSolver {
                     let te = &mut tebuf[..=k];
                     for o in 0..=k {
                         let b = o * n2;
-                        te[o] = ch.k[j.min(node)] * (s.c[b + j] - s.c[b + node]) + ch.c_e * (s.c[b + n + j] - s.c[b + n + node])
+                        te[o] = ch.k[j.min(node)] * (s.c[b + j] - s.c[b + node])
+                            + ch.c_e * (s.c[b + n + j] - s.c[b + n + node])
                             - ch.d[node] * s.c[b + n + node];
                     }
                     if node == 0 {

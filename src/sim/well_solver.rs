@@ -358,7 +358,9 @@ impl PlantSolver for WellSolver {
     fn stored_energy(&self) -> f64 {
         let kin: f64 = self.chain.m.iter().zip(&self.w).map(|(m, w)| 0.5 * m * w * w).sum();
         let el: f64 = (0..self.chain.k.len())
-            .map(|j| 0.5 * self.chain.k[j] * (self.phi[j] - self.phi[j + 1]) * (self.phi_prev[j] - self.phi_prev[j + 1]))
+            .map(|j| {
+                0.5 * self.chain.k[j] * (self.phi[j] - self.phi[j + 1]) * (self.phi_prev[j] - self.phi_prev[j + 1])
+            })
             .sum();
         kin + el
     }

@@ -217,7 +217,11 @@ impl StringTable {
                     return Err(InputError::rule(format!("string.{k}"), InputErrorKind::BadValue, msg));
                 }
                 if list.is_empty() {
-                    return Err(InputError::rule("string.sections", InputErrorKind::BadValue, "needs at least one section"));
+                    return Err(InputError::rule(
+                        "string.sections",
+                        InputErrorKind::BadValue,
+                        "needs at least one section",
+                    ));
                 }
                 (list, true)
             }
@@ -225,7 +229,8 @@ impl StringTable {
                 let mut v = [0.0; 5];
                 for (slot, (k, val)) in v.iter_mut().zip(uniform) {
                     *slot = val.ok_or_else(|| {
-                        let msg = "missing required key (m, Pa or kg/m³): the uniform pipe needs length, outer_diameter, \
+                        let msg =
+                            "missing required key (m, Pa or kg/m³): the uniform pipe needs length, outer_diameter, \
                                    inner_diameter, shear_modulus, density (or give [[string.sections]])";
                         InputError::rule(format!("string.{k}"), InputErrorKind::MissingKey, msg)
                     })?;
@@ -248,8 +253,15 @@ impl StringTable {
             friction_ratio: w.friction_ratio,
             velocity_threshold: w.velocity_threshold,
         });
-        Ok(StringParams { sections, sectioned, damping: self.damping, elements: self.elements, well, ..StringParams::default() }
-            .with_ends(ends))
+        Ok(StringParams {
+            sections,
+            sectioned,
+            damping: self.damping,
+            elements: self.elements,
+            well,
+            ..StringParams::default()
+        }
+        .with_ends(ends))
     }
 }
 
