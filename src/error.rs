@@ -177,12 +177,13 @@ pub enum SimError {
         /// State (phi_r, w_r, phi_b, w_b).
         state: [f64; 4],
     },
-    /// The plant is too stiff (or oscillates too fast) for the adaptive explicit
-    /// integrator to reach the end of the run: its step proposals stayed so small that the
+    /// The plant is too stiff (or oscillates too fast) for the solver to reach the end of
+    /// the run: the adaptive explicit integrator's step proposals (event solver), or the
+    /// longest step the exact solver's truncation bound allows, stayed so small that the
     /// rest of the run would need more than `budget` steps. `quantity` names the fastest
     /// rate of the plant's linear part (the parameter to check).
     #[error(
-        "stiff plant at t = {t:.4} s: the adaptive step stays at {h:.3e} s, {steps:.2e} more steps to the end \
+        "stiff plant at t = {t:.4} s: the step size stays at {h:.3e} s, {steps:.2e} more steps to the end \
          (budget {budget:.0e}); fastest rate {quantity}; check these parameters (valid, but far outside \
          drillstring scales)"
     )]

@@ -78,6 +78,18 @@ const K_MIN_NONLINEAR: usize = 24;
 /// Target of the truncation bound (unit round-off).
 const TOL: f64 = 1.1e-16;
 
+/// Step budget of the exact chain solver: a run whose remaining time needs more than this
+/// many steps of the longest step the truncation bound allows ([`ChainSolver::max_step`],
+/// rho_max/||A||, so a stiff linear part forces short steps) fails as
+/// [`SimError::Stiff`] naming the fastest rate, before the steps are taken, instead of
+/// running for hours. The steps are not adaptive: the count is known from h_max and the
+/// time left (a lower bound: steps also end at samples and events). The shipped scenarios
+/// take at most ~3·10^4 steps of this solver; 10^6 steps of the two-inertia model cost
+/// about 0.6 s on the cached exponentials (Coulomb laws) and 5-20 s on the Taylor series
+/// with a decaying slip law (degree >= 24). Lower than the event solver's
+/// [`super::solver::STEP_BUDGET`] because one step here costs more.
+pub const EXACT_STEP_BUDGET: f64 = 1e6;
+
 /// Truncation bound rho^{K+1}/(K+1)! / (1 - rho/(K+2)) (infinite when the tail does not converge geometrically).
 fn tail_bound(rho: f64, k: usize) -> f64 {
     let mut t = 1.0;
@@ -281,6 +293,47 @@ impl ChainSolver {
 
     fn last(&self) -> usize {
         self.n - 1
+    }
+
+    /// The fastest rate of the chain's linear part, as text naming its parameters: for the
+    /// two-inertia chain the one of [`super::solver::fastest_rate`] (model (4)'s c, k, c_r,
+    /// c_b, J_r, J_b); for a string the norm bound ||A|| (the highest mode's scale) with the
+    /// largest element stiffness, the element damping and the smallest node inertia.
+    fn fastest_rate(&self) -> String {
+        let c = &self.chain;
+        if self.n == 2 {
+            let p = PlantParams { j_r: c.m[0], j_b: c.m[1], k: c.k[0], c: c.c_e, c_r: c.d[0], c_b: c.d[1], k_m: 1.0 };
+            return super::solver::fastest_rate(&p).1;
+        }
+        let k_max = c.k.iter().fold(0.0_f64, |a, &b| a.max(b));
+        let m_min = c.m.iter().fold(f64::INFINITY, |a, &b| a.min(b));
+        let d_max = c.d.iter().fold(0.0_f64, |a, &b| a.max(b));
+        format!(
+            "||A|| of the {}-node string (its highest mode) with element stiffness up to {k_max:e} N·m/rad, \
+             element damping c_e = {:e} N·m·s/rad, node damping up to {d_max:e} N·m·s/rad and node inertia \
+             down to {m_min:e} kg·m²: {:.3e} 1/s",
+            self.n, c.c_e, self.norm
+        )
+    }
+
+    /// The step budget ([`EXACT_STEP_BUDGET`]): Err(Stiff) when the time left to the end
+    /// of the run needs more steps of h_max than the budget.
+    fn check_budget(&self) -> Result<(), SimError> {
+        let left = self.t_end - self.cur.t;
+        if !left.is_finite() || left <= 0.0 {
+            return Ok(());
+        }
+        let steps = left / self.h_max;
+        if steps > EXACT_STEP_BUDGET {
+            return Err(SimError::Stiff {
+                t: self.cur.t,
+                h: self.h_max,
+                steps,
+                budget: EXACT_STEP_BUDGET,
+                quantity: self.fastest_rate(),
+            });
+        }
+        Ok(())
     }
 
     /// External torque T_e at end node `i` (0 or N) of a state, N·m (eq. (6) for N = 1).
@@ -1140,6 +1193,7 @@ impl PlantSolver for ChainSolver {
                     let fin = self.cur.clone();
                     return Ok(self.finish(fin, Stop::Reached));
                 }
+                self.check_budget()?;
                 let fast = self.fast_path_applies();
                 if fast {
                     match self.fast_step(t_stop) {
