@@ -414,7 +414,7 @@ fn cmd_equilibrium(scenario: &Path, set: &[String], u: Option<f64>) -> anyhow::R
     let bit = spec.bit.at_wob(spec.operation.wob);
     let a = linear::analyse(&spec.plant, &spec.rotary, &bit, u);
     println!("scenario {} ({}), Wob = {} N", spec.name, spec.file, spec.operation.wob);
-    print!("{a}");
+    println!("{a}");
     Ok(())
 }
 
