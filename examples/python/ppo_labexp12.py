@@ -28,7 +28,23 @@ The three policies are evaluated on the same episodes (reset seeds ``--eval-seed
 
 Prints, per policy, the mean and standard deviation of the episode return, the stick
 fraction and the mean bit speed over the episode (from ``info["metrics"]``), and the
-training's wall time; ``--json`` prints the same as one JSON object.
+training's wall time; ``--json`` prints the same as one JSON object. ``--sample-time 0.1``
+runs the same scenario and reward with the action held over 10 samples (200 steps per
+episode).
+
+Measured (2026-12-21, the shared 2-core machine at load 12-22, torch 2.16 CPU, SB3 2.9.2,
+evaluation seeds 1000-1004), PPO does NOT beat both baselines yet:
+
+- Ts = 0.01 s (the registered env), 100,000 steps, seed 0 (2,511 s wall, 241 s CPU):
+  PPO -6,688 (stick fraction 0.22, mean bit speed 34 rad/s: it learned to push the bit
+  free and overspeeds it), random -4,089 ± 16, open loop -4,082 (stick fraction 0.75).
+- Ts = 0.1 s, 50,000 steps, seed 0 (1,351 s wall, 123 s CPU): PPO -400.0 (the bit held
+  stuck all the time: 2 per step), random -370.8 ± 84, open loop -408.3.
+
+Both failures point at the reward, not at PPO: e is clipped at ±2, so the slip phase of
+stick-slip (bit speed up to 3.6 Ω) costs up to 4 per step, twice a stuck bit's 2; holding
+the bit stuck is then a local optimum and pushing it free is punished. Clipping e at ±1
+would make a stuck bit the worst state (2 against at most 1 slipping); not yet tried.
 """
 
 from __future__ import annotations
@@ -58,8 +74,16 @@ def episode(env, policy, seed):
             return total, info.get("metrics", {"status": "failed", "reason": info.get("reason")})
 
 
-def evaluate(name, policy, seeds):
-    env = gymnasium.make(ENV_ID)
+def make_env(sample_time):
+    """The registered env, or lab-exp-speed12 over the same 20 s at another control interval."""
+    if sample_time is None:
+        return gymnasium.make(ENV_ID)
+    over = {"sim.duration": 20.0, "sim.window": [0.0, 20.0], "sim.sample_time": sample_time}
+    return gymnasium.make("stickslip/StickSlip-v0", builtin="lab-exp-speed12", overrides=over)
+
+
+def evaluate(name, policy, seeds, sample_time):
+    env = make_env(sample_time)
     rets, stick, speed = [], [], []
     for s in seeds:
         ret, m = episode(env, policy, s)
@@ -93,6 +117,10 @@ def main(argv=None):
         "--threads", type=int, default=1,
         help="torch CPU threads, default 1 (the policy is a 64x64 MLP: more threads only add overhead)",
     )
+    ap.add_argument(
+        "--sample-time", type=float, default=None,
+        help="control interval Ts, s (default: the registered env's 0.01 s; e.g. 0.1 holds each action 10 samples)",
+    )
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
     a = ap.parse_args(argv)
     if a.steps < 1 or a.eval_episodes < 1:
@@ -105,7 +133,7 @@ def main(argv=None):
     torch.set_num_threads(a.threads)
 
     seeds = list(range(a.eval_seed, a.eval_seed + a.eval_episodes))
-    env = gymnasium.make(ENV_ID)
+    env = make_env(a.sample_time)
     t0 = time.perf_counter()
     if a.load:
         model = PPO.load(a.load, device="cpu")
@@ -121,17 +149,18 @@ def main(argv=None):
             model.save(a.save)
     wall = time.perf_counter() - t0
 
-    rng_space = gymnasium.make(ENV_ID).action_space
+    rng_space = make_env(a.sample_time).action_space
     rng_space.seed(a.seed)
     zero = np.zeros(1, dtype=np.float32)
     results = [
-        evaluate("ppo", lambda o: model.predict(o, deterministic=True)[0], seeds),
-        evaluate("random", lambda o: rng_space.sample(), seeds),
-        evaluate("open-loop", lambda o: zero, seeds),
+        evaluate("ppo", lambda o: model.predict(o, deterministic=True)[0], seeds, a.sample_time),
+        evaluate("random", lambda o: rng_space.sample(), seeds, a.sample_time),
+        evaluate("open-loop", lambda o: zero, seeds, a.sample_time),
     ]
     out = {
         "env": ENV_ID,
         "steps": a.steps,
+        "sample_time": a.sample_time if a.sample_time is not None else 0.01,
         "seed": a.seed,
         "eval_seeds": seeds,
         "train_wall_seconds": wall,
@@ -142,7 +171,8 @@ def main(argv=None):
     else:
         how = f"loaded from {a.load}" if a.load else f"seed {a.seed}, trained in {wall:.0f} s"
         print(f"{ENV_ID}: PPO (stable-baselines3 defaults), {a.steps} steps, {how}")
-        print(f"evaluation: {len(seeds)} episodes (reset seeds {seeds[0]}..{seeds[-1]}) of 2,000 steps each")
+        n = round(20.0 / (a.sample_time or 0.01))
+        print(f"evaluation: {len(seeds)} episodes (reset seeds {seeds[0]}..{seeds[-1]}) of {n} steps each")
         print(f"{'policy':<10} {'return mean':>12} {'std':>8} {'stick fraction':>15} {'bit speed mean':>15}")
         for r in results:
             print(
