@@ -74,16 +74,18 @@ def episode(env, policy, seed):
             return total, info.get("metrics", {"status": "failed", "reason": info.get("reason")})
 
 
-def make_env(sample_time):
-    """The registered env, or lab-exp-speed12 over the same 20 s at another control interval."""
+def make_env(sample_time, error_clip=None):
+    """The registered env, or lab-exp-speed12 over the same 20 s at another control
+    interval and/or with another clip of the relative speed error in the reward."""
+    kw = {} if error_clip is None else {"error_clip": error_clip}
     if sample_time is None:
-        return gymnasium.make(ENV_ID)
+        return gymnasium.make(ENV_ID, **kw)
     over = {"sim.duration": 20.0, "sim.window": [0.0, 20.0], "sim.sample_time": sample_time}
-    return gymnasium.make("stickslip/StickSlip-v0", builtin="lab-exp-speed12", overrides=over)
+    return gymnasium.make("stickslip/StickSlip-v0", builtin="lab-exp-speed12", overrides=over, **kw)
 
 
-def evaluate(name, policy, seeds, sample_time):
-    env = make_env(sample_time)
+def evaluate(name, policy, seeds, sample_time, error_clip):
+    env = make_env(sample_time, error_clip)
     rets, stick, speed = [], [], []
     for s in seeds:
         ret, m = episode(env, policy, s)
@@ -121,6 +123,10 @@ def main(argv=None):
         "--sample-time", type=float, default=None,
         help="control interval Ts, s (default: the registered env's 0.01 s; e.g. 0.1 holds each action 10 samples)",
     )
+    ap.add_argument(
+        "--error-clip", type=float, default=None,
+        help="clip of the relative bit-speed error e in the reward (default: the env's 2)",
+    )
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
     a = ap.parse_args(argv)
     if a.steps < 1 or a.eval_episodes < 1:
@@ -133,7 +139,7 @@ def main(argv=None):
     torch.set_num_threads(a.threads)
 
     seeds = list(range(a.eval_seed, a.eval_seed + a.eval_episodes))
-    env = make_env(a.sample_time)
+    env = make_env(a.sample_time, a.error_clip)
     t0 = time.perf_counter()
     if a.load:
         model = PPO.load(a.load, device="cpu")
@@ -149,18 +155,19 @@ def main(argv=None):
             model.save(a.save)
     wall = time.perf_counter() - t0
 
-    rng_space = make_env(a.sample_time).action_space
+    rng_space = make_env(a.sample_time, a.error_clip).action_space
     rng_space.seed(a.seed)
     zero = np.zeros(1, dtype=np.float32)
     results = [
-        evaluate("ppo", lambda o: model.predict(o, deterministic=True)[0], seeds, a.sample_time),
-        evaluate("random", lambda o: rng_space.sample(), seeds, a.sample_time),
-        evaluate("open-loop", lambda o: zero, seeds, a.sample_time),
+        evaluate("ppo", lambda o: model.predict(o, deterministic=True)[0], seeds, a.sample_time, a.error_clip),
+        evaluate("random", lambda o: rng_space.sample(), seeds, a.sample_time, a.error_clip),
+        evaluate("open-loop", lambda o: zero, seeds, a.sample_time, a.error_clip),
     ]
     out = {
         "env": ENV_ID,
         "steps": a.steps,
         "sample_time": a.sample_time if a.sample_time is not None else 0.01,
+        "error_clip": a.error_clip if a.error_clip is not None else 2.0,
         "seed": a.seed,
         "eval_seeds": seeds,
         "train_wall_seconds": wall,

@@ -31,7 +31,7 @@ Reward after each step, from the true plant over the step (the simulation knows 
 the agent sees only the sensors)::
 
     r = -( tracking_weight * e**2 + stick_weight * stuck + effort_weight * a**2 ),
-    e = clip((w_b - Ω) / Ω, -2, 2)
+    e = clip((w_b - Ω) / Ω, -error_clip, error_clip)     (error_clip default 2)
 
 with w_b the true bit speed at the new sample and ``stuck`` the fraction of the step
 during which the bit was stuck (exact, from the solver's mode switches). A bit that is
@@ -82,6 +82,7 @@ class StickSlipEnv(gymnasium.Env):
         action_scale: Optional[float] = None,
         observation_bound: float = 10.0,
         failure_penalty: float = 100.0,
+        error_clip: float = 2.0,
     ):
         super().__init__()
         if builtin is not None:
@@ -109,6 +110,9 @@ class StickSlipEnv(gymnasium.Env):
         self.stick_weight = float(stick_weight)
         self.effort_weight = float(effort_weight)
         self.failure_penalty = float(failure_penalty)
+        self.error_clip = float(error_clip)
+        if not (math.isfinite(self.error_clip) and self.error_clip > 0.0):
+            raise ValueError(f"StickSlipEnv(error_clip): {error_clip} must be finite and > 0")
 
         ctx = sc.control_context()
         self.u_hold = float(sc.holding_input(self._omega0))
@@ -137,7 +141,7 @@ class StickSlipEnv(gymnasium.Env):
 
     # -- helpers ---------------------------------------------------------------------
     def _reward(self, w_b: float, omega: float, stuck: float, a: float) -> float:
-        e = min(max((w_b - omega) / abs(omega), -2.0), 2.0)
+        e = min(max((w_b - omega) / abs(omega), -self.error_clip), self.error_clip)
         return -(self.tracking_weight * e * e + self.stick_weight * stuck + self.effort_weight * a * a)
 
     def command(self, action) -> float:
