@@ -127,6 +127,24 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Top-drive impedance Z_top(jω) and reflection r = (Z_top − Z)/(Z_top + Z) under the
+    /// sampled controller, 0.01-5 Hz, with the round trip |r_top·r_bit| at each mode.
+    Impedance {
+        /// Scenario file (string or two-inertia plant, with operation.speed_ref).
+        scenario: PathBuf,
+        /// Controller file (default: the scenario's [controller]).
+        #[arg(long)]
+        controller: Option<PathBuf>,
+        /// Override a scenario key (repeatable; `controller.*` keys apply to --controller FILE).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Print {"frequency_hz": [...], "re_z_top": [...], "reflection": [...], "modes": [...]}.
+        #[arg(long)]
+        json: bool,
+        /// Write SCENARIO__CONTROLLER.impedance.json and .svg into DIR.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+    },
     /// Print the slip equilibria (12)-(14) and the eigenvalues of (16) with the verdict.
     Equilibrium {
         /// Scenario file (TOML); the controller must be open-loop (its u is used).
@@ -177,6 +195,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         }
         Cmd::Equilibrium { scenario, set, u } => cmd_equilibrium(&scenario, &set, u),
         Cmd::Modes { scenario, set, json } => cmd_modes(&scenario, &set, json),
+        Cmd::Impedance { scenario, controller, set, json, out } => {
+            cmd_impedance(&scenario, controller.as_deref(), &set, json, out.as_deref())
+        }
         Cmd::Bench { scenarios, controllers, out, jobs } => cmd_bench(scenarios, controllers, out, jobs),
         Cmd::Stability { scenario, omega, wob, out } => cmd_stability(&scenario, &omega, &wob, &out),
         Cmd::Sweep { scenario, grid, controller, out, metric, shard, jobs } => {
@@ -253,6 +274,63 @@ fn cmd_modes(scenario: &Path, set: &[String], json: bool) -> anyhow::Result<()> 
             }
         );
     }
+    Ok(())
+}
+
+fn cmd_impedance(
+    scenario: &Path,
+    controller: Option<&Path>,
+    set: &[String],
+    json: bool,
+    out: Option<&Path>,
+) -> anyhow::Result<()> {
+    let (scenario_sets, controller_sets) = match controller {
+        Some(_) => split_controller_overrides(set),
+        None => (set.to_vec(), Vec::new()),
+    };
+    let spec = ScenarioSpec::load(scenario, &scenario_sets)?;
+    let (name, ctrl) = match controller {
+        Some(p) => load_controller_with(p, &controller_sets)?,
+        None => (spec.controller.kind().to_string(), spec.controller.clone()),
+    };
+    let t = analysis::impedance::top_impedance(&spec, &ctrl, &name)?;
+    let reach = analysis::impedance::reach(&spec)?;
+    if let Some(dir) = out {
+        let stem = format!("{}__{}", spec.name, name);
+        write_atomic(&dir.join(format!("{stem}.impedance.json")), analysis::impedance::to_json(&t).as_bytes())?;
+        write_atomic(&dir.join(format!("{stem}.impedance.svg")), analysis::impedance::to_svg(&t)?.as_bytes())?;
+    }
+    if json {
+        println!("{}", analysis::impedance::to_json(&t));
+        return Ok(());
+    }
+    println!(
+        "scenario {} / controller {}: top drive under the sampled law at {} rad/s, pipe impedance Z = {:.1} N·m·s/rad",
+        t.scenario, t.controller, t.speed, t.pipe_impedance
+    );
+    println!("r = (Z_top - Z)/(Z_top + Z) of the torque wave: +1 fixed-speed top, -1 free top, 0 matched");
+    let (i_min, re_min) =
+        t.re_z_top.iter().copied().enumerate().fold((0, f64::INFINITY), |a, (i, v)| if v < a.1 { (i, v) } else { a });
+    println!(
+        "min Re Z_top on {}-{} Hz: {:.1} N·m·s/rad at {:.3} Hz ({})",
+        analysis::impedance::F_MIN_HZ,
+        analysis::impedance::F_MAX_HZ,
+        re_min,
+        t.frequency_hz[i_min],
+        if re_min >= 0.0 { "passive" } else { "active: the top feeds energy into the pipe" }
+    );
+    println!("{:>4} {:>12} {:>10} {:>10} {:>12}", "mode", "frequency_hz", "|r_top|", "|r_bit|", "round_trip");
+    for (i, m) in t.modes.iter().enumerate() {
+        println!(
+            "{:>4} {:>12.4} {:>10.4} {:>10.4} {:>12.4}",
+            i + 1,
+            m.frequency_hz,
+            m.reflection_top,
+            m.reflection_bit,
+            m.round_trip_gain
+        );
+    }
+    println!("reach: {}", reach.verdict());
     Ok(())
 }
 

@@ -19,6 +19,7 @@
 //! `SLURM_ARRAY_TASK_ID` (with `--array=0-(N-1)`) and Kubernetes Indexed Jobs'
 //! `JOB_COMPLETION_INDEX` both start at 0. See [`shard_from_env`].
 
+pub mod impedance;
 pub mod modes;
 pub mod stability;
 pub mod sweep;

@@ -169,6 +169,27 @@ pub trait Controller: Send {
     }
 }
 
+/// The update of a linear control law linearised about its operating point, as discrete
+/// transfer functions of z (the sample shift, z = e^{jωTs} on the unit circle): the motor
+/// torque requested at sample k, k_m·δu_k (N·m, actuator limits off, so that the applied
+/// torque equals the request and back-calculation anti-windup is idle), in terms of the
+/// deviations of the signals the law reads at sample k:
+/// ```text
+/// k_m·δu(z) = −speed(z)·δω_r(z) − torque(z)·δτ_s(z) − motor(z)·δT_m(z)
+/// ```
+/// with ω_r the surface speed (rad/s), τ_s the surface string torque (N·m) and T_m the
+/// `motor_torque` measurement (the torque applied over the previous interval, N·m).
+/// Used by `analysis::impedance` for the top-drive impedance the law gives.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinearResponse {
+    /// Speed feedback, N·m·s/rad.
+    pub speed: nalgebra::Complex<f64>,
+    /// Surface-torque feedback (dimensionless).
+    pub torque: nalgebra::Complex<f64>,
+    /// Motor-torque feedback (dimensionless).
+    pub motor: nalgebra::Complex<f64>,
+}
+
 /// A controller design that could not be built for the context it was given.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("controller `{controller}`: {message}")]

@@ -100,6 +100,7 @@
 //! runs on 7 damped string cases: `impedance` 3 at `frequency` 1 also suppresses on 4,
 //! 4 at 0.6 and 6 at 1 on 2; `impedance` 1-2 did not on string-field-exp-speed3).
 
+use nalgebra::Complex;
 use serde::Deserialize;
 
 use super::pid::{check_fraction, check_opt, slip_torque, speed_ref, FilteredDerivative, PidCore, PlantScales};
@@ -222,6 +223,27 @@ pub struct SoftSpeedLoop {
     ctx: ControlContext,
     core: PidCore,
     accel: FilteredDerivative,
+}
+
+impl SoftSpeedLoop {
+    /// The linearised update (limits off), see [`super::LinearResponse`]:
+    /// k_m·δu = −(Kp + Ki·Ts/(z − 1) − J_c·D(z) − c_comp)·δω_r, D(z) the filtered derivative
+    /// (1 − a)(1 − z⁻¹)/(Ts (1 − a z⁻¹)), a = exp(−Ts/T_f).
+    pub fn response(&self, z: Complex<f64>) -> super::LinearResponse {
+        let ts = self.ctx.sample_time;
+        let pi = super::soft_torque::pi_response(&self.core, ts, z);
+        let zero = Complex::new(0.0, 0.0);
+        let d = derivative_response(ts, self.gains.filter_time, z);
+        super::LinearResponse { speed: pi - d * self.gains.j_c - self.gains.c_comp, torque: zero, motor: zero }
+    }
+}
+
+/// The transfer function of [`FilteredDerivative`] with sample time `ts` and filter time
+/// `tf` (s) at `z`: (1 − a)(1 − z⁻¹)/(Ts (1 − a z⁻¹)), a = exp(−Ts/T_f) (1/s).
+pub fn derivative_response(ts: f64, tf: f64, z: Complex<f64>) -> Complex<f64> {
+    let a = (-ts / tf).exp();
+    let zi = z.inv();
+    (1.0 - zi) * ((1.0 - a) / ts) / (1.0 - zi * a)
 }
 
 impl Design for SoftSpeedLoop {

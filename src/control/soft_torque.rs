@@ -42,6 +42,7 @@
 //! (default 2). Inner PI: ω_c = `bandwidth`·ω_t (default 5), Kp = ω_c(J_r + J_b),
 //! Ki = Kp ω_c/4, T_t = T_i/2; feed-forward of the nominal slip torque.
 
+use nalgebra::Complex;
 use serde::Deserialize;
 
 use super::pid::{check_opt, feed_forward, speed_ref, stiff_pi, PidCore, PlantScales};
@@ -75,6 +76,12 @@ impl BandPass {
             y: [0.0; 2],
             started: false,
         }
+    }
+
+    /// The filter's transfer function H(z) = b0 (1 − z⁻²)/(1 + a1 z⁻¹ + a2 z⁻²) at `z`.
+    pub fn response(&self, z: Complex<f64>) -> Complex<f64> {
+        let zi = z.inv();
+        (1.0 - zi * zi) * self.b0 / (1.0 + zi * self.a1 + zi * zi * self.a2)
     }
 
     /// Feeds x_k, returns y_k. The first call initialises the filter in steady state
@@ -150,6 +157,22 @@ impl SoftTorque {
     /// Apparent impedance R, N·m·s/rad (after reset).
     pub fn impedance(&self) -> Option<f64> {
         self.state().map(|s| s.r)
+    }
+}
+
+/// The transfer function of a [`PidCore`]'s output (N·m) to its error at `z`, limits off:
+/// Kp + Ki·Ts/(z − 1) (forward-Euler integral, I_k holds the errors up to k − 1), the
+/// derivative on the measurement left out (the callers have Kd = 0 or add it themselves).
+pub(crate) fn pi_response(core: &PidCore, ts: f64, z: Complex<f64>) -> Complex<f64> {
+    (z - 1.0).inv() * (core.ki * ts) + core.kp
+}
+
+impl SoftTorqueLoop {
+    /// The linearised update (limits off): k_m·δu = PI(z)·(−δω_r − H(z)·δτ_s/R), see
+    /// [`super::LinearResponse`].
+    pub fn response(&self, z: Complex<f64>) -> super::LinearResponse {
+        let pi = pi_response(&self.core, self.ctx.sample_time, z);
+        super::LinearResponse { speed: pi, torque: pi * self.filter.response(z) / self.r, motor: Complex::new(0.0, 0.0) }
     }
 }
 

@@ -103,6 +103,7 @@
 //! string-field-exp-speed3, -vfd, -deep-6000m); the linearised
 //! closed loop then decays at −0.110 1/s (pid-stiff grows at +0.008 1/s).
 
+use nalgebra::Complex;
 use serde::Deserialize;
 
 use super::pid::{check_fraction, check_opt, feed_forward, speed_ref, stiff_pi, PidCore, PlantScales};
@@ -204,6 +205,27 @@ impl ZTorque {
     /// Low-passed pipe-torque estimate τ_p of the last update, N·m.
     pub fn pipe_torque(&self) -> f64 {
         self.state().and_then(|s| s.tau_p).unwrap_or(0.0)
+    }
+}
+
+impl ZTorqueLoop {
+    /// The linearised update (limits and the clamp off), see [`super::LinearResponse`]:
+    /// k_m·δu = PI(z)·(−δω_r − (a/ζ)·H(z)·LP(z)·δτ̂), LP(z) = (1 − α)/(1 − α z⁻¹), with
+    /// τ̂ = τ_s on the string and τ̂ = T_m,k − J_est(ω_k − ω_{k−1})/Ts − c_sub(ω_k + ω_{k−1})/2
+    /// on the two-inertia model (T_m,k the torque applied over the previous interval).
+    pub fn response(&self, z: Complex<f64>) -> super::LinearResponse {
+        let pi = super::soft_torque::pi_response(&self.core, self.ctx.sample_time, z);
+        let zi = z.inv();
+        let lp = (1.0 - zi * self.alpha).inv() * (1.0 - self.alpha);
+        let g = pi * self.filter.response(z) * lp * self.gain_over_z;
+        let zero = Complex::new(0.0, 0.0);
+        if self.measured {
+            super::LinearResponse { speed: pi, torque: g, motor: zero }
+        } else {
+            let ts = self.ctx.sample_time;
+            let d_raw = -(1.0 - zi) * (self.j_est / ts) - (1.0 + zi) * (0.5 * self.c_sub);
+            super::LinearResponse { speed: pi + g * d_raw, torque: zero, motor: g }
+        }
     }
 }
 
