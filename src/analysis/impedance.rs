@@ -53,41 +53,7 @@ use crate::spec::ScenarioSpec;
 
 type C64 = Complex<f64>;
 
-/// The top drive alone, linearised at the set-point.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TopDrive {
-    /// Inertia J, kg·m².
-    pub inertia: f64,
-    /// Viscous loss plus rotary friction slope c = c_r + f_r'(Ω), N·m·s/rad.
-    pub damping: f64,
-    /// Controller sample time Ts, s.
-    pub sample_time: f64,
-}
-
-impl TopDrive {
-    /// Z_top(jω) (N·m·s/rad) under the linear law `law` (module docs), ω in rad/s (> 0).
-    pub fn impedance(&self, law: &dyn Fn(C64) -> LinearResponse, omega: f64) -> C64 {
-        let (j, c, ts) = (self.inertia, self.damping, self.sample_time);
-        let jw = C64::new(0.0, omega);
-        let z = (jw * ts).exp();
-        let g = (jw * j + c).inv();
-        let p = if (c * ts / j).abs() < 1e-12 {
-            (z - 1.0).inv() * (ts / j)
-        } else {
-            let a = (-c * ts / j).exp();
-            (z - a).inv() * ((1.0 - a) / c)
-        };
-        let h0 = (1.0 - (-jw * ts).exp()) / (jw * ts);
-        let r = law(z);
-        let den = 1.0 + r.motor / z;
-        let (kw, kt) = (r.speed / den, r.torque / den);
-        let d = C64::new(1.0, 0.0);
-        let omega_s = (g + p * kt) * d / (1.0 + p * kw);
-        let u = -kw * omega_s + kt * d;
-        let w = g * (d + h0 * u);
-        d / w
-    }
-}
+pub use crate::control::z_torque::TopDrive;
 
 /// The reflection coefficient r = (Z_end − Z)/(Z_end + Z) of an end of impedance `z_end` on a
 /// pipe of impedance `z` (torque wave; module docs).
@@ -176,7 +142,8 @@ pub struct TopImpedance {
     pub im_z_top: Vec<f64>,
     /// |r| at the top.
     pub reflection: Vec<f64>,
-    /// The plant's modes (below 5 Hz) with the round-trip gain.
+    /// The plant's oscillatory modes below 5 Hz (`stickslip modes`, real eigenvalues left
+    /// out) with the round-trip gain.
     pub modes: Vec<ModeGain>,
 }
 
@@ -248,7 +215,7 @@ pub fn top_impedance(spec: &ScenarioSpec, controller: &ControllerSpec, name: &st
         out.im_z_top.push(zt.im);
         out.reflection.push(reflection(zt, z).norm());
     }
-    for m in modes.iter().filter(|m| m.frequency_hz <= F_MAX_HZ) {
+    for m in modes.iter().filter(|m| m.frequency_hz <= F_MAX_HZ && m.damping_ratio.abs() < 1.0) {
         let w = tau * m.frequency_hz;
         let rt = reflection(top.impedance(&*law, w), z).norm();
         let rb = reflection(C64::new(bit_re, w * j_b), z).norm();

@@ -118,6 +118,12 @@ pub const DEFAULT_FILTER_SAMPLES: f64 = 2.0;
 
 /// Default `impedance` on the string (multiple of the pipe impedance Z; NORCE's Kp = 4·Z).
 pub const STRING_IMPEDANCE: f64 = 4.0;
+/// Default target Z_top(jω_s) of the matched-band string law, multiple of Z (matched).
+pub const STRING_MATCH: f64 = 1.0;
+/// Default number of placement frequencies of the string law.
+pub const STRING_BANDS: u32 = 1;
+/// Default spacing of the placement frequencies (fraction of ω_1).
+pub const STRING_SPREAD: f64 = 0.15;
 /// Default `frequency` on the string (multiple of the lowest mode ω_1).
 pub const STRING_FREQUENCY: f64 = 1.0;
 
@@ -151,6 +157,19 @@ pub struct SoftSpeedSpec {
     pub filter_time: Option<f64>,
     /// Add the nominal slip-equilibrium torque (default true).
     pub feed_forward: Option<bool>,
+    /// String plants only: the top's resistance outside the matched band, K_h, as a
+    /// multiple of J_td·π·c/L (the top inertia's reactance at the pipe's half-wave frequency
+    /// π·c/L, near the second mode: see the module docs; dimensionless, > 0). Default 1.
+    pub stiffness: Option<f64>,
+    /// String plants only: damping ζ_n of the biquads that place the matched bands
+    /// (dimensionless, > 0). Default 0.5.
+    pub band_damping: Option<f64>,
+    /// String plants only: number of placement frequencies ω_1·(1 + δ·(i − (bands − 1)/2)),
+    /// i = 0..bands (integer in 1..=8). Default 1.
+    pub bands: Option<u32>,
+    /// String plants only: spacing δ of the placement frequencies as a fraction of ω_1
+    /// (dimensionless, > 0). Default 0.15.
+    pub band_spread: Option<f64>,
 }
 
 impl SoftSpeedSpec {
@@ -163,6 +182,12 @@ impl SoftSpeedSpec {
         check_opt("kp", self.kp, false)?;
         check_opt("ki", self.ki, false)?;
         check_opt("filter_time", self.filter_time, false)?;
+        check_opt("stiffness", self.stiffness, true)?;
+        check_opt("band_damping", self.band_damping, true)?;
+        check_opt("band_spread", self.band_spread, true)?;
+        if let Some(b) = self.bands {
+            ParamError::check("bands", b as f64, (1..=8).contains(&b), "must be an integer in 1..=8")?;
+        }
         Ok(())
     }
 
@@ -223,6 +248,160 @@ pub struct SoftSpeedLoop {
     ctx: ControlContext,
     core: PidCore,
     accel: FilteredDerivative,
+    /// The matched-band law of a string plant (module docs), None on the two-inertia model.
+    pub band: Option<MatchedBand>,
+}
+
+/// The string law of `soft-speed` (module docs): on the speed error e,
+/// C(z) = Ki·Ts/(z − 1) + K_h + Σ_i [α_i·BP_i(z) + β_i·LP_i(z)], BP_i and LP_i the unit
+/// band-pass and low-pass biquads at ω_i (Tustin, pre-warped at ω_i), with (α_i, β_i) solved
+/// so that the sampled top has Z_top(jω_i) = target exactly at every placement frequency.
+#[derive(Debug, Clone)]
+pub struct MatchedBand {
+    /// Resistance outside the bands K_h, N·m·s/rad.
+    pub k_high: f64,
+    /// Integral gain Ki, N·m/rad.
+    pub ki: f64,
+    /// Placement frequencies ω_i, rad/s.
+    pub omegas: Vec<f64>,
+    /// Band-pass weights α_i, N·m·s/rad.
+    pub alpha: Vec<f64>,
+    /// Low-pass weights β_i, N·m·s/rad.
+    pub beta: Vec<f64>,
+    /// Target Z_top(jω_i), N·m·s/rad.
+    pub target: f64,
+    /// The nominal top drive the design inverts.
+    pub top: super::z_torque::TopDrive,
+    bands: Vec<(Biquad, Biquad)>,
+}
+
+/// A biquad (b0 + b1 z⁻¹ + b2 z⁻²)/(1 + a1 z⁻¹ + a2 z⁻²), direct form I, starting at rest.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Biquad {
+    b: [f64; 3],
+    a: [f64; 2],
+    x: [f64; 2],
+    y: [f64; 2],
+}
+
+impl Biquad {
+    /// Tustin image of (n2 s² + n1 s + n0)/(s² + 2ζω s + ω²), pre-warped at ω (exact gain and
+    /// phase at ω), sample time `ts`.
+    pub fn tustin(n: [f64; 3], omega: f64, zeta: f64, ts: f64) -> Self {
+        let k = omega / (omega * ts / 2.0).tan();
+        let (d2, d1, d0) = (1.0, 2.0 * zeta * omega, omega * omega);
+        let den = d2 * k * k + d1 * k + d0;
+        let [n2, n1, n0] = n;
+        Biquad {
+            b: [
+                (n2 * k * k + n1 * k + n0) / den,
+                (2.0 * n0 - 2.0 * n2 * k * k) / den,
+                (n2 * k * k - n1 * k + n0) / den,
+            ],
+            a: [(2.0 * d0 - 2.0 * d2 * k * k) / den, (d2 * k * k - d1 * k + d0) / den],
+            x: [0.0; 2],
+            y: [0.0; 2],
+        }
+    }
+    /// Unit band-pass 2ζω s/(s² + 2ζω s + ω²) (gain 1, phase 0 at ω).
+    pub fn band_pass(omega: f64, zeta: f64, ts: f64) -> Self {
+        Self::tustin([0.0, 2.0 * zeta * omega, 0.0], omega, zeta, ts)
+    }
+    /// Unit low-pass ω²/(s² + 2ζω s + ω²) (gain 1 at DC, phase −90° at ω).
+    pub fn low_pass(omega: f64, zeta: f64, ts: f64) -> Self {
+        Self::tustin([0.0, 0.0, omega * omega], omega, zeta, ts)
+    }
+    /// H(z).
+    pub fn response(&self, z: Complex<f64>) -> Complex<f64> {
+        let zi = z.inv();
+        (zi * zi * self.b[2] + zi * self.b[1] + self.b[0]) / (zi * zi * self.a[1] + zi * self.a[0] + 1.0)
+    }
+    /// Feeds x_k, returns y_k.
+    pub fn update(&mut self, x: f64) -> f64 {
+        let y = self.b[0] * x + self.b[1] * self.x[0] + self.b[2] * self.x[1] - self.a[0] * self.y[0] - self.a[1] * self.y[1];
+        self.x = [x, self.x[0]];
+        self.y = [y, self.y[0]];
+        y
+    }
+}
+
+impl MatchedBand {
+    /// The design on a string context (module docs); None on the two-inertia model.
+    pub fn design(spec: &SoftSpeedSpec, ctx: &ControlContext, name: &str) -> Result<Option<Self>, ControlError> {
+        let Some(st) = ctx.string else { return Ok(None) };
+        for (key, v) in [
+            ("inertia_compensation", spec.inertia_compensation.is_some()),
+            ("damping_compensation", spec.damping_compensation.is_some()),
+            ("kp", spec.kp.is_some()),
+            ("ki", spec.ki.is_some()),
+            ("filter_time", spec.filter_time.is_some()),
+        ] {
+            if v {
+                return Err(ControlError::new(
+                    name,
+                    format!(
+                        "`{key}` shapes the two-inertia law; on a string plant soft-speed places Z_top(jω_i) on the \
+                         target from `impedance`, `frequency`, `stiffness`, `bands` and `band_damping`: remove `{key}`"
+                    ),
+                ));
+            }
+        }
+        let om0 = ctx.speed_ref.unwrap_or(0.0);
+        let top = super::z_torque::TopDrive::of_string(ctx, om0).expect("a string context");
+        let ts = ctx.sample_time;
+        let w1 = spec.frequency.unwrap_or(1.0) * std::f64::consts::TAU * st.lowest_mode_hz;
+        let half_wave = std::f64::consts::PI / st.travel_time;
+        let m = spec.bands.unwrap_or(STRING_BANDS) as usize;
+        let spread = spec.band_spread.unwrap_or(STRING_SPREAD);
+        let omegas: Vec<f64> = (0..m).map(|i| w1 * (1.0 + spread * (i as f64 - 0.5 * (m - 1) as f64))).collect();
+        let target = spec.impedance.unwrap_or(STRING_MATCH) * st.impedance;
+        let k_high = spec.stiffness.unwrap_or(1.0) * top.inertia * half_wave;
+        let ki = w1 * w1 * top.inertia;
+        let zeta = spec.band_damping.unwrap_or(0.5);
+        let bands: Vec<(Biquad, Biquad)> =
+            omegas.iter().map(|&w| (Biquad::band_pass(w, zeta, ts), Biquad::low_pass(w, zeta, ts))).collect();
+        // Σ_j α_j BP_j(z_i) + β_j LP_j(z_i) = K_need(z_i) − Ki·Ts/(z_i − 1) − K_h, real and
+        // imaginary parts: 2m equations in 2m unknowns.
+        let mut a = nalgebra::DMatrix::<f64>::zeros(2 * m, 2 * m);
+        let mut rhs = nalgebra::DVector::<f64>::zeros(2 * m);
+        for (i, &w) in omegas.iter().enumerate() {
+            let z = Complex::new(0.0, w * ts).exp();
+            let need = top.speed_gain_for(w, Complex::new(target, 0.0)) - (z - 1.0).inv() * (ki * ts) - k_high;
+            rhs[2 * i] = need.re;
+            rhs[2 * i + 1] = need.im;
+            for (j, (bp, lp)) in bands.iter().enumerate() {
+                let (hb, hl) = (bp.response(z), lp.response(z));
+                a[(2 * i, 2 * j)] = hb.re;
+                a[(2 * i + 1, 2 * j)] = hb.im;
+                a[(2 * i, 2 * j + 1)] = hl.re;
+                a[(2 * i + 1, 2 * j + 1)] = hl.im;
+            }
+        }
+        let x = a.lu().solve(&rhs).filter(|x| x.iter().all(|v| v.is_finite())).ok_or_else(|| {
+            ControlError::new(name, format!("the placement at {omegas:?} rad/s is singular: use fewer `bands`"))
+        })?;
+        let alpha = (0..m).map(|j| x[2 * j]).collect();
+        let beta = (0..m).map(|j| x[2 * j + 1]).collect();
+        Ok(Some(MatchedBand { k_high, ki, omegas, alpha, beta, target, top, bands }))
+    }
+
+    /// The proportional part of C(z) (without the integral, which the [`PidCore`] carries).
+    pub fn proportional(&self, z: Complex<f64>) -> Complex<f64> {
+        let mut c = Complex::new(self.k_high, 0.0);
+        for (j, (bp, lp)) in self.bands.iter().enumerate() {
+            c += bp.response(z) * self.alpha[j] + lp.response(z) * self.beta[j];
+        }
+        c
+    }
+
+    /// The proportional part of the command for the speed error `e`, N·m.
+    pub fn step(&mut self, e: f64) -> f64 {
+        let mut v = self.k_high * e;
+        for (j, (bp, lp)) in self.bands.iter_mut().enumerate() {
+            v += self.alpha[j] * bp.update(e) + self.beta[j] * lp.update(e);
+        }
+        v
+    }
 }
 
 impl SoftSpeedLoop {
@@ -233,6 +412,9 @@ impl SoftSpeedLoop {
         let ts = self.ctx.sample_time;
         let pi = super::soft_torque::pi_response(&self.core, ts, z);
         let zero = Complex::new(0.0, 0.0);
+        if let Some(b) = &self.band {
+            return super::LinearResponse { speed: pi + b.proportional(z), torque: zero, motor: zero };
+        }
         let d = derivative_response(ts, self.gains.filter_time, z);
         super::LinearResponse { speed: pi - d * self.gains.j_c - self.gains.c_comp, torque: zero, motor: zero }
     }
@@ -248,16 +430,31 @@ pub fn derivative_response(ts: f64, tf: f64, z: Complex<f64>) -> Complex<f64> {
 
 impl Design for SoftSpeedLoop {
     type Spec = SoftSpeedSpec;
-    fn design(spec: &SoftSpeedSpec, ctx: &ControlContext, _name: &str) -> Result<Self, ControlError> {
+    fn design(spec: &SoftSpeedSpec, ctx: &ControlContext, name: &str) -> Result<Self, ControlError> {
+        if let Some(b) = MatchedBand::design(spec, ctx, name)? {
+            let g = SoftSpeedGains { kp: 0.0, ki: b.ki, j_c: 0.0, c_comp: 0.0, omega_s: b.omegas[0], filter_time: 0.0 };
+            let tt = if b.ki > 0.0 { 0.5 * b.k_high / b.ki } else { ctx.sample_time };
+            let core = PidCore::new(ctx, 0.0, b.ki, 0.0, ctx.sample_time, Some(tt));
+            let accel = FilteredDerivative::new(ctx.sample_time, ctx.sample_time);
+            return Ok(SoftSpeedLoop { ctx: ctx.clone(), gains: g, core, accel, band: Some(b) });
+        }
         let g = spec.gains(ctx);
         let tt = if g.ki > 0.0 && g.kp > 0.0 { 0.5 * g.kp / g.ki } else { 1.0 / g.omega_s };
         let core = PidCore::new(ctx, g.kp, g.ki, 0.0, ctx.sample_time, Some(tt));
         let accel = FilteredDerivative::new(ctx.sample_time, g.filter_time);
-        Ok(SoftSpeedLoop { ctx: ctx.clone(), gains: g, core, accel })
+        Ok(SoftSpeedLoop { ctx: ctx.clone(), gains: g, core, accel, band: None })
     }
     fn update(&mut self, spec: &SoftSpeedSpec, tick: Tick, y: &Measurement) -> Command {
         let omega = speed_ref(&tick, &self.ctx);
         let w = y.surface_speed;
+        if let Some(b) = &mut self.band {
+            let e = omega - w;
+            let mut extra = b.step(e);
+            if spec.feed_forward.unwrap_or(true) {
+                extra += slip_torque(&self.ctx, omega);
+            }
+            return Command::torque(self.core.step(e, w, extra, y.motor_torque / self.ctx.plant.k_m));
+        }
         let d = self.accel.update(w);
         let mut extra = self.gains.j_c * d + self.gains.c_comp * w;
         if spec.feed_forward.unwrap_or(true) {

@@ -119,6 +119,9 @@ pub struct SoftTorqueSpec {
     pub ki: Option<f64>,
     /// Add the nominal slip-equilibrium torque (default true).
     pub feed_forward: Option<bool>,
+    /// String plants only: the top's resistance outside the matched band K_h as a multiple of
+    /// J_td·π·c/L (dimensionless, > 0). Default 1 (module docs).
+    pub stiffness: Option<f64>,
 }
 
 impl SoftTorqueSpec {
@@ -130,6 +133,7 @@ impl SoftTorqueSpec {
         check_opt("bandwidth", self.bandwidth, true)?;
         check_opt("kp", self.kp, false)?;
         check_opt("ki", self.ki, false)?;
+        check_opt("stiffness", self.stiffness, true)?;
         Ok(())
     }
 }
@@ -147,6 +151,8 @@ pub struct SoftTorqueLoop {
     ctx: ControlContext,
     filter: BandPass,
     core: PidCore,
+    /// The matched-band law of a string plant (module docs), None on the two-inertia model.
+    pub band: Option<super::soft_speed::MatchedBand>,
 }
 
 impl SoftTorque {
@@ -172,22 +178,49 @@ impl SoftTorqueLoop {
     /// [`super::LinearResponse`].
     pub fn response(&self, z: Complex<f64>) -> super::LinearResponse {
         let pi = pi_response(&self.core, self.ctx.sample_time, z);
+        if let Some(b) = &self.band {
+            return super::LinearResponse { speed: pi + b.proportional(z), torque: Complex::new(0.0, 0.0), motor: Complex::new(0.0, 0.0) };
+        }
         super::LinearResponse { speed: pi, torque: pi * self.filter.response(z) / self.r, motor: Complex::new(0.0, 0.0) }
     }
 }
 
 impl Design for SoftTorqueLoop {
     type Spec = SoftTorqueSpec;
-    fn design(sp: &SoftTorqueSpec, ctx: &ControlContext, _name: &str) -> Result<Self, ControlError> {
+    fn design(sp: &SoftTorqueSpec, ctx: &ControlContext, name: &str) -> Result<Self, ControlError> {
         let s = PlantScales::of(ctx);
+        if let Some(st) = ctx.string {
+            for (key, v) in [("bandwidth", sp.bandwidth.is_some()), ("kp", sp.kp.is_some()), ("ki", sp.ki.is_some())] {
+                if v {
+                    return Err(ControlError::new(
+                        name,
+                        format!(
+                            "`{key}` sets the two-inertia law's stiff PI; on a string plant the speed loop is \
+                             K_h + Ki/s from `stiffness` and the lowest mode (module docs): remove `{key}`"
+                        ),
+                    ));
+                }
+            }
+            let w1 = sp.center.unwrap_or(1.0) * std::f64::consts::TAU * st.lowest_mode_hz;
+            let (band, core) =
+                super::z_torque::string_band(ctx, name, (sp.impedance, sp.center), (sp.stiffness, sp.filter_damping))?;
+            let filter = BandPass::new(w1, 1.0, ctx.sample_time);
+            return Ok(SoftTorqueLoop { ctx: ctx.clone(), filter, r: band.target, core, setpoint: 0.0, band: Some(band) });
+        }
         let w0 = sp.center.unwrap_or(1.0) * s.omega_t;
         let filter = BandPass::new(w0, sp.filter_damping.unwrap_or(1.0), ctx.sample_time);
         let core = stiff_pi(ctx, sp.bandwidth.unwrap_or(5.0), sp.kp, sp.ki);
         let r = sp.impedance.unwrap_or(2.0) * s.impedance;
-        Ok(SoftTorqueLoop { ctx: ctx.clone(), filter, r, core, setpoint: 0.0 })
+        Ok(SoftTorqueLoop { ctx: ctx.clone(), filter, r, core, setpoint: 0.0, band: None })
     }
     fn update(&mut self, spec: &SoftTorqueSpec, tick: Tick, y: &Measurement) -> Command {
         let omega = speed_ref(&tick, &self.ctx);
+        if let Some(b) = &mut self.band {
+            self.setpoint = omega;
+            let w = y.surface_speed;
+            let extra = b.step(omega - w) + feed_forward(&self.ctx, spec.feed_forward, omega);
+            return Command::torque(self.core.step(omega - w, w, extra, y.motor_torque / self.ctx.plant.k_m));
+        }
         let h = self.filter.update(y.surface_torque);
         self.setpoint = omega - h / self.r;
         let ff = feed_forward(&self.ctx, spec.feed_forward, omega);

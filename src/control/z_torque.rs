@@ -111,6 +111,104 @@ use super::soft_torque::BandPass;
 use super::{Command, ControlContext, ControlError, Design, Law, Measurement, Tick};
 use crate::error::ParamError;
 
+/// The top drive alone as a pipe sees it, linearised at the set-point: J ω̇ = T_m − c ω + d(t)
+/// (J the top drive's own inertia, c = c_r + f_r'(Ω), d = −τ_s the pipe's torque on the top,
+/// T_m the zero-order hold of the command over the sample time Ts). The sampled-data
+/// frequency response of this top under a linear law is derived in
+/// [`crate::analysis::impedance`] (module docs); [`TopDrive::impedance`] evaluates it and the
+/// string designs below invert it to place Z_top(jω_1) = Z exactly.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TopDrive {
+    /// Inertia J, kg·m².
+    pub inertia: f64,
+    /// Viscous loss plus rotary friction slope c = c_r + f_r'(Ω), N·m·s/rad.
+    pub damping: f64,
+    /// Controller sample time Ts, s.
+    pub sample_time: f64,
+}
+
+/// The pieces of the sampled top at ω: (z = e^{jωTs}, G(jω) = 1/(jωJ + c), P(z) the ZOH
+/// equivalent of G, H₀(jω) = (1 − e^{−jωTs})/(jωTs)).
+fn top_parts(t: &TopDrive, omega: f64) -> (Complex<f64>, Complex<f64>, Complex<f64>, Complex<f64>) {
+    let (j, c, ts) = (t.inertia, t.damping, t.sample_time);
+    let jw = Complex::new(0.0, omega);
+    let z = (jw * ts).exp();
+    let g = (jw * j + c).inv();
+    let p = if (c * ts / j).abs() < 1e-12 {
+        (z - 1.0).inv() * (ts / j)
+    } else {
+        let a = (-c * ts / j).exp();
+        (z - a).inv() * ((1.0 - a) / c)
+    };
+    let h0 = (1.0 - (-jw * ts).exp()) / (jw * ts);
+    (z, g, p, h0)
+}
+
+impl TopDrive {
+    /// The nominal top drive of a string context at the set-point `omega` (rad/s): the
+    /// equivalent model's J_r less half the pipe inertia Z·L/c, the top drive's own c_r plus
+    /// the slope of the nominal rotary law. None on the two-inertia model.
+    pub fn of_string(ctx: &ControlContext, omega: f64) -> Option<TopDrive> {
+        let st = ctx.string?;
+        Some(TopDrive {
+            inertia: ctx.plant.j_r - 0.5 * st.impedance * st.travel_time,
+            damping: st.top_damping + ctx.rotary_law.slip_slope(omega.abs()),
+            sample_time: ctx.sample_time,
+        })
+    }
+
+    /// Z_top(jω), N·m·s/rad, under the linear law `law` (ω > 0, rad/s).
+    pub fn impedance(&self, law: &dyn Fn(Complex<f64>) -> super::LinearResponse, omega: f64) -> Complex<f64> {
+        let (z, g, p, h0) = top_parts(self, omega);
+        let r = law(z);
+        let den = 1.0 + r.motor / z;
+        let (kw, kt) = (r.speed / den, r.torque / den);
+        let omega_s = (g + p * kt) / (1.0 + p * kw);
+        let u = -kw * omega_s + kt;
+        (g * (1.0 + h0 * u)).inv()
+    }
+
+    /// The speed feedback K_ω(e^{jωTs}) (no torque feedback) that makes Z_top(jω) = `target`:
+    /// 1/(Z_top·G) = (1 + (P − H₀G)K_ω)/(1 + PK_ω), so with y = 1/(target·G),
+    /// K_ω = (y − 1)/(P(1 − y) − H₀G) (the inverse of [`TopDrive::impedance`]).
+    pub fn speed_gain_for(&self, omega: f64, target: Complex<f64>) -> Complex<f64> {
+        let (_, g, p, h0) = top_parts(self, omega);
+        let y = (target * g).inv();
+        (y - 1.0) / (p * (1.0 - y) - h0 * g)
+    }
+
+    /// The torque feedback K_τ(e^{jωTs}) that makes Z_top(jω) = `target` beside the speed
+    /// feedback `k_w`: K_τ = (1/(target·G) − 1 + H₀K_ωG/(1 + PK_ω))·(1 + PK_ω)/H₀.
+    pub fn torque_gain_for(&self, omega: f64, target: Complex<f64>, k_w: Complex<f64>) -> Complex<f64> {
+        let (_, g, p, h0) = top_parts(self, omega);
+        let den = 1.0 + p * k_w;
+        ((target * g).inv() - 1.0 + h0 * k_w * g / den) * den / h0
+    }
+}
+
+/// The matched-band speed law of `soft-speed` ([`super::soft_speed::MatchedBand`]) with its
+/// integral core, as `z-torque` and `soft-torque` use it on a string plant (module docs):
+/// target `target`·Z at `center`·ω_1, `stiffness`, biquad damping `damping` (defaults of
+/// soft-speed where None).
+pub(crate) fn string_band(
+    ctx: &ControlContext,
+    name: &str,
+    (target, center): (Option<f64>, Option<f64>),
+    (stiffness, damping): (Option<f64>, Option<f64>),
+) -> Result<(super::soft_speed::MatchedBand, PidCore), ControlError> {
+    let spec = super::soft_speed::SoftSpeedSpec {
+        impedance: target,
+        frequency: center,
+        stiffness,
+        band_damping: damping,
+        ..Default::default()
+    };
+    let b = super::soft_speed::MatchedBand::design(&spec, ctx, name)?.expect("a string context");
+    let tt = if b.ki > 0.0 { 0.5 * b.k_high / b.ki } else { ctx.sample_time };
+    let core = PidCore::new(ctx, 0.0, b.ki, 0.0, ctx.sample_time, Some(tt));
+    Ok((b, core))
+}
+
 /// Default `gain` a (Dwars 2015 uses 0.25).
 pub const DEFAULT_GAIN: f64 = 0.3;
 /// Default band-pass damping ζ_f.
@@ -121,9 +219,9 @@ pub const DEFAULT_INERTIA_ESTIMATE: f64 = 0.5;
 /// Default `gain` a on the string (the correction is a·H(τ_p)/Z): a matched top.
 pub const STRING_GAIN: f64 = 1.0;
 /// Default band-pass centre on the string, multiple of ω_t (the lowest mode).
-pub const STRING_CENTER: f64 = 2.0;
+pub const STRING_CENTER: f64 = 1.0;
 /// Default band-pass damping on the string.
-pub const STRING_FILTER_DAMPING: f64 = 5.0;
+pub const STRING_FILTER_DAMPING: f64 = 0.5;
 /// Default PI bandwidth on the string, multiple of ω_t.
 pub const STRING_BANDWIDTH: f64 = 5.0;
 
@@ -159,6 +257,9 @@ pub struct ZTorqueSpec {
     pub ki: Option<f64>,
     /// Add the nominal slip-equilibrium torque (default true).
     pub feed_forward: Option<bool>,
+    /// String plants only: the top's resistance outside the matched band K_h as a multiple of
+    /// J_td·π·c/L (dimensionless, > 0). Default 1 (module docs).
+    pub stiffness: Option<f64>,
 }
 
 impl ZTorqueSpec {
@@ -173,6 +274,7 @@ impl ZTorqueSpec {
         check_opt("bandwidth", self.bandwidth, true)?;
         check_opt("kp", self.kp, false)?;
         check_opt("ki", self.ki, false)?;
+        check_opt("stiffness", self.stiffness, true)?;
         Ok(())
     }
 }
@@ -194,6 +296,8 @@ pub struct ZTorqueLoop {
     prev_w: Option<f64>,
     raw: f64,
     tau_p: Option<f64>,
+    /// The matched-band law of a string plant (module docs), None on the two-inertia model.
+    pub band: Option<super::soft_speed::MatchedBand>,
 }
 
 impl ZTorque {
@@ -215,6 +319,9 @@ impl ZTorqueLoop {
     /// on the two-inertia model (T_m,k the torque applied over the previous interval).
     pub fn response(&self, z: Complex<f64>) -> super::LinearResponse {
         let pi = super::soft_torque::pi_response(&self.core, self.ctx.sample_time, z);
+        if let Some(b) = &self.band {
+            return super::LinearResponse { speed: pi + b.proportional(z), torque: Complex::new(0.0, 0.0), motor: Complex::new(0.0, 0.0) };
+        }
         let zi = z.inv();
         let lp = (1.0 - zi * self.alpha).inv() * (1.0 - self.alpha);
         let g = pi * self.filter.response(z) * lp * self.gain_over_z;
@@ -240,6 +347,38 @@ impl Design for ZTorqueLoop {
                  on a string plant z-torque feeds back the measured surface torque, so they have no effect: remove them",
             ));
         }
+        if ctx.string.is_some() {
+            for (key, v) in [("bandwidth", sp.bandwidth.is_some()), ("kp", sp.kp.is_some()), ("ki", sp.ki.is_some())] {
+                if v {
+                    return Err(ControlError::new(
+                        name,
+                        format!(
+                            "`{key}` sets the two-inertia law's stiff PI; on a string plant the speed loop is \
+                             K_h + Ki/s from `stiffness` and the lowest mode (module docs): remove `{key}`"
+                        ),
+                    ));
+                }
+            }
+            let st = ctx.string.expect("checked");
+            let w1 = sp.center.unwrap_or(1.0) * std::f64::consts::TAU * st.lowest_mode_hz;
+            let tf = sp.filter_time.unwrap_or(0.02 * std::f64::consts::TAU / s.omega_t);
+            let _ = tf;
+            let (band, core) = string_band(ctx, name, (sp.gain, sp.center), (sp.stiffness, sp.filter_damping))?;
+            return Ok(ZTorqueLoop {
+                ctx: ctx.clone(),
+                core,
+                filter: BandPass::new(w1, 1.0, ctx.sample_time),
+                alpha: 0.0,
+                gain_over_z: 0.0,
+                c_sub: 0.0,
+                j_est: 0.0,
+                measured: true,
+                prev_w: None,
+                raw: 0.0,
+                tau_p: None,
+                band: Some(band),
+            });
+        }
         // On the string: the pipe impedance Z and the measured surface torque (module docs).
         let (zeta, gain, center, damping, bandwidth) = match ctx.string {
             Some(st) => (st.impedance, STRING_GAIN, STRING_CENTER, STRING_FILTER_DAMPING, STRING_BANDWIDTH),
@@ -262,6 +401,7 @@ impl Design for ZTorqueLoop {
             prev_w: None,
             raw: 0.0,
             tau_p: None,
+            band: None,
         })
     }
     fn update(&mut self, spec: &ZTorqueSpec, tick: Tick, y: &Measurement) -> Command {
@@ -269,6 +409,12 @@ impl Design for ZTorqueLoop {
         let omega = speed_ref(&tick, &st.ctx);
         let w = y.surface_speed;
         let ts = st.ctx.sample_time;
+        if let Some(b) = &mut st.band {
+            st.raw = y.surface_torque;
+            let e = omega - w;
+            let extra = b.step(e) + feed_forward(&st.ctx, spec.feed_forward, omega);
+            return Command::torque(st.core.step(e, w, extra, y.motor_torque / st.ctx.plant.k_m));
+        }
         let correction = if let Some(wp) = st.prev_w {
             st.raw = if st.measured {
                 y.surface_torque
