@@ -346,8 +346,7 @@ impl MatchedBand {
                 ));
             }
         }
-        let om0 = ctx.speed_ref.unwrap_or(0.0);
-        let top = super::z_torque::TopDrive::of_string(ctx, om0).expect("a string context");
+        let top = super::z_torque::TopDrive::of_string(ctx).expect("a string context");
         let ts = ctx.sample_time;
         let w1 = spec.frequency.unwrap_or(1.0) * std::f64::consts::TAU * st.lowest_mode_hz;
         let half_wave = std::f64::consts::PI / st.travel_time;

@@ -145,14 +145,17 @@ fn top_parts(t: &TopDrive, omega: f64) -> (Complex<f64>, Complex<f64>, Complex<f
 }
 
 impl TopDrive {
-    /// The nominal top drive of a string context at the set-point `omega` (rad/s): the
-    /// equivalent model's J_r less half the pipe inertia Z·L/c, the top drive's own c_r plus
-    /// the slope of the nominal rotary law. None on the two-inertia model.
-    pub fn of_string(ctx: &ControlContext, omega: f64) -> Option<TopDrive> {
+    /// The nominal top drive of a string context: the equivalent model's J_r less half the
+    /// pipe inertia Z·L/c, and the top drive's own c_r. The slope of the rotary friction law
+    /// is left out: it depends on the set-point, which ramps and steps (string-startup-ramp
+    /// starts at 0.02 rad/s, where the slope is −221 N·m·s/rad against −37 at its final 2
+    /// rad/s); at the set-points of the shipped scenarios it is −15 … −91 N·m·s/rad, which
+    /// moves |r| at the lowest mode by about |f_r'|/(2Z) ≤ 0.16. None on the two-inertia model.
+    pub fn of_string(ctx: &ControlContext) -> Option<TopDrive> {
         let st = ctx.string?;
         Some(TopDrive {
             inertia: ctx.plant.j_r - 0.5 * st.impedance * st.travel_time,
-            damping: st.top_damping + ctx.rotary_law.slip_slope(omega.abs()),
+            damping: st.top_damping,
             sample_time: ctx.sample_time,
         })
     }
