@@ -83,22 +83,44 @@
 //! `impedance` = 3, Ki = ω_s²·(J_r − J_c), T_f = `filter_time` (default 2·Ts),
 //! feed-forward of the nominal slip torque.
 //!
-//! # On the n-element string (issue 11)
-//! With `ctx.string` the law is tuned as Kyllingstad & Nessjøen and NORCE do on a real
-//! string: ζ = Z = J_p·sqrt(G·rho) (the pipe impedance), ω_s = `frequency`·ω_1 with ω_1 the
-//! lowest mode (default 1), J_c and Ki from the top drive's own inertia
-//! J_td = J_r,eq − Z·L/(2c) (the equivalent model's J_r less half the pipe inertia
-//! rho·J_p·L = Z·L/c), and `impedance` default 4 (NORCE: Kp = 4·Z), Kp = max(4Z − c_r, 0).
-//! Measured on the top drive alone (tests/string_controllers.rs, string-field-3000m):
-//! Z_top(jω_1) = 992 − 11i N·m·s/rad, i.e. resistive, and equal to the sampled law's
-//! c_r + Kp − Ki·Ts − ω_1²·J_c·(T_f + Ts/2) = 994 (4Z = 1186); at 4·ω_1 the table inertia
-//! dominates and |r| > 0.8. The matched band is narrow (the reactance
-//! J_td·(ω − ω_s²/ω) grows by 2·J_td per rad/s), so the higher pipe modes are reflected:
-//! on the undamped string scenarios the bit still sticks; with mud damping 0.1 N·m·s/rad
-//! per metre it suppresses on string-field-exp-speed3, -mismatch, -deep-6000m and
-//! -tag-bottom, not on the three 3,000 m cases at 2 rad/s with J_r = 2900 (closed-loop
-//! runs on 7 damped string cases: `impedance` 3 at `frequency` 1 also suppresses on 4,
-//! 4 at 0.6 and 6 at 1 on 2; `impedance` 1-2 did not on string-field-exp-speed3).
+//! # On the n-element string (issue 19; replaces the issue-11 tuning)
+//! A pipe of impedance Z = J_p·sqrt(G·ρ) meeting a top of impedance Z_top reflects the torque
+//! wave with r = (Z_top − Z)/(Z_top + Z) (`analysis::impedance`). The issue-11 law
+//! (Kp = 4Z − c_r, Ki = ω_1²·J_td, half the top inertia cancelled by a sampled acceleration)
+//! was active above 0.5 Hz: min Re Z_top = −7,679 N·m·s/rad at 3.2 Hz, |r| = 1.022 at the
+//! second mode of string-field-exp-speed3 (`stickslip impedance`). The acceleration feedback
+//! is the cause: sampled at Ts with the hold's delay ≈ Ts/2 + T_f, J_c·jω·e^{−jωτ} has the real
+//! part −J_c·ω·sin(ωτ) < 0.
+//!
+//! The string law is designed on the sampled top itself ([`super::z_torque::TopDrive`], J_td
+//! and c_r from the context): on the speed error e = Ω − ω_r,
+//! ```text
+//! T_m = T_ff + Ki·Σ e·Ts + K_h·e + α·BP(e) + β·LP(e)
+//! ```
+//! BP, LP the unit band-pass and low-pass biquads at ω_s = `frequency`·ω_1 (Tustin pre-warped
+//! at ω_s, damping `band_damping` 0.5), K_h = `stiffness`·J_td·π·c/L (the top inertia's
+//! reactance at the pipe's half-wave frequency, near the second mode), Ki = ω_s²·J_td (its
+//! spring cancels the inertia at ω_s), and (α, β) solved from the exact sampled-data
+//! inverse [`super::z_torque::TopDrive::speed_gain_for`] so that Z_top(jω_s) = `impedance`·Z
+//! (default 1: matched). Outside the band the top is the resistance K_h (≈ 10⁴ N·m·s/rad).
+//! Measured (`stickslip impedance`, tests/impedance.rs): Re Z_top ≥ 262 N·m·s/rad on
+//! 0.01-5 Hz on every string scenario (passive), |r| < 0.2 at the nominal lowest mode
+//! (string-field-exp-speed3: 0.24 at the free-top mode 0.2024 Hz of `modes`, 0.000 at the
+//! string's 0.2036 Hz), |r| = 0.975 at mode 2 and 0.987 at mode 3 (round trips with the bit
+//! 0.994, 0.993: every mode decays on the linearisation).
+//!
+//! Limits, measured. (1) Bode-Fano: a top with its full inertia J in series can be matched
+//! only over ∫ln(1/|r|)dω ≤ π·Z/J (0.46 rad/s for J = 2029 kg·m²): |r| < 0.3 over at most
+//! ±0.19 rad/s, so a 12% error of the lowest mode (string-field-mismatch) leaves |r| = 0.94
+//! there; placing Z at 2-3 frequencies (`bands`) makes the top active between them (min Re
+//! Z_top −1,948 … −8,107). (2) Undamped strings from rest: the slip equilibrium is linearly
+//! stable but the start-up stick-slip cycle is not left (string-field-exp-speed3: ssi 1.41,
+//! sticks); modes 2+ reflect 97-99% and the cycle re-forms. Taking the top inertia out over
+//! the modes (the matched top J_r = 30 of issue 19 suppresses, ssi 0.001) needs the drive's
+//! own fast loop (1-10 ms), which the sampled supervisory law at Ts = 50 ms cannot be:
+//! not modelled here. (3) The two-inertia model keeps the law and defaults above unchanged.
+//! On the string `inertia_compensation`, `damping_compensation`, `kp`, `ki` and
+//! `filter_time` are errors (they shape the two-inertia law only).
 
 use nalgebra::Complex;
 use serde::Deserialize;

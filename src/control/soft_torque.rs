@@ -42,6 +42,17 @@
 //! (default 2). Inner PI: ω_c = `bandwidth`·ω_t (default 5), Kp = ω_c(J_r + J_b),
 //! Ki = Kp ω_c/4, T_t = T_i/2; feed-forward of the nominal slip torque.
 
+//!
+//! # On the n-element string (issue 19)
+//! The two-inertia law above on the string (R = 2ζ of the equivalent model, inner PI at
+//! 5ω_t) is active (`stickslip impedance`: min Re Z_top = −54,898 N·m·s/rad, |r| = 1.08 at
+//! mode 3 of string-field-exp-speed3; ssi 11.7 on string-field-3000m). The torque path
+//! through a stiff speed loop cannot be made passive at Ts = 50 ms with the full top inertia
+//! (see `z-torque`), so on the string soft-torque uses the passive matched-band speed law of
+//! `soft-speed` with `impedance` the target Z_top(jω_1)/Z (default 1), `center` the placement
+//! frequency / ω_1 (default 1), `filter_damping` the biquad damping (default 0.5) and
+//! `stiffness` (default 1); `bandwidth`, `kp`, `ki` are errors there.
+
 use nalgebra::Complex;
 use serde::Deserialize;
 

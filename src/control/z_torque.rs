@@ -70,38 +70,25 @@
 //! damping `filter_damping` (default 2); PI bandwidth `bandwidth`·ω_t (default 5),
 //! Kp = ω_c(J_r + J_b), Ki = Kp ω_c/4.
 //!
-//! # On the n-element string (issue 11)
-//! With `ctx.string` the design is the literature's: the top drive made a non-reflecting
-//! end for the up-going torsional wave. A pipe of impedance Z = J_p·sqrt(G·rho) meeting a top
-//! of impedance Z_top (torque per speed, as the pipe sees it) reflects the wave with
-//! r = (Z_top − Z)/(Z_top + Z). With r = 0 the bit sees a semi-infinite pipe, i.e. a damper
-//! Z, and its linearised equation J_b·ẇ = −(Z + c_b + f_b'(Ω))·w holds the slip equilibrium
-//! exactly when Z + c_b + f_b'(Ω) > 0 (f_b' < 0 for velocity weakening). With the
-//! exponential law at 50 kN, R_b = 0.108 m: +218.5 N·m·s/rad at Ω = 3 rad/s, +75.5 at 2,
-//! −276.3 at 1 rad/s (string-field-3000m, string-field-low-speed1): no surface controller
-//! that makes the top a matched damper can hold the bit there.
-//!
-//! Law on the string: τ_p is the **measured** surface torque (the top element's, a torque
-//! sub: no table inertia or rotary friction in it, unlike the estimate above), ζ = Z and the
-//! default a = 1, so the tight PI moves the table as ω_r ≈ Ω − H(τ_p)/Z: Z_top ≈ Z in the
-//! band; H is centred at 2ω_1 (ω_t of the equivalent model is the lowest mode ω_1) with
-//! damping 5 (−3 dB at about 0.2·ω_1 and 20·ω_1). Measured with the sampled law on the top
-//! drive alone (tests/string_controllers.rs, string-field-exp-speed3): |r| = 0.03 at ω_1
-//! (pid-stiff: 0.998), 0.69 at the second mode (0.854 Hz), which lies above the PI's
-//! bandwidth 5·ω_t = 6.4 rad/s, where the table inertia shows again. A stiffer PI
-//! (bandwidth 10-20) does not help (closed-loop runs: ssi 1.4-4.2 on the undamped mirror).
-//!
-//! The shipped string scenarios have no mud damping (`string.damping` = 0), and every mode
-//! the top reflects is then destabilised by the bit's negative slope: even a perfect damper
-//! Z behind the full top inertia leaves a mode growing at +0.086 1/s on
-//! string-field-exp-speed3 (a damper Z with no top inertia: all modes decay). On them z-torque
-//! keeps the bit from sticking on 5 of 10 (stick fraction 0) but a large oscillation stays
-//! (ssi 2.1-2.7, the bit reversing). With mud
-//! damping 0.1 N·m·s/rad per metre (199 N·m·s/rad on 1,992 m, the order of the 2-DOF
-//! model's internal c = 100) it suppresses on every string scenario with
-//! Z + c_b + f_b'(Ω) > 0 (8 of 10; ssi <= 0.03) while pid-stiff sticks (checked on
-//! string-field-exp-speed3, -vfd, -deep-6000m); the linearised
-//! closed loop then decays at −0.110 1/s (pid-stiff grows at +0.008 1/s).
+//! # On the n-element string (issue 19; replaces the issue-11 law)
+//! The issue-11 law (measured surface torque, band-pass at 2ω_1 with damping 5, correction
+//! H(τ)/Z into the stiff PI, Kp 15,980, Ki 25,578) is an active top: `stickslip impedance`
+//! gives min Re Z_top = −5,827 N·m·s/rad (at 5 Hz) and |r| = 1.50, 1.60 at modes 3 and 4 of
+//! string-field-exp-speed3; on the Coulomb-bit string (no weakening) it gave ssi 1.91 with
+//! backspin where pid-stiff gives 0.058. The mechanism: Z_top = (Js + c + PI)/(1 + PI·F);
+//! where |PI·F| ≈ 1 with the lag of the filter and the hold, the denominator rotates the
+//! inertial numerator jωJ past 90°. Torque-path redesigns placing Z_top(jω_1) = Z exactly
+//! ([`TopDrive::torque_gain_for`]: F = α·BP + β·HP, F = κ·BP_c² with ω_c solved for the phase,
+//! K_h = 0.2-5·J_td·π·c/L, damping 0.3-2) were all active somewhere on 0.01-5 Hz (min Re
+//! Z_top −4,168 … −410,834; at low frequency the integrator's spring times the torque path's
+//! s-slope is a negative resistance −Ki·a). So on the string z-torque uses the passive
+//! matched-band speed law of `soft-speed` ([`string_band`], module docs there), with `gain`
+//! the target Z_top(jω_1)/Z (default 1), `center` the placement frequency / ω_1 (default 1),
+//! `filter_damping` the biquad damping (default 0.5) and `stiffness` K_h/(J_td·π·c/L)
+//! (default 1); the surface torque is read (diagnostics) but not fed back. `bandwidth`, `kp`,
+//! `ki`, `inertia_estimate`, `damping_subtraction` are errors on a string plant. Passive on
+//! every string scenario (Re Z_top ≥ 262 N·m·s/rad), matched at the lowest mode; it does
+//! not suppress the undamped strings from rest (see `soft-speed` for the measured limits).
 
 use nalgebra::Complex;
 use serde::Deserialize;
