@@ -201,17 +201,7 @@ impl Design for SoftTorqueLoop {
     fn design(sp: &SoftTorqueSpec, ctx: &ControlContext, name: &str) -> Result<Self, ControlError> {
         let s = PlantScales::of(ctx);
         if let Some(st) = ctx.string {
-            for (key, v) in [("bandwidth", sp.bandwidth.is_some()), ("kp", sp.kp.is_some()), ("ki", sp.ki.is_some())] {
-                if v {
-                    return Err(ControlError::new(
-                        name,
-                        format!(
-                            "`{key}` sets the two-inertia law's stiff PI; on a string plant the speed loop is \
-                             K_h + Ki/s from `stiffness` and the lowest mode (module docs): remove `{key}`"
-                        ),
-                    ));
-                }
-            }
+            super::z_torque::reject_stiff_pi(name, [("bandwidth", sp.bandwidth.is_some()), ("kp", sp.kp.is_some()), ("ki", sp.ki.is_some())])?;
             let w1 = sp.center.unwrap_or(1.0) * std::f64::consts::TAU * st.lowest_mode_hz;
             let (band, core) =
                 super::z_torque::string_band(ctx, name, (sp.impedance, sp.center), (sp.stiffness, sp.filter_damping))?;

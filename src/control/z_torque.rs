@@ -176,6 +176,21 @@ impl TopDrive {
     }
 }
 
+/// An error naming the first key in `keys` that is set (true): the stiff-PI keys of the
+/// two-inertia `z-torque`/`soft-torque`, which have no effect on a string plant.
+pub(crate) fn reject_stiff_pi<const N: usize>(name: &str, keys: [(&str, bool); N]) -> Result<(), ControlError> {
+    match keys.iter().find(|k| k.1) {
+        Some((key, _)) => Err(ControlError::new(
+            name,
+            format!(
+                "`{key}` sets the two-inertia law's stiff PI; on a string plant the speed loop is \
+                 K_h + Ki/s from `stiffness` and the lowest mode (module docs): remove `{key}`"
+            ),
+        )),
+        None => Ok(()),
+    }
+}
+
 /// The matched-band speed law of `soft-speed` ([`super::soft_speed::MatchedBand`]) with its
 /// integral core, as `z-torque` and `soft-torque` use it on a string plant (module docs):
 /// target `target`·Z at `center`·ω_1, `stiffness`, biquad damping `damping` (defaults of
@@ -338,17 +353,7 @@ impl Design for ZTorqueLoop {
             ));
         }
         if ctx.string.is_some() {
-            for (key, v) in [("bandwidth", sp.bandwidth.is_some()), ("kp", sp.kp.is_some()), ("ki", sp.ki.is_some())] {
-                if v {
-                    return Err(ControlError::new(
-                        name,
-                        format!(
-                            "`{key}` sets the two-inertia law's stiff PI; on a string plant the speed loop is \
-                             K_h + Ki/s from `stiffness` and the lowest mode (module docs): remove `{key}`"
-                        ),
-                    ));
-                }
-            }
+            reject_stiff_pi(name, [("bandwidth", sp.bandwidth.is_some()), ("kp", sp.kp.is_some()), ("ki", sp.ki.is_some())])?;
             let st = ctx.string.expect("checked");
             let w1 = sp.center.unwrap_or(1.0) * std::f64::consts::TAU * st.lowest_mode_hz;
             let tf = sp.filter_time.unwrap_or(0.02 * std::f64::consts::TAU / s.omega_t);
