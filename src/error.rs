@@ -1,4 +1,10 @@
-//! Error types of the library. `anyhow` is used only in `main.rs`.
+//! The error types of the library: a bad parameter ([`ParamError`]), bad input
+//! ([`InputError`], with the rule helpers every `validate()` uses), a controller that
+//! cannot be designed ([`ControlError`]), a failed run ([`SimError`]), and [`Error`],
+//! which wraps them and I/O (also `stickslip::Error`). This module imports nothing of the
+//! crate, so every layer can use it without an import circle; an error that needs an
+//! upper layer's type belongs to that layer (an `Error` variant wrapping one would move
+//! `Error` up to the crate root). `anyhow` is used only in `main.rs`.
 
 use thiserror::Error;
 
@@ -77,6 +83,67 @@ impl InputError {
         self.kind = kind;
         self
     }
+
+    /// An error on `key` (relative to the table being validated; no file yet) of `kind`.
+    pub fn rule(key: impl Into<String>, kind: InputErrorKind, message: impl Into<String>) -> Self {
+        Self::key("", key, message).with_kind(kind)
+    }
+
+    /// The same error with its key prefixed by `table` (`table.key`; see [`join_key`]).
+    pub fn within(self, table: &str) -> Self {
+        InputError { key: self.key.map(|k| join_key(table, &k)), ..self }
+    }
+}
+
+/// `table.key` (`key` alone when `table` is empty).
+pub fn join_key(table: &str, key: &str) -> String {
+    if table.is_empty() {
+        key.to_string()
+    } else {
+        format!("{table}.{key}")
+    }
+}
+
+/// The rules the `validate()` of the input types check; errors carry the key relative to
+/// the table being validated (the caller prefixes the table with [`InputError::within`]).
+pub mod rules {
+    use super::{InputError, InputErrorKind};
+
+    /// `Ok` when `v` is finite and `ok` holds, else an out-of-range error "`rule` (got v)".
+    pub fn check(key: &str, v: f64, ok: bool, rule: &str) -> Result<(), InputError> {
+        if v.is_finite() && ok {
+            Ok(())
+        } else {
+            Err(InputError::rule(key, InputErrorKind::OutOfRange, format!("{rule} (got {v})")))
+        }
+    }
+
+    /// [`check`] of `v > 0` ("must be finite and > 0 (unit)").
+    pub fn positive(key: &str, v: f64, unit: &str) -> Result<(), InputError> {
+        check(key, v, v > 0.0, &format!("must be finite and > 0 ({unit})"))
+    }
+
+    /// [`check`] of `v >= 0` ("must be finite and >= 0 (unit)").
+    pub fn nonneg(key: &str, v: f64, unit: &str) -> Result<(), InputError> {
+        check(key, v, v >= 0.0, &format!("must be finite and >= 0 ({unit})"))
+    }
+}
+
+/// A controller design that could not be built for the context it was given.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("controller `{controller}`: {message}")]
+pub struct ControlError {
+    /// Controller name.
+    pub controller: String,
+    /// What went wrong, with the numbers.
+    pub message: String,
+}
+
+impl ControlError {
+    /// An error of controller `name`.
+    pub fn new(controller: impl Into<String>, message: impl Into<String>) -> Self {
+        Self { controller: controller.into(), message: message.into() }
+    }
 }
 
 /// A simulation that could not be completed. Exit code 1.
@@ -133,7 +200,7 @@ pub enum SimError {
     },
     /// The controller could not be designed for the run's context.
     #[error(transparent)]
-    Control(#[from] crate::control::ControlError),
+    Control(#[from] ControlError),
     /// The run left its physical envelope (see `sim::setup::Envelope`): diverged.
     #[error("diverged at t = {t:.4} s ({quantity} = {value:e}, envelope {limit:e})")]
     Diverged {
@@ -153,6 +220,23 @@ pub enum SimError {
         controller: String,
         /// Time, s.
         t: f64,
+    },
+    /// A steppable simulation was stepped after its end (or after a failure).
+    #[error("the simulation has ended at t = {t} s: no further step")]
+    Finished {
+        /// Time of the end, s.
+        t: f64,
+    },
+    /// `advance_to` was asked for an end time that is not after the current time or
+    /// beyond the run's duration.
+    #[error("advance_to({t_end}) at t = {t} s: the end must lie in (t, {duration}] s")]
+    BadStep {
+        /// Current time, s.
+        t: f64,
+        /// Requested end, s.
+        t_end: f64,
+        /// The run's duration, s.
+        duration: f64,
     },
 }
 

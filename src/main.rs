@@ -145,6 +145,20 @@ enum Cmd {
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
     },
+    /// Export the scenario's plant (controller excluded) as an FMI 2.0 co-simulation FMU.
+    Fmu {
+        /// Scenario file (TOML); embedded in the FMU with its overrides.
+        scenario: PathBuf,
+        /// Override a scenario key (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Output file (.fmu), written atomically.
+        #[arg(long)]
+        out: PathBuf,
+        /// Print {"fmu", "fmi_version", "model_identifier", "guid", "variables"} as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Print the slip equilibria (12)-(14) and the eigenvalues of (16) with the verdict.
     Equilibrium {
         /// Scenario file (TOML); the controller must be open-loop (its u is used).
@@ -198,6 +212,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Cmd::Impedance { scenario, controller, set, json, out } => {
             cmd_impedance(&scenario, controller.as_deref(), &set, json, out.as_deref())
         }
+        Cmd::Fmu { scenario, set, out, json } => cmd_fmu(&scenario, &set, &out, json),
         Cmd::Bench { scenarios, controllers, out, jobs } => cmd_bench(scenarios, controllers, out, jobs),
         Cmd::Stability { scenario, omega, wob, out } => cmd_stability(&scenario, &omega, &wob, &out),
         Cmd::Sweep { scenario, grid, controller, out, metric, shard, jobs } => {
@@ -226,8 +241,23 @@ fn cmd_run(
         None => None,
     };
     // The node speeds of a string go only to the time-series CSV of --out.
-    let fin =
-        engine::run(&spec, choice.as_ref(), &LoopOptions { record_nodes: out.is_some(), ..LoopOptions::default() })?;
+    let opts = LoopOptions { record_nodes: out.is_some(), ..LoopOptions::default() };
+    let label = choice.as_ref().map_or_else(|| spec.controller.kind().to_string(), |c| c.name.clone());
+    let fin = match engine::run_keeping(&spec, choice.as_ref(), &opts) {
+        Ok(f) => f,
+        Err(failure) => {
+            let (e, partial) = *failure;
+            // A failed run with --out keeps what it has: the trace up to the failure and a
+            // JSON with the status and the reason.
+            if let (Some(dir), Some(p)) = (out, partial) {
+                let reason = e.to_string();
+                let view = RowView { scenario: &spec.name, controller: &label, status: StatusView::Failed(&reason) };
+                let json = Layout::full([view]).json_object(&view, 0) + "\n";
+                write_outputs(dir, (&spec.name, &label), &p.trace, &json)?;
+            }
+            return Err(e.into());
+        }
+    };
     for w in &fin.summary.warnings {
         eprintln!("warning: {w}");
     }
@@ -235,11 +265,7 @@ fn cmd_run(
         RowView { scenario: &spec.name, controller: &fin.summary.controller, status: StatusView::Ok(&fin.summary) };
     let summary_json = Layout::full([view]).json_object(&view, 0) + "\n";
     if let Some(dir) = out {
-        let stem = format!("{}__{}", spec.name, fin.summary.controller);
-        write_atomic(&dir.join(format!("{stem}.csv")), report::trace_csv(&fin.output.trace).as_bytes())?;
-        write_atomic(&dir.join(format!("{stem}.json")), summary_json.as_bytes())?;
-        let title = format!("{} x {}: speeds, torques and modes", spec.name, fin.summary.controller);
-        report::run_plot::write_run_plot(&dir.join(format!("{stem}.svg")), &fin.output.trace, &title)?;
+        write_outputs(dir, (&spec.name, &label), &fin.output.trace, &summary_json)?;
     }
     if json {
         print!("{summary_json}");
@@ -249,17 +275,47 @@ fn cmd_run(
     Ok(())
 }
 
+/// Writes a run's trace CSV, summary JSON and plot (speeds, torques, modes) into `dir` as
+/// `STEM.csv` / `STEM.json` / `STEM.svg` and says so on stderr (stdout holds the
+/// summary, JSON with --json).
+fn write_outputs(
+    dir: &Path,
+    (scenario, controller): (&str, &str),
+    trace: &stickslip::sim::Trace,
+    json: &str,
+) -> anyhow::Result<()> {
+    let stem = format!("{scenario}__{controller}");
+    for (ext, bytes) in [("csv", report::trace_csv(trace).into_bytes()), ("json", json.as_bytes().to_vec())] {
+        let path = dir.join(format!("{stem}.{ext}"));
+        write_atomic(&path, &bytes)?;
+        eprintln!("wrote {}", path.display());
+    }
+    let title = format!("{scenario} x {controller}: speeds, torques and modes");
+    let svg = dir.join(format!("{stem}.svg"));
+    report::run_plot::write_run_plot(&svg, trace, &title)?;
+    eprintln!("wrote {}", svg.display());
+    Ok(())
+}
+
 fn cmd_modes(scenario: &Path, set: &[String], json: bool) -> anyhow::Result<()> {
     let spec = ScenarioSpec::load(scenario, set)?;
     let r = analysis::modes::scenario_modes(&spec)?;
     if json {
-        println!("{}", serde_json::json!({ "modes": r.modes }));
+        println!("{}", serde_json::json!({ "modes": r.modes, "real_roots": r.real_roots }));
         return Ok(());
     }
     println!("scenario {} ({}): {}", spec.name, spec.file, r.operating_point);
     println!("{:>4} {:>14} {:>14}", "mode", "frequency_hz", "damping_ratio");
     for (i, m) in r.modes.iter().enumerate() {
         println!("{:>4} {:>14.6} {:>14.6}", i + 1, m.frequency_hz, m.damping_ratio);
+    }
+    if !r.real_roots.is_empty() {
+        println!("real roots (not modes: no oscillation):");
+        println!("{:>4} {:>14} {:>16} {:>9}", "root", "rate_per_s", "time_constant_s", "");
+        for (i, q) in r.real_roots.iter().enumerate() {
+            let what = if q.growing { "growing" } else { "decaying" };
+            println!("{:>4} {:>14.6} {:>16.6} {:>9}", i + 1, q.rate_per_s, q.time_constant_s, what);
+        }
     }
     if let Some(m) = analysis::modes::matched_top(&spec) {
         println!(
@@ -334,6 +390,88 @@ fn cmd_impedance(
     }
     println!("reach: {}", reach.verdict());
     Ok(())
+}
+
+fn cmd_fmu(scenario: &Path, set: &[String], out: &Path, json: bool) -> anyhow::Result<()> {
+    use stickslip::fmu;
+    let text = std::fs::read_to_string(scenario)
+        .map_err(|e| InputError::file(scenario.display().to_string(), format!("cannot read the scenario: {e}")))?;
+    let embedded =
+        fmu::Embedded { scenario_text: text, scenario_file: scenario.display().to_string(), overrides: set.to_vec() };
+    // Validate before looking for the library: a bad scenario is reported as such.
+    let spec = embedded.source()?.with_overrides(set)?;
+    let lib = fmu_library()?;
+    let bytes = std::fs::read(&lib).map_err(|e| Error::Io { path: lib.display().to_string(), source: e })?;
+    // An x86-64 ELF shared object (e_ident: 0x7f 'E' 'L' 'F', class 64, little endian; e_type 3 = ET_DYN; e_machine 62).
+    if !(bytes.len() > 20 && bytes[..6] == [0x7f, b'E', b'L', b'F', 2, 1] && bytes[16] == 3 && bytes[18] == 62) {
+        let msg = "is not a Linux x86-64 shared library (build it with `cargo build --release -p stickslip-fmu`)";
+        return Err(InputError::file(lib.display().to_string(), msg).into());
+    }
+    let zip = fmu::package(&embedded, &bytes)?;
+    write_atomic(out, &zip)?;
+    let id = fmu::model_identifier(&spec.name);
+    let names: Vec<&str> = fmu::variables(&spec).iter().map(|v| v.name).collect();
+    if json {
+        let j = serde_json::json!({
+            "fmu": out.display().to_string(), "fmi_version": "2.0", "kind": "co-simulation",
+            "model_identifier": id, "guid": embedded.guid(), "variables": names,
+        });
+        println!("{j}");
+    } else {
+        println!(
+            "wrote {} (FMI 2.0 co-simulation, binaries/linux64/{id}.so, {} variables: {})",
+            out.display(),
+            names.len(),
+            names.join(", ")
+        );
+    }
+    Ok(())
+}
+
+/// The FMU's shared library (the `stickslip-fmu` cdylib): `$STICKSLIP_FMU_LIBRARY`, else
+/// `libstickslip_fmu.so` beside this executable. Under `cargo run` (CARGO set, the
+/// executable in a cargo profile directory) it is first built (or found up to date) with
+/// `cargo build -p stickslip-fmu` for the same profile, so that the FMU always carries
+/// the library of the current sources.
+fn fmu_library() -> anyhow::Result<PathBuf> {
+    const NAME: &str = "libstickslip_fmu.so";
+    if let Some(p) = std::env::var_os("STICKSLIP_FMU_LIBRARY") {
+        return Ok(PathBuf::from(p));
+    }
+    let exe = std::env::current_exe()
+        .map_err(|e| InputError::file("stickslip", format!("cannot locate the executable: {e}")))?;
+    let dir = exe.parent().map(Path::to_path_buf).unwrap_or_default();
+    let lib = dir.join(NAME);
+    // A cargo profile directory (target/release, target/debug), or an installed binary.
+    let profile = dir.file_name().and_then(|n| n.to_str()).filter(|n| ["release", "debug"].contains(n));
+    let build_cmd = match profile {
+        Some("debug") => "cargo build -p stickslip-fmu",
+        _ => "cargo build --release -p stickslip-fmu",
+    };
+    let under_cargo = (std::env::var_os("CARGO"), std::env::var_os("CARGO_MANIFEST_DIR"), profile);
+    if let (Some(cargo), Some(manifest), Some(profile)) = under_cargo {
+        eprintln!("fmu: {build_cmd} (the FMU's shared library)");
+        let mut cmd = std::process::Command::new(cargo);
+        cmd.arg("build").arg("--quiet").arg("-p").arg("stickslip-fmu");
+        cmd.arg("--manifest-path").arg(Path::new(&manifest).join("Cargo.toml"));
+        if profile == "release" {
+            cmd.arg("--release");
+        }
+        let status = cmd.status().map_err(|e| anyhow::anyhow!("fmu: cannot run `{build_cmd}`: {e}"))?;
+        if !status.success() {
+            anyhow::bail!("fmu: `{build_cmd}` failed ({status})");
+        }
+    }
+    if !lib.is_file() {
+        let msg = format!(
+            "the FMU's shared library is not built: run `{build_cmd}` in the stickslip repository (it writes \
+             {NAME} into target/{}/, beside the stickslip executable built there), or point STICKSLIP_FMU_LIBRARY \
+             at it",
+            profile.unwrap_or("release")
+        );
+        return Err(InputError::file(lib.display().to_string(), msg).into());
+    }
+    Ok(lib)
 }
 
 fn cmd_equilibrium(scenario: &Path, set: &[String], u: Option<f64>) -> anyhow::Result<()> {

@@ -13,9 +13,9 @@ mod common;
 use common::*;
 use nalgebra::Complex;
 use stickslip::analysis::impedance::{law_response, reach, reflection, scenario_ends, top_impedance, TopDrive};
-use stickslip::control::pid::slip_torque;
+use stickslip::control::common::slip_torque;
 use stickslip::control::{ControllerSpec, Measurement, Tick};
-use stickslip::engine::build::{control_context, string_params};
+use stickslip::engine::build::control_context;
 use stickslip::spec::{load_controller, ScenarioSpec};
 
 fn file_ctrl(name: &str) -> ControllerSpec {
@@ -118,7 +118,11 @@ fn analytic_top_impedance_matches_the_real_controllers_in_the_time_domain() {
 
 /// −τ̃/ω̃ over the SAMPLES of ω (what `measured_impedance` demodulates): D/Ω_s with
 /// Ω_s = (G + P K_τ) D/(1 + P K_ω) (analysis::impedance module docs).
-fn sampled_ratio(top: &TopDrive, law: &dyn Fn(Complex<f64>) -> stickslip::control::LinearResponse, w: f64) -> Complex<f64> {
+fn sampled_ratio(
+    top: &TopDrive,
+    law: &dyn Fn(Complex<f64>) -> stickslip::control::LinearResponse,
+    w: f64,
+) -> Complex<f64> {
     let (j, c, ts) = (top.inertia, top.damping, top.sample_time);
     let jw = Complex::new(0.0, w);
     let z = (jw * ts).exp();
@@ -169,7 +173,7 @@ fn impedance_laws_are_passive_and_matched_at_the_lowest_mode_on_every_string_sce
         let spec = scenario(&name, &[]);
         let ctx = control_context(&spec);
         let (top, z, _, _, _) = scenario_ends(&spec).unwrap();
-        let true_w1 = std::f64::consts::TAU * string_params(spec.string.as_ref().unwrap(), &spec.plant).lowest_mode_hz();
+        let true_w1 = std::f64::consts::TAU * spec.string_plant().unwrap().lowest_mode_hz();
         let nominal_w1 = std::f64::consts::TAU * ctx.string.unwrap().lowest_mode_hz;
         for file in ["soft-speed.toml", "z-torque.toml", "soft-torque.toml"] {
             let c = file_ctrl(file);
@@ -209,7 +213,7 @@ fn reach_is_out_where_the_margin_is_negative_and_the_basin_ends_at_the_slip_bran
     assert!((r.margin - 75.5).abs() < 0.1, "{}", r.margin);
     let w_u = r.loses_below.expect("a slip branch below 2 rad/s");
     let f = spec.bit.at_wob(spec.operation.wob);
-    let z_cb = string_params(spec.string.as_ref().unwrap(), &spec.plant).impedance() + spec.plant.c_b;
+    let z_cb = spec.string_plant().unwrap().impedance() + spec.plant.c_b;
     let fb = |w: f64| f.t_c + (f.t_s - f.t_c) * (-0.9 * w).exp();
     let g = |w: f64| z_cb * 2.0 + fb(2.0) - z_cb * w - fb(w);
     assert!(g(w_u).abs() < 1e-6, "g(w_u) = {}", g(w_u));

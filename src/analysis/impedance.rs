@@ -53,7 +53,7 @@ use crate::spec::ScenarioSpec;
 
 type C64 = Complex<f64>;
 
-pub use crate::control::z_torque::TopDrive;
+pub use crate::control::string_top::TopDrive;
 
 /// The reflection coefficient r = (Z_end − Z)/(Z_end + Z) of an end of impedance `z_end` on a
 /// pipe of impedance `z` (torque wave; module docs).
@@ -175,8 +175,8 @@ pub fn scenario_ends(spec: &ScenarioSpec) -> Result<(TopDrive, f64, f64, f64, f6
     })?;
     let bit: Friction = crate::plant::BitFriction { mu_s: op.mu_s, mu_c: op.mu_c, ..spec.bit }.at_wob(op.wob);
     let p: &PlantParams = &spec.plant;
-    let (z, j_b) = match &spec.string {
-        Some(s) => (crate::engine::build::string_params(s, p).impedance(), p.j_b),
+    let (z, j_b) = match spec.string_plant() {
+        Some(s) => (s.impedance(), p.j_b),
         None => ((p.k * p.j_b).sqrt(), p.j_b),
     };
     let top = TopDrive {
@@ -219,7 +219,12 @@ pub fn top_impedance(spec: &ScenarioSpec, controller: &ControllerSpec, name: &st
         let w = tau * m.frequency_hz;
         let rt = reflection(top.impedance(&*law, w), z).norm();
         let rb = reflection(C64::new(bit_re, w * j_b), z).norm();
-        out.modes.push(ModeGain { frequency_hz: m.frequency_hz, round_trip_gain: rt * rb, reflection_top: rt, reflection_bit: rb });
+        out.modes.push(ModeGain {
+            frequency_hz: m.frequency_hz,
+            round_trip_gain: rt * rb,
+            reflection_top: rt,
+            reflection_bit: rb,
+        });
     }
     Ok(out)
 }
@@ -252,7 +257,8 @@ pub fn to_svg(t: &TopImpedance) -> Result<String, Error> {
         let label = if i == 0 { "modes (round trip |r_top r_bit| in the title)".to_string() } else { String::new() };
         series.push(Series::line(&label, vec![(x, -1.0), (x, 2.0)]).color(palette(3)).dashed());
     }
-    let gains: Vec<String> = t.modes.iter().take(4).map(|m| format!("{:.2} Hz: {:.3}", m.frequency_hz, m.round_trip_gain)).collect();
+    let gains: Vec<String> =
+        t.modes.iter().take(4).map(|m| format!("{:.2} Hz: {:.3}", m.frequency_hz, m.round_trip_gain)).collect();
     let title = format!("{} / {}: top impedance; round trip {}", t.scenario, t.controller, gains.join(", "));
     line_plot_svg(&title, "log10 frequency (Hz)", "|r|, Re Z_top / Z", &series, SIZE)
 }

@@ -33,11 +33,14 @@
 //! in its own crate and is handed to the engine beside the registered kinds (which reach
 //! it as [`NamedSpec`]); nothing in `src/` changes.
 
+pub mod common;
 pub mod registry;
+pub mod string_top;
 
+pub use crate::error::ControlError;
 pub use registry::{ControllerKind, Design, Law};
 
-use crate::plant::{BitFriction, Friction, PlantParams};
+use crate::plant::{BitFriction, Friction, PlantParams, WobHoist};
 
 /// What a controller knows about the plant and the loop when it is (re)started.
 #[derive(Debug, Clone, PartialEq)]
@@ -68,7 +71,7 @@ pub struct ControlContext {
     /// Delay of the downhole bit-speed sensor, s (None when the scenario installs none).
     pub bit_speed_delay: Option<f64>,
     /// The WOB actuator (None when the scenario has no `[actuators.wob]`).
-    pub wob_actuator: Option<WobLimits>,
+    pub wob_actuator: Option<WobHoist>,
     /// What a rig engineer knows of the string on the n-element plant (None on the
     /// two-inertia model). `plant` is then its equivalent two-inertia model.
     pub string: Option<StringInfo>,
@@ -90,20 +93,6 @@ pub struct StringInfo {
     /// The top drive's own viscous loss c_r (node 0's `[plant] c_r`, without the mud
     /// damping the equivalent model lumps into its c_r), N·m·s/rad.
     pub top_damping: f64,
-}
-
-/// Limits of the WOB actuator (`[actuators.wob]`): the hoist follows the set-point with a
-/// first-order lag, rate-limited and clipped to the band, advanced once per sample.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct WobLimits {
-    /// Time constant of the lag, s.
-    pub time_constant: f64,
-    /// Rate limit, N/s.
-    pub rate_limit: f64,
-    /// Lowest WOB, N.
-    pub min: f64,
-    /// Highest WOB, N.
-    pub max: f64,
 }
 
 /// The sample being processed.
@@ -190,23 +179,6 @@ pub struct LinearResponse {
     pub motor: nalgebra::Complex<f64>,
 }
 
-/// A controller design that could not be built for the context it was given.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("controller `{controller}`: {message}")]
-pub struct ControlError {
-    /// Controller name.
-    pub controller: String,
-    /// What went wrong, with the numbers.
-    pub message: String,
-}
-
-impl ControlError {
-    /// An error of controller `name`.
-    pub fn new(controller: impl Into<String>, message: impl Into<String>) -> Self {
-        Self { controller: controller.into(), message: message.into() }
-    }
-}
-
 /// Per-run diagnostics of a controller: the number of fallbacks to a safe command
 /// (every controller has it; 0 for laws that cannot fail) and any other named values
 /// (e.g. MPC: `qp_iterations_mean`, `slack_max`), reported in declaration order.
@@ -275,7 +247,7 @@ impl ControllerFactory for NamedSpec {
 }
 
 // The registry: one line per kind, `module::Variant(SpecType)`, the spec type implementing
-// [`ControllerKind`] in its module (the MPC's in `registry.rs`). Generates the modules,
+// [`ControllerKind`] in its module. Generates the modules,
 // `ControllerSpec` and its dispatch (see [`registry`]).
 registry::controllers! {
     /// Constant input u.

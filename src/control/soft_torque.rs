@@ -56,7 +56,8 @@
 use nalgebra::Complex;
 use serde::Deserialize;
 
-use super::pid::{check_opt, feed_forward, speed_ref, stiff_pi, PidCore, PlantScales};
+use super::common::{check_opt, feed_forward, speed_ref, stiff_pi, PidCore, PlantScales};
+use super::string_top::{pi_response, reject_stiff_pi, string_band, BandSettings, MatchedBand};
 use super::{Command, ControlContext, ControlError, Design, Law, Measurement, Tick};
 use crate::error::ParamError;
 
@@ -163,7 +164,7 @@ pub struct SoftTorqueLoop {
     filter: BandPass,
     core: PidCore,
     /// The matched-band law of a string plant (module docs), None on the two-inertia model.
-    pub band: Option<super::soft_speed::MatchedBand>,
+    pub band: Option<MatchedBand>,
 }
 
 impl SoftTorque {
@@ -175,13 +176,6 @@ impl SoftTorque {
     pub fn impedance(&self) -> Option<f64> {
         self.state().map(|s| s.r)
     }
-}
-
-/// The transfer function of a [`PidCore`]'s output (N·m) to its error at `z`, limits off:
-/// Kp + Ki·Ts/(z − 1) (forward-Euler integral, I_k holds the errors up to k − 1), the
-/// derivative on the measurement left out (the callers have Kd = 0 or add it themselves).
-pub(crate) fn pi_response(core: &PidCore, ts: f64, z: Complex<f64>) -> Complex<f64> {
-    (z - 1.0).inv() * (core.ki * ts) + core.kp
 }
 
 impl SoftTorqueLoop {
@@ -201,10 +195,10 @@ impl Design for SoftTorqueLoop {
     fn design(sp: &SoftTorqueSpec, ctx: &ControlContext, name: &str) -> Result<Self, ControlError> {
         let s = PlantScales::of(ctx);
         if let Some(st) = ctx.string {
-            super::z_torque::reject_stiff_pi(name, [("bandwidth", sp.bandwidth.is_some()), ("kp", sp.kp.is_some()), ("ki", sp.ki.is_some())])?;
+            reject_stiff_pi(name, [("bandwidth", sp.bandwidth.is_some()), ("kp", sp.kp.is_some()), ("ki", sp.ki.is_some())])?;
             let w1 = sp.center.unwrap_or(1.0) * std::f64::consts::TAU * st.lowest_mode_hz;
             let (band, core) =
-                super::z_torque::string_band(ctx, name, (sp.impedance, sp.center), (sp.stiffness, sp.filter_damping))?;
+                string_band(ctx, name, &BandSettings { target: sp.impedance, frequency: sp.center, stiffness: sp.stiffness, band_damping: sp.filter_damping, ..Default::default() })?;
             let filter = BandPass::new(w1, 1.0, ctx.sample_time);
             return Ok(SoftTorqueLoop { ctx: ctx.clone(), filter, r: band.target, core, setpoint: 0.0, band: Some(band) });
         }

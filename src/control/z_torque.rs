@@ -78,7 +78,7 @@
 //! backspin where pid-stiff gives 0.058. The mechanism: Z_top = (Js + c + PI)/(1 + PI·F);
 //! where |PI·F| ≈ 1 with the lag of the filter and the hold, the denominator rotates the
 //! inertial numerator jωJ past 90°. Torque-path redesigns placing Z_top(jω_1) = Z exactly
-//! ([`TopDrive::torque_gain_for`]: F = α·BP + β·HP, F = κ·BP_c² with ω_c solved for the phase,
+//! ([`super::string_top::TopDrive::torque_gain_for`]: F = α·BP + β·HP, F = κ·BP_c² with ω_c solved for the phase,
 //! K_h = 0.2-5·J_td·π·c/L, damping 0.3-2) were all active somewhere on 0.01-5 Hz (min Re
 //! Z_top −4,168 … −410,834; at low frequency the integrator's spring times the torque path's
 //! s-slope is a negative resistance −Ki·a). So on the string z-torque uses the passive
@@ -93,126 +93,11 @@
 use nalgebra::Complex;
 use serde::Deserialize;
 
-use super::pid::{check_fraction, check_opt, feed_forward, speed_ref, stiff_pi, PidCore, PlantScales};
+use super::common::{check_fraction, check_opt, feed_forward, speed_ref, stiff_pi, PidCore, PlantScales};
 use super::soft_torque::BandPass;
+use super::string_top::{pi_response, reject_stiff_pi, string_band, BandSettings, MatchedBand};
 use super::{Command, ControlContext, ControlError, Design, Law, Measurement, Tick};
 use crate::error::ParamError;
-
-/// The top drive alone as a pipe sees it, linearised at the set-point: J ω̇ = T_m − c ω + d(t)
-/// (J the top drive's own inertia, c = c_r + f_r'(Ω), d = −τ_s the pipe's torque on the top,
-/// T_m the zero-order hold of the command over the sample time Ts). The sampled-data
-/// frequency response of this top under a linear law is derived in
-/// [`crate::analysis::impedance`] (module docs); [`TopDrive::impedance`] evaluates it and the
-/// string designs below invert it to place Z_top(jω_1) = Z exactly.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TopDrive {
-    /// Inertia J, kg·m².
-    pub inertia: f64,
-    /// Viscous loss plus rotary friction slope c = c_r + f_r'(Ω), N·m·s/rad.
-    pub damping: f64,
-    /// Controller sample time Ts, s.
-    pub sample_time: f64,
-}
-
-/// The pieces of the sampled top at ω: (z = e^{jωTs}, G(jω) = 1/(jωJ + c), P(z) the ZOH
-/// equivalent of G, H₀(jω) = (1 − e^{−jωTs})/(jωTs)).
-fn top_parts(t: &TopDrive, omega: f64) -> (Complex<f64>, Complex<f64>, Complex<f64>, Complex<f64>) {
-    let (j, c, ts) = (t.inertia, t.damping, t.sample_time);
-    let jw = Complex::new(0.0, omega);
-    let z = (jw * ts).exp();
-    let g = (jw * j + c).inv();
-    let p = if (c * ts / j).abs() < 1e-12 {
-        (z - 1.0).inv() * (ts / j)
-    } else {
-        let a = (-c * ts / j).exp();
-        (z - a).inv() * ((1.0 - a) / c)
-    };
-    let h0 = (1.0 - (-jw * ts).exp()) / (jw * ts);
-    (z, g, p, h0)
-}
-
-impl TopDrive {
-    /// The nominal top drive of a string context: the equivalent model's J_r less half the
-    /// pipe inertia Z·L/c, and the top drive's own c_r. The slope of the rotary friction law
-    /// is left out: it depends on the set-point, which ramps and steps (string-startup-ramp
-    /// starts at 0.02 rad/s, where the slope is −221 N·m·s/rad against −37 at its final 2
-    /// rad/s); at the set-points of the shipped scenarios it is −15 … −91 N·m·s/rad, which
-    /// moves |r| at the lowest mode by about |f_r'|/(2Z) ≤ 0.16. None on the two-inertia model.
-    pub fn of_string(ctx: &ControlContext) -> Option<TopDrive> {
-        let st = ctx.string?;
-        Some(TopDrive {
-            inertia: ctx.plant.j_r - 0.5 * st.impedance * st.travel_time,
-            damping: st.top_damping,
-            sample_time: ctx.sample_time,
-        })
-    }
-
-    /// Z_top(jω), N·m·s/rad, under the linear law `law` (ω > 0, rad/s).
-    pub fn impedance(&self, law: &dyn Fn(Complex<f64>) -> super::LinearResponse, omega: f64) -> Complex<f64> {
-        let (z, g, p, h0) = top_parts(self, omega);
-        let r = law(z);
-        let den = 1.0 + r.motor / z;
-        let (kw, kt) = (r.speed / den, r.torque / den);
-        let omega_s = (g + p * kt) / (1.0 + p * kw);
-        let u = -kw * omega_s + kt;
-        (g * (1.0 + h0 * u)).inv()
-    }
-
-    /// The speed feedback K_ω(e^{jωTs}) (no torque feedback) that makes Z_top(jω) = `target`:
-    /// 1/(Z_top·G) = (1 + (P − H₀G)K_ω)/(1 + PK_ω), so with y = 1/(target·G),
-    /// K_ω = (y − 1)/(P(1 − y) − H₀G) (the inverse of [`TopDrive::impedance`]).
-    pub fn speed_gain_for(&self, omega: f64, target: Complex<f64>) -> Complex<f64> {
-        let (_, g, p, h0) = top_parts(self, omega);
-        let y = (target * g).inv();
-        (y - 1.0) / (p * (1.0 - y) - h0 * g)
-    }
-
-    /// The torque feedback K_τ(e^{jωTs}) that makes Z_top(jω) = `target` beside the speed
-    /// feedback `k_w`: K_τ = (1/(target·G) − 1 + H₀K_ωG/(1 + PK_ω))·(1 + PK_ω)/H₀.
-    pub fn torque_gain_for(&self, omega: f64, target: Complex<f64>, k_w: Complex<f64>) -> Complex<f64> {
-        let (_, g, p, h0) = top_parts(self, omega);
-        let den = 1.0 + p * k_w;
-        ((target * g).inv() - 1.0 + h0 * k_w * g / den) * den / h0
-    }
-}
-
-/// An error naming the first key in `keys` that is set (true): the stiff-PI keys of the
-/// two-inertia `z-torque`/`soft-torque`, which have no effect on a string plant.
-pub(crate) fn reject_stiff_pi<const N: usize>(name: &str, keys: [(&str, bool); N]) -> Result<(), ControlError> {
-    match keys.iter().find(|k| k.1) {
-        Some((key, _)) => Err(ControlError::new(
-            name,
-            format!(
-                "`{key}` sets the two-inertia law's stiff PI; on a string plant the speed loop is \
-                 K_h + Ki/s from `stiffness` and the lowest mode (module docs): remove `{key}`"
-            ),
-        )),
-        None => Ok(()),
-    }
-}
-
-/// The matched-band speed law of `soft-speed` ([`super::soft_speed::MatchedBand`]) with its
-/// integral core, as `z-torque` and `soft-torque` use it on a string plant (module docs):
-/// target `target`·Z at `center`·ω_1, `stiffness`, biquad damping `damping` (defaults of
-/// soft-speed where None).
-pub(crate) fn string_band(
-    ctx: &ControlContext,
-    name: &str,
-    (target, center): (Option<f64>, Option<f64>),
-    (stiffness, damping): (Option<f64>, Option<f64>),
-) -> Result<(super::soft_speed::MatchedBand, PidCore), ControlError> {
-    let spec = super::soft_speed::SoftSpeedSpec {
-        impedance: target,
-        frequency: center,
-        stiffness,
-        band_damping: damping,
-        ..Default::default()
-    };
-    let b = super::soft_speed::MatchedBand::design(&spec, ctx, name)?.expect("a string context");
-    let tt = if b.ki > 0.0 { 0.5 * b.k_high / b.ki } else { ctx.sample_time };
-    let core = PidCore::new(ctx, 0.0, b.ki, 0.0, ctx.sample_time, Some(tt));
-    Ok((b, core))
-}
 
 /// Default `gain` a (Dwars 2015 uses 0.25).
 pub const DEFAULT_GAIN: f64 = 0.3;
@@ -302,7 +187,7 @@ pub struct ZTorqueLoop {
     raw: f64,
     tau_p: Option<f64>,
     /// The matched-band law of a string plant (module docs), None on the two-inertia model.
-    pub band: Option<super::soft_speed::MatchedBand>,
+    pub band: Option<MatchedBand>,
 }
 
 impl ZTorque {
@@ -323,7 +208,7 @@ impl ZTorqueLoop {
     /// τ̂ = τ_s on the string and τ̂ = T_m,k − J_est(ω_k − ω_{k−1})/Ts − c_sub(ω_k + ω_{k−1})/2
     /// on the two-inertia model (T_m,k the torque applied over the previous interval).
     pub fn response(&self, z: Complex<f64>) -> super::LinearResponse {
-        let pi = super::soft_torque::pi_response(&self.core, self.ctx.sample_time, z);
+        let pi = pi_response(&self.core, self.ctx.sample_time, z);
         if let Some(b) = &self.band {
             return super::LinearResponse { speed: pi + b.proportional(z), torque: Complex::new(0.0, 0.0), motor: Complex::new(0.0, 0.0) };
         }
@@ -358,7 +243,7 @@ impl Design for ZTorqueLoop {
             let w1 = sp.center.unwrap_or(1.0) * std::f64::consts::TAU * st.lowest_mode_hz;
             let tf = sp.filter_time.unwrap_or(0.02 * std::f64::consts::TAU / s.omega_t);
             let _ = tf;
-            let (band, core) = string_band(ctx, name, (sp.gain, sp.center), (sp.stiffness, sp.filter_damping))?;
+            let (band, core) = string_band(ctx, name, &BandSettings { target: sp.gain, frequency: sp.center, stiffness: sp.stiffness, band_damping: sp.filter_damping, ..Default::default() })?;
             return Ok(ZTorqueLoop {
                 ctx: ctx.clone(),
                 core,

@@ -20,6 +20,7 @@
 
 pub mod build;
 pub mod columns;
+pub mod simulation;
 pub mod summary;
 
 use std::sync::Arc;
@@ -29,12 +30,13 @@ use rayon::prelude::*;
 
 pub use build::{control_context, sim_setup};
 pub use columns::{Cell, Column, RowView, Status, StatusView, COLUMNS};
+pub use simulation::Simulation;
 pub use summary::RunSummary;
 
 use crate::control::{Controller, ControllerFactory, ControllerSpec, Requirements};
 use crate::error::{Error, InputError};
 use crate::metrics;
-use crate::sim::{self, LoopOptions, RunOutput};
+use crate::sim::{self, LoopOptions, RunOutput, UpdateTimer};
 use crate::spec::ScenarioSpec;
 
 /// Where a job's controller comes from.
@@ -129,12 +131,13 @@ pub enum RunStatus {
 }
 
 impl RunStatus {
-    /// `ok`, `n/a` or `failed`, as written in the result rows.
-    pub fn label(&self) -> &'static str {
+    /// The one conversion into a `Result`: a finished run, or the error (a missing signal
+    /// is an input error, exit 2; a failed run its own error).
+    pub fn into_result(self) -> Result<Finished, Error> {
         match self {
-            RunStatus::Ok(_) => "ok",
-            RunStatus::NotApplicable(_) => "n/a",
-            RunStatus::Failed(_) => "failed",
+            RunStatus::Ok(f) => Ok(*f),
+            RunStatus::NotApplicable(na) => Err(na.to_input_error().into()),
+            RunStatus::Failed(e) => Err(e),
         }
     }
 
@@ -191,26 +194,35 @@ pub struct EngineOptions {
 
 /// Runs one job on the calling thread.
 pub fn run_one(job: &Job, opts: &LoopOptions) -> RunStatus {
+    run_one_keeping(job, opts).0
+}
+
+/// [`run_one`], also returning a failed run's output up to the failure (its trace ends
+/// where the run blew up; `None` when it failed before the first sample or did not run).
+pub fn run_one_keeping(job: &Job, opts: &LoopOptions) -> (RunStatus, Option<RunOutput>) {
     let spec = &job.scenario;
+    if let Err(e) = build::check_solver(spec) {
+        return (RunStatus::Failed(e.into()), None);
+    }
     if let Err(e) = spec.check_requirements_of(job.requires(), &job.kind(), &spec.file) {
-        return RunStatus::NotApplicable(NotApplicable {
-            file: e.file,
-            key: e.key.unwrap_or_default(),
-            reason: e.message,
-        });
+        let na = NotApplicable { file: e.file, key: e.key.unwrap_or_default(), reason: e.message };
+        return (RunStatus::NotApplicable(na), None);
     }
     let mut ctrl = job.build();
-    let output = match simulate(spec, ctrl.as_mut(), opts) {
-        Ok(o) => o,
-        Err(e) => return RunStatus::Failed(e.into()),
+    let mut sim = match Simulation::new(spec, opts) {
+        Ok(s) => s,
+        Err(e) => return (RunStatus::Failed(e.into()), None),
     };
-    let m = match metrics::compute(&output.trace, spec.sim.window, &metrics_context(spec)) {
-        Ok(m) => m,
-        Err(e) => return RunStatus::Failed(InputError::key(spec.file.clone(), "sim.window", e.to_string()).into()),
-    };
-    let eb = metrics::energy_balance(&output.trace, (0.0, spec.sim.duration));
-    let summary = RunSummary::new(&spec.name, &job.label, m, &output, eb.relative);
-    RunStatus::Ok(Box::new(Finished { output, summary }))
+    let mut timer = UpdateTimer::new(opts.time_updates, sim.samples());
+    let result = sim.run_controller(ctrl.as_mut(), &mut timer).map_err(Error::from).and_then(|()| sim.metrics());
+    let output = sim.finish(Some(ctrl.as_ref()), timer);
+    match result {
+        Ok(m) => {
+            let summary = RunSummary::new(&spec.name, &job.label, m, &output);
+            (RunStatus::Ok(Box::new(Finished { output, summary })), None)
+        }
+        Err(e) => (RunStatus::Failed(e), Some(output)),
+    }
 }
 
 /// What the metrics of a scenario's run are judged against: the speed reference in
@@ -218,8 +230,8 @@ pub fn run_one(job: &Job, opts: &LoopOptions) -> RunStatus {
 /// sets the sliding window of `time_to_suppress` and `ssi_p95`).
 pub fn metrics_context(spec: &ScenarioSpec) -> metrics::MetricsContext {
     let speed_ref = spec.schedule().at(spec.sim.window.1).speed_ref;
-    let period = match &spec.string {
-        Some(s) => 1.0 / build::string_params(s, &spec.plant).lowest_mode_hz(),
+    let period = match spec.string_plant() {
+        Some(s) => 1.0 / s.lowest_mode_hz(),
         None => std::f64::consts::TAU / spec.plant.torsional_frequency(),
     };
     metrics::MetricsContext::new(speed_ref, period)
@@ -276,15 +288,26 @@ pub use crate::control::NamedSpec as ControllerChoice;
 /// thread: [`run_one`] with the status turned into a `Result` (a missing signal is an
 /// input error, exit 2; a failed run is the run's error). For scripts and tests.
 pub fn run(spec: &ScenarioSpec, choice: Option<&ControllerChoice>, opts: &LoopOptions) -> Result<Finished, Error> {
+    let job = job_for(spec, choice);
+    run_one(&job, opts).into_result()
+}
+
+/// [`run`], keeping a failed run's output up to the failure (for `run --out`).
+pub fn run_keeping(
+    spec: &ScenarioSpec,
+    choice: Option<&ControllerChoice>,
+    opts: &LoopOptions,
+) -> Result<Finished, Box<(Error, Option<RunOutput>)>> {
+    let (status, partial) = run_one_keeping(&job_for(spec, choice), opts);
+    status.into_result().map_err(|e| Box::new((e, partial)))
+}
+
+/// The job of one scenario with its own controller (`None`) or `choice`.
+fn job_for(spec: &ScenarioSpec, choice: Option<&ControllerChoice>) -> Job {
     let spec = Arc::new(spec.clone());
-    let job = match choice {
+    match choice {
         None => Job::new(spec, ControllerSource::Scenario),
         Some(c) => Job::new(spec, ControllerSource::Spec(Box::new(c.spec.clone()))).labelled(c.name.clone()),
-    };
-    match run_one(&job, opts) {
-        RunStatus::Ok(f) => Ok(*f),
-        RunStatus::NotApplicable(na) => Err(na.to_input_error().into()),
-        RunStatus::Failed(e) => Err(e),
     }
 }
 

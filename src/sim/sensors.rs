@@ -5,32 +5,56 @@
 
 use std::collections::VecDeque;
 
-use super::noise::Gaussian;
+use serde::Deserialize;
 
-/// The downhole bit-speed sensor.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BitSpeedSensorConfig {
-    /// Transport (mud-pulse) delay d, s (>= 0).
+use super::noise::Gaussian;
+use crate::error::rules::{check, nonneg};
+use crate::error::InputError;
+
+/// The downhole bit-speed sensor (`[sensors] bit_speed = { delay, noise_std }`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BitSpeedSensor {
+    /// `delay`: transport (mud-pulse) delay d, s (>= 0), default 0.
     pub delay: f64,
-    /// Noise standard deviation, rad/s (>= 0).
+    /// `noise_std`: noise standard deviation, rad/s (>= 0), default 0.
     pub noise_std: f64,
 }
 
-/// Sensor configuration of a run.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+/// The sensors of a run: the `[sensors]` table of a scenario file (every key optional).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct SensorConfig {
-    /// Downhole bit-speed sensor, when installed.
-    pub bit_speed: Option<BitSpeedSensorConfig>,
-    /// Surface speed noise standard deviation, rad/s (default 0).
+    /// `bit_speed`: downhole bit-speed sensor, when installed (default none).
+    pub bit_speed: Option<BitSpeedSensor>,
+    /// `surface_speed_noise_std`: surface speed noise standard deviation, rad/s (>= 0),
+    /// default 0.
     pub surface_speed_noise_std: f64,
-    /// Surface torque noise standard deviation, N·m (default 0).
+    /// `surface_torque_noise_std`: surface torque noise standard deviation, N·m (>= 0),
+    /// default 0.
     pub surface_torque_noise_std: f64,
-    /// Constant offset of the surface speed reading, rad/s (default 0).
+    /// `surface_speed_bias`: constant offset of the surface speed reading, rad/s (any
+    /// sign), default 0.
     pub surface_speed_bias: f64,
-    /// Constant offset of the surface torque reading, N·m (default 0).
+    /// `surface_torque_bias`: constant offset of the surface torque reading, N·m (any
+    /// sign), default 0.
     pub surface_torque_bias: f64,
-    /// Seed of the noise generator (default 0).
+    /// `seed` of the noise generator (integer >= 0), default 0.
     pub seed: u64,
+}
+
+impl SensorConfig {
+    /// Checks `[sensors]` (keys relative to it): noise levels and delay >= 0, biases finite.
+    pub fn validate(&self) -> Result<(), InputError> {
+        if let Some(b) = self.bit_speed {
+            nonneg("delay", b.delay, "s").map_err(|e| e.within("bit_speed"))?;
+            nonneg("noise_std", b.noise_std, "rad/s").map_err(|e| e.within("bit_speed"))?;
+        }
+        nonneg("surface_speed_noise_std", self.surface_speed_noise_std, "rad/s")?;
+        nonneg("surface_torque_noise_std", self.surface_torque_noise_std, "N·m")?;
+        check("surface_speed_bias", self.surface_speed_bias, true, "must be a finite number (rad/s)")?;
+        check("surface_torque_bias", self.surface_torque_bias, true, "must be a finite number (N·m)")
+    }
 }
 
 /// The true signals at a sample instant, before the sensors.
@@ -62,12 +86,14 @@ pub struct Sensors {
     noise: Gaussian,
     captures: VecDeque<f64>,
     next_capture: u64,
+    /// The last delayed bit speed read (held between grid samples).
+    held_bit: Option<f64>,
 }
 
 impl Sensors {
     /// Fresh sensors (noise seeded, empty delay queue).
     pub fn new(cfg: SensorConfig) -> Self {
-        Sensors { cfg, noise: Gaussian::new(cfg.seed), captures: VecDeque::new(), next_capture: 0 }
+        Sensors { cfg, noise: Gaussian::new(cfg.seed), captures: VecDeque::new(), next_capture: 0, held_bit: None }
     }
 
     /// The time of the next delayed capture, t_k - d for the next sample k not yet
@@ -84,12 +110,37 @@ impl Sensors {
         self.next_capture += 1;
     }
 
+    /// The readings at a time t with k·Ts <= t (k the latest grid sample due): the delayed
+    /// bit speed is the capture of sample k, w_b(k·Ts - d) (captures of earlier samples
+    /// are dropped; when sample k's capture was already read, or none was taken, the last
+    /// one read holds: the downhole channel is sampled on the scenario's grid). At a grid
+    /// instant, read once per sample, this is [`Sensors::read`].
+    pub fn read_at(&mut self, k: u64, s: TrueSignals) -> Readings {
+        let mut first = self.next_capture - self.captures.len() as u64;
+        while first < k && self.captures.len() > 1 {
+            self.captures.pop_front();
+            first += 1;
+        }
+        if first <= k {
+            if let Some(w) = self.captures.pop_front() {
+                self.held_bit = Some(w);
+            }
+        }
+        let held = self.held_bit;
+        self.read_with(held, s)
+    }
+
     /// The readings at a sample. Draw order (fixed for reproducibility): bit-speed
     /// noise, surface-speed noise, surface-torque noise; a channel with zero noise
     /// draws nothing.
     pub fn read(&mut self, s: TrueSignals) -> Readings {
+        let captured = self.captures.pop_front();
+        self.read_with(captured, s)
+    }
+
+    fn read_with(&mut self, captured: Option<f64>, s: TrueSignals) -> Readings {
         let bit_speed = self.cfg.bit_speed.map(|b| {
-            let w = self.captures.pop_front().unwrap_or(s.bit_speed);
+            let w = captured.unwrap_or(s.bit_speed);
             w + self.noise.sample(b.noise_std)
         });
         let surface_speed = s.surface_speed + self.noise.sample(self.cfg.surface_speed_noise_std);
@@ -119,7 +170,7 @@ mod tests {
 
     #[test]
     fn delayed_bit_speed_comes_from_the_queue_in_order() {
-        let bs = BitSpeedSensorConfig { delay: 0.25, noise_std: 0.0 };
+        let bs = BitSpeedSensor { delay: 0.25, noise_std: 0.0 };
         let mut s = Sensors::new(SensorConfig { bit_speed: Some(bs), ..SensorConfig::default() });
         // Ts = 0.1: captures for k = 0, 1, 2 are due at max(0, -0.25), max(0, -0.15), max(0, -0.05), then 0.05.
         assert_eq!(s.next_capture_before(0.0, 0.1, 10), Some(0.0));

@@ -3,6 +3,8 @@
 //! divergence envelope. Built by the spec layer from a scenario file; the simulator
 //! knows no file format.
 
+use serde::Deserialize;
+
 use super::actuators::{TorqueLimits, WobHoist};
 use super::sensors::SensorConfig;
 use crate::plant::string::StringParams;
@@ -43,23 +45,30 @@ impl Timing {
     }
 }
 
-/// One change of the operating values from time `at` on; values left `None` keep
-/// their previous value. With `ramp` the new `wob` and `speed_ref` are reached
-/// linearly over [at, at + ramp] (the friction coefficients jump at `at`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// One change of the operating values from time `at` on (a `[[operation.steps]]` entry
+/// of a scenario file); values left `None` keep their previous value. With `ramp` the
+/// new `wob` and `speed_ref` are reached linearly over [at, at + ramp] (the friction
+/// coefficients jump at `at`).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ScheduleStep {
-    /// Time, s.
+    /// `at`: time, s, in [0, duration), required.
     pub at: f64,
-    /// Ramp duration, s (0 = a jump).
-    pub ramp: f64,
-    /// New weight on bit, N.
+    /// `wob`: new weight on bit, N (> 0); default unchanged.
     pub wob: Option<f64>,
-    /// New static bit friction coefficient.
+    /// `mu_s`: new static bit friction coefficient (jumps at `at`, never ramped); default
+    /// unchanged.
     pub mu_s: Option<f64>,
-    /// New Coulomb bit friction coefficient.
+    /// `mu_c`: new Coulomb bit friction coefficient (jumps at `at`); default unchanged.
     pub mu_c: Option<f64>,
-    /// New speed reference, rad/s.
+    /// `speed_ref`: new speed reference, rad/s (> 0); default unchanged.
     pub speed_ref: Option<f64>,
+    /// `ramp` duration, s (> 0); default none (a jump). `wob` and `speed_ref` go linearly
+    /// from the value in force before `at` to the new value over [at, at + ramp]; the
+    /// ramp must end by the next step's `at`. A speed_ref ramp needs a speed_ref in force
+    /// before it. The loop applies the scheduled values per controller sample, so a WOB
+    /// ramp reaches the plant as a staircase at the sample time Ts.
+    pub ramp: Option<f64>,
 }
 
 /// The operating values in force at a time.
@@ -91,7 +100,10 @@ impl Schedule {
     pub fn at(&self, t: f64) -> OperatingValues {
         let mut p = self.initial;
         for st in self.steps.iter().take_while(|s| s.at <= t) {
-            let frac = if st.ramp > 0.0 { ((t - st.at) / st.ramp).clamp(0.0, 1.0) } else { 1.0 };
+            let frac = match st.ramp {
+                Some(r) if r > 0.0 => ((t - st.at) / r).clamp(0.0, 1.0),
+                _ => 1.0,
+            };
             let blend = |from: f64, to: f64| if frac >= 1.0 { to } else { from + frac * (to - from) };
             if let Some(v) = st.wob {
                 p.wob = blend(p.wob, v);
@@ -182,7 +194,8 @@ impl Envelope {
     ///   scale at the string's own when a huge damping makes T/(c_r + c_b) collapse
     ///   (c_b = 1e12 gave 8e-12 rad/s and a "divergence" at 1.4 rad/s);
     /// - torque scale: the torque that holds the largest reference against friction
-    ///   and damping, T_s,r + T_s,b(max WOB) + (c_r + c_b)·w_ref, or the largest finite
+    ///   and damping, T_s,r + T_s,b(max WOB) + (c_r + c_b)·w_ref + the wellbore friction's
+    ///   break-off torque ∫F_c dx of a string in a `[well]` (Aarsnes & Shor (38)), or the largest finite
     ///   actuator bound where the scenario rates the actuator (then the actuator itself
     ///   bounds the torque and the factor does not apply).
     pub fn for_setup(s: &SimSetup, largest_command: Option<f64>) -> Envelope {
@@ -190,7 +203,8 @@ impl Envelope {
         let bit = BitFriction { mu_s: s.schedule.initial.mu_s, ..s.bit }.at_wob(s.schedule.max_wob());
         let damping = (p.c_r + p.c_b).max(1e-300);
         let w_ref = s.schedule.max_speed_ref().unwrap_or(0.0);
-        let hold = s.rotary.t_s + bit.t_s + damping * w_ref;
+        let side = s.string.as_ref().map_or(0.0, |sp| sp.break_off_torque());
+        let hold = s.rotary.t_s + bit.t_s + damping * w_ref + side;
         let t_scale = hold.max(largest_command.unwrap_or(0.0).abs() * p.k_m);
         let w_init = s.initial[1].abs().max(s.initial[3].abs());
         let twist = t_scale * ((1.0 / p.j_r + 1.0 / p.j_b) / p.k).sqrt();
@@ -198,5 +212,13 @@ impl Envelope {
         let rated = s.torque.u_min.abs().max(s.torque.u_max.abs()) * p.k_m;
         let torque = if rated.is_finite() { rated * (1.0 + 1e-9) } else { ENVELOPE_FACTOR * t_scale };
         Envelope { speed: ENVELOPE_FACTOR * w_scale, torque }
+    }
+}
+
+impl SimSetup {
+    /// Bit friction coefficients in force at `t` (the schedule's mu_s, mu_c).
+    pub fn bit_coefficients_at(&self, t: f64) -> BitFriction {
+        let p = self.schedule.at(t);
+        BitFriction { mu_s: p.mu_s, mu_c: p.mu_c, ..self.bit }
     }
 }

@@ -52,21 +52,26 @@ use std::sync::Arc;
 use serde::de::DeserializeOwned;
 use toml::{Table, Value};
 
+/// The parts of a scenario that are the simulator's own types (each the serde schema of
+/// its table, with its `validate()`), re-exported where the file format is described.
+pub use crate::plant::{TorqueLimits, WobHoist};
+pub use crate::sim::sensors::{BitSpeedSensor, SensorConfig};
+pub use crate::sim::setup::{OperatingValues, ScheduleStep};
 pub use overrides::{parse_override, split_controller_overrides};
 pub use types::{
-    ActuatorLimits, BitSpeedSensor, NominalSpec, OperatingPoint, OperationSpec, OperationStep, SensorSpec, SimSpec,
-    SolverKind, StringSpec, WobActuatorSpec, DEFAULT_ATOL, DEFAULT_RTOL, MAX_FIXED_STEPS, MAX_SAMPLES,
-    MAX_STRING_ELEMENTS,
+    NominalSpec, OperationSpec, SimSpec, SolverKind, StringTable, WellTable, DEFAULT_ATOL, DEFAULT_RTOL,
+    MAX_FIXED_STEPS, MAX_SAMPLES, MAX_STRING_ELEMENTS,
 };
 
 use crate::control::{ControllerSpec, Requirements};
+use crate::error::join_key;
 use crate::error::{InputError, InputErrorKind, ParamError};
 use crate::plant::{BitFriction, Friction, PlantParams};
-use crate::sim::setup::{Schedule, ScheduleStep};
+use crate::sim::setup::Schedule;
 use de::{de_failure, finite, Seg};
 use locate::parse_table;
 use overrides::apply_override;
-use types::{broken, given, join};
+use types::given;
 
 /// The `file` of errors caused by a `--set` override.
 pub const SET_ORIGIN: &str = "--set";
@@ -87,7 +92,7 @@ pub struct ScenarioSpec {
     /// not allowed in the file then), so that 2-DOF consumers see the equivalent spring.
     pub plant: PlantParams,
     /// `[plant]` u_min, u_max, du_max (optional): the top-drive rating.
-    pub actuator: ActuatorLimits,
+    pub actuator: TorqueLimits,
     /// `[friction.rotary]`: torques T_s, T_c in N·m.
     pub rotary: Friction,
     /// `[friction.bit]`: coefficients; torques follow from the WOB.
@@ -95,9 +100,9 @@ pub struct ScenarioSpec {
     /// `[operation]`.
     pub operation: OperationSpec,
     /// `[sensors]`.
-    pub sensors: SensorSpec,
+    pub sensors: SensorConfig,
     /// `[actuators.wob]` (optional): WOB as a controlled input.
-    pub wob_actuator: Option<WobActuatorSpec>,
+    pub wob_actuator: Option<WobHoist>,
     /// `[controller]` (required): the default controller.
     pub controller: ControllerSpec,
     /// `[initial]` phi_r, w_r, phi_b, w_b (each optional, default 0: rest, no twist).
@@ -109,7 +114,7 @@ pub struct ScenarioSpec {
     pub nominal: NominalSpec,
     /// `[string]`: the pipe of the n-element string model; `Some` exactly when
     /// `plant.model = "string"` (default `"two-inertia"`, the paper's model (4): `None`).
-    pub string: Option<StringSpec>,
+    pub string: Option<crate::plant::string::StringParams>,
 }
 
 /// A parsed scenario file (or text), before overrides: build any number of specs from
@@ -232,6 +237,12 @@ impl ScenarioSpec {
         ScenarioSource::parse(text, file)?.with_overrides(overrides)
     }
 
+    /// The n-element string with the end data (J_r, J_b, c_r, c_b, k_m) of `plant` as it
+    /// is now (None for the two-inertia model): the simulator's string.
+    pub fn string_plant(&self) -> Option<crate::plant::string::StringParams> {
+        self.string.as_ref().map(|s| s.clone().with_ends(&self.plant))
+    }
+
     /// Checks every value rule of a typed spec (ranges, cross-field rules). Called by the
     /// loaders; call it again after changing a spec in code. Errors carry the dotted key
     /// and `file` = the spec's file (no line).
@@ -241,19 +252,18 @@ impl ScenarioSpec {
 
     /// [`ScenarioSpec::validate`] with keys dotted from the root and no file.
     fn validate_in(&self) -> Result<(), InputError> {
-        let within = |table: &'static str| move |e: InputError| InputError { key: e.key.map(|k| join(table, &k)), ..e };
+        let within = |table: &'static str| move |e: InputError| e.within(table);
         let pe = |table: &'static str| move |e: ParamError| param_error(e, table);
         if self.name.trim().is_empty() {
-            return Err(broken("name", InputErrorKind::BadValue, "must be a non-empty string"));
+            return Err(InputError::rule("name", InputErrorKind::BadValue, "must be a non-empty string"));
         }
         self.sim.validate().map_err(within("sim"))?;
-        self.string.map_or(Ok(()), |s| s.validate()).map_err(within("string"))?;
+        self.string.as_ref().map_or(Ok(()), types::validate_string)?;
         self.plant.validate().map_err(pe("plant"))?;
         self.actuator.validate().map_err(within("plant"))?;
         self.rotary.validate().map_err(pe("friction.rotary"))?;
         self.bit.validate().map_err(pe("friction.bit"))?;
         self.validate_nominal()?;
-        self.validate_string_step()?;
         self.operation.validate(self.sim.duration, &self.bit).map_err(within("operation"))?;
         self.sensors.validate().map_err(within("sensors"))?;
         if let Some(w) = &self.wob_actuator {
@@ -261,7 +271,7 @@ impl ScenarioSpec {
             let wob = self.operation.wob;
             if !(wob >= w.min && wob <= w.max) {
                 let msg = format!("must lie within the WOB actuator band [{}, {}] (got {wob})", w.min, w.max);
-                return Err(broken("operation.wob", InputErrorKind::OutOfRange, msg));
+                return Err(InputError::rule("operation.wob", InputErrorKind::OutOfRange, msg));
             }
         }
         self.controller.validate().map_err(pe("controller"))?;
@@ -271,37 +281,6 @@ impl ScenarioSpec {
         Ok(())
     }
 
-    /// The fixed step on the string (needs the built chain, hence here and not in
-    /// [`SimSpec::validate`]): RK4 at a step beyond its stability limit for the string's
-    /// highest torsional mode blows up (a run "diverged" for a reason that is the input's),
-    /// so `sim.step` must be at most that limit
-    /// ([`crate::sim::chain_fixed::max_stable_step`]). Keys dotted from the root.
-    fn validate_string_step(&self) -> Result<(), InputError> {
-        let (Some(st), SolverKind::FixedStep, Some(h)) = (self.string, self.sim.solver, self.sim.step) else {
-            return Ok(());
-        };
-        let sp = st.params(&self.plant);
-        let lim = crate::sim::chain_fixed::max_stable_step(&sp.chain());
-        if h <= lim.step {
-            return Ok(());
-        }
-        // The limit shown rounded down to 4 significant digits (a safe value to copy).
-        let ex = lim.step.log10().floor();
-        let shown = format!("{:.3}e{ex}", (lim.step / 10f64.powf(ex) * 1e3).floor() / 1e3);
-        let how = if lim.exact { "" } else { " (a bound: exact eigenvalues are computed up to 160 nodes)" };
-        let msg = format!(
-            "= {h:e} s is above the stability limit {shown} s of classical RK4 on this {}-element string{how}: its highest \
-             torsional mode has |lambda| = {:.4e} rad/s ({:.4} Hz) and RK4 is stable only for h·lambda inside its \
-             stability region (|h·lambda| <= 2.83 on the imaginary axis); a larger step grows that mode without bound \
-             and the run diverges. Use sim.step <= {shown} s (and small enough to resolve the Karnopp band, \
-             D_v·J/T_s at each end), fewer string.elements, or solver = \"exact\"",
-            st.elements,
-            lim.lambda_max,
-            lim.lambda_max / (2.0 * std::f64::consts::PI),
-        );
-        Err(broken("sim.step", InputErrorKind::OutOfRange, msg))
-    }
-
     /// `[nominal]` against the true values (already valid, so a failure involves a
     /// nominal key). Keys dotted from the root.
     fn validate_nominal(&self) -> Result<(), InputError> {
@@ -309,14 +288,15 @@ impl ScenarioSpec {
         // On the string the controller is told the equivalent two-inertia model of the
         // nominal string: k and c follow from [string], so a nominal k or c would be
         // silently ignored.
-        if let (Some(_), Some(key)) = (self.string, [("k", n.k), ("c", n.c)].iter().find(|(_, v)| v.is_some())) {
+        if let (Some(_), Some(key)) = (&self.string, [("k", n.k), ("c", n.c)].iter().find(|(_, v)| v.is_some())) {
             let msg = "not allowed with plant.model = \"string\": the controller is told the equivalent two-inertia \
                        model of the string (k and c follow from [string]); allowed nominal keys here: J_r, J_b, c_r, \
                        c_b, k_m, T_s_r, T_c_r, mu_s, mu_c";
-            return Err(broken(format!("nominal.{}", key.0), InputErrorKind::BadValue, msg));
+            return Err(InputError::rule(format!("nominal.{}", key.0), InputErrorKind::BadValue, msg));
         }
         self.nominal_plant().validate().map_err(|e| param_error(e, "nominal"))?;
-        let out = |key: String, msg: String| Err(broken(format!("nominal.{key}"), InputErrorKind::OutOfRange, msg));
+        let out =
+            |key: String, msg: String| Err(InputError::rule(format!("nominal.{key}"), InputErrorKind::OutOfRange, msg));
         let (r, b) = (self.nominal_rotary(), self.nominal_bit());
         if let Err(e) = r.validate() {
             // Friction names T_s / T_c; blame the nominal key that was given.
@@ -389,19 +369,15 @@ impl ScenarioSpec {
     /// as the simulator takes it.
     pub fn schedule(&self) -> Schedule {
         let (op, b) = (&self.operation, &self.bit);
-        let step = |s: &OperationStep| {
-            let OperationStep { at, wob, mu_s, mu_c, speed_ref, ramp } = *s;
-            ScheduleStep { at, ramp: ramp.unwrap_or(0.0), wob, mu_s, mu_c, speed_ref }
-        };
-        let initial = OperatingPoint { wob: op.wob, mu_s: b.mu_s, mu_c: b.mu_c, speed_ref: op.speed_ref };
-        Schedule { initial, steps: op.steps.iter().map(step).collect() }
+        let initial = OperatingValues { wob: op.wob, mu_s: b.mu_s, mu_c: b.mu_c, speed_ref: op.speed_ref };
+        Schedule { initial, steps: op.steps.clone() }
     }
 
     /// Operating values scheduled at time `t`: the `[operation]` values with every step
     /// whose `at <= t` applied in order. A step with `ramp` moves `wob` and `speed_ref`
     /// linearly from the values in force before it, reaching the new values at
     /// `at + ramp` (exactly); `mu_s`, `mu_c` jump at `at` ([`Schedule::at`]).
-    pub fn operating_point_at(&self, t: f64) -> OperatingPoint {
+    pub fn operating_point_at(&self, t: f64) -> OperatingValues {
         self.schedule().at(t)
     }
 
@@ -440,5 +416,5 @@ pub fn controller_from_toml_str(text: &str, file: &str) -> Result<ControllerSpec
 
 /// A [`ParamError`] of the table `table` (dotted from the root; "" for the root).
 pub(crate) fn param_error(e: ParamError, table: &str) -> InputError {
-    broken(join(table, &e.key), InputErrorKind::OutOfRange, format!("{} (got {})", e.rule, e.value))
+    InputError::rule(join_key(table, &e.key), InputErrorKind::OutOfRange, format!("{} (got {})", e.rule, e.value))
 }
