@@ -8,9 +8,10 @@ controller returning the same constant, `time_updates=False`, best of 7 times; t
 difference divided by the number of samples is the cost of one Python call (GIL
 re-entry, Tick and Measurement objects, the call, reading the float back). Also prints
 the loop's own median of one update (time_updates=True), the cost of one
-`Simulation.step` from Python, and the cost of one `env.step` of the registered
-Gymnasium environment `stickslip/LabExp12-v0` over whole episodes (2,000 steps at
-Ts = 10 ms; when gymnasium is installed), best of 5 episodes.
+`Simulation.step` from Python, and the cost of one `env.step` over whole episodes (when
+gymnasium is installed), best of 5 episodes: of the registered environment
+`stickslip/LabExp12-v0` (200 steps at Ts = 0.1 s, each 10 samples of the plant) and of
+lab-exp-speed12 at its own Ts = 10 ms (2,000 steps of one sample each).
 
 All times are the CPU time of the calling thread (`time.thread_time`; every run here
 runs on it), so that other processes on a loaded machine do not inflate them.
@@ -69,20 +70,24 @@ def main():
         import stickslip.gym  # noqa: F401  (registers the ids)
     except ImportError:
         return
-    env = gymnasium.make("stickslip/LabExp12-v0")
     a = np.array([0.0], dtype=np.float32)
-    n = env.unwrapped.scenario.duration / env.unwrapped.scenario.sample_time
-    n = round(n)
+    # The registered id (Ts = 0.1 s: one step holds the action over 10 samples of the
+    # scenario's 10 ms) and the scenario at its own Ts = 10 ms (one step = one sample).
+    ten_ms = dict(builtin="lab-exp-speed12", overrides={"sim.duration": 20.0, "sim.window": [0.0, 20.0]})
+    for label, env in (
+        ("stickslip/LabExp12-v0", gymnasium.make("stickslip/LabExp12-v0")),
+        ("lab-exp-speed12 at Ts = 10 ms", gymnasium.make("stickslip/StickSlip-v0", **ten_ms)),
+    ):
+        n = round(env.unwrapped.scenario.duration / env.unwrapped.scenario.sample_time)
 
-    def episode():
-        env.reset(seed=0)
-        for _ in range(n):
-            env.step(a)
+        def episode():
+            env.reset(seed=0)
+            for _ in range(n):
+                env.step(a)
 
-    t_env = best(episode, 5)
-    env.close()
-    print(f"gymnasium env step (stickslip/LabExp12-v0, {n} steps per episode): {t_env / n * 1e6:.1f} us per step")
-
+        t_env = best(episode, 5)
+        env.close()
+        print(f"gymnasium env step ({label}, {n} steps per episode): {t_env / n * 1e6:.1f} us per step")
 
 if __name__ == "__main__":
     main()

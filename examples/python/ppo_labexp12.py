@@ -7,15 +7,17 @@ virtual environment of its own, from the repository root::
     python -m venv ../ppo-venv
     ../ppo-venv/bin/pip install stable-baselines3 "maturin>=1.5,<2"
     ../ppo-venv/bin/pip install ./python          # the stickslip package (builds the Rust library)
-    ../ppo-venv/bin/python examples/python/ppo_labexp12.py --steps 100000 --seed 0
+    ../ppo-venv/bin/python examples/python/ppo_labexp12.py --steps 50000 --seed 0
 
 The env (see ``help(stickslip.gym)``): lab-exp-speed12 (the seed paper's laboratory rig,
-exponential slip law at both ends, speed reference Ω = 12 rad/s, from rest), 20 s at
-Ts = 10 ms, so one episode is 2,000 steps; action a in [-1, 1] -> motor torque
-u = u_hold·(1 + a), u_hold = 9.5201 N·m the torque that holds the slip equilibrium at Ω;
-reward per step -(e² + stuck), e = (w_b - Ω)/Ω clipped to ±2, ``stuck`` the fraction of
-the step the bit was stuck: 0 is perfect tracking, -2 a stuck bit, -4 a bit at 3 Ω, so
-an episode's return lies in [-8,000, 0]; -4,000 is a bit stuck throughout.
+exponential slip law at both ends, speed reference Ω = 12 rad/s, from rest), 20 s at a
+control interval Ts = 0.1 s (each action held over 10 samples of the rig's 10 ms), so
+one episode is 200 steps; action a in [-1, 1] -> motor torque u = u_hold·(1 + a),
+u_hold = 9.5201 N·m the torque that holds the slip equilibrium at Ω; reward per step
+-(e² + stuck), e = (w_b - Ω)/Ω clipped to ±1, ``stuck`` the fraction of the step the
+bit was stuck: 0 is perfect tracking, -1 a bit slipping far from Ω, -2 a stuck bit (the
+worst), so an episode's return lies in [-400, 0]. ``--sample-time`` and
+``--error-clip`` run other control intervals and clips (same scenario, same 20 s).
 
 The three policies are evaluated on the same episodes (reset seeds ``--eval-seed`` ...
 ``--eval-seed + episodes - 1``):
@@ -28,23 +30,10 @@ The three policies are evaluated on the same episodes (reset seeds ``--eval-seed
 
 Prints, per policy, the mean and standard deviation of the episode return, the stick
 fraction and the mean bit speed over the episode (from ``info["metrics"]``), and the
-training's wall time; ``--json`` prints the same as one JSON object. ``--sample-time 0.1``
-runs the same scenario and reward with the action held over 10 samples (200 steps per
-episode).
+training's wall time; ``--json`` prints the same as one JSON object.
 
-Measured (2026-12-21, the shared 2-core machine at load 12-22, torch 2.16 CPU, SB3 2.9.2,
-evaluation seeds 1000-1004), PPO does NOT beat both baselines yet:
-
-- Ts = 0.01 s (the registered env), 100,000 steps, seed 0 (2,511 s wall, 241 s CPU):
-  PPO -6,688 (stick fraction 0.22, mean bit speed 34 rad/s: it learned to push the bit
-  free and overspeeds it), random -4,089 ± 16, open loop -4,082 (stick fraction 0.75).
-- Ts = 0.1 s, 50,000 steps, seed 0 (1,351 s wall, 123 s CPU): PPO -400.0 (the bit held
-  stuck all the time: 2 per step), random -370.8 ± 84, open loop -408.3.
-
-Both failures point at the reward, not at PPO: e is clipped at ±2, so the slip phase of
-stick-slip (bit speed up to 3.6 Ω) costs up to 4 per step, twice a stuck bit's 2; holding
-the bit stuck is then a local optimum and pushing it free is punished. Clipping e at ±1
-would make a stuck bit the worst state (2 against at most 1 slipping); not yet tried.
+Measured results and the two earlier env designs on which PPO failed: README.md,
+"Reinforcement learning".
 """
 
 from __future__ import annotations
@@ -121,11 +110,11 @@ def main(argv=None):
     )
     ap.add_argument(
         "--sample-time", type=float, default=None,
-        help="control interval Ts, s (default: the registered env's 0.01 s; e.g. 0.1 holds each action 10 samples)",
+        help="control interval Ts, s (default: the registered env's 0.1 s, 10 samples of the scenario's 10 ms)",
     )
     ap.add_argument(
         "--error-clip", type=float, default=None,
-        help="clip of the relative bit-speed error e in the reward (default: the env's 2)",
+        help="clip of the relative bit-speed error e in the reward (default: the env's 1)",
     )
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
     a = ap.parse_args(argv)
@@ -166,8 +155,8 @@ def main(argv=None):
     out = {
         "env": ENV_ID,
         "steps": a.steps,
-        "sample_time": a.sample_time if a.sample_time is not None else 0.01,
-        "error_clip": a.error_clip if a.error_clip is not None else 2.0,
+        "sample_time": a.sample_time if a.sample_time is not None else 0.1,
+        "error_clip": a.error_clip if a.error_clip is not None else 1.0,
         "seed": a.seed,
         "eval_seeds": seeds,
         "train_wall_seconds": wall,
@@ -178,7 +167,7 @@ def main(argv=None):
     else:
         how = f"loaded from {a.load}" if a.load else f"seed {a.seed}, trained in {wall:.0f} s"
         print(f"{ENV_ID}: PPO (stable-baselines3 defaults), {a.steps} steps, {how}")
-        n = round(20.0 / (a.sample_time or 0.01))
+        n = round(20.0 / (a.sample_time or 0.1))
         print(f"evaluation: {len(seeds)} episodes (reset seeds {seeds[0]}..{seeds[-1]}) of {n} steps each")
         print(f"{'policy':<10} {'return mean':>12} {'std':>8} {'stick fraction':>15} {'bit speed mean':>15}")
         for r in results:

@@ -9,7 +9,7 @@ next sample (delays and seeded noise included).
 Registered ids (``import stickslip.gym`` registers them; the scenarios are built into
 the package)::
 
-    gymnasium.make("stickslip/LabExp12-v0")          # lab-exp-speed12, 20 s, Ts 0.01 s
+    gymnasium.make("stickslip/LabExp12-v0")          # lab-exp-speed12, 20 s, Ts 0.1 s
     gymnasium.make("stickslip/FieldDownhole-v0")     # field-downhole-delay, 60 s, Ts 0.05 s
     gymnasium.make("stickslip/StickSlip-v0", scenario="scenarios/my.toml")  # any scenario
 
@@ -31,12 +31,15 @@ Reward after each step, from the true plant over the step (the simulation knows 
 the agent sees only the sensors)::
 
     r = -( tracking_weight * e**2 + stick_weight * stuck + effort_weight * a**2 ),
-    e = clip((w_b - Ω) / Ω, -error_clip, error_clip)     (error_clip default 2)
+    e = clip((w_b - Ω) / Ω, -error_clip, error_clip)     (error_clip default 1)
 
 with w_b the true bit speed at the new sample and ``stuck`` the fraction of the step
 during which the bit was stuck (exact, from the solver's mode switches). A bit that is
 stuck costs 2 per step (e = -1 plus the stick term); one that slips slowly just above
-zero costs only about 1: the reward tells "stuck" from "slipping slowly".
+zero costs only about 1: the reward tells "stuck" from "slipping slowly". With the
+error clipped at ±1 no slipping bit costs more than 1, so a stuck bit is the worst
+state; with ±2 the slip phase of stick-slip (up to 3.6 Ω on lab-exp-speed12) cost up to
+4, and PPO learned to hold the bit stuck (examples/python/ppo_labexp12.py).
 
 At the end of the scenario's duration the episode is *truncated* (a time limit) and
 ``info["metrics"]`` has the run's metrics (the keys of ``stickslip run --json``). A run
@@ -82,7 +85,7 @@ class StickSlipEnv(gymnasium.Env):
         action_scale: Optional[float] = None,
         observation_bound: float = 10.0,
         failure_penalty: float = 100.0,
-        error_clip: float = 2.0,
+        error_clip: float = 1.0,
     ):
         super().__init__()
         if builtin is not None:
@@ -186,7 +189,14 @@ class StickSlipEnv(gymnasium.Env):
 
 #: The registered environment ids and what they run.
 ENV_IDS = {
-    "stickslip/LabExp12-v0": dict(builtin="lab-exp-speed12", overrides={"sim.duration": 20.0, "sim.window": [0.0, 20.0]}),
+    # Ts = 0.1 s (the scenario's 10 ms is the rig's own loop): acting every 10 ms, an
+    # action's effect on the bit shows hundreds of steps later (stick-slip period 8.5 s),
+    # beyond PPO's discount horizon (gamma 0.99: ~100 steps); at 0.1 s it spans the period.
+    # 20 s = 200 steps.
+    "stickslip/LabExp12-v0": dict(
+        builtin="lab-exp-speed12",
+        overrides={"sim.duration": 20.0, "sim.window": [0.0, 20.0], "sim.sample_time": 0.1},
+    ),
     "stickslip/FieldDownhole-v0": dict(
         builtin="field-downhole-delay", overrides={"sim.duration": 60.0, "sim.window": [0.0, 60.0]}
     ),

@@ -89,7 +89,7 @@ def test_constant_action_episode_is_the_open_loop_run():
     rows = ~ref.trace["event"]
     w_b, w_r = ref.trace["w_b"][rows], ref.trace["w_r"][rows]
     np.testing.assert_array_equal(obs[:, 0], (w_r / 12.0).astype(np.float32))
-    e = np.clip((w_b[1:] - 12.0) / 12.0, -2, 2)
+    e = np.clip((w_b[1:] - 12.0) / 12.0, -1, 1)  # error_clip default 1
     stuck = stuck_fraction_per_sample(ref.trace, 0.01, n)
     expected = -(2.0 * e**2 + 3.0 * stuck)
     np.testing.assert_allclose(rew, expected, rtol=1e-12, atol=1e-15)
@@ -97,6 +97,9 @@ def test_constant_action_episode_is_the_open_loop_run():
     # Stuck costs more than slipping slowly: a fully stuck step is -(2 + 3), one slipping
     # just above zero is about -2.
     assert rew[stuck == 1.0].max() == pytest.approx(-5.0) and rew[(stuck == 0.0) & (w_b[1:] < 1.0)].min() > -2.0
+    # ... and than slipping at any speed: e is clipped at ±1, so a slipping step costs at
+    # most tracking_weight = 2 (the bit here reaches 3 Ω and more in its slip phases).
+    assert rew[stuck == 0.0].min() >= -2.0 and (w_b[1:] > 3 * 12.0).any()
     with pytest.raises(RuntimeError, match="reset"):
         env.step(np.array([0.0], dtype=np.float32))
     env.close()
