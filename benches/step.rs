@@ -4,7 +4,7 @@
 //!
 //! `cargo bench --bench step`. Three timings per sample, all over the 1,000 samples of
 //! the Fig. 3 scenario (Ts = 0.1 s, 100 s) with the trivial law u = 7.4:
-//! - `loop only`: the [`Stepper`] on a solver that does no work (its `advance` reaches
+//! - `loop only`: the [`Stepper`] on a solver that does no work ([`Frozen`]) (its `advance` reaches
 //!   the stop at once): the loop's own overhead per sample;
 //! - `Simulation::step`: the scenario's real solver, boxed as `Simulation` holds it;
 //! - `EventSolver alone`: the same solver advanced sample to sample with the same held
@@ -13,62 +13,19 @@
 //! Times are the thread's CPU time (read once per run of 1,000 samples), so that other
 //! processes on a loaded machine do not inflate them.
 
+mod common;
+
 use std::path::Path;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use stickslip::control::Command;
 use stickslip::engine::sim_setup;
-use stickslip::error::SimError;
-use stickslip::plant::{HeldInput, Mode, Modes, NY};
+use common::Frozen;
+use stickslip::plant::{HeldInput, NY};
 use stickslip::sim::closed_loop::cpu_time::thread_cpu_seconds;
-use stickslip::sim::{solver_for, EventSolver, LoopOptions, PlantSolver, Settings, SolverStats, Stepper, Stop};
+use stickslip::sim::{solver_for, EventSolver, LoopOptions, PlantSolver, Settings, Stepper, Stop};
 use stickslip::spec::ScenarioSpec;
-
-/// A plant solver that does no work: time jumps to every stop, the state stays at rest.
-struct Idle {
-    t: f64,
-    y: [f64; NY],
-    input: Option<HeldInput>,
-}
-
-impl PlantSolver for Idle {
-    fn reset(&mut self, t0: f64, _t_end: f64, y0: [f64; NY], input: HeldInput) -> Modes {
-        self.t = t0;
-        self.y = y0;
-        self.input = Some(input);
-        self.modes()
-    }
-    fn set_input(&mut self, input: HeldInput) -> bool {
-        self.input = Some(input);
-        false
-    }
-    fn advance(&mut self, t_stop: f64) -> Result<Stop, SimError> {
-        self.t = t_stop;
-        Ok(Stop::Reached)
-    }
-    fn time(&self) -> f64 {
-        self.t
-    }
-    fn state(&self) -> [f64; NY] {
-        self.y
-    }
-    fn modes(&self) -> Modes {
-        Modes { r: Mode::Stuck, b: Mode::Stuck }
-    }
-    fn stats(&self) -> SolverStats {
-        SolverStats::default()
-    }
-    fn input(&self) -> HeldInput {
-        self.input.expect("reset before use")
-    }
-    fn surface_torque(&self) -> f64 {
-        0.0
-    }
-    fn stored_energy(&self) -> f64 {
-        0.0
-    }
-}
 
 const OPTS: LoopOptions = LoopOptions { time_updates: false, record_nodes: false };
 
@@ -100,8 +57,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("loop only (Stepper on a solver that does no work)", |b| {
         b.iter_custom(|iters| {
             per_sample(iters, || {
-                let idle = Idle { t: 0.0, y: [0.0; NY], input: None };
-                Stepper::with_solver(setup.clone(), idle, &OPTS).unwrap()
+                Stepper::with_solver(setup.clone(), Frozen::new(0.0), &OPTS).unwrap()
             })
         })
     });

@@ -23,14 +23,16 @@
 use std::path::Path;
 use std::time::Duration;
 
+mod common;
+
+use common::Frozen;
 use criterion::measurement::{Measurement, ValueFormatter};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use stickslip::error::SimError;
-use stickslip::plant::{HeldInput, Mode, Modes, NY};
+use stickslip::plant::{HeldInput, NY};
 use stickslip::sim::closed_loop::cpu_time::thread_cpu_seconds;
 use stickslip::sim::string_solver::ChainSolver;
 use stickslip::sim::Settings;
-use stickslip::sim::{EventSolver, LoopOptions, PlantSolver, SolverStats, Stop};
+use stickslip::sim::{EventSolver, LoopOptions, PlantSolver, Stop};
 use stickslip::spec::ScenarioSpec;
 
 /// CPU time of the calling thread, in ns.
@@ -94,53 +96,6 @@ fn median_cpu(n: usize, mut f: impl FnMut()) -> f64 {
         .collect();
     v.sort_by(f64::total_cmp);
     v[n / 2]
-}
-
-/// A plant solver that does nothing: it jumps to every stop with its state held (both
-/// bodies slipping forward at 1 rad/s). With it a run measures the loop alone.
-struct Frozen {
-    t: f64,
-    y: [f64; NY],
-    input: HeldInput,
-}
-
-impl PlantSolver for Frozen {
-    fn reset(&mut self, t0: f64, _t_end: f64, y0: [f64; NY], input: HeldInput) -> Modes {
-        (self.t, self.input) = (t0, input);
-        self.y = y0;
-        self.y[1] = 1.0;
-        self.y[3] = 1.0;
-        self.modes()
-    }
-    fn set_input(&mut self, input: HeldInput) -> bool {
-        self.input = input;
-        false
-    }
-    fn advance(&mut self, t_stop: f64) -> Result<Stop, SimError> {
-        self.t = t_stop;
-        Ok(Stop::Reached)
-    }
-    fn time(&self) -> f64 {
-        self.t
-    }
-    fn state(&self) -> [f64; NY] {
-        self.y
-    }
-    fn modes(&self) -> Modes {
-        Modes { r: Mode::Forward, b: Mode::Forward }
-    }
-    fn stats(&self) -> SolverStats {
-        SolverStats::default()
-    }
-    fn input(&self) -> HeldInput {
-        self.input
-    }
-    fn surface_torque(&self) -> f64 {
-        0.0
-    }
-    fn stored_energy(&self) -> f64 {
-        0.0
-    }
 }
 
 fn fig3() -> ScenarioSpec {
@@ -239,7 +194,7 @@ fn bench(c: &mut Criterion<CpuTime>) {
     });
     let t_loop = median_cpu(n, || {
         let mut ctrl = spec.controller.build("open-loop");
-        let mut s = Frozen { t: 0.0, y: [0.0; NY], input };
+        let mut s = Frozen::new(1.0);
         std::hint::black_box(stickslip::engine::simulate_with(&mut s, &spec, ctrl.as_mut(), &opts).unwrap());
     });
     println!("median CPU time (thread), s:");

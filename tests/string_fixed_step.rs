@@ -1,6 +1,6 @@
 //! The paper's literal fixed-step Karnopp scheme on the n-element string
-//! ([`ChainFixedStepSolver`]): identical to the 2-DOF [`FixedStepSolver`] on the
-//! one-element chain, convergent to the exact solver as the band D_v and the step shrink,
+//! ([`ChainFixedStepSolver`]): on the one-element chain the paper's scheme on the 2-DOF
+//! model (4) bit for bit, convergent to the exact solver as the band D_v and the step shrink,
 //! energy balance at the RK4 truncation level, RK4's stability limit real and enforced
 //! before the run (`engine::build::check_solver`), and the CLI's exit codes and band warning.
 
@@ -9,20 +9,122 @@ mod common;
 use common::*;
 use stickslip::metrics::{energy_balance, Metrics};
 use stickslip::plant::string::Chain;
-use stickslip::plant::{Friction, HeldInput, NY};
+use stickslip::error::SimError;
+use stickslip::plant::drillstring::ix;
+use stickslip::plant::{Drillstring, Friction, HeldInput, Mode, Modes, PlantParams, NY};
 use stickslip::sim::chain_fixed::max_stable_step;
-use stickslip::sim::{ChainFixedStepSolver, FixedStepSolver, PlantSolver};
+use stickslip::sim::{ChainFixedStepSolver, PlantSolver, SolverStats, Stop};
 use stickslip::spec::ScenarioSpec;
 
-/// (a) On the one-element chain of the 2-DOF model (4) the chain solver performs the
-/// same floating-point operations as [`FixedStepSolver`] (external torques written as
-/// eq. (6), the same Karnopp law, the same RK4 stage arithmetic component by component,
-/// the viscous power summed element first then nodes 0, 1 as c(w_r - w_b)² + c_r w_r² +
-/// c_b w_b²), and the one-element chain has no interior node whose interpolation or
-/// ordering could differ. So the traces must be equal bit for bit (tolerance 0), except
-/// the stored energy, which is summed in another order (see below).
+/// The paper's literal scheme written out on the 2-DOF model (4): classical RK4 at a fixed
+/// step on `Drillstring::rhs_karnopp` (Karnopp friction (5)/(7) with its band D_v), modes
+/// by `Drillstring::karnopp_modes`, stops at mode switches and at turns of the bit speed
+/// (the loop's event and extremum rows). The reference the one-element chain must equal.
+struct LiteralRk4 {
+    plant: Drillstring,
+    h: f64,
+    t: f64,
+    y: [f64; NY],
+    modes: Modes,
+    steps: u64,
+    events: u64,
+    last_dw: f64,
+}
+
+impl LiteralRk4 {
+    fn new(p: PlantParams, h: f64) -> Self {
+        let input = HeldInput { t_m: 0.0, rotary: Friction::none(), bit: Friction::none() };
+        let modes = Modes { r: Mode::Stuck, b: Mode::Stuck };
+        LiteralRk4 { plant: Drillstring { p, input }, h, t: 0.0, y: [0.0; NY], modes, steps: 0, events: 0, last_dw: 0.0 }
+    }
+
+    fn rk4(&self, y: &[f64; NY], h: f64) -> [f64; NY] {
+        let f = |y: &[f64; NY]| {
+            let mut d = [0.0; NY];
+            self.plant.rhs_karnopp(y, &mut d);
+            d
+        };
+        let stage = |k: &[f64; NY], c: f64| std::array::from_fn::<f64, NY, _>(|i| y[i] + c * k[i]);
+        let k1 = f(y);
+        let k2 = f(&stage(&k1, 0.5 * h));
+        let k3 = f(&stage(&k2, 0.5 * h));
+        let k4 = f(&stage(&k3, h));
+        std::array::from_fn(|i| y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]))
+    }
+}
+
+impl PlantSolver for LiteralRk4 {
+    fn reset(&mut self, t0: f64, _t_end: f64, y0: [f64; NY], input: HeldInput) -> Modes {
+        (self.plant.input, self.t, self.y) = (input, t0, y0);
+        self.modes = self.plant.karnopp_modes(&y0);
+        self.modes
+    }
+    fn set_input(&mut self, input: HeldInput) -> bool {
+        self.plant.input = input;
+        let m = self.plant.karnopp_modes(&self.y);
+        let changed = m != self.modes;
+        self.events += changed as u64;
+        self.modes = m;
+        changed
+    }
+    fn advance(&mut self, t_stop: f64) -> Result<Stop, SimError> {
+        while self.t < t_stop {
+            let remaining = t_stop - self.t;
+            let h = if remaining < self.h * (1.0 + 1e-9) { remaining } else { self.h };
+            let y = self.rk4(&self.y, h);
+            self.steps += 1;
+            self.t = if h == remaining { t_stop } else { self.t + h };
+            let dw = y[ix::W_B] - self.y[ix::W_B];
+            let turned = dw != 0.0 && self.last_dw != 0.0 && (dw < 0.0) != (self.last_dw < 0.0);
+            if dw != 0.0 {
+                self.last_dw = dw;
+            }
+            self.y = y;
+            let m = self.plant.karnopp_modes(&self.y);
+            if m != self.modes {
+                let before = std::mem::replace(&mut self.modes, m);
+                self.events += 1;
+                return Ok(Stop::Event { t: self.t, before, after: m });
+            }
+            if turned && m.b != Mode::Stuck {
+                return Ok(Stop::Extremum);
+            }
+        }
+        Ok(Stop::Reached)
+    }
+    fn time(&self) -> f64 {
+        self.t
+    }
+    fn state(&self) -> [f64; NY] {
+        self.y
+    }
+    fn modes(&self) -> Modes {
+        self.modes
+    }
+    fn stats(&self) -> SolverStats {
+        SolverStats { steps: self.steps, rejected: 0, rhs: 4 * self.steps, events: self.events, restarts: 0 }
+    }
+    fn input(&self) -> HeldInput {
+        self.plant.input
+    }
+    fn surface_torque(&self) -> f64 {
+        Drillstring::string_torque(&self.plant.p, &self.y)
+    }
+    fn stored_energy(&self) -> f64 {
+        Drillstring::stored_energy(&self.plant.p, &self.y)
+    }
+}
+
+/// (a) The 2-DOF model's `solver = "fixed-step"` is the chain solver on the one-element
+/// chain. It performs the floating-point operations of the paper's scheme written out on
+/// (4) ([`LiteralRk4`]: external torques as eq. (6), the same Karnopp law, the same RK4
+/// stage arithmetic component by component, the viscous power summed element first then
+/// nodes 0, 1 as c(w_r - w_b)² + c_r w_r² + c_b w_b², the stored energy in the 2-DOF
+/// order), and the one-element chain has no interior node whose interpolation or
+/// ordering could differ. So the traces must be equal bit for bit (tolerance 0), and the
+/// scenario's own fixed-step run (the engine's solver choice) is that run.
 #[test]
-fn one_element_chain_reproduces_the_two_inertia_fixed_step_solver_to_round_off() {
+fn one_element_chain_is_the_literal_karnopp_scheme_on_the_two_inertia_model_bit_for_bit() {
     // The default band D_v = 1e-6 at a 1e-3 s step (the band is jumped: no stick, as the
     // loop warns), and a band the step resolves (D_v = 1e-2: D_v·J_b/T_s,b = 4e-5 s at
     // Wob = 100 N, step 2e-5 s), so that stick events and Karnopp modes are compared too.
@@ -40,19 +142,13 @@ fn one_element_chain_reproduces_the_two_inertia_fixed_step_solver_to_round_off()
     for sets in cases {
         let spec = scenario("paper-fig3-u7.4", sets);
         let h = spec.sim.step.unwrap();
-        let a = run_solver(&mut FixedStepSolver::new(spec.plant, h), &spec);
+        let a = run_solver(&mut LiteralRk4::new(spec.plant, h), &spec);
         let b = run_solver(&mut ChainFixedStepSolver::new(Chain::two_inertia(&spec.plant), h), &spec);
         assert_eq!(a.stats, b.stats, "{sets:?}");
-        // Every column but the stored energy bit for bit. E_stored comes from
-        // `Chain::stored_energy` (Σ ((½m_i)·w_i)·w_i + Σ ½k_e·e²) against the 2-DOF's
-        // (½J_r)·w_r² + (½J_b)·w_b² + ½k·d·d: the same positive terms rounded in another
-        // order, so they differ by a few ulps of the sum (bound 8ε relative).
-        let (ta, tb) = (&a.trace, &b.trace);
-        for (x, y) in ta.e_stored.iter().zip(&tb.e_stored) {
-            assert!((x - y).abs() <= 8.0 * f64::EPSILON * x.abs().max(y.abs()), "{sets:?}: e_stored {x} vs {y}");
-        }
-        let same_store = stickslip::sim::Trace { e_stored: ta.e_stored.clone(), ..tb.clone() };
-        assert!(*ta == same_store, "{sets:?}: traces differ outside e_stored");
+        assert!(a.trace == b.trace, "{sets:?}: traces differ");
+        let mut ctrl = spec.controller.build("open-loop");
+        let engine = stickslip::engine::simulate(&spec, ctrl.as_mut(), &opts()).unwrap();
+        assert!(engine.trace == b.trace && engine.stats == b.stats, "{sets:?}: the engine's fixed-step run differs");
         let m = metrics_of(&b, &spec);
         eprintln!(
             "{sets:?}: {} rows, {:?}, sticks {} stick fraction {}",

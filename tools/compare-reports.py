@@ -1,11 +1,11 @@
 #!/usr/bin/env python3
 """compare-reports.py NEW_DIR REF_DIR: are two report directories identical outside the timing columns?
-Timing = wall_seconds, any column ending _us, md table columns whose header has '(µs)', and
+Timing = wall_seconds, setup_seconds, any column ending _us, md table columns whose header has '(µs)', and
 md lines mentioning wall time. Exit 1 on any difference."""
 import csv, json, sys, os, re, filecmp
 new, ref = sys.argv[1], sys.argv[2]
 bad = 0
-def timing(k): return k == 'wall_seconds' or k.endswith('_us')
+def timing(k): return k in ('wall_seconds', 'setup_seconds') or k.endswith('_us')
 def say(m):
     global bad; bad += 1
     if bad < 40: print(m)
@@ -16,7 +16,7 @@ for root, _, files in os.walk(ref):
         if f.endswith('.csv'):
             a = list(csv.DictReader(open(r))); b = list(csv.DictReader(open(n)))
             if len(a) != len(b): say(f'{f}: {len(a)} vs {len(b)} rows'); continue
-            if list(a[0].keys()) != list(b[0].keys()): say(f'{f}: header differs')
+            if [k for k in a[0] if not timing(k)] != [k for k in b[0] if not timing(k)]: say(f'{f}: header differs')
             for i, (x, y) in enumerate(zip(a, b)):
                 for k in x:
                     if not timing(k) and x.get(k) != y.get(k): say(f'{f} row {i} {k}: {x[k]} vs {y.get(k)}')

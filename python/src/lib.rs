@@ -24,7 +24,7 @@ use stickslip::control::{
     Command, ControlContext, ControlError, Controller, ControllerFactory, Measurement, Requirements, Tick,
 };
 use stickslip::engine::columns::Layout;
-use stickslip::engine::{self, Cell, ControllerSource, EngineOptions, Job, RowView, RunStatus, Simulation, StatusView};
+use stickslip::engine::{self, Cell, ControllerSource, EngineOptions, Job, RowView, Simulation, StatusView};
 use stickslip::plant::linear::SlipModel;
 use stickslip::report::bench::{self, BenchReport, BenchRow, Outcome};
 use stickslip::sim::trace::Trace;
@@ -851,13 +851,12 @@ fn bench_rows<'py>(
         engine::run_many(&list, &opts, &engine::Silent, |i, status| {
             let job = &list[i];
             let stashed = take_stash();
-            let outcome = match status {
-                RunStatus::Ok(fin) => Outcome::Ok(Box::new(fin.summary)),
-                RunStatus::NotApplicable(na) => Outcome::NotApplicable(na.reason),
-                RunStatus::Failed(e) => match stashed {
+            let outcome = match status.into_status(|fin| Box::new(fin.summary)) {
+                Outcome::Failed(e) => match stashed {
                     Some(s) => Outcome::Failed(format!("Python exception in {}: {}", s.context, s.err)),
-                    None => Outcome::Failed(e.to_string()),
+                    None => Outcome::Failed(e),
                 },
+                other => other,
             };
             BenchRow { scenario: job.scenario.name.clone(), controller: job.label.clone(), outcome, trace: None }
         })

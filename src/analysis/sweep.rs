@@ -42,7 +42,7 @@ use std::sync::Arc;
 
 use super::{fmt_num, AnalysisError, GridAxis, Shard};
 use crate::engine::{
-    self, Column, ControllerSource, EngineOptions, Job, Observer, RowView, RunStatus, StatusView, COLUMNS,
+    self, Column, ControllerSource, EngineOptions, Job, Observer, RowView, Status, StatusView, COLUMNS,
 };
 use crate::error::InputError;
 use crate::io::write_atomic;
@@ -61,12 +61,9 @@ pub struct SweepRow {
     pub point: usize,
     /// Values of the grid keys at this point.
     pub values: Vec<f64>,
-    /// True when the run completed.
-    pub ok: bool,
-    /// Result cells, aligned with [`sweep_columns`] (empty strings when failed).
-    pub cells: Vec<String>,
-    /// Error of a failed run (empty when ok).
-    pub error: String,
+    /// The outcome: the result cells of a finished run, aligned with [`sweep_columns`],
+    /// or the reason (one line) of a failed one.
+    pub status: Status<Vec<String>, String>,
 }
 
 /// A sweep's results (one shard's rows when sharded).
@@ -198,18 +195,15 @@ pub fn sweep(
     let opts = EngineOptions { threads: jobs, sim: LoopOptions { time_updates: false, record_nodes: false } };
     let rows = engine::run_many(&jobs_list, &opts, observer, |k, status| {
         let job = &jobs_list[k];
-        let (ok, cells, error) = match &status {
-            RunStatus::Ok(f) => {
-                let v = RowView {
-                    scenario: &job.scenario.name,
-                    controller: &job.label,
-                    status: StatusView::Ok(&f.summary),
-                };
-                (true, metric_columns.iter().map(|c| (c.get)(&v).to_csv()).collect(), String::new())
-            }
-            other => (false, vec![String::new(); metric_columns.len()], one_line(&other.reason().unwrap_or_default())),
+        let status = match status.into_status(|f| {
+            let v = RowView { scenario: &job.scenario.name, controller: &job.label, status: StatusView::Ok(&f.summary) };
+            metric_columns.iter().map(|c| (c.get)(&v).to_csv()).collect()
+        }) {
+            Status::NotApplicable(r) => Status::NotApplicable(one_line(&r)),
+            Status::Failed(r) => Status::Failed(one_line(&r)),
+            ok => ok,
         };
-        SweepRow { point: points[k], values: grid_point(axes, points[k]), ok, cells, error }
+        SweepRow { point: points[k], values: grid_point(axes, points[k]), status }
     })?;
     Ok(SweepTable {
         base: base_spec,
@@ -246,9 +240,12 @@ impl SweepTable {
     fn record(&self, r: &SweepRow) -> Vec<String> {
         let mut v = vec![r.point.to_string()];
         v.extend(r.values.iter().map(|x| fmt_num(*x)));
-        v.push(if r.ok { "ok" } else { "failed" }.into());
-        v.extend(r.cells.iter().cloned());
-        v.push(r.error.clone());
+        v.push(r.status.status().into());
+        match &r.status {
+            Status::Ok(cells) => v.extend(cells.iter().cloned()),
+            _ => v.extend(sweep_columns().map(|_| String::new())),
+        }
+        v.push(r.status.reason().cloned().unwrap_or_default());
         v
     }
 
@@ -260,7 +257,7 @@ impl SweepTable {
 
     /// Number of failed points.
     pub fn failed(&self) -> usize {
-        self.rows.iter().filter(|r| !r.ok).count()
+        self.rows.iter().filter(|r| !matches!(r.status, Status::Ok(_))).count()
     }
 
     /// SVG heat map of `metric` (any metric column, e.g. `ssi`; booleans as 0/1) over

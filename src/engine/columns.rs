@@ -74,7 +74,7 @@ pub enum Status<S, T> {
 /// The outcome of a row, as the columns see it.
 pub type StatusView<'a> = Status<&'a RunSummary, &'a str>;
 
-impl<S: std::ops::Deref<Target = RunSummary>, T: AsRef<str>> Status<S, T> {
+impl<S, T> Status<S, T> {
     /// `"ok"`, `"n/a"` or `"failed"` (the `status` column).
     pub fn status(&self) -> &'static str {
         match self {
@@ -84,6 +84,16 @@ impl<S: std::ops::Deref<Target = RunSummary>, T: AsRef<str>> Status<S, T> {
         }
     }
 
+    /// The reason of an n/a or failed row.
+    pub fn reason(&self) -> Option<&T> {
+        match self {
+            Status::Ok(_) => None,
+            Status::NotApplicable(r) | Status::Failed(r) => Some(r),
+        }
+    }
+}
+
+impl<S: std::ops::Deref<Target = RunSummary>, T: AsRef<str>> Status<S, T> {
     /// The summary of a finished run.
     pub fn summary(&self) -> Option<&RunSummary> {
         match self {
@@ -194,6 +204,7 @@ pub const COLUMNS: &[Column] = &[
     col!("rhs_evaluations", "", |s| Cell::Int(s.rhs_evaluations)),
     col!("energy_balance_relative", "", |s| Cell::Num(s.energy_balance_relative)),
     col!("wall_seconds", "s", true, |s| Cell::Num(s.wall_seconds)),
+    col!("setup_seconds", "s", true, |s| Cell::Num(s.setup_seconds)),
     col!("warnings", "", |s| Cell::List(s.warnings.clone())),
 ];
 

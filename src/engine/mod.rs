@@ -141,6 +141,16 @@ impl RunStatus {
         }
     }
 
+    /// The one conversion into a row's outcome: ok with what `ok` makes of the finished
+    /// run, n/a or failed with the reason (bench rows, sweep rows, Python rows).
+    pub fn into_status<S>(self, ok: impl FnOnce(Finished) -> S) -> Status<S, String> {
+        match self {
+            RunStatus::Ok(f) => Status::Ok(ok(*f)),
+            RunStatus::NotApplicable(na) => Status::NotApplicable(na.reason),
+            RunStatus::Failed(e) => Status::Failed(e.to_string()),
+        }
+    }
+
     /// The reason of an `n/a` or `failed` status.
     pub fn reason(&self) -> Option<String> {
         match self {

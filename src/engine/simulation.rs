@@ -55,10 +55,13 @@ impl Simulation {
     /// The simulation of a validated scenario at t = 0, with the first measurement read.
     /// Fails only when the initial state is already outside the divergence envelope.
     pub fn new(spec: &ScenarioSpec, opts: &LoopOptions) -> Result<Simulation, SimError> {
+        let t0 = std::time::Instant::now();
         let setup = sim_setup(spec);
         let (solver, warnings) = sim::solver_for(&setup);
+        let mut stepper = Stepper::with_solver(setup, solver, opts)?;
+        stepper.count_setup_from(t0);
         Ok(Simulation {
-            stepper: Stepper::with_solver(setup, solver, opts)?,
+            stepper,
             file: spec.file.clone(),
             name: spec.name.clone(),
             window: spec.sim.window,

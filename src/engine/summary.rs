@@ -19,8 +19,10 @@ pub struct RunSummary {
     pub events: u64,
     /// Right-hand-side evaluations.
     pub rhs_evaluations: u64,
-    /// Wall time of the simulation itself, without file I/O, s.
+    /// Wall time of the stepping (first step to end), without set-up and file I/O, s.
     pub wall_seconds: f64,
+    /// Wall time of the set-up before the first step (plant, solver, initial modes), s.
+    pub setup_seconds: f64,
     /// Median controller update time (the loop thread's CPU time), µs.
     pub update_time_median_us: f64,
     /// 99th-percentile controller update time (CPU), µs.
@@ -53,6 +55,7 @@ impl RunSummary {
             events: out.stats.events,
             rhs_evaluations: out.stats.rhs,
             wall_seconds: out.wall_seconds,
+            setup_seconds: out.setup_seconds,
             update_time_median_us: d.update_time_median_us(),
             update_time_p99_us: d.update_time_p99_us(),
             update_time_max_us: d.update_time_max_us(),

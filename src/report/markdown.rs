@@ -105,11 +105,12 @@ pub fn benchmark_md(report: &BenchReport) -> String {
     out!(
         s,
         "\n## Cost\n\n\
-         Controller update times (`update_time_median_us`, `_p99_us`, `_max_us`) are the CPU time of the \
-         loop's thread around each `update` call (`CLOCK_THREAD_CPUTIME_ID`, about 0.1 µs resolution; the \
-         clock reads themselves cost about 0.2 µs, the floor of the trivial laws), so preemption by other \
-         processes does not enter them; they still vary slightly run to run. Wall time is kept for the \
-         simulation as a whole (`wall_seconds`).\n"
+         Controller update times (`update_time_median_us`, `_p99_us`, `_max_us`) are read around each \
+         `update` call from the CPU's time-stamp counter (no clock call), converted per batch of up to 64 \
+         updates against the monotonic clock; a batch in which the loop's thread was preempted (its wall time \
+         exceeds its thread CPU time, read once per batch) is left out, so that other processes do not enter \
+         them; they still vary slightly run to run. Wall time is kept for the stepping of each simulation \
+         (`wall_seconds`) and for its set-up before the first step (`setup_seconds`).\n"
     );
     let sum: f64 = report.rows.iter().filter_map(|r| r.summary().map(|x| x.wall_seconds)).sum();
     out!(

@@ -34,7 +34,7 @@ use std::sync::Arc;
 use crate::control::ControllerFactory;
 use crate::engine::columns::Layout;
 use crate::engine::RunSummary;
-use crate::engine::{self, Cell, ControllerSource, EngineOptions, Job, Observer, RowView, RunStatus, Status};
+use crate::engine::{self, Cell, ControllerSource, EngineOptions, Job, Observer, RowView, Status};
 use crate::error::{Error, InputError};
 use crate::sim::{LoopOptions, Trace};
 use crate::spec::{load_controller, ScenarioSpec};
@@ -245,17 +245,12 @@ pub fn run_matrix(inputs: &BenchInputs, jobs: Option<usize>, observer: &dyn Obse
     let (rows, wall_seconds) = engine::timed(|| {
         engine::run_many(&list, &opts, observer, |i, status| {
             let job = &list[i];
-            let (outcome, trace) = match status {
-                RunStatus::Ok(fin) => {
-                    let trace = SpeedTrace {
-                        window: Some(job.scenario.sim.window),
-                        ..decimate(&fin.output.trace, PLOT_POINTS)
-                    };
-                    (Outcome::Ok(Box::new(fin.summary)), Some(trace))
-                }
-                RunStatus::NotApplicable(na) => (Outcome::NotApplicable(na.reason), None),
-                RunStatus::Failed(e) => (Outcome::Failed(e.to_string()), None),
-            };
+            let mut trace = None;
+            let outcome = status.into_status(|fin| {
+                let window = Some(job.scenario.sim.window);
+                trace = Some(SpeedTrace { window, ..decimate(&fin.output.trace, PLOT_POINTS) });
+                Box::new(fin.summary)
+            });
             BenchRow { scenario: job.scenario.name.clone(), controller: job.label.clone(), outcome, trace }
         })
     });

@@ -63,6 +63,7 @@ impl RunSummary {
         line("energy balance (rel.)", format!("{:.2e}", self.energy_balance_relative));
         line("update time med/max", format!("{:.2} / {:.2} µs", self.update_time_median_us, self.update_time_max_us));
         line("wall_seconds", format!("{:.6}", self.wall_seconds));
+        line("setup_seconds", format!("{:.6}", self.setup_seconds));
         s
     }
 }

@@ -8,7 +8,7 @@
 //! [`TIMING_NAME`] (git-ignored), one row per run.
 //!
 //! Timing fields are those of `tools/compare-reports.py`: a JSON key or CSV column named
-//! `wall_seconds` or ending in `_us`; in Markdown, the table columns whose header holds
+//! `wall_seconds` or `setup_seconds` or ending in `_us`; in Markdown, the table columns whose header holds
 //! `µs` and the lines mentioning both "wall" and "time".
 
 use std::path::Path;
@@ -19,9 +19,10 @@ use crate::io::write_atomic;
 /// File (relative to the output directory) with the timing columns of every benchmark row.
 pub const TIMING_NAME: &str = "benchmark-timing.csv";
 
-/// True for a timing key: `wall_seconds` or any name ending in `_us` (microseconds).
+/// True for a timing key: `wall_seconds`, `setup_seconds` or any name ending in `_us`
+/// (microseconds).
 pub fn is_timing(key: &str) -> bool {
-    key == "wall_seconds" || key.ends_with("_us")
+    key == "wall_seconds" || key == "setup_seconds" || key.ends_with("_us")
 }
 
 /// `text` with every timing field removed, by the file's extension (`json`, `csv`, `md`;

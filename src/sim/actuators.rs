@@ -23,6 +23,12 @@ impl TorqueActuator {
     /// limited), then the range.
     pub fn apply(&mut self, u_cmd: f64, ts: f64) -> Applied {
         let a = &self.limits;
+        if a.u_min == f64::NEG_INFINITY && a.u_max == f64::INFINITY && a.du_max == f64::INFINITY {
+            // No limit: the clamps below return u_cmd and no test can be at a limit.
+            self.started = true;
+            self.prev = u_cmd;
+            return Applied { value: u_cmd, at_limit: false };
+        }
         let mut u = u_cmd;
         if self.started || a.du_max.is_finite() {
             let du = a.du_max * ts;

@@ -1,10 +1,11 @@
 //! The paper's literal fixed-step Karnopp scheme on the lumped chain: classical RK4 at
 //! a fixed step h on the n-element string ([`crate::plant::string`]) with the Karnopp
 //! friction (5)/(7) and its zero-velocity band D_v at node 0 (rotary) and node N (bit);
-//! the interior nodes are smooth. It cross-checks the exact solver
-//! ([`super::string_solver::ChainSolver`]) the way [`super::solver::FixedStepSolver`]
-//! cross-checks the 2-DOF model (4), and on the one-element chain
-//! ([`Chain::two_inertia`]) it is that solver, operation for operation.
+//! the interior nodes are smooth. It cross-checks the exact solvers
+//! ([`super::string_solver::ChainSolver`], [`super::solver::EventSolver`]); on the
+//! one-element chain ([`Chain::two_inertia`]) it is the paper's scheme on the 2-DOF model
+//! (4), operation for operation (`solver = "fixed-step"` on the two-inertia model runs it;
+//! `tests/string_fixed_step.rs` checks it bit for bit against RK4 written out on (4)).
 //!
 //! # Model
 //! Integrated vector y = (phi_0..phi_N, w_0..w_N, E_in, E_visc, E_fric) (rad, rad/s, J),
@@ -19,7 +20,7 @@
 //!
 //! # Step limits
 //! * Band: an explicit step resolves |w| < D_v at an end only when h <= D_v·m_end/T_s
-//!   (m_0 = J_r + J_e/2, m_N = J_b + J_e/2): see [`FixedStepSolver::max_resolving_step`];
+//!   (m_0 = J_r + J_e/2, m_N = J_b + J_e/2): see [`ChainFixedStepSolver::max_resolving_step`];
 //!   the loop warns when the step is larger.
 //! * Stability: RK4 is stable when h·λ lies in its stability region for every eigenvalue
 //!   λ of the linearised chain (|R(z)| <= 1, R(z) = 1 + z + z²/2 + z³/6 + z⁴/24; the
@@ -28,7 +29,11 @@
 //!   mode of an N-element chain is near 2N·c/L rad/s, so h must stay below about
 //!   1.4·L/(N·c) ([`max_stable_step`]); the engine refuses a larger `sim.step` before the run (`engine::build::check_solver`).
 //!
-//! [`FixedStepSolver::max_resolving_step`]: super::solver::FixedStepSolver::max_resolving_step
+//! An explicit step changes a speed by about (torque/J)·h, so the band |w| < D_v is only
+//! resolved when h·a_max < 2·D_v, with a_max <= (|T_e| + f_max)/J <= 2·T_s/J near a
+//! stick: h <= D_v·J/T_s. With D_v = 1e-6 and the laboratory bit (J_b = 0.0318,
+//! T_s,b = 8 N·m) that is h <= 4e-9 s; a larger step jumps the band and the bit never
+//! sticks (a silently wrong answer), which is why the loop warns.
 
 use super::solver::{PlantSolver, SolverStats, Stop};
 use crate::error::SimError;
@@ -144,7 +149,7 @@ pub fn max_stable_step(chain: &Chain) -> StabilityLimit {
 
 /// Classical RK4 at a fixed step on the lumped chain with Karnopp friction at both ends
 /// (see the module docs). Steps land on every stop: `advance(t_stop)` takes full steps h
-/// and a last shorter step to t_stop, as [`super::solver::FixedStepSolver`] does.
+/// and a last shorter step to t_stop.
 #[derive(Debug, Clone)]
 pub struct ChainFixedStepSolver {
     chain: Chain,
@@ -295,8 +300,9 @@ impl ChainFixedStepSolver {
         de[2] = tf0 * w[0] + tfn * w[l];
     }
 
-    /// One RK4 step of length `h` from `self.y` into `self.y_new` (the arithmetic of
-    /// [`super::solver::FixedStepSolver`], component by component).
+    /// One RK4 step of length `h` from `self.y` into `self.y_new`: classical RK4, stage by
+    /// stage y + (h/2)·k1, y + (h/2)·k2, y + h·k3, then y + h/6·(k1 + 2k2 + 2k3 + k4)
+    /// component by component (the accumulator adds 2k2 and 2k3 to k1 in that order).
     fn rk4(&mut self, h: f64) {
         let mut k = std::mem::take(&mut self.k);
         let mut acc = std::mem::take(&mut self.acc);
@@ -428,9 +434,16 @@ impl PlantSolver for ChainFixedStepSolver {
         let (n, c) = (self.n, &self.chain);
         c.k[0] * (self.y[0] - self.y[1]) + c.c_e * (self.y[n] - self.y[n + 1])
     }
+    /// Kinetic + elastic energy, J. On the one-element chain in the 2-DOF order
+    /// (½J_r)·w_r² + (½J_b)·w_b² + ((½k)·d)·d (`Drillstring::stored_energy`), so that the
+    /// literal scheme on model (4) records the same energies bit for bit.
     fn stored_energy(&self) -> f64 {
-        let n = self.n;
-        self.chain.stored_energy(&self.y[..n], &self.y[n..2 * n])
+        let (n, c) = (self.n, &self.chain);
+        if n == 2 {
+            let d = self.y[0] - self.y[1];
+            return 0.5 * c.m[0] * self.y[2].powi(2) + 0.5 * c.m[1] * self.y[3].powi(2) + 0.5 * c.k[0] * d * d;
+        }
+        c.stored_energy(&self.y[..n], &self.y[n..2 * n])
     }
 }
 

@@ -15,13 +15,14 @@ use super::chain_fixed::ChainFixedStepSolver;
 use super::integrator::Settings;
 use super::sensors::{Sensors, TrueSignals};
 use super::setup::{Envelope, SimSetup, SolverSetup};
-use super::solver::{EventSolver, FixedStepSolver, PlantSolver, SolverStats, Stop};
+use super::solver::{EventSolver, PlantSolver, Snapshot, SolverStats, Stop};
 use super::string_solver::ChainSolver;
 use super::trace::{Row, Trace};
 use crate::control::{Command, ControlContext, Controller, Measurement, Tick};
 use crate::error::SimError;
 use crate::plant::drillstring::ix;
-use crate::plant::{HeldInput, Mode, Modes, NY};
+use crate::plant::string::Chain;
+use crate::plant::{BitFriction, HeldInput, Mode, Modes, NY};
 
 /// Options of a run that are not part of the scenario.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -93,8 +94,11 @@ pub struct RunOutput {
     pub stats: SolverStats,
     /// Loop and controller diagnostics.
     pub diagnostics: Diagnostics,
-    /// Wall time of the simulation itself (no file I/O), s.
+    /// Wall time of the stepping, from the first step to the end (or the failure), s.
     pub wall_seconds: f64,
+    /// Wall time of the set-up before the first step (the plant, the solver with its
+    /// cached matrices, the initial modes and measurement), s.
+    pub setup_seconds: f64,
     /// Warnings for the user (e.g. a fixed step that cannot resolve the Karnopp band).
     pub warnings: Vec<String>,
 }
@@ -139,6 +143,9 @@ macro_rules! forward_solver {
             fn string_node_speeds(&self) -> Option<&[f64]> {
                 (**self).string_node_speeds()
             }
+            fn snapshot(&self) -> Snapshot {
+                (**self).snapshot()
+            }
         }
     )*};
 }
@@ -165,7 +172,11 @@ pub fn solver_for(setup: &SimSetup) -> (AnySolver, Vec<String>) {
             let settings = Settings { rtol, atol, ..Settings::default() };
             (Box::new(EventSolver::new(setup.plant, settings)), Vec::new())
         }
-        SolverSetup::FixedStep { h } => (Box::new(FixedStepSolver::new(setup.plant, h)), band(h)),
+        // The paper's literal Karnopp scheme: the fixed-step chain solver on the one-element
+        // chain, which is the 2-DOF model (4) operation for operation.
+        SolverSetup::FixedStep { h } => {
+            (Box::new(ChainFixedStepSolver::new(Chain::two_inertia(&setup.plant), h)), band(h))
+        }
     }
 }
 
@@ -177,8 +188,11 @@ pub fn run(
     ctx: &ControlContext,
     opts: &LoopOptions,
 ) -> Result<RunOutput, SimError> {
+    let t0 = Instant::now();
     let (solver, warnings) = solver_for(setup);
-    let mut out = run_with(solver, setup, controller, ctx, opts)?;
+    let mut sim = Stepper::with_solver(setup.clone(), solver, opts)?;
+    sim.count_setup_from(t0);
+    let mut out = close_loop(sim, controller, ctx, opts)?;
     out.warnings.splice(0..0, warnings);
     Ok(out)
 }
@@ -191,7 +205,16 @@ pub fn run_with<S: PlantSolver>(
     ctx: &ControlContext,
     opts: &LoopOptions,
 ) -> Result<RunOutput, SimError> {
-    let mut sim = Stepper::with_solver(setup.clone(), solver, opts)?;
+    close_loop(Stepper::with_solver(setup.clone(), solver, opts)?, controller, ctx, opts)
+}
+
+/// [`drive`]s `sim` to its end with update timing as `opts` asks; the run's output.
+fn close_loop<S: PlantSolver>(
+    mut sim: Stepper<S>,
+    controller: &mut dyn Controller,
+    ctx: &ControlContext,
+    opts: &LoopOptions,
+) -> Result<RunOutput, SimError> {
     let mut timer = UpdateTimer::new(opts.time_updates, sim.samples());
     drive(&mut sim, controller, ctx, &mut timer)?;
     Ok(sim.into_output(Some(&*controller), timer))
@@ -220,11 +243,11 @@ pub fn drive<S: PlantSolver>(
 }
 
 /// The sensor readings, as a controller sees them, at the simulation's time.
-fn measure<S: PlantSolver>(solver: &S, sensors: &mut Sensors, k: u64, t_m: f64, wob: f64) -> Measurement {
-    let y = solver.state();
+fn measure(p: &Snapshot, sensors: &mut Sensors, k: u64, t_m: f64, wob: f64) -> Measurement {
+    let y = &p.y;
     let r = sensors.read_at(
         k,
-        TrueSignals { surface_speed: y[ix::W_R], surface_torque: solver.surface_torque(), bit_speed: y[ix::W_B] },
+        TrueSignals { surface_speed: y[ix::W_R], surface_torque: p.string_torque, bit_speed: y[ix::W_B] },
     );
     Measurement {
         surface_speed: r.surface_speed,
@@ -287,8 +310,11 @@ pub struct Stepper<S> {
     speed_ref: Option<f64>,
     /// WOB set-point of the schedule at t (what a WOB command defaults to), N.
     wob_set_point: f64,
+    /// Bit friction coefficients of the schedule in force (mu_s, mu_c at the last stop).
+    bit: BitFriction,
     meas: Measurement,
     trace: Trace,
+    /// Node speeds go into the trace (a string solver, and `LoopOptions::record_nodes`).
     record_nodes: bool,
     done: bool,
     failed: bool,
@@ -296,6 +322,9 @@ pub struct Stepper<S> {
     commands: u64,
     time_at_limit: f64,
     wob_time_at_limit: f64,
+    /// When the set-up began (see [`Stepper::count_setup_from`]).
+    setup_started: Instant,
+    /// When the set-up was done (the stepping's wall time starts there).
     started: Instant,
     /// When the run reached its end or failed (the wall time stops there).
     ended: Option<Instant>,
@@ -326,6 +355,7 @@ impl<S: PlantSolver> Stepper<S> {
             wob,
             speed_ref: op0.speed_ref,
             wob_set_point: op0.wob,
+            bit: BitFriction { mu_s: op0.mu_s, mu_c: op0.mu_c, ..setup.bit },
             meas: Measurement {
                 surface_speed: 0.0,
                 surface_angle: 0.0,
@@ -339,16 +369,25 @@ impl<S: PlantSolver> Stepper<S> {
             commands: 0,
             time_at_limit: 0.0,
             wob_time_at_limit: 0.0,
+            setup_started: started,
             started,
             ended: None,
             solver,
             setup,
         };
-        let input = sim.held_input(0.0);
+        let input = sim.held_input();
         sim.solver.reset(0.0, sim.setup.timing.duration, y0, input);
+        sim.record_nodes &= sim.solver.string_node_speeds().is_some();
         let t0 = sim.grid_time(0);
         sim.guard(|s| s.arrive(t0, 0))?;
+        sim.started = Instant::now();
         Ok(sim)
+    }
+
+    /// Counts the set-up time from `t0` (when the caller began building the setup and the
+    /// solver this stepper was made of) instead of from the stepper's own construction.
+    pub fn count_setup_from(&mut self, t0: Instant) {
+        self.setup_started = self.setup_started.min(t0);
     }
 
     /// What the sensors deliver at [`Stepper::t`] (noise and delay included).
@@ -489,7 +528,8 @@ impl<S: PlantSolver> Stepper<S> {
                 wob_time_at_limit: self.wob_time_at_limit,
                 controller: cd.values,
             },
-            wall_seconds: (self.ended.unwrap_or_else(Instant::now) - self.started).as_secs_f64(),
+            wall_seconds: self.ended.unwrap_or_else(Instant::now).saturating_duration_since(self.started).as_secs_f64(),
+            setup_seconds: (self.started - self.setup_started).as_secs_f64(),
             warnings: Vec::new(),
             trace,
         }
@@ -522,9 +562,8 @@ impl<S: PlantSolver> Stepper<S> {
     /// the interval of the rate limit and the WOB lag, s; `interval`: the interval
     /// counted for the time at a limit, s.
     fn hold(&mut self, cmd: Command, rate_dt: f64, interval: f64) -> Result<(), SimError> {
-        let t = self.t();
         if !cmd.u.is_finite() || cmd.wob.is_some_and(|w| !w.is_finite()) {
-            return Err(SimError::BadCommand { controller: "command".to_string(), t });
+            return Err(SimError::BadCommand { controller: "command".to_string(), t: self.t() });
         }
         self.commands += 1;
         let applied = self.torque.apply(cmd.u, rate_dt);
@@ -539,7 +578,7 @@ impl<S: PlantSolver> Stepper<S> {
             }
             self.wob = w.value;
         }
-        let _changed = self.solver.set_input(self.held_input(t)); // the sample row carries the new modes
+        let _changed = self.solver.set_input(self.held_input()); // the sample row carries the new modes
         self.record(false);
         Ok(())
     }
@@ -572,10 +611,13 @@ impl<S: PlantSolver> Stepper<S> {
             }
             if t_op == Some(t_next) {
                 self.next_op += 1;
+                let op = self.setup.schedule.at(t_next);
                 if self.setup.wob_hoist.is_none() {
-                    self.wob = self.setup.schedule.at(t_next).wob;
+                    self.wob = op.wob;
                 }
-                if self.solver.set_input(self.held_input(t_next)) {
+                self.bit.mu_s = op.mu_s;
+                self.bit.mu_c = op.mu_c;
+                if self.solver.set_input(self.held_input()) {
                     self.record(true);
                 }
             }
@@ -592,12 +634,15 @@ impl<S: PlantSolver> Stepper<S> {
         }
         self.speed_ref = op.speed_ref;
         self.wob_set_point = op.wob;
+        self.bit.mu_s = op.mu_s;
+        self.bit.mu_c = op.mu_c;
         self.k = k;
         let t_m = self.setup.plant.k_m * self.u;
-        check_envelope(&self.setup.envelope, t_target, &self.solver.state(), t_m)?;
-        self.meas = measure(&self.solver, &mut self.sensors, k, t_m, self.wob);
+        let now = self.solver.snapshot();
+        check_envelope(&self.setup.envelope, t_target, &now.y, t_m)?;
+        self.meas = measure(&now, &mut self.sensors, k, t_m, self.wob);
         if at_end {
-            self.record(false);
+            self.push_row(&now, false);
             self.done = true;
             self.ended = Some(Instant::now());
         }
@@ -605,18 +650,23 @@ impl<S: PlantSolver> Stepper<S> {
     }
 
     fn record(&mut self, is_event: bool) {
-        let s = &self.solver;
+        let now = self.solver.snapshot();
+        self.push_row(&now, is_event);
+    }
+
+    #[inline]
+    fn push_row(&mut self, p: &Snapshot, is_event: bool) {
         let row = Row {
-            t: s.time(),
-            y: s.state(),
+            t: p.t,
+            y: p.y,
             u: self.u,
             wob: self.wob,
-            string_torque: s.surface_torque(),
-            modes: s.modes(),
-            e_stored: s.stored_energy(),
+            string_torque: p.string_torque,
+            modes: p.modes,
+            e_stored: p.e_stored,
         };
         let k_m = self.setup.plant.k_m;
-        match s.string_node_speeds().filter(|_| self.record_nodes) {
+        match self.record_nodes.then(|| self.solver.string_node_speeds()).flatten() {
             Some(w) => self.trace.push_with_nodes(&row, k_m, is_event, w),
             None => self.trace.push(&row, k_m, is_event),
         }
@@ -631,30 +681,35 @@ impl<S: PlantSolver> Stepper<S> {
         }
     }
 
-    fn held_input(&self, t: f64) -> HeldInput {
-        HeldInput {
-            t_m: self.setup.plant.k_m * self.u,
-            rotary: self.setup.rotary,
-            bit: self.setup.bit_coefficients_at(t).at_wob(self.wob),
-        }
+    /// The input held from now on: the applied motor torque, the rotary friction, and
+    /// the bit friction of the schedule's coefficients and the WOB in force.
+    fn held_input(&self) -> HeldInput {
+        HeldInput { t_m: self.setup.plant.k_m * self.u, rotary: self.setup.rotary, bit: self.bit.at_wob(self.wob) }
     }
 }
 
-/// Controller update times without a system call per sample. Each update is timed by
-/// the monotonic clock (`Instant`, a vDSO read, ~20 ns); the thread's CPU clock (a
-/// system call) is read once per batch of up to 64 updates or 200 µs. A batch in which
-/// the thread was off its CPU (wall time exceeds CPU time by more than 5 µs: preempted
-/// by another process) is left out of the statistics, so that the update times stay
-/// those of an unloaded CPU under load (the same batches are kept whatever else runs);
-/// only when every batch was preempted are they all kept.
+/// Controller update times without a system call per sample. Each update is timed by a
+/// tick counter read (the x86-64 time-stamp counter: one instruction, no clock call;
+/// elsewhere the monotonic clock), converted to seconds per batch against the monotonic
+/// clock (`Instant`); the thread's CPU clock (a system call) is read once per batch of up
+/// to 64 updates or 200 µs. A batch in which the thread was off its CPU (wall time
+/// exceeds CPU time by more than 5 µs: preempted by another process) is left out of the
+/// statistics, so that the update times stay those of an unloaded CPU under load (the
+/// same batches are kept whatever else runs); only when every batch was preempted are
+/// they all kept. The first batch is the first update alone (it calibrates the 200 µs
+/// limit in ticks).
 #[derive(Debug)]
 pub struct UpdateTimer {
     on: bool,
     kept: Vec<f64>,
     preempted: Vec<f64>,
-    batch: Vec<f64>,
+    /// Tick counts of the updates of the open batch.
+    batch: Vec<u64>,
     batch_wall: Instant,
+    batch_ticks: u64,
     batch_cpu: f64,
+    /// Ticks after which a batch closes (from the last batch's calibration).
+    batch_tick_limit: u64,
 }
 
 /// Updates per batch of the [`UpdateTimer`].
@@ -663,6 +718,23 @@ const BATCH_UPDATES: usize = 64;
 const BATCH_SECONDS: f64 = 200e-6;
 /// Off-CPU time above which a batch counts as preempted, s.
 const PREEMPTED_SECONDS: f64 = 5e-6;
+
+/// A monotonic tick count: the time-stamp counter on x86-64 (invariant on the CPUs this
+/// runs on; converted per batch, so its rate need not be known), else nanoseconds of
+/// the monotonic clock.
+#[inline(always)]
+fn ticks() -> u64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        // SAFETY: RDTSC has no preconditions; it reads a counter.
+        unsafe { core::arch::x86_64::_rdtsc() }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        static ORIGIN: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
+        ORIGIN.get_or_init(Instant::now).elapsed().as_nanos() as u64
+    }
+}
 
 impl UpdateTimer {
     /// A timer for about `samples` updates; `on = false` only counts them.
@@ -674,7 +746,9 @@ impl UpdateTimer {
             preempted: Vec::new(),
             batch: Vec::with_capacity(if on { BATCH_UPDATES } else { 0 }),
             batch_wall: Instant::now(),
+            batch_ticks: ticks(),
             batch_cpu: if on { cpu_time::thread_cpu_seconds() } else { 0.0 },
+            batch_tick_limit: 0,
         }
     }
 
@@ -684,11 +758,11 @@ impl UpdateTimer {
         if !self.on {
             return update();
         }
-        let t0 = Instant::now();
+        let t0 = ticks();
         let c = update();
-        let t1 = Instant::now();
-        self.batch.push((t1 - t0).as_secs_f64() * 1e6);
-        if self.batch.len() >= BATCH_UPDATES || (t1 - self.batch_wall).as_secs_f64() > BATCH_SECONDS {
+        let t1 = ticks();
+        self.batch.push(t1.saturating_sub(t0));
+        if self.batch.len() >= BATCH_UPDATES || t1.wrapping_sub(self.batch_ticks) > self.batch_tick_limit {
             self.close_batch();
         }
         c
@@ -697,10 +771,14 @@ impl UpdateTimer {
     fn close_batch(&mut self) {
         let cpu = cpu_time::thread_cpu_seconds();
         let wall = self.batch_wall.elapsed().as_secs_f64();
+        let now = ticks();
+        let seconds_per_tick = wall / now.saturating_sub(self.batch_ticks).max(1) as f64;
+        self.batch_tick_limit = (BATCH_SECONDS / seconds_per_tick) as u64;
         let off_cpu = wall - (cpu - self.batch_cpu);
         let to = if off_cpu > PREEMPTED_SECONDS { &mut self.preempted } else { &mut self.kept };
-        to.append(&mut self.batch);
+        to.extend(self.batch.drain(..).map(|n| n as f64 * seconds_per_tick * 1e6));
         self.batch_wall = Instant::now();
+        self.batch_ticks = ticks();
         self.batch_cpu = cpu;
     }
 
@@ -740,15 +818,11 @@ pub fn band_resolving_step(setup: &SimSetup) -> f64 {
     if let Some(a) = &setup.wob_hoist {
         wobs.push(a.max);
     }
-    let chain = setup.string.as_ref().map(|sp| sp.chain());
+    let chain = setup.string.as_ref().map_or_else(|| Chain::two_inertia(&setup.plant), |sp| sp.chain());
     for (i, &w) in wobs.iter().enumerate() {
         let t = if i == 0 { 0.0 } else { setup.timing.duration };
         let input = HeldInput { t_m: 0.0, rotary: setup.rotary, bit: setup.bit_coefficients_at(t).at_wob(w) };
-        let step = match &chain {
-            Some(c) => ChainFixedStepSolver::max_resolving_step(c, &input),
-            None => FixedStepSolver::max_resolving_step(&setup.plant, &input),
-        };
-        worst = worst.min(step);
+        worst = worst.min(ChainFixedStepSolver::max_resolving_step(&chain, &input));
     }
     worst
 }

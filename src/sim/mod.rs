@@ -21,5 +21,5 @@ pub use closed_loop::{
 };
 pub use integrator::Settings;
 pub use setup::{Envelope, Schedule, ScheduleStep, SimSetup, SolverSetup, Timing};
-pub use solver::{EventSolver, FixedStepSolver, PlantSolver, SolverStats, Stop};
+pub use solver::{EventSolver, PlantSolver, Snapshot, SolverStats, Stop};
 pub use trace::{Row, Trace};

@@ -116,6 +116,9 @@ impl Sensors {
     /// one read holds: the downhole channel is sampled on the scenario's grid). At a grid
     /// instant, read once per sample, this is [`Sensors::read`].
     pub fn read_at(&mut self, k: u64, s: TrueSignals) -> Readings {
+        if self.cfg.bit_speed.is_none() {
+            return self.read_with(None, s);
+        }
         let mut first = self.next_capture - self.captures.len() as u64;
         while first < k && self.captures.len() > 1 {
             self.captures.pop_front();

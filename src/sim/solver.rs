@@ -1,7 +1,9 @@
-//! Plant solvers behind one interface: the exact event-driven solver (default) and
-//! the paper's literal fixed-step Karnopp scheme (cross-check).
+//! Plant solvers behind one interface ([`PlantSolver`]), and the exact event-driven
+//! solver of the two-inertia model (the default). The paper's literal fixed-step Karnopp
+//! scheme is [`super::chain_fixed::ChainFixedStepSolver`], on the 2-DOF model too (the
+//! one-element chain).
 //!
-//! Both advance the plant under a held input and say why they stopped
+//! Solvers advance the plant under a held input and say why they stopped
 //! ([`Stop::Reached`] the requested time, or [`Stop::Event`] at a mode switch), in the
 //! manner of diffsol's `TstopReached` / `RootFound`. The closed loop is written once
 //! against [`PlantSolver`].
@@ -78,6 +80,33 @@ pub trait PlantSolver {
     fn string_node_speeds(&self) -> Option<&[f64]> {
         None
     }
+    /// Time, state, modes, string torque and stored energy in one call (what the loop
+    /// records and measures at a stop: one dynamic call through a boxed solver, not five).
+    #[inline]
+    fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            t: self.time(),
+            y: self.state(),
+            modes: self.modes(),
+            string_torque: self.surface_torque(),
+            e_stored: self.stored_energy(),
+        }
+    }
+}
+
+/// The plant at a solver's current time ([`PlantSolver::snapshot`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Snapshot {
+    /// Time, s.
+    pub t: f64,
+    /// Integrated vector (phi_r, w_r, phi_b, w_b, E_in, E_visc, E_fric).
+    pub y: [f64; NY],
+    /// Modes in force.
+    pub modes: Modes,
+    /// Torque in the top of the string, N·m ([`PlantSolver::surface_torque`]).
+    pub string_torque: f64,
+    /// Stored (kinetic + elastic) energy, J ([`PlantSolver::stored_energy`]).
+    pub e_stored: f64,
 }
 
 /// The plant in fixed modes, as an [`Rhs`] for the integrator.
@@ -475,160 +504,6 @@ impl PlantSolver for EventSolver {
             events: self.events,
             restarts: self.restarts,
         }
-    }
-    fn input(&self) -> HeldInput {
-        self.plant.input
-    }
-    fn surface_torque(&self) -> f64 {
-        Drillstring::string_torque(&self.plant.p, &self.state())
-    }
-    fn stored_energy(&self) -> f64 {
-        Drillstring::stored_energy(&self.plant.p, &self.state())
-    }
-}
-
-/// The paper's literal scheme: classical RK4 at a fixed step on model (4) with the
-/// Karnopp friction (5)/(7) and its zero-velocity band D_v.
-///
-/// An explicit step changes a speed by about (torque/J)·h, so the band |w| < D_v is
-/// only resolved when h·a_max < 2·D_v, with a_max <= (|T_e| + f_max)/J <= 2·T_s/J near
-/// a stick: h <= D_v·J/T_s ([`FixedStepSolver::max_resolving_step`]). With D_v = 1e-6
-/// and the laboratory bit (J_b = 0.0318, T_s,b = 8 N·m) that is h <= 4e-9 s; a larger
-/// step jumps the band and the bit never sticks (a silently wrong answer), which is
-/// why the loop warns.
-#[derive(Debug, Clone)]
-pub struct FixedStepSolver {
-    params: PlantParams,
-    plant: Drillstring,
-    h: f64,
-    t: f64,
-    y: [f64; NY],
-    modes: Modes,
-    steps: u64,
-    events: u64,
-    last_dw: f64,
-}
-
-impl FixedStepSolver {
-    /// RK4 at step `h` (s).
-    pub fn new(params: PlantParams, h: f64) -> Self {
-        let input = HeldInput { t_m: 0.0, rotary: crate::plant::Friction::none(), bit: crate::plant::Friction::none() };
-        FixedStepSolver {
-            params,
-            plant: Drillstring { p: params, input },
-            h,
-            t: 0.0,
-            y: [0.0; NY],
-            modes: Modes { r: Mode::Stuck, b: Mode::Stuck },
-            steps: 0,
-            events: 0,
-            last_dw: 0.0,
-        }
-    }
-
-    /// Largest step that resolves the Karnopp band at both ends: min over ends of
-    /// D_v·J/T_s (infinite for a frictionless end).
-    pub fn max_resolving_step(params: &PlantParams, input: &HeldInput) -> f64 {
-        let end = |d_v: f64, j: f64, t_s: f64| if t_s > 0.0 { d_v * j / t_s } else { f64::INFINITY };
-        end(input.rotary.d_v, params.j_r, input.rotary.t_s).min(end(input.bit.d_v, params.j_b, input.bit.t_s))
-    }
-
-    fn rk4(&self, y: &[f64; NY], h: f64) -> [f64; NY] {
-        let f = |y: &[f64; NY]| {
-            let mut d = [0.0; NY];
-            self.plant.rhs_karnopp(y, &mut d);
-            d
-        };
-        let k1 = f(y);
-        let mut t = [0.0; NY];
-        for i in 0..NY {
-            t[i] = y[i] + 0.5 * h * k1[i];
-        }
-        let k2 = f(&t);
-        for i in 0..NY {
-            t[i] = y[i] + 0.5 * h * k2[i];
-        }
-        let k3 = f(&t);
-        for i in 0..NY {
-            t[i] = y[i] + h * k3[i];
-        }
-        let k4 = f(&t);
-        let mut out = [0.0; NY];
-        for i in 0..NY {
-            out[i] = y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-        }
-        out
-    }
-}
-
-impl PlantSolver for FixedStepSolver {
-    fn reset(&mut self, t0: f64, _t_end: f64, y0: [f64; NY], input: HeldInput) -> Modes {
-        self.plant = Drillstring { p: self.params, input };
-        self.t = t0;
-        self.y = y0;
-        self.steps = 0;
-        self.events = 0;
-        self.modes = self.plant.karnopp_modes(&y0);
-        self.modes
-    }
-
-    fn set_input(&mut self, input: HeldInput) -> bool {
-        self.plant.input = input;
-        let m = self.plant.karnopp_modes(&self.y);
-        let changed = m != self.modes;
-        if changed {
-            self.events += 1;
-        }
-        self.modes = m;
-        changed
-    }
-
-    fn advance(&mut self, t_stop: f64) -> Result<Stop, SimError> {
-        while self.t < t_stop {
-            // Land exactly on t_stop (sample instants are multiples of h by validation;
-            // the guard absorbs round-off).
-            let remaining = t_stop - self.t;
-            let h = if remaining < self.h * (1.0 + 1e-9) { remaining } else { self.h };
-            let y = self.rk4(&self.y, h);
-            self.steps += 1;
-            if !y.iter().all(|v| v.is_finite()) {
-                return Err(SimError::NonFinite { t: self.t + h, state: state4(&y) });
-            }
-            self.t = if h == remaining { t_stop } else { self.t + h };
-            let dw = y[ix::W_B] - self.y[ix::W_B];
-            let turned = dw != 0.0 && self.last_dw != 0.0 && (dw < 0.0) != (self.last_dw < 0.0);
-            if dw != 0.0 {
-                self.last_dw = dw;
-            }
-            let prev = self.y;
-            self.y = y;
-            let m = self.plant.karnopp_modes(&self.y);
-            if m != self.modes {
-                let before = self.modes;
-                self.modes = m;
-                self.events += 1;
-                return Ok(Stop::Event { t: self.t, before, after: m });
-            }
-            if turned && m.b != Mode::Stuck {
-                // Report the extremum at the first step end after the turn (late by < h).
-                let _ = prev;
-                return Ok(Stop::Extremum);
-            }
-        }
-        Ok(Stop::Reached)
-    }
-
-    fn time(&self) -> f64 {
-        self.t
-    }
-    fn state(&self) -> [f64; NY] {
-        self.y
-    }
-    fn modes(&self) -> Modes {
-        self.modes
-    }
-    fn stats(&self) -> SolverStats {
-        SolverStats { steps: self.steps, rejected: 0, rhs: 4 * self.steps, events: self.events, restarts: 0 }
     }
     fn input(&self) -> HeldInput {
         self.plant.input

@@ -838,22 +838,20 @@ fn recip() -> &'static [f64] {
     R.get_or_init(|| (0..2 * K_MAX + 3).map(|m| if m == 0 { 0.0 } else { 1.0 / m as f64 }).collect())
 }
 
-/// The Bernstein conversion tables for degrees 0..=K_MAX, built once.
+/// The Bernstein conversion tables for degrees 0..=K_MAX, built once: t_k[j][i] =
+/// C(j,i)/C(k,i). The binomials come from Pascal's triangle (exact integers below 2^53
+/// for degrees <= 40), so the entries are the correctly rounded quotients.
 fn bernstein_tables() -> &'static [Vec<Vec<f64>>] {
     static TABLES: std::sync::OnceLock<Vec<Vec<Vec<f64>>>> = std::sync::OnceLock::new();
-    TABLES.get_or_init(|| (0..=K_MAX).map(bernstein_table).collect())
-}
-
-/// Bernstein conversion table for degree k: t[j][i] = C(j,i)/C(k,i).
-fn bernstein_table(k: usize) -> Vec<Vec<f64>> {
-    let binom = |a: usize, b: usize| -> f64 {
-        let mut r = 1.0;
-        for i in 0..b {
-            r = r * (a - i) as f64 / (i + 1) as f64;
+    TABLES.get_or_init(|| {
+        let mut binom = vec![vec![1.0_f64; K_MAX + 1]; K_MAX + 1];
+        for a in 1..=K_MAX {
+            for b in 1..a {
+                binom[a][b] = binom[a - 1][b - 1] + binom[a - 1][b];
+            }
         }
-        r
-    };
-    (0..=k).map(|j| (0..=j).map(|i| binom(j, i) / binom(k, i)).collect()).collect()
+        (0..=K_MAX).map(|k| (0..=k).map(|j| (0..=j).map(|i| binom[j][i] / binom[k][i]).collect()).collect()).collect()
+    })
 }
 
 /// Bernstein coefficients on [0, 1] of a power-basis polynomial (first `p.len()` entries).
@@ -1238,5 +1236,24 @@ impl PlantSolver for ChainSolver {
     }
     fn string_node_speeds(&self) -> Option<&[f64]> {
         self.reports_nodes.then_some(self.cur.w.as_slice())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// Pascal's triangle gives the same tables, bit for bit, as the product formula
+    /// C(a,b) = prod (a-i)/(i+1) (both exact integers, then one rounded quotient).
+    #[test]
+    fn bernstein_tables_equal_the_product_formula() {
+        let binom = |a: usize, b: usize| (0..b).fold(1.0_f64, |r, i| r * (a - i) as f64 / (i + 1) as f64);
+        let t = super::bernstein_tables();
+        for (k, tk) in t.iter().enumerate() {
+            for (j, row) in tk.iter().enumerate() {
+                for (i, &v) in row.iter().enumerate() {
+                    assert_eq!(v.to_bits(), (binom(j, i) / binom(k, i)).to_bits(), "k {k} j {j} i {i}");
+                }
+            }
+        }
+        assert_eq!(t.len(), super::K_MAX + 1);
     }
 }
