@@ -84,7 +84,7 @@ fn main() {
     let mut inputs = BenchInputs { scenarios, controllers: vec![("baseline".into(), ControllerSource::Scenario)] };
     for f in ["controllers/soft-torque.toml", "controllers/pid-stiff.toml"] {
         let (stem, spec) = load_controller(f.as_ref()).expect("controller loads");
-        inputs.controllers.push((stem, ControllerSource::Spec(Box::new(spec))));
+        inputs.controllers.push((stem.clone(), ControllerSource::spec(stem, spec)));
     }
     let inputs = inputs.with_factory(Arc::new(ImpedancePiFactory));
     let report = run_matrix(&inputs, Some(2), &Silent).expect("bench runs");

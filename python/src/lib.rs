@@ -24,9 +24,9 @@ use stickslip::control::{
     Command, ControlContext, ControlError, Controller, ControllerFactory, Measurement, Requirements, Tick,
 };
 use stickslip::engine::columns::Layout;
-use stickslip::engine::{self, Cell, ControllerSource, EngineOptions, Job, RowView, Simulation, StatusView};
+use stickslip::engine::{self, Cell, ControllerSource, Job, RowView, Simulation, StatusView};
 use stickslip::plant::linear::SlipModel;
-use stickslip::report::bench::{self, BenchReport, BenchRow, Outcome};
+use stickslip::report::bench::{self, BenchReport, Outcome};
 use stickslip::sim::trace::Trace;
 use stickslip::sim::LoopOptions;
 // The one line to change if the scenario module is renamed.
@@ -730,7 +730,7 @@ fn run(
         Choice::File(p) => {
             let (name, cspec) = spec_mod::load_controller_with(&p, &csets)
                 .map_err(|e| override_error(e, "run(controller_overrides)"))?;
-            (Job::new(spec.clone(), ControllerSource::Spec(Box::new(cspec))).labelled(name), false)
+            (Job::new(spec.clone(), ControllerSource::spec(name.clone(), cspec)).labelled(name), false)
         }
         Choice::Object(f) => (Job::new(spec.clone(), ControllerSource::Factory(f)), true),
     };
@@ -827,7 +827,7 @@ fn bench_rows<'py>(
             Choice::File(_) => {
                 for f in expand(&item, "controller", bench::DEFAULT_CONTROLLERS)? {
                     let (stem, spec) = spec_mod::load_controller(&f).map_err(input_error)?;
-                    ctrls.push((stem, ControllerSource::Spec(Box::new(spec))));
+                    ctrls.push((stem.clone(), ControllerSource::spec(stem, spec)));
                 }
             }
             Choice::Object(f) => ctrls.push((f.name.clone(), ControllerSource::Factory(f))),
@@ -842,29 +842,17 @@ fn bench_rows<'py>(
             )));
         }
     }
-    let list: Vec<Job> = specs
-        .iter()
-        .flat_map(|s| ctrls.iter().map(move |(name, c)| Job::new(s.clone(), c.clone()).labelled(name)))
-        .collect();
-    let opts = EngineOptions { threads: jobs, sim: LoopOptions { record_nodes: false, ..LoopOptions::default() } };
-    let rows = py.allow_threads(|| {
-        engine::run_many(&list, &opts, &engine::Silent, |i, status| {
-            let job = &list[i];
-            let stashed = take_stash();
-            let outcome = match status.into_status(|fin| Box::new(fin.summary)) {
-                Outcome::Failed(e) => match stashed {
-                    Some(s) => Outcome::Failed(format!("Python exception in {}: {}", s.context, s.err)),
-                    None => Outcome::Failed(e),
-                },
-                other => other,
-            };
-            BenchRow { scenario: job.scenario.name.clone(), controller: job.label.clone(), outcome, trace: None }
-        })
-    });
+    let inputs = bench::BenchInputs { scenarios: specs, controllers: ctrls };
+    // A Python exception of the row just run (stashed on this worker) names the failure.
+    let amend = |o: Outcome| match (o, take_stash()) {
+        (Outcome::Failed(_), Some(s)) => Outcome::Failed(format!("Python exception in {}: {}", s.context, s.err)),
+        (o, _) => o,
+    };
+    let rows = py.allow_threads(|| bench::matrix_rows(&inputs, jobs, &engine::Silent, false, &amend));
     let rows = rows.map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
     let report = BenchReport {
-        scenarios: specs.iter().map(|s| s.name.clone()).collect(),
-        controllers: ctrls.iter().map(|(n, _)| n.clone()).collect(),
+        scenarios: inputs.scenarios.iter().map(|s| s.name.clone()).collect(),
+        controllers: inputs.controllers.iter().map(|(n, _)| n.clone()).collect(),
         rows,
         wall_seconds: 0.0,
         jobs: 0,

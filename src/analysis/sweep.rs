@@ -136,7 +136,7 @@ impl Builder {
         let spec = self.scenario.with_overrides(&scenario_sets).map_err(regrid)?;
         let c = src.with_overrides(&controller_sets).map_err(regrid)?;
         spec.check_requirements(&c, &src.file)?;
-        Ok(Job::new(Arc::new(spec), ControllerSource::Spec(Box::new(c))).labelled(src.stem.clone()))
+        Ok(Job::new(Arc::new(spec), ControllerSource::spec(src.stem.clone(), c)).labelled(src.stem.clone()))
     }
 }
 

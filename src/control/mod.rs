@@ -184,11 +184,18 @@ impl Requirements {
     pub const SPEED_REF: Requirements = Requirements { bit_speed: false, speed_ref: true, wob_actuator: false };
 }
 
-/// Something that can build a controller for a run: a registered kind with its spec, or a
-/// law defined outside the crate.
+/// Something that can build a controller for a run: a registered kind with its spec
+/// ([`NamedSpec`], e.g. a controller file), a law defined outside the crate, or a Python
+/// object. The one way a controller reaches the engine besides a scenario's own
+/// `[controller]`.
 pub trait ControllerFactory: Send + Sync {
     /// Reported name (file stem / user label).
     fn name(&self) -> &str;
+    /// The kind named when a scenario lacks a signal the controller needs (default: the
+    /// name; a registered kind's spec says its kind, e.g. `pid`).
+    fn kind(&self) -> &str {
+        self.name()
+    }
     /// Signals it needs (checked before the run).
     fn requires(&self) -> Requirements;
     /// A fresh controller; the loop calls [`Controller::reset`] on it before the first sample.
@@ -215,6 +222,9 @@ impl NamedSpec {
 impl ControllerFactory for NamedSpec {
     fn name(&self) -> &str {
         &self.name
+    }
+    fn kind(&self) -> &str {
+        self.spec.kind()
     }
     fn requires(&self) -> Requirements {
         self.spec.requires()

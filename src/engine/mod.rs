@@ -39,24 +39,30 @@ use crate::metrics;
 use crate::sim::{self, LoopOptions, RunOutput, UpdateTimer};
 use crate::spec::ScenarioSpec;
 
-/// Where a job's controller comes from.
+/// Where a job's controller comes from: the scenario's own `[controller]` (resolved per
+/// scenario, so that one bench column serves every scenario), or a factory (a registered
+/// kind from a controller file as [`crate::control::NamedSpec`], a law defined outside
+/// the crate, a Python object).
 #[derive(Clone)]
 pub enum ControllerSource {
     /// The scenario's own `[controller]`.
     Scenario,
-    /// A registered kind (from a controller file, with its overrides applied); boxed, as a
-    /// spec (the MPC's settings) is much larger than the other variants.
-    Spec(Box<ControllerSpec>),
-    /// A factory: a law defined outside the crate (or in another language).
+    /// A factory.
     Factory(Arc<dyn ControllerFactory>),
+}
+
+impl ControllerSource {
+    /// A registered kind's spec (a controller file with its overrides) reported as `name`.
+    pub fn spec(name: impl Into<String>, spec: ControllerSpec) -> Self {
+        ControllerSource::Factory(Arc::new(crate::control::NamedSpec::new(name, spec)))
+    }
 }
 
 impl std::fmt::Debug for ControllerSource {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             ControllerSource::Scenario => write!(f, "Scenario"),
-            ControllerSource::Spec(s) => write!(f, "Spec({})", s.kind()),
-            ControllerSource::Factory(c) => write!(f, "Factory({})", c.name()),
+            ControllerSource::Factory(c) => write!(f, "Factory({}: {})", c.name(), c.kind()),
         }
     }
 }
@@ -73,11 +79,14 @@ pub struct Job {
 }
 
 impl Job {
-    /// A job reported under the controller's default name (its kind / factory name).
+    /// A job reported under the controller's default name (the scenario's controller kind,
+    /// or the factory's name).
     pub fn new(scenario: Arc<ScenarioSpec>, controller: ControllerSource) -> Self {
-        let mut job = Job { scenario, controller, label: String::new() };
-        job.label = job.kind();
-        job
+        let label = match &controller {
+            ControllerSource::Scenario => scenario.controller.kind().to_string(),
+            ControllerSource::Factory(f) => f.name().to_string(),
+        };
+        Job { scenario, controller, label }
     }
 
     /// The same job reported under `label` (e.g. the controller file's stem).
@@ -86,26 +95,28 @@ impl Job {
         self
     }
 
-    /// The registered spec of the controller, or its factory.
-    fn spec(&self) -> Result<&ControllerSpec, &dyn ControllerFactory> {
+    fn requires(&self) -> Requirements {
         match &self.controller {
-            ControllerSource::Scenario => Ok(&self.scenario.controller),
-            ControllerSource::Spec(s) => Ok(s),
-            ControllerSource::Factory(f) => Err(f.as_ref()),
+            ControllerSource::Scenario => self.scenario.controller.requires(),
+            ControllerSource::Factory(f) => f.requires(),
         }
     }
 
-    fn requires(&self) -> Requirements {
-        self.spec().map_or_else(|f| f.requires(), |s| s.requires())
-    }
-
+    /// A fresh controller (the scenario's own is reported under the job's label).
     fn build(&self) -> Box<dyn Controller> {
-        self.spec().map_or_else(|f| f.build(), |s| s.build(&self.label))
+        match &self.controller {
+            ControllerSource::Scenario => self.scenario.controller.build(&self.label),
+            ControllerSource::Factory(f) => f.build(),
+        }
     }
 
-    /// The controller's kind (a factory's name).
+    /// The controller's kind (as n/a messages name it).
     fn kind(&self) -> String {
-        self.spec().map_or_else(|f| f.name(), |s| s.kind()).to_string()
+        match &self.controller {
+            ControllerSource::Scenario => self.scenario.controller.kind(),
+            ControllerSource::Factory(f) => f.kind(),
+        }
+        .to_string()
     }
 }
 
@@ -317,7 +328,7 @@ fn job_for(spec: &ScenarioSpec, choice: Option<&ControllerChoice>) -> Job {
     let spec = Arc::new(spec.clone());
     match choice {
         None => Job::new(spec, ControllerSource::Scenario),
-        Some(c) => Job::new(spec, ControllerSource::Spec(Box::new(c.spec.clone()))).labelled(c.name.clone()),
+        Some(c) => Job::new(spec, ControllerSource::Factory(Arc::new(c.clone()))).labelled(c.name.clone()),
     }
 }
 

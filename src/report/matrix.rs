@@ -227,7 +227,7 @@ pub fn load_inputs(cfg: &BenchConfig) -> Result<BenchInputs, Error> {
             )
             .into());
         }
-        controllers.push((stem, ControllerSource::Spec(Box::new(spec))));
+        controllers.push((stem.clone(), ControllerSource::spec(stem, spec)));
     }
     Ok(BenchInputs { scenarios, controllers })
 }
@@ -235,25 +235,8 @@ pub fn load_inputs(cfg: &BenchConfig) -> Result<BenchInputs, Error> {
 /// Runs every scenario x controller through the engine on `jobs` threads (`None`: one
 /// per core) and returns the rows in matrix order. Writes nothing.
 pub fn run_matrix(inputs: &BenchInputs, jobs: Option<usize>, observer: &dyn Observer) -> Result<BenchReport, Error> {
-    let list: Vec<Job> = inputs
-        .scenarios
-        .iter()
-        .flat_map(|s| inputs.controllers.iter().map(move |(name, c)| Job::new(s.clone(), c.clone()).labelled(name)))
-        .collect();
-    let opts = EngineOptions { threads: jobs, sim: LoopOptions { record_nodes: false, ..LoopOptions::default() } };
     let threads = engine::pool(jobs)?.current_num_threads();
-    let (rows, wall_seconds) = engine::timed(|| {
-        engine::run_many(&list, &opts, observer, |i, status| {
-            let job = &list[i];
-            let mut trace = None;
-            let outcome = status.into_status(|fin| {
-                let window = Some(job.scenario.sim.window);
-                trace = Some(SpeedTrace { window, ..decimate(&fin.output.trace, PLOT_POINTS) });
-                Box::new(fin.summary)
-            });
-            BenchRow { scenario: job.scenario.name.clone(), controller: job.label.clone(), outcome, trace }
-        })
-    });
+    let (rows, wall_seconds) = engine::timed(|| matrix_rows(inputs, jobs, observer, true, &|o| o));
     Ok(BenchReport {
         scenarios: inputs.scenarios.iter().map(|s| s.name.clone()).collect(),
         controllers: inputs.controllers.iter().map(|(n, _)| n.clone()).collect(),
@@ -266,6 +249,35 @@ pub fn run_matrix(inputs: &BenchInputs, jobs: Option<usize>, observer: &dyn Obse
             .iter()
             .filter_map(|s| crate::analysis::modes::matched_top(s).map(|m| (s.name.clone(), m)))
             .collect(),
+    })
+}
+
+/// The rows of the matrix, in matrix order, on `jobs` threads: every scenario x controller
+/// through the engine (update times measured, node speeds not recorded), with decimated
+/// speed traces of the ok rows when `traces`; `amend` sees each row's outcome on the
+/// worker right after its run (the Python bindings name a Python exception there).
+pub fn matrix_rows(
+    inputs: &BenchInputs,
+    jobs: Option<usize>,
+    observer: &dyn Observer,
+    traces: bool,
+    amend: &(dyn Fn(Outcome) -> Outcome + Sync),
+) -> Result<Vec<BenchRow>, Error> {
+    let list: Vec<Job> = inputs
+        .scenarios
+        .iter()
+        .flat_map(|s| inputs.controllers.iter().map(move |(name, c)| Job::new(s.clone(), c.clone()).labelled(name)))
+        .collect();
+    let opts = EngineOptions { threads: jobs, sim: LoopOptions { record_nodes: false, ..LoopOptions::default() } };
+    engine::run_many(&list, &opts, observer, |i, status| {
+        let job = &list[i];
+        let mut trace = None;
+        let outcome = amend(status.into_status(|fin| {
+            let window = Some(job.scenario.sim.window);
+            trace = traces.then(|| SpeedTrace { window, ..decimate(&fin.output.trace, PLOT_POINTS) });
+            Box::new(fin.summary)
+        }));
+        BenchRow { scenario: job.scenario.name.clone(), controller: job.label.clone(), outcome, trace }
     })
 }
 
