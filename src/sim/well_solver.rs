@@ -66,22 +66,43 @@ pub const CFL: f64 = 0.99;
 /// a chattering end would otherwise flood the trace).
 const MAX_EVENTS_PER_ADVANCE: usize = 8;
 
+/// Interior nodes are processed in chunks of this many lanes, each lane with its own
+/// energy accumulators (independent sums: the loop has no serial dependency through the
+/// sums and compiles to SIMD; the summation order is fixed, so results are bit-for-bit
+/// reproducible).
+const LANES: usize = 4;
+
 /// The wellbore-friction solver (module docs).
+///
+/// Layout: structure of arrays over the N + 1 nodes, all per-node constants of the step
+/// (h/m_i, m_i/h, the static and dynamic side-friction levels) precomputed, so that the
+/// interior pass is one branch-free loop (selects instead of branches, module docs
+/// "Inner loop") over the element torques of the previous pass.
 #[derive(Debug, Clone)]
 pub struct WellSolver {
     chain: Chain,
-    inv_m: Vec<f64>,
+    /// h/m_i, s/(kg·m²).
+    hm: Vec<f64>,
+    /// m_i/h, kg·m²/s.
+    moh: Vec<f64>,
     /// Static side-friction limit per node, N·m.
     side: Vec<f64>,
+    /// Dynamic side-friction level per node f_rat·side, N·m.
+    side_dyn: Vec<f64>,
+    /// Whether any node or element has damping (else the viscous pass is skipped).
+    damped: bool,
     f_rat: f64,
     threshold: f64,
     h: f64,
-    sample_time: f64,
     t: f64,
     phi: Vec<f64>,
     phi_prev: Vec<f64>,
     w: Vec<f64>,
-    w_new: Vec<f64>,
+    /// Element torques k_j (phi_j - phi_{j+1}) of the current step, N·m (scratch).
+    tau: Vec<f64>,
+    /// Per interior node r_i·mean_i and d_i w_i·mean_i of the current step (scratch).
+    work: Vec<f64>,
+    visc: Vec<f64>,
     input: HeldInput,
     /// (E_in, E_visc, E_fric total, E_fric side), J.
     e: [f64; 4],
@@ -102,31 +123,47 @@ impl WellSolver {
         let per = (sample_time / target).ceil().max(1.0);
         let h = sample_time / per;
         let n = chain.nodes();
+        let last = n - 1;
         let well = p.well.as_ref();
+        let f_rat = well.map_or(1.0, |w| w.friction_ratio);
+        let side = p.side_friction_limits();
+        // h/m_i as the first version computed it (ends h·(1/m), interior h/m): same bits.
+        let hm = (0..n)
+            .map(|i| if i == 0 || i == last { h * (1.0 / chain.m[i]) } else { h / chain.m[i] })
+            .collect();
         WellSolver {
-            inv_m: chain.m.iter().map(|m| 1.0 / m).collect(),
-            side: p.side_friction_limits(),
-            f_rat: well.map_or(1.0, |w| w.friction_ratio),
+            hm,
+            moh: chain.m.iter().map(|m| m / h).collect(),
+            side_dyn: side.iter().map(|s| f_rat * s).collect(),
+            side,
+            damped: chain.d.iter().any(|&d| d != 0.0) || chain.c_e != 0.0,
+            f_rat,
             threshold: well.map_or(0.0, |w| w.velocity_threshold),
-            chain,
             h,
-            sample_time,
             t: 0.0,
             phi: vec![0.0; n],
             phi_prev: vec![0.0; n],
             w: vec![0.0; n],
-            w_new: vec![0.0; n],
+            tau: vec![0.0; n - 1],
+            work: vec![0.0; n.saturating_sub(2)],
+            visc: vec![0.0; n.saturating_sub(2)],
             input: HeldInput { t_m: 0.0, rotary: Friction::none(), bit: Friction::none() },
             e: [0.0; 4],
             steps: 0,
             events: 0,
             modes: Modes { r: Mode::Stuck, b: Mode::Stuck },
+            chain,
         }
     }
 
-    /// Stability limit CFL·2/||A|| of the chain, s.
+    /// Stability limit CFL·2/omega_bound of the chain, s, with omega_bound = omega_max
+    /// + the damping rows of [`Chain::norm_bound`] (zero for an undamped chain) and
+    /// omega_max² the largest eigenvalue of M⁻¹K, found by Sturm bisection on the symmetric
+    /// tridiagonal M^-1/2 K M^-1/2 to 1e-13 relative (O(N) per bisection step). On Well A
+    /// (N = 1000) Gershgorin's bound, used before, is 10% above omega_max: its rows at the
+    /// section interfaces add the neighbours' larger k/sqrt(m m') terms.
     pub fn max_step_of(chain: &Chain) -> f64 {
-        CFL * 2.0 / chain.norm_bound()
+        CFL * 2.0 / (omega_max(chain) + damping_rows(chain))
     }
 
     /// The step in use, s.
@@ -198,84 +235,247 @@ impl WellSolver {
         (v_free + hm * r, r, false)
     }
 
+    /// One end node (0: the top drive with the motor torque and the rotary friction; N:
+    /// the bit with its friction), scalar: returns the node's new speed and adds its
+    /// work terms to `e`. `f` is the net elastic torque on the node, N·m.
+    #[inline]
+    fn end_node(&self, i: usize, f: f64, e: &mut [f64; 4]) -> f64 {
+        let (ext, end) = if i == 0 { (self.input.t_m, &self.input.rotary) } else { (0.0, &self.input.bit) };
+        let (h, thr) = (self.h, self.threshold);
+        let w = self.w[i];
+        let di = self.chain.d[i];
+        let side = self.side[i];
+        let s_lim = side + end.t_s;
+        let d_lev = self.f_rat * side + end.slip(w.abs());
+        let hm = self.hm[i];
+        let (v, r, stuck) = Self::project(w, w + hm * (f - di * w + ext), hm, s_lim, d_lev, thr);
+        let mean = 0.5 * (v + w);
+        e[0] += h * ext * mean;
+        e[1] += h * di * w * mean;
+        let work = -h * r * mean;
+        e[2] += work;
+        if side > 0.0 {
+            // The side part: exact when slipping (the levels add); in proportion to
+            // the static limits when stuck or held by the band.
+            let share = if stuck || (thr > 0.0 && w.abs() < thr) {
+                side / s_lim
+            } else if d_lev > 0.0 {
+                self.f_rat * side / d_lev
+            } else {
+                0.0
+            };
+            e[3] += work * share;
+        }
+        v
+    }
+
     /// One step (module docs).
     fn step_once(&mut self) {
         let n = self.chain.nodes();
         let last = n - 1;
         let h = self.h;
-        let thr = self.threshold;
-        let f_rat = self.f_rat;
-        let (k, d, m) = (&self.chain.k, &self.chain.d, &self.chain.m);
-        let (phi, w) = (&self.phi, &self.w);
-        let (mut e_in, mut e_visc, mut e_fric, mut e_side) = (0.0, 0.0, 0.0, 0.0);
-        // The two end nodes: motor torque and the end friction laws besides the side friction.
-        for i in [0, last] {
-            let mut f = -d[i] * w[i];
-            if i > 0 {
-                f += k[i - 1] * (phi[i - 1] - phi[i]);
-            }
-            if i < last {
-                f += k[i] * (phi[i + 1] - phi[i]);
-            }
-            let ext = if i == 0 { self.input.t_m } else { 0.0 };
-            let end = if i == 0 { &self.input.rotary } else { &self.input.bit };
-            let side = self.side[i];
-            let s_lim = side + end.t_s;
-            let d_lev = f_rat * side + end.slip(w[i].abs());
-            let hm = h * self.inv_m[i];
-            let (v, r, stuck) = Self::project(w[i], w[i] + hm * (f + ext), hm, s_lim, d_lev, thr);
-            self.w_new[i] = v;
-            let mean = 0.5 * (v + w[i]);
-            e_in += h * ext * mean;
-            e_visc += h * d[i] * w[i] * mean;
-            let work = -h * r * mean;
-            e_fric += work;
-            if side > 0.0 {
-                // The side part: exact when slipping (the levels add); in proportion to
-                // the static limits when stuck or held by the band.
-                let share = if stuck || (thr > 0.0 && w[i].abs() < thr) {
-                    side / s_lim
-                } else if d_lev > 0.0 {
-                    f_rat * side / d_lev
-                } else {
-                    0.0
-                };
-                e_side += work * share;
-            }
-            if n == 1 {
-                break;
+        let mut e = [0.0; 4];
+        // Pass 1: element torques.
+        {
+            let k = &self.chain.k[..last];
+            let p0 = &self.phi[..last];
+            let p1 = &self.phi[1..n];
+            for (((t, &kj), &a), &b) in self.tau[..last].iter_mut().zip(k).zip(p0).zip(p1) {
+                *t = kj * (a - b);
             }
         }
-        // Interior nodes: side friction only.
+        // The two end nodes (their speeds are written after the interior pass, which
+        // reads only the interior speeds).
+        let v0 = self.end_node(0, -self.tau[0], &mut e);
+        let v_last = self.end_node(last, self.tau[last - 1], &mut e);
+        // Pass 2: interior nodes (side friction only), branch-free.
         if last > 1 {
-            let (mut ev, mut ef) = (0.0, 0.0);
-            for i in 1..last {
-                let f = k[i - 1] * (phi[i - 1] - phi[i]) + k[i] * (phi[i + 1] - phi[i]) - d[i] * w[i];
-                let hm = h / m[i];
-                let side = self.side[i];
-                let (v, r, _) = Self::project(w[i], w[i] + hm * f, hm, side, f_rat * side, thr);
-                self.w_new[i] = v;
-                let mean = 0.5 * (v + w[i]);
-                ev += d[i] * w[i] * mean;
-                ef -= r * mean;
-            }
-            e_visc += h * ev;
-            e_fric += h * ef;
-            e_side += h * ef;
+            let (ev, ef) = self.interior();
+            e[1] += h * ev;
+            e[2] += h * ef;
+            e[3] += h * ef;
+        }
+        self.w[0] = v0;
+        self.w[last] = v_last;
+        // phi^{n+1} = phi^n + h w^{n+1}, into the older buffer (phi^{n-1}), then swapped.
+        for ((pn, &p), &v) in self.phi_prev.iter_mut().zip(&self.phi).zip(&self.w) {
+            *pn = p + h * v;
         }
         std::mem::swap(&mut self.phi_prev, &mut self.phi);
-        // phi^{n+1} = phi^n + h w^{n+1} (phi^n is now in phi_prev).
-        for ((p, pp), v) in self.phi.iter_mut().zip(&self.phi_prev).zip(&self.w_new) {
-            *p = pp + h * v;
+        for (acc, x) in self.e.iter_mut().zip(e) {
+            *acc += x;
         }
-        std::mem::swap(&mut self.w, &mut self.w_new);
-        self.e[0] += e_in;
-        self.e[1] += e_visc;
-        self.e[2] += e_fric;
-        self.e[3] += e_side;
         self.t += h;
         self.steps += 1;
     }
+
+    /// The interior nodes 1..N-1 (module docs "Inner loop"): new speeds in place, returns
+    /// (Σ d_i w_i·mean_i, -Σ r_i·mean_i) with mean_i = (w^{n+1}_i + w^n_i)/2 (times h: the
+    /// viscous and friction work of the step).
+    fn interior(&mut self) -> (f64, f64) {
+        match (self.threshold > 0.0, self.damped) {
+            (true, false) => self.interior_pass::<true, false>(),
+            (true, true) => self.interior_pass::<true, true>(),
+            (false, false) => self.interior_pass::<false, false>(),
+            (false, true) => self.interior_pass::<false, true>(),
+        }
+    }
+
+    /// [`WellSolver::interior`] for one case: one loop without branches or index checks
+    /// (zipped slices, selects), which the compiler vectorises; the per-node work terms go
+    /// to scratch arrays and are summed after it in [`LANES`] fixed partial sums.
+    #[inline(never)]
+    fn interior_pass<const BAND: bool, const DAMPED: bool>(&mut self) -> (f64, f64) {
+        let last = self.w.len() - 1;
+        let len = last - 1;
+        let thr = self.threshold;
+        let w = &mut self.w[1..last];
+        let work = &mut self.work[..len];
+        let visc = &mut self.visc[..len];
+        let tl = &self.tau[..len];
+        let tr = &self.tau[1..=len];
+        let hm = &self.hm[1..last];
+        let moh = &self.moh[1..last];
+        let s = &self.side[1..last];
+        let dl = &self.side_dyn[1..last];
+        let dv = &self.chain.d[1..last];
+        let nodes = w.iter_mut().zip(work.iter_mut()).zip(visc.iter_mut()).zip(tl.iter().zip(tr));
+        let consts = hm.iter().zip(moh).zip(s.iter().zip(dl)).zip(dv);
+        for ((((wi, wk), vk), (&a, &b)), (((&hmi, &mohi), (&si, &dli)), &dvi)) in nodes.zip(consts) {
+            let w0 = *wi;
+            let f = if DAMPED { a - b - dvi * w0 } else { a - b };
+            let (v, r) = node_reaction::<BAND>(w0, f, hmi, mohi, si, dli, thr);
+            let mean = 0.5 * (v + w0);
+            *wk = r * mean;
+            if DAMPED {
+                *vk = dvi * w0 * mean;
+            }
+            *wi = v;
+        }
+        let ev = if DAMPED { lane_sum(visc) } else { 0.0 };
+        (ev, -lane_sum(work))
+    }
+}
+
+/// [`lane_sum`] of an iterator's items (item j to lane j mod [`LANES`]).
+fn lane_sum_iter(it: impl Iterator<Item = f64>) -> f64 {
+    let mut acc = [0.0; LANES];
+    for (j, v) in it.enumerate() {
+        acc[j % LANES] += v;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
+}
+
+/// Σ x in [`LANES`] partial sums (lane l takes x[l], x[l + LANES], ...), then
+/// (s_0 + s_1) + (s_2 + s_3): a fixed order, vectorisable.
+fn lane_sum(x: &[f64]) -> f64 {
+    let mut acc = [0.0; LANES];
+    let mut it = x.chunks_exact(LANES);
+    for c in &mut it {
+        for l in 0..LANES {
+            acc[l] += c[l];
+        }
+    }
+    for (l, v) in it.remainder().iter().enumerate() {
+        acc[l] += v;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
+}
+
+/// The friction projection of one interior node (module docs, the same cases as
+/// [`WellSolver::project`] but branch-free: every case is computed and one selected, so
+/// the interior loop compiles to SIMD): `wi` the speed w^n (rad/s), `f` the net torque
+/// (N·m), `hm` = h/m_i, `moh` = m_i/h, `s` and `dl` the static and dynamic side-friction
+/// levels (N·m), `thr` the band (rad/s, used when `BAND`). Returns (w^{n+1}, r).
+#[inline(always)]
+fn node_reaction<const BAND: bool>(wi: f64, f: f64, hm: f64, moh: f64, s: f64, dl: f64, thr: f64) -> (f64, f64) {
+    // The free (friction-less) speed, the reaction that stops the node within the step
+    // and whether the static level can supply it.
+    let v_free = wi + hm * f;
+    let r_stop = -v_free * moh;
+    let holds = r_stop.abs() <= s;
+    if BAND {
+        let slow = wi.abs() < thr;
+        let r = if slow { r_stop.max(-s).min(s) } else { -dl.copysign(wi) };
+        let v = if slow && holds { 0.0 } else { v_free + hm * r };
+        (v, r)
+    } else {
+        let r_dyn = -dl.copysign(wi);
+        let v_try = v_free + hm * r_dyn;
+        // Keeps slipping the same way (false at rest: wi·v_try = 0).
+        let keep = v_try * wi > 0.0;
+        let r_rev = -dl.copysign(v_free);
+        let v_rev = v_free + hm * r_rev;
+        let r = if keep {
+            r_dyn
+        } else if holds {
+            r_stop
+        } else {
+            r_rev
+        };
+        let v = if keep {
+            v_try
+        } else if holds {
+            0.0
+        } else {
+            v_rev
+        };
+        (v, r)
+    }
+}
+
+/// omega_max of the undamped chain, rad/s: sqrt of the largest eigenvalue of M⁻¹K (Sturm
+/// bisection, [`WellSolver::max_step_of`]).
+fn omega_max(chain: &Chain) -> f64 {
+    let n = chain.nodes();
+    if n < 2 {
+        return 0.0;
+    }
+    let kl = |i: usize| if i > 0 { chain.k[i - 1] } else { 0.0 };
+    let kr = |i: usize| if i + 1 < n { chain.k[i] } else { 0.0 };
+    let a: Vec<f64> = (0..n).map(|i| (kl(i) + kr(i)) / chain.m[i]).collect();
+    let b2: Vec<f64> = (0..n - 1).map(|i| chain.k[i] * chain.k[i] / (chain.m[i] * chain.m[i + 1])).collect();
+    // Eigenvalues of the symmetric tridiagonal (a, sqrt(b2)) below x (Sturm count).
+    let below = |x: f64| -> usize {
+        let mut q = a[0] - x;
+        let mut neg = usize::from(q < 0.0);
+        for i in 1..n {
+            let qq = if q == 0.0 { f64::EPSILON * (a[i].abs() + x.abs()).max(1e-300) } else { q };
+            q = a[i] - x - b2[i - 1] / qq;
+            neg += usize::from(q < 0.0);
+        }
+        neg
+    };
+    let off = |i: usize| b2.get(i).map_or(0.0, |v| v.sqrt());
+    let upper = (0..n).map(|i| a[i] + off(i) + if i > 0 { off(i - 1) } else { 0.0 }).fold(0.0, f64::max);
+    let (mut lo, mut hi) = (0.0_f64, upper * (1.0 + 1e-12) + 1e-300);
+    while hi - lo > 1e-13 * hi {
+        let mid = 0.5 * (lo + hi);
+        if below(mid) >= n {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    // hi is above every eigenvalue (to rounding in the count).
+    hi.sqrt()
+}
+
+/// The damping rows of [`Chain::norm_bound`]: max_i (d_i + Σ_j c_e)/m_i + Σ_j c_e/sqrt(m_i m_j),
+/// 1/s (a bound on ||M^-1/2 C M^-1/2||).
+fn damping_rows(chain: &Chain) -> f64 {
+    let n = chain.nodes();
+    (0..n)
+        .map(|i| {
+            let mut sc = chain.d[i] / chain.m[i];
+            for j in [i.wrapping_sub(1), i + 1] {
+                if j < n {
+                    sc += chain.c_e / (chain.m[i] * chain.m[j]).sqrt() + chain.c_e / chain.m[i];
+                }
+            }
+            sc
+        })
+        .fold(0.0, f64::max)
 }
 
 impl PlantSolver for WellSolver {
@@ -318,7 +518,6 @@ impl PlantSolver for WellSolver {
         // Off-grid stops (schedule steps, sensor captures) land on the nearest step: the
         // time of an input change is resolved to h/2, the method's own order.
         self.t = t_stop;
-        let _ = self.sample_time;
         Ok(Stop::Reached)
     }
 
@@ -356,13 +555,12 @@ impl PlantSolver for WellSolver {
     }
 
     fn stored_energy(&self) -> f64 {
-        let kin: f64 = self.chain.m.iter().zip(&self.w).map(|(m, w)| 0.5 * m * w * w).sum();
-        let el: f64 = (0..self.chain.k.len())
-            .map(|j| {
-                0.5 * self.chain.k[j] * (self.phi[j] - self.phi[j + 1]) * (self.phi_prev[j] - self.phi_prev[j + 1])
-            })
-            .sum();
-        kin + el
+        let ch = &self.chain;
+        let kin = ch.m.iter().zip(&self.w).map(|(m, w)| 0.5 * m * w * w);
+        let e_now = self.phi.iter().zip(&self.phi[1..]).map(|(a, b)| a - b);
+        let e_before = self.phi_prev.iter().zip(&self.phi_prev[1..]).map(|(a, b)| a - b);
+        let el = ch.k.iter().zip(e_now.zip(e_before)).map(|(k, (x, y))| 0.5 * k * x * y);
+        lane_sum_iter(kin) + lane_sum_iter(el)
     }
 
     fn string_node_speeds(&self) -> Option<&[f64]> {
