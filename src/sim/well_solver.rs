@@ -89,6 +89,8 @@ pub struct WellSolver {
     side: Vec<f64>,
     /// Dynamic side-friction level per node f_rat·side, N·m.
     side_dyn: Vec<f64>,
+    /// Whether the CPU has AVX2 ([`WellSolver::step_once`]).
+    avx2: bool,
     /// Whether any node or element has damping (else the viscous pass is skipped).
     damped: bool,
     f_rat: f64,
@@ -136,6 +138,7 @@ impl WellSolver {
             moh: chain.m.iter().map(|m| m / h).collect(),
             side_dyn: side.iter().map(|s| f_rat * s).collect(),
             side,
+            avx2: cpu_has_avx2(),
             damped: chain.d.iter().any(|&d| d != 0.0) || chain.c_e != 0.0,
             f_rat,
             threshold: well.map_or(0.0, |w| w.velocity_threshold),
@@ -269,8 +272,29 @@ impl WellSolver {
         v
     }
 
-    /// One step (module docs).
+    /// One step (module docs): on x86-64 CPUs with AVX2 the same code compiled for AVX2
+    /// (4 nodes per instruction instead of 2; the same IEEE operations in the same order,
+    /// no FMA contraction, so the same bits as the baseline SSE2 code).
     fn step_once(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: `avx2` is true only when the running CPU reports AVX2
+            // (`is_x86_feature_detected!` in `new`), the one requirement of `step_avx2`.
+            unsafe { self.step_avx2() };
+            return;
+        }
+        self.step_body();
+    }
+
+    /// [`WellSolver::step_once`] compiled with AVX2 enabled.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn step_avx2(&mut self) {
+        self.step_body();
+    }
+
+    #[inline(always)]
+    fn step_body(&mut self) {
         let n = self.chain.nodes();
         let last = n - 1;
         let h = self.h;
@@ -312,6 +336,7 @@ impl WellSolver {
     /// The interior nodes 1..N-1 (module docs "Inner loop"): new speeds in place, returns
     /// (Σ d_i w_i·mean_i, -Σ r_i·mean_i) with mean_i = (w^{n+1}_i + w^n_i)/2 (times h: the
     /// viscous and friction work of the step).
+    #[inline(always)]
     fn interior(&mut self) -> (f64, f64) {
         match (self.threshold > 0.0, self.damped) {
             (true, false) => self.interior_pass::<true, false>(),
@@ -324,7 +349,7 @@ impl WellSolver {
     /// [`WellSolver::interior`] for one case: one loop without branches or index checks
     /// (zipped slices, selects), which the compiler vectorises; the per-node work terms go
     /// to scratch arrays and are summed after it in [`LANES`] fixed partial sums.
-    #[inline(never)]
+    #[inline(always)]
     fn interior_pass<const BAND: bool, const DAMPED: bool>(&mut self) -> (f64, f64) {
         let last = self.w.len() - 1;
         let len = last - 1;
@@ -396,8 +421,9 @@ fn node_reaction<const BAND: bool>(wi: f64, f: f64, hm: f64, moh: f64, s: f64, d
     let holds = r_stop.abs() <= s;
     if BAND {
         let slow = wi.abs() < thr;
-        let r = if slow { r_stop.max(-s).min(s) } else { -dl.copysign(wi) };
-        let v = if slow && holds { 0.0 } else { v_free + hm * r };
+        let r_held = sel(r_stop > s, s, sel(r_stop < -s, -s, r_stop));
+        let r = sel(slow, r_held, -dl.copysign(wi));
+        let v = sel(slow & holds, 0.0, v_free + hm * r);
         (v, r)
     } else {
         let r_dyn = -dl.copysign(wi);
@@ -406,21 +432,29 @@ fn node_reaction<const BAND: bool>(wi: f64, f: f64, hm: f64, moh: f64, s: f64, d
         let keep = v_try * wi > 0.0;
         let r_rev = -dl.copysign(v_free);
         let v_rev = v_free + hm * r_rev;
-        let r = if keep {
-            r_dyn
-        } else if holds {
-            r_stop
-        } else {
-            r_rev
-        };
-        let v = if keep {
-            v_try
-        } else if holds {
-            0.0
-        } else {
-            v_rev
-        };
+        let r = sel(keep, r_dyn, sel(holds, r_stop, r_rev));
+        let v = sel(keep, v_try, sel(holds, 0.0, v_rev));
         (v, r)
+    }
+}
+
+/// `if c { a } else { b }` by bit masks (the compiler keeps it a select and vectorises the
+/// loop around it; written as an `if`, it turns it into a branch).
+#[inline(always)]
+fn sel(c: bool, a: f64, b: f64) -> f64 {
+    let m = u64::from(c).wrapping_neg();
+    f64::from_bits((a.to_bits() & m) | (b.to_bits() & !m))
+}
+
+/// Whether the running CPU has AVX2 (false off x86-64).
+fn cpu_has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
     }
 }
 
