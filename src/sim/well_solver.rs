@@ -100,8 +100,6 @@ pub struct WellSolver {
     phi: Vec<f64>,
     phi_prev: Vec<f64>,
     w: Vec<f64>,
-    /// Element torques k_j (phi_j - phi_{j+1}) of the current step, N·m (scratch).
-    tau: Vec<f64>,
     /// Per interior node r_i·mean_i and d_i w_i·mean_i of the current step (scratch).
     work: Vec<f64>,
     visc: Vec<f64>,
@@ -147,7 +145,6 @@ impl WellSolver {
             phi: vec![0.0; n],
             phi_prev: vec![0.0; n],
             w: vec![0.0; n],
-            tau: vec![0.0; n - 1],
             work: vec![0.0; n.saturating_sub(2)],
             visc: vec![0.0; n.saturating_sub(2)],
             input: HeldInput { t_m: 0.0, rotary: Friction::none(), bit: Friction::none() },
@@ -299,20 +296,13 @@ impl WellSolver {
         let last = n - 1;
         let h = self.h;
         let mut e = [0.0; 4];
-        // Pass 1: element torques.
-        {
-            let k = &self.chain.k[..last];
-            let p0 = &self.phi[..last];
-            let p1 = &self.phi[1..n];
-            for (((t, &kj), &a), &b) in self.tau[..last].iter_mut().zip(k).zip(p0).zip(p1) {
-                *t = kj * (a - b);
-            }
-        }
-        // The two end nodes (their speeds are written after the interior pass, which
-        // reads only the interior speeds).
-        let v0 = self.end_node(0, -self.tau[0], &mut e);
-        let v_last = self.end_node(last, self.tau[last - 1], &mut e);
-        // Pass 2: interior nodes (side friction only), branch-free.
+        // The two end nodes (their speeds and angles are written after the interior
+        // pass, which reads phi^n and the interior speeds only).
+        let k = &self.chain.k;
+        let (t_top, t_bit) = (k[0] * (self.phi[0] - self.phi[1]), k[last - 1] * (self.phi[last - 1] - self.phi[last]));
+        let v0 = self.end_node(0, -t_top, &mut e);
+        let v_last = self.end_node(last, t_bit, &mut e);
+        // Interior nodes (side friction only): one branch-free pass.
         if last > 1 {
             let (ev, ef) = self.interior();
             e[1] += h * ev;
@@ -321,10 +311,9 @@ impl WellSolver {
         }
         self.w[0] = v0;
         self.w[last] = v_last;
-        // phi^{n+1} = phi^n + h w^{n+1}, into the older buffer (phi^{n-1}), then swapped.
-        for ((pn, &p), &v) in self.phi_prev.iter_mut().zip(&self.phi).zip(&self.w) {
-            *pn = p + h * v;
-        }
+        self.phi_prev[0] = self.phi[0] + h * v0;
+        self.phi_prev[last] = self.phi[last] + h * v_last;
+        // phi^{n+1} was written into the older buffer (phi^{n-1}).
         std::mem::swap(&mut self.phi_prev, &mut self.phi);
         for (acc, x) in self.e.iter_mut().zip(e) {
             *acc += x;
@@ -333,9 +322,9 @@ impl WellSolver {
         self.steps += 1;
     }
 
-    /// The interior nodes 1..N-1 (module docs "Inner loop"): new speeds in place, returns
-    /// (Σ d_i w_i·mean_i, -Σ r_i·mean_i) with mean_i = (w^{n+1}_i + w^n_i)/2 (times h: the
-    /// viscous and friction work of the step).
+    /// The interior nodes 1..N-1 (module docs "Inner loop"): new speeds in place and
+    /// phi^{n+1} into `phi_prev`, returns (Σ d_i w_i·mean_i, -Σ r_i·mean_i) with
+    /// mean_i = (w^{n+1}_i + w^n_i)/2 (times h: the viscous and friction work of the step).
     #[inline(always)]
     fn interior(&mut self) -> (f64, f64) {
         match (self.threshold > 0.0, self.damped) {
@@ -346,29 +335,37 @@ impl WellSolver {
         }
     }
 
-    /// [`WellSolver::interior`] for one case: one loop without branches or index checks
-    /// (zipped slices, selects), which the compiler vectorises; the per-node work terms go
-    /// to scratch arrays and are summed after it in [`LANES`] fixed partial sums.
+    /// [`WellSolver::interior`] for one case: one fused loop (element torques from phi^n,
+    /// the projection, phi^{n+1}) without branches or index checks (zipped slices,
+    /// selects), which the compiler vectorises; the per-node work terms go to scratch
+    /// arrays and are summed after it in [`LANES`] fixed partial sums.
     #[inline(always)]
     fn interior_pass<const BAND: bool, const DAMPED: bool>(&mut self) -> (f64, f64) {
-        let last = self.w.len() - 1;
+        let n = self.w.len();
+        let last = n - 1;
         let len = last - 1;
-        let thr = self.threshold;
+        let (h, thr) = (self.h, self.threshold);
         let w = &mut self.w[1..last];
+        let p_new = &mut self.phi_prev[1..last];
         let work = &mut self.work[..len];
         let visc = &mut self.visc[..len];
-        let tl = &self.tau[..len];
-        let tr = &self.tau[1..=len];
+        let (pl, pc, pr) = (&self.phi[..len], &self.phi[1..last], &self.phi[2..n]);
+        let (kl, kr) = (&self.chain.k[..len], &self.chain.k[1..last]);
         let hm = &self.hm[1..last];
         let moh = &self.moh[1..last];
         let s = &self.side[1..last];
         let dl = &self.side_dyn[1..last];
         let dv = &self.chain.d[1..last];
-        let nodes = w.iter_mut().zip(work.iter_mut()).zip(visc.iter_mut()).zip(tl.iter().zip(tr));
+        let outs = w.iter_mut().zip(p_new.iter_mut()).zip(work.iter_mut().zip(visc.iter_mut()));
+        let angles = pl.iter().zip(pc).zip(pr).zip(kl.iter().zip(kr));
         let consts = hm.iter().zip(moh).zip(s.iter().zip(dl)).zip(dv);
-        for ((((wi, wk), vk), (&a, &b)), (((&hmi, &mohi), (&si, &dli)), &dvi)) in nodes.zip(consts) {
+        for (((wi, pn), (wk, vk)), ((((&a, &b), &c), (&ka, &kb)), (((&hmi, &mohi), (&si, &dli)), &dvi))) in
+            outs.zip(angles.zip(consts))
+        {
             let w0 = *wi;
-            let f = if DAMPED { a - b - dvi * w0 } else { a - b };
+            // Element torques left and right (the operations of Chain's k_j (phi_j - phi_{j+1})).
+            let (t_left, t_right) = (ka * (a - b), kb * (b - c));
+            let f = if DAMPED { t_left - t_right - dvi * w0 } else { t_left - t_right };
             let (v, r) = node_reaction::<BAND>(w0, f, hmi, mohi, si, dli, thr);
             let mean = 0.5 * (v + w0);
             *wk = r * mean;
@@ -376,19 +373,43 @@ impl WellSolver {
                 *vk = dvi * w0 * mean;
             }
             *wi = v;
+            *pn = b + h * v;
         }
         let ev = if DAMPED { lane_sum(visc) } else { 0.0 };
         (ev, -lane_sum(work))
     }
-}
 
-/// [`lane_sum`] of an iterator's items (item j to lane j mod [`LANES`]).
-fn lane_sum_iter(it: impl Iterator<Item = f64>) -> f64 {
-    let mut acc = [0.0; LANES];
-    for (j, v) in it.enumerate() {
-        acc[j % LANES] += v;
+    /// [`PlantSolver::stored_energy`]'s sums, in [`LANES`] partial sums.
+    #[inline(always)]
+    fn stored_energy_body(&self) -> f64 {
+        let ch = &self.chain;
+        let n = self.w.len();
+        let (m, w) = (&ch.m[..n], &self.w[..n]);
+        let mut kin = [0.0; LANES];
+        for (mc, wc) in m.chunks(LANES).zip(w.chunks(LANES)) {
+            for (l, (&mi, &wi)) in mc.iter().zip(wc).enumerate() {
+                kin[l] += 0.5 * mi * wi * wi;
+            }
+        }
+        let ne = n - 1;
+        let (k, p0, p1, q0, q1) = (&ch.k[..ne], &self.phi[..ne], &self.phi[1..n], &self.phi_prev[..ne], &self.phi_prev[1..n]);
+        let mut el = [0.0; LANES];
+        let it = k.chunks(LANES).zip(p0.chunks(LANES)).zip(p1.chunks(LANES)).zip(q0.chunks(LANES).zip(q1.chunks(LANES)));
+        for (((kc, ac), bc), (cc, dc)) in it {
+            for l in 0..kc.len() {
+                el[l] += 0.5 * kc[l] * (ac[l] - bc[l]) * (cc[l] - dc[l]);
+            }
+        }
+        let sum = |a: [f64; LANES]| (a[0] + a[1]) + (a[2] + a[3]);
+        sum(kin) + sum(el)
     }
-    (acc[0] + acc[1]) + (acc[2] + acc[3])
+
+    /// [`WellSolver::stored_energy_body`] compiled with AVX2 enabled.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn stored_energy_avx2(&self) -> f64 {
+        self.stored_energy_body()
+    }
 }
 
 /// Σ x in [`LANES`] partial sums (lane l takes x[l], x[l + LANES], ...), then
@@ -589,12 +610,12 @@ impl PlantSolver for WellSolver {
     }
 
     fn stored_energy(&self) -> f64 {
-        let ch = &self.chain;
-        let kin = ch.m.iter().zip(&self.w).map(|(m, w)| 0.5 * m * w * w);
-        let e_now = self.phi.iter().zip(&self.phi[1..]).map(|(a, b)| a - b);
-        let e_before = self.phi_prev.iter().zip(&self.phi_prev[1..]).map(|(a, b)| a - b);
-        let el = ch.k.iter().zip(e_now.zip(e_before)).map(|(k, (x, y))| 0.5 * k * x * y);
-        lane_sum_iter(kin) + lane_sum_iter(el)
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: `avx2` is true only when the running CPU reports AVX2.
+            return unsafe { self.stored_energy_avx2() };
+        }
+        self.stored_energy_body()
     }
 
     fn string_node_speeds(&self) -> Option<&[f64]> {
