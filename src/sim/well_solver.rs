@@ -32,15 +32,35 @@
 //!
 //! # Step, stability, order
 //! The undamped smooth part is the symplectic Euler (Störmer-Verlet in kick-drift form)
-//! map of the chain, stable exactly for h·omega_max < 2; omega_max <= sqrt(max Gershgorin
-//! row of M^-1/2 K M^-1/2) ([`Chain::norm_bound`], which adds the damping rows). The step
-//! is h = Ts/ceil(Ts/h_max), h_max = [`CFL`]·2/[`Chain::norm_bound`] (on a uniform pipe
-//! 2/omega_bound = Δx/c: the CFL condition of the paper's upwind scheme; at CFL 1 the
-//! scheme is exact for the uniform lumped wave equation, the dispersion of lumping and of
-//! the time step cancelling). The scheme is first order in h at a friction switch (the
-//! switch is resolved to within one step) and second order in smooth slip (symplectic
-//! Euler is first order per se, but on the chain it is the leapfrog scheme shifted by
-//! half a step in w); tests/well_solver.rs measures the order on Well A.
+//! map of the chain, stable exactly for h·omega_max < 2, omega_max² the largest
+//! eigenvalue of M⁻¹K (computed by Sturm bisection, [`WellSolver::max_step_of`]; the
+//! damping rows of [`Chain::norm_bound`] are added to it when the chain is damped). The
+//! step is h = Ts/ceil(Ts/h_max), h_max = [`CFL`]·2/omega_bound. This is the best step
+//! for the method: 2/omega_max is its stability limit, not a bound on it, and on a uniform
+//! pipe 2/omega_max = Δx/c, the CFL condition of the paper's upwind scheme; at CFL 1 the
+//! scheme is exact for the uniform lumped wave equation (u^{n+1}_i = u^n_{i+1} + u^n_{i-1}
+//! - u^{n-1}_i, d'Alembert on the grid: the dispersion of lumping and of the time step
+//! cancel), so the step should sit as near the limit as stability allows. On a sectioned
+//! string omega_max is set by the element of shortest travel time (a BHA element of Well
+//! A: 1.0 ms at N = 1000), and the drill pipe runs at CFL ~0.9. (Gershgorin's bound,
+//! used before, is 10% above omega_max on Well A: 66,000 instead of 60,000 steps for 60 s.)
+//! The scheme is first order in h at a friction switch (the switch is resolved to within
+//! one step) and second order in smooth slip (symplectic Euler is first order per se, but
+//! on the chain it is the leapfrog scheme shifted by half a step in w); tests/well.rs
+//! (`well_a_converges_in_n`) measures Well A's cycles at N, 2N and 4N.
+//!
+//! # Inner loop
+//! O(N) per step in one pass over the interior nodes: element torques from phi^n, the
+//! projection, w^{n+1} and phi^{n+1} (into the buffer of phi^{n-1}), fused. Structure of
+//! arrays with every per-node constant of the step precomputed (h/m_i, m_i/h, S_i,
+//! f_rat·S_i); the projection's cases are all computed and one selected by bit masks, so
+//! the loop has no branch per node and the compiler vectorises it (SSE2, and AVX2 where the
+//! CPU has it: the step is compiled twice and chosen at run time, with the same IEEE
+//! operations in the same order, so both give the same bits). The work terms go to
+//! per-node scratch arrays, summed in four fixed partial sums (a serial sum would bound
+//! the loop by the add latency). No allocation per step. Measured on Well A (N = 1000,
+//! 60 s, 60,000 steps): 0.13 s thread CPU for the whole run, ~2 ns per node and step
+//! (0.64 s and ~10 ns before: scalar, branchy, 66,000 steps).
 //!
 //! # Energy
 //! With E^n = ½ Σ m_i (w^n_i)² + ½ Σ k_j (Δphi^n_j)(Δphi^{n-1}_j) (the scheme's conserved
@@ -103,6 +123,11 @@ pub struct WellSolver {
     /// Per interior node r_i·mean_i and d_i w_i·mean_i of the current step (scratch).
     work: Vec<f64>,
     visc: Vec<f64>,
+    /// Nodes from here to the bit are at rest now (w = 0) ([`WellSolver::update_frozen`]).
+    zero_from: usize,
+    /// Interior nodes above this one (frozen + 1 ..= N - 1) cannot change in the next step
+    /// and are skipped ([`WellSolver::update_frozen`]); N + 1 = none.
+    frozen: usize,
     input: HeldInput,
     /// (E_in, E_visc, E_fric total, E_fric side), J.
     e: [f64; 4],
@@ -147,6 +172,8 @@ impl WellSolver {
             w: vec![0.0; n],
             work: vec![0.0; n.saturating_sub(2)],
             visc: vec![0.0; n.saturating_sub(2)],
+            zero_from: n,
+            frozen: n,
             input: HeldInput { t_m: 0.0, rotary: Friction::none(), bit: Friction::none() },
             e: [0.0; 4],
             steps: 0,
@@ -311,6 +338,7 @@ impl WellSolver {
         }
         self.w[0] = v0;
         self.w[last] = v_last;
+        self.update_frozen();
         self.phi_prev[0] = self.phi[0] + h * v0;
         self.phi_prev[last] = self.phi[last] + h * v_last;
         // phi^{n+1} was written into the older buffer (phi^{n-1}).
@@ -320,6 +348,30 @@ impl WellSolver {
         }
         self.t += h;
         self.steps += 1;
+    }
+
+    /// After a step: the nodes at rest from `zero_from` to the bit now, and `frozen`, the
+    /// first node from which on every node was at rest before and after the step. An
+    /// interior node i > frozen is then at rest with its neighbours, which did not move in
+    /// the step: its next step has the same inputs (phi_{i-1}, phi_i, phi_{i+1}, w_i = 0) as
+    /// the step it just took, hence the same result (at rest, the same work terms, already
+    /// in the scratch arrays; phi^{n+1} = phi^n already in the other angle buffer), and is
+    /// skipped. Node `frozen` itself is computed (its upper neighbour may move).
+    #[inline(always)]
+    fn update_frozen(&mut self) {
+        let last = self.w.len() - 1;
+        let mut z = last + 1;
+        if self.w[last] == 0.0 {
+            // Nodes frozen + 1 ..= last - 1 were skipped: still at rest.
+            let mut i = if self.frozen < last - 1 { self.frozen } else { last - 1 };
+            z = i + 1;
+            while i >= 1 && self.w[i] == 0.0 {
+                z = i;
+                i -= 1;
+            }
+        }
+        self.frozen = z.max(self.zero_from);
+        self.zero_from = z;
     }
 
     /// The interior nodes 1..N-1 (module docs "Inner loop"): new speeds in place and
@@ -343,19 +395,20 @@ impl WellSolver {
     fn interior_pass<const BAND: bool, const DAMPED: bool>(&mut self) -> (f64, f64) {
         let n = self.w.len();
         let last = n - 1;
-        let len = last - 1;
+        // Nodes 1..=act (the frozen ones after are skipped, `update_frozen`).
+        let act = self.frozen.min(last - 1);
         let (h, thr) = (self.h, self.threshold);
-        let w = &mut self.w[1..last];
-        let p_new = &mut self.phi_prev[1..last];
-        let work = &mut self.work[..len];
-        let visc = &mut self.visc[..len];
-        let (pl, pc, pr) = (&self.phi[..len], &self.phi[1..last], &self.phi[2..n]);
-        let (kl, kr) = (&self.chain.k[..len], &self.chain.k[1..last]);
-        let hm = &self.hm[1..last];
-        let moh = &self.moh[1..last];
-        let s = &self.side[1..last];
-        let dl = &self.side_dyn[1..last];
-        let dv = &self.chain.d[1..last];
+        let w = &mut self.w[1..=act];
+        let p_new = &mut self.phi_prev[1..=act];
+        let work = &mut self.work[..act];
+        let visc = &mut self.visc[..act];
+        let (pl, pc, pr) = (&self.phi[..act], &self.phi[1..=act], &self.phi[2..act + 2]);
+        let (kl, kr) = (&self.chain.k[..act], &self.chain.k[1..=act]);
+        let hm = &self.hm[1..=act];
+        let moh = &self.moh[1..=act];
+        let s = &self.side[1..=act];
+        let dl = &self.side_dyn[1..=act];
+        let dv = &self.chain.d[1..=act];
         let outs = w.iter_mut().zip(p_new.iter_mut()).zip(work.iter_mut().zip(visc.iter_mut()));
         let angles = pl.iter().zip(pc).zip(pr).zip(kl.iter().zip(kr));
         let consts = hm.iter().zip(moh).zip(s.iter().zip(dl)).zip(dv);
@@ -375,8 +428,9 @@ impl WellSolver {
             *wi = v;
             *pn = b + h * v;
         }
-        let ev = if DAMPED { lane_sum(visc) } else { 0.0 };
-        (ev, -lane_sum(work))
+        let len = last - 1;
+        let ev = if DAMPED { lane_sum(&self.visc[..len]) } else { 0.0 };
+        (ev, -lane_sum(&self.work[..len]))
     }
 
     /// [`PlantSolver::stored_energy`]'s sums, in [`LANES`] partial sums.
@@ -542,6 +596,7 @@ impl PlantSolver for WellSolver {
         self.t = t0;
         self.input = input;
         self.e = [0.0; 4];
+        (self.zero_from, self.frozen) = (self.w.len(), self.w.len());
         self.modes = self.end_modes();
         self.modes
     }
@@ -631,4 +686,76 @@ pub fn solver_for_well(sp: &StringParams, setup: &super::setup::SimSetup) -> Wel
         _ => None,
     };
     WellSolver::new(sp, setup.timing.sample_time, step)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plant::string::Well;
+
+    /// A 300-element deviated string (vertical, then 60°) started by a constant top torque
+    /// above break-off, so that nodes stick, slip and re-stick.
+    fn solver(threshold: f64) -> WellSolver {
+        let mut p = StringParams { elements: 300, ..StringParams::default() };
+        p.well = Some(Well {
+            survey: vec![[0.0, 0.0], [1000.0, 0.0], [1600.0, 60.0]],
+            mud_density: 1200.0,
+            friction_static: 0.3,
+            friction_ratio: 0.6,
+            velocity_threshold: threshold,
+        });
+        let t_m = 1.3 * p.break_off_torque();
+        let mut s = WellSolver::new(&p, 0.01, None);
+        s.reset(0.0, 10.0, [0.0; NY], HeldInput { t_m, rotary: Friction::none(), bit: Friction::none() });
+        s
+    }
+
+    /// The AVX2 build of the step and the baseline one give the same bits (same operations
+    /// in the same order; the interior loop's selects and lane sums are order-fixed), with
+    /// the band and with exact friction; and the run is not trivial (nodes stick and slip).
+    #[test]
+    fn avx2_and_baseline_steps_agree_bit_for_bit() {
+        for thr in [0.0, 1.0] {
+            let mut a = solver(thr);
+            let mut b = solver(thr);
+            a.avx2 = cpu_has_avx2();
+            b.avx2 = false;
+            let mut stuck_seen = false;
+            let mut restuck = 0;
+            for _ in 0..3000 {
+                let moving: Vec<bool> = a.w.iter().map(|&w| w != 0.0).collect();
+                a.step_once();
+                b.step_once();
+                let stuck = a.stuck_nodes();
+                stuck_seen |= stuck > 0 && stuck < a.w.len();
+                restuck += a.w.iter().zip(&moving).filter(|(&w, &was)| was && w == 0.0).count();
+            }
+            assert!(stuck_seen, "threshold {thr}: some nodes stuck while others slip");
+            assert!(restuck > 0, "threshold {thr}: moving nodes stick again");
+            let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&a.w), bits(&b.w), "threshold {thr}");
+            assert_eq!(bits(&a.phi), bits(&b.phi), "threshold {thr}");
+            assert_eq!(a.e.map(f64::to_bits), b.e.map(f64::to_bits), "threshold {thr}");
+            assert_eq!(a.stored_energy().to_bits(), b.stored_energy().to_bits());
+        }
+    }
+
+    /// omega_max is the chain's: on a uniform free-free chain of N elements with end masses
+    /// m/2 the eigenvalues of M⁻¹K are 4(k/m)·sin²(j·pi/(2N)), j = 0..N (the DCT-I
+    /// spectrum; checked with numpy's eigvalsh), so omega_max = 2 sqrt(k/m) = 2c/Δx and
+    /// the step limit is CFL·Δx/c, the paper's CFL condition.
+    #[test]
+    fn step_is_cfl_times_the_exact_stability_limit() {
+        let n = 200;
+        let (m, k) = (3.0, 5.0e6);
+        let mut mm = vec![m; n + 1];
+        mm[0] = 0.5 * m;
+        mm[n] = 0.5 * m;
+        let ch = Chain { m: mm, d: vec![0.0; n + 1], k: vec![k; n], c_e: 0.0 };
+        let want = 2.0 * (k / m).sqrt();
+        let got = omega_max(&ch);
+        assert!((got / want - 1.0).abs() < 1e-10, "{got} vs {want}");
+        assert!(got <= ch.norm_bound());
+        assert!((WellSolver::max_step_of(&ch) * got - 2.0 * CFL).abs() < 1e-9);
+    }
 }

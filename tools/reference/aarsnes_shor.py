@@ -13,6 +13,7 @@ inertia J_TD w' = tau_motor - tau_pipe(0) with alpha_0 = 2 w_TD - beta_1 (speed
 continuity); the bit end is free (tau = 0) off bottom.
 
 Usage: python3 tools/reference/aarsnes_shor.py SCENARIO.toml [--cells N] [--out CSV]
+(N defaults to the scenario's string.elements: the same resolution as stickslip's run)
 Reads the sections, survey, friction, J_TD and the PI top drive (kp, ki, setpoint_filter,
 speed_ref) from a stickslip well scenario, runs sim.duration, prints JSON with the run's
 thread CPU time and the sample series written to --out (t, w_td, w_bit, tau_top, tau_motor).
@@ -36,7 +37,7 @@ def inclination(survey, md):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("scenario")
-    ap.add_argument("--cells", type=int, default=1000)
+    ap.add_argument("--cells", type=int, help="cells for the whole string (default: the scenario's string.elements)")
     ap.add_argument("--out")
     ap.add_argument("--duration", type=float)
     a = ap.parse_args()
@@ -50,6 +51,8 @@ def main():
     mu, frat, wth = well["friction_static"], well["friction_ratio"], well["velocity_threshold"]
     rho_mud = well.get("mud_density", 0.0)
     total = sum(s["length"] for s in secs)
+    if a.cells is None:
+        a.cells = sc["string"]["elements"]
     # Cells per section by length (at least 2), cell centres in MD.
     cells = [max(2, round(a.cells * s["length"] / total)) for s in secs]
     S = []
