@@ -612,6 +612,20 @@ pub fn start_from_ends(y0: &[f64], phi: &mut [f64], w: &mut [f64]) {
     }
 }
 
+/// Eigenvalues below `x` of the symmetric tridiagonal matrix with diagonal `a` and squared
+/// off-diagonal `b2` (Sturm count of the LDLᵀ pivots; a zero pivot is nudged to
+/// EPSILON·scale).
+pub fn sturm_count(a: &[f64], b2: &[f64], x: f64) -> usize {
+    let mut q = a[0] - x;
+    let mut neg = usize::from(q < 0.0);
+    for i in 1..a.len() {
+        let qq = if q == 0.0 { f64::EPSILON * (a[i].abs() + x.abs()).max(1e-300) } else { q };
+        q = a[i] - x - b2[i - 1] / qq;
+        neg += usize::from(q < 0.0);
+    }
+    neg
+}
+
 impl Chain {
     /// The two-inertia model (4) as a chain with one element.
     pub fn two_inertia(p: &PlantParams) -> Chain {
@@ -725,16 +739,7 @@ impl Chain {
             })
             .collect();
         let b2: Vec<f64> = (0..n - 1).map(|i| self.k[i] * self.k[i] / (self.m[i] * self.m[i + 1])).collect();
-        let below = |x: f64| -> usize {
-            let mut q = a[0] - x;
-            let mut neg = usize::from(q < 0.0);
-            for i in 1..n {
-                let qq = if q == 0.0 { f64::EPSILON * (a[i].abs() + x.abs()).max(1e-300) } else { q };
-                q = a[i] - x - b2[i - 1] / qq;
-                neg += usize::from(q < 0.0);
-            }
-            neg
-        };
+        let below = |x: f64| sturm_count(&a, &b2, x);
         // Gershgorin: every eigenvalue of T is below max_i a_i + |b_{i-1}| + |b_i|.
         let off = |i: usize| b2.get(i).map_or(0.0, |v| v.sqrt());
         let upper = (0..n).map(|i| a[i] + off(i) + if i > 0 { off(i - 1) } else { 0.0 }).fold(0.0, f64::max);

@@ -544,17 +544,8 @@ fn omega_max(chain: &Chain) -> f64 {
     let kr = |i: usize| if i + 1 < n { chain.k[i] } else { 0.0 };
     let a: Vec<f64> = (0..n).map(|i| (kl(i) + kr(i)) / chain.m[i]).collect();
     let b2: Vec<f64> = (0..n - 1).map(|i| chain.k[i] * chain.k[i] / (chain.m[i] * chain.m[i + 1])).collect();
-    // Eigenvalues of the symmetric tridiagonal (a, sqrt(b2)) below x (Sturm count).
-    let below = |x: f64| -> usize {
-        let mut q = a[0] - x;
-        let mut neg = usize::from(q < 0.0);
-        for i in 1..n {
-            let qq = if q == 0.0 { f64::EPSILON * (a[i].abs() + x.abs()).max(1e-300) } else { q };
-            q = a[i] - x - b2[i - 1] / qq;
-            neg += usize::from(q < 0.0);
-        }
-        neg
-    };
+    // Eigenvalues of the symmetric tridiagonal (a, sqrt(b2)) below x.
+    let below = |x: f64| crate::plant::string::sturm_count(&a, &b2, x);
     let off = |i: usize| b2.get(i).map_or(0.0, |v| v.sqrt());
     let upper = (0..n).map(|i| a[i] + off(i) + if i > 0 { off(i - 1) } else { 0.0 }).fold(0.0, f64::max);
     let (mut lo, mut hi) = (0.0_f64, upper * (1.0 + 1e-12) + 1e-300);
