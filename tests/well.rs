@@ -209,10 +209,8 @@ fn energy_balance_closes_with_side_friction() {
 /// whole lower string) is. Cycles drift apart from the fourth release on (the mean of
 /// irregular cycles; measured at N = 1000/2000/4000: t_4 = 25.9/27.4/26.4 s).
 fn well_a_cycles(n: usize) -> ([f64; 3], f64, f64) {
-    let spec = scenario(
-        "well-a-startup-60rpm",
-        &[&format!("string.elements={n}"), "sim.duration=22", "sim.window=[0, 22]"],
-    );
+    let spec =
+        scenario("well-a-startup-60rpm", &[&format!("string.elements={n}"), "sim.duration=22", "sim.window=[0, 22]"]);
     let fin = common::run(&spec);
     let tr = &fin.output.trace;
     let rows: Vec<usize> = (0..tr.len()).filter(|&i| !tr.is_event[i]).collect();

@@ -153,9 +153,7 @@ impl WellSolver {
         let f_rat = well.map_or(1.0, |w| w.friction_ratio);
         let side = p.side_friction_limits();
         // h/m_i as the first version computed it (ends h·(1/m), interior h/m): same bits.
-        let hm = (0..n)
-            .map(|i| if i == 0 || i == last { h * (1.0 / chain.m[i]) } else { h / chain.m[i] })
-            .collect();
+        let hm = (0..n).map(|i| if i == 0 || i == last { h * (1.0 / chain.m[i]) } else { h / chain.m[i] }).collect();
         WellSolver {
             hm,
             moh: chain.m.iter().map(|m| m / h).collect(),
@@ -446,9 +444,11 @@ impl WellSolver {
             }
         }
         let ne = n - 1;
-        let (k, p0, p1, q0, q1) = (&ch.k[..ne], &self.phi[..ne], &self.phi[1..n], &self.phi_prev[..ne], &self.phi_prev[1..n]);
+        let (k, p0, p1, q0, q1) =
+            (&ch.k[..ne], &self.phi[..ne], &self.phi[1..n], &self.phi_prev[..ne], &self.phi_prev[1..n]);
         let mut el = [0.0; LANES];
-        let it = k.chunks(LANES).zip(p0.chunks(LANES)).zip(p1.chunks(LANES)).zip(q0.chunks(LANES).zip(q1.chunks(LANES)));
+        let it =
+            k.chunks(LANES).zip(p0.chunks(LANES)).zip(p1.chunks(LANES)).zip(q0.chunks(LANES).zip(q1.chunks(LANES)));
         for (((kc, ac), bc), (cc, dc)) in it {
             for l in 0..kc.len() {
                 el[l] += 0.5 * kc[l] * (ac[l] - bc[l]) * (cc[l] - dc[l]);
