@@ -83,26 +83,50 @@
 //! `impedance` = 3, Ki = ω_s²·(J_r − J_c), T_f = `filter_time` (default 2·Ts),
 //! feed-forward of the nominal slip torque.
 //!
-//! # On the n-element string (issue 11)
-//! With `ctx.string` the law is tuned as Kyllingstad & Nessjøen and NORCE do on a real
-//! string: ζ = Z = J_p·sqrt(G·rho) (the pipe impedance), ω_s = `frequency`·ω_1 with ω_1 the
-//! lowest mode (default 1), J_c and Ki from the top drive's own inertia
-//! J_td = J_r,eq − Z·L/(2c) (the equivalent model's J_r less half the pipe inertia
-//! rho·J_p·L = Z·L/c), and `impedance` default 4 (NORCE: Kp = 4·Z), Kp = max(4Z − c_r, 0).
-//! Measured on the top drive alone (tests/string_controllers.rs, string-field-3000m):
-//! Z_top(jω_1) = 992 − 11i N·m·s/rad, i.e. resistive, and equal to the sampled law's
-//! c_r + Kp − Ki·Ts − ω_1²·J_c·(T_f + Ts/2) = 994 (4Z = 1186); at 4·ω_1 the table inertia
-//! dominates and |r| > 0.8. The matched band is narrow (the reactance
-//! J_td·(ω − ω_s²/ω) grows by 2·J_td per rad/s), so the higher pipe modes are reflected:
-//! on the undamped string scenarios the bit still sticks; with mud damping 0.1 N·m·s/rad
-//! per metre it suppresses on string-field-exp-speed3, -mismatch, -deep-6000m and
-//! -tag-bottom, not on the three 3,000 m cases at 2 rad/s with J_r = 2900 (closed-loop
-//! runs on 7 damped string cases: `impedance` 3 at `frequency` 1 also suppresses on 4,
-//! 4 at 0.6 and 6 at 1 on 2; `impedance` 1-2 did not on string-field-exp-speed3).
+//! # On the n-element string (issue 19; replaces the issue-11 tuning)
+//! A pipe of impedance Z = J_p·sqrt(G·ρ) meeting a top of impedance Z_top reflects the torque
+//! wave with r = (Z_top − Z)/(Z_top + Z) (`analysis::impedance`). The issue-11 law
+//! (Kp = 4Z − c_r, Ki = ω_1²·J_td, half the top inertia cancelled by a sampled acceleration)
+//! was active above 0.5 Hz: min Re Z_top = −7,679 N·m·s/rad at 3.2 Hz, |r| = 1.022 at the
+//! second mode of string-field-exp-speed3 (`stickslip impedance`). The acceleration feedback
+//! is the cause: sampled at Ts with the hold's delay ≈ Ts/2 + T_f, J_c·jω·e^{−jωτ} has the real
+//! part −J_c·ω·sin(ωτ) < 0.
+//!
+//! The string law is designed on the sampled top itself ([`super::string_top::TopDrive`], J_td
+//! and c_r from the context): on the speed error e = Ω − ω_r,
+//! ```text
+//! T_m = T_ff + Ki·Σ e·Ts + K_h·e + α·BP(e) + β·LP(e)
+//! ```
+//! BP, LP the unit band-pass and low-pass biquads at ω_s = `frequency`·ω_1 (Tustin pre-warped
+//! at ω_s, damping `band_damping` 0.5), K_h = `stiffness`·J_td·π·c/L (the top inertia's
+//! reactance at the pipe's half-wave frequency, near the second mode), Ki = ω_s²·J_td (its
+//! spring cancels the inertia at ω_s), and (α, β) solved from the exact sampled-data
+//! inverse [`super::string_top::TopDrive::speed_gain_for`] so that Z_top(jω_s) = `impedance`·Z
+//! (default 1: matched). Outside the band the top is the resistance K_h (≈ 10⁴ N·m·s/rad).
+//! Measured (`stickslip impedance`, tests/impedance.rs): Re Z_top ≥ 262 N·m·s/rad on
+//! 0.01-5 Hz on every string scenario (passive), |r| < 0.2 at the nominal lowest mode
+//! (string-field-exp-speed3: 0.24 at the free-top mode 0.2024 Hz of `modes`, 0.000 at the
+//! string's 0.2036 Hz), |r| = 0.975 at mode 2 and 0.987 at mode 3 (round trips with the bit
+//! 0.994, 0.993: every mode decays on the linearisation).
+//!
+//! Limits, measured. (1) Bode-Fano: a top with its full inertia J in series can be matched
+//! only over ∫ln(1/|r|)dω ≤ π·Z/J (0.46 rad/s for J = 2029 kg·m²): |r| < 0.3 over at most
+//! ±0.19 rad/s, so a 12% error of the lowest mode (string-field-mismatch) leaves |r| = 0.94
+//! there; placing Z at 2-3 frequencies (`bands`) makes the top active between them (min Re
+//! Z_top −1,948 … −8,107). (2) Undamped strings from rest: the slip equilibrium is linearly
+//! stable but the start-up stick-slip cycle is not left (string-field-exp-speed3: ssi 1.41,
+//! sticks); modes 2+ reflect 97-99% and the cycle re-forms. Taking the top inertia out over
+//! the modes (the matched top J_r = 30 of issue 19 suppresses, ssi 0.001) needs the drive's
+//! own fast loop (1-10 ms), which the sampled supervisory law at Ts = 50 ms cannot be:
+//! not modelled here. (3) The two-inertia model keeps the law and defaults above unchanged.
+//! On the string `inertia_compensation`, `damping_compensation`, `kp`, `ki` and
+//! `filter_time` are errors (they shape the two-inertia law only).
 
+use nalgebra::Complex;
 use serde::Deserialize;
 
 use super::common::{check_fraction, check_opt, slip_torque, speed_ref, FilteredDerivative, PidCore, PlantScales};
+use super::string_top::{pi_response, BandSettings, MatchedBand};
 use super::{Command, ControlContext, ControlError, Design, Law, Measurement, Tick};
 use crate::error::ParamError;
 
@@ -117,6 +141,7 @@ pub const DEFAULT_FILTER_SAMPLES: f64 = 2.0;
 
 /// Default `impedance` on the string (multiple of the pipe impedance Z; NORCE's Kp = 4·Z).
 pub const STRING_IMPEDANCE: f64 = 4.0;
+pub use super::string_top::{STRING_BANDS, STRING_MATCH, STRING_SPREAD};
 /// Default `frequency` on the string (multiple of the lowest mode ω_1).
 pub const STRING_FREQUENCY: f64 = 1.0;
 
@@ -150,6 +175,19 @@ pub struct SoftSpeedSpec {
     pub filter_time: Option<f64>,
     /// Add the nominal slip-equilibrium torque (default true).
     pub feed_forward: Option<bool>,
+    /// String plants only: the top's resistance outside the matched band, K_h, as a
+    /// multiple of J_td·π·c/L (the top inertia's reactance at the pipe's half-wave frequency
+    /// π·c/L, near the second mode: see the module docs; dimensionless, > 0). Default 1.
+    pub stiffness: Option<f64>,
+    /// String plants only: damping ζ_n of the biquads that place the matched bands
+    /// (dimensionless, > 0). Default 0.5.
+    pub band_damping: Option<f64>,
+    /// String plants only: number of placement frequencies ω_1·(1 + δ·(i − (bands − 1)/2)),
+    /// i = 0..bands (integer in 1..=8). Default 1.
+    pub bands: Option<u32>,
+    /// String plants only: spacing δ of the placement frequencies as a fraction of ω_1
+    /// (dimensionless, > 0). Default 0.15.
+    pub band_spread: Option<f64>,
 }
 
 impl SoftSpeedSpec {
@@ -162,6 +200,12 @@ impl SoftSpeedSpec {
         check_opt("kp", self.kp, false)?;
         check_opt("ki", self.ki, false)?;
         check_opt("filter_time", self.filter_time, false)?;
+        check_opt("stiffness", self.stiffness, true)?;
+        check_opt("band_damping", self.band_damping, true)?;
+        check_opt("band_spread", self.band_spread, true)?;
+        if let Some(b) = self.bands {
+            ParamError::check("bands", b as f64, (1..=8).contains(&b), "must be an integer in 1..=8")?;
+        }
         Ok(())
     }
 
@@ -194,6 +238,42 @@ impl SoftSpeedSpec {
     }
 }
 
+impl SoftSpeedSpec {
+    /// The matched-band settings of the string law.
+    pub fn band_settings(&self) -> BandSettings {
+        BandSettings {
+            target: self.impedance,
+            frequency: self.frequency,
+            stiffness: self.stiffness,
+            band_damping: self.band_damping,
+            bands: self.bands,
+            band_spread: self.band_spread,
+        }
+    }
+
+    /// On a string plant: an error naming the first key that shapes only the two-inertia law.
+    fn reject_two_inertia_keys(&self, name: &str) -> Result<(), ControlError> {
+        for (key, v) in [
+            ("inertia_compensation", self.inertia_compensation.is_some()),
+            ("damping_compensation", self.damping_compensation.is_some()),
+            ("kp", self.kp.is_some()),
+            ("ki", self.ki.is_some()),
+            ("filter_time", self.filter_time.is_some()),
+        ] {
+            if v {
+                return Err(ControlError::new(
+                    name,
+                    format!(
+                        "`{key}` shapes the two-inertia law; on a string plant soft-speed places Z_top(jω_i) on the \
+                         target from `impedance`, `frequency`, `stiffness`, `bands` and `band_damping`: remove `{key}`"
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The gains of a soft-speed design.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SoftSpeedGains {
@@ -222,20 +302,64 @@ pub struct SoftSpeedLoop {
     ctx: ControlContext,
     core: PidCore,
     accel: FilteredDerivative,
+    /// The matched-band law of a string plant (module docs), None on the two-inertia model.
+    pub band: Option<MatchedBand>,
+}
+
+impl SoftSpeedLoop {
+    /// The linearised update (limits off), see [`super::LinearResponse`]:
+    /// k_m·δu = −(Kp + Ki·Ts/(z − 1) − J_c·D(z) − c_comp)·δω_r, D(z) the filtered derivative
+    /// (1 − a)(1 − z⁻¹)/(Ts (1 − a z⁻¹)), a = exp(−Ts/T_f).
+    pub fn response(&self, z: Complex<f64>) -> super::LinearResponse {
+        let ts = self.ctx.sample_time;
+        let pi = pi_response(&self.core, ts, z);
+        let zero = Complex::new(0.0, 0.0);
+        if let Some(b) = &self.band {
+            return super::LinearResponse { speed: pi + b.proportional(z), torque: zero, motor: zero };
+        }
+        let d = derivative_response(ts, self.gains.filter_time, z);
+        super::LinearResponse { speed: pi - d * self.gains.j_c - self.gains.c_comp, torque: zero, motor: zero }
+    }
+}
+
+/// The transfer function of [`FilteredDerivative`] with sample time `ts` and filter time
+/// `tf` (s) at `z`: (1 − a)(1 − z⁻¹)/(Ts (1 − a z⁻¹)), a = exp(−Ts/T_f) (1/s).
+pub fn derivative_response(ts: f64, tf: f64, z: Complex<f64>) -> Complex<f64> {
+    let a = (-ts / tf).exp();
+    let zi = z.inv();
+    (1.0 - zi) * ((1.0 - a) / ts) / (1.0 - zi * a)
 }
 
 impl Design for SoftSpeedLoop {
     type Spec = SoftSpeedSpec;
-    fn design(spec: &SoftSpeedSpec, ctx: &ControlContext, _name: &str) -> Result<Self, ControlError> {
+    fn design(spec: &SoftSpeedSpec, ctx: &ControlContext, name: &str) -> Result<Self, ControlError> {
+        if ctx.string.is_some() {
+            spec.reject_two_inertia_keys(name)?;
+        }
+        if let Some(b) = MatchedBand::design(&spec.band_settings(), ctx, name)? {
+            let g = SoftSpeedGains { kp: 0.0, ki: b.ki, j_c: 0.0, c_comp: 0.0, omega_s: b.omegas[0], filter_time: 0.0 };
+            let tt = if b.ki > 0.0 { 0.5 * b.k_high / b.ki } else { ctx.sample_time };
+            let core = PidCore::new(ctx, 0.0, b.ki, 0.0, ctx.sample_time, Some(tt));
+            let accel = FilteredDerivative::new(ctx.sample_time, ctx.sample_time);
+            return Ok(SoftSpeedLoop { ctx: ctx.clone(), gains: g, core, accel, band: Some(b) });
+        }
         let g = spec.gains(ctx);
         let tt = if g.ki > 0.0 && g.kp > 0.0 { 0.5 * g.kp / g.ki } else { 1.0 / g.omega_s };
         let core = PidCore::new(ctx, g.kp, g.ki, 0.0, ctx.sample_time, Some(tt));
         let accel = FilteredDerivative::new(ctx.sample_time, g.filter_time);
-        Ok(SoftSpeedLoop { ctx: ctx.clone(), gains: g, core, accel })
+        Ok(SoftSpeedLoop { ctx: ctx.clone(), gains: g, core, accel, band: None })
     }
     fn update(&mut self, spec: &SoftSpeedSpec, tick: Tick, y: &Measurement) -> Command {
         let omega = speed_ref(&tick, &self.ctx);
         let w = y.surface_speed;
+        if let Some(b) = &mut self.band {
+            let e = omega - w;
+            let mut extra = b.step(e);
+            if spec.feed_forward.unwrap_or(true) {
+                extra += slip_torque(&self.ctx, omega);
+            }
+            return Command::torque(self.core.step(e, w, extra, y.motor_torque / self.ctx.plant.k_m));
+        }
         let d = self.accel.update(w);
         let mut extra = self.gains.j_c * d + self.gains.c_comp * w;
         if spec.feed_forward.unwrap_or(true) {

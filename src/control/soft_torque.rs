@@ -42,9 +42,22 @@
 //! (default 2). Inner PI: ω_c = `bandwidth`·ω_t (default 5), Kp = ω_c(J_r + J_b),
 //! Ki = Kp ω_c/4, T_t = T_i/2; feed-forward of the nominal slip torque.
 
+//!
+//! # On the n-element string (issue 19)
+//! The two-inertia law above on the string (R = 2ζ of the equivalent model, inner PI at
+//! 5ω_t) is active (`stickslip impedance`: min Re Z_top = −54,898 N·m·s/rad, |r| = 1.08 at
+//! mode 3 of string-field-exp-speed3; ssi 11.7 on string-field-3000m). The torque path
+//! through a stiff speed loop cannot be made passive at Ts = 50 ms with the full top inertia
+//! (see `z-torque`), so on the string soft-torque uses the passive matched-band speed law of
+//! `soft-speed` with `impedance` the target Z_top(jω_1)/Z (default 1), `center` the placement
+//! frequency / ω_1 (default 1), `filter_damping` the biquad damping (default 0.5) and
+//! `stiffness` (default 1); `bandwidth`, `kp`, `ki` are errors there.
+
+use nalgebra::Complex;
 use serde::Deserialize;
 
 use super::common::{check_opt, feed_forward, speed_ref, stiff_pi, PidCore, PlantScales};
+use super::string_top::{pi_response, reject_stiff_pi, string_band, BandSettings, MatchedBand};
 use super::{Command, ControlContext, ControlError, Design, Law, Measurement, Tick};
 use crate::error::ParamError;
 
@@ -75,6 +88,12 @@ impl BandPass {
             y: [0.0; 2],
             started: false,
         }
+    }
+
+    /// The filter's transfer function H(z) = b0 (1 − z⁻²)/(1 + a1 z⁻¹ + a2 z⁻²) at `z`.
+    pub fn response(&self, z: Complex<f64>) -> Complex<f64> {
+        let zi = z.inv();
+        (1.0 - zi * zi) * self.b0 / (1.0 + zi * self.a1 + zi * zi * self.a2)
     }
 
     /// Feeds x_k, returns y_k. The first call initialises the filter in steady state
@@ -112,6 +131,9 @@ pub struct SoftTorqueSpec {
     pub ki: Option<f64>,
     /// Add the nominal slip-equilibrium torque (default true).
     pub feed_forward: Option<bool>,
+    /// String plants only: the top's resistance outside the matched band K_h as a multiple of
+    /// J_td·π·c/L (dimensionless, > 0). Default 1 (module docs).
+    pub stiffness: Option<f64>,
 }
 
 impl SoftTorqueSpec {
@@ -123,6 +145,7 @@ impl SoftTorqueSpec {
         check_opt("bandwidth", self.bandwidth, true)?;
         check_opt("kp", self.kp, false)?;
         check_opt("ki", self.ki, false)?;
+        check_opt("stiffness", self.stiffness, true)?;
         Ok(())
     }
 }
@@ -140,6 +163,8 @@ pub struct SoftTorqueLoop {
     ctx: ControlContext,
     filter: BandPass,
     core: PidCore,
+    /// The matched-band law of a string plant (module docs), None on the two-inertia model.
+    pub band: Option<MatchedBand>,
 }
 
 impl SoftTorque {
@@ -153,18 +178,44 @@ impl SoftTorque {
     }
 }
 
+impl SoftTorqueLoop {
+    /// The linearised update (limits off): k_m·δu = PI(z)·(−δω_r − H(z)·δτ_s/R), see
+    /// [`super::LinearResponse`].
+    pub fn response(&self, z: Complex<f64>) -> super::LinearResponse {
+        let pi = pi_response(&self.core, self.ctx.sample_time, z);
+        if let Some(b) = &self.band {
+            return super::LinearResponse { speed: pi + b.proportional(z), torque: Complex::new(0.0, 0.0), motor: Complex::new(0.0, 0.0) };
+        }
+        super::LinearResponse { speed: pi, torque: pi * self.filter.response(z) / self.r, motor: Complex::new(0.0, 0.0) }
+    }
+}
+
 impl Design for SoftTorqueLoop {
     type Spec = SoftTorqueSpec;
-    fn design(sp: &SoftTorqueSpec, ctx: &ControlContext, _name: &str) -> Result<Self, ControlError> {
+    fn design(sp: &SoftTorqueSpec, ctx: &ControlContext, name: &str) -> Result<Self, ControlError> {
         let s = PlantScales::of(ctx);
+        if let Some(st) = ctx.string {
+            reject_stiff_pi(name, [("bandwidth", sp.bandwidth.is_some()), ("kp", sp.kp.is_some()), ("ki", sp.ki.is_some())])?;
+            let w1 = sp.center.unwrap_or(1.0) * std::f64::consts::TAU * st.lowest_mode_hz;
+            let (band, core) =
+                string_band(ctx, name, &BandSettings { target: sp.impedance, frequency: sp.center, stiffness: sp.stiffness, band_damping: sp.filter_damping, ..Default::default() })?;
+            let filter = BandPass::new(w1, 1.0, ctx.sample_time);
+            return Ok(SoftTorqueLoop { ctx: ctx.clone(), filter, r: band.target, core, setpoint: 0.0, band: Some(band) });
+        }
         let w0 = sp.center.unwrap_or(1.0) * s.omega_t;
         let filter = BandPass::new(w0, sp.filter_damping.unwrap_or(1.0), ctx.sample_time);
         let core = stiff_pi(ctx, sp.bandwidth.unwrap_or(5.0), sp.kp, sp.ki);
         let r = sp.impedance.unwrap_or(2.0) * s.impedance;
-        Ok(SoftTorqueLoop { ctx: ctx.clone(), filter, r, core, setpoint: 0.0 })
+        Ok(SoftTorqueLoop { ctx: ctx.clone(), filter, r, core, setpoint: 0.0, band: None })
     }
     fn update(&mut self, spec: &SoftTorqueSpec, tick: Tick, y: &Measurement) -> Command {
         let omega = speed_ref(&tick, &self.ctx);
+        if let Some(b) = &mut self.band {
+            self.setpoint = omega;
+            let w = y.surface_speed;
+            let extra = b.step(omega - w) + feed_forward(&self.ctx, spec.feed_forward, omega);
+            return Command::torque(self.core.step(omega - w, w, extra, y.motor_torque / self.ctx.plant.k_m));
+        }
         let h = self.filter.update(y.surface_torque);
         self.setpoint = omega - h / self.r;
         let ff = feed_forward(&self.ctx, spec.feed_forward, omega);
