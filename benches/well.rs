@@ -49,7 +49,8 @@ fn bench_one(root: &Path, file: &Path, sets: &[String]) {
     let n = spec.string.as_ref().map_or(0, |s| s.elements);
     let per_node = ours / (steps as f64 * (n + 1) as f64) * 1e9;
     println!(
-        "well-a-startup-60rpm, N = {n}, 60 s simulated, {steps} steps: median thread CPU {ours:.3} s (5 runs; {per_node:.2} ns per node and step)"
+        "well-a-startup-60rpm, N = {n}, 60 s simulated, {steps} steps: median thread CPU {ours:.3} s \
+         (5 runs; {per_node:.2} ns per node and step)"
     );
     let py = std::env::var("STICKSLIP_PY").ok().unwrap_or_else(|| {
         let venv = root.join("target/py-venv/bin/python");
@@ -70,7 +71,8 @@ fn bench_one(root: &Path, file: &Path, sets: &[String]) {
             let v: serde_json::Value = serde_json::from_str(text.trim()).expect("reference JSON");
             let reference = v["cpu_seconds"].as_f64().unwrap_or(f64::NAN);
             println!(
-                "reference (numpy, paper's upwind scheme, {} cells, {} steps): thread CPU {reference:.3} s; ratio {:.1}x",
+                "reference (numpy, paper's upwind scheme, {} cells, {} steps): thread CPU {reference:.3} s; \
+                 ratio {:.1}x",
                 v["cells"], v["steps"], reference / ours
             );
         }

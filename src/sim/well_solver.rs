@@ -38,11 +38,14 @@
 //! step is h = Ts/ceil(Ts/h_max), h_max = [`CFL`]·2/omega_bound. This is the best step
 //! for the method: 2/omega_max is its stability limit, not a bound on it, and on a uniform
 //! pipe 2/omega_max = Δx/c, the CFL condition of the paper's upwind scheme; at CFL 1 the
-//! scheme is exact for the uniform lumped wave equation (u^{n+1}_i = u^n_{i+1} + u^n_{i-1}
-//! - u^{n-1}_i, d'Alembert on the grid: the dispersion of lumping and of the time step
-//! cancel), so the step should sit as near the limit as stability allows. On a sectioned
-//! string omega_max is set by the element of shortest travel time (a BHA element of Well
-//! A: 1.0 ms at N = 1000), and the drill pipe runs at CFL ~0.9. (Gershgorin's bound,
+//! scheme is exact for the uniform lumped wave equation (u^{n+1}_i = u^n_{i+1} +
+//! u^n_{i-1} − u^{n-1}_i, d'Alembert on the grid: the dispersion of lumping and of the
+//! time step cancel), so the step should sit as near the limit as stability allows. On a
+//! sectioned string omega_max is set by the element of shortest travel time (a BHA element
+//! of Well A: 1.0 ms at N = 1000), and the drill pipe runs at CFL ~0.9. Measured on Well
+//! A: a smaller CFL is less accurate, not more (at N = 1000 the old step 0.91 ms put the
+//! first long release at 4.32 s and the first cycle's peak motor torque at 14,251 N·m,
+//! 1 ms gives 4.19 s and 13,968 N·m, N = 4000 gives 4.21 s and 13,970 N·m). (Gershgorin's bound,
 //! used before, is 10% above omega_max on Well A: 66,000 instead of 60,000 steps for 60 s.)
 //! The scheme is first order in h at a friction switch (the switch is resolved to within
 //! one step) and second order in smooth slip (symplectic Euler is first order per se, but
@@ -58,9 +61,12 @@
 //! CPU has it: the step is compiled twice and chosen at run time, with the same IEEE
 //! operations in the same order, so both give the same bits). The work terms go to
 //! per-node scratch arrays, summed in four fixed partial sums (a serial sum would bound
-//! the loop by the add latency). No allocation per step. Measured on Well A (N = 1000,
-//! 60 s, 60,000 steps): 0.13 s thread CPU for the whole run, ~2 ns per node and step
-//! (0.64 s and ~10 ns before: scalar, branchy, 66,000 steps).
+//! the loop by the add latency). No allocation per step. Interior nodes that cannot
+//! change (at rest, with resting neighbours, for two steps: the lower string while it is
+//! stuck) are skipped ([`WellSolver::update_frozen`]; the same bits as computing them).
+//! Measured on Well A (N = 1000, 60 s, 60,000 steps, `cargo bench --bench well` on a
+//! loaded 2-core machine): 0.14 s thread CPU for the whole run, 2.4 ns per node and step
+//! (0.64-0.83 s and ~10 ns before: scalar, branchy, 66,000 steps).
 //!
 //! # Energy
 //! With E^n = ½ Σ m_i (w^n_i)² + ½ Σ k_j (Δphi^n_j)(Δphi^{n-1}_j) (the scheme's conserved
