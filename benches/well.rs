@@ -73,7 +73,9 @@ fn bench_one(root: &Path, file: &Path, sets: &[String]) {
             println!(
                 "reference (numpy, paper's upwind scheme, {} cells, {} steps): thread CPU {reference:.3} s; \
                  ratio {:.1}x",
-                v["cells"], v["steps"], reference / ours
+                v["cells"],
+                v["steps"],
+                reference / ours
             );
         }
         _ => println!("reference skipped: no Python with numpy at `{py}` (set STICKSLIP_PY)"),
