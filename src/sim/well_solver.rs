@@ -187,8 +187,8 @@ impl WellSolver {
         }
     }
 
-    /// Stability limit CFL·2/omega_bound of the chain, s, with omega_bound = omega_max
-    /// + the damping rows of [`Chain::norm_bound`] (zero for an undamped chain) and
+    /// Stability limit CFL·2/omega_bound of the chain, s, with omega_bound = omega_max plus
+    /// the damping rows of [`Chain::norm_bound`] (zero for an undamped chain) and
     /// omega_max² the largest eigenvalue of M⁻¹K, found by Sturm bisection on the symmetric
     /// tridiagonal M^-1/2 K M^-1/2 to 1e-13 relative (O(N) per bisection step). On Well A
     /// (N = 1000) Gershgorin's bound, used before, is 10% above omega_max: its rows at the
