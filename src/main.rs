@@ -107,7 +107,8 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Regenerate reports/: the benchmark and the paper reproduction (paper.md).
+    /// Regenerate reports/: the benchmark, the paper reproduction (paper.md) and the Aarsnes & Shor
+    /// (2018) reproduction on Well A (aarsnes-shor-2018.md).
     Report {
         /// Output directory (default: reports/).
         #[arg(long, default_value = "reports")]
@@ -515,6 +516,9 @@ fn cmd_report(out: &Path, paper_only: bool) -> anyhow::Result<()> {
     let cfg = PaperConfig { out: out.to_path_buf(), ..PaperConfig::default() };
     paper::paper_report(&cfg)?;
     println!("wrote {}", out.join("paper.md").display());
+    let well = report::aarsnes_shor::WellReportConfig { out: out.to_path_buf(), ..Default::default() };
+    report::aarsnes_shor::aarsnes_shor_report(&well)?;
+    println!("wrote {}", out.join(report::aarsnes_shor::AARSNES_SHOR_NAME).display());
     Ok(())
 }
 

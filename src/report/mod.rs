@@ -14,7 +14,8 @@ macro_rules! out {
 // sibling; matrix none; ranking -> matrix, verdict; bench_plots and markdown ->
 // matrix, ranking, format, verdict (markdown also -> bench_plots for file names);
 // string_compare -> matrix, ranking, format, verdict; bench -> all of these;
-// paper -> verdict; run_plot -> none.
+// paper -> verdict; run_plot -> none; aarsnes_shor -> none.
+pub mod aarsnes_shor;
 pub mod bench;
 pub mod bench_plots;
 pub mod format;

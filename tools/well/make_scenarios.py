@@ -14,9 +14,20 @@ PI_FIELD = ('kind = "pid"\nkp = 38000.0\nki = 100000.0\nkd = 0.0\nanti_windup = 
             'feed_forward = false\nsetpoint_filter = 1.0')
 COULOMB_BIT = 'law = "coulomb"\nmu_s = 0.5\nmu_c = 0.4\nR_b = 0.108'
 FIELD_BIT = 'law = "exponential"\ngamma = 0.9\nmu_s = 0.8\nmu_c = 0.5\nR_b = 0.108'
+# Viscous damping per metre of the open code (Aarsnes & Shor 2018) as it acts: its
+# torsionalWaveStep.m applies S = dt*kt*(alpha + beta) = 2 dt kt w and subtracts dt*S, so
+# dw/dt = -2 kt dt w, i.e. c = 2 kt dt rho J_p N m s/rad per m; parameters_Synthetic_Case.m:
+# kt = 100, 1,000 cells over 3,100 m, dt = 0.99 dx/c_t = 1.10e-3 s, rho J_p = 0.179 kg m:
+# c = 0.0394 (src/report/aarsnes_shor.rs OPEN_CODE_DAMPING).
+OPEN_CODE_DAMPING = 0.0394
+DAMPING_NOTE = ("Damping {d} N m s/rad per m: the viscous damping of the Aarsnes-Shor open code as it acts at its "
+                "1,000-cell step on Well A (torsionalWaveStep.m multiplies its kt = 100 by the step twice: "
+                "c = 2 kt dt rho J_p = 2 x 100 x 1.10e-3 s x 0.179 kg m = 0.0394; it shrinks with the step; "
+                "src/report/aarsnes_shor.rs). ")
 
 
-def well_a(name, rpm, desc, wob=0.0, dur=60.0, window=None, bit=COULOMB_BIT, elements=1000, threshold=1.0):
+def well_a(name, rpm, desc, wob=0.0, dur=60.0, window=None, bit=COULOMB_BIT, elements=1000, threshold=1.0,
+           damping=0.0):
     md = 3100.0
     bha = sum(s[1] for s in SECTIONS[1:])
     secs = ""
@@ -44,7 +55,7 @@ k_m = 1.0
 
 [string]
 elements = {elements}
-damping = 0.0
+damping = {damping}
 {secs}
 [well]
 survey = [[0.0, 0.0], [1500.0, 0.0], [2100.0, 60.0], [4000.0, 60.0]]
@@ -78,22 +89,25 @@ COMMON = ("Well A of Aarsnes & Shor (2018), their synthetic well (Fig. 4; open c
           "own inertia; the BHA inertia, ~74 kg m2, is in its sections), c_b = 0. Wellbore friction mu = 0.3, "
           "f_rat = 0.65 (the open code's MAIN.m values), pipe in air (mud_density 0, as the paper), side torque per "
           "metre mu g rho A sin(inc) r_o (the open code omits g; we keep it), velocity_threshold 1.0 rad/s (the open "
-          "code's synthetic-well band). Damping 0 (the paper's analytic (38)-(40) neglect viscous losses; the open "
-          "code's kt acts as ~0.04 N m s/rad per m at its 1,000-cell step and shrinks with the step). ")
+          "code's synthetic-well band). ")
+START_DAMPING = ("Damping 0 (the paper's analytic (38)-(40) neglect viscous losses; the open code's kt acts as 0.0394 "
+                 "N m s/rad per m at its 1,000-cell step and shrinks with the step; reports/aarsnes-shor-2018.md shows "
+                 "a run with it). ")
 
 if __name__ == "__main__":
     for rpm in (40, 60, 80):
-        desc = COMMON + (f"Off-bottom start-up (wob = 0: no bit torque) from rest to {rpm} rpm under the field top "
+        desc = COMMON + START_DAMPING + (f"Off-bottom start-up (wob = 0: no bit torque) from rest to {rpm} rpm under the field top "
                          "drive of the open code (PI on top-drive speed, Kp 38e3 N m s/rad, Ki 100e3 N m/rad, set-point "
                          "through a 1 s first-order filter: controllers/td-pi-field.toml, also the [controller] here), "
                          "60 s, sampled at 0.01 s as the open code. Distributed stiction alone drives stick-slip here "
                          "(the paper's claim).")
         open(f"scenarios/well-a-startup-{rpm}rpm.toml", "w").write(well_a(f"well-a-startup-{rpm}rpm", rpm, desc))
-    desc = COMMON + ("On bottom: the same well drilling at 60 rpm with wob = 50 kN and the field bit friction of this "
+    desc = COMMON + DAMPING_NOTE.format(d=OPEN_CODE_DAMPING) + ("On bottom: the same well drilling at 60 rpm with wob = 50 kN and the field bit friction of this "
                      "workbench's field set (exponential law (9), gamma 0.9 s/rad, mu_s 0.8, mu_c 0.5, R_b 0.108 m "
                      "ASSUMED, as field-low-speed1), from rest under the field top drive, 120 s, window [60, 120] s.")
     open("scenarios/well-a-on-bottom.toml", "w").write(
-        well_a("well-a-on-bottom", 60, desc, wob=50000.0, dur=120.0, window=[60.0, 120.0], bit=FIELD_BIT))
+        well_a("well-a-on-bottom", 60, desc, wob=50000.0, dur=120.0, window=[60.0, 120.0], bit=FIELD_BIT,
+              damping=OPEN_CODE_DAMPING))
 
 
 DEVIATED_SURVEY = "[[0.0, 0.0], [500.0, 0.0], [1400.0, 45.0], [4500.0, 45.0]]"
@@ -140,7 +154,10 @@ if __name__ == "__main__":
                     "4,500 m of 5 in. drill pipe (as string-field-3000m but 4,500 m, 150 elements) drilling at 50 kN "
                     "WOB with the field bit friction of the field set (exponential law, gamma 0.9, mu_s 0.8, mu_c 0.5, "
                     "R_b 0.108 m ASSUMED) under the field top drive PI of the Aarsnes-Shor open code "
-                    "(controllers/td-pi-field.toml) at 60 rpm, from rest; 120 s, window [60, 120] s.", elements=150)
+                    "(controllers/td-pi-field.toml) at 60 rpm, from rest; 120 s, window [60, 120] s. "
+                    + DAMPING_NOTE.format(d=OPEN_CODE_DAMPING) + "The same value per metre is used for this 5 in. "
+                    "pipe (ASSUMED: the open code's kt was set for Well A's pipe).", elements=150)
+    text = text.replace("damping = 0.0\n", f"damping = {OPEN_CODE_DAMPING}\n", 1)
     text = text.replace("length = 3000.0", "length = 4500.0")
     text = text.replace("speed_ref = 1.0", "speed_ref = 6.283185")
     text = text.replace('[controller]\nkind = "open-loop"\nu = 3680.3', '[controller]\n' + PI_FIELD)
