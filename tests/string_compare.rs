@@ -9,7 +9,9 @@
 use std::path::PathBuf;
 
 use stickslip::report::bench::{self, BenchConfig, BenchReport, Outcome};
-use stickslip::report::string_compare::{self, compare, pairs, string_compare_md, STRING_COMPARE_NAME};
+use stickslip::report::string_compare::{
+    self, compare, compare_deviated, deviated_pairs, pairs, string_compare_md, STRING_COMPARE_NAME,
+};
 use stickslip::report::verdict::Verdict;
 
 /// 5" pipe of 2,000 m: J_p = pi/32·(OD^4 − ID^4), k = G·J_p/L, J_pipe = rho·J_p·L.
@@ -174,5 +176,47 @@ fn write_outputs_lists_the_comparison() {
     let p = out.join(STRING_COMPARE_NAME);
     assert!(files.contains(&p), "{files:?}");
     assert_eq!(std::fs::read_to_string(&p).unwrap(), string_compare_md(&rep));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Vertical vs deviated: the unpaired 2-DOF scenario `y` (the same plant as `x`, hence as the
+/// one-element `string-x`) renamed `string-x-deviated` pairs with `string-x`; equal plants
+/// keep every verdict ("same"); an edited deviated row is the only "changed" line.
+#[test]
+fn deviated_pairs_get_a_vertical_vs_deviated_table() {
+    let dir = temp_dir("deviated");
+    let mut rep = matrix(&dir);
+    assert!(deviated_pairs(&rep).is_empty());
+    assert!(!string_compare_md(&rep).contains("Vertical vs deviated"));
+    let rename = |s: &mut String| {
+        if s == "y" {
+            *s = "string-x-deviated".into();
+        }
+    };
+    rep.scenarios.iter_mut().for_each(rename);
+    rep.rows.iter_mut().for_each(|r| rename(&mut r.scenario));
+    assert_eq!(deviated_pairs(&rep), vec![("string-x".to_string(), "string-x-deviated".to_string())]);
+    let cmp = compare_deviated(&rep);
+    assert_eq!(cmp.len(), 1);
+    assert!(cmp[0].lines.iter().all(|l| !l.changed()), "{:?}", cmp[0].lines);
+    let md = string_compare_md(&rep);
+    assert!(md.contains("## Vertical vs deviated"), "{md}");
+    assert!(md.contains("### string-x vs string-x-deviated"), "{md}");
+    assert!(md.contains("0 of 2 verdicts change from the vertical to the deviated well (1 pairs)."), "{md}");
+    let row = rep.rows.iter_mut().find(|r| r.scenario == "string-x-deviated" && r.controller == "open").unwrap();
+    if let Outcome::Ok(s) = &mut row.outcome {
+        s.metrics.bit_sticks = false;
+        s.metrics.stick_fraction = 0.0;
+        s.metrics.ssi = 0.05;
+        s.metrics.suppressed = true;
+    } else {
+        panic!("the run did not finish: {:?}", row.outcome);
+    }
+    let md = string_compare_md(&rep);
+    let sec = &md[md.find("## Vertical vs deviated").unwrap()..];
+    let line = sec.lines().find(|l| l.starts_with("| open |")).unwrap();
+    let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+    assert_eq!((cells[2], cells[3], cells[8]), ("stick-slip", "suppressed", "**changed**"), "{line}");
+    assert!(sec.contains("1 of 2 verdicts change from the vertical"), "{sec}");
     let _ = std::fs::remove_dir_all(&dir);
 }

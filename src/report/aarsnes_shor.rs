@@ -167,6 +167,10 @@ pub struct CycleStats {
     pub period: Option<f64>,
     /// Mean over the window's cycles of max − min top torque (without 2 starts: over the window), N·m.
     pub swing: f64,
+    /// Mean over the window's cycles of max − min top torque during the slip phase only
+    /// (from the cycle start to the bit's next stuck sample): what (39) describes, without
+    /// the transient after the bit sticks, N·m. NaN without a cycle start in the window.
+    pub slip_swing: f64,
     /// Mean over the window's cycles of the max top torque (or the window's max), N·m.
     pub torque_max: f64,
     /// Mean over the window's cycles of the min top torque (or the window's min), N·m.
@@ -217,6 +221,12 @@ impl CycleStats {
         } else {
             torque_max - torque_min
         };
+        let slips: Vec<f64> = win
+            .iter()
+            .filter_map(|&k| (k..n).find(|&j| stuck[j]).map(|j| range(k, j)))
+            .map(|(h, l)| h - l)
+            .collect();
+        let slip_swing = slips.iter().sum::<f64>() / slips.len() as f64;
         let peak = if starts.len() >= 2 { range(starts[0], starts[1]).0 } else { torque_max };
         let stuck_share = in_window.iter().filter(|&&k| stuck[k]).count() as f64 / in_window.len().max(1) as f64;
         CycleStats {
@@ -227,6 +237,7 @@ impl CycleStats {
             cycles: win.len().saturating_sub(1),
             period,
             swing,
+            slip_swing,
             torque_max,
             torque_min,
             peak,
@@ -571,9 +582,10 @@ pub fn aarsnes_shor_report(cfg: &WellReportConfig) -> Result<String, Error> {
         md,
         "Release torque: top-drive (pipe) torque at the first sample with the bit moving. Period: mean spacing of \
          the cycle starts in the window (the bit leaves a stuck sample and slips for more than {LONG_SLIP} s). Swing: \
-         mean over those cycles of max − min top torque (over the window when the bit does not stick).\n\n\
-         | rpm | friction | first release (s) | release torque (N·m) | / (38) τ_m | / f_rat·τ_m | bit stuck (share of window) | period (s) | (40) t_bu + t_fp (s) | period / (40) | swing (N·m) | swing / (39) | peak / τ_m |\n\
-         |---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+         mean over those cycles of max − min top torque (over the window when the bit does not stick); slip-phase \
+         swing: the same from each cycle start to the bit's next stop only.\n\n\
+         | rpm | friction | first release (s) | release torque (N·m) | / (38) τ_m | / f_rat·τ_m | bit stuck (share of window) | period (s) | (40) t_bu + t_fp (s) | period / (40) | swing (N·m) | swing / (39) | slip-phase swing / (39) | peak / τ_m |\n\
+         |---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     );
     let mut main_stats = Vec::new();
     for (k, f) in main.iter().enumerate() {
@@ -583,7 +595,7 @@ pub fn aarsnes_shor_report(cfg: &WellReportConfig) -> Result<String, Error> {
         let p40 = a.period(w);
         out!(
             md,
-            "| {r} | {} | {} | {} | {} | {} | {:.3} | {} | {:.2} | {} | {} | {:.3} | {:.3} |",
+            "| {r} | {} | {} | {} | {} | {} | {:.3} | {} | {:.2} | {} | {} | {:.3} | {} | {:.3} |",
             if k % 2 == 0 { format!("band {band} rad/s") } else { "exact".into() },
             opt(s.first_release, 2),
             s.release_torque.map_or("–".into(), nm),
@@ -595,6 +607,7 @@ pub fn aarsnes_shor_report(cfg: &WellReportConfig) -> Result<String, Error> {
             opt(s.period.map(|p| p / p40), 3),
             nm(s.swing),
             s.swing / a.swing(),
+            if s.slip_swing.is_finite() { format!("{:.3}", s.slip_swing / a.swing()) } else { "–".into() },
             s.peak / a.tau_m
         );
         main_stats.push(s);
@@ -652,21 +665,22 @@ pub fn aarsnes_shor_report(cfg: &WellReportConfig) -> Result<String, Error> {
     out!(
         md,
         "Tests of these assumptions (band friction; slow runs at N = {SWEEP_ELEMENTS}, window from 30 s to the end):\n\n\
-         | case | t_bu (s) | t_bu / t_fp | period (s) | (40) (s) | period / (40) | swing / (39) | mean max / τ_m | mean min / (30) min | lowest bit speed in the window (rad/s) |\n\
-         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+         | case | t_bu (s) | t_bu / t_fp | period (s) | (40) (s) | period / (40) | swing / (39), whole cycle | swing / (39), slip phase | mean max / τ_m | mean min / (30) min | lowest bit speed in the window (rad/s) |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     );
     let row = |md: &mut String, label: String, w: f64, f: &Finished, win: (f64, f64)| {
         let s = CycleStats::of(&f.output.trace, win);
         let p40 = a.period(w);
         out!(
             md,
-            "| {label} | {:.2} | {:.2} | {} | {:.2} | {} | {:.3} | {:.3} | {:.3} | {:.2} |",
+            "| {label} | {:.2} | {:.2} | {} | {:.2} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.2} |",
             a.build_up_time(w),
             a.build_up_time(w) / a.t_fp(),
             opt(s.period, 2),
             p40,
             opt(s.period.map(|p| p / p40), 3),
             s.swing / a.swing(),
+            s.slip_swing / a.swing(),
             s.torque_max / a.tau_m,
             s.torque_min / a.min_torque(),
             f.summary.metrics.bit_speed_min
@@ -707,12 +721,16 @@ pub fn aarsnes_shor_report(cfg: &WellReportConfig) -> Result<String, Error> {
          {} and {} of it, as the paper says (\"a little below (40)\"), and the peak torque is τ_m: the formulas' \
          picture holds. It fails progressively as t_bu falls towards and below t_fp. The top drive is not the \
          cause: a 30x stiffer top (speed held) gives period {} s and swing {} N·m against {} s and {} N·m with the \
-         file's PI (whose Kp is already {:.0} Z). The swing stays above (39) even when slow ({:.2}x and {:.2}x at 5 and 10 \
-         rpm): its excess sits in the minimum, which the simulation takes below (30), because the released BHA and \
-         build section overshoot and swing back (the bit turns backwards, lowest bit speed in the table; the \
-         lowest node speed of the 60 rpm band run is {:.2} rad/s), reversing their friction, which (30)'s \"every \
-         element keeps slipping forward\" excludes. Viscous damping at the open code's level (last row) changes little \
-         (period {} s).\n",
+         file's PI (whose Kp is already {:.0} Z). The swing over the whole cycle stays above (39) even when slow ({:.2}x and \
+         {:.2}x at 5 and 10 rpm), but the swing of the slip phase alone (from break-off to the bit's stop: the \
+         motion (30) describes) is (39) to {:.3} at 5 rpm: the excess is the arrest transient after the bit \
+         sticks. The band stops each slowed element within a step with up to its full F_c, so the lower string is \
+         arrested abruptly while it still carries kinetic energy; the arrest sends a wave up (nodes rebound \
+         backwards: the lowest node speed of the 60 rpm band run is {:.2} rad/s) that dips the top torque below \
+         (30) after the bit has stopped, where the paper's analysis has already ended. At higher speed the slip \
+         phase itself swings more ({:.2}x at 60 rpm): the next break-off comes before those waves have died out \
+         (inertia dominated). Viscous damping at the open code's level (last row) takes the period to {} s and \
+         the whole-cycle swing to {:.2}x (39).\n",
         a.build_up_time(5.0 * std::f64::consts::TAU / 60.0) / a.t_fp(),
         a.build_up_time(10.0 * std::f64::consts::TAU / 60.0) / a.t_fp(),
         opt(p_slow[0], 3),
@@ -724,8 +742,11 @@ pub fn aarsnes_shor_report(cfg: &WellReportConfig) -> Result<String, Error> {
         base_kp(&base) / sp.impedance(),
         slow_stats[0].swing / a.swing(),
         slow_stats[1].swing / a.swing(),
+        slow_stats[0].slip_swing / a.swing(),
         lowest_node,
-        opt(s_damped.period, 2)
+        main_stats[2].slip_swing / a.swing(),
+        opt(s_damped.period, 2),
+        s_damped.swing / a.swing()
     );
 
     // ---- Fig. 9

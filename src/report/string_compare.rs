@@ -13,6 +13,14 @@
 //! of the 2-DOF model has no counterpart on the string (the equivalent model has c = 0),
 //! so a verdict may change through it as well as through the higher modes.
 //!
+//! The same tables compare each string scenario `S` with its deviated version
+//! `S-deviated` ([`DEVIATED_SUFFIX`]: the same pipe, ends, friction at the ends and
+//! operation, plus a `[well]` path with side friction along the string; see
+//! `tools/well/make_scenarios.py`), in a section "Vertical vs deviated" whose last column
+//! says whether the verdict changes from the vertical to the deviated well
+//! ([`deviated_pairs`], [`compare_deviated`]; the [`PairComparison`] fields `two_inertia`
+//! and `string` then hold the vertical and the deviated scenario).
+//!
 //! Verdicts are [`Verdict`] (suppressed, oscillation, stick-slip, stuck, n/a, failed);
 //! a verdict is *changed* when the two labels differ (n/a on both is the same).
 //! ssi = (max w_b − min w_b)/(2·mean w_b) over the window (dimensionless); tracking
@@ -33,6 +41,8 @@ use crate::metrics::Metrics;
 pub const STRING_COMPARE_NAME: &str = "string-vs-two-inertia.md";
 /// Name prefix of the string mirror of a 2-DOF scenario.
 pub const STRING_PREFIX: &str = "string-";
+/// Name suffix of the deviated version of a (vertical) scenario.
+pub const DEVIATED_SUFFIX: &str = "-deviated";
 
 /// One controller on one scenario pair.
 #[derive(Debug, Clone, PartialEq)]
@@ -87,15 +97,37 @@ pub fn pairs(report: &BenchReport) -> Vec<(String, String)> {
         .collect()
 }
 
+/// The (vertical `S`, deviated `S-deviated`) pairs of the report, in the report's scenario order of `S`.
+pub fn deviated_pairs(report: &BenchReport) -> Vec<(String, String)> {
+    report
+        .scenarios
+        .iter()
+        .filter(|x| !x.ends_with(DEVIATED_SUFFIX))
+        .filter_map(|x| {
+            let d = format!("{x}{DEVIATED_SUFFIX}");
+            report.scenarios.contains(&d).then(|| (x.clone(), d))
+        })
+        .collect()
+}
+
 /// Every pair of the report, compared controller by controller.
 pub fn compare(report: &BenchReport) -> Vec<PairComparison> {
+    compare_pairs(report, pairs(report))
+}
+
+/// Every vertical/deviated pair of the report, compared controller by controller.
+pub fn compare_deviated(report: &BenchReport) -> Vec<PairComparison> {
+    compare_pairs(report, deviated_pairs(report))
+}
+
+fn compare_pairs(report: &BenchReport, pairs: Vec<(String, String)>) -> Vec<PairComparison> {
     let find = |sc: &str, c: &str| report.rows.iter().find(|r| r.scenario == sc && r.controller == c);
     let verdict = |r: Option<&BenchRow>| r.map_or(Verdict::NotApplicable, row_verdict);
     let get = |r: Option<&BenchRow>, f: fn(&Metrics) -> Option<f64>| {
         r.and_then(BenchRow::summary).and_then(|s| f(&s.metrics))
     };
     let pair = |(a, b): (Option<&BenchRow>, Option<&BenchRow>), f: fn(&Metrics) -> Option<f64>| (get(a, f), get(b, f));
-    pairs(report)
+    pairs
         .into_iter()
         .map(|(x, s)| {
             let lines = report
@@ -166,8 +198,55 @@ pub fn string_compare_md(report: &BenchReport) -> String {
         }
     }
     summary(&cmp, &mut s);
+    deviated_section(report, &mut s);
     matched_top_table(report, &mut s);
     s
+}
+
+/// "Vertical vs deviated": one table per (S, S-deviated) pair with the verdict change.
+fn deviated_section(report: &BenchReport, s: &mut String) {
+    let cmp = compare_deviated(report);
+    if cmp.is_empty() {
+        return;
+    }
+    out!(
+        s,
+        "\n## Vertical vs deviated\n\n\
+         Each string scenario `S` with a deviated version `S-deviated` (the same pipe, ends, friction at the \
+         ends, operation and window, plus a well path whose side friction acts along the string, and an open-loop \
+         torque raised by the slipping side friction; see the scenario descriptions): each controller's verdict, \
+         ssi and tracking error in the vertical and the deviated well, and whether the verdict changes."
+    );
+    let ssi = |x: Option<f64>| x.map_or_else(|| "–".into(), |v| num(v, 4));
+    let mut changed = 0;
+    let mut total = 0;
+    for p in &cmp {
+        out!(
+            s,
+            "\n### {} vs {}\n\n\
+             | controller | verdict vertical | verdict deviated | ssi vertical | ssi deviated | tracking error vertical (%) | tracking error deviated (%) | vertical vs deviated |\n\
+             |---|---|---|---:|---:|---:|---:|---|",
+            md_cell(&p.two_inertia),
+            md_cell(&p.string)
+        );
+        for l in &p.lines {
+            total += 1;
+            changed += usize::from(l.changed());
+            out!(
+                s,
+                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                md_cell(&l.controller),
+                l.two_inertia.label(),
+                l.string.label(),
+                ssi(l.ssi.0),
+                ssi(l.ssi.1),
+                percent(l.tracking.0),
+                percent(l.tracking.1),
+                if l.changed() { "**changed**" } else { "same" }
+            );
+        }
+    }
+    out!(s, "\n{changed} of {total} verdicts change from the vertical to the deviated well ({} pairs).", cmp.len());
 }
 
 /// Every string scenario's matched-top margin beside the controllers that suppress there.
