@@ -396,11 +396,11 @@ fn torque_speed_svg(title: &str, tr: &Trace, a: &WellAnalytic) -> Result<String,
 /// set-point speed `w_ref`: stuck, backward, then bands of w/w_ref.
 fn speed_map_svg(title: &str, tr: &Trace, depths: &[f64], w_ref: f64) -> Result<String, Error> {
     let rows: Vec<usize> = (0..tr.len()).filter(|&i| !tr.is_event[i]).collect();
-    let cols = 300usize.min(rows.len());
+    let cols = 240usize.min(rows.len());
     let step_t = (rows.len() / cols).max(1);
     let picked: Vec<usize> = rows.iter().copied().step_by(step_t).collect();
     let nodes = tr.nodes;
-    let step_x = (nodes / 100).max(1);
+    let step_x = (nodes / 80).max(1);
     let ix: Vec<usize> = (0..nodes).step_by(step_x).collect();
     // y increasing upwards: the bit (deepest) first, drawn at the bottom.
     let y: Vec<f64> = ix.iter().rev().map(|&j| -depths[j]).collect();
@@ -580,12 +580,14 @@ pub fn aarsnes_shor_report(cfg: &WellReportConfig) -> Result<String, Error> {
     out!(md, "## The reproduction table: band and exact friction at 40, 60 and 80 rpm\n");
     out!(
         md,
-        "Release torque: top-drive (pipe) torque at the first sample with the bit moving. Period: mean spacing of \
+        "Release torque: top-drive (pipe) torque at the first sample with the bit moving (a wave can nudge the bit \
+         early); first break-off: the first cycle start, i.e. the first release after which the bit slips longer \
+         than {LONG_SLIP} s. Period: mean spacing of \
          the cycle starts in the window (the bit leaves a stuck sample and slips for more than {LONG_SLIP} s). Swing: \
          mean over those cycles of max − min top torque (over the window when the bit does not stick); slip-phase \
          swing: the same from each cycle start to the bit's next stop only.\n\n\
-         | rpm | friction | first release (s) | release torque (N·m) | / (38) τ_m | / f_rat·τ_m | bit stuck (share of window) | period (s) | (40) t_bu + t_fp (s) | period / (40) | swing (N·m) | swing / (39) | slip-phase swing / (39) | peak / τ_m |\n\
-         |---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+         | rpm | friction | first release (s) | release torque (N·m) | / (38) τ_m | / f_rat·τ_m | first break-off (s) | torque then / τ_m | bit stuck (share of window) | period (s) | (40) t_bu + t_fp (s) | period / (40) | swing (N·m) | swing / (39) | slip-phase swing / (39) | peak / τ_m |\n\
+         |---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     );
     let mut main_stats = Vec::new();
     for (k, f) in main.iter().enumerate() {
@@ -595,12 +597,14 @@ pub fn aarsnes_shor_report(cfg: &WellReportConfig) -> Result<String, Error> {
         let p40 = a.period(w);
         out!(
             md,
-            "| {r} | {} | {} | {} | {} | {} | {:.3} | {} | {:.2} | {} | {} | {:.3} | {} | {:.3} |",
+            "| {r} | {} | {} | {} | {} | {} | {} | {} | {:.3} | {} | {:.2} | {} | {} | {:.3} | {} | {:.3} |",
             if k % 2 == 0 { format!("band {band} rad/s") } else { "exact".into() },
             opt(s.first_release, 2),
             s.release_torque.map_or("–".into(), nm),
             opt(s.release_torque.map(|x| x / a.tau_m), 3),
             opt(s.release_torque.map(|x| x / (a.f_rat * a.tau_m)), 3),
+            opt(s.first_cycle, 2),
+            opt(s.first_cycle_torque.map(|x| x / a.tau_m), 3),
             s.stuck_share,
             opt(s.period, 2),
             p40,
