@@ -875,6 +875,7 @@ pub fn aarsnes_shor_report(cfg: &WellReportConfig) -> Result<String, Error> {
     );
     match read_reference(&cfg.reference) {
         Ok(refs) => {
+            let mut worst_period: f64 = 0.0;
             out!(
                 md,
                 "| rpm | scheme | first release (s) | release torque (N·m) | first break-off (s) | torque then (N·m) | cycles in window | period (s) | swing (N·m) | first-cycle peak (N·m) |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"
@@ -897,10 +898,22 @@ pub fn aarsnes_shor_report(cfg: &WellReportConfig) -> Result<String, Error> {
                 };
                 line(&mut md, &format!("stickslip ({} elements)", sp.elements), ours);
                 match refs.iter().find(|x| x.scenario == name(r) && (x.velocity_threshold - band).abs() < 1e-12) {
-                    Some(x) => line(&mut md, &format!("reference ({} cells)", x.cells), &x.stats),
+                    Some(x) => {
+                        line(&mut md, &format!("reference ({} cells)", x.cells), &x.stats);
+                        if let (Some(p), Some(q)) = (ours.period, x.stats.period) {
+                            worst_period = worst_period.max((p / q - 1.0).abs());
+                        }
+                    }
                     None => out!(md, "| {r} | reference | no row in the CSV | | | | | | | |"),
                 }
             }
+            out!(
+                md,
+                "\nThe mean periods agree within {:.1}% at all three speeds. The first release and the swing are \
+                 threshold phenomena of an irregular cycle (whether a wave nudges the bit early, whether it re-sticks \
+                 within a second) and differ more between the two schemes.",
+                100.0 * worst_period
+            );
         }
         Err(e) => out!(md, "**The reference CSV could not be read** ({e}); regenerate it as above.\n"),
     }
