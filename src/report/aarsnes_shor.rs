@@ -211,9 +211,8 @@ impl CycleStats {
                 win.windows(2).map(|w| range(w[0], w[1])).fold((0.0, 0.0), |(a, b), (hi, lo)| (a + hi, b + lo));
             (hi / m, lo / m, Some((t(win[win.len() - 1]) - t(win[0])) / m))
         } else {
-            let (hi, lo) = in_window.iter().fold((f64::NEG_INFINITY, f64::INFINITY), |(h, l), &k| {
-                (h.max(tq(k)), l.min(tq(k)))
-            });
+            let (hi, lo) =
+                in_window.iter().fold((f64::NEG_INFINITY, f64::INFINITY), |(h, l), &k| (h.max(tq(k)), l.min(tq(k))));
             (hi, lo, None)
         };
         let swing = if win.len() >= 2 {
@@ -221,11 +220,8 @@ impl CycleStats {
         } else {
             torque_max - torque_min
         };
-        let slips: Vec<f64> = win
-            .iter()
-            .filter_map(|&k| (k..n).find(|&j| stuck[j]).map(|j| range(k, j)))
-            .map(|(h, l)| h - l)
-            .collect();
+        let slips: Vec<f64> =
+            win.iter().filter_map(|&k| (k..n).find(|&j| stuck[j]).map(|j| range(k, j))).map(|(h, l)| h - l).collect();
         let slip_swing = slips.iter().sum::<f64>() / slips.len() as f64;
         let peak = if starts.len() >= 2 { range(starts[0], starts[1]).0 } else { torque_max };
         let stuck_share = in_window.iter().filter(|&&k| stuck[k]).count() as f64 / in_window.len().max(1) as f64;
@@ -267,9 +263,8 @@ pub fn read_reference(path: &Path) -> Result<Vec<ReferenceRow>, Error> {
     let text = std::fs::read_to_string(path).map_err(|e| InputError::file(&file, format!("cannot read: {e}")))?;
     let mut lines = text.lines();
     let head: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
-    let col = |name: &str| {
-        head.iter().position(|h| *h == name).ok_or_else(|| InputError::key(&file, name, "missing column"))
-    };
+    let col =
+        |name: &str| head.iter().position(|h| *h == name).ok_or_else(|| InputError::key(&file, name, "missing column"));
     let c = [
         "scenario",
         "velocity_threshold",
@@ -293,9 +288,9 @@ pub fn read_reference(path: &Path) -> Result<Vec<ReferenceRow>, Error> {
     for (ln, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
         let f: Vec<&str> = line.split(',').collect();
         let num = |i: usize| -> Result<f64, Error> {
-            f.get(idx[i]).and_then(|s| s.trim().parse::<f64>().ok()).ok_or_else(|| {
-                InputError::key(&file, head[idx[i]], format!("line {}: not a number", ln + 2)).into()
-            })
+            f.get(idx[i])
+                .and_then(|s| s.trim().parse::<f64>().ok())
+                .ok_or_else(|| InputError::key(&file, head[idx[i]], format!("line {}: not a number", ln + 2)).into())
         };
         let opt = |v: f64| v.is_finite().then_some(v);
         rows.push(ReferenceRow {
@@ -421,7 +416,8 @@ fn speed_map_svg(title: &str, tr: &Trace, depths: &[f64], w_ref: f64) -> Result<
             values.push(class(tr.w_nodes[i * nodes + j]));
         }
     }
-    let mut classes = vec![("stuck (w = 0)".to_string(), (200, 30, 30)), ("backward (w < 0)".to_string(), (120, 0, 160))];
+    let mut classes =
+        vec![("stuck (w = 0)".to_string(), (200, 30, 30)), ("backward (w < 0)".to_string(), (120, 0, 160))];
     let names = ["0-0.5", "0.5-1", "1-1.5", "1.5-2", "2-3", "> 3"];
     for (k, nme) in names.iter().enumerate() {
         classes.push((format!("{nme} × set-point"), viridis(k as f64 / (names.len() - 1) as f64)));
@@ -637,7 +633,12 @@ pub fn aarsnes_shor_report(cfg: &WellReportConfig) -> Result<String, Error> {
         let svg = torque_speed_svg(&format!("Well A, 60 rpm, {label}: top-drive torque and speeds"), tr, &a)?;
         write_atomic(&cfg.out.join(format!("aarsnes-shor-60rpm-{tag}.svg")), svg.as_bytes())?;
         if tr.nodes == depths.len() {
-            let map = speed_map_svg(&format!("Well A, 60 rpm, {label}: pipe speed over depth and time"), tr, &depths, std::f64::consts::TAU)?;
+            let map = speed_map_svg(
+                &format!("Well A, 60 rpm, {label}: pipe speed over depth and time"),
+                tr,
+                &depths,
+                std::f64::consts::TAU,
+            )?;
             write_atomic(&cfg.out.join(format!("aarsnes-shor-60rpm-{tag}-depth.svg")), map.as_bytes())?;
         }
     }
@@ -700,13 +701,8 @@ pub fn aarsnes_shor_report(cfg: &WellReportConfig) -> Result<String, Error> {
     row(&mut md, "60 rpm (the file)".into(), w60, &plotted[0], window);
     let lowest_node = plotted[0].output.trace.w_nodes.iter().copied().fold(f64::INFINITY, f64::min);
     let s_stiff = row(&mut md, "60 rpm, speed-held top (J_r, Kp, Ki x 30)".into(), w60, stiff_run, window);
-    let s_damped = row(
-        &mut md,
-        format!("60 rpm, open-code damping {OPEN_CODE_DAMPING} N·m·s/rad per m"),
-        w60,
-        damped,
-        window,
-    );
+    let s_damped =
+        row(&mut md, format!("60 rpm, open-code damping {OPEN_CODE_DAMPING} N·m·s/rad per m"), w60, damped, window);
     let slow_stats: Vec<CycleStats> = slow_runs
         .iter()
         .map(|f| CycleStats::of(&f.output.trace, (30.0, f.output.trace.t[f.output.trace.len() - 1])))
@@ -825,10 +821,7 @@ pub fn aarsnes_shor_report(cfg: &WellReportConfig) -> Result<String, Error> {
     }
 
     // ---- Fig. 11
-    out!(
-        md,
-        "## Fig. 11: period falls with rpm\n\n| rpm | period (s) | (40) (s) | ratio |\n|---:|---:|---:|---:|"
-    );
+    out!(md, "## Fig. 11: period falls with rpm\n\n| rpm | period (s) | (40) (s) | ratio |\n|---:|---:|---:|---:|");
     let mut fig11 = Vec::new();
     for (r, f) in slow_rpm.iter().zip(slow_runs) {
         let d = f.output.trace.t[f.output.trace.len() - 1];
