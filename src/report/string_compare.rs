@@ -172,35 +172,43 @@ pub fn string_compare_md(report: &BenchReport) -> String {
         out!(s, "\nNo scenario pair (`X`, `string-X`) in this benchmark.");
         return s;
     }
-    let ssi = |x: Option<f64>| x.map_or_else(|| "–".into(), |v| num(v, 4));
     for p in &cmp {
-        out!(
-            s,
-            "\n## {} vs {}\n\n\
-             | controller | verdict 2-DOF | verdict string | ssi 2-DOF | ssi string | tracking error 2-DOF (%) | tracking error string (%) | changed |\n\
-             |---|---|---|---:|---:|---:|---:|---|",
-            md_cell(&p.two_inertia),
-            md_cell(&p.string)
-        );
-        for l in &p.lines {
-            out!(
-                s,
-                "| {} | {} | {} | {} | {} | {} | {} | {} |",
-                md_cell(&l.controller),
-                l.two_inertia.label(),
-                l.string.label(),
-                ssi(l.ssi.0),
-                ssi(l.ssi.1),
-                percent(l.tracking.0),
-                percent(l.tracking.1),
-                if l.changed() { "**changed**" } else { "" }
-            );
-        }
+        pair_table(&mut s, p, ("##", "2-DOF", "string"), ("changed", ""));
     }
     summary(&cmp, &mut s);
     deviated_section(report, &mut s);
     matched_top_table(report, &mut s);
     s
+}
+
+/// One pair's table under a `heading` ("##" or "###"): per controller the verdict, ssi and
+/// tracking error of both sides (column names `a`, `b`), and the last column `last.0` with
+/// "**changed**" or `last.1`.
+fn pair_table(s: &mut String, p: &PairComparison, (heading, a, b): (&str, &str, &str), last: (&str, &str)) {
+    let ssi = |x: Option<f64>| x.map_or_else(|| "–".into(), |v| num(v, 4));
+    out!(
+        s,
+        "\n{heading} {} vs {}\n\n\
+         | controller | verdict {a} | verdict {b} | ssi {a} | ssi {b} | tracking error {a} (%) | tracking error {b} (%) | {} |\n\
+         |---|---|---|---:|---:|---:|---:|---|",
+        md_cell(&p.two_inertia),
+        md_cell(&p.string),
+        last.0
+    );
+    for l in &p.lines {
+        out!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} | {} |",
+            md_cell(&l.controller),
+            l.two_inertia.label(),
+            l.string.label(),
+            ssi(l.ssi.0),
+            ssi(l.ssi.1),
+            percent(l.tracking.0),
+            percent(l.tracking.1),
+            if l.changed() { "**changed**" } else { last.1 }
+        );
+    }
 }
 
 /// "Vertical vs deviated": one table per (S, S-deviated) pair with the verdict change.
@@ -217,35 +225,11 @@ fn deviated_section(report: &BenchReport, s: &mut String) {
          torque raised by the slipping side friction; see the scenario descriptions): each controller's verdict, \
          ssi and tracking error in the vertical and the deviated well, and whether the verdict changes."
     );
-    let ssi = |x: Option<f64>| x.map_or_else(|| "–".into(), |v| num(v, 4));
-    let mut changed = 0;
-    let mut total = 0;
     for p in &cmp {
-        out!(
-            s,
-            "\n### {} vs {}\n\n\
-             | controller | verdict vertical | verdict deviated | ssi vertical | ssi deviated | tracking error vertical (%) | tracking error deviated (%) | vertical vs deviated |\n\
-             |---|---|---|---:|---:|---:|---:|---|",
-            md_cell(&p.two_inertia),
-            md_cell(&p.string)
-        );
-        for l in &p.lines {
-            total += 1;
-            changed += usize::from(l.changed());
-            out!(
-                s,
-                "| {} | {} | {} | {} | {} | {} | {} | {} |",
-                md_cell(&l.controller),
-                l.two_inertia.label(),
-                l.string.label(),
-                ssi(l.ssi.0),
-                ssi(l.ssi.1),
-                percent(l.tracking.0),
-                percent(l.tracking.1),
-                if l.changed() { "**changed**" } else { "same" }
-            );
-        }
+        pair_table(s, p, ("###", "vertical", "deviated"), ("vertical vs deviated", "same"));
     }
+    let total: usize = cmp.iter().map(|p| p.lines.len()).sum();
+    let changed: usize = cmp.iter().map(|p| p.changed().count()).sum();
     out!(s, "\n{changed} of {total} verdicts change from the vertical to the deviated well ({} pairs).", cmp.len());
 }
 
