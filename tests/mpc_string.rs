@@ -30,10 +30,17 @@ fn mpc() -> Mpc {
 }
 
 /// Issue 9 must-show on the string: string-field-mud-damped (string-field-exp-speed3 with
-/// 0.1 N·m·s/rad/m mud damping) is suppressed by soft-torque (checked here: the premise),
-/// so the MPC must suppress it too, with |mean bit speed - r| <= 1e-3 r. Before the
-/// string-specific estimator settings the MPC left ssi 0.237 and +21 % tracking error
-/// there (the pipe modes in the surface torque read as a bit disturbance).
+/// 0.1 N·m·s/rad/m mud damping) was suppressed by soft-torque, so the MPC must suppress it
+/// too, with |mean bit speed - r| <= 1e-3 r. Before the string-specific estimator settings
+/// the MPC left ssi 0.237 and +21 % tracking error there (the pipe modes in the surface
+/// torque read as a bit disturbance).
+///
+/// Premise changed (issue 19, measured): the issue-11 soft-torque suppressed here (ssi
+/// 1.3e-12) as an active top (min Re Z_top −54,898 N·m·s/rad); its passive matched-band
+/// replacement (the same law as string soft-speed and z-torque) does not leave the start-up
+/// stick-slip cycle from rest: ssi 1.29, bit stuck 28.9 % of the window, for all three. The
+/// scenario stays one the MPC must suppress (main's MPC does: ssi 7e-13); soft-torque is
+/// run and printed for the record, not asserted.
 #[test]
 fn mpc_suppresses_the_mud_damped_string_where_soft_torque_does() {
     let spec = scenario("string-field-mud-damped");
@@ -46,7 +53,6 @@ fn mpc_suppresses_the_mud_damped_string_where_soft_torque_does() {
     let mut soft = soft.build(&name);
     let ms = metrics(&spec, soft.as_mut());
     println!("soft-torque: suppressed {} ssi {:.3e} mean {:.6}", ms.suppressed, ms.ssi, ms.bit_speed_mean);
-    assert!(ms.suppressed, "premise: soft-torque suppresses (ssi {})", ms.ssi);
 
     let mut c = mpc();
     let m = metrics(&spec, &mut c);
