@@ -181,6 +181,8 @@ pub struct ChainSolver {
     h_max: f64,
     input: HeldInput,
     cur: Point,
+    /// Start time of the run (reset), s.
+    t_start: f64,
     t_end: f64,
     step: Option<Step>,
     pending: VecDeque<(Point, Stop)>,
@@ -238,6 +240,7 @@ impl ChainSolver {
             h_max: lo / norm,
             input,
             cur,
+            t_start: 0.0,
             t_end: f64::INFINITY,
             step: None,
             pending: VecDeque::new(),
@@ -317,11 +320,26 @@ impl ChainSolver {
     }
 
     /// The step budget ([`EXACT_STEP_BUDGET`]): Err(Stiff) when the time left to the end
-    /// of the run needs more steps of h_max than the budget.
+    /// of the run needs more steps of h_max than the budget, or when the run has taken the
+    /// budget's steps already (steps shorter than h_max: a decaying law's series shortens
+    /// them, events and samples cut them; found by the property test, e.g. J_b = 2.6e-6,
+    /// k = 2.2e5 on lab-exp-speed12 took 4.4e6 steps where 5 s / h_max projected < 1e6).
+    /// Then `h` is the mean step so far and `steps` the taken ones plus the rest at it.
     fn check_budget(&self) -> Result<(), SimError> {
         let left = self.t_end - self.cur.t;
         if !left.is_finite() || left <= 0.0 {
             return Ok(());
+        }
+        let taken = self.steps as f64;
+        if taken >= EXACT_STEP_BUDGET {
+            let h = (self.cur.t - self.t_start) / taken;
+            return Err(SimError::Stiff {
+                t: self.cur.t,
+                h,
+                steps: taken + left / h,
+                budget: EXACT_STEP_BUDGET,
+                quantity: self.fastest_rate(),
+            });
         }
         let steps = left / self.h_max;
         if steps > EXACT_STEP_BUDGET {
@@ -1140,6 +1158,7 @@ impl PlantSolver for ChainSolver {
         self.t_end = t_end;
         crate::plant::string::start_from_ends(&y0, &mut self.cur.phi, &mut self.cur.w);
         self.cur.t = t0;
+        self.t_start = t0;
         self.cur.e = [y0[ix::E_IN], y0[ix::E_VISC], y0[ix::E_FRIC]];
         self.step = None;
         self.pending.clear();
