@@ -74,6 +74,12 @@ pub struct ControlContext {
     /// What a rig engineer knows of the string on the n-element plant (None on the
     /// two-inertia model). `plant` is then its equivalent two-inertia model.
     pub string: Option<StringInfo>,
+    /// The nominal string itself on the n-element plant (sections, elements, the
+    /// `[nominal]` end data, the well path and its wellbore friction), for designs that
+    /// predict with the string's own modes (the MPC's reduced modal model,
+    /// `control::mpc::modal`); None on the two-inertia model. What a rig engineer knows
+    /// from the drilling programme: pipe tally, BHA and survey.
+    pub string_model: Option<std::sync::Arc<crate::plant::string::StringParams>>,
 }
 
 /// The nominal drill string as a controller sees it.

@@ -89,8 +89,8 @@ pub fn control_context(spec: &ScenarioSpec) -> ControlContext {
     // On the string, model-based designs get the equivalent two-inertia model (lowest
     // mode matched) of the nominal string; the pipe data go in `string`.
     let nominal = spec.nominal_plant();
-    let string = spec.string.as_ref().map(|s| {
-        let sp = s.clone().with_ends(&nominal);
+    let string_model = spec.string.as_ref().map(|s| std::sync::Arc::new(s.clone().with_ends(&nominal)));
+    let string = string_model.as_deref().map(|sp| {
         StringInfo {
             impedance: sp.impedance(),
             travel_time: sp.travel_time(),
@@ -102,6 +102,7 @@ pub fn control_context(spec: &ScenarioSpec) -> ControlContext {
     ControlContext {
         plant: string.map_or(nominal, |s| s.equivalent),
         string,
+        string_model,
         rotary_friction: (rotary.t_s, rotary.t_c),
         bit_friction: (bit0.t_s, bit0.t_c),
         rotary_law: rotary,

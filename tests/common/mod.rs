@@ -148,6 +148,7 @@ pub fn lab_context(
         bit_speed_delay: None,
         wob_actuator: None,
         string: None,
+        string_model: None,
     }
 }
 

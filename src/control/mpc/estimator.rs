@@ -30,11 +30,10 @@
 //! above 1e-7 is an error. The gain is L = P C' (C P C' + R)^-1 and the filter is
 //! x[k|k] = x[k|k-1] + L (y_k - C x[k|k-1]), x[k+1|k] = A x[k|k] + B u_k + e.
 
-use nalgebra::{Complex, DMatrix, DVector, SMatrix};
+use nalgebra::{Complex, DMatrix, DVector};
 
-use super::model::{PredictionModel, State, StateMatrix, DB, DR, NX, PHI, WB, WR};
-
-type Matrix10 = SMatrix<f64, 10, 10>;
+use super::linear::LinearModel;
+use super::model::PredictionModel;
 
 /// Noise levels of the filter (standard deviations).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -80,6 +79,8 @@ pub struct Estimator {
     pub gain: DMatrix<f64>,
     /// Bit-speed delay D in samples (None: no bit-speed channel).
     pub delay: Option<usize>,
+    /// Number of model states (physical + 2 disturbances) at the head of the augmented state.
+    pub model_states: usize,
     x: DVector<f64>,
     tmp: DVector<f64>,
     innov: DVector<f64>,
@@ -88,16 +89,17 @@ pub struct Estimator {
 
 /// Van Loan: exact discrete covariance of continuous white noise with intensity W
 /// through x' = A x + w over `ts`: Q = int_0^ts exp(A s) W exp(A' s) ds.
-fn van_loan(ac: &StateMatrix, w: &StateMatrix, ts: f64) -> StateMatrix {
-    let mut m = Matrix10::zeros();
-    m.fixed_view_mut::<NX, NX>(0, 0).copy_from(&(-ac));
-    m.fixed_view_mut::<NX, NX>(0, NX).copy_from(w);
-    m.fixed_view_mut::<NX, NX>(NX, NX).copy_from(&ac.transpose());
+pub fn van_loan(ac: &DMatrix<f64>, w: &DMatrix<f64>, ts: f64) -> DMatrix<f64> {
+    let n = ac.nrows();
+    let mut m = DMatrix::zeros(2 * n, 2 * n);
+    m.view_mut((0, 0), (n, n)).copy_from(&(-ac));
+    m.view_mut((0, n), (n, n)).copy_from(w);
+    m.view_mut((n, n), (n, n)).copy_from(&ac.transpose());
     let f = (m * ts).exp();
-    let f12 = f.fixed_view::<NX, NX>(0, NX).into_owned();
-    let f22 = f.fixed_view::<NX, NX>(NX, NX).into_owned();
+    let f12 = f.view((0, n), (n, n)).into_owned();
+    let f22 = f.view((n, n), (n, n)).into_owned();
     let q = f22.transpose() * f12;
-    (q + q.transpose()) * 0.5
+    (&q + q.transpose()) * 0.5
 }
 
 /// Relative residual of the filter DARE at `p` (infinite when C P C' + R is singular).
@@ -204,53 +206,63 @@ impl Estimator {
     /// samples (None when the bit speed is not used). An error when the augmented model
     /// is not detectable or the filter DARE has no stabilising solution.
     pub fn new(model: &PredictionModel, noise: &NoiseModel, bit_delay: Option<usize>) -> Result<Self, String> {
+        Self::from_linear(&model.linear(), noise, bit_delay)
+    }
+
+    /// [`Self::new`] for any [`LinearModel`] (the two-inertia model's or the string's
+    /// modal model).
+    pub fn from_linear(model: &LinearModel, noise: &NoiseModel, bit_delay: Option<usize>) -> Result<Self, String> {
+        let nx = model.n();
         let dly = bit_delay.unwrap_or(0);
         let bias = usize::from(bit_delay.is_some());
-        let n = NX + dly + bias;
+        let n = nx + dly + bias;
         let ny = if bit_delay.is_some() { 3 } else { 2 };
         let mut a = DMatrix::zeros(n, n);
-        a.view_mut((0, 0), (NX, NX)).copy_from(&model.a);
+        a.view_mut((0, 0), (nx, nx)).copy_from(&model.a);
         if dly > 0 {
-            a[(NX, WB)] = 1.0;
+            // s_1[k+1] = w_b[k] = c_wb x[k]
+            for j in 0..nx {
+                a[(nx, j)] = model.c_wb[j];
+            }
             for j in 1..dly {
-                a[(NX + j, NX + j - 1)] = 1.0;
+                a[(nx + j, nx + j - 1)] = 1.0;
             }
         }
         if bias == 1 {
             a[(n - 1, n - 1)] = 1.0;
         }
         let mut b = DVector::zeros(n);
-        b.rows_mut(0, NX).copy_from(&model.b);
+        b.rows_mut(0, nx).copy_from(&model.b);
         let mut e = DVector::zeros(n);
-        e.rows_mut(0, NX).copy_from(&model.e);
+        e.rows_mut(0, nx).copy_from(&model.e);
         let mut b_wob = DVector::zeros(n);
-        b_wob.rows_mut(0, NX).copy_from(&model.bw);
+        b_wob.rows_mut(0, nx).copy_from(&model.bw);
         let mut c = DMatrix::zeros(ny, n);
-        c.view_mut((0, 0), (1, NX)).copy_from(&model.c_surface_speed());
-        c.view_mut((1, 0), (1, NX)).copy_from(&model.c_surface_torque());
+        for j in 0..nx {
+            c[(0, j)] = model.c_wr[j];
+            c[(1, j)] = model.c_tq[j];
+        }
         if bit_delay.is_some() {
             if dly == 0 {
-                c[(2, WB)] = 1.0;
+                for j in 0..nx {
+                    c[(2, j)] = model.c_wb[j];
+                }
             } else {
-                c[(2, NX + dly - 1)] = 1.0;
+                c[(2, nx + dly - 1)] = 1.0;
             }
             c[(2, n - 1)] = 1.0; // bias d_s
         }
-        // Continuous noise intensity: torque noise on both inertias, random walks on d_r, d_b.
-        let p = &model.params;
-        let mut g = StateMatrix::zeros();
-        g[(WR, WR)] = 1.0 / p.j_r;
-        g[(WB, WB)] = 1.0 / p.j_b;
-        g[(DR, DR)] = 1.0;
-        g[(DB, DB)] = 1.0;
-        let mut wd = State::zeros();
-        wd[WR] = noise.process_torque.powi(2);
-        wd[WB] = noise.process_torque.powi(2);
-        wd[DR] = noise.rotary_disturbance_rate.powi(2);
-        wd[DB] = noise.disturbance_rate.powi(2);
-        let q5 = van_loan(&model.ac, &(g * StateMatrix::from_diagonal(&wd) * g.transpose()), model.ts);
+        // Continuous noise intensity: torque noise at the top and the bit, random walks on d_r, d_b.
+        let wd = DMatrix::from_diagonal(&DVector::from_column_slice(&[
+            noise.process_torque.powi(2),
+            noise.process_torque.powi(2),
+            noise.rotary_disturbance_rate.powi(2),
+            noise.disturbance_rate.powi(2),
+        ]));
+        let g = &model.noise_in;
+        let qm = van_loan(&model.ac, &(g * wd * g.transpose()), model.ts);
         let mut q = DMatrix::zeros(n, n);
-        q.view_mut((0, 0), (NX, NX)).copy_from(&q5);
+        q.view_mut((0, 0), (nx, nx)).copy_from(&qm);
         if bias == 1 {
             q[(n - 1, n - 1)] = noise.bias_rate.powi(2) * model.ts;
         }
@@ -284,6 +296,7 @@ impl Estimator {
             p_filt,
             gain,
             delay: bit_delay,
+            model_states: nx,
             x: DVector::zeros(n),
             tmp: DVector::zeros(n),
             innov: DVector::zeros(ny),
@@ -308,9 +321,9 @@ impl Estimator {
         self.initialised = true;
     }
 
-    /// Sets the model part (w_r, phi, w_b, d_r, d_b) of the estimate, keeping the rest.
-    pub fn set_model_state(&mut self, x: &State) {
-        self.x.rows_mut(0, NX).copy_from(x);
+    /// Sets the model part (physical states, d_r, d_b) of the estimate, keeping the rest.
+    pub fn set_model_state(&mut self, x: &[f64]) {
+        self.x.rows_mut(0, x.len()).copy_from_slice(x);
     }
 
     /// The augmented state estimate x[k|k].
@@ -318,9 +331,9 @@ impl Estimator {
         &self.x
     }
 
-    /// The model state estimate (w_r, phi, w_b, d_r, d_b) at the current sample.
-    pub fn state(&self) -> State {
-        State::from_iterator(self.x.iter().take(NX).copied())
+    /// The model state estimate (physical states, d_r, d_b) at the current sample.
+    pub fn state(&self) -> DVector<f64> {
+        self.x.rows(0, self.model_states).into_owned()
     }
 
     /// The estimated bias of the bit-speed channel, rad/s (0 without it).
@@ -337,23 +350,19 @@ impl Estimator {
     /// (or w_r), twist from the torque, and (d_r, d_b) chosen so that both inertias are
     /// momentarily in torque balance.
     pub fn initialise(&mut self, model: &PredictionModel, y: &[f64], u: f64) {
-        let p = &model.params;
-        let wr = y[0];
-        let wb = if y.len() > 2 { y[2] } else { wr };
-        let phi = (y[1] - p.c * (wr - wb)) / p.k;
-        let t_string = p.k * phi + p.c * (wr - wb);
-        let d_b = t_string - p.c_b * wb - model.bit.at(wb, model.omega0);
-        let u = if u.is_finite() { u } else { 0.0 };
-        let d_r = p.k_m * u - t_string - p.c_r * wr - model.rotary.at(wr, model.omega0);
+        self.initialise_linear(&model.linear(), y, u);
+    }
+
+    /// [`Self::initialise`] for any [`LinearModel`] ([`LinearModel::initial_state`]).
+    pub fn initialise_linear(&mut self, model: &LinearModel, y: &[f64], u: f64) {
+        let x0 = model.initial_state(y, u);
+        let nx = x0.len();
+        let wb = model.bit_speed(x0.as_slice());
         self.x.fill(0.0);
-        self.x[WR] = wr;
-        self.x[PHI] = phi;
-        self.x[WB] = wb;
-        self.x[DR] = d_r;
-        self.x[DB] = d_b;
+        self.x.rows_mut(0, nx).copy_from(&x0);
         let regs = self.delay.unwrap_or(0);
         for j in 0..regs {
-            self.x[NX + j] = wb;
+            self.x[nx + j] = wb;
         }
         self.initialised = true;
     }

@@ -78,13 +78,19 @@
 //! in `updates_before_reset`: never a silent zero torque.
 
 pub mod estimator;
+pub mod linear;
+pub mod modal;
 pub mod model;
 pub mod qp;
 
 use serde::Deserialize;
 
+use nalgebra::DVector;
+
 use self::estimator::{Estimator, NoiseModel};
-use self::model::{torsional_period, FrictionTangent, PredictionModel, State, DB, DR, WB, WR};
+use self::linear::LinearModel;
+use self::modal::{ModalSpec, StringModes};
+use self::model::{torsional_period, FrictionTangent, PredictionModel};
 use self::qp::{geometric_blocks, Qp, QpDesign, SolveInfo, SolverOptions, WobDesign};
 use super::{
     Command, ControlContext, ControlError, Controller, ControllerDiagnostics, Measurement, Requirements, Tick,
@@ -266,6 +272,9 @@ pub struct MpcSpec {
     /// Kalman filter noise levels.
     #[serde(default)]
     pub estimator: EstimatorSpec,
+    /// The reduced modal model on the n-element string ([`modal`]).
+    #[serde(default)]
+    pub modal: ModalSpec,
     /// Clarabel settings.
     #[serde(default)]
     pub solver: SolverOptions,
@@ -327,6 +336,7 @@ impl MpcSpec {
         pos("estimator.disturbance_rate", e.disturbance_rate)?;
         pos("estimator.bias_rate", e.bias_rate)?;
         pos("estimator.rotary_disturbance_rate", e.rotary_disturbance_rate)?;
+        self.modal.validate().map_err(|e| ParamError { key: format!("modal.{}", e.key), ..e })?;
         self.solver.validate().map_err(|e| ParamError { key: format!("solver.{}", e.key), ..e })
     }
 
@@ -391,6 +401,10 @@ pub struct Mpc {
     spec: MpcSpec,
     ctx: Option<ControlContext>,
     model: Option<PredictionModel>,
+    /// The model the filter and the QP use: `model`'s, or the string's modal model.
+    lin: Option<LinearModel>,
+    /// The kept modes of the nominal string (modal model on the string only).
+    modes: Option<StringModes>,
     estimator: Option<Estimator>,
     qp: Option<Qp>,
     /// Per-sample input plan of the last solved QP, from its first sample.
@@ -432,6 +446,8 @@ impl Mpc {
             spec,
             ctx: None,
             model: None,
+            lin: None,
+            modes: None,
             estimator: None,
             qp: None,
             plan: Vec::new(),
@@ -457,9 +473,21 @@ impl Mpc {
         self.stats
     }
 
-    /// The prediction model (after reset).
+    /// The two-inertia prediction model (after reset; on the string the equivalent
+    /// two-inertia model, which sets the horizon, and predicts only when the modal model
+    /// is off).
     pub fn model(&self) -> Option<&PredictionModel> {
         self.model.as_ref()
+    }
+
+    /// The linear model the filter and the QP work on (after reset).
+    pub fn linear_model(&self) -> Option<&LinearModel> {
+        self.lin.as_ref()
+    }
+
+    /// The kept string modes (modal model on the string only).
+    pub fn modes(&self) -> Option<&StringModes> {
+        self.modes.as_ref()
     }
 
     /// The estimator (after reset).
@@ -500,14 +528,13 @@ impl Mpc {
     /// The QP design the spec gives on `ctx` (bounds, blocks, weights, scales).
     pub fn design(spec: &MpcSpec, ctx: &ControlContext, model: &PredictionModel) -> QpDesign {
         let ts = ctx.sample_time;
-        let t_scale =
-            (ctx.rotary_friction.0 + ctx.bit_friction.0).max(ctx.rotary_friction.1 + ctx.bit_friction.1).max(1e-12);
+        let t_scale = torque_scale(ctx);
         let w_scale = ctx.speed_ref.filter(|r| *r > 0.0).unwrap_or(1.0);
         let k_m = ctx.plant.k_m;
         let u_min = spec.u_min.unwrap_or(0.0).max(ctx.u_range.0);
         // break-away torque at the WOB of the linearisation (a rebuild after a WOB rise,
         // tag-bottom, raises the default bound with it; it never falls below the start's)
-        let breakaway = ctx.rotary_law.t_s + ctx.bit_law.at_wob(model.wob0).t_s;
+        let breakaway = ctx.rotary_law.t_s + ctx.bit_law.at_wob(model.wob0).t_s + side_break_off(ctx);
         let u_max_default = u_min.max(0.0) + spec.u_max_factor * t_scale.max(breakaway) / k_m;
         let u_max = spec.u_max.unwrap_or(u_max_default).min(ctx.u_range.1);
         let u_max = if u_max > u_min { u_max } else { u_min + 1e-9 * t_scale.max(1.0) };
@@ -582,13 +609,23 @@ impl Mpc {
         let err = |m: String| ControlError::new(&self.name, m);
         let model = Self::prediction_model_at(&self.spec, ctx, omega0, wob);
         let design = Self::design(&self.spec, ctx, &model);
-        let mut est = Estimator::new(&model, &Self::noise(&self.spec, ctx), self.delay)
+        let lin = match &self.modes {
+            Some(modes) => modes.linear_model(
+                (model.rotary, model.bit),
+                omega0,
+                (model.wob0, model.wob_gain),
+                ctx.plant.k_m,
+                ctx.sample_time,
+            ),
+            None => model.linear(),
+        };
+        let mut est = Estimator::from_linear(&lin, &Self::noise(&self.spec, ctx), self.delay)
             .map_err(|m| err(format!("estimator at {omega0} rad/s: {m}")))?;
-        let qp = Qp::new(&model, design).map_err(|m| err(format!("QP at {omega0} rad/s: {m}")))?;
-        if let (Some(old), Some(old_est)) = (&self.model, &self.estimator) {
-            if old_est.is_initialised() {
+        let qp = Qp::new(&lin, design).map_err(|m| err(format!("QP at {omega0} rad/s: {m}")))?;
+        if let (Some(old), Some(old_est)) = (&self.lin, &self.estimator) {
+            if old_est.is_initialised() && old.n() == lin.n() {
                 est.set_state(old_est.augmented_state());
-                est.set_model_state(&model.transfer_state(old, &old_est.state()));
+                est.set_model_state(lin.transfer_state(old, old_est.state().as_slice()).as_slice());
             }
         }
         self.bounds = {
@@ -597,15 +634,35 @@ impl Mpc {
         };
         self.moves = vec![0.0; qp.variables()];
         self.model = Some(model);
+        self.lin = Some(lin);
         self.estimator = Some(est);
         self.qp = Some(qp);
         Ok(())
     }
 }
 
+/// The wellbore's break-off torque (27)/(38) of the nominal string, N·m (0 without a
+/// `[well]` or on the two-inertia model).
+pub fn side_break_off(ctx: &ControlContext) -> f64 {
+    ctx.string_model.as_ref().map_or(0.0, |s| s.break_off_torque())
+}
+
+/// The torque scale of the MPC, N·m: the larger of the static and Coulomb friction
+/// sums at both ends at the initial WOB, plus the wellbore break-off torque on a string
+/// with a `[well]` (off bottom, with Coulomb-free top-drive bearings, that is the only
+/// friction there is: without it the scale was 1e-12 N·m on the Well A start-ups and
+/// the filter's Riccati equation, with noise levels of 1e-14 N·m, had no solution).
+pub fn torque_scale(ctx: &ControlContext) -> f64 {
+    let ends = (ctx.rotary_friction.0 + ctx.bit_friction.0).max(ctx.rotary_friction.1 + ctx.bit_friction.1);
+    (ends + side_break_off(ctx)).max(1e-12)
+}
+
 /// The estimator noise model of `e` on `ctx` (levels relative to the plant's scales).
 pub fn noise_model(e: &EstimatorSpec, ctx: &ControlContext) -> NoiseModel {
-    let t_scale = (ctx.rotary_friction.0 + ctx.bit_friction.0).max(1e-12);
+    let t_scale = match ctx.string_model {
+        Some(_) => torque_scale(ctx),
+        None => (ctx.rotary_friction.0 + ctx.bit_friction.0).max(1e-12),
+    };
     let w_scale = ctx.speed_ref.filter(|r| *r > 0.0).unwrap_or(1.0);
     NoiseModel {
         speed: e.speed_noise * w_scale,
@@ -641,7 +698,7 @@ impl Mpc {
     pub fn breakaway_input(&self) -> f64 {
         let Some(ctx) = &self.ctx else { return 0.0 };
         let wob = if self.wob_meas.is_finite() && self.wob_meas > 0.0 { self.wob_meas } else { ctx.wob };
-        (ctx.rotary_law.t_s + ctx.bit_law.at_wob(wob).t_s) / ctx.plant.k_m
+        (ctx.rotary_law.t_s + ctx.bit_law.at_wob(wob).t_s + side_break_off(ctx)) / ctx.plant.k_m
     }
 
     /// The safe input (see the module docs): a ramp at the rate bound from `u_prev`
@@ -649,10 +706,13 @@ impl Mpc {
     /// is estimated below half the reference; within the range bounds.
     fn safe_input(&mut self, u_prev: f64) -> f64 {
         let (lo, hi, du) = self.bounds;
-        let (hold, moving) = match (&self.model, &self.estimator) {
+        let (hold, moving) = match (&self.lin, &self.estimator) {
             (Some(m), Some(e)) if e.is_initialised() => {
                 let x = e.state();
-                (m.holding_input(self.speed_ref, (x[DR], x[DB])), x[WB] >= 0.5 * self.speed_ref)
+                (
+                    m.holding_input(self.speed_ref, (x[m.dr()], x[m.db()])),
+                    m.bit_speed(x.as_slice()) >= 0.5 * self.speed_ref,
+                )
             }
             _ => (u_prev, false),
         };
@@ -674,14 +734,15 @@ impl Mpc {
     /// Omega_0|) and, carried as a constant into the holding input at Omega_0, it feeds
     /// back positively (faster -> larger d -> more torque). Removing it leaves d as the
     /// friction error at Omega_0, where the tangent is exact.
-    fn at_set_point(&self, x: &State) -> State {
-        let (Some(m), Some(ctx)) = (&self.model, &self.ctx) else { return *x };
+    fn at_set_point(&self, x: &DVector<f64>) -> DVector<f64> {
+        let (Some(m), Some(ctx)) = (&self.lin, &self.ctx) else { return x.clone() };
         let bit = ctx.bit_law.at_wob(m.wob0);
-        let mut y = *x;
+        let mut y = x.clone();
         let r = self.speed_ref;
-        let (wr, wb) = (x[WR].max(r), x[WB].max(r));
-        y[DR] -= ctx.rotary_law.slip(wr) - m.rotary.at(wr, m.omega0) - ctx.rotary_law.slip(r) + m.rotary.at(r, m.omega0);
-        y[DB] -= bit.slip(wb) - m.bit.at(wb, m.omega0) - bit.slip(r) + m.bit.at(r, m.omega0);
+        let (wr, wb) = (m.surface_speed(x.as_slice()).max(r), m.bit_speed(x.as_slice()).max(r));
+        y[m.dr()] -=
+            ctx.rotary_law.slip(wr) - m.rotary.at(wr, m.omega0) - ctx.rotary_law.slip(r) + m.rotary.at(r, m.omega0);
+        y[m.db()] -= bit.slip(wb) - m.bit.at(wb, m.omega0) - bit.slip(r) + m.bit.at(r, m.omega0);
         y
     }
 
@@ -696,11 +757,10 @@ impl Mpc {
     }
 
     /// Steady-state target speed for set-point `r` under the disturbances of `x0`.
-    fn target_speed_for(&mut self, r: f64, x0: &State) -> f64 {
-        let (Some(m), (lo, hi, _)) = (&self.model, self.bounds) else { return r };
-        let d = (x0[DR], x0[DB]);
+    fn target_speed_for(&mut self, r: f64, d: (f64, f64)) -> f64 {
+        let (Some(m), (lo, hi, _)) = (&self.lin, self.bounds) else { return r };
         let u_s = m.holding_input(r, d);
-        if !u_s.is_finite() || (lo..=hi).contains(&u_s) || m.damping_sum() <= 0.0 {
+        if !u_s.is_finite() || (lo..=hi).contains(&u_s) || m.damping_sum <= 0.0 {
             return r;
         }
         match m.equilibrium_speed(u_s.clamp(lo, hi), d) {
@@ -808,8 +868,19 @@ impl Controller for Mpc {
         self.target = r;
         self.ctx = Some(ctx.clone());
         self.model = None;
+        self.lin = None;
         self.estimator = None;
         self.qp = None;
+        self.modes = match (&ctx.string_model, self.spec.modal.enabled) {
+            (Some(sp), true) => {
+                let cutoff = self.spec.modal.cutoff_hz.min(0.25 / ctx.sample_time);
+                Some(
+                    StringModes::new(sp, cutoff, self.spec.modal.max_modes)
+                        .map_err(|m| ControlError::new(&self.name, format!("modal model: {m}")))?,
+                )
+            }
+            _ => None,
+        };
         self.wob = match (self.spec.use_wob, &ctx.wob_actuator) {
             (true, Some(a)) => Some((ctx.wob, 1.0 - (-ctx.sample_time / a.time_constant).exp())),
             _ => None,
@@ -854,7 +925,7 @@ impl Controller for Mpc {
         self.y[0] = y.surface_speed;
         self.y[1] = y.surface_torque;
         {
-            let (Some(model), Some(est)) = (&self.model, &mut self.estimator) else { unreachable!() };
+            let (Some(model), Some(est)) = (&self.lin, &mut self.estimator) else { unreachable!() };
             let ny = est.outputs();
             if ny == 3 {
                 self.y[2] = y.bit_speed.unwrap_or(y.surface_speed);
@@ -867,7 +938,7 @@ impl Controller for Mpc {
                     est.predict_wob(u_prev, v_prev); // a bad reading: model prediction only
                 }
             } else if finite {
-                est.initialise(model, &self.y[..ny], u_prev);
+                est.initialise_linear(model, &self.y[..ny], u_prev);
             }
         }
         if let Some(lp) = self.string_lp.as_mut() {
@@ -896,16 +967,16 @@ impl Controller for Mpc {
             self.last_u = u;
             return self.command(u, v_prev, None);
         }
-        let x0 = self.estimator.as_ref().map(|e| e.state()).unwrap_or_else(State::zeros);
+        let Some(lin) = self.lin.as_ref() else { unreachable!() };
+        let x0 = self.estimator.as_ref().map(|e| e.state()).unwrap_or_else(|| DVector::zeros(lin.n()));
         let x0 = if self.string_lp.is_some() { self.at_set_point(&x0) } else { x0 };
         // the WOB deviation held now adds beta·v to the bit friction the target must hold
-        let mut x_t = x0;
-        x_t[DB] += self.model.as_ref().map_or(0.0, |m| m.wob_gain) * v_prev;
-        let target = self.target_speed_for(self.speed_ref, &x_t);
+        let d_t = (x0[lin.dr()], x0[lin.db()] + lin.wob_gain * v_prev);
+        let target = self.target_speed_for(self.speed_ref, d_t);
         self.target = target;
         let info = match self.qp.as_mut() {
             Some(qp) if x0.iter().all(|v| v.is_finite()) && u_prev.is_finite() => {
-                qp.solve_wob(&x0, u_prev, v_prev, target, &mut self.moves)
+                qp.solve_wob(x0.as_slice(), u_prev, v_prev, target, &mut self.moves)
             }
             _ => SolveInfo::not_attempted(),
         };

@@ -49,20 +49,14 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
-use nalgebra::{DMatrix, DVector, SMatrix};
+use nalgebra::{DMatrix, DVector};
 use serde::Deserialize;
 
 use crate::error::ParamError;
 
 use super::estimator::solve_dare;
-use super::model::{PredictionModel, State, DB, NX, PHI, WB, WR};
+use super::linear::LinearModel;
 
-/// Number of entries of theta = (x_0 (5), u_prev, 1, r, v_prev).
-pub const NTHETA: usize = 9;
-const TH_U: usize = 5;
-const TH_ONE: usize = 6;
-const TH_R: usize = 7;
-const TH_W: usize = 8;
 
 /// The WOB input of the QP (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -272,7 +266,7 @@ pub struct Qp {
     b0: DVector<f64>,
     q_buf: Vec<f64>,
     b_buf: Vec<f64>,
-    theta: SMatrix<f64, NTHETA, 1>,
+    theta: DVector<f64>,
     solver: Option<DefaultSolver<f64>>,
     /// Prediction of (w_r, w_b) at each step: rows 2i, 2i+1 = F theta + Theta Delta.
     pub pred_f: DMatrix<f64>,
@@ -282,8 +276,8 @@ pub struct Qp {
     pub build_error: Option<String>,
     p_csc: CscMatrix<f64>,
     a_csc: CscMatrix<f64>,
-    /// Terminal weight P_f on (w_r, phi, w_b) (scaled by `terminal_weight`; zeros when off).
-    pub terminal: nalgebra::Matrix3<f64>,
+    /// Terminal weight P_f on the physical states (scaled by `terminal_weight`; zeros when off).
+    pub terminal: DMatrix<f64>,
     soft_rows: usize,
 }
 
@@ -334,9 +328,13 @@ fn to_csc(m: &DMatrix<f64>, upper: bool) -> CscMatrix<f64> {
 
 impl Qp {
     /// Builds the QP for `model` and `design` (matrices and the Clarabel solver, once).
-    pub fn new(model: &PredictionModel, design: QpDesign) -> Result<Self, String> {
+    pub fn new(model: &LinearModel, design: QpDesign) -> Result<Self, String> {
         let n = design.horizon();
         let m = design.blocks.len();
+        let nx = model.n();
+        let np = model.np;
+        let nth = nx + 4;
+        let (th_u, th_one, th_r, th_w) = (nx, nx + 1, nx + 2, nx + 3);
         let nin = if design.wob.is_some() { 2 } else { 1 };
         let nm = nin * m; // move variables
         let mut starts = Vec::with_capacity(m);
@@ -348,49 +346,50 @@ impl Qp {
         // Predictions: x_i = S_i theta + T_i (Delta, Omega), i = 1..N. T_i from the state
         // step responses X(n) = sum_{k<n} A^k B (X(n+1) = A X(n) + B): a move at block
         // start s_j acts on x_{i+1} through X(i + 1 - s_j) (and X_w for the WOB column), so
-        // the build costs N small matrix-vector steps instead of N (NX x NX)(NX x 2M)
-        // products with a heap allocation each.
-        let mut x_u = vec![State::zeros(); n + 1];
-        let mut x_w = vec![State::zeros(); n + 1];
+        // the build costs N small matrix-vector steps instead of N (nx x nx)(nx x 2M)
+        // products.
+        let mut x_u = vec![DVector::<f64>::zeros(nx); n + 1];
+        let mut x_w = vec![DVector::<f64>::zeros(nx); n + 1];
         for k in 0..n {
-            x_u[k + 1] = model.a * x_u[k] + model.b;
-            x_w[k + 1] = model.a * x_w[k] + model.bw;
+            x_u[k + 1] = &model.a * &x_u[k] + &model.b;
+            x_w[k + 1] = &model.a * &x_w[k] + &model.bw;
         }
-        let mut s_th = SMatrix::<f64, NX, NTHETA>::zeros();
-        s_th.fixed_view_mut::<NX, NX>(0, 0).copy_from(&super::model::StateMatrix::identity());
-        let mut pred_f = DMatrix::zeros(2 * n, NTHETA);
+        let mut s_th = DMatrix::<f64>::zeros(nx, nth);
+        s_th.view_mut((0, 0), (nx, nx)).fill_with_identity();
+        let mut pred_f = DMatrix::zeros(2 * n, nth);
         let mut pred_theta = DMatrix::zeros(2 * n, nm);
         // WOB-level rows: v_i = v_prev + active_i . Omega (for the q_w cost)
         let mut wob_rows = DMatrix::<f64>::zeros(n, m);
+        let outs = [(0usize, &model.c_wr), (1usize, &model.c_wb)];
         for i in 0..n {
             // x_{i+1} = A x_i + B u_i + B_w v_i + e, u_i = u_prev + active . Delta
-            let mut next_th = model.a * s_th;
-            for r in 0..NX {
-                next_th[(r, TH_U)] += model.b[r];
-                next_th[(r, TH_ONE)] += model.e[r];
+            let mut next_th = &model.a * &s_th;
+            for r in 0..nx {
+                next_th[(r, th_u)] += model.b[r];
+                next_th[(r, th_one)] += model.e[r];
                 if nin == 2 {
-                    next_th[(r, TH_W)] += model.bw[r];
+                    next_th[(r, th_w)] += model.bw[r];
                 }
             }
             s_th = next_th;
-            for (o, row) in [(0usize, WR), (1usize, WB)] {
-                for c in 0..NTHETA {
-                    pred_f[(2 * i + o, c)] = s_th[(row, c)];
+            for (o, c) in outs {
+                for col in 0..nth {
+                    pred_f[(2 * i + o, col)] = c.dot(&s_th.column(col));
                 }
-                pred_f[(2 * i + o, TH_R)] = 0.0;
+                pred_f[(2 * i + o, th_r)] = 0.0;
             }
             for (j, &st) in starts.iter().enumerate().take_while(|(_, &st)| st <= i) {
                 wob_rows[(i, j)] = 1.0;
-                for (o, row) in [(0usize, WR), (1usize, WB)] {
-                    pred_theta[(2 * i + o, j)] = x_u[i + 1 - st][row];
+                for (o, c) in outs {
+                    pred_theta[(2 * i + o, j)] = c.dot(&x_u[i + 1 - st]);
                     if nin == 2 {
-                        pred_theta[(2 * i + o, m + j)] = x_w[i + 1 - st][row];
+                        pred_theta[(2 * i + o, m + j)] = c.dot(&x_w[i + 1 - st]);
                     }
                 }
             }
         }
         // the state at step N against the moves (terminal cost)
-        let mut s_dl = DMatrix::<f64>::zeros(NX, nm);
+        let mut s_dl = DMatrix::<f64>::zeros(nx, nm);
         for (j, &st) in starts.iter().enumerate() {
             s_dl.column_mut(j).copy_from(&x_u[n - st]);
             if nin == 2 {
@@ -408,7 +407,7 @@ impl Qp {
         // tracking error = F' theta + Theta Delta with F' = F - e_r (reference column -1)
         let mut f_err = pred_f.clone();
         for i in 0..2 * n {
-            f_err[(i, TH_R)] = -1.0;
+            f_err[(i, th_r)] = -1.0;
         }
         // W Theta with W diagonal: scale the rows (a dense 2N x 2N diagonal matrix costs a
         // 4 N^2 memset and a 4 N^2 M product: 8 MB and 8 Mflop at N = 500)
@@ -432,41 +431,45 @@ impl Qp {
                 hessian[(m + a, m + a)] += 2.0 * w.r_wob / wsc2;
                 // q_w (1/N) sum_i (v_prev + a_i Omega)^2: linear term 2 q_w/N sum_i a_i v_prev
                 let col: f64 = (0..n).map(|i| wob_rows[(i, a)]).sum();
-                g[(m + a, TH_W)] += qw * col;
+                g[(m + a, th_w)] += qw * col;
             }
         }
-        // Terminal cost (see the module docs): e_N = E_th theta + E_dl Delta on (w_r, phi, w_b).
+        // Terminal cost (see the module docs): e_N = E_th theta + E_dl Delta on the
+        // physical states, e_N = x_N - x_s with x_s the slip equilibrium at r under the
+        // disturbances of x_0 (and the final WOB deviation).
         let terminal = if design.terminal_weight > 0.0 {
-            let a3 = DMatrix::from_fn(3, 3, |i, j| model.a[(i, j)]);
-            let b3t = DMatrix::from_fn(1, 3, |_, j| model.b[j]);
-            let mut q3 = DMatrix::<f64>::zeros(3, 3);
-            q3[(WR, WR)] = design.q_surface / (n as f64 * ws2);
-            q3[(WB, WB)] = design.q_bit / (n as f64 * ws2);
-            let r3 = DMatrix::from_element(1, 1, design.r_move / (n as f64 * us2));
-            let pf = solve_dare(&a3.transpose(), &b3t, &q3, &r3).map_err(|e| format!("terminal cost: control {e}"))?;
-            nalgebra::Matrix3::from_fn(|i, j| pf[(i, j)] * design.terminal_weight)
+            let ap = DMatrix::from_fn(np, np, |i, j| model.a[(j, i)]);
+            let bpt = DMatrix::from_fn(1, np, |_, j| model.b[j]);
+            let cr = model.c_wr.rows(0, np).into_owned();
+            let cb = model.c_wb.rows(0, np).into_owned();
+            let qp = (&cr * cr.transpose()) * (design.q_surface / (n as f64 * ws2))
+                + (&cb * cb.transpose()) * (design.q_bit / (n as f64 * ws2));
+            let r1 = DMatrix::from_element(1, 1, design.r_move / (n as f64 * us2));
+            let pf = solve_dare(&ap, &bpt, &qp, &r1).map_err(|e| format!("terminal cost: control {e}"))?;
+            pf * design.terminal_weight
         } else {
-            nalgebra::Matrix3::zeros()
+            DMatrix::zeros(np, np)
         };
         if design.terminal_weight > 0.0 {
-            let p = &model.params;
-            let mut e_th = DMatrix::from_fn(3, NTHETA, |i, c| s_th[(i, c)]);
-            e_th[(WR, TH_R)] -= 1.0;
-            e_th[(WB, TH_R)] -= 1.0;
-            e_th[(PHI, TH_R)] -= (p.c_b + model.bit.slope) / p.k;
-            e_th[(PHI, TH_ONE)] -= model.bit.offset(model.omega0) / p.k;
-            e_th[(PHI, DB)] -= 1.0 / p.k;
-            let mut e_dl = s_dl.rows(0, 3).into_owned();
+            let mut e_th = s_th.rows(0, np).into_owned();
+            for i in 0..np {
+                e_th[(i, th_r)] -= model.xs_r[i];
+                e_th[(i, th_one)] -= model.xs_one[i];
+                e_th[(i, model.db())] -= model.xs_db[i];
+            }
+            let mut e_dl = s_dl.rows(0, np).into_owned();
             if nin == 2 {
-                // the equilibrium twist carries the bit friction beta·v_N of the final WOB
-                // deviation v_N = v_prev + sum_j Omega_j
-                e_th[(PHI, TH_W)] -= model.wob_gain / p.k;
-                for j in 0..m {
-                    e_dl[(PHI, m + j)] -= model.wob_gain / p.k;
+                // the equilibrium carries the bit friction beta·v_N of the final WOB
+                // deviation v_N = v_prev + sum_j Omega_j, as a d_b
+                for i in 0..np {
+                    let s = model.xs_db[i] * model.wob_gain;
+                    e_th[(i, th_w)] -= s;
+                    for j in 0..m {
+                        e_dl[(i, m + j)] -= s;
+                    }
                 }
             }
-            let pf = DMatrix::from_fn(3, 3, |i, j| terminal[(i, j)]);
-            let pe = &pf * &e_dl;
+            let pe = &terminal * &e_dl;
             hessian += e_dl.transpose() * &pe * 2.0;
             g += pe.transpose() * &e_th * 2.0;
         }
@@ -490,12 +493,12 @@ impl Qp {
         let rows = 4 * nm + soft.len() + 1;
         let nv = nm + 1;
         let mut a = DMatrix::<f64>::zeros(rows, nv);
-        let mut k_b = DMatrix::<f64>::zeros(rows, NTHETA);
+        let mut k_b = DMatrix::<f64>::zeros(rows, nth);
         let mut b0 = DVector::<f64>::zeros(rows);
         for inp in 0..nin {
             let (hi, lo, step, th) = match (inp, &design.wob) {
-                (1, Some(w)) => (w.max - w.nominal, w.min - w.nominal, w.step, TH_W),
-                _ => (design.u_max, design.u_min, design.du_step, TH_U),
+                (1, Some(w)) => (w.max - w.nominal, w.min - w.nominal, w.step, th_w),
+                _ => (design.u_max, design.u_min, design.du_step, th_u),
             };
             let base = 4 * m * inp;
             let col = m * inp;
@@ -521,10 +524,10 @@ impl Qp {
                 a[(row, j)] = -pred_theta[(pr, j)];
             }
             a[(row, nm)] = -1.0;
-            for c in 0..NTHETA {
+            for c in 0..nth {
                 k_b[(row, c)] = pred_f[(pr, c)];
             }
-            k_b[(row, TH_R)] = -design.bit_speed_min_frac;
+            k_b[(row, th_r)] = -design.bit_speed_min_frac;
         }
         a[(rows - 1, nm)] = -1.0;
 
@@ -577,7 +580,7 @@ impl Qp {
         }
         let mut g_s = g_cum;
         for j in 0..nm {
-            for c in 0..NTHETA {
+            for c in 0..nth {
                 g_s[(j, c)] *= dcol[j];
             }
         }
@@ -585,7 +588,7 @@ impl Qp {
         let mut b0_s = b0.clone();
         for i in 0..rows {
             b0_s[i] *= rrow[i];
-            for c in 0..NTHETA {
+            for c in 0..nth {
                 k_b_s[(i, c)] *= rrow[i];
             }
         }
@@ -611,7 +614,7 @@ impl Qp {
             b0,
             q_buf,
             b_buf,
-            theta: SMatrix::zeros(),
+            theta: DVector::zeros(nth),
             solver,
             pred_f,
             pred_theta,
@@ -676,31 +679,36 @@ impl Qp {
 
     /// Solves for state estimate `x0`, previous input `u_prev`, reference `r`.
     /// On return `moves` holds Delta_1..Delta_M (undefined unless status is Solved).
-    pub fn solve(&mut self, x0: &State, u_prev: f64, r: f64, moves: &mut [f64]) -> SolveInfo {
+    pub fn solve(&mut self, x0: &[f64], u_prev: f64, r: f64, moves: &mut [f64]) -> SolveInfo {
         self.solve_wob(x0, u_prev, 0.0, r, moves)
     }
 
     /// [`Self::solve`] with the applied WOB deviation `v_prev` = Wob - Wob_0 (N, ignored
     /// without a WOB input). On return `moves` holds Delta_1..Delta_M then, with a WOB
     /// input, Omega_1..Omega_M (length [`Self::variables`]).
-    pub fn solve_wob(&mut self, x0: &State, u_prev: f64, v_prev: f64, r: f64, moves: &mut [f64]) -> SolveInfo {
+    pub fn solve_wob(&mut self, x0: &[f64], u_prev: f64, v_prev: f64, r: f64, moves: &mut [f64]) -> SolveInfo {
+        let nx = x0.len();
+        let nth = nx + 4;
+        if self.theta.len() != nth {
+            return SolveInfo::not_attempted();
+        }
         let th = &mut self.theta;
-        th.fixed_view_mut::<NX, 1>(0, 0).copy_from(x0);
-        th[TH_U] = u_prev;
-        th[TH_ONE] = 1.0;
-        th[TH_R] = r;
-        th[TH_W] = if self.design.wob.is_some() { v_prev } else { 0.0 };
+        th.rows_mut(0, nx).copy_from_slice(x0);
+        th[nx] = u_prev;
+        th[nx + 1] = 1.0;
+        th[nx + 2] = r;
+        th[nx + 3] = if self.design.wob.is_some() { v_prev } else { 0.0 };
         let m = self.q_buf.len() - 1;
         for j in 0..m {
             let mut acc = 0.0;
-            for c in 0..NTHETA {
+            for c in 0..nth {
                 acc += self.g_s[(j, c)] * th[c];
             }
             self.q_buf[j] = acc;
         }
         for i in 0..self.b_buf.len() {
             let mut acc = self.b0[i];
-            for c in 0..NTHETA {
+            for c in 0..nth {
                 acc += self.k_b[(i, c)] * th[c];
             }
             self.b_buf[i] = acc;
