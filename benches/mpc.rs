@@ -3,7 +3,10 @@
 //! `controllers/mpc-wob.toml` (torque and WOB), on realistic closed-loop measurement
 //! sequences.
 //!
-//! `cargo bench --bench mpc`. The sequence is recorded once from the closed loop of
+//! `cargo bench --bench mpc` (`MPC_BENCH=string` or `two-inertia`: one group; the string
+//! group replays the modal-model MPC of issue 19 on string-field-exp-speed3,
+//! string-field-surface-noise, well-deviated-4500m-drilling and well-a-startup-60rpm).
+//! The sequence is recorded once from the closed loop of
 //! `scenarios/lab-coulomb-speed12.toml` (stick-slip in open loop; the MPC starts the
 //! bit from rest and holds 12 rad/s) and `field-exp-speed3.toml`; each benchmark
 //! iteration replays the next sample of the sequence on a controller that has seen
@@ -89,7 +92,10 @@ struct Sequence {
 }
 
 fn record(scenario: &str, controller: &str, duration: f64) -> Sequence {
-    let (_, spec_c) = load_controller(Path::new(&format!("controllers/{controller}.toml"))).expect("controller file");
+    // `MPC_BENCH_CONTROLLER=FILE` replaces the controller file of every sequence (to
+    // compare settings on the same closed loops).
+    let file = std::env::var("MPC_BENCH_CONTROLLER").unwrap_or_else(|_| format!("controllers/{controller}.toml"));
+    let (_, spec_c) = load_controller(Path::new(&file)).expect("controller file");
     let sets = vec![format!("sim.duration={duration}"), format!("sim.window=[{},{duration}]", duration / 2.0)];
     let spec = ScenarioSpec::load(Path::new(&format!("scenarios/{scenario}.toml")), &sets).expect("scenario");
     let mut rec = Recorder { inner: spec_c.build("mpc"), ctx: None, seq: Vec::new() };
@@ -123,12 +129,29 @@ fn pct(v: &mut [f64], q: f64) -> f64 {
 
 fn main() {
     let replay_only = std::env::args().any(|a| a == "--replay-only");
-    let seqs = [
-        record("lab-coulomb-speed12", "mpc", 100.0),
-        record("field-exp-speed3", "mpc", 150.0),
-        record("field-low-speed1", "mpc", 150.0),
-        record("lab-wob-actuator", "mpc-wob", 100.0),
+    // `MPC_BENCH=string` (or `two-inertia`) runs one group only.
+    let only = std::env::var("MPC_BENCH").unwrap_or_default();
+    let two_inertia = [
+        ("lab-coulomb-speed12", "mpc", 100.0),
+        ("field-exp-speed3", "mpc", 150.0),
+        ("field-low-speed1", "mpc", 150.0),
+        ("lab-wob-actuator", "mpc-wob", 100.0),
     ];
+    // the modal model of the string (issue 19: median <= 100 us, p99 <= 300 us)
+    let string = [
+        ("string-field-exp-speed3", "mpc", 150.0),
+        ("string-field-surface-noise", "mpc", 150.0),
+        ("well-deviated-4500m-drilling", "mpc", 120.0),
+        ("well-a-startup-60rpm", "mpc", 60.0),
+    ];
+    let mut cases = Vec::new();
+    if only != "string" {
+        cases.extend(two_inertia);
+    }
+    if only != "two-inertia" {
+        cases.extend(string);
+    }
+    let seqs: Vec<Sequence> = cases.iter().map(|&(s, c, d)| record(s, c, d)).collect();
     for s in &seqs {
         let mut mpc = Mpc::new(
             "mpc",
@@ -154,8 +177,10 @@ fn main() {
         let d = mpc.qp().unwrap().design();
         let mut t = replay_times(s);
         let n = t.len();
+        let states = mpc.linear_model().map_or(0, |m| m.n());
+        let modes = mpc.modes().map_or(String::new(), |m| format!(", {} modes below {} Hz", m.flexible(), m.cutoff_hz));
         println!(
-            "{}: {} updates, Ts = {} s, horizon N = {} samples, {} moves, {} QP rows: update thread CPU time median {:.1} us, p99 {:.1} us, max {:.1} us",
+            "{}: {} updates, Ts = {} s, {states} model states{modes}, horizon N = {} samples, {} moves, {} QP rows: update thread CPU time median {:.1} us, p99 {:.1} us, max {:.1} us",
             s.label,
             n,
             s.ctx.sample_time,
