@@ -8,6 +8,8 @@
 //! - [`estimator`]: steady-state Kalman filter (DARE) with as many integrating
 //!   disturbances as measured outputs (d_r, d_b; plus the bit-speed sensor bias with the
 //!   downhole channel), detectability checked; delay by state augmentation.
+//! - [`linear`]: the linear model (dynamic size) the filter and the QP work on, from
+//!   either; [`modal`]: the reduced modal model of the n-element string.
 //! - [`qp`]: condensed QP (move blocking, hard u and du bounds, soft w_b >= w_min at every
 //!   prediction step, terminal cost from the DARE of the linearised model), Clarabel
 //!   solver built once per linearisation, q and b updated each sample.
@@ -27,16 +29,30 @@
 //! the law away from the set-point.)
 //!
 //! # On the n-element string
-//! With `plant.model = "string"` the context's `plant` is the equivalent two-inertia
-//! model of the nominal string (lowest mode matched, [`super::StringInfo`]): the MPC
-//! predicts with that one-mode reduced model and is evaluated on the full 60-element
-//! string. Four settings apply there only (the two-inertia path is unchanged bit for
-//! bit), each against a failure measured on the shipped string scenarios:
-//! - the surface-torque noise is `estimator.string_torque_noise` (0.5 T_s, against 0.05
-//!   on the two-inertia model): the top element's torque carries the pipe's higher modes,
-//!   which the reduced model cannot represent; read as a bit disturbance they kept
-//!   string-field-mud-damped in a limit cycle (ssi 0.237, +21 % bit speed) that the
-//!   impedance controllers suppress;
+//! With `plant.model = "string"` the MPC predicts with the reduced modal model of the
+//! nominal string ([`modal`], issue 19: the rigid rotation and the undamped modes below
+//! `modal.cutoff_hz` = 2 Hz, Galerkin projection of the chain linearised at the
+//! set-point: top inertia, pipe elements, BHA/bit, the friction slopes at both ends, the
+//! slipping wellbore friction as a constant load; the truncation error is derived and
+//! bounded there) and estimates its state with the steady-state Kalman filter of the
+//! same model ([`estimator`], gain from the filter DARE). It is evaluated on the full
+//! chain (60 to 1,000 elements). `modal.enabled = false` restores the equivalent
+//! two-inertia prediction (lowest mode matched, [`super::StringInfo`]) that failed on
+//! the pipe's higher modes. The noise covariances on the string (levels relative to the
+//! speed scale w_s = r and the torque scale T_s of [`torque_scale`], which adds the
+//! wellbore break-off torque (27) to the end friction):
+//! - measurement: surface speed `estimator.speed_noise`·w_s, surface torque
+//!   `estimator.string_torque_noise`·T_s (0.5 in `controllers/mpc.toml`: the top
+//!   element's torque still carries the modes above the cut-off, several kN·m at 2-5 Hz
+//!   on the undamped strings; read as a bit disturbance they drove d_b), bit speed
+//!   `estimator.bit_speed_noise`·w_s;
+//! - process: white torque at the top node and at the bit node, intensity
+//!   (`process_torque`·T_s)² per Hz each, entering mode i through phi_i(0) and phi_i(N);
+//!   random walks of d_r and d_b at `rotary_disturbance_rate`·T_s and
+//!   `disturbance_rate`·T_s per sqrt(s); exact discretisation by Van Loan.
+//!
+//! Settings that apply on the string only (the two-inertia path is unchanged), each
+//! against a failure measured on the shipped string scenarios:
 //! - the disturbances handed to the target calculation and the QP are re-expressed at
 //!   the set-point ([`Mpc`]'s `at_set_point`): the filter's d also carries the nominal
 //!   law's curvature f(w) - tangent(w) at the estimated speed w above r; on a
@@ -45,19 +61,19 @@
 //! - the slip laws are re-linearised at the low-passed measured surface speed (time
 //!   constant one lowest-mode period) while it is above [`STRING_RELINEARISE_RATIO`]
 //!   times the set-point, so that the filter's model is not the steep negative slope of
-//!   the set-point far from it.
+//!   the set-point far from it; with the modal model at most one rebuild (model, filter,
+//!   QP: about 1-3 ms) per lowest-mode period, so that rebuilds stay below 1 % of the
+//!   samples (update p99: string-tag-bottom's WOB ramp rebuilt 160 times in 6,000
+//!   samples);
 //! - while the low-passed surface speed is below [`STRING_STUCK_RATIO`] times the
 //!   set-point (the string standing still: the bit stuck and the top drive rocking on
-//!   the pipe's torsion, which the slip model reads as a small friction) the QP is not
-//!   solved and the input ramps at the rate bound to [`STRING_BREAKAWAY_FACTOR`] times
-//!   the nominal break-away input (counted in `MpcStats::string_breakaway_samples`). On
-//!   string-field-low-speed1 the bit never broke free before (max 0.58 rad/s at r = 1);
-//!   with it the bit slips (max 3.1 rad/s) but the string stays in stick-slip.
+//!   the pipe's torsion) the QP is not solved and the input ramps at the rate bound to
+//!   [`STRING_BREAKAWAY_FACTOR`] times the nominal break-away input (end friction plus
+//!   the wellbore break-off torque; counted in `MpcStats::string_breakaway_samples`).
 //!
-//!   On the undamped strings the pipe's second and third modes are negatively damped at
-//!   the operating point and not in the model: there the MPC does not suppress (no
-//!   classical controller does), but without the last two settings it ran away (mean
-//!   surface speed 85 rad/s at r = 2 on string-deep-6000m; with them 6.6).
+//! Where the matched-top margin Z + c_b + f_b'(Omega) is negative (string-field-3000m and
+//! string-field-low-speed1 at 1 rad/s) no top drive holds the bit slipping, the MPC
+//! included: it stays in stick-slip there.
 //!
 //! # Steady-state target
 //! Each sample the target speed is the set-point r unless the input holding it under
@@ -430,6 +446,8 @@ pub struct Mpc {
     /// On the string plant: the low-passed measured surface speed (see the module docs,
     /// "On the n-element string"); None on the two-inertia model.
     string_lp: Option<LowPass>,
+    /// Samples since the last (re)build of model, filter and QP.
+    since_build: u64,
 }
 
 impl std::fmt::Debug for Mpc {
@@ -465,6 +483,7 @@ impl Mpc {
             delay: None,
             wob_meas: 0.0,
             string_lp: None,
+            since_build: 0,
         }
     }
 
@@ -635,6 +654,7 @@ impl Mpc {
         self.moves = vec![0.0; qp.variables()];
         self.model = Some(model);
         self.lin = Some(lin);
+        self.since_build = 0;
         self.estimator = Some(est);
         self.qp = Some(qp);
         Ok(())
@@ -784,6 +804,13 @@ impl Mpc {
     /// so that the rebuild samples stay below 1% of the run (update-time p99).
     fn maybe_relinearise(&mut self) {
         let (Some(m), Some(ctx)) = (&self.model, &self.ctx) else { return };
+        // With the modal model at most one rebuild per lowest-mode period (module docs).
+        if let (Some(_), Some(st)) = (&self.modes, &ctx.string) {
+            let gap = (1.0 / (st.lowest_mode_hz * ctx.sample_time)).ceil() as u64;
+            if self.since_build < gap {
+                return;
+            }
+        }
         let r = self.linearisation_speed();
         let ref_moved = (r - m.omega0).abs() > 1e-12 * r.abs().max(1e-9) && {
             let rot = FrictionTangent::of(&ctx.rotary_law, r);
@@ -947,6 +974,7 @@ impl Controller for Mpc {
         if let Some(r) = tick.speed_ref.filter(|r| *r > 0.0 && r.is_finite()) {
             self.speed_ref = r;
         }
+        self.since_build += 1;
         self.maybe_relinearise();
         let initialised = self.estimator.as_ref().is_some_and(|e| e.is_initialised());
         if !initialised {

@@ -48,19 +48,26 @@
 //! For the undamped chain (D_s = 0) the transfer function from the motor torque to an
 //! output is the modal sum G(jw) = sum_i c_i b_i / (omega_i² - w²) (times jw for a speed
 //! output), b_i = k_m phi_i(0), c_i = phi_i(node) (speeds) or k_0 (phi_i(0) - phi_i(1))
-//! (torque), and the reduced model is its first r + 1 terms exactly. The error is the tail,
-//! bounded for w < omega_{r+1} by Cauchy-Schwarz:
+//! (torque), and the reduced model is its first r + 1 terms exactly. The error is the
+//! tail E(jw) = sum_{i > r} c_i b_i / (omega_i² - w²). Writing 1/(omega_i² - w²) =
+//! 1/omega_i² + w²/(omega_i² (omega_i² - w²)) and bounding only the second part by
+//! Cauchy-Schwarz, for w < omega_{r+1}:
 //! ```text
-//! |E(jw)| <= kappa(w) sqrt(R_c R_b),  kappa = omega_{r+1}² / (omega_{r+1}² - w²),
-//! R_x = sum_{i > r} x_i² / omega_i² = x' G x - sum_{0 < i <= r} x_i² / omega_i²
+//! |E(jw)| <= |R_cb| + (kappa(w) - 1) sqrt(R_c R_b),   kappa = omega_{r+1}² / (omega_{r+1}² - w²),
+//! R_fg = sum_{i > r} (phi_i' f)(phi_i' g) / omega_i² = f' G g - sum_{0 < i <= r} (phi_i' f)(phi_i' g) / omega_i²
 //! ```
+//! (R_c = R_cc, R_b = R_bb, R_cb by polarisation; f, g the load vectors of output and
+//! input): the static tail R_cb is exact, the bound is attained as w -> 0,
 //! with G = sum_{i >= 1} phi_i phi_i' / omega_i² the chain's flexibility with inertia relief,
 //! computed exactly by one O(N) static solve ([`StringModes::residual_flexibility`]): no
 //! truncated mode is needed. For a speed output multiply by w; for the step response the
 //! tail of a speed is sum c_i b_i sin(omega_i t)/omega_i, bounded by sqrt(T_c R_b) with T_c
 //! = sum_{i > r} c_i² = 1/m_node - sum_{i <= r} phi_i(node)² (completeness: sum over all
 //! modes of phi_i phi_i' = M^-1). `tests/mpc_modal.rs` checks both bounds against the full
-//! chain (tridiagonal frequency response, matrix-exponential step response).
+//! chain (tridiagonal frequency response, matrix-exponential step response): on
+//! string-field-exp-speed3 (3 modes kept, the next at 2.4 Hz) the measured error reaches
+//! 99.99 % of the bound, and the bound is below 2 % of the speed responses and 10 % of
+//! the torque response under half the lowest mode.
 //!
 //! [`ControlContext::string_model`]: crate::control::ControlContext::string_model
 
