@@ -167,7 +167,7 @@ fn first_move_equals_finite_horizon_lq_when_constraints_are_inactive() {
     for (x0, u_prev) in cases {
         let xi = DVector::from_column_slice(&[x0[0], x0[1], x0[2], x0[3], x0[4], u_prev, 1.0]);
         let du_lq = -(&k0 * &xi)[0];
-        let info = mpc.qp_mut().unwrap().solve(&x0, u_prev, r, &mut qp_moves);
+        let info = mpc.qp_mut().unwrap().solve(x0.as_slice(), u_prev, r, &mut qp_moves);
         assert_eq!(info.status, clarabel::solver::SolverStatus::Solved);
         assert!(info.slack < 1e-8, "soft constraint inactive: slack {}", info.slack);
         let err = (qp_moves[0] - du_lq).abs();

@@ -1,7 +1,8 @@
 //! MPC on the n-element string (issue 9 must-show, issue 11 "the MPC predicts with a
-//! reduced model and is evaluated on the full string"): the MPC of `controllers/mpc.toml`
-//! (surface sensing only) predicts with the equivalent two-inertia model of the nominal
-//! string (`ControlContext::string`) and runs on the 60-element plant.
+//! reduced model and is evaluated on the full string", issue 19 item 3): the MPC of
+//! `controllers/mpc.toml` (surface sensing only) predicts with the reduced modal model of
+//! the nominal string (`ControlContext::string_model`, `control::mpc::modal`) and runs
+//! on the full chain (60 to 1,000 elements).
 
 use stickslip::control::mpc::{Mpc, MpcSpec};
 use stickslip::control::{Controller, ControllerSpec};
@@ -62,15 +63,16 @@ fn mpc_suppresses_the_mud_damped_string_where_soft_torque_does() {
     assert!(err.abs() <= 1e-3, "MPC tracking error {err:e}");
 }
 
-/// No runaway on the undamped deep string (string-deep-6000m: c_r = 50, no mud damping;
-/// the pipe's second and third modes, 0.30 and 0.55 Hz, are negatively damped by the bit's
-/// velocity weakening and unknown to the two-inertia prediction; no classical controller
-/// suppresses here). The MPC need not suppress, but the surface speed must stay near the
-/// set-point: before, the mean surface speed over the window was 84.8 rad/s at r = 2
-/// (42 r, the input pinned at its bound). Stated bound: mean surface speed <= 4 r and
-/// maximum <= 5 r over the window [100, 300] s (measured 3.3 r and 4.2 r).
+/// The undamped deep string (string-deep-6000m: c_r = 50, no mud damping; the pipe's
+/// second and third modes, 0.30 and 0.55 Hz, are negatively damped by the bit's velocity
+/// weakening; no classical controller suppresses here). With the equivalent two-inertia
+/// prediction those modes were unknown to the MPC: the mean surface speed ran to 84.8
+/// rad/s at r = 2 before the string settings, 3.3 r after them, in stick-slip. With the
+/// modal model (8 modes below 2 Hz) they are predicted and the MPC suppresses (measured
+/// ssi 0.024, tracking -1e-4); stated: suppressed, |tracking| <= 1 %, and the surface
+/// speed bounded (mean <= 4 r, max <= 5 r).
 #[test]
-fn mpc_does_not_run_away_on_the_undamped_deep_string() {
+fn mpc_suppresses_the_undamped_deep_string_with_the_modal_model() {
     let spec = scenario("string-deep-6000m");
     let r = spec.operation.speed_ref.expect("speed reference");
     let mut c = mpc();
@@ -85,6 +87,9 @@ fn mpc_does_not_run_away_on_the_undamped_deep_string() {
         c.stats()
     );
     assert!(m.surface_speed_mean > 0.0, "the string turns");
+    assert!(c.modes().is_some_and(|md| md.flexible() >= 3), "predicts with the string's modes");
+    assert!(m.suppressed, "suppressed: ssi {}", m.ssi);
+    assert!(m.tracking_error.is_some_and(|e| e.abs() <= 0.01), "tracking {:?}", m.tracking_error);
     assert!(m.surface_speed_mean <= 4.0 * r, "mean surface speed {} > 4 r", m.surface_speed_mean);
     assert!(m.surface_speed_max <= 5.0 * r, "max surface speed {} > 5 r", m.surface_speed_max);
 }
@@ -151,4 +156,90 @@ fn mpc_breaks_the_bit_free_on_the_low_speed_string() {
     assert!(c.stats().string_breakaway_samples > 0);
     assert!(m.bit_speed_max > r, "bit max {}", m.bit_speed_max);
     assert!(m.surface_speed_mean <= 4.0 * r, "surface mean {}", m.surface_speed_mean);
+}
+
+/// Issue 19 must-show: the MPC suppresses every string scenario where a classical law
+/// does. On main before issue 19 the classical laws suppressed string-field-mud-damped
+/// (above) and well-deviated-4500m-drilling (soft-speed, soft-torque: checked here as the
+/// premise); issue 19 asks z-torque and soft-speed to suppress string-field-exp-speed3,
+/// string-field-mismatch and string-field-surface-noise too. The MPC with the modal model
+/// suppresses all four (with the two-inertia prediction: surface-noise ssi 0.126 and the
+/// deviated well ssi 0.135 with +7 % tracking, both not suppressed).
+#[test]
+fn mpc_suppresses_where_the_classical_laws_do() {
+    let spec = scenario("well-deviated-4500m-drilling");
+    let (name, soft) = stickslip::spec::load_controller(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("controllers/soft-torque.toml"),
+    )
+    .expect("soft-torque parses");
+    let ms = metrics(&spec, soft.build(&name).as_mut());
+    assert!(ms.suppressed, "premise: soft-torque suppresses the deviated well (ssi {})", ms.ssi);
+    for name in
+        ["well-deviated-4500m-drilling", "string-field-exp-speed3", "string-field-mismatch", "string-field-surface-noise"]
+    {
+        let spec = scenario(name);
+        let mut c = mpc();
+        let m = metrics(&spec, &mut c);
+        println!(
+            "mpc on {name}: suppressed {} ssi {:.3e} tracking {:?} fallbacks {}",
+            m.suppressed,
+            m.ssi,
+            m.tracking_error,
+            c.stats().fallbacks
+        );
+        assert!(m.suppressed && !m.bit_sticks, "{name}: suppressed {} ssi {}", m.suppressed, m.ssi);
+        assert!(m.tracking_error.is_some_and(|e| e.abs() <= 0.01), "{name}: tracking {:?}", m.tracking_error);
+    }
+}
+
+/// Well A off bottom (wob = 0, Coulomb top drive with T_s = T_c = 0): the only friction is
+/// the wellbore's. The MPC's torque scale is the break-off torque (27) of the nominal
+/// string, tau_m = int_0^L mu g rho A r_o sin(inc) dx (before: the end friction sum, 0,
+/// floored at 1e-12 N·m; noise levels of 1e-14 N·m left the filter Riccati equation
+/// without a solution and every Well A start-up failed). Checked against the integral
+/// computed here from the survey (trapezoid on 1 m steps, exact for this piecewise-linear
+/// inclination up to O(h²)), and the MPC builds on all three start-ups.
+#[test]
+fn torque_scale_on_the_well_is_the_break_off_torque() {
+    for name in ["well-a-startup-40rpm", "well-a-startup-60rpm", "well-a-startup-80rpm"] {
+        let spec = scenario(name);
+        let ctx = stickslip::engine::control_context(&spec);
+        let sp = ctx.string_model.clone().expect("string");
+        let well = sp.well.clone().expect("well");
+        let g = 9.80665;
+        let mut tau = 0.0;
+        let mut start = 0.0;
+        for sec in &sp.sections {
+            let area = std::f64::consts::PI / 4.0 * (sec.outer_diameter.powi(2) - sec.inner_diameter.powi(2));
+            let per_m = well.friction_static * g * (sec.density - well.mud_density) * area * 0.5 * sec.outer_diameter;
+            let steps = sec.length.ceil() as usize;
+            let h = sec.length / steps as f64;
+            for k in 0..steps {
+                let (a, b) = (start + k as f64 * h, start + (k + 1) as f64 * h);
+                tau += per_m * 0.5 * h * (well.inclination(a).sin() + well.inclination(b).sin());
+            }
+            start += sec.length;
+        }
+        let scale = stickslip::control::mpc::torque_scale(&ctx);
+        println!("{name}: torque scale {scale:.2} N·m, integral {tau:.2} N·m");
+        assert!(ctx.rotary_friction.0 + ctx.bit_friction.0 == 0.0, "premise: no end friction");
+        assert!((scale - tau).abs() <= 1e-3 * tau, "{scale} vs {tau}");
+        let mut c = mpc();
+        c.reset(&ctx).expect("the MPC builds (filter DARE solved)");
+        assert!(c.modes().is_some_and(|m| m.flexible() >= 3));
+    }
+}
+
+/// Well A start-up at 80 rpm under the MPC: runs to the end without a failed solve and
+/// the bit never sticks in the window (measured ssi 0.16; the classical laws leave 0.35
+/// to 0.71, pid-stiff 1.25 with sticking).
+#[test]
+fn mpc_starts_well_a_without_sticking() {
+    let spec = scenario("well-a-startup-80rpm");
+    let mut c = mpc();
+    let m = metrics(&spec, &mut c);
+    println!("mpc on well-a-startup-80rpm: ssi {:.3} sticks {} {:?}", m.ssi, m.bit_sticks, c.stats());
+    assert!(!m.bit_sticks, "the bit sticks (ssi {})", m.ssi);
+    assert_eq!(c.stats().fallbacks, 0);
+    assert!(m.ssi < 0.3, "ssi {}", m.ssi);
 }

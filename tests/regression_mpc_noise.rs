@@ -73,7 +73,7 @@ fn reported_solve_time_is_this_solves_time() {
         x[0] += 0.5 * s;
         x[2] -= 3.0 * s;
         let t0 = Instant::now();
-        let info = qp.solve(&x, u0, 5.0, &mut moves);
+        let info = qp.solve(x.as_slice(), u0, 5.0, &mut moves);
         let wall = t0.elapsed().as_secs_f64();
         assert_eq!(info.status, SolverStatus::Solved, "solve {k}: {info:?}");
         assert!(info.iterations > 0);
