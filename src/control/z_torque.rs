@@ -70,43 +70,32 @@
 //! damping `filter_damping` (default 2); PI bandwidth `bandwidth`·ω_t (default 5),
 //! Kp = ω_c(J_r + J_b), Ki = Kp ω_c/4.
 //!
-//! # On the n-element string (issue 11)
-//! With `ctx.string` the design is the literature's: the top drive made a non-reflecting
-//! end for the up-going torsional wave. A pipe of impedance Z = J_p·sqrt(G·rho) meeting a top
-//! of impedance Z_top (torque per speed, as the pipe sees it) reflects the wave with
-//! r = (Z_top − Z)/(Z_top + Z). With r = 0 the bit sees a semi-infinite pipe, i.e. a damper
-//! Z, and its linearised equation J_b·ẇ = −(Z + c_b + f_b'(Ω))·w holds the slip equilibrium
-//! exactly when Z + c_b + f_b'(Ω) > 0 (f_b' < 0 for velocity weakening). With the
-//! exponential law at 50 kN, R_b = 0.108 m: +218.5 N·m·s/rad at Ω = 3 rad/s, +75.5 at 2,
-//! −276.3 at 1 rad/s (string-field-3000m, string-field-low-speed1): no surface controller
-//! that makes the top a matched damper can hold the bit there.
-//!
-//! Law on the string: τ_p is the **measured** surface torque (the top element's, a torque
-//! sub: no table inertia or rotary friction in it, unlike the estimate above), ζ = Z and the
-//! default a = 1, so the tight PI moves the table as ω_r ≈ Ω − H(τ_p)/Z: Z_top ≈ Z in the
-//! band; H is centred at 2ω_1 (ω_t of the equivalent model is the lowest mode ω_1) with
-//! damping 5 (−3 dB at about 0.2·ω_1 and 20·ω_1). Measured with the sampled law on the top
-//! drive alone (tests/string_controllers.rs, string-field-exp-speed3): |r| = 0.03 at ω_1
-//! (pid-stiff: 0.998), 0.69 at the second mode (0.854 Hz), which lies above the PI's
-//! bandwidth 5·ω_t = 6.4 rad/s, where the table inertia shows again. A stiffer PI
-//! (bandwidth 10-20) does not help (closed-loop runs: ssi 1.4-4.2 on the undamped mirror).
-//!
-//! The shipped string scenarios have no mud damping (`string.damping` = 0), and every mode
-//! the top reflects is then destabilised by the bit's negative slope: even a perfect damper
-//! Z behind the full top inertia leaves a mode growing at +0.086 1/s on
-//! string-field-exp-speed3 (a damper Z with no top inertia: all modes decay). On them z-torque
-//! keeps the bit from sticking on 5 of 10 (stick fraction 0) but a large oscillation stays
-//! (ssi 2.1-2.7, the bit reversing). With mud
-//! damping 0.1 N·m·s/rad per metre (199 N·m·s/rad on 1,992 m, the order of the 2-DOF
-//! model's internal c = 100) it suppresses on every string scenario with
-//! Z + c_b + f_b'(Ω) > 0 (8 of 10; ssi <= 0.03) while pid-stiff sticks (checked on
-//! string-field-exp-speed3, -vfd, -deep-6000m); the linearised
-//! closed loop then decays at −0.110 1/s (pid-stiff grows at +0.008 1/s).
+//! # On the n-element string (issue 19; replaces the issue-11 law)
+//! The issue-11 law (measured surface torque, band-pass at 2ω_1 with damping 5, correction
+//! H(τ)/Z into the stiff PI, Kp 15,980, Ki 25,578) is an active top: `stickslip impedance`
+//! gives min Re Z_top = −5,827 N·m·s/rad (at 5 Hz) and |r| = 1.50, 1.60 at modes 3 and 4 of
+//! string-field-exp-speed3; on the Coulomb-bit string (no weakening) it gave ssi 1.91 with
+//! backspin where pid-stiff gives 0.058. The mechanism: Z_top = (Js + c + PI)/(1 + PI·F);
+//! where |PI·F| ≈ 1 with the lag of the filter and the hold, the denominator rotates the
+//! inertial numerator jωJ past 90°. Torque-path redesigns placing Z_top(jω_1) = Z exactly
+//! ([`super::string_top::TopDrive::torque_gain_for`]: F = α·BP + β·HP, F = κ·BP_c² with ω_c solved for the phase,
+//! K_h = 0.2-5·J_td·π·c/L, damping 0.3-2) were all active somewhere on 0.01-5 Hz (min Re
+//! Z_top −4,168 … −410,834; at low frequency the integrator's spring times the torque path's
+//! s-slope is a negative resistance −Ki·a). So on the string z-torque uses the passive
+//! matched-band speed law of `soft-speed` ([`string_band`], module docs there), with `gain`
+//! the target Z_top(jω_1)/Z (default 1), `center` the placement frequency / ω_1 (default 1),
+//! `filter_damping` the biquad damping (default 0.5) and `stiffness` K_h/(J_td·π·c/L)
+//! (default 1); the surface torque is read (diagnostics) but not fed back. `bandwidth`, `kp`,
+//! `ki`, `inertia_estimate`, `damping_subtraction` are errors on a string plant. Passive on
+//! every string scenario (Re Z_top ≥ 262 N·m·s/rad), matched at the lowest mode; it does
+//! not suppress the undamped strings from rest (see `soft-speed` for the measured limits).
 
+use nalgebra::Complex;
 use serde::Deserialize;
 
 use super::common::{check_fraction, check_opt, feed_forward, speed_ref, stiff_pi, PidCore, PlantScales};
 use super::soft_torque::BandPass;
+use super::string_top::{pi_response, reject_stiff_pi, string_band, BandSettings, MatchedBand};
 use super::{Command, ControlContext, ControlError, Design, Law, Measurement, Tick};
 use crate::error::ParamError;
 
@@ -120,9 +109,9 @@ pub const DEFAULT_INERTIA_ESTIMATE: f64 = 0.5;
 /// Default `gain` a on the string (the correction is a·H(τ_p)/Z): a matched top.
 pub const STRING_GAIN: f64 = 1.0;
 /// Default band-pass centre on the string, multiple of ω_t (the lowest mode).
-pub const STRING_CENTER: f64 = 2.0;
+pub const STRING_CENTER: f64 = 1.0;
 /// Default band-pass damping on the string.
-pub const STRING_FILTER_DAMPING: f64 = 5.0;
+pub const STRING_FILTER_DAMPING: f64 = 0.5;
 /// Default PI bandwidth on the string, multiple of ω_t.
 pub const STRING_BANDWIDTH: f64 = 5.0;
 
@@ -158,6 +147,9 @@ pub struct ZTorqueSpec {
     pub ki: Option<f64>,
     /// Add the nominal slip-equilibrium torque (default true).
     pub feed_forward: Option<bool>,
+    /// String plants only: the top's resistance outside the matched band K_h as a multiple of
+    /// J_td·π·c/L (dimensionless, > 0). Default 1 (module docs).
+    pub stiffness: Option<f64>,
 }
 
 impl ZTorqueSpec {
@@ -172,6 +164,7 @@ impl ZTorqueSpec {
         check_opt("bandwidth", self.bandwidth, true)?;
         check_opt("kp", self.kp, false)?;
         check_opt("ki", self.ki, false)?;
+        check_opt("stiffness", self.stiffness, true)?;
         Ok(())
     }
 }
@@ -193,6 +186,8 @@ pub struct ZTorqueLoop {
     prev_w: Option<f64>,
     raw: f64,
     tau_p: Option<f64>,
+    /// The matched-band law of a string plant (module docs), None on the two-inertia model.
+    pub band: Option<MatchedBand>,
 }
 
 impl ZTorque {
@@ -207,6 +202,30 @@ impl ZTorque {
     }
 }
 
+impl ZTorqueLoop {
+    /// The linearised update (limits and the clamp off), see [`super::LinearResponse`]:
+    /// k_m·δu = PI(z)·(−δω_r − (a/ζ)·H(z)·LP(z)·δτ̂), LP(z) = (1 − α)/(1 − α z⁻¹), with
+    /// τ̂ = τ_s on the string and τ̂ = T_m,k − J_est(ω_k − ω_{k−1})/Ts − c_sub(ω_k + ω_{k−1})/2
+    /// on the two-inertia model (T_m,k the torque applied over the previous interval).
+    pub fn response(&self, z: Complex<f64>) -> super::LinearResponse {
+        let pi = pi_response(&self.core, self.ctx.sample_time, z);
+        if let Some(b) = &self.band {
+            return super::LinearResponse { speed: pi + b.proportional(z), torque: Complex::new(0.0, 0.0), motor: Complex::new(0.0, 0.0) };
+        }
+        let zi = z.inv();
+        let lp = (1.0 - zi * self.alpha).inv() * (1.0 - self.alpha);
+        let g = pi * self.filter.response(z) * lp * self.gain_over_z;
+        let zero = Complex::new(0.0, 0.0);
+        if self.measured {
+            super::LinearResponse { speed: pi, torque: g, motor: zero }
+        } else {
+            let ts = self.ctx.sample_time;
+            let d_raw = -(1.0 - zi) * (self.j_est / ts) - (1.0 + zi) * (0.5 * self.c_sub);
+            super::LinearResponse { speed: pi + g * d_raw, torque: zero, motor: g }
+        }
+    }
+}
+
 impl Design for ZTorqueLoop {
     type Spec = ZTorqueSpec;
     fn design(sp: &ZTorqueSpec, ctx: &ControlContext, name: &str) -> Result<Self, ControlError> {
@@ -217,6 +236,28 @@ impl Design for ZTorqueLoop {
                 "`inertia_estimate` and `damping_subtraction` shape the motor-torque estimate of the pipe torque; \
                  on a string plant z-torque feeds back the measured surface torque, so they have no effect: remove them",
             ));
+        }
+        if ctx.string.is_some() {
+            reject_stiff_pi(name, [("bandwidth", sp.bandwidth.is_some()), ("kp", sp.kp.is_some()), ("ki", sp.ki.is_some())])?;
+            let st = ctx.string.expect("checked");
+            let w1 = sp.center.unwrap_or(1.0) * std::f64::consts::TAU * st.lowest_mode_hz;
+            let tf = sp.filter_time.unwrap_or(0.02 * std::f64::consts::TAU / s.omega_t);
+            let _ = tf;
+            let (band, core) = string_band(ctx, name, &BandSettings { target: sp.gain, frequency: sp.center, stiffness: sp.stiffness, band_damping: sp.filter_damping, ..Default::default() })?;
+            return Ok(ZTorqueLoop {
+                ctx: ctx.clone(),
+                core,
+                filter: BandPass::new(w1, 1.0, ctx.sample_time),
+                alpha: 0.0,
+                gain_over_z: 0.0,
+                c_sub: 0.0,
+                j_est: 0.0,
+                measured: true,
+                prev_w: None,
+                raw: 0.0,
+                tau_p: None,
+                band: Some(band),
+            });
         }
         // On the string: the pipe impedance Z and the measured surface torque (module docs).
         let (zeta, gain, center, damping, bandwidth) = match ctx.string {
@@ -240,6 +281,7 @@ impl Design for ZTorqueLoop {
             prev_w: None,
             raw: 0.0,
             tau_p: None,
+            band: None,
         })
     }
     fn update(&mut self, spec: &ZTorqueSpec, tick: Tick, y: &Measurement) -> Command {
@@ -247,6 +289,12 @@ impl Design for ZTorqueLoop {
         let omega = speed_ref(&tick, &st.ctx);
         let w = y.surface_speed;
         let ts = st.ctx.sample_time;
+        if let Some(b) = &mut st.band {
+            st.raw = y.surface_torque;
+            let e = omega - w;
+            let extra = b.step(e) + feed_forward(&st.ctx, spec.feed_forward, omega);
+            return Command::torque(st.core.step(e, w, extra, y.motor_torque / st.ctx.plant.k_m));
+        }
         let correction = if let Some(wp) = st.prev_w {
             st.raw = if st.measured {
                 y.surface_torque
