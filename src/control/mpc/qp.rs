@@ -24,7 +24,8 @@
 //!   step N (or at `soft_points` evenly spaced steps); s >= 0.
 //!
 //! # Terminal cost
-//! J += (x_N - x_s)' P_f (x_N - x_s) on the physical states (w_r, phi, w_b), with x_s the
+//! J += (x_N - x_s)' P_f (x_N - x_s) on the physical states of the [`LinearModel`] ((w_r,
+//! phi, w_b) of the two-inertia model, the modal coordinates of the string's), with x_s the
 //! slip equilibrium at the target speed r under the current disturbance estimate (and,
 //! with the WOB input, the final WOB deviation) and
 //! P_f the solution of the control DARE of the linearised model
@@ -32,7 +33,7 @@
 //! r_du/(N u_s^2) on (u - u_s): the cost of the LQR tail that would follow the horizon,
 //! so that a short horizon still sees the (possibly unstable) slip dynamics settle.
 //!
-//! Predictions are affine in theta = (x_0 (5), u_prev, 1, r, v_prev), so q = G theta and
+//! Predictions are affine in theta = (x_0 (n states), u_prev, 1, r, v_prev), so q = G theta and
 //! b = b_0 + K theta with G, K, b_0 precomputed (x_s is affine in r and d_b).
 //!
 //! # WOB as a second input (optional, [`WobDesign`])
