@@ -122,7 +122,11 @@ fn mode_shapes_are_mass_orthonormal_eigenvectors() {
         if modes.flexible() < 12 {
             assert!(modes.first_truncated.unwrap() >= wc, "{name}");
         }
-        println!("{name}: {} modes, {:?} Hz", modes.flexible(), modes.omega.iter().map(|w| w / 6.283185307).collect::<Vec<_>>());
+        println!(
+            "{name}: {} modes, {:?} Hz",
+            modes.flexible(),
+            modes.omega.iter().map(|w| w / 6.283185307).collect::<Vec<_>>()
+        );
     }
 }
 
@@ -182,7 +186,11 @@ fn reduced_frequency_response_is_within_the_truncation_bound() {
                 // 10 % for the torque (its Cauchy-Schwarz bound is the loose one)
                 let frac = if o < 2 { 0.02 } else { 0.10 };
                 if w <= 0.5 * w1 {
-                    assert!(bound <= frac * full[o].norm(), "{name}: output {o}: bound {bound:e} vs |G| {}", full[o].norm());
+                    assert!(
+                        bound <= frac * full[o].norm(),
+                        "{name}: output {o}: bound {bound:e} vs |G| {}",
+                        full[o].norm()
+                    );
                 }
             }
         }

@@ -183,9 +183,12 @@ fn mpc_suppresses_where_the_classical_laws_do() {
     .expect("soft-torque parses");
     let ms = metrics(&spec, soft.build(&name).as_mut());
     println!("soft-torque on the deviated well: suppressed {} ssi {:.3}", ms.suppressed, ms.ssi);
-    for name in
-        ["well-deviated-4500m-drilling", "string-field-exp-speed3", "string-field-mismatch", "string-field-surface-noise"]
-    {
+    for name in [
+        "well-deviated-4500m-drilling",
+        "string-field-exp-speed3",
+        "string-field-mismatch",
+        "string-field-surface-noise",
+    ] {
         let spec = scenario(name);
         let mut c = mpc();
         let m = metrics(&spec, &mut c);

@@ -90,14 +90,12 @@ pub fn control_context(spec: &ScenarioSpec) -> ControlContext {
     // mode matched) of the nominal string; the pipe data go in `string`.
     let nominal = spec.nominal_plant();
     let string_model = spec.string.as_ref().map(|s| std::sync::Arc::new(s.clone().with_ends(&nominal)));
-    let string = string_model.as_deref().map(|sp| {
-        StringInfo {
-            impedance: sp.impedance(),
-            travel_time: sp.travel_time(),
-            lowest_mode_hz: sp.lowest_mode_hz(),
-            equivalent: sp.equivalent_two_inertia(),
-            top_damping: sp.c_r,
-        }
+    let string = string_model.as_deref().map(|sp| StringInfo {
+        impedance: sp.impedance(),
+        travel_time: sp.travel_time(),
+        lowest_mode_hz: sp.lowest_mode_hz(),
+        equivalent: sp.equivalent_two_inertia(),
+        top_damping: sp.c_r,
     });
     ControlContext {
         plant: string.map_or(nominal, |s| s.equivalent),

@@ -58,7 +58,6 @@ use crate::error::ParamError;
 use super::estimator::solve_dare;
 use super::linear::LinearModel;
 
-
 /// The WOB input of the QP (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WobDesign {
