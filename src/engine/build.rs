@@ -30,6 +30,7 @@ pub fn sim_setup(spec: &ScenarioSpec) -> SimSetup {
         solver,
         envelope: Envelope { speed: f64::INFINITY, torque: f64::INFINITY },
         origin: spec.file.clone(),
+        drive: spec.drive_settings(),
     };
     setup.envelope = Envelope::for_setup(&setup, None);
     setup
@@ -88,7 +89,18 @@ pub fn control_context(spec: &ScenarioSpec) -> ControlContext {
     let rotary = spec.nominal_rotary();
     // On the string, model-based designs get the equivalent two-inertia model (lowest
     // mode matched) of the nominal string; the pipe data go in `string`.
-    let nominal = spec.nominal_plant();
+    let mut nominal = spec.nominal_plant();
+    let mut rotary = rotary;
+    // With the drive's inner loop the controller drives the apparent top drive (its
+    // reference sees inertia J_v, loss c_r + Z_d and the rotary friction scaled by J_v/J_r:
+    // crate::sim::drive_loop).
+    if let Some(d) = spec.drive_settings() {
+        let scale = d.apparent_inertia / d.inertia;
+        nominal.j_r = d.apparent_inertia;
+        nominal.c_r += d.damping;
+        rotary.t_s *= scale;
+        rotary.t_c *= scale;
+    }
     let string = spec.string.as_ref().map(|s| {
         let sp = s.clone().with_ends(&nominal);
         StringInfo {

@@ -147,6 +147,16 @@ forward_solver!(Box<S>, &mut S);
 /// The plant solver a setup selects, with the warnings it implies (a fixed step that
 /// cannot resolve the Karnopp band).
 pub fn solver_for(setup: &SimSetup) -> (AnySolver, Vec<String>) {
+    let (solver, warnings) = plant_solver_for(setup);
+    match setup.drive {
+        // The top drive's inner loop wraps the plant (issue 19: super::drive_loop).
+        Some(d) => (Box::new(super::drive_loop::DriveLoop::new(solver, d)), warnings),
+        None => (solver, warnings),
+    }
+}
+
+/// The plant's own solver of a setup (without the drive's inner loop).
+fn plant_solver_for(setup: &SimSetup) -> (AnySolver, Vec<String>) {
     let band = |h: f64| band_warning(setup, h).into_iter().collect();
     if let Some(sp) = setup.string.as_ref().filter(|sp| sp.well.is_some()) {
         // A string in a well: time stepping with set-valued friction at every node.

@@ -4,6 +4,7 @@
 pub mod actuators;
 pub(crate) mod affine;
 pub mod chain_fixed;
+pub mod drive_loop;
 pub mod closed_loop;
 pub(crate) mod events;
 pub(crate) mod integrator;

@@ -182,6 +182,8 @@ pub struct SimSetup {
     pub envelope: Envelope,
     /// Name used in warnings (the scenario file).
     pub origin: String,
+    /// The top drive's fast inner loop (None: the motor torque is the held command).
+    pub drive: Option<super::drive_loop::DriveSettings>,
 }
 
 impl Envelope {

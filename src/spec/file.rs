@@ -7,7 +7,7 @@ use serde::de::DeserializeOwned;
 use serde::Deserialize;
 
 use super::de::names_of;
-use super::types::{NominalSpec, OperationSpec, SimSpec, StringTable, WellTable};
+use super::types::{DriveSpec, NominalSpec, OperationSpec, SimSpec, StringTable, WellTable};
 use super::ScenarioSpec;
 use crate::control::ControllerSpec;
 use crate::error::{InputError, InputErrorKind};
@@ -39,6 +39,7 @@ pub(super) struct ScenarioFile {
     initial: InitialFile,
     #[serde(default)]
     nominal: NominalSpec,
+    drive: Option<DriveSpec>,
 }
 
 /// `plant.model`.
@@ -267,6 +268,7 @@ impl ScenarioFile {
             initial: [i.phi_r, i.w_r, i.phi_b, i.w_b],
             nominal: self.nominal,
             string,
+            drive: self.drive,
         })
     }
 }

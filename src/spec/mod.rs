@@ -115,6 +115,8 @@ pub struct ScenarioSpec {
     /// `[string]`: the pipe of the n-element string model; `Some` exactly when
     /// `plant.model = "string"` (default `"two-inertia"`, the paper's model (4): `None`).
     pub string: Option<crate::plant::string::StringParams>,
+    /// `[drive]` (optional): the top drive's fast inner loop ([`types::DriveSpec`]; None: off).
+    pub drive: Option<types::DriveSpec>,
 }
 
 /// A parsed scenario file (or text), before overrides: build any number of specs from
@@ -243,6 +245,23 @@ impl ScenarioSpec {
         self.string.as_ref().map(|s| s.clone().with_ends(&self.plant))
     }
 
+    /// The resolved inner loop of `[drive]` (None when the table is absent): defaults of
+    /// [`types::DriveSpec`] filled in from the true plant (the drive knows its own top).
+    pub fn drive_settings(&self) -> Option<crate::sim::drive_loop::DriveSettings> {
+        use crate::sim::drive_loop::{DriveSettings, DEFAULT_INERTIA_FRACTION, DEFAULT_SAMPLE_TIME};
+        let d = self.drive?;
+        let p = &self.plant;
+        let z = self.string_plant().map_or((p.k * p.j_b).sqrt(), |s| s.impedance());
+        Some(DriveSettings {
+            sample_time: d.sample_time.unwrap_or(DEFAULT_SAMPLE_TIME.min(self.sim.sample_time)),
+            inertia: p.j_r,
+            apparent_inertia: d.inertia.unwrap_or(DEFAULT_INERTIA_FRACTION * p.j_r),
+            damping: d.damping.unwrap_or((z - p.c_r).max(0.0)),
+            loss: p.c_r,
+            torque_range: (p.k_m * self.actuator.u_min, p.k_m * self.actuator.u_max),
+        })
+    }
+
     /// Checks every value rule of a typed spec (ranges, cross-field rules). Called by the
     /// loaders; call it again after changing a spec in code. Errors carry the dotted key
     /// and `file` = the spec's file (no line).
@@ -275,6 +294,9 @@ impl ScenarioSpec {
             }
         }
         self.controller.validate().map_err(pe("controller"))?;
+        if let Some(d) = &self.drive {
+            d.validate(self.sim.sample_time, self.plant.j_r).map_err(within("drive"))?;
+        }
         for (key, v) in ["phi_r", "w_r", "phi_b", "w_b"].iter().zip(self.initial) {
             types::check(key, v, true, "must be a finite number").map_err(within("initial"))?;
         }

@@ -391,3 +391,57 @@ pub struct NominalSpec {
     /// `mu_c`: bit Coulomb coefficient, in (0, 1).
     pub mu_c: Option<f64>,
 }
+
+/// `[drive]` (optional; the table's presence, even empty, or any `drive.*` key switches it
+/// on): the top drive's own fast inner loop, modelled as part of the plant
+/// ([`crate::sim::drive_loop`]). The supervisory controller's command is then the drive's
+/// torque reference, and the controller is told the apparent top drive (inertia `inertia`,
+/// loss c_r + `damping`, rotary friction scaled by J_v/J_r).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DriveSpec {
+    /// Inner-loop sample time h, s (> 0, <= sim.sample_time, which must be an integer
+    /// multiple of it). Default 0.002 (real VFD loops: 1-10 ms).
+    pub sample_time: Option<f64>,
+    /// Apparent top-drive inertia J_v the loop leaves, kg·m² (0 < J_v <= plant.J_r).
+    /// Default 0.015·J_r (30.4 kg·m² for J_r = 2,029.1).
+    pub inertia: Option<f64>,
+    /// Damper Z_d the loop adds, N·m·s/rad (>= 0). Default max(Z − c_r, 0): with the top
+    /// drive's own loss c_r a matched top (Z the pipe impedance on the string, sqrt(k·J_b)
+    /// on the two-inertia model).
+    pub damping: Option<f64>,
+}
+
+impl DriveSpec {
+    /// Value rules that need no other table (keys relative to `[drive]`).
+    pub fn validate(&self, sample_time: f64, j_r: f64) -> Result<(), InputError> {
+        use InputErrorKind::OutOfRange;
+        if let Some(h) = self.sample_time {
+            if !(h.is_finite() && h > 0.0 && h <= sample_time) {
+                let msg = format!("must be a number in (0, sim.sample_time = {sample_time}] s (got {h})");
+                return Err(InputError::rule("sample_time", OutOfRange, msg));
+            }
+        }
+        let h = self.sample_time.unwrap_or(crate::sim::drive_loop::DEFAULT_SAMPLE_TIME.min(sample_time));
+        let m = sample_time / h;
+        if (m - m.round()).abs() > 1e-9 * m {
+            let msg = format!(
+                "= {h} s: sim.sample_time = {sample_time} s must be an integer multiple of it (ratio {m}); \
+                 the supervisory samples are sub-step instants of the drive"
+            );
+            return Err(InputError::rule("sample_time", OutOfRange, msg));
+        }
+        if let Some(j) = self.inertia {
+            if !(j.is_finite() && j > 0.0 && j <= j_r) {
+                let msg = format!("must be a number in (0, plant.J_r = {j_r}] kg·m² (got {j})");
+                return Err(InputError::rule("inertia", OutOfRange, msg));
+            }
+        }
+        if let Some(z) = self.damping {
+            if !(z.is_finite() && z >= 0.0) {
+                return Err(InputError::rule("damping", OutOfRange, format!("must be a finite number >= 0 (got {z})")));
+            }
+        }
+        Ok(())
+    }
+}
