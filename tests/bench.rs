@@ -377,6 +377,7 @@ fn ranking_puts_tracking_before_ssi_and_energy() {
         jobs: 1,
         files: vec![],
         matched_top: Default::default(),
+        reach: Default::default(),
     };
     let order: Vec<&str> = bench::ranked(&report, "s").iter().map(|r| r.controller.as_str()).collect();
     assert_eq!(order, ["c3-close", "c1-slow", "c2-sticking", "c4-close", "c0-close"]);

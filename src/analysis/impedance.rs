@@ -179,12 +179,64 @@ pub fn scenario_ends(spec: &ScenarioSpec) -> Result<(TopDrive, f64, f64, f64, f6
         Some(s) => (s.impedance(), p.j_b),
         None => ((p.k * p.j_b).sqrt(), p.j_b),
     };
-    let top = TopDrive {
-        inertia: p.j_r,
-        damping: p.c_r + spec.rotary.slip_slope(speed.abs()),
-        sample_time: spec.sim.sample_time,
+    let slope = spec.rotary.slip_slope(speed.abs());
+    let top = match spec.drive_settings() {
+        // The supervisory law drives the apparent top of the drive's inner loop.
+        Some(d) => TopDrive {
+            inertia: d.apparent_inertia,
+            damping: p.c_r + d.damping + d.apparent_inertia / d.inertia * slope,
+            sample_time: spec.sim.sample_time,
+        },
+        None => TopDrive { inertia: p.j_r, damping: p.c_r + slope, sample_time: spec.sim.sample_time },
     };
     Ok((top, z, p.c_b + bit.slip_slope(speed.abs()), j_b, speed))
+}
+
+/// The drive's inner loop of a scenario's `[drive]` as the pipe sees it (linearised at Ω):
+/// the exact sampled-data top of [`TopDrive::impedance`] at the inner sample time h under
+/// the drive law of [`crate::sim::drive_loop`] (k_m·δT_m = −(J_r Z_d + J_c c_r)/J_v·δω −
+/// (J_c/J_v)·δτ_s, the reference held), and the ideal apparent top jωJ_v + c_app it
+/// approximates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InnerLoop {
+    /// The real top drive at the inner rate (J_r, c_r + f_r'(Ω), h).
+    pub top: TopDrive,
+    /// The drive law's linear response.
+    pub law: LinearResponse,
+    /// The apparent top it stands for (J_v, c_r + Z_d + (J_v/J_r) f_r'(Ω), Ts).
+    pub apparent: TopDrive,
+}
+
+impl InnerLoop {
+    /// The inner loop of `spec` (None without `[drive]`).
+    pub fn of(spec: &ScenarioSpec) -> Result<Option<InnerLoop>, Error> {
+        let Some(d) = spec.drive_settings() else { return Ok(None) };
+        let (apparent, ..) = scenario_ends(spec)?;
+        let speed = spec.schedule().at(spec.sim.window.1).speed_ref.unwrap_or(0.0);
+        let slope = spec.rotary.slip_slope(speed.abs());
+        let (j_r, j_v) = (d.inertia, d.apparent_inertia);
+        let j_c = j_r - j_v;
+        let zero = Complex::new(0.0, 0.0);
+        let law = LinearResponse {
+            speed: Complex::new((j_r * d.damping + j_c * d.loss) / j_v, 0.0),
+            torque: Complex::new(j_c / j_v, 0.0),
+            motor: zero,
+        };
+        let top = TopDrive { inertia: j_r, damping: spec.plant.c_r + slope, sample_time: d.sample_time };
+        Ok(Some(InnerLoop { top, law, apparent }))
+    }
+
+    /// The inner loop's Z_top(jω) alone (reference held), N·m·s/rad.
+    pub fn impedance(&self, omega: f64) -> Complex<f64> {
+        let law = self.law;
+        self.top.impedance(&move |_| law, omega)
+    }
+
+    /// What the sampled inner loop adds to the ideal apparent top at ω: its Z_top less
+    /// jωJ_v + c_app (the hold's lag; small below the inner Nyquist band), N·m·s/rad.
+    pub fn residual(&self, omega: f64) -> Complex<f64> {
+        self.impedance(omega) - Complex::new(self.apparent.damping, omega * self.apparent.inertia)
+    }
 }
 
 /// `stickslip impedance`: Z_top and r of `controller` (designed on the scenario's nominal
@@ -194,6 +246,11 @@ pub fn top_impedance(spec: &ScenarioSpec, controller: &ControllerSpec, name: &st
     let (top, z, bit_re, j_b, speed) = scenario_ends(spec)?;
     let ctx = crate::engine::build::control_context(spec);
     let law = law_response(controller, &ctx, name)?;
+    // With the drive's inner loop: the supervisory law on the apparent top plus what the
+    // sampled inner loop adds to it (a series approximation: the inner loop's residual
+    // dynamics are fast against Ts; checked in tests/drive_loop.rs against the time domain).
+    let inner = InnerLoop::of(spec)?;
+    let z_top = |w: f64| top.impedance(&*law, w) + inner.map_or(C64::new(0.0, 0.0), |i| i.residual(w));
     let modes = crate::analysis::modes::scenario_modes(spec)?.modes;
     let tau = std::f64::consts::TAU;
     let mut out = TopImpedance {
@@ -209,7 +266,7 @@ pub fn top_impedance(spec: &ScenarioSpec, controller: &ControllerSpec, name: &st
     };
     for i in 0..POINTS {
         let f = F_MIN_HZ * (F_MAX_HZ / F_MIN_HZ).powf(i as f64 / (POINTS - 1) as f64);
-        let zt = top.impedance(&*law, tau * f);
+        let zt = z_top(tau * f);
         out.frequency_hz.push(f);
         out.re_z_top.push(zt.re);
         out.im_z_top.push(zt.im);
@@ -217,7 +274,7 @@ pub fn top_impedance(spec: &ScenarioSpec, controller: &ControllerSpec, name: &st
     }
     for m in modes.iter().filter(|m| m.frequency_hz <= F_MAX_HZ && m.damping_ratio.abs() < 1.0) {
         let w = tau * m.frequency_hz;
-        let rt = reflection(top.impedance(&*law, w), z).norm();
+        let rt = reflection(z_top(w), z).norm();
         let rb = reflection(C64::new(bit_re, w * j_b), z).norm();
         out.modes.push(ModeGain {
             frequency_hz: m.frequency_hz,

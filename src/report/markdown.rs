@@ -191,6 +191,19 @@ fn scenario_section(report: &BenchReport, name: &str, s: &mut String) {
     } else {
         out!(s, "\nSuppress stick-slip here: {}.\n", winners.join(", "));
     }
+    // The verdict reason of a string scenario (issue 19): the reach of a matched top.
+    if let Some(r) = report.reach.get(name) {
+        let basin = match (r.margin > 0.0, r.loses_below) {
+            (false, _) => "no basin: the slip equilibrium itself is unstable behind any passive top".to_string(),
+            (true, Some(w)) => format!("basin: slip speeds above {w:.3} rad/s (a matched top loses the bit below)"),
+            (true, None) => "basin: every slip speed in (0, Ω]".to_string(),
+        };
+        out!(s, "Reach (matched-top margin Z + c_b + f_b'(Ω) = {:+.1} N·m·s/rad at Ω = {} rad/s; {basin}): {}.", r.margin, r.speed, r.verdict());
+        if r.margin <= 0.0 && !winners.is_empty() {
+            out!(s, "(A suppression here contradicts the negative margin: see its controller's notes.)");
+        }
+        out!(s, "");
+    }
     out!(
         s,
         "![bit (solid) and surface (dashed) speed per controller, metrics window shaded, {name}]({})",

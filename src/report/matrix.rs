@@ -136,6 +136,10 @@ pub struct BenchReport {
     /// margin Z + c_b + f_b'(Ω)) of each string scenario with a speed reference, by scenario
     /// name; shown in the string comparison.
     pub matched_top: BTreeMap<String, crate::analysis::modes::MatchedTop>,
+    /// The reach of a matched top ([`crate::analysis::impedance::reach`]: margin, basin and
+    /// the verdict reason "out of reach for any top drive") of each string scenario with a
+    /// speed reference, by scenario name; shown in each scenario's section of the benchmark.
+    pub reach: BTreeMap<String, crate::analysis::impedance::Reach>,
 }
 
 impl BenchReport {
@@ -270,6 +274,12 @@ pub fn run_matrix(inputs: &BenchInputs, jobs: Option<usize>, observer: &dyn Obse
             .scenarios
             .iter()
             .filter_map(|s| crate::analysis::modes::matched_top(s).map(|m| (s.name.clone(), m)))
+            .collect(),
+        reach: inputs
+            .scenarios
+            .iter()
+            .filter(|s| s.string.is_some())
+            .filter_map(|s| crate::analysis::impedance::reach(s).ok().map(|r| (s.name.clone(), r)))
             .collect(),
     })
 }

@@ -30,7 +30,8 @@
 //! h = 2 ms) in the compensation, which then takes the inertia out only below ~1 Hz and
 //! is active (negative real impedance) above. The pipe-torque form is algebraic: its only
 //! lag is the hold, about h/2, whose residual negative resistance is about
-//! J_v·ω²·h/2 (1.5 N·m·s/rad at 5 Hz for J_v = 30, h = 2 ms).
+//! J_v·ω²·h/2 (30 N·m·s/rad at 5 Hz for J_v = 30, h = 2 ms, against c_r + Z_d ≥ Z; checked
+//! in tests/drive_loop.rs).
 //!
 //! # Energy
 //! The wrapped solver integrates the input work ∫T_m·ω_r dt with the motor torque the drive
