@@ -167,6 +167,8 @@ fn apparent_inertia_and_the_motor_torque_is_the_energy_input() {
     };
     let (w_apparent, w_heavy) = (speed_of(plain(d.apparent_inertia)), speed_of(plain(d.inertia)));
     println!("w(0.1 s): drive {w}, apparent plant {w_apparent}, without the drive {w_heavy}");
+    // Measured 1.8 % apart: the pipe's half element J_e/2 = 1.55 kg·m² on node 0 is not the
+    // drive's (it scales it by J_v/J_r), but is the plain apparent plant's, 5 % of J_v.
     assert!((w / w_apparent - 1.0).abs() < 0.02, "drive {w} against the apparent plant {w_apparent}");
     assert!(w > 10.0 * w_heavy, "drive {w} against the heavy top {w_heavy}");
     let e_in = sol.state()[ix::E_IN];
@@ -192,4 +194,40 @@ fn bad_drive_input_names_the_key() {
         assert_eq!(out.status.code(), Some(2), "{set}");
         assert!(String::from_utf8_lossy(&out.stderr).contains(key), "{set}");
     }
+}
+
+/// Must-show (issue 19 item 4): where the matched-top margin Z + c_b + f_b'(Ω) is negative
+/// (string-field-3000m and string-field-low-speed1, both at 1 rad/s: −276.3 N·m·s/rad) the
+/// benchmark's section says "out of reach for any top drive" and no classical law
+/// suppresses; with the drive's inner loop (the best top drive here) z-torque still does not.
+#[test]
+fn out_of_reach_scenarios_say_so_and_nothing_classical_suppresses() {
+    use stickslip::report::bench::{self, BenchConfig};
+    let classical = ["pid-stiff", "pid-soft", "soft-speed", "z-torque", "soft-torque", "td-pi-field"];
+    let names = ["string-field-3000m", "string-field-low-speed1"];
+    let cfg = BenchConfig {
+        scenarios: names.iter().map(|n| repo(&format!("scenarios/{n}.toml"))).collect(),
+        controllers: classical.iter().map(|c| repo(&format!("controllers/{c}.toml"))).collect(),
+        out: tmpdir("out-of-reach"),
+        jobs: None,
+    };
+    let inputs = bench::load_inputs(&cfg).unwrap();
+    let rep = bench::run_matrix(&inputs, None, &stickslip::engine::Silent).unwrap();
+    let md = bench::benchmark_md(&rep);
+    for n in names {
+        let sec = md.split(&format!("\n## {n}\n")).nth(1).expect(n).split("\n## ").next().unwrap();
+        assert!(sec.contains("out of reach for any top drive"), "{n}: {sec}");
+        assert!(sec.contains("No controller suppresses stick-slip here."), "{n}: {sec}");
+        assert!(rep.reach[n].margin < 0.0 && rep.reach[n].loses_below.is_none());
+    }
+    for r in rep.rows.iter().filter(|r| classical.contains(&r.controller.as_str())) {
+        assert!(!r.suppressed(), "{} x {} suppresses", r.scenario, r.controller);
+    }
+    let spec = scenario("string-field-low-speed1", &["drive.sample_time=0.002"]);
+    let (name, ctrl) = file_ctrl("z-torque");
+    let mut law = ctrl.build(&name);
+    let out = stickslip::engine::simulate(&spec, law.as_mut(), &opts()).expect("run completes");
+    let m = metrics_of(&out, &spec);
+    println!("string-field-low-speed1 with the drive loop, z-torque: ssi {} sticks {}", m.ssi, m.bit_sticks);
+    assert!(!m.suppressed, "z-torque with the drive suppresses where the margin is negative: ssi {}", m.ssi);
 }

@@ -117,8 +117,12 @@
 //! stable but the start-up stick-slip cycle is not left (string-field-exp-speed3: ssi 1.41,
 //! sticks); modes 2+ reflect 97-99% and the cycle re-forms. Taking the top inertia out over
 //! the modes (the matched top J_r = 30 of issue 19 suppresses, ssi 0.001) needs the drive's
-//! own fast loop (1-10 ms), which the sampled supervisory law at Ts = 50 ms cannot be:
-//! not modelled here. (3) The two-inertia model keeps the law and defaults above unchanged.
+//! own fast loop (1-10 ms), which the sampled supervisory law at Ts = 50 ms cannot be.
+//! That loop is modelled as part of the plant (`[drive]`, `crate::sim::drive_loop`): the
+//! controller is then told the apparent top (J_v = 0.015·J_r, loss c_r + Z_d) and this same
+//! design on it suppresses the undamped strings (`*-drive` scenarios: ssi ≤ 0.007, tracking
+//! ≤ 0.05 %; |r| 0.17-0.21 at mode 1, 0.35-0.38 at mode 2, 0.40-0.45 at mode 3;
+//! tests/drive_loop.rs). (3) The two-inertia model keeps the law and defaults above unchanged.
 //! On the string `inertia_compensation`, `damping_compensation`, `kp`, `ki` and
 //! `filter_time` are errors (they shape the two-inertia law only).
 

@@ -88,7 +88,8 @@
 //! (default 1); the surface torque is read (diagnostics) but not fed back. `bandwidth`, `kp`,
 //! `ki`, `inertia_estimate`, `damping_subtraction` are errors on a string plant. Passive on
 //! every string scenario (Re Z_top ≥ 262 N·m·s/rad), matched at the lowest mode; it does
-//! not suppress the undamped strings from rest (see `soft-speed` for the measured limits).
+//! not suppress the undamped strings from rest (see `soft-speed` for the measured limits)
+//! unless the top drive's fast inner loop is part of the plant (`[drive]`: then it does).
 
 use nalgebra::Complex;
 use serde::Deserialize;
