@@ -352,12 +352,13 @@ fn z_torque_stabilises_the_linearised_damped_string_and_the_stiff_pi_does_not() 
 }
 
 /// Closed loop with the event solver from rest: on the damped string z-torque suppresses
-/// stick-slip (3 rad/s, 50 kN) and the stiff PI does not.
+/// stick-slip (3 rad/s, 50 kN) and the stiff PI does not, both commanding the top drive's
+/// fast inner loop (`[drive]`, issue 19). Without the inner loop the passive matched-band
+/// z-torque does not leave the start-up cycle (measured ssi 1.29, the bit sticks; the former
+/// active law did): the full top inertia reflects 97-99 % of modes 2 and up.
 #[test]
-#[ignore = "issue 19: the passive matched-band z-torque does not suppress the damped string from rest \
-            (measured ssi 1.29, the bit sticks; the former active law did): an open regression"]
 fn z_torque_suppresses_stick_slip_on_the_damped_string() {
-    let spec = scenario("string-field-exp-speed3", &["string.damping=0.1"]);
+    let spec = scenario("string-field-exp-speed3", &["string.damping=0.1", "drive.sample_time=0.002"]);
     let opts = LoopOptions { time_updates: false, record_nodes: true };
     let run = |file: &str| {
         let choice = NamedSpec::new(file, file_ctrl(file));

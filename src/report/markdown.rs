@@ -198,7 +198,13 @@ fn scenario_section(report: &BenchReport, name: &str, s: &mut String) {
             (true, Some(w)) => format!("basin: slip speeds above {w:.3} rad/s (a matched top loses the bit below)"),
             (true, None) => "basin: every slip speed in (0, Ω]".to_string(),
         };
-        out!(s, "Reach (matched-top margin Z + c_b + f_b'(Ω) = {:+.1} N·m·s/rad at Ω = {} rad/s; {basin}): {}.", r.margin, r.speed, r.verdict());
+        out!(
+            s,
+            "Reach (matched-top margin Z + c_b + f_b'(Ω) = {:+.1} N·m·s/rad at Ω = {} rad/s; {basin}): {}.",
+            r.margin,
+            r.speed,
+            r.verdict()
+        );
         if r.margin <= 0.0 && !winners.is_empty() {
             out!(s, "(A suppression here contradicts the negative margin: see its controller's notes.)");
         }

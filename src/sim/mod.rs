@@ -4,8 +4,8 @@
 pub mod actuators;
 pub(crate) mod affine;
 pub mod chain_fixed;
-pub mod drive_loop;
 pub mod closed_loop;
+pub mod drive_loop;
 pub(crate) mod events;
 pub(crate) mod integrator;
 pub mod noise;
