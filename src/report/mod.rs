@@ -14,7 +14,8 @@ macro_rules! out {
 // sibling; matrix none; ranking -> matrix, verdict; bench_plots and markdown ->
 // matrix, ranking, format, verdict (markdown also -> bench_plots for file names);
 // string_compare -> matrix, ranking, format, verdict; bench -> all of these;
-// paper -> verdict; run_plot -> none.
+// paper -> verdict; run_plot -> none; aarsnes_shor -> none.
+pub mod aarsnes_shor;
 pub mod bench;
 pub mod bench_plots;
 pub mod format;
@@ -63,6 +64,7 @@ impl RunSummary {
         line("energy balance (rel.)", format!("{:.2e}", self.energy_balance_relative));
         line("update time med/max", format!("{:.2} / {:.2} µs", self.update_time_median_us, self.update_time_max_us));
         line("wall_seconds", format!("{:.6}", self.wall_seconds));
+        line("setup_seconds", format!("{:.6}", self.setup_seconds));
         s
     }
 }

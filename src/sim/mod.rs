@@ -5,6 +5,7 @@ pub mod actuators;
 pub(crate) mod affine;
 pub mod chain_fixed;
 pub mod closed_loop;
+pub mod drive_loop;
 pub(crate) mod events;
 pub(crate) mod integrator;
 pub mod noise;
@@ -21,5 +22,5 @@ pub use closed_loop::{
 };
 pub use integrator::Settings;
 pub use setup::{Envelope, Schedule, ScheduleStep, SimSetup, SolverSetup, Timing};
-pub use solver::{EventSolver, FixedStepSolver, PlantSolver, SolverStats, Stop};
+pub use solver::{EventSolver, PlantSolver, Snapshot, SolverStats, Stop};
 pub use trace::{Row, Trace};
