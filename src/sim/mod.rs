@@ -5,6 +5,7 @@ pub mod actuators;
 pub(crate) mod affine;
 pub mod chain_fixed;
 pub mod closed_loop;
+pub mod drive_loop;
 pub(crate) mod events;
 pub(crate) mod integrator;
 pub mod noise;
