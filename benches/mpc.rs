@@ -26,8 +26,8 @@ use std::time::Instant;
 use criterion::{black_box, Criterion};
 use stickslip::control::mpc::Mpc;
 use stickslip::control::{ControlContext, Controller, Measurement, Tick};
+use stickslip::input::{load_controller, ScenarioSpec};
 use stickslip::sim::LoopOptions;
-use stickslip::spec::{load_controller, ScenarioSpec};
 
 /// CPU time of the calling thread, s (Linux: `clock_gettime(CLOCK_THREAD_CPUTIME_ID)`,
 /// from the C library std already links; elsewhere wall time).

@@ -7,8 +7,8 @@
 use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use stickslip::input::ScenarioSpec;
 use stickslip::sim::LoopOptions;
-use stickslip::spec::ScenarioSpec;
 
 fn load(sets: &[&str]) -> ScenarioSpec {
     let mut o: Vec<String> = vec!["sim.duration=100".into(), "sim.window=[50,100]".into()];

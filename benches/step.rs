@@ -18,14 +18,14 @@ mod common;
 use std::path::Path;
 use std::time::Duration;
 
+use common::Frozen;
 use criterion::{criterion_group, criterion_main, Criterion};
 use stickslip::control::Command;
 use stickslip::engine::sim_setup;
-use common::Frozen;
+use stickslip::input::ScenarioSpec;
 use stickslip::plant::{HeldInput, NY};
 use stickslip::sim::closed_loop::cpu_time::thread_cpu_seconds;
 use stickslip::sim::{solver_for, EventSolver, LoopOptions, PlantSolver, Settings, Stepper, Stop};
-use stickslip::spec::ScenarioSpec;
 
 const OPTS: LoopOptions = LoopOptions { time_updates: false, record_nodes: false };
 
@@ -56,9 +56,7 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("one sample of paper-fig3-u7.4 (Ts 0.1 s), u = 7.4");
     g.bench_function("loop only (Stepper on a solver that does no work)", |b| {
         b.iter_custom(|iters| {
-            per_sample(iters, || {
-                Stepper::with_solver(setup.clone(), Frozen::new(0.0), &OPTS).unwrap()
-            })
+            per_sample(iters, || Stepper::with_solver(setup.clone(), Frozen::new(0.0), &OPTS).unwrap())
         })
     });
     g.bench_function("Simulation::step (the scenario's event solver, boxed)", |b| {

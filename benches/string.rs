@@ -28,12 +28,12 @@ mod common;
 use common::Frozen;
 use criterion::measurement::{Measurement, ValueFormatter};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use stickslip::input::ScenarioSpec;
 use stickslip::plant::{HeldInput, NY};
 use stickslip::sim::closed_loop::cpu_time::thread_cpu_seconds;
 use stickslip::sim::string_solver::ChainSolver;
 use stickslip::sim::Settings;
 use stickslip::sim::{EventSolver, LoopOptions, PlantSolver, Stop};
-use stickslip::spec::ScenarioSpec;
 
 /// CPU time of the calling thread, in ns.
 struct CpuTime;
@@ -122,7 +122,7 @@ fn bench(c: &mut Criterion<CpuTime>) {
 
     let spec = fig3();
     let mut exact = spec.clone();
-    exact.sim.solver = stickslip::spec::SolverKind::Exact;
+    exact.sim.solver = stickslip::input::SolverKind::Exact;
     let run_dopri = || {
         let mut ctrl = spec.controller.build("open-loop");
         stickslip::engine::simulate(&spec, ctrl.as_mut(), &opts).unwrap()

@@ -16,9 +16,9 @@ use std::path::Path;
 use std::process::Command;
 
 use stickslip::engine;
+use stickslip::input::ScenarioSpec;
 use stickslip::sim::closed_loop::cpu_time::thread_cpu_seconds;
 use stickslip::sim::LoopOptions;
-use stickslip::spec::ScenarioSpec;
 
 fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));

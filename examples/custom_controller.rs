@@ -17,8 +17,8 @@ use stickslip::control::{
 };
 use stickslip::engine::ControllerSource;
 use stickslip::engine::Silent;
+use stickslip::input::{load_controller, ScenarioSpec};
 use stickslip::report::bench::{run_matrix, BenchInputs, Outcome};
-use stickslip::spec::{load_controller, ScenarioSpec};
 
 /// The law's state.
 struct ImpedancePi {

@@ -1,8 +1,8 @@
 //! Profiling probe: runs paper-fig3-u7.4 over 100 s N times (for callgrind/perf):
 //! `cargo run --release --example profile_fig3 -- 100 sim.rtol=1e-8`.
 use std::path::Path;
+use stickslip::input::ScenarioSpec;
 use stickslip::sim::LoopOptions;
-use stickslip::spec::ScenarioSpec;
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let n: usize = args.first().map(|s| s.parse().unwrap()).unwrap_or(100);

@@ -25,7 +25,7 @@
 //! engine/     Job = scenario + controller source -> run_many -> RunStatus (ok / n/a / failed);
 //!             build.rs: spec -> SimSetup + ControlContext, and the rules only the built
 //!             solver knows; columns.rs: the one column model
-//! spec/       scenario and controller files -> validated specs (serde); --set overrides; a
+//! input/      scenario and controller files -> validated specs (serde); --set overrides; a
 //!             table that is a simulator or controller type deserializes into that type
 //! metrics.rs  every metric over the window
 //! sim/        plant solvers (event-driven, fixed-step Karnopp, n-element string), THE closed
@@ -44,7 +44,7 @@
 //! ## Example
 //! ```
 //! use stickslip::engine as runner;
-//! use stickslip::spec::ScenarioSpec;
+//! use stickslip::input::ScenarioSpec;
 //! use stickslip::sim::LoopOptions;
 //!
 //! let text = std::fs::read_to_string("scenarios/paper-fig3-u7.4.toml").unwrap();
@@ -66,13 +66,13 @@ pub mod control;
 pub mod engine;
 pub mod error;
 pub mod fmu;
+pub mod input;
 pub mod io;
 pub mod metrics;
 pub mod plant;
 pub mod plot;
 pub mod report;
 pub mod sim;
-pub mod spec;
 
 /// Any library error (defined in [`error`] beside the leaf errors it wraps).
 pub use error::Error;
@@ -87,7 +87,7 @@ pub mod prelude {
         run_many, run_one, ControllerSource, EngineOptions, Finished, Job, Observer, RunStatus, RunSummary, Silent,
     };
     pub use crate::error::{InputError, SimError};
+    pub use crate::input::{load_controller, load_controller_with, ScenarioSpec};
     pub use crate::sim::LoopOptions;
-    pub use crate::spec::{load_controller, load_controller_with, ScenarioSpec};
     pub use crate::Error;
 }

@@ -13,12 +13,12 @@ use stickslip::control::NamedSpec;
 use stickslip::engine::columns::Layout;
 use stickslip::engine::{self, Job, Observer, RowView, RunStatus, StatusView};
 use stickslip::error::{Error, InputError};
+use stickslip::input::{load_controller_with, split_controller_overrides, ScenarioSpec};
 use stickslip::plant::linear;
 use stickslip::report::bench::{self, BenchConfig};
 use stickslip::report::paper::{self, PaperConfig};
 use stickslip::report::{self, write_atomic};
 use stickslip::sim::LoopOptions;
-use stickslip::spec::{load_controller_with, split_controller_overrides, ScenarioSpec};
 
 #[derive(Parser)]
 #[command(name = "stickslip", version, about = "Stick-slip controller workbench for a 2-DOF torsional drillstring")]

@@ -7,7 +7,7 @@
 mod common;
 
 use proptest::prelude::*;
-use stickslip::spec::ScenarioSpec;
+use stickslip::input::ScenarioSpec;
 use toml::{Table, Value};
 
 const FILE: &str = "prop.toml";

@@ -8,11 +8,11 @@ mod common;
 use serde_json::Value;
 use stickslip::control::ControllerSpec;
 use stickslip::error::Error;
+use stickslip::input::controller_from_toml_str;
 use stickslip::plot::{self, HeatGrid, HeatMap, Series};
 use stickslip::report::bench::{self, bench, BenchConfig};
 use stickslip::report::bench::{BenchReport, BenchRow, Outcome, VERDICT_MAP_NAME};
 use stickslip::report::verdict::Verdict;
-use stickslip::spec::controller_from_toml_str;
 
 #[allow(non_snake_case)]
 fn TIMING_KEYS() -> Vec<&'static str> {

@@ -12,9 +12,9 @@ use stickslip::control::soft_torque::{SoftTorque, SoftTorqueSpec};
 use stickslip::control::z_torque::{ZTorque, ZTorqueSpec};
 use stickslip::control::{ControlContext, Controller, ControllerSpec, Measurement, Tick};
 use stickslip::engine::{self as runner, ControllerChoice};
+use stickslip::input::{controller_from_toml_str, load_controller, ScenarioSpec};
 use stickslip::plant::PlantParams;
 use stickslip::sim::LoopOptions;
-use stickslip::spec::{controller_from_toml_str, load_controller, ScenarioSpec};
 
 const TS: f64 = 0.01;
 

@@ -5,8 +5,8 @@ use std::path::Path;
 
 use stickslip::control::d_oskil::{DOskil, DOskilSpec};
 use stickslip::control::{Controller, ControllerSpec};
+use stickslip::input::{controller_from_toml_str, ScenarioSpec};
 use stickslip::sim::LoopOptions;
-use stickslip::spec::{controller_from_toml_str, ScenarioSpec};
 
 const FILE: &str = include_str!("../controllers/d-oskil.toml");
 

@@ -10,11 +10,11 @@ use common::*;
 use nalgebra::Complex;
 use stickslip::analysis::impedance::{top_impedance, InnerLoop};
 use stickslip::control::ControllerSpec;
+use stickslip::input::{load_controller, ScenarioSpec};
 use stickslip::plant::drillstring::ix;
 use stickslip::plant::HeldInput;
 use stickslip::sim::drive_loop::DriveLoop;
 use stickslip::sim::{PlantSolver, Stop};
-use stickslip::spec::{load_controller, ScenarioSpec};
 
 const DRIVE_SCENARIOS: [&str; 3] =
     ["string-field-exp-speed3-drive", "string-field-mismatch-drive", "string-field-surface-noise-drive"];

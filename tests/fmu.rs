@@ -55,7 +55,7 @@ fn archive_holds_the_description_library_and_scenario() {
 
 #[test]
 fn model_description_declares_every_variable_with_units() {
-    let spec = stickslip::spec::ScenarioSpec::load(&common::repo(FIG3), &[]).unwrap();
+    let spec = stickslip::input::ScenarioSpec::load(&common::repo(FIG3), &[]).unwrap();
     let xml = fmu::model_description(&spec, "{g}", "id");
     let vars = fmu::variables(&spec);
     let names: Vec<&str> = vars.iter().map(|v| v.name).collect();
@@ -77,7 +77,7 @@ fn model_description_declares_every_variable_with_units() {
     assert!(xml.contains(r#"name="plant.J_r""#) && xml.contains(r#"min="0.0" start="0.518""#));
     assert!(xml.contains(r#"<DefaultExperiment startTime="0.0" stopTime="200.0" stepSize="0.1"/>"#));
     // The WOB-actuator lab scenario with a downhole sensor adds both.
-    let spec = stickslip::spec::ScenarioSpec::load(&common::repo("scenarios/lab-wob-actuator.toml"), &[]).unwrap();
+    let spec = stickslip::input::ScenarioSpec::load(&common::repo("scenarios/lab-wob-actuator.toml"), &[]).unwrap();
     let names: Vec<&str> = fmu::variables(&spec).iter().map(|v| v.name).collect();
     assert!(names.contains(&"wob_command"));
 }

@@ -16,7 +16,7 @@ use stickslip::analysis::impedance::{law_response, reach, reflection, scenario_e
 use stickslip::control::common::slip_torque;
 use stickslip::control::{ControllerSpec, Measurement, Tick};
 use stickslip::engine::build::control_context;
-use stickslip::spec::{load_controller, ScenarioSpec};
+use stickslip::input::{load_controller, ScenarioSpec};
 
 fn file_ctrl(name: &str) -> ControllerSpec {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("controllers").join(name);

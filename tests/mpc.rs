@@ -10,10 +10,10 @@ use stickslip::control::mpc::estimator::{dare_residual, Estimator, NoiseModel};
 use stickslip::control::mpc::model::{FrictionTangent, PredictionModel, State, DB, NX, PHI, WB, WR};
 use stickslip::control::mpc::{Mpc, MpcSpec};
 use stickslip::control::{ControlContext, Controller, ControllerSpec};
+use stickslip::input::{controller_from_toml_str, ScenarioSpec};
 use stickslip::plant::PlantParams;
 use stickslip::sim::noise::Gaussian;
 use stickslip::sim::{LoopOptions, RunOutput};
-use stickslip::spec::{controller_from_toml_str, ScenarioSpec};
 
 const MPC_TOML: &str = include_str!("../controllers/mpc.toml");
 

@@ -6,8 +6,8 @@ use nalgebra::{Complex, DMatrix, DVector};
 use stickslip::control::mpc::linear::LinearModel;
 use stickslip::control::mpc::modal::StringModes;
 use stickslip::control::mpc::model::FrictionTangent;
+use stickslip::input::ScenarioSpec;
 use stickslip::plant::string::{Chain, StringParams};
-use stickslip::spec::ScenarioSpec;
 
 fn string(name: &str) -> StringParams {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(format!("{name}.toml"));

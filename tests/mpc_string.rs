@@ -6,9 +6,9 @@
 
 use stickslip::control::mpc::{Mpc, MpcSpec};
 use stickslip::control::{Controller, ControllerSpec};
+use stickslip::input::{controller_from_toml_str, ScenarioSpec};
 use stickslip::metrics::Metrics;
 use stickslip::sim::LoopOptions;
-use stickslip::spec::{controller_from_toml_str, ScenarioSpec};
 
 const MPC_TOML: &str = include_str!("../controllers/mpc.toml");
 
@@ -47,7 +47,7 @@ fn mpc_suppresses_the_mud_damped_string_where_soft_torque_does() {
     let spec = scenario("string-field-mud-damped");
     assert!(spec.string.is_some(), "the n-element plant");
     let r = spec.operation.speed_ref.expect("speed reference");
-    let (name, soft) = stickslip::spec::load_controller(
+    let (name, soft) = stickslip::input::load_controller(
         &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("controllers/soft-torque.toml"),
     )
     .expect("soft-torque parses");
@@ -177,7 +177,7 @@ fn mpc_breaks_the_bit_free_on_the_low_speed_string() {
 #[test]
 fn mpc_suppresses_where_the_classical_laws_do() {
     let spec = scenario("well-deviated-4500m-drilling");
-    let (name, soft) = stickslip::spec::load_controller(
+    let (name, soft) = stickslip::input::load_controller(
         &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("controllers/soft-torque.toml"),
     )
     .expect("soft-torque parses");

@@ -8,8 +8,8 @@ use std::path::{Path, PathBuf};
 
 use stickslip::control::{ControllerFactory, ControllerSpec, NamedSpec, Requirements};
 use stickslip::engine::{self as runner, Finished};
+use stickslip::input::ScenarioSpec;
 use stickslip::sim::LoopOptions;
-use stickslip::spec::ScenarioSpec;
 
 const DURATION: f64 = 5.0;
 

@@ -15,8 +15,8 @@ use clarabel::solver::SolverStatus;
 use stickslip::control::mpc::{Mpc, MpcSpec};
 use stickslip::control::{ControlContext, Controller, ControllerSpec};
 use stickslip::engine::control_context;
+use stickslip::input::{controller_from_toml_str, ScenarioSpec};
 use stickslip::sim::LoopOptions;
-use stickslip::spec::{controller_from_toml_str, ScenarioSpec};
 
 /// The repository's paper-fig3-u7.4 (laboratory set (10), Coulomb friction; open loop
 /// sticks) with a 5 rad/s reference and noisy surface sensors, Ts = 0.01 s.

@@ -13,7 +13,7 @@ fn downhole_delay_scenario_runs_with_closed_loop_landing() {
     assert!(fin.summary.steps > 100);
     // with a controller that changes its command every sample (landing mode)
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("controllers/soft-torque.toml");
-    let (name, c) = stickslip::spec::load_controller(&path).unwrap();
+    let (name, c) = stickslip::input::load_controller(&path).unwrap();
     let choice = stickslip::engine::ControllerChoice { name, spec: c };
     stickslip::engine::run(&spec, Some(&choice), &Default::default()).unwrap();
 }

@@ -8,8 +8,8 @@ mod common;
 use approx::assert_relative_eq;
 use stickslip::control::ControllerSpec;
 use stickslip::error::InputError;
+use stickslip::input::{load_controller, ScenarioSpec, SolverKind};
 use stickslip::plant::SlipLaw;
-use stickslip::spec::{load_controller, ScenarioSpec, SolverKind};
 
 const FILE: &str = "scenarios/contract-lab.toml";
 
@@ -539,7 +539,7 @@ fn shipped_scenario_and_controller_files_load() {
 
 #[test]
 fn controller_file_overrides() {
-    use stickslip::spec::{split_controller_overrides, ControllerFile};
+    use stickslip::input::{split_controller_overrides, ControllerFile};
     let sets: Vec<String> =
         ["operation.wob=50", "controller.u=9", " controller.u=9.5"].iter().map(|s| s.to_string()).collect();
     let (scen, ctrl) = split_controller_overrides(&sets);
@@ -566,7 +566,7 @@ fn controller_file_overrides() {
 fn nominal_defaults_to_the_true_plant() {
     use stickslip::engine::control_context;
     let s = load(CONTRACT, &[]).unwrap();
-    assert_eq!(s.nominal, stickslip::spec::NominalSpec::default());
+    assert_eq!(s.nominal, stickslip::input::NominalSpec::default());
     assert_eq!(s.nominal_plant(), s.plant);
     let ctx = control_context(&s);
     assert_eq!(ctx.plant, s.plant);
@@ -812,7 +812,7 @@ fn set_of_nested_and_array_keys() {
     assert_eq!(s.operation.steps[0].wob, Some(5.0));
     assert_eq!(s.rotary.t_c, 0.04);
     // The same through a parsed source, many times, without re-parsing.
-    let source = stickslip::spec::ScenarioSource::parse(&text, FILE).unwrap();
+    let source = stickslip::input::ScenarioSource::parse(&text, FILE).unwrap();
     for w in [5.0, 6.0] {
         let s = source.with_overrides(&[format!("operation.steps[0].wob={w}")]).unwrap();
         assert_eq!(s.operation.steps[0].wob, Some(w));
@@ -859,7 +859,7 @@ fn unknown_key_lines_in_nested_and_inline_tables() {
 
 #[test]
 fn controller_source_overrides() {
-    use stickslip::spec::ControllerFile;
+    use stickslip::input::ControllerFile;
     let src = ControllerFile::parse("kind = \"open-loop\"\nu = 7\n", "dir/my-open.toml").unwrap();
     assert_eq!(src.stem, "my-open");
     assert_eq!(open_loop_u(&src.with_overrides(&["controller.u=8.3".into()]).unwrap()), 8.3);
@@ -888,7 +888,7 @@ fn nominal_k_or_c_on_a_string_plant_is_an_error() {
 /// The `--set` language (moved from `spec/overrides.rs`; public API).
 #[test]
 fn override_keys_and_values() {
-    use stickslip::spec::parse_override;
+    use stickslip::input::parse_override;
     use toml::Value;
     let key = |arg: &str| parse_override(arg).map(|(k, _)| k);
     assert_eq!(key("operation.steps.1.wob=1").unwrap(), "operation.steps[1].wob");

@@ -151,7 +151,7 @@ fn a_reused_solver_gives_the_same_bits_as_a_fresh_one() {
     let opts = LoopOptions { time_updates: false, record_nodes: true };
     let a = scenario("paper-fig3-u7.4", &SETS);
     let b = scenario("paper-fig3-u8.1", &SETS);
-    let go = |s: &mut ChainSolver, spec: &stickslip::spec::ScenarioSpec| {
+    let go = |s: &mut ChainSolver, spec: &stickslip::input::ScenarioSpec| {
         let mut ctrl = spec.controller.build("open-loop");
         stickslip::engine::simulate_with(s, spec, ctrl.as_mut(), &opts).unwrap().trace
     };

@@ -5,9 +5,9 @@
 use proptest::prelude::*;
 use stickslip::analysis::stability::STABILITY_CSV_HEADER;
 use stickslip::analysis::{stability_map, AnalysisError, GridAxis};
+use stickslip::input::ScenarioSpec;
 use stickslip::plant::linear::{critical_wob, Stability, StabilityCheck};
 use stickslip::plant::PlantParams;
-use stickslip::spec::ScenarioSpec;
 
 /// The Remark 2 field set with the exponential friction (15); bit mu and R_b of (10)
 /// (Remark 2 does not restate them). `t_s_r` is the rotary static level (400 in Remark 2).

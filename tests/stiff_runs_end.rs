@@ -12,10 +12,10 @@ use std::path::Path;
 
 use proptest::prelude::*;
 use stickslip::error::{Error, SimError};
+use stickslip::input::ScenarioSpec;
 use stickslip::sim::solver::STEP_BUDGET;
 use stickslip::sim::string_solver::EXACT_STEP_BUDGET;
 use stickslip::sim::LoopOptions;
-use stickslip::spec::ScenarioSpec;
 
 fn load(file: &str, sets: &[String]) -> Result<ScenarioSpec, Error> {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(file);

@@ -31,9 +31,9 @@ use nalgebra::{DMatrix, DVector};
 use stickslip::control::common::slip_torque;
 use stickslip::control::{ControlContext, Controller, ControllerSpec, Measurement, NamedSpec, Tick};
 use stickslip::engine::build::control_context;
+use stickslip::input::{load_controller, ScenarioSpec};
 use stickslip::plant::string::{Chain, StringParams};
 use stickslip::sim::LoopOptions;
-use stickslip::spec::{load_controller, ScenarioSpec};
 
 /// The linearised string of a scenario at its operating speed, discretised (ZOH).
 struct LinearLoop {

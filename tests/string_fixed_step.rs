@@ -7,14 +7,14 @@
 mod common;
 
 use common::*;
-use stickslip::metrics::{energy_balance, Metrics};
-use stickslip::plant::string::Chain;
 use stickslip::error::SimError;
+use stickslip::input::ScenarioSpec;
+use stickslip::metrics::{energy_balance, Metrics};
 use stickslip::plant::drillstring::ix;
+use stickslip::plant::string::Chain;
 use stickslip::plant::{Drillstring, Friction, HeldInput, Mode, Modes, PlantParams, NY};
 use stickslip::sim::chain_fixed::max_stable_step;
 use stickslip::sim::{ChainFixedStepSolver, PlantSolver, SolverStats, Stop};
-use stickslip::spec::ScenarioSpec;
 
 /// The paper's literal scheme written out on the 2-DOF model (4): classical RK4 at a fixed
 /// step on `Drillstring::rhs_karnopp` (Karnopp friction (5)/(7) with its band D_v), modes
@@ -35,7 +35,16 @@ impl LiteralRk4 {
     fn new(p: PlantParams, h: f64) -> Self {
         let input = HeldInput { t_m: 0.0, rotary: Friction::none(), bit: Friction::none() };
         let modes = Modes { r: Mode::Stuck, b: Mode::Stuck };
-        LiteralRk4 { plant: Drillstring { p, input }, h, t: 0.0, y: [0.0; NY], modes, steps: 0, events: 0, last_dw: 0.0 }
+        LiteralRk4 {
+            plant: Drillstring { p, input },
+            h,
+            t: 0.0,
+            y: [0.0; NY],
+            modes,
+            steps: 0,
+            events: 0,
+            last_dw: 0.0,
+        }
     }
 
     fn rk4(&self, y: &[f64; NY], h: f64) -> [f64; NY] {

@@ -5,6 +5,7 @@
 mod common;
 
 use common::*;
+use stickslip::input::ScenarioSpec;
 use stickslip::metrics::energy_balance;
 use stickslip::plant::drillstring::ix;
 use stickslip::plant::string::StringParams;
@@ -12,7 +13,6 @@ use stickslip::plant::{HeldInput, PlantParams, NY};
 use stickslip::sim::string_solver::ChainSolver;
 use stickslip::sim::Settings;
 use stickslip::sim::{EventSolver, PlantSolver, Stop};
-use stickslip::spec::ScenarioSpec;
 
 #[test]
 fn two_inertia_chain_agrees_with_the_dopri5_event_solver_on_fig3() {

@@ -263,7 +263,7 @@ wob = 10000
 kind = "open-loop"
 u = 1000
 "#;
-    let spec = stickslip::spec::ScenarioSpec::from_toml_str(text, "r2.toml", &[]).unwrap();
+    let spec = stickslip::input::ScenarioSpec::from_toml_str(text, "r2.toml", &[]).unwrap();
     let mut csv = String::from("point,operation.speed_ref,operation.wob,status,scenario,ssi,error\n");
     let mut p = 0;
     for s in [0.5, 1.0, 2.0, 4.0] {
@@ -314,7 +314,7 @@ fn speed_of_building_points() {
     let t0 = std::time::Instant::now();
     for i in 0..10_000 {
         let o = vec![format!("controller.u={}", 6.0 + i as f64 * 1e-4), "operation.wob=100".to_string()];
-        stickslip::spec::ScenarioSpec::from_toml_str(LAB, "lab.toml", &o).unwrap();
+        stickslip::input::ScenarioSpec::from_toml_str(LAB, "lab.toml", &o).unwrap();
     }
     println!("10^4 scenario builds: {:.3} s (one thread)", t0.elapsed().as_secs_f64());
 }

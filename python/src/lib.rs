@@ -31,7 +31,7 @@ use stickslip::sim::trace::Trace;
 use stickslip::sim::LoopOptions;
 // The one line to change if the scenario module is renamed.
 use stickslip::error::InputError;
-use stickslip::spec::{self as spec_mod, ScenarioSpec};
+use stickslip::input::{self as spec_mod, ScenarioSpec};
 
 create_exception!(
     stickslip,

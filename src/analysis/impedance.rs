@@ -48,8 +48,8 @@ use serde::Serialize;
 
 use crate::control::{ControlContext, ControllerSpec, Design, LinearResponse};
 use crate::error::{Error, InputError};
+use crate::input::ScenarioSpec;
 use crate::plant::{Friction, PlantParams};
-use crate::spec::ScenarioSpec;
 
 type C64 = Complex<f64>;
 

@@ -44,9 +44,9 @@
 use serde::Serialize;
 
 use crate::error::InputError;
+use crate::input::ScenarioSpec;
 use crate::plant::string::{Chain, StringParams, DENSE_MODES_MAX_NODES};
 use crate::plant::{PlantParams, SlipLaw};
-use crate::spec::ScenarioSpec;
 
 /// One torsional mode.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

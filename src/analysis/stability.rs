@@ -26,6 +26,7 @@ use rayon::prelude::*;
 
 use super::{push_num, AnalysisError, GridAxis};
 use crate::error::{Error, InputError};
+use crate::input::ScenarioSpec;
 use crate::io::write_atomic;
 use crate::plant::linear::{
     common_verdict, critical_wob, eigen_verdict, slip_jacobian, CharPoly, LinearError, Stability, StabilityCheck,
@@ -33,7 +34,6 @@ use crate::plant::linear::{
 };
 use crate::plant::{BitFriction, Friction, PlantParams, SlipLaw};
 use crate::plot::{heat_map_svg, HeatGrid, HeatMap, Series};
-use crate::spec::ScenarioSpec;
 
 /// CSV header of a stability map (a user contract).
 pub const STABILITY_CSV_HEADER: &str = "omega,wob,stable,a1,a2,a3,max_real_eigenvalue";

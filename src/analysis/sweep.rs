@@ -45,11 +45,11 @@ use crate::engine::{
     self, Column, ControllerSource, EngineOptions, Job, Observer, RowView, Status, StatusView, COLUMNS,
 };
 use crate::error::InputError;
+use crate::input::{split_controller_overrides, ControllerFile, ScenarioSource, ScenarioSpec, SET_ORIGIN};
 use crate::io::write_atomic;
 use crate::plant::linear::{critical_wob, SlipModel};
 use crate::plot::{heat_map_svg, HeatGrid, HeatMap, Series};
 use crate::sim::LoopOptions;
-use crate::spec::{split_controller_overrides, ControllerFile, ScenarioSource, ScenarioSpec, SET_ORIGIN};
 
 /// File name used in errors about grid values.
 const GRID_ORIGIN: &str = "--grid";
@@ -196,7 +196,8 @@ pub fn sweep(
     let rows = engine::run_many(&jobs_list, &opts, observer, |k, status| {
         let job = &jobs_list[k];
         let status = match status.into_status(|f| {
-            let v = RowView { scenario: &job.scenario.name, controller: &job.label, status: StatusView::Ok(&f.summary) };
+            let v =
+                RowView { scenario: &job.scenario.name, controller: &job.label, status: StatusView::Ok(&f.summary) };
             metric_columns.iter().map(|c| (c.get)(&v).to_csv()).collect()
         }) {
             Status::NotApplicable(r) => Status::NotApplicable(one_line(&r)),

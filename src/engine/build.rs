@@ -4,9 +4,9 @@
 
 use crate::control::{ControlContext, StringInfo};
 use crate::error::{InputError, InputErrorKind};
+use crate::input::{ScenarioSpec, SolverKind};
 use crate::sim::chain_fixed::max_stable_step;
 use crate::sim::setup::{Envelope, SimSetup, SolverSetup, Timing};
-use crate::spec::{ScenarioSpec, SolverKind};
 
 /// The simulator setup of a scenario.
 pub fn sim_setup(spec: &ScenarioSpec) -> SimSetup {

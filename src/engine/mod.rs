@@ -8,7 +8,7 @@
 //! ```
 //! use std::sync::Arc;
 //! use stickslip::engine::{self, ControllerSource, EngineOptions, Job, RunStatus, Silent};
-//! use stickslip::spec::ScenarioSpec;
+//! use stickslip::input::ScenarioSpec;
 //!
 //! let sets = ["sim.duration=30".to_string(), "sim.window=[10,30]".to_string()];
 //! let spec = ScenarioSpec::load("scenarios/paper-fig3-u7.4.toml".as_ref(), &sets).unwrap();
@@ -35,9 +35,9 @@ pub use summary::RunSummary;
 
 use crate::control::{Controller, ControllerFactory, ControllerSpec, Requirements};
 use crate::error::{Error, InputError};
+use crate::input::ScenarioSpec;
 use crate::metrics;
 use crate::sim::{self, LoopOptions, RunOutput, UpdateTimer};
-use crate::spec::ScenarioSpec;
 
 /// Where a job's controller comes from: the scenario's own `[controller]` (resolved per
 /// scenario, so that one bench column serves every scenario), or a factory (a registered

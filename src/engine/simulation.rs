@@ -8,7 +8,7 @@
 //! use stickslip::control::Command;
 //! use stickslip::engine::Simulation;
 //! use stickslip::sim::LoopOptions;
-//! use stickslip::spec::ScenarioSpec;
+//! use stickslip::input::ScenarioSpec;
 //!
 //! let sets = ["sim.duration=30".to_string(), "sim.window=[10,30]".to_string()];
 //! let spec = ScenarioSpec::load("scenarios/paper-fig3-u7.4.toml".as_ref(), &sets).unwrap();
@@ -36,9 +36,9 @@ use super::build::{control_context, sim_setup};
 use super::{metrics_context, RunSummary};
 use crate::control::{ControlContext, Controller};
 use crate::error::{Error, InputError, SimError};
+use crate::input::ScenarioSpec;
 use crate::metrics::{self, Metrics, MetricsContext};
 use crate::sim::{self, AnySolver, LoopOptions, RunOutput, Stepper, UpdateTimer};
-use crate::spec::ScenarioSpec;
 
 /// A scenario's closed loop, stepped by the caller (see the module docs).
 pub struct Simulation {

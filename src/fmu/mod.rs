@@ -39,7 +39,7 @@ pub use model::{model_description, model_identifier, variables, Causality, Param
 pub use runtime::{resource_dir, FmuError, FmuStatus, Instance, Outputs, Stepper};
 
 use crate::error::InputError;
-use crate::spec::ScenarioSource;
+use crate::input::ScenarioSource;
 
 /// Name of the embedded scenario in `resources/`.
 pub const SCENARIO_RESOURCE: &str = "scenario.toml";

@@ -5,7 +5,7 @@
 //! Parameters are named by their scenario keys (the `--set` keys: `plant.J_r`,
 //! `friction.bit.mu_s`, ...), so `variableNamingConvention = "structured"`.
 
-use crate::spec::ScenarioSpec;
+use crate::input::ScenarioSpec;
 
 /// FMI 2.0 causality of a variable.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

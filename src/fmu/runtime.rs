@@ -10,7 +10,7 @@ use super::model::{variables, Causality, Signal, VarKind, VarType, Variable};
 use super::{Embedded, SCENARIO_RESOURCE, SETTINGS_RESOURCE};
 use crate::control::Command;
 use crate::error::SimError;
-use crate::spec::{ScenarioSource, ScenarioSpec};
+use crate::input::{ScenarioSource, ScenarioSpec};
 
 /// The FMI status an [`FmuError`] maps to (`fmi2Status`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -11,9 +11,9 @@ use super::runtime::{FmuError, FmuStatus, Outputs, Stepper};
 use crate::control::Command;
 use crate::engine::Simulation;
 use crate::error::SimError;
+use crate::input::{ScenarioSpec, MAX_SAMPLES};
 use crate::plant::Mode;
 use crate::sim::{LoopOptions, PlantSolver};
-use crate::spec::{ScenarioSpec, MAX_SAMPLES};
 
 /// The stepper of a scenario run to `horizon` seconds (the
 /// [`super::runtime::StepperFactory`] of the FMU): the scenario with `sim.duration` =

@@ -36,13 +36,13 @@ use std::sync::Arc;
 use crate::analysis::modes::{large_chain_modes, transfer_matrix_frequencies, FrictionSlopes};
 use crate::engine::{self, ControllerSource, EngineOptions, Finished, Job, Silent};
 use crate::error::{Error, InputError};
+use crate::input::{ScenarioSource, ScenarioSpec};
 use crate::io::write_atomic;
 use crate::plant::string::StringParams;
 use crate::plot::{
     heat_map_svg, line_plot_svg, palette, stacked_plot_svg, viridis, HeatGrid, HeatMap, Rgb, Series, StackPanel,
 };
 use crate::sim::{LoopOptions, Trace};
-use crate::spec::{ScenarioSource, ScenarioSpec};
 
 /// File name of the report, relative to the output directory.
 pub const AARSNES_SHOR_NAME: &str = "aarsnes-shor-2018.md";

@@ -36,8 +36,8 @@ use crate::engine::columns::Layout;
 use crate::engine::RunSummary;
 use crate::engine::{self, Cell, ControllerSource, EngineOptions, Job, Observer, RowView, Status};
 use crate::error::{Error, InputError};
+use crate::input::{load_controller, ScenarioSpec};
 use crate::sim::{LoopOptions, Trace};
-use crate::spec::{load_controller, ScenarioSpec};
 
 /// Default scenario directory.
 pub const DEFAULT_SCENARIOS: &str = "scenarios";

@@ -14,13 +14,13 @@ use crate::analysis::stability::stability_map;
 use crate::analysis::GridAxis;
 use crate::engine::{self, ControllerSource, Job};
 use crate::error::{Error, InputError};
+use crate::input::{ScenarioSource, ScenarioSpec};
 use crate::io::write_atomic;
 use crate::metrics::Metrics;
 use crate::plant::linear::{critical_wob, SlipModel};
 use crate::plot::{line_plot_svg, palette, xy, Series, SIZE};
 use crate::report::verdict::Verdict;
 use crate::sim::{LoopOptions, Trace};
-use crate::spec::{ScenarioSource, ScenarioSpec};
 
 /// Where the report reads from and writes to.
 #[derive(Debug, Clone)]

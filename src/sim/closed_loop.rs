@@ -255,10 +255,8 @@ pub fn drive<S: PlantSolver>(
 /// The sensor readings, as a controller sees them, at the simulation's time.
 fn measure(p: &Snapshot, sensors: &mut Sensors, k: u64, t_m: f64, wob: f64) -> Measurement {
     let y = &p.y;
-    let r = sensors.read_at(
-        k,
-        TrueSignals { surface_speed: y[ix::W_R], surface_torque: p.string_torque, bit_speed: y[ix::W_B] },
-    );
+    let r = sensors
+        .read_at(k, TrueSignals { surface_speed: y[ix::W_R], surface_torque: p.string_torque, bit_speed: y[ix::W_B] });
     Measurement {
         surface_speed: r.surface_speed,
         surface_angle: y[ix::PHI_R],

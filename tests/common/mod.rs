@@ -5,10 +5,10 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use stickslip::engine::{self as runner, Finished};
+use stickslip::input::ScenarioSpec;
 use stickslip::metrics::{self, Metrics};
 use stickslip::plant::string::StringParams;
 use stickslip::sim::{LoopOptions, PlantSolver, RunOutput};
-use stickslip::spec::ScenarioSpec;
 
 /// A path inside the repository.
 pub fn repo(p: &str) -> PathBuf {

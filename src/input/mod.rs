@@ -21,7 +21,7 @@
 //!
 //! ```
 //! use std::path::Path;
-//! use stickslip::spec::{ScenarioSource, ScenarioSpec};
+//! use stickslip::input::{ScenarioSource, ScenarioSpec};
 //! let path = Path::new("scenarios/paper-fig3-u7.4.toml");
 //! let s = ScenarioSpec::load(path, &["operation.wob=50".into()]).unwrap();
 //! assert_eq!((s.operation.wob, s.sim.window), (50.0, (100.0, 200.0)));
