@@ -342,6 +342,15 @@ fn opt(v: Option<f64>, d: usize) -> String {
     v.map_or_else(|| "–".into(), |x| format!("{x:.d$}"))
 }
 
+/// `x` to `d` decimals, or "–" where it is not finite (no cycle in the window).
+fn fin(x: f64, d: usize) -> String {
+    if x.is_finite() {
+        format!("{x:.d$}")
+    } else {
+        "–".into()
+    }
+}
+
 fn nm(x: f64) -> String {
     if !x.is_finite() {
         return "–".into();
@@ -678,14 +687,14 @@ pub fn aarsnes_shor_report(cfg: &WellReportConfig) -> Result<String, Error> {
         let p40 = a.period(w);
         out!(
             md,
-            "| {label} | {:.2} | {:.2} | {} | {:.2} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.2} |",
+            "| {label} | {:.2} | {:.2} | {} | {:.2} | {} | {:.3} | {} | {:.3} | {:.3} | {:.2} |",
             a.build_up_time(w),
             a.build_up_time(w) / a.t_fp(),
             opt(s.period, 2),
             p40,
             opt(s.period.map(|p| p / p40), 3),
             s.swing / a.swing(),
-            s.slip_swing / a.swing(),
+            fin(s.slip_swing / a.swing(), 3),
             s.torque_max / a.tau_m,
             s.torque_min / a.min_torque(),
             f.summary.metrics.bit_speed_min
@@ -729,8 +738,7 @@ pub fn aarsnes_shor_report(cfg: &WellReportConfig) -> Result<String, Error> {
          backwards: the lowest node speed of the 60 rpm band run is {:.2} rad/s) that dips the top torque below \
          (30) after the bit has stopped, where the paper's analysis has already ended. At higher speed the slip \
          phase itself swings more ({:.2}x at 60 rpm): the next break-off comes before those waves have died out \
-         (inertia dominated). Viscous damping at the open code's level (last row) takes the period to {} s and \
-         the whole-cycle swing to {:.2}x (39).\n",
+         (inertia dominated). Viscous damping at the open code's level (last row): {}.\n",
         a.build_up_time(5.0 * std::f64::consts::TAU / 60.0) / a.t_fp(),
         a.build_up_time(10.0 * std::f64::consts::TAU / 60.0) / a.t_fp(),
         opt(p_slow[0], 3),
@@ -745,8 +753,15 @@ pub fn aarsnes_shor_report(cfg: &WellReportConfig) -> Result<String, Error> {
         slow_stats[0].slip_swing / a.swing(),
         lowest_node,
         main_stats[2].slip_swing / a.swing(),
-        opt(s_damped.period, 2),
-        s_damped.swing / a.swing()
+        match s_damped.period {
+            Some(p) => format!("the period becomes {p:.2} s and the whole-cycle swing {:.2}x (39)", s_damped.swing / a.swing()),
+            None => format!(
+                "no stick-slip cycle is left in the window (no period; the torque swing is {:.2}x (39) and the bit's \
+                 lowest speed in the scoring window {:.2} rad/s): at 60 rpm the damping alone suppresses it",
+                s_damped.swing / a.swing(),
+                damped.summary.metrics.bit_speed_min
+            ),
+        }
     );
 
     // ---- Fig. 9
