@@ -858,6 +858,7 @@ fn bench_rows<'py>(
         jobs: 0,
         files: Vec::new(),
         matched_top: Default::default(),
+        reach: Default::default(),
     };
     let layout = bench::layout(&report);
     report.rows.iter().map(|r| row_dict(py, &layout, &r.view())).collect()
