@@ -18,8 +18,14 @@ def non_timing(d):
     return {k: v for k, v in d.items() if k not in ss.TIMING_KEYS}
 
 
-def test_timing_keys_are_the_update_and_wall_times():
-    assert set(ss.TIMING_KEYS) == {"update_time_median_us", "update_time_p99_us", "update_time_max_us", "wall_seconds"}
+def test_timing_keys_are_the_update_wall_and_setup_times():
+    assert set(ss.TIMING_KEYS) == {
+        "update_time_median_us",
+        "update_time_p99_us",
+        "update_time_max_us",
+        "wall_seconds",
+        "setup_seconds",
+    }
 
 
 def test_load_scenario_applies_overrides_and_gives_the_nominal_context():
