@@ -14,7 +14,7 @@ use common::*;
 use nalgebra::Complex;
 use stickslip::analysis::impedance::{law_response, reach, reflection, scenario_ends, top_impedance, TopDrive};
 use stickslip::control::common::slip_torque;
-use stickslip::control::{ControllerSpec, Measurement, Tick};
+use stickslip::control::ControllerSpec;
 use stickslip::engine::build::control_context;
 use stickslip::input::{load_controller, ScenarioSpec};
 
@@ -46,34 +46,8 @@ fn measured_impedance(spec: &ScenarioSpec, ctrl: &ControllerSpec, omega: f64) ->
     let mut ctl = ctrl.build("top");
     ctl.reset(&ctx).unwrap();
     let tau = |t: f64| tau0 + amp * (omega * t).sin();
-    let (mut w, mut u_prev) = (om, slip_torque(&ctx, om) / k_m);
-    let (mut wt, mut tt) = (Vec::new(), Vec::new());
-    let sub = 20;
-    for k in 0..samples {
-        let t = k as f64 * ts;
-        let y = Measurement {
-            surface_speed: w,
-            surface_angle: 0.0,
-            surface_torque: tau(t),
-            motor_torque: k_m * u_prev,
-            wob: ctx.wob,
-            bit_speed: None,
-        };
-        let u = ctl.update(Tick { k: k as u64, t, speed_ref: Some(om) }, &y).u;
-        wt.push(w);
-        tt.push(tau(t));
-        let h = ts / sub as f64;
-        let f = |t: f64, w: f64| (k_m * u - c * w - tau(t)) / j;
-        for i in 0..sub {
-            let t0 = t + i as f64 * h;
-            let k1 = f(t0, w);
-            let k2 = f(t0 + h / 2.0, w + h / 2.0 * k1);
-            let k3 = f(t0 + h / 2.0, w + h / 2.0 * k2);
-            let k4 = f(t0 + h, w + h * k3);
-            w += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
-        }
-        u_prev = u;
-    }
+    let top = TopUnderTest { ctx: &ctx, j, c, k_m, speed: om, u0: slip_torque(&ctx, om) / k_m, sub: 20 };
+    let (wt, tt) = top.drive(ctl.as_mut(), tau, samples);
     // Least-squares fit x_k = m + a cos(ωt_k) + b sin(ωt_k) over the tail (exact for a
     // sampled sinusoid in steady state, whatever the number of samples per period).
     let fit = |x: &[f64]| {

@@ -69,7 +69,7 @@ fn full_response(ch: &Chain, d: &[f64], w: f64) -> [Complex<f64>; 3] {
 fn reduced_response(m: &LinearModel, w: f64) -> [Complex<f64>; 3] {
     let n = m.n();
     let a = DMatrix::from_fn(n, n, |i, j| {
-        Complex::new(if i == j { 0.0 } else { 0.0 }, if i == j { w } else { 0.0 }) - Complex::new(m.ac[(i, j)], 0.0)
+        Complex::new(0.0, if i == j { w } else { 0.0 }) - Complex::new(m.ac[(i, j)], 0.0)
     });
     let b = DVector::from_fn(n, |i, _| Complex::new(m.bc[i], 0.0));
     let x = a.lu().solve(&b).expect("regular away from the poles");
@@ -125,7 +125,7 @@ fn mode_shapes_are_mass_orthonormal_eigenvectors() {
         println!(
             "{name}: {} modes, {:?} Hz",
             modes.flexible(),
-            modes.omega.iter().map(|w| w / 6.283185307).collect::<Vec<_>>()
+            modes.omega.iter().map(|w| w / std::f64::consts::TAU).collect::<Vec<_>>()
         );
     }
 }
@@ -179,7 +179,7 @@ fn reduced_frequency_response_is_within_the_truncation_bound() {
                 assert!(
                     err <= bound * (1.0 + 1e-6) + floor,
                     "{name}: output {o} at {:.4} Hz: error {err:e} above the bound {bound:e}",
-                    w / 6.283185307
+                    w / std::f64::consts::TAU
                 );
                 worst[o] = worst[o].max(err / bound.max(1e-300));
                 // informative below half the lowest mode: 2 % of the response for the speeds,

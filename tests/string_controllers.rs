@@ -238,34 +238,9 @@ fn top_impedance(spec: &ScenarioSpec, ctrl: &ControllerSpec, omega: f64) -> Comp
     let mut c = ctrl.build("top");
     c.reset(&ctx).unwrap();
     let tau = |t: f64| tau0 + amp * (omega * t).sin();
-    let (mut w, mut u_prev) = (om, 0.0);
-    let (mut wt, mut tt) = (Vec::new(), Vec::new());
-    for k in 0..samples {
-        let t = k as f64 * ts;
-        let y = Measurement {
-            surface_speed: w,
-            surface_angle: 0.0,
-            surface_torque: tau(t),
-            motor_torque: k_m * u_prev,
-            wob: ctx.wob,
-            bit_speed: None,
-        };
-        let u = c.update(Tick { k: k as u64, t, speed_ref: Some(om) }, &y).u;
-        wt.push(w);
-        tt.push(tau(t));
-        // J ẇ = k_m u − c_r w − τ(t) over the held interval: RK4, 50 sub-steps.
-        let h = ts / 50.0;
-        let f = |t: f64, w: f64| (k_m * u - c_r * w - tau(t)) / j;
-        for i in 0..50 {
-            let t0 = t + i as f64 * h;
-            let k1 = f(t0, w);
-            let k2 = f(t0 + h / 2.0, w + h / 2.0 * k1);
-            let k3 = f(t0 + h / 2.0, w + h / 2.0 * k2);
-            let k4 = f(t0 + h, w + h * k3);
-            w += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
-        }
-        u_prev = u;
-    }
+    // J ẇ = k_m u − c_r w − τ(t) over the held interval: RK4, 50 sub-steps.
+    let top = TopUnderTest { ctx: &ctx, j, c: c_r, k_m, speed: om, u0: 0.0, sub: 50 };
+    let (wt, tt) = top.drive(c.as_mut(), tau, samples);
     // Demodulate over the last 40 whole periods.
     let n = ((40.0 * period) / ts).round() as usize;
     let demod = |x: &[f64]| {

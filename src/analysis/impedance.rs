@@ -37,6 +37,7 @@
 //! - the held command's fundamental is U·H₀(jω), H₀ = (1 − e^{−jωTs})/(jωTs), and the
 //!   continuous speed's fundamental W = G·(D + H₀·U);
 //! - Z_top = D/W.
+//!
 //! Without a controller this is jωJ + c. The command's harmonics at ω + 2πn/Ts (the
 //! aliases the hold makes) are not part of Z_top; they are small where the plant is an
 //! inertia. Checked against the real controllers driving a simulated top drive

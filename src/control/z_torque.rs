@@ -238,12 +238,9 @@ impl Design for ZTorqueLoop {
                  on a string plant z-torque feeds back the measured surface torque, so they have no effect: remove them",
             ));
         }
-        if ctx.string.is_some() {
+        if let Some(st) = ctx.string.as_ref() {
             reject_stiff_pi(name, [("bandwidth", sp.bandwidth.is_some()), ("kp", sp.kp.is_some()), ("ki", sp.ki.is_some())])?;
-            let st = ctx.string.expect("checked");
             let w1 = sp.center.unwrap_or(1.0) * std::f64::consts::TAU * st.lowest_mode_hz;
-            let tf = sp.filter_time.unwrap_or(0.02 * std::f64::consts::TAU / s.omega_t);
-            let _ = tf;
             let (band, core) = string_band(ctx, name, &BandSettings { target: sp.gain, frequency: sp.center, stiffness: sp.stiffness, band_damping: sp.filter_damping, ..Default::default() })?;
             return Ok(ZTorqueLoop {
                 ctx: ctx.clone(),

@@ -171,3 +171,64 @@ pub fn assert_metrics_close(a: &stickslip::metrics::Metrics, b: &stickslip::metr
     }
     assert_eq!(a.bit_sticks, b.bit_sticks, "{what}: bit_sticks");
 }
+
+/// A top drive alone (inertia `j`, loss `c`, motor constant `k_m`; no friction) under a
+/// sampled controller, loaded by the pipe torque `tau(t)` that its surface torque sensor
+/// reads: J ẇ = k_m u − c w − τ(t), the command held over each sample and integrated by
+/// RK4 with `sub` sub-steps. Used to measure the top impedance a controller makes.
+pub struct TopUnderTest<'a> {
+    pub ctx: &'a stickslip::control::ControlContext,
+    /// Top inertia J, kg·m².
+    pub j: f64,
+    /// Top viscous loss c, N·m·s/rad.
+    pub c: f64,
+    /// Motor constant k_m, N·m per command unit.
+    pub k_m: f64,
+    /// Initial (and reference) speed, rad/s.
+    pub speed: f64,
+    /// Initial command (the one the first motor-torque reading reports).
+    pub u0: f64,
+    /// RK4 sub-steps per sample.
+    pub sub: usize,
+}
+
+impl TopUnderTest<'_> {
+    /// Runs `samples` controller samples; returns the sampled top speeds and pipe torques.
+    pub fn drive(
+        &self,
+        ctl: &mut dyn stickslip::control::Controller,
+        tau: impl Fn(f64) -> f64,
+        samples: usize,
+    ) -> (Vec<f64>, Vec<f64>) {
+        use stickslip::control::{Measurement, Tick};
+        let ts = self.ctx.sample_time;
+        let (mut w, mut u_prev) = (self.speed, self.u0);
+        let (mut wt, mut tt) = (Vec::with_capacity(samples), Vec::with_capacity(samples));
+        for k in 0..samples {
+            let t = k as f64 * ts;
+            let y = Measurement {
+                surface_speed: w,
+                surface_angle: 0.0,
+                surface_torque: tau(t),
+                motor_torque: self.k_m * u_prev,
+                wob: self.ctx.wob,
+                bit_speed: None,
+            };
+            let u = ctl.update(Tick { k: k as u64, t, speed_ref: Some(self.speed) }, &y).u;
+            wt.push(w);
+            tt.push(tau(t));
+            let h = ts / self.sub as f64;
+            let f = |t: f64, w: f64| (self.k_m * u - self.c * w - tau(t)) / self.j;
+            for i in 0..self.sub {
+                let t0 = t + i as f64 * h;
+                let k1 = f(t0, w);
+                let k2 = f(t0 + h / 2.0, w + h / 2.0 * k1);
+                let k3 = f(t0 + h / 2.0, w + h / 2.0 * k2);
+                let k4 = f(t0 + h, w + h * k3);
+                w += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+            }
+            u_prev = u;
+        }
+        (wt, tt)
+    }
+}
