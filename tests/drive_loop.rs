@@ -16,15 +16,20 @@ use stickslip::plant::HeldInput;
 use stickslip::sim::drive_loop::DriveLoop;
 use stickslip::sim::{PlantSolver, Stop};
 
-const DRIVE_SCENARIOS: [&str; 3] =
-    ["string-field-exp-speed3-drive", "string-field-mismatch-drive", "string-field-surface-noise-drive"];
+const DRIVE_SCENARIOS: [&str; 4] = [
+    "string-field-exp-speed3-drive",
+    "string-field-mismatch-drive",
+    "string-field-surface-noise-drive",
+    "string-field-mud-damped-drive",
+];
 
 fn file_ctrl(name: &str) -> (String, ControllerSpec) {
     load_controller(&repo(&format!("controllers/{name}.toml"))).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// Must-show: on the undamped strings with the drive's inner loop, z-torque and soft-speed
-/// suppress from rest (the bit never sticks in the window, ssi <= 0.1, |tracking| <= 0.1 %).
+/// Must-show: on the undamped strings (and the mud-damped one) with the drive's inner loop,
+/// z-torque and soft-speed suppress from rest (the bit never sticks in the window, ssi <= 0.1,
+/// |tracking| <= 0.1 %).
 /// Without the inner loop both stick (ssi 1.41-1.42: the start-up cycle persists; the same
 /// scenarios without `[drive]`, reports/benchmark.md).
 #[test]

@@ -160,6 +160,27 @@ fn impedance_laws_are_passive_and_matched_at_the_lowest_mode_on_every_string_sce
             // The placement is exact for the nominal top without the rotary friction slope;
             // the analysed top has the slope at the window-end set-point (−15 … −91
             // N·m·s/rad: |r| up to 0.18 on string-field-3000m at 1 rad/s).
+            if file == "soft-speed.toml" {
+                // The SoftSpeed PI is a speed-feedback law, resistive over the band
+                // (1 ± δ)·ω_1 rather than matched at ω_1 (tests/string_controllers.rs):
+                // R = sqrt(Z² + X_b²), X_b = 2δω_1·J_td (δ = 0.2). Asserted over the band,
+                // with the rotary slope and the sampling's −Ki·Ts within the margin 0.1.
+                // The bound is that of the continuous series resonator R + j(ωJ_td − Ki/ω)
+                // (Ki = ω_1²·J_td), whose reactance at 0.8·ω_1 is −0.45·ω_1·J_td, a little
+                // beyond the design's 2δ·ω_1·J_td.
+                let st = ctx.string.unwrap();
+                let j_td = ctx.plant.j_r - 0.5 * st.impedance * st.travel_time;
+                let r_res = st.impedance.hypot(2.0 * 0.2 * nominal_w1 * j_td).max(st.top_damping);
+                let band = || (0..=40).map(|i| nominal_w1 * (0.8 + 0.01 * i as f64));
+                let ki = nominal_w1 * nominal_w1 * j_td;
+                let bound = band()
+                    .map(|w| reflection(Complex::new(r_res, w * j_td - ki / w), st.impedance).norm())
+                    .fold(0.0, f64::max);
+                let worst = band().map(|w| reflection(top.impedance(&*law, w), z).norm()).fold(0.0, f64::max);
+                eprintln!("{name}/{file}: largest |r| over (1 ± 0.2)·ω_1 {worst:.3}, design {bound:.3}");
+                assert!(worst <= bound + 0.1, "{name}/{file}: |r| over the band {worst} against {bound}");
+                continue;
+            }
             assert!(r_nom < 0.2, "{name}/{file}: |r| at the nominal lowest mode {r_nom}");
             if name == "string-field-mismatch" {
                 assert!(r_true > 0.3, "{name}/{file}: {r_true}");

@@ -282,33 +282,36 @@ fn z_torque_makes_the_top_drive_a_matched_end_at_the_lowest_modes() {
     assert!(r > 0.8, "pid-stiff |r| = {r}");
 }
 
-/// SoftSpeed cancels the top drive's reactance at the lowest mode: Ki = ω_1²·(J_td − J_c)
-/// with J_td the top drive's own inertia (the equivalent model's J_r less half the pipe), so
-/// Z_top(jω_1) is real. Its resistance, derived for the sampled law: Kp + c_r = 4Z (NORCE's
-/// Kp = 4·Z) less what the sampling and the acceleration filter cost. The speed is sampled
-/// and the torque held (a delay Ts/2, e^{−jωTs/2} ≈ 1 − jωTs/2), and the integral is forward
-/// Euler (another Ts/2): Ki/(jω)·(1 − jωTs) adds −Ki·Ts; the compensation J_c·d, with d the
-/// filtered difference ≈ jω·ω_r/(1 + jωT_f)·e^{−jωTs/2}, adds −ω²·J_c·(T_f + Ts/2) (the
-/// delay on Kp only adds reactance). So Re Z_top ≈ c_r + Kp − Ki·Ts − ω²·J_c·(T_f + Ts/2).
+/// soft-speed on the string (issue 19): the SoftSpeed PI (Kyllingstad & Nessjøen 2009; NORCE's
+/// open implementation), Ki = ω_1²·J_td with J_td the top drive's own inertia (the equivalent
+/// model's J_r less half the pipe), so the inertia's reactance cancels at ω_1, and
+/// Kp = R − c_r with the resistance R = sqrt(Z² + X_b²), X_b = 2·δ·ω_1·J_td (δ = 0.2): the
+/// resistive end that minimises the largest |r| over the band (1 ± δ)·ω_1, where the top's
+/// reactance ωJ − Ki/ω ≈ 2J(ω − ω_1) reaches ±X_b (|r|² = ((R − Z)² + X²)/((R + Z)² + X²),
+/// d/dR = 0 at R² = Z² + X²). The sampled law, derived: the speed is sampled and the torque
+/// held (a delay Ts/2, which on Kp only adds reactance), and the integral is forward Euler
+/// (another Ts/2): Ki/(jω)·(1 − jωTs) adds −Ki·Ts. So Re Z_top(jω_1) ≈ c_r + Kp − Ki·Ts =
+/// R − Ki·Ts; the reactance left is about −Kp·ω_1·Ts/2 (the hold's delay on Kp).
 #[test]
 fn soft_speed_is_resistive_at_the_lowest_mode_of_the_string() {
     let spec = scenario("string-field-3000m", &[]);
-    let st = control_context(&spec).string.unwrap();
+    let ctx = control_context(&spec);
+    let st = ctx.string.unwrap();
     let w1 = std::f64::consts::TAU * st.lowest_mode_hz;
     let ss = file_ctrl("soft-speed.toml");
     let z_top = top_impedance(&spec, &ss, w1);
-    // Issue 19: the string law places Z_top(jω_1) = Z on the sampled top (without the rotary
-    // friction slope, which this time-domain top leaves out too): resistive and matched.
+    let j_td = ctx.plant.j_r - 0.5 * st.impedance * st.travel_time;
+    let r = st.impedance.hypot(2.0 * 0.2 * w1 * j_td);
+    let ki = w1 * w1 * j_td;
+    let expect = r - ki * ctx.sample_time;
     let phase = z_top.arg().to_degrees();
-    eprintln!("soft-speed, lowest mode: Z_top = {z_top:.1} (Z = {:.1}), phase {phase:.1}°", st.impedance);
-    assert!(phase.abs() < 5.0, "phase {phase}");
-    // 10%: the matched band puts a zero of Z_top(s) near jω_1 and the top alone rings down
-    // with a time constant ~120 s, longer than this measurement's 20-period transient
-    // (tests/impedance.rs measures after 2,000 s and agrees with the analysis to 1e-3).
-    assert!((z_top.re / st.impedance - 1.0).abs() < 0.1, "Re Z_top {} vs Z {}", z_top.re, st.impedance);
-    // Off the tuning frequency the table inertia dominates: at 4·ω_1 the top reflects.
-    let r = reflection(top_impedance(&spec, &file_ctrl("soft-speed.toml"), 4.0 * w1), st.impedance);
-    assert!(r > 0.8, "|r| at 4 ω_1 = {r}");
+    eprintln!("soft-speed, lowest mode: Z_top = {z_top:.1} (R = {r:.1}, R − Ki·Ts = {expect:.1}), phase {phase:.1}°");
+    assert!(r > 2.0 * st.impedance, "R {r}");
+    assert!(phase.abs() < 15.0, "phase {phase}");
+    assert!((z_top.re / expect - 1.0).abs() < 0.05, "Re Z_top {} vs R − Ki·Ts {expect}", z_top.re);
+    // Off the band the table inertia dominates: at 4·ω_1 the top reflects.
+    let r4 = reflection(top_impedance(&spec, &ss, 4.0 * w1), st.impedance);
+    assert!(r4 > 0.8, "|r| at 4 ω_1 = {r4}");
 }
 
 /// The linearised closed loop on a string with mud damping 0.1 N·m·s/rad per metre
@@ -345,4 +348,29 @@ fn z_torque_suppresses_stick_slip_on_the_damped_string() {
     assert!(z.suppressed && z.ssi < 0.01, "z-torque ssi {}", z.ssi);
     assert!((z.bit_speed_mean / 3.0 - 1.0).abs() < 1e-3, "mean {}", z.bit_speed_mean);
     assert!(p.bit_sticks, "pid-stiff");
+}
+
+/// The mud-damped string without the drive loop (string-field-mud-damped, from rest): the
+/// SoftSpeed PI, resistive over (1 ± 0.2)·ω_1 (|r| ≤ 0.5 there), suppresses; the matched-band
+/// law of z-torque, matched at ω_1 only (|r| 0.03 at 0.204 Hz but ≥ 0.90 at 0.193 and 0.218 Hz:
+/// Bode-Fano, ∫ln(1/|r|)dω ≤ πZ/J = 0.46 rad/s), does not: the stick-slip cycle runs at
+/// 0.16 Hz (period 6.1 s), below the fixed-top mode 0.187 Hz, where it reflects 96 %.
+#[test]
+fn soft_speed_suppresses_the_mud_damped_string_without_the_drive_loop() {
+    let spec = scenario("string-field-mud-damped", &[]);
+    assert!(spec.drive.is_none());
+    let opts = LoopOptions { time_updates: false, record_nodes: false };
+    let run = |file: &str| {
+        let choice = NamedSpec::new(file, file_ctrl(file));
+        stickslip::engine::run(&spec, Some(&choice), &opts).unwrap_or_else(|e| panic!("{e}")).summary.metrics
+    };
+    let s = run("soft-speed.toml");
+    let z = run("z-torque.toml");
+    eprintln!(
+        "soft-speed ssi {:.3e} sticks {}; z-torque ssi {:.3} sticks {}",
+        s.ssi, s.bit_sticks, z.ssi, z.bit_sticks
+    );
+    assert!(s.suppressed && !s.bit_sticks && s.ssi < 0.01, "soft-speed ssi {}", s.ssi);
+    assert!(s.tracking_error.unwrap().abs() <= 1e-3, "soft-speed tracking {:?}", s.tracking_error);
+    assert!(z.bit_sticks, "z-torque ssi {}", z.ssi);
 }

@@ -90,47 +90,40 @@
 //! was active above 0.5 Hz: min Re Z_top = −7,679 N·m·s/rad at 3.2 Hz, |r| = 1.022 at the
 //! second mode of string-field-exp-speed3 (`stickslip impedance`). The acceleration feedback
 //! is the cause: sampled at Ts with the hold's delay ≈ Ts/2 + T_f, J_c·jω·e^{−jωτ} has the real
-//! part −J_c·ω·sin(ωτ) < 0.
+//! part −J_c·ω·sin(ωτ) < 0, which outweighs Kp + c_r ≈ 4Z at 5 Hz unless J_c ≲ 4Z/(ω sin ωτ)
+//! ≈ 50 kg·m² (2.5 % of J_td): so on the string `inertia_compensation` defaults to 0 (the
+//! inertia is taken out by the drive's own fast loop where there is one, `[drive]`).
 //!
-//! The string law is designed on the sampled top itself ([`super::string_top::TopDrive`], J_td
-//! and c_r from the context): on the speed error e = Ω − ω_r,
+//! The string law is the SoftSpeed PI itself, tuned to the pipe (J_td = the equivalent J_r less
+//! half the pipe inertia Z·L/c, the top drive's own; c_r its own loss `top_damping`):
 //! ```text
-//! T_m = T_ff + Ki·Σ e·Ts + K_h·e + α·BP(e) + β·LP(e)
+//! T_m = T_ff + Kp·e + Ki·Σ e·Ts,  Ki = ω_s²·J_td (ω_s = `frequency`·ω_1),  Kp = max(R − c_r, 0)
+//! R = sqrt(Z² + X_b²),  X_b = 2·δ·ω_s·J_td,  δ = STRING_BAND = 0.2   (`impedance` set: R = impedance·Z)
 //! ```
-//! BP, LP the unit band-pass and low-pass biquads at ω_s = `frequency`·ω_1 (Tustin pre-warped
-//! at ω_s, damping `band_damping` 0.5), K_h = `stiffness`·J_td·π·c/L (the top inertia's
-//! reactance at the pipe's half-wave frequency, near the second mode), Ki = ω_s²·J_td (its
-//! spring cancels the inertia at ω_s), and (α, β) solved from the exact sampled-data
-//! inverse [`super::string_top::TopDrive::speed_gain_for`] so that Z_top(jω_s) = `impedance`·Z
-//! (default 1: matched). Outside the band the top is the resistance K_h (≈ 10⁴ N·m·s/rad).
-//! Measured (`stickslip impedance`, tests/impedance.rs): Re Z_top ≥ 262 N·m·s/rad on
-//! 0.01-5 Hz on every string scenario (passive), |r| < 0.2 at the nominal lowest mode
-//! (string-field-exp-speed3: 0.24 at the free-top mode 0.2024 Hz of `modes`, 0.000 at the
-//! string's 0.2036 Hz), |r| = 0.975 at mode 2 and 0.987 at mode 3 (round trips with the bit
-//! 0.994, 0.993: every mode decays on the linearisation).
-//!
-//! Limits, measured. (1) Bode-Fano: a top with its full inertia J in series can be matched
-//! only over ∫ln(1/|r|)dω ≤ π·Z/J (0.46 rad/s for J = 2029 kg·m²): |r| < 0.3 over at most
-//! ±0.19 rad/s, so a 12% error of the lowest mode (string-field-mismatch) leaves |r| = 0.94
-//! there; placing Z at 2-3 frequencies (`bands`) makes the top active between them (min Re
-//! Z_top −1,948 … −8,107). (2) Undamped strings from rest: the slip equilibrium is linearly
-//! stable but the start-up stick-slip cycle is not left (string-field-exp-speed3: ssi 1.41,
-//! sticks); modes 2+ reflect 97-99% and the cycle re-forms. Taking the top inertia out over
-//! the modes (the matched top J_r = 30 of issue 19 suppresses, ssi 0.001) needs the drive's
-//! own fast loop (1-10 ms), which the sampled supervisory law at Ts = 50 ms cannot be.
-//! That loop is modelled as part of the plant (`[drive]`, `crate::sim::drive_loop`): the
-//! controller is then told the apparent top (J_v = 0.015·J_r, loss c_r + Z_d) and this same
-//! design on it suppresses the undamped strings (`*-drive` scenarios: ssi ≤ 0.007, tracking
-//! ≤ 0.05 %; |r| 0.17-0.21 at mode 1, 0.35-0.38 at mode 2, 0.40-0.45 at mode 3;
-//! tests/drive_loop.rs). (3) The two-inertia model keeps the law and defaults above unchanged.
-//! On the string `inertia_compensation`, `damping_compensation`, `kp`, `ki` and
-//! `filter_time` are errors (they shape the two-inertia law only).
+//! Z_top ≈ R + j(ωJ_td − Ki/ω) is a series resonator, real at ω_s; its reactance reaches ±X_b
+//! at the edges of the band (1 ± δ)·ω_s, and with |r|² = ((R − Z)² + X²)/((R + Z)² + X²) the R
+//! that minimises the largest |r| over the band is R² = Z² + X_b², which gives the same
+//! |r| = (R − Z)/(R + Z) at the centre and at both edges. Why a band and not a match at ω_1
+//! (measured, `stickslip impedance`/`run` on string-field-mud-damped): a top with its full
+//! inertia can absorb only ∫ln(1/|r|)dω ≤ π·Z/J = 0.46 rad/s (Bode-Fano); the matched-band
+//! law of `z-torque`/`soft-torque` (`string_top`) spends it on |r| = 0.03 at 0.204 Hz and
+//! reflects ≥ 0.90 at 0.193 and 0.218 Hz, while the closed-loop stick-slip cycle runs at
+//! 0.16 Hz (period 6.1 s; the fixed-top mode is 0.187 Hz): it sticks (ssi 1.29). The band
+//! design reflects ≤ 0.84 over 0.155-0.23 Hz and suppresses (ssi 1e-4) although |r(ω_1)| =
+//! 0.50 and every mode's round trip is < 1 for both. Swept R/Z (plain PI): 2 sticks (|r_1|
+//! 0.16), 2.5, 3, 3.5 suppress (|r_1| 0.31-0.49); the default gives R = 3.5Z there. With the
+//! drive's inner loop the apparent J_td = J_v is small, X_b ≈ 0 and R → Z (matched):
+//! Kp = max(Z − c_r, 0). Passive on every string scenario (`stickslip impedance`: min Re
+//! Z_top ≥ 253 N·m·s/rad on 0.01-5 Hz; tests/impedance.rs); suppresses string-field-mud-damped
+//! without the drive and the `*-drive` scenarios with it, except string-deep-6000m-drive
+//! (tests/string_controllers.rs, tests/drive_loop.rs). The two-inertia model keeps the law and
+//! defaults above unchanged.
 
 use nalgebra::Complex;
 use serde::Deserialize;
 
 use super::common::{check_fraction, check_opt, slip_torque, speed_ref, FilteredDerivative, PidCore, PlantScales};
-use super::string_top::{pi_response, BandSettings, MatchedBand};
+use super::string_top::pi_response;
 use super::{Command, ControlContext, ControlError, Design, Law, Measurement, Tick};
 use crate::error::ParamError;
 
@@ -143,11 +136,13 @@ pub const DEFAULT_INERTIA_COMPENSATION: f64 = 0.5;
 /// Default `filter_time` in sample periods.
 pub const DEFAULT_FILTER_SAMPLES: f64 = 2.0;
 
-/// Default `impedance` on the string (multiple of the pipe impedance Z; NORCE's Kp = 4·Z).
-pub const STRING_IMPEDANCE: f64 = 4.0;
-pub use super::string_top::{STRING_BANDS, STRING_MATCH, STRING_SPREAD};
 /// Default `frequency` on the string (multiple of the lowest mode ω_1).
 pub const STRING_FREQUENCY: f64 = 1.0;
+/// Half-width δ of the band (1 ± δ)·ω_1 the string default absorbs (module docs).
+pub const STRING_BAND: f64 = 0.2;
+/// Default `inertia_compensation` on the string: none (module docs: sampled acceleration
+/// feedback at Ts makes the top active).
+pub const STRING_INERTIA_COMPENSATION: f64 = 0.0;
 
 /// `kind = "soft-speed"`. Every field is optional (defaults from the nominal plant).
 #[derive(Debug, Clone, PartialEq, Deserialize, Default)]
@@ -157,7 +152,7 @@ pub struct SoftSpeedSpec {
     /// (dimensionless, > 0), the table's own loss c_r − c_comp included. Default 3
     /// (NORCE: Kp = 4·ζ_pipe without a table loss; see the module docs). On a string
     /// plant ζ is the pipe impedance Z, the loss is the table's own `[plant] c_r` and the
-    /// default 4 (Kp = max(4Z − c_r, 0)).
+    /// default R = sqrt(Z² + (2·0.2·ω_s·J_td)²) (the band design of the module docs).
     pub impedance: Option<f64>,
     /// Stick-slip frequency ω_s as a multiple of the pendulum frequency sqrt(k/J_b)
     /// (dimensionless, > 0). Default 0.6 (below ω_p: see the module docs). On a string
@@ -165,7 +160,7 @@ pub struct SoftSpeedSpec {
     pub frequency: Option<f64>,
     /// Inertia compensation J_c as a fraction of J_r (dimensionless, in [0, 1)).
     /// Default 0.5 (stable while the true J_r exceeds J_c). On a string plant a fraction
-    /// of the top drive's own inertia J_td = J_r,eq − Z·(L/c)/2.
+    /// of the top drive's own inertia J_td = J_r,eq − Z·(L/c)/2, default 0 (module docs).
     pub inertia_compensation: Option<f64>,
     /// Share of the nominal table loss c_r cancelled by feedback (dimensionless, in
     /// [0, 1]). Default 0.
@@ -179,19 +174,6 @@ pub struct SoftSpeedSpec {
     pub filter_time: Option<f64>,
     /// Add the nominal slip-equilibrium torque (default true).
     pub feed_forward: Option<bool>,
-    /// String plants only: the top's resistance outside the matched band, K_h, as a
-    /// multiple of J_td·π·c/L (the top inertia's reactance at the pipe's half-wave frequency
-    /// π·c/L, near the second mode: see the module docs; dimensionless, > 0). Default 1.
-    pub stiffness: Option<f64>,
-    /// String plants only: damping ζ_n of the biquads that place the matched bands
-    /// (dimensionless, > 0). Default 0.5.
-    pub band_damping: Option<f64>,
-    /// String plants only: number of placement frequencies ω_1·(1 + δ·(i − (bands − 1)/2)),
-    /// i = 0..bands (integer in 1..=8). Default 1.
-    pub bands: Option<u32>,
-    /// String plants only: spacing δ of the placement frequencies as a fraction of ω_1
-    /// (dimensionless, > 0). Default 0.15.
-    pub band_spread: Option<f64>,
 }
 
 impl SoftSpeedSpec {
@@ -204,12 +186,6 @@ impl SoftSpeedSpec {
         check_opt("kp", self.kp, false)?;
         check_opt("ki", self.ki, false)?;
         check_opt("filter_time", self.filter_time, false)?;
-        check_opt("stiffness", self.stiffness, true)?;
-        check_opt("band_damping", self.band_damping, true)?;
-        check_opt("band_spread", self.band_spread, true)?;
-        if let Some(b) = self.bands {
-            ParamError::check("bands", b as f64, (1..=8).contains(&b), "must be an integer in 1..=8")?;
-        }
         Ok(())
     }
 
@@ -221,60 +197,39 @@ impl SoftSpeedSpec {
         // (the equivalent J_r less half the pipe inertia Z·L/c); see the module docs.
         // On the string the table's own loss is `top_damping`: the equivalent model's c_r
         // also holds half the pipe's mud damping, which is not a loss of the top drive.
-        let (zeta, w_base, j_top, c_r, imp, freq) = match ctx.string {
+        let (zeta, w_base, j_top, c_r, freq, jc) = match ctx.string {
             Some(st) => (
                 st.impedance,
                 std::f64::consts::TAU * st.lowest_mode_hz,
                 ctx.plant.j_r - 0.5 * st.impedance * st.travel_time,
                 st.top_damping,
-                STRING_IMPEDANCE,
                 STRING_FREQUENCY,
+                STRING_INERTIA_COMPENSATION,
             ),
-            None => (s.impedance, s.omega_p, ctx.plant.j_r, ctx.plant.c_r, DEFAULT_IMPEDANCE, DEFAULT_FREQUENCY),
+            None => (
+                s.impedance,
+                s.omega_p,
+                ctx.plant.j_r,
+                ctx.plant.c_r,
+                DEFAULT_FREQUENCY,
+                DEFAULT_INERTIA_COMPENSATION,
+            ),
         };
         let ws = self.frequency.unwrap_or(freq) * w_base;
-        let j_c = self.inertia_compensation.unwrap_or(DEFAULT_INERTIA_COMPENSATION) * j_top;
+        let j_c = self.inertia_compensation.unwrap_or(jc) * j_top;
         let c_comp = self.damping_compensation.unwrap_or(0.0) * c_r;
-        let kp = self.kp.unwrap_or((self.impedance.unwrap_or(imp) * zeta - (c_r - c_comp)).max(0.0));
+        // The resistance R of the top at ω_s: `impedance`·ζ when given; on the string by
+        // default the R that absorbs best over the band (1 ± δ)·ω_s of the top's reactance
+        // ±X_b = ±2·δ·ω_s·(J_td − J_c) (module docs): R = sqrt(Z² + X_b²).
+        let r = match (self.impedance, ctx.string) {
+            (Some(i), _) => i * zeta,
+            (None, Some(_)) => zeta.hypot(2.0 * STRING_BAND * ws * (j_top - j_c)),
+            (None, None) => DEFAULT_IMPEDANCE * zeta,
+        };
+        let kp = self.kp.unwrap_or((r - (c_r - c_comp)).max(0.0));
         let ki = self.ki.unwrap_or(ws * ws * (j_top - j_c));
         let tf = self.filter_time.unwrap_or(DEFAULT_FILTER_SAMPLES * ctx.sample_time);
         SoftSpeedGains { kp, ki, j_c, c_comp, omega_s: ws, filter_time: tf }
-    }
-}
-
-impl SoftSpeedSpec {
-    /// The matched-band settings of the string law.
-    pub fn band_settings(&self) -> BandSettings {
-        BandSettings {
-            target: self.impedance,
-            frequency: self.frequency,
-            stiffness: self.stiffness,
-            band_damping: self.band_damping,
-            bands: self.bands,
-            band_spread: self.band_spread,
-        }
-    }
-
-    /// On a string plant: an error naming the first key that shapes only the two-inertia law.
-    fn reject_two_inertia_keys(&self, name: &str) -> Result<(), ControlError> {
-        for (key, v) in [
-            ("inertia_compensation", self.inertia_compensation.is_some()),
-            ("damping_compensation", self.damping_compensation.is_some()),
-            ("kp", self.kp.is_some()),
-            ("ki", self.ki.is_some()),
-            ("filter_time", self.filter_time.is_some()),
-        ] {
-            if v {
-                return Err(ControlError::new(
-                    name,
-                    format!(
-                        "`{key}` shapes the two-inertia law; on a string plant soft-speed places Z_top(jω_i) on the \
-                         target from `impedance`, `frequency`, `stiffness`, `bands` and `band_damping`: remove `{key}`"
-                    ),
-                ));
-            }
-        }
-        Ok(())
     }
 }
 
@@ -306,8 +261,6 @@ pub struct SoftSpeedLoop {
     ctx: ControlContext,
     core: PidCore,
     accel: FilteredDerivative,
-    /// The matched-band law of a string plant (module docs), None on the two-inertia model.
-    pub band: Option<MatchedBand>,
 }
 
 impl SoftSpeedLoop {
@@ -318,9 +271,6 @@ impl SoftSpeedLoop {
         let ts = self.ctx.sample_time;
         let pi = pi_response(&self.core, ts, z);
         let zero = Complex::new(0.0, 0.0);
-        if let Some(b) = &self.band {
-            return super::LinearResponse { speed: pi + b.proportional(z), torque: zero, motor: zero };
-        }
         let d = derivative_response(ts, self.gains.filter_time, z);
         super::LinearResponse { speed: pi - d * self.gains.j_c - self.gains.c_comp, torque: zero, motor: zero }
     }
@@ -336,34 +286,16 @@ pub fn derivative_response(ts: f64, tf: f64, z: Complex<f64>) -> Complex<f64> {
 
 impl Design for SoftSpeedLoop {
     type Spec = SoftSpeedSpec;
-    fn design(spec: &SoftSpeedSpec, ctx: &ControlContext, name: &str) -> Result<Self, ControlError> {
-        if ctx.string.is_some() {
-            spec.reject_two_inertia_keys(name)?;
-        }
-        if let Some(b) = MatchedBand::design(&spec.band_settings(), ctx, name)? {
-            let g = SoftSpeedGains { kp: 0.0, ki: b.ki, j_c: 0.0, c_comp: 0.0, omega_s: b.omegas[0], filter_time: 0.0 };
-            let tt = if b.ki > 0.0 { 0.5 * b.k_high / b.ki } else { ctx.sample_time };
-            let core = PidCore::new(ctx, 0.0, b.ki, 0.0, ctx.sample_time, Some(tt));
-            let accel = FilteredDerivative::new(ctx.sample_time, ctx.sample_time);
-            return Ok(SoftSpeedLoop { ctx: ctx.clone(), gains: g, core, accel, band: Some(b) });
-        }
+    fn design(spec: &SoftSpeedSpec, ctx: &ControlContext, _name: &str) -> Result<Self, ControlError> {
         let g = spec.gains(ctx);
         let tt = if g.ki > 0.0 && g.kp > 0.0 { 0.5 * g.kp / g.ki } else { 1.0 / g.omega_s };
         let core = PidCore::new(ctx, g.kp, g.ki, 0.0, ctx.sample_time, Some(tt));
         let accel = FilteredDerivative::new(ctx.sample_time, g.filter_time);
-        Ok(SoftSpeedLoop { ctx: ctx.clone(), gains: g, core, accel, band: None })
+        Ok(SoftSpeedLoop { ctx: ctx.clone(), gains: g, core, accel })
     }
     fn update(&mut self, spec: &SoftSpeedSpec, tick: Tick, y: &Measurement) -> Command {
         let omega = speed_ref(&tick, &self.ctx);
         let w = y.surface_speed;
-        if let Some(b) = &mut self.band {
-            let e = omega - w;
-            let mut extra = b.step(e);
-            if spec.feed_forward.unwrap_or(true) {
-                extra += slip_torque(&self.ctx, omega);
-            }
-            return Command::torque(self.core.step(e, w, extra, y.motor_torque / self.ctx.plant.k_m));
-        }
         let d = self.accel.update(w);
         let mut extra = self.gains.j_c * d + self.gains.c_comp * w;
         if spec.feed_forward.unwrap_or(true) {

@@ -49,7 +49,7 @@
 //! mode 3 of string-field-exp-speed3; ssi 11.7 on string-field-3000m). The torque path
 //! through a stiff speed loop cannot be made passive at Ts = 50 ms with the full top inertia
 //! (see `z-torque`), so on the string soft-torque uses the passive matched-band speed law of
-//! `soft-speed` with `impedance` the target Z_top(jω_1)/Z (default 1), `center` the placement
+//! `string_top` (as `z-torque`) with `impedance` the target Z_top(jω_1)/Z (default 1), `center` the placement
 //! frequency / ω_1 (default 1), `filter_damping` the biquad damping (default 0.5) and
 //! `stiffness` (default 1); `bandwidth`, `kp`, `ki` are errors there.
 

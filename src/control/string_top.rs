@@ -1,8 +1,25 @@
 //! The passive, matched-band top-drive law on the n-element string (issue 19), shared by
-//! `soft-speed`, `z-torque` and `soft-torque` on a string plant: the sampled top drive as the
-//! pipe sees it ([`TopDrive`], its impedance and the exact inverses that place Z_top(jω)), the
-//! matched-band speed law ([`MatchedBand`], derivation in the `soft-speed` module docs), its
-//! biquads ([`Biquad`]) and the PI's transfer function ([`pi_response`]).
+//! `z-torque` and `soft-torque` on a string plant (`soft-speed` is its own PI there): the
+//! sampled top drive as the pipe sees it ([`TopDrive`], its impedance and the exact inverses
+//! that place Z_top(jω)), the matched-band speed law ([`MatchedBand`], below), its biquads
+//! ([`Biquad`]) and the PI's transfer function ([`pi_response`]).
+//!
+//! # The matched-band law
+//! On the speed error e = Ω − ω_r,
+//! ```text
+//! T_m = T_ff + Ki·Σ e·Ts + K_h·e + α·BP(e) + β·LP(e)
+//! ```
+//! BP, LP the unit band-pass and low-pass biquads at ω_s (Tustin pre-warped at ω_s, damping
+//! 0.5), K_h = J_td·π·c/L (the top inertia's reactance at the pipe's half-wave frequency, near
+//! the second mode), Ki = ω_s²·J_td, and (α, β) solved from the exact sampled-data inverse
+//! [`TopDrive::speed_gain_for`] so that Z_top(jω_s) = target (default Z: matched). Outside the
+//! band the top is the resistance K_h (≈ 10⁴ N·m·s/rad). Measured (`stickslip impedance`,
+//! tests/impedance.rs): passive on 0.01-5 Hz on every string scenario, |r| < 0.2 at the nominal
+//! lowest mode, 0.975 and 0.987 at modes 2 and 3 of string-field-exp-speed3. Bode-Fano
+//! (∫ln(1/|r|)dω ≤ π·Z/J, 0.46 rad/s for J = 2029 kg·m²) makes the match narrow: |r| ≥ 0.90
+//! 0.01 Hz either side of ω_1, so the stick-slip cycle of string-field-mud-damped (0.16 Hz)
+//! is reflected and the bit sticks there without the drive's inner loop (`soft-speed`'s band
+//! design holds it); with `[drive]` (J_v = 0.015·J_r) it suppresses the `*-drive` scenarios.
 //!
 //! Convention (also `analysis::impedance`): the reflection of the torque wave at the top is
 //! r = (Z_top − Z)/(Z_top + Z): +1 at a fixed-speed (infinitely stiff) top, −1 at a free top,
@@ -132,7 +149,7 @@ pub(crate) fn reject_stiff_pi<const N: usize>(name: &str, keys: [(&str, bool); N
 }
 
 /// The matched-band speed law [`MatchedBand`] with its integral core, as `z-torque` and
-/// `soft-torque` use it on a string plant (module docs of `soft-speed`).
+/// `soft-torque` use it on a string plant (module docs).
 pub(crate) fn string_band(
     ctx: &ControlContext,
     name: &str,
@@ -144,7 +161,7 @@ pub(crate) fn string_band(
     Ok((b, core))
 }
 
-/// The string law of `soft-speed` (module docs): on the speed error e,
+/// The matched-band string law (module docs): on the speed error e,
 /// C(z) = Ki·Ts/(z − 1) + K_h + Σ_i [α_i·BP_i(z) + β_i·LP_i(z)], BP_i and LP_i the unit
 /// band-pass and low-pass biquads at ω_i (Tustin, pre-warped at ω_i), with (α_i, β_i) solved
 /// so that the sampled top has Z_top(jω_i) = target exactly at every placement frequency.

@@ -82,13 +82,13 @@
 //! K_h = 0.2-5·J_td·π·c/L, damping 0.3-2) were all active somewhere on 0.01-5 Hz (min Re
 //! Z_top −4,168 … −410,834; at low frequency the integrator's spring times the torque path's
 //! s-slope is a negative resistance −Ki·a). So on the string z-torque uses the passive
-//! matched-band speed law of `soft-speed` ([`string_band`], module docs there), with `gain`
+//! matched-band speed law of `string_top` ([`string_band`], module docs there), with `gain`
 //! the target Z_top(jω_1)/Z (default 1), `center` the placement frequency / ω_1 (default 1),
 //! `filter_damping` the biquad damping (default 0.5) and `stiffness` K_h/(J_td·π·c/L)
 //! (default 1); the surface torque is read (diagnostics) but not fed back. `bandwidth`, `kp`,
 //! `ki`, `inertia_estimate`, `damping_subtraction` are errors on a string plant. Passive on
 //! every string scenario (Re Z_top ≥ 262 N·m·s/rad), matched at the lowest mode; it does
-//! not suppress the undamped strings from rest (see `soft-speed` for the measured limits)
+//! not suppress the undamped strings from rest (see `string_top` for the measured limits)
 //! unless the top drive's fast inner loop is part of the plant (`[drive]`: then it does).
 
 use nalgebra::Complex;
