@@ -90,6 +90,18 @@
 //! every string scenario (Re Z_top ≥ 262 N·m·s/rad), matched at the lowest mode; it does
 //! not suppress the undamped strings from rest (see `string_top` for the measured limits)
 //! unless the top drive's fast inner loop is part of the plant (`[drive]`: then it does).
+//!
+//! A Dwars-form law on the string, the set-point corrected by a·H(τ_s)/Z into the SoftSpeed
+//! PI of `soft-speed` (Kp = R − c_r, Ki = ω_1²·J_td), evaluated with the sampled-data top of
+//! [`super::string_top::TopDrive::impedance`] on string-field-exp-speed3 (issue 19, this
+//! branch): H a band-pass at ω_1 (damping 0.5) gives min Re Z_top = −240, −2,918, −8,668
+//! N·m·s/rad for a = 0.1, 0.3, 1, a high-pass at 0.3ω_1 −6,590 … −13,784; it is passive only
+//! for small a (≤ 0.05; 0.1-0.2 with a band-pass of damping 0.2 at 0.8ω_1; Dwars uses 0.25),
+//! and then |r(ω_1)| ≈ 0.5: a speed law with a small torque term, not a matched top (the
+//! issue's |r| < 0.3 at the lowest mode for a torque-feedback law fails).
+//! On a matched base (Kp = max(Z − c_r, 0)) it is passive only at a = 0.05 with a narrow
+//! band-pass (damping 0.2) and hardly widens the match (largest |r| over 0.155-0.23 Hz 0.84
+//! against 0.94): Bode-Fano again. So z-torque and soft-torque keep the matched-band law.
 
 use nalgebra::Complex;
 use serde::Deserialize;
