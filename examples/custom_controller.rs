@@ -13,9 +13,9 @@
 use std::sync::Arc;
 
 use stickslip::control::{
-    Command, ControlContext, ControlError, Controller, ControllerFactory, Measurement, Requirements, Tick,
+    Command, ControlContext, ControlError, Controller, ControllerFactory, Measurement, NamedSpec, Requirements,
+    ScenarioController, Tick,
 };
-use stickslip::engine::ControllerSource;
 use stickslip::engine::Silent;
 use stickslip::input::{load_controller, ScenarioSpec};
 use stickslip::report::bench::{run_matrix, BenchInputs, Outcome};
@@ -81,10 +81,10 @@ fn main() {
         .iter()
         .map(|p| Arc::new(ScenarioSpec::load(p.as_ref(), &short).expect("scenario loads")))
         .collect();
-    let mut inputs = BenchInputs { scenarios, controllers: vec![("baseline".into(), ControllerSource::Scenario)] };
+    let mut inputs = BenchInputs { scenarios, controllers: vec![("baseline".into(), Arc::new(ScenarioController))] };
     for f in ["controllers/soft-torque.toml", "controllers/pid-stiff.toml"] {
         let (stem, spec) = load_controller(f.as_ref()).expect("controller loads");
-        inputs.controllers.push((stem.clone(), ControllerSource::spec(stem, spec)));
+        inputs.controllers.push((stem.clone(), Arc::new(NamedSpec::new(stem, spec))));
     }
     let inputs = inputs.with_factory(Arc::new(ImpedancePiFactory));
     let report = run_matrix(&inputs, Some(2), &Silent).expect("bench runs");

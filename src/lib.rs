@@ -81,11 +81,9 @@ pub use error::Error;
 pub mod prelude {
     pub use crate::control::{
         Command, ControlContext, ControlError, Controller, ControllerDiagnostics, ControllerFactory, ControllerSpec,
-        Measurement, NamedSpec, Requirements, Tick,
+        Measurement, NamedSpec, Requirements, ScenarioController, Tick,
     };
-    pub use crate::engine::{
-        run_many, run_one, ControllerSource, EngineOptions, Finished, Job, Observer, RunStatus, RunSummary, Silent,
-    };
+    pub use crate::engine::{run_many, run_one, EngineOptions, Finished, Job, Observer, RunStatus, RunSummary, Silent};
     pub use crate::error::{InputError, SimError};
     pub use crate::input::{load_controller, load_controller_with, ScenarioSpec};
     pub use crate::sim::LoopOptions;

@@ -142,7 +142,7 @@ fn actuator_limits_are_enforced_and_reported() {
 fn a_controller_needing_a_missing_signal_fails_at_build_time() {
     let spec = inline(&lab_toml((0.3, 0.05), (0.8, 0.5), 7.4, ""), &[]);
     let pid = stickslip::input::controller_from_toml_str("kind = \"pid\"\n", "pid.toml").unwrap();
-    let choice = stickslip::engine::ControllerChoice { name: "pid".into(), spec: pid };
+    let choice = stickslip::control::NamedSpec { name: "pid".into(), spec: pid };
     let err = stickslip::engine::run(&spec, Some(&choice), &LoopOptions::default()).unwrap_err();
     let msg = err.to_string();
     assert!(msg.contains("speed_ref"), "{msg}");

@@ -10,8 +10,9 @@ use stickslip::control::pid::{Pid, PidSpec};
 use stickslip::control::soft_speed::SoftSpeedSpec;
 use stickslip::control::soft_torque::{SoftTorque, SoftTorqueSpec};
 use stickslip::control::z_torque::{ZTorque, ZTorqueSpec};
+use stickslip::control::NamedSpec;
 use stickslip::control::{ControlContext, Controller, ControllerSpec, Measurement, Tick};
-use stickslip::engine::{self as runner, ControllerChoice};
+use stickslip::engine as runner;
 use stickslip::input::{controller_from_toml_str, load_controller, ScenarioSpec};
 use stickslip::plant::PlantParams;
 use stickslip::sim::LoopOptions;
@@ -347,7 +348,7 @@ fn controller_files_load_and_need_a_speed_reference() {
         assert!(spec.requires().speed_ref);
         // A scenario without operation.speed_ref is refused, naming the key.
         let s = lab_spec(None);
-        let e = runner::run(&s, Some(&ControllerChoice { name: f.into(), spec }), &LoopOptions::default()).unwrap_err();
+        let e = runner::run(&s, Some(&NamedSpec { name: f.into(), spec }), &LoopOptions::default()).unwrap_err();
         assert!(e.to_string().contains("operation.speed_ref"), "{e}");
     }
 }
@@ -374,37 +375,13 @@ fn field_spec(speed_ref: f64, wob: f64) -> ScenarioSpec {
 
 fn field_text(speed_ref: f64, wob: f64) -> String {
     format!(
-        r#"name = "field-speed-ref"
-[sim]
-duration = 300.0
-sample_time = 0.01
-window = [200.0, 300.0]
-[plant]
-J_r = 2122.0
-J_b = 374.0
-k = 473.0
-c = 100.0
-c_r = 425.0
-c_b = 20.0
-k_m = 1.0
-[friction.rotary]
-law = "exponential"
-T_s = 400.0
-T_c = 150.0
-gamma = 0.9
-[friction.bit]
-law = "exponential"
-mu_s = 0.8
-mu_c = 0.5
-R_b = 0.1
-gamma = 0.9
-[operation]
-wob = {wob}
-speed_ref = {speed_ref}
-[controller]
-kind = "open-loop"
-u = 0.0
-"#
+        concat!(
+            "name = \"field-speed-ref\"\n[sim]\nduration = 300.0\nsample_time = 0.01\nwindow = [200.0, 300.0]\n",
+            common::field_tables!(),
+            "[operation]\nwob = {wob}\nspeed_ref = {speed_ref}\n[controller]\nkind = \"open-loop\"\nu = 0.0\n"
+        ),
+        wob = wob,
+        speed_ref = speed_ref
     )
 }
 
@@ -415,7 +392,7 @@ fn matrix(label: &str, spec: &ScenarioSpec) -> Vec<(String, bool)> {
     let mut out = Vec::new();
     for f in CONTROLLERS {
         let (name, cs) = load_controller(std::path::Path::new(&format!("controllers/{f}.toml"))).unwrap();
-        let fin = runner::run(spec, Some(&ControllerChoice { name: name.clone(), spec: cs }), &LoopOptions::default())
+        let fin = runner::run(spec, Some(&NamedSpec { name: name.clone(), spec: cs }), &LoopOptions::default())
             .unwrap_or_else(|e| panic!("{label} / {f}: {e}"));
         let m = &fin.summary.metrics;
         println!(
@@ -506,7 +483,7 @@ fn robust_run(scenario: &str, controller: &str, sets: &[String]) -> bool {
     let spec = ScenarioSpec::load(&root.join("scenarios").join(scenario), sets).unwrap();
     let (name, cs) = load_controller(&root.join("controllers").join(controller)).unwrap();
     let label = format!("{scenario} {sets:?} / {name}");
-    let fin = runner::run(&spec, Some(&ControllerChoice { name, spec: cs }), &LoopOptions::default())
+    let fin = runner::run(&spec, Some(&NamedSpec { name, spec: cs }), &LoopOptions::default())
         .unwrap_or_else(|e| panic!("{label}: {e}"));
     let tr = &fin.output.trace;
     let w_ref = spec.operation.speed_ref.unwrap();

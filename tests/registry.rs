@@ -42,7 +42,7 @@ fn scenario_for(kind: &str, req: Requirements) -> ScenarioSpec {
 
 /// The one use of the current run path (to be replaced by the engine).
 fn run_closed_loop(spec: &ScenarioSpec, controller: &NamedSpec) -> Finished {
-    let choice = runner::ControllerChoice { name: controller.name.clone(), spec: controller.spec.clone() };
+    let choice = NamedSpec { name: controller.name.clone(), spec: controller.spec.clone() };
     runner::run(spec, Some(&choice), &LoopOptions { time_updates: false, record_nodes: true })
         .unwrap_or_else(|e| panic!("{}: {e}", controller.name))
 }
@@ -168,4 +168,37 @@ fn a_spec_from_a_kind_type_is_its_variant() {
     assert!(s.requires().speed_ref && !s.requires().wob_actuator && !s.requires().bit_speed);
     let d: ControllerSpec = stickslip::control::d_oskil::DOskilSpec::default().into();
     assert!(d.requires().wob_actuator);
+}
+
+#[test]
+fn the_scenarios_own_controller_is_one_more_factory() {
+    use std::sync::Arc;
+    use stickslip::control::ScenarioController;
+    use stickslip::engine::{Job, RunStatus};
+    let opts = LoopOptions { time_updates: false, record_nodes: false };
+    let own: Arc<dyn ControllerFactory> = Arc::new(ScenarioController);
+    for kind in ["pid", "open-loop"] {
+        let scenario = Arc::new(scenario_for(kind, example(kind).requires()));
+        // One factory serves every scenario: the job names and builds the scenario's kind,
+        // and runs bit for bit as the same spec handed over as a registered kind.
+        let job = Job::new(scenario.clone(), own.clone());
+        assert_eq!(job.label, kind);
+        let RunStatus::Ok(a) = runner::run_one(&job, &opts) else { panic!("{kind}") };
+        let named = Job::spec(scenario.clone(), kind, scenario.controller.clone());
+        let RunStatus::Ok(b) = runner::run_one(&named, &opts) else { panic!("{kind}") };
+        assert_eq!(a.output.trace.w_b, b.output.trace.w_b, "{kind}");
+        assert_eq!(a.summary.controller, kind);
+    }
+    // Its requirements are the scenario's controller's: a speed loop on a scenario whose
+    // speed reference was removed after loading is n/a, naming the key.
+    let mut s = scenario_for("pid", Requirements::SPEED_REF);
+    s.operation.speed_ref = None;
+    match runner::run_one(&Job::new(Arc::new(s), own.clone()), &opts) {
+        RunStatus::NotApplicable(na) => assert_eq!(na.key, "operation.speed_ref"),
+        other => panic!("{:?}", other.reason()),
+    }
+    // Outside a job there is no scenario to take the controller from: reset says so.
+    let scenario = scenario_for("pid", Requirements::SPEED_REF);
+    let e = own.build().reset(&stickslip::engine::control_context(&scenario)).unwrap_err();
+    assert!(e.message.contains("built per scenario"), "{e}");
 }

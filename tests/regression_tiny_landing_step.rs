@@ -14,6 +14,6 @@ fn downhole_delay_scenario_runs_with_closed_loop_landing() {
     // with a controller that changes its command every sample (landing mode)
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("controllers/soft-torque.toml");
     let (name, c) = stickslip::input::load_controller(&path).unwrap();
-    let choice = stickslip::engine::ControllerChoice { name, spec: c };
+    let choice = stickslip::control::NamedSpec { name, spec: c };
     stickslip::engine::run(&spec, Some(&choice), &Default::default()).unwrap();
 }

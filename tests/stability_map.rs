@@ -2,6 +2,8 @@
 //! Routh-Hurwitz and eigenvalue verdicts, a boundary point checked by hand, the CSV and
 //! SVG writers, bad ranges.
 
+mod common;
+
 use proptest::prelude::*;
 use stickslip::analysis::stability::STABILITY_CSV_HEADER;
 use stickslip::analysis::{stability_map, AnalysisError, GridAxis};
@@ -9,40 +11,15 @@ use stickslip::input::ScenarioSpec;
 use stickslip::plant::linear::{critical_wob, Stability, StabilityCheck};
 use stickslip::plant::PlantParams;
 
-/// The Remark 2 field set with the exponential friction (15); bit mu and R_b of (10)
-/// (Remark 2 does not restate them). `t_s_r` is the rotary static level (400 in Remark 2).
+/// The Remark 2 field set (tests/common) with the rotary static level `t_s_r` (400 in
+/// Remark 2), 10 000 N WOB and the open loop u = 1000.
 fn remark2_toml(t_s_r: f64) -> String {
-    format!(
-        r#"name = "remark2"
-[sim]
-duration = 10
-sample_time = 0.01
-[plant]
-J_r = 2122
-J_b = 374
-k = 473
-c = 100
-c_r = 425
-c_b = 20
-k_m = 1
-[friction.rotary]
-law = "exponential"
-T_s = {t_s_r}
-T_c = 150
-gamma = 0.9
-[friction.bit]
-law = "exponential"
-mu_s = 0.8
-mu_c = 0.5
-R_b = 0.1
-gamma = 0.9
-[operation]
-wob = 10000
-[controller]
-kind = "open-loop"
-u = 1000
-"#
-    )
+    let text = concat!(
+        "name = \"remark2\"\n[sim]\nduration = 10\nsample_time = 0.01\n",
+        common::field_tables!(),
+        "[operation]\nwob = 10000\n[controller]\nkind = \"open-loop\"\nu = 1000\n"
+    );
+    text.replacen("T_s = 400\n", &format!("T_s = {t_s_r}\n"), 1)
 }
 
 fn remark2(t_s_r: f64) -> ScenarioSpec {

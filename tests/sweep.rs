@@ -235,34 +235,11 @@ fn bad_grid_specifications_are_input_errors() {
 #[test]
 fn heat_map_draws_the_analytic_boundary_for_wob_and_speed() {
     // A Remark-2-like scenario with exponential laws; the overlay needs only the spec.
-    let text = r#"name = "r2"
-[sim]
-duration = 10
-sample_time = 0.01
-[plant]
-J_r = 2122
-J_b = 374
-k = 473
-c = 100
-c_r = 425
-c_b = 20
-[friction.rotary]
-law = "exponential"
-T_s = 400
-T_c = 150
-gamma = 0.9
-[friction.bit]
-law = "exponential"
-mu_s = 0.8
-mu_c = 0.5
-R_b = 0.1
-gamma = 0.9
-[operation]
-wob = 10000
-[controller]
-kind = "open-loop"
-u = 1000
-"#;
+    let text = concat!(
+        "name = \"r2\"\n[sim]\nduration = 10\nsample_time = 0.01\n",
+        common::field_tables!(),
+        "[operation]\nwob = 10000\n[controller]\nkind = \"open-loop\"\nu = 1000\n"
+    );
     let spec = stickslip::input::ScenarioSpec::from_toml_str(text, "r2.toml", &[]).unwrap();
     let mut csv = String::from("point,operation.speed_ref,operation.wob,status,scenario,ssi,error\n");
     let mut p = 0;

@@ -21,10 +21,11 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyString, PyTuple};
 
 use stickslip::control::{
-    Command, ControlContext, ControlError, Controller, ControllerFactory, Measurement, Requirements, Tick,
+    Command, ControlContext, ControlError, Controller, ControllerFactory, Measurement, NamedSpec, Requirements,
+    ScenarioController, Tick,
 };
 use stickslip::engine::columns::Layout;
-use stickslip::engine::{self, Cell, ControllerSource, Job, RowView, Simulation, StatusView};
+use stickslip::engine::{self, Cell, Job, RowView, Simulation, StatusView};
 use stickslip::plant::linear::SlipModel;
 use stickslip::report::bench::{self, BenchReport, Outcome};
 use stickslip::sim::trace::Trace;
@@ -726,13 +727,13 @@ fn run(
     let choice = controller_choice(controller, false)?;
     let csets = override_strings(controller_overrides)?;
     let (job, python) = match choice {
-        Choice::Scenario => (Job::new(spec.clone(), ControllerSource::Scenario), false),
+        Choice::Scenario => (Job::own(spec.clone()), false),
         Choice::File(p) => {
             let (name, cspec) = spec_mod::load_controller_with(&p, &csets)
                 .map_err(|e| override_error(e, "run(controller_overrides)"))?;
-            (Job::new(spec.clone(), ControllerSource::spec(name.clone(), cspec)).labelled(name), false)
+            (Job::spec(spec.clone(), name, cspec), false)
         }
-        Choice::Object(f) => (Job::new(spec.clone(), ControllerSource::Factory(f)), true),
+        Choice::Object(f) => (Job::new(spec.clone(), f), true),
     };
     clear_stash();
     // A Python controller runs with the GIL held on this thread (each call re-enters it
@@ -819,7 +820,8 @@ fn bench_rows<'py>(
             )));
         }
     }
-    let mut ctrls: Vec<(String, ControllerSource)> = vec![(bench::BASELINE.to_string(), ControllerSource::Scenario)];
+    let mut ctrls: Vec<(String, Arc<dyn ControllerFactory>)> =
+        vec![(bench::BASELINE.to_string(), Arc::new(ScenarioController))];
     for item in controllers.try_iter()? {
         let item = item?;
         match controller_choice(Some(&item), true)? {
@@ -827,10 +829,10 @@ fn bench_rows<'py>(
             Choice::File(_) => {
                 for f in expand(&item, "controller", bench::DEFAULT_CONTROLLERS)? {
                     let (stem, spec) = spec_mod::load_controller(&f).map_err(input_error)?;
-                    ctrls.push((stem.clone(), ControllerSource::spec(stem, spec)));
+                    ctrls.push((stem.clone(), Arc::new(NamedSpec::new(stem, spec))));
                 }
             }
-            Choice::Object(f) => ctrls.push((f.name.clone(), ControllerSource::Factory(f))),
+            Choice::Object(f) => ctrls.push((f.name.clone(), f)),
         }
     }
     let mut seen = std::collections::HashSet::new();

@@ -41,9 +41,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use super::{fmt_num, AnalysisError, GridAxis, Shard};
-use crate::engine::{
-    self, Column, ControllerSource, EngineOptions, Job, Observer, RowView, Status, StatusView, COLUMNS,
-};
+use crate::engine::{self, Column, EngineOptions, Job, Observer, RowView, Status, StatusView, COLUMNS};
 use crate::error::InputError;
 use crate::input::{split_controller_overrides, ControllerFile, ScenarioSource, ScenarioSpec, SET_ORIGIN};
 use crate::io::write_atomic;
@@ -130,13 +128,13 @@ impl Builder {
             self.axes.iter().zip(values).map(|(a, v)| format!("{}={}", a.key, toml_number(*v))).collect();
         let Some(src) = &self.controller else {
             let spec = self.scenario.with_overrides(&sets).map_err(regrid)?;
-            return Ok(Job::new(Arc::new(spec), ControllerSource::Scenario));
+            return Ok(Job::own(Arc::new(spec)));
         };
         let (scenario_sets, controller_sets) = split_controller_overrides(&sets);
         let spec = self.scenario.with_overrides(&scenario_sets).map_err(regrid)?;
         let c = src.with_overrides(&controller_sets).map_err(regrid)?;
         spec.check_requirements(&c, &src.file)?;
-        Ok(Job::new(Arc::new(spec), ControllerSource::spec(src.stem.clone(), c)).labelled(src.stem.clone()))
+        Ok(Job::spec(Arc::new(spec), src.stem.clone(), c))
     }
 }
 

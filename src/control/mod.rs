@@ -31,7 +31,8 @@
 //!
 //! A law defined outside the crate implements [`Controller`] and [`ControllerFactory`]
 //! in its own crate and is handed to the engine beside the registered kinds (which reach
-//! it as [`NamedSpec`]); nothing in `src/` changes.
+//! it as [`NamedSpec`], and the scenario's own `[controller]` as [`ScenarioController`]);
+//! nothing in `src/` changes.
 
 pub mod common;
 pub mod registry;
@@ -214,8 +215,8 @@ impl Requirements {
 
 /// Something that can build a controller for a run: a registered kind with its spec
 /// ([`NamedSpec`], e.g. a controller file), a law defined outside the crate, or a Python
-/// object. The one way a controller reaches the engine besides a scenario's own
-/// `[controller]`.
+/// object, or the scenario's own `[controller]` ([`ScenarioController`]). The one way a
+/// controller reaches the engine.
 pub trait ControllerFactory: Send + Sync {
     /// Reported name (file stem / user label).
     fn name(&self) -> &str;
@@ -228,6 +229,62 @@ pub trait ControllerFactory: Send + Sync {
     fn requires(&self) -> Requirements;
     /// A fresh controller; the loop calls [`Controller::reset`] on it before the first sample.
     fn build(&self) -> Box<dyn Controller>;
+    /// The spec this factory stands for on a scenario whose own `[controller]` is `own`:
+    /// `None` (the default), the factory builds its own controller; [`ScenarioController`]
+    /// answers `own`, so that one factory (a bench column) serves every scenario with the
+    /// scenario's own law. The engine asks before it uses the other methods.
+    fn for_scenario<'a>(&self, own: &'a ControllerSpec) -> Option<&'a ControllerSpec> {
+        let _ = own;
+        None
+    }
+}
+
+impl std::fmt::Debug for dyn ControllerFactory {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.name(), self.kind())
+    }
+}
+
+/// The scenario's own `[controller]` as a factory: the engine builds each run's
+/// controller from its scenario's spec, reported under its kind (one bench column, the
+/// baseline, serves every scenario). Its own methods describe no particular law: it has
+/// no requirements beyond what a scenario's validation already checked of its own
+/// controller, and what [`ControllerFactory::build`] gives without a scenario fails
+/// its [`Controller::reset`] with a [`ControlError`] saying so.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ScenarioController;
+
+impl ScenarioController {
+    const NAME: &'static str = "scenario";
+}
+
+impl ControllerFactory for ScenarioController {
+    fn name(&self) -> &str {
+        Self::NAME
+    }
+    fn requires(&self) -> Requirements {
+        Requirements::default()
+    }
+    fn build(&self) -> Box<dyn Controller> {
+        Box::new(ScenarioController)
+    }
+    fn for_scenario<'a>(&self, own: &'a ControllerSpec) -> Option<&'a ControllerSpec> {
+        Some(own)
+    }
+}
+
+/// What [`ScenarioController::build`] gives outside a scenario: a controller that cannot
+/// start (there is no scenario whose `[controller]` it could be).
+impl Controller for ScenarioController {
+    fn name(&self) -> &str {
+        Self::NAME
+    }
+    fn reset(&mut self, _: &ControlContext) -> Result<(), ControlError> {
+        Err(ControlError::new(Self::NAME, "the scenario's own [controller] is built per scenario: run it as a job"))
+    }
+    fn update(&mut self, _: Tick, _: &Measurement) -> Command {
+        Command::torque(0.0)
+    }
 }
 
 /// A registered kind's spec under the name it is reported by (the controller file's stem,

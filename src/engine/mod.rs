@@ -1,18 +1,19 @@
 //! The engine: the ONE way every command runs a simulation. A [`Job`] is a scenario
-//! plus a controller source (the scenario's own `[controller]`, a registered kind from
-//! a file with its overrides, or a factory for a law defined outside the crate);
+//! plus a [`ControllerFactory`] (the scenario's own `[controller]` as
+//! [`ScenarioController`], a registered kind from a file with its overrides as
+//! [`NamedSpec`], a law defined outside the crate, a Python object);
 //! [`run_many`] runs jobs on a thread pool and returns one [`RunStatus`] per job, in
 //! job order whatever the thread count. Progress is reported to an [`Observer`]
 //! supplied by the caller (argmin's observers): the library prints nothing.
 //!
 //! ```
 //! use std::sync::Arc;
-//! use stickslip::engine::{self, ControllerSource, EngineOptions, Job, RunStatus, Silent};
+//! use stickslip::engine::{self, EngineOptions, Job, RunStatus, Silent};
 //! use stickslip::input::ScenarioSpec;
 //!
 //! let sets = ["sim.duration=30".to_string(), "sim.window=[10,30]".to_string()];
 //! let spec = ScenarioSpec::load("scenarios/paper-fig3-u7.4.toml".as_ref(), &sets).unwrap();
-//! let job = Job::new(Arc::new(spec), ControllerSource::Scenario);
+//! let job = Job::own(Arc::new(spec));
 //! let out = engine::run_many(&[job], &EngineOptions::default(), &Silent, |_, s| s).unwrap();
 //! let RunStatus::Ok(fin) = &out[0] else { panic!("{:?}", out[0].reason()) };
 //! assert!(fin.summary.metrics.bit_sticks);
@@ -33,60 +34,45 @@ pub use columns::{Cell, Column, RowView, Status, StatusView, COLUMNS};
 pub use simulation::Simulation;
 pub use summary::RunSummary;
 
-use crate::control::{Controller, ControllerFactory, ControllerSpec, Requirements};
+use crate::control::{Controller, ControllerFactory, ControllerSpec, NamedSpec, ScenarioController};
 use crate::error::{Error, InputError};
 use crate::input::ScenarioSpec;
 use crate::metrics;
 use crate::sim::{self, LoopOptions, RunOutput, UpdateTimer};
-
-/// Where a job's controller comes from: the scenario's own `[controller]` (resolved per
-/// scenario, so that one bench column serves every scenario), or a factory (a registered
-/// kind from a controller file as [`crate::control::NamedSpec`], a law defined outside
-/// the crate, a Python object).
-#[derive(Clone)]
-pub enum ControllerSource {
-    /// The scenario's own `[controller]`.
-    Scenario,
-    /// A factory.
-    Factory(Arc<dyn ControllerFactory>),
-}
-
-impl ControllerSource {
-    /// A registered kind's spec (a controller file with its overrides) reported as `name`.
-    pub fn spec(name: impl Into<String>, spec: ControllerSpec) -> Self {
-        ControllerSource::Factory(Arc::new(crate::control::NamedSpec::new(name, spec)))
-    }
-}
-
-impl std::fmt::Debug for ControllerSource {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            ControllerSource::Scenario => write!(f, "Scenario"),
-            ControllerSource::Factory(c) => write!(f, "Factory({}: {})", c.name(), c.kind()),
-        }
-    }
-}
 
 /// One simulation to run.
 #[derive(Debug, Clone)]
 pub struct Job {
     /// The validated scenario.
     pub scenario: Arc<ScenarioSpec>,
-    /// The controller.
-    pub controller: ControllerSource,
-    /// Reported controller name (default: the kind, or the factory's name).
+    /// The controller's factory ([`ScenarioController`] for the scenario's own).
+    pub controller: Arc<dyn ControllerFactory>,
+    /// Reported controller name (default: the factory's name, or the kind of the
+    /// scenario's own controller).
     pub label: String,
 }
 
 impl Job {
-    /// A job reported under the controller's default name (the scenario's controller kind,
-    /// or the factory's name).
-    pub fn new(scenario: Arc<ScenarioSpec>, controller: ControllerSource) -> Self {
-        let label = match &controller {
-            ControllerSource::Scenario => scenario.controller.kind().to_string(),
-            ControllerSource::Factory(f) => f.name().to_string(),
-        };
+    /// A job reported under the controller's default name (the factory's name, or the
+    /// kind of the scenario's own controller).
+    pub fn new(scenario: Arc<ScenarioSpec>, controller: Arc<dyn ControllerFactory>) -> Self {
+        let label = match controller.for_scenario(&scenario.controller) {
+            Some(own) => own.kind(),
+            None => controller.name(),
+        }
+        .to_string();
         Job { scenario, controller, label }
+    }
+
+    /// The job of a scenario with its own `[controller]`.
+    pub fn own(scenario: Arc<ScenarioSpec>) -> Self {
+        Self::new(scenario, Arc::new(ScenarioController))
+    }
+
+    /// A registered kind's spec (a controller file with its overrides) reported as `name`.
+    pub fn spec(scenario: Arc<ScenarioSpec>, name: impl Into<String>, spec: ControllerSpec) -> Self {
+        let name = name.into();
+        Self::new(scenario, Arc::new(NamedSpec::new(name.clone(), spec))).labelled(name)
     }
 
     /// The same job reported under `label` (e.g. the controller file's stem).
@@ -95,28 +81,13 @@ impl Job {
         self
     }
 
-    fn requires(&self) -> Requirements {
-        match &self.controller {
-            ControllerSource::Scenario => self.scenario.controller.requires(),
-            ControllerSource::Factory(f) => f.requires(),
+    /// `f` of the factory that serves this job's scenario: the scenario's own spec
+    /// (built under the job's label) where the factory stands for it, else the factory.
+    fn with_factory<T>(&self, f: impl FnOnce(&dyn ControllerFactory) -> T) -> T {
+        match self.controller.for_scenario(&self.scenario.controller) {
+            Some(own) => f(&NamedSpec::new(self.label.clone(), own.clone())),
+            None => f(self.controller.as_ref()),
         }
-    }
-
-    /// A fresh controller (the scenario's own is reported under the job's label).
-    fn build(&self) -> Box<dyn Controller> {
-        match &self.controller {
-            ControllerSource::Scenario => self.scenario.controller.build(&self.label),
-            ControllerSource::Factory(f) => f.build(),
-        }
-    }
-
-    /// The controller's kind (as n/a messages name it).
-    fn kind(&self) -> String {
-        match &self.controller {
-            ControllerSource::Scenario => self.scenario.controller.kind(),
-            ControllerSource::Factory(f) => f.kind(),
-        }
-        .to_string()
     }
 }
 
@@ -225,11 +196,15 @@ pub fn run_one_keeping(job: &Job, opts: &LoopOptions) -> (RunStatus, Option<RunO
     if let Err(e) = build::check_solver(spec) {
         return (RunStatus::Failed(e.into()), None);
     }
-    if let Err(e) = spec.check_requirements_of(job.requires(), &job.kind(), &spec.file) {
-        let na = NotApplicable { file: e.file, key: e.key.unwrap_or_default(), reason: e.message };
-        return (RunStatus::NotApplicable(na), None);
-    }
-    let mut ctrl = job.build();
+    let checked =
+        job.with_factory(|f| spec.check_requirements_of(f.requires(), f.kind(), &spec.file).map(|()| f.build()));
+    let mut ctrl = match checked {
+        Ok(c) => c,
+        Err(e) => {
+            let na = NotApplicable { file: e.file, key: e.key.unwrap_or_default(), reason: e.message };
+            return (RunStatus::NotApplicable(na), None);
+        }
+    };
     let mut sim = match Simulation::new(spec, opts) {
         Ok(s) => s,
         Err(e) => return (RunStatus::Failed(e.into()), None),
@@ -301,14 +276,10 @@ pub fn timed<T>(f: impl FnOnce() -> T) -> (T, f64) {
     (v, t0.elapsed().as_secs_f64())
 }
 
-/// A registered controller kind with the name it is reported under (a controller file
-/// and its stem).
-pub use crate::control::NamedSpec as ControllerChoice;
-
 /// Runs one scenario with its own controller (`None`) or `choice`, on the calling
 /// thread: [`run_one`] with the status turned into a `Result` (a missing signal is an
 /// input error, exit 2; a failed run is the run's error). For scripts and tests.
-pub fn run(spec: &ScenarioSpec, choice: Option<&ControllerChoice>, opts: &LoopOptions) -> Result<Finished, Error> {
+pub fn run(spec: &ScenarioSpec, choice: Option<&NamedSpec>, opts: &LoopOptions) -> Result<Finished, Error> {
     let job = job_for(spec, choice);
     run_one(&job, opts).into_result()
 }
@@ -316,7 +287,7 @@ pub fn run(spec: &ScenarioSpec, choice: Option<&ControllerChoice>, opts: &LoopOp
 /// [`run`], keeping a failed run's output up to the failure (for `run --out`).
 pub fn run_keeping(
     spec: &ScenarioSpec,
-    choice: Option<&ControllerChoice>,
+    choice: Option<&NamedSpec>,
     opts: &LoopOptions,
 ) -> Result<Finished, Box<(Error, Option<RunOutput>)>> {
     let (status, partial) = run_one_keeping(&job_for(spec, choice), opts);
@@ -324,11 +295,11 @@ pub fn run_keeping(
 }
 
 /// The job of one scenario with its own controller (`None`) or `choice`.
-fn job_for(spec: &ScenarioSpec, choice: Option<&ControllerChoice>) -> Job {
+fn job_for(spec: &ScenarioSpec, choice: Option<&NamedSpec>) -> Job {
     let spec = Arc::new(spec.clone());
     match choice {
-        None => Job::new(spec, ControllerSource::Scenario),
-        Some(c) => Job::new(spec, ControllerSource::Factory(Arc::new(c.clone()))).labelled(c.name.clone()),
+        None => Job::own(spec),
+        Some(c) => Job::spec(spec, c.name.clone(), c.spec.clone()),
     }
 }
 

@@ -34,7 +34,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use crate::analysis::modes::{large_chain_modes, transfer_matrix_frequencies, FrictionSlopes};
-use crate::engine::{self, ControllerSource, EngineOptions, Finished, Job, Silent};
+use crate::engine::{self, EngineOptions, Finished, Job, Silent};
 use crate::error::{Error, InputError};
 use crate::input::{ScenarioSource, ScenarioSpec};
 use crate::io::write_atomic;
@@ -321,7 +321,7 @@ fn spec(cfg: &WellReportConfig, name: &str, sets: &[String]) -> Result<ScenarioS
 
 /// Runs the specs in parallel (engine::run_many), each with its own controller.
 fn run_all(specs: Vec<ScenarioSpec>, record_nodes: bool) -> Result<Vec<Finished>, Error> {
-    let jobs: Vec<Job> = specs.into_iter().map(|s| Job::new(Arc::new(s), ControllerSource::Scenario)).collect();
+    let jobs: Vec<Job> = specs.into_iter().map(|s| Job::own(Arc::new(s))).collect();
     let opts = EngineOptions { threads: None, sim: LoopOptions { time_updates: false, record_nodes } };
     engine::run_many(&jobs, &opts, &Silent, |_, st| st.into_result())?.into_iter().collect()
 }

@@ -31,10 +31,10 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use crate::control::ControllerFactory;
+use crate::control::{ControllerFactory, NamedSpec, ScenarioController};
 use crate::engine::columns::Layout;
 use crate::engine::RunSummary;
-use crate::engine::{self, Cell, ControllerSource, EngineOptions, Job, Observer, RowView, Status};
+use crate::engine::{self, Cell, EngineOptions, Job, Observer, RowView, Status};
 use crate::error::{Error, InputError};
 use crate::input::{load_controller, ScenarioSpec};
 use crate::sim::{LoopOptions, Trace};
@@ -188,13 +188,13 @@ pub struct BenchInputs {
     /// Validated scenarios, in order.
     pub scenarios: Vec<Arc<ScenarioSpec>>,
     /// (reported name, controller), in order; the first is the [`BASELINE`].
-    pub controllers: Vec<(String, ControllerSource)>,
+    pub controllers: Vec<(String, Arc<dyn ControllerFactory>)>,
 }
 
 impl BenchInputs {
     /// Adds a controller defined outside the crate, reported under its factory's name.
     pub fn with_factory(mut self, f: Arc<dyn ControllerFactory>) -> Self {
-        self.controllers.push((f.name().to_string(), ControllerSource::Factory(f)));
+        self.controllers.push((f.name().to_string(), f));
         self
     }
 }
@@ -218,7 +218,8 @@ pub fn load_inputs(cfg: &BenchConfig) -> Result<BenchInputs, Error> {
         }
         scenarios.push(Arc::new(s));
     }
-    let mut controllers = vec![(BASELINE.to_string(), ControllerSource::Scenario)];
+    let mut controllers: Vec<(String, Arc<dyn ControllerFactory>)> =
+        vec![(BASELINE.to_string(), Arc::new(ScenarioController))];
     let mut seen: HashMap<String, String> = HashMap::new();
     seen.insert(BASELINE.to_string(), "the scenarios' own [controller]".to_string());
     for f in &cfiles {
@@ -231,7 +232,7 @@ pub fn load_inputs(cfg: &BenchConfig) -> Result<BenchInputs, Error> {
             )
             .into());
         }
-        controllers.push((stem.clone(), ControllerSource::spec(stem, spec)));
+        controllers.push((stem.clone(), Arc::new(NamedSpec::new(stem, spec))));
     }
     Ok(BenchInputs { scenarios, controllers })
 }

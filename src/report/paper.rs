@@ -12,7 +12,7 @@ use std::sync::Arc;
 
 use crate::analysis::stability::stability_map;
 use crate::analysis::GridAxis;
-use crate::engine::{self, ControllerSource, Job};
+use crate::engine::{self, Job};
 use crate::error::{Error, InputError};
 use crate::input::{ScenarioSource, ScenarioSpec};
 use crate::io::write_atomic;
@@ -45,7 +45,7 @@ fn load(cfg: &PaperConfig, name: &str) -> Result<ScenarioSpec, Error> {
 
 /// Runs a scenario with its own controller through the engine.
 fn run_metrics(spec: &ScenarioSpec) -> Result<(Metrics, Trace), Error> {
-    let job = Job::new(Arc::new(spec.clone()), ControllerSource::Scenario);
+    let job = Job::own(Arc::new(spec.clone()));
     let f = engine::run_one(&job, &OPTS).into_result()?;
     Ok((f.summary.metrics, f.output.trace))
 }

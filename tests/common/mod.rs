@@ -83,6 +83,21 @@ macro_rules! lab_plant {
 }
 pub(crate) use lab_plant;
 
+/// `[plant]` and `[friction.*]` of the paper's Remark 2 field set (J_r = 2122, J_b = 374
+/// kg·m², k = 473 N·m/rad, c = 100, c_r = 425, c_b = 20 N·m·s/rad, k_m = 1), the
+/// exponential law (15) at both ends (T_s,r = 400, T_c,r = 150 N·m, gamma = 0.9 s/rad)
+/// and the bit's mu_s = 0.8, mu_c = 0.5, R_b = 0.1 m of (10) (Remark 2 does not restate
+/// them): the tests' one field set, a string literal (integer literals where the values
+/// are whole, so that tests can `replace` them).
+macro_rules! field_tables {
+    () => {
+        "[plant]\nJ_r = 2122\nJ_b = 374\nk = 473\nc = 100\nc_r = 425\nc_b = 20\nk_m = 1\n\
+         [friction.rotary]\nlaw = \"exponential\"\nT_s = 400\nT_c = 150\ngamma = 0.9\n\
+         [friction.bit]\nlaw = \"exponential\"\nmu_s = 0.8\nmu_c = 0.5\nR_b = 0.1\ngamma = 0.9\n"
+    };
+}
+pub(crate) use field_tables;
+
 /// The one lab scenario of the tests (the contract's `contract-lab`): `head` (name,
 /// description, `[sim]`, as a literal), then [`lab_tables`], WOB 100 N and the open loop
 /// u = 7.4 N·m; a string literal.
