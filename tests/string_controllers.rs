@@ -329,19 +329,22 @@ fn z_torque_stabilises_the_linearised_damped_string_and_the_stiff_pi_does_not() 
     assert!(gp > 0.0, "pid-stiff {gp}");
 }
 
+/// The metrics of `spec` run from rest with the controller file `file`.
+fn closed_loop_metrics(spec: &ScenarioSpec, file: &str) -> stickslip::metrics::Metrics {
+    let opts = LoopOptions { time_updates: false, record_nodes: false };
+    let choice = NamedSpec::new(file, file_ctrl(file));
+    stickslip::engine::run(spec, Some(&choice), &opts).unwrap_or_else(|e| panic!("{e}")).summary.metrics
+}
+
 /// Closed loop with the event solver from rest: on the damped string z-torque suppresses
 /// stick-slip (3 rad/s, 50 kN) and the stiff PI does not, both commanding the top drive's
 /// fast inner loop (`[drive]`, issue 19). Without the inner loop the passive matched-band
 /// z-torque does not leave the start-up cycle (measured ssi 1.29, the bit sticks; the former
-/// active law did): the full top inertia reflects 97-99 % of modes 2 and up.
+/// active law did): its match is too narrow for the 0.16 Hz cycle (see the test below).
 #[test]
 fn z_torque_suppresses_stick_slip_on_the_damped_string() {
     let spec = scenario("string-field-exp-speed3", &["string.damping=0.1", "drive.sample_time=0.002"]);
-    let opts = LoopOptions { time_updates: false, record_nodes: true };
-    let run = |file: &str| {
-        let choice = NamedSpec::new(file, file_ctrl(file));
-        stickslip::engine::run(&spec, Some(&choice), &opts).unwrap_or_else(|e| panic!("{e}")).summary.metrics
-    };
+    let run = |file: &str| closed_loop_metrics(&spec, file);
     let z = run("z-torque.toml");
     let p = run("pid-stiff.toml");
     eprintln!("z-torque ssi {:.4} sticks {}; pid-stiff ssi {:.4} sticks {}", z.ssi, z.bit_sticks, p.ssi, p.bit_sticks);
@@ -359,11 +362,7 @@ fn z_torque_suppresses_stick_slip_on_the_damped_string() {
 fn soft_speed_suppresses_the_mud_damped_string_without_the_drive_loop() {
     let spec = scenario("string-field-mud-damped", &[]);
     assert!(spec.drive.is_none());
-    let opts = LoopOptions { time_updates: false, record_nodes: false };
-    let run = |file: &str| {
-        let choice = NamedSpec::new(file, file_ctrl(file));
-        stickslip::engine::run(&spec, Some(&choice), &opts).unwrap_or_else(|e| panic!("{e}")).summary.metrics
-    };
+    let run = |file: &str| closed_loop_metrics(&spec, file);
     let s = run("soft-speed.toml");
     let z = run("z-torque.toml");
     eprintln!(
