@@ -19,7 +19,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use common::Frozen;
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, Criterion};
 use stickslip::control::Command;
 use stickslip::engine::sim_setup;
 use stickslip::input::ScenarioSpec;
@@ -32,6 +32,19 @@ const OPTS: LoopOptions = LoopOptions { time_updates: false, record_nodes: false
 fn spec() -> ScenarioSpec {
     let sets = ["sim.duration=100".to_string(), "sim.window=[50,100]".to_string()];
     ScenarioSpec::load(Path::new("scenarios/paper-fig3-u7.4.toml"), &sets).expect("scenario")
+}
+
+/// Steps `sim` to its end with u = 7.4; the number of samples. Not inlined, so that
+/// `valgrind --tool=callgrind --toggle-collect='*step_to_end*'` counts the loop's
+/// instructions alone (see [`main`]'s `STEP_CALLGRIND_RUNS`).
+#[inline(never)]
+fn step_to_end<S: PlantSolver>(sim: &mut Stepper<S>) -> u64 {
+    let mut n = 0;
+    while !sim.done() {
+        std::hint::black_box(sim.step(Command::torque(7.4)).unwrap());
+        n += 1;
+    }
+    n
 }
 
 /// Time per sample of `iters` samples, stepping fresh runs of 1,000 samples each.
@@ -96,4 +109,26 @@ fn bench(c: &mut Criterion) {
 }
 
 criterion_group!(benches, bench);
-criterion_main!(benches);
+
+/// `STEP_CALLGRIND_RUNS=R target/release/deps/step-*` (no criterion): R runs of the
+/// `loop only` case through [`step_to_end`], for an instruction count per sample:
+/// `valgrind --tool=callgrind --toggle-collect='*step_to_end*' ...` then Ir / (R·1,000).
+/// `STEP_CALLGRIND_SOLVER=1` runs the scenario's solver instead of [`Frozen`].
+fn main() {
+    if let Some(runs) = std::env::var("STEP_CALLGRIND_RUNS").ok().and_then(|r| r.parse::<u64>().ok()) {
+        let setup = sim_setup(&spec());
+        let real = std::env::var_os("STEP_CALLGRIND_SOLVER").is_some();
+        let mut samples = 0;
+        for _ in 0..runs {
+            samples += if real {
+                step_to_end(&mut Stepper::with_solver(setup.clone(), solver_for(&setup).0, &OPTS).unwrap())
+            } else {
+                step_to_end(&mut Stepper::with_solver(setup.clone(), Frozen::new(0.0), &OPTS).unwrap())
+            };
+        }
+        println!("{samples} samples stepped");
+        return;
+    }
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

@@ -136,3 +136,31 @@ fn a_failed_run_with_out_keeps_its_partial_trace_and_the_failure() {
     assert!(rows[1].starts_with("0.01,"));
     assert!(stderr.contains("wrote") && stderr.contains("lab-exp-speed12__pid-stiff.csv"));
 }
+
+#[test]
+fn rows_beyond_the_reserved_room_keep_every_earlier_row() {
+    // The loop reserves room for n + 66 rows (n samples) in every column and writes rows
+    // by index into it, growing all columns together when the events exceed the room.
+    // 1,000 s of Fig. 3 (2) has ~2 events per 10 s, so its rows pass 10,066 and the
+    // columns grow near the end. Every sample row must still hold what the solver said
+    // at that instant (`truth`, read from the solver, not from the trace), bit for bit.
+    let spec = scenario("paper-fig3-u7.4", &["sim.duration=1000", "sim.window=[0,50]"]);
+    let mut sim = Simulation::new(&spec, &opts()).unwrap();
+    let mut truths = vec![sim.truth()];
+    while !sim.done() {
+        sim.step(Command::torque(7.4)).unwrap();
+        truths.push(sim.truth());
+    }
+    let tr = sim.finish(None, UpdateTimer::new(false, 0)).trace;
+    let n = tr.len();
+    assert!(n > 10_066, "{n} rows: the room was not exceeded");
+    let lens = [tr.phi_r.len(), tr.w_b.len(), tr.u.len(), tr.t_m.len(), tr.wob.len(), tr.e_stored.len()];
+    assert!(lens.iter().all(|&l| l == n) && tr.mode_b.len() == n && tr.is_event.len() == n);
+    let samples: Vec<usize> = (0..n).filter(|&i| !tr.is_event[i]).collect();
+    assert_eq!(samples.len(), truths.len());
+    for (&i, x) in samples.iter().zip(&truths) {
+        let row = (tr.t[i], tr.phi_r[i], tr.w_r[i], tr.phi_b[i], tr.w_b[i], tr.string_torque[i]);
+        assert_eq!(row, (x.t, x.phi_r, x.w_r, x.phi_b, x.w_b, x.string_torque), "row {i}");
+    }
+    assert!(samples[..samples.len() - 1].iter().all(|&i| tr.u[i] == 7.4 && tr.t_m[i] == 7.4));
+}

@@ -13,11 +13,11 @@ use std::time::Instant;
 use super::actuators::TorqueActuator;
 use super::chain_fixed::ChainFixedStepSolver;
 use super::integrator::Settings;
-use super::sensors::{Sensors, TrueSignals};
+use super::sensors::{Readings, SensorConfig, Sensors, TrueSignals};
 use super::setup::{Envelope, SimSetup, SolverSetup};
 use super::solver::{EventSolver, PlantSolver, Snapshot, SolverStats, Stop};
 use super::string_solver::ChainSolver;
-use super::trace::{Row, Trace};
+use super::trace::{Held, Trace, TraceWriter};
 use crate::control::{Command, ControlContext, Controller, Measurement, Tick};
 use crate::error::SimError;
 use crate::plant::drillstring::ix;
@@ -252,11 +252,22 @@ pub fn drive<S: PlantSolver>(
     Ok(())
 }
 
-/// The sensor readings, as a controller sees them, at the simulation's time.
-fn measure(p: &Snapshot, sensors: &mut Sensors, k: u64, t_m: f64, wob: f64) -> Measurement {
+/// The sensor readings, as a controller sees them, at the simulation's time. `exact`:
+/// the sensors are exact (no downhole sensor, no noise, no bias; [`exact_sensors`]).
+#[inline]
+fn measure(p: &Snapshot, sensors: &mut Sensors, exact: bool, k: u64, t_m: f64, wob: f64) -> Measurement {
     let y = &p.y;
-    let r = sensors
-        .read_at(k, TrueSignals { surface_speed: y[ix::W_R], surface_torque: p.string_torque, bit_speed: y[ix::W_B] });
+    let r = if exact {
+        // What Sensors::read_at returns then, without its work: each reading is the true
+        // signal plus a zero noise sample plus a zero bias, (x + 0) + 0 = x + 0 (which
+        // turns -0 into +0, as the sensors do); no noise is drawn.
+        Readings { surface_speed: y[ix::W_R] + 0.0, surface_torque: p.string_torque + 0.0, bit_speed: None }
+    } else {
+        sensors.read_at(
+            k,
+            TrueSignals { surface_speed: y[ix::W_R], surface_torque: p.string_torque, bit_speed: y[ix::W_B] },
+        )
+    };
     Measurement {
         surface_speed: r.surface_speed,
         surface_angle: y[ix::PHI_R],
@@ -265,6 +276,16 @@ fn measure(p: &Snapshot, sensors: &mut Sensors, k: u64, t_m: f64, wob: f64) -> M
         wob,
         bit_speed: r.bit_speed,
     }
+}
+
+/// Whether the sensors of `cfg` read the true signals (plus zero): no downhole sensor,
+/// no noise and no bias on the surface channels.
+fn exact_sensors(cfg: &SensorConfig) -> bool {
+    cfg.bit_speed.is_none()
+        && cfg.surface_speed_noise_std == 0.0
+        && cfg.surface_torque_noise_std == 0.0
+        && cfg.surface_speed_bias == 0.0
+        && cfg.surface_torque_bias == 0.0
 }
 
 /// The true plant of a [`Stepper`] at its current time.
@@ -302,6 +323,8 @@ pub struct Stepper<S> {
     setup: SimSetup,
     solver: S,
     sensors: Sensors,
+    /// The sensors read the true signals ([`exact_sensors`]).
+    exact_sensors: bool,
     torque: TorqueActuator,
     step_times: Vec<f64>,
     /// Index of the next schedule step not yet passed.
@@ -321,7 +344,7 @@ pub struct Stepper<S> {
     /// Bit friction coefficients of the schedule in force (mu_s, mu_c at the last stop).
     bit: BitFriction,
     meas: Measurement,
-    trace: Trace,
+    trace: TraceWriter,
     /// Node speeds go into the trace (a string solver, and `LoopOptions::record_nodes`).
     record_nodes: bool,
     done: bool,
@@ -352,8 +375,9 @@ impl<S: PlantSolver> Stepper<S> {
         let wob = if setup.wob_hoist.is_none() { op0.wob } else { setup.schedule.initial.wob };
         let mut sim = Stepper {
             sensors: Sensors::new(setup.sensors),
+            exact_sensors: exact_sensors(&setup.sensors),
             torque: TorqueActuator::new(setup.torque),
-            trace: Trace::with_capacity(n as usize + 66),
+            trace: TraceWriter::with_capacity(n as usize + 66),
             record_nodes: opts.record_nodes,
             step_times,
             next_op,
@@ -435,7 +459,7 @@ impl<S: PlantSolver> Stepper<S> {
 
     /// The trajectory recorded so far (a row per sample and per event).
     pub fn trace(&self) -> &Trace {
-        &self.trace
+        self.trace.trace()
     }
 
     /// The plant solver (true state, modes, work counters).
@@ -515,13 +539,13 @@ impl<S: PlantSolver> Stepper<S> {
     /// diagnostics of the controller that closed the loop (none when the caller stepped
     /// it) and the update times of `timer`.
     pub fn into_output(mut self, controller: Option<&dyn Controller>, timer: UpdateTimer) -> RunOutput {
-        let trace = std::mem::take(&mut self.trace);
+        let trace = self.trace.take();
         self.output(controller, timer, trace)
     }
 
     /// The output so far (with a copy of the trace) of a run stepped without a controller.
     pub fn snapshot(&self) -> RunOutput {
-        self.output(None, UpdateTimer::new(false, 0), self.trace.clone())
+        self.output(None, UpdateTimer::new(false, 0), self.trace.trace().clone())
     }
 
     fn output(&self, controller: Option<&dyn Controller>, timer: UpdateTimer, trace: Trace) -> RunOutput {
@@ -546,7 +570,8 @@ impl<S: PlantSolver> Stepper<S> {
     /// The grid time of sample k: k·Ts, and `duration` for k = n.
     fn grid_time(&self, k: u64) -> f64 {
         if k < self.n {
-            k as f64 * self.setup.timing.sample_time
+            // k < n < 2^63: the signed conversion (one instruction) is exact and equal.
+            k as i64 as f64 * self.setup.timing.sample_time
         } else {
             self.setup.timing.duration
         }
@@ -559,7 +584,7 @@ impl<S: PlantSolver> Stepper<S> {
         if r.is_err() {
             self.failed = true;
             self.ended = Some(Instant::now());
-            if self.trace.t.last().is_none_or(|&t| t < self.solver.time()) {
+            if self.trace.trace().t.last().is_none_or(|&t| t < self.solver.time()) {
                 self.record(true);
             }
         }
@@ -636,19 +661,23 @@ impl<S: PlantSolver> Stepper<S> {
         while self.step_times.get(self.next_op).is_some_and(|&a| a <= t_target) {
             self.next_op += 1;
         }
-        let op = self.setup.schedule.at(t_target);
-        if self.setup.wob_hoist.is_none() {
-            self.wob = op.wob;
+        if !self.setup.schedule.steps.is_empty() {
+            // (Without steps the operating point stays the schedule's initial one, set
+            // at construction.)
+            let op = self.setup.schedule.at(t_target);
+            if self.setup.wob_hoist.is_none() {
+                self.wob = op.wob;
+            }
+            self.speed_ref = op.speed_ref;
+            self.wob_set_point = op.wob;
+            self.bit.mu_s = op.mu_s;
+            self.bit.mu_c = op.mu_c;
         }
-        self.speed_ref = op.speed_ref;
-        self.wob_set_point = op.wob;
-        self.bit.mu_s = op.mu_s;
-        self.bit.mu_c = op.mu_c;
         self.k = k;
         let t_m = self.setup.plant.k_m * self.u;
         let now = self.solver.snapshot();
         check_envelope(&self.setup.envelope, t_target, &now.y, t_m)?;
-        self.meas = measure(&now, &mut self.sensors, k, t_m, self.wob);
+        self.meas = measure(&now, &mut self.sensors, self.exact_sensors, k, t_m, self.wob);
         if at_end {
             self.push_row(&now, false);
             self.done = true;
@@ -664,20 +693,9 @@ impl<S: PlantSolver> Stepper<S> {
 
     #[inline]
     fn push_row(&mut self, p: &Snapshot, is_event: bool) {
-        let row = Row {
-            t: p.t,
-            y: p.y,
-            u: self.u,
-            wob: self.wob,
-            string_torque: p.string_torque,
-            modes: p.modes,
-            e_stored: p.e_stored,
-        };
-        let k_m = self.setup.plant.k_m;
-        match self.record_nodes.then(|| self.solver.string_node_speeds()).flatten() {
-            Some(w) => self.trace.push_with_nodes(&row, k_m, is_event, w),
-            None => self.trace.push(&row, k_m, is_event),
-        }
+        let held = Held { u: self.u, t_m: self.setup.plant.k_m * self.u, wob: self.wob };
+        let nodes = if self.record_nodes { self.solver.string_node_speeds() } else { None };
+        self.trace.push(p, held, is_event, nodes);
     }
 
     fn advance_solver(&mut self, t: f64) -> Result<(), SimError> {
@@ -837,17 +855,27 @@ pub fn band_resolving_step(setup: &SimSetup) -> f64 {
 
 /// Divergence check at a sample: a non-finite state, or a speed or the applied torque
 /// outside the envelope, is a typed failure naming the time, quantity and value.
+#[inline]
 fn check_envelope(env: &Envelope, t: f64, y: &[f64; NY], t_m: f64) -> Result<(), SimError> {
-    // The common case in a few comparisons; the named checks below only when one fails.
-    let within = |v: f64, limit: f64| v.is_finite() && v.abs() <= limit;
-    if within(y[ix::W_R], env.speed)
-        && within(y[ix::W_B], env.speed)
-        && within(t_m, env.torque)
-        && y[ix::PHI_R].is_finite()
-        && y[ix::PHI_B].is_finite()
+    // The common case in five comparisons; the named checks only when one fails. With
+    // a limit capped at f64::MAX, |v| <= limit is "finite and within" (NaN fails it).
+    let cap = |limit: f64| if limit >= f64::MAX { f64::MAX } else { limit };
+    let (speed, torque) = (cap(env.speed), cap(env.torque));
+    if y[ix::W_R].abs() <= speed
+        && y[ix::W_B].abs() <= speed
+        && t_m.abs() <= torque
+        && y[ix::PHI_R].abs() <= f64::MAX
+        && y[ix::PHI_B].abs() <= f64::MAX
     {
         return Ok(());
     }
+    outside_envelope(env, t, y, t_m)
+}
+
+/// The failure of [`check_envelope`]: the first quantity outside the envelope.
+#[cold]
+#[inline(never)]
+fn outside_envelope(env: &Envelope, t: f64, y: &[f64; NY], t_m: f64) -> Result<(), SimError> {
     let checks = [
         ("surface speed w_r (rad/s)", y[ix::W_R], env.speed),
         ("bit speed w_b (rad/s)", y[ix::W_B], env.speed),

@@ -5,7 +5,13 @@
 //! A run on the n-element string also records the speeds of its N + 1 nodes on every
 //! row (one flat vector, [`Trace::node_speeds`]); two-inertia runs record none and pay
 //! nothing for it.
+//!
+//! The closed loop writes its trace through [`TraceWriter`] (crate-internal): all
+//! columns reserved together for the run's samples plus room for events, a row written
+//! by index with one capacity check per row (16 `Vec::push` with their own checks cost
+//! ~160 instructions per row; the writer ~50).
 
+use super::solver::Snapshot;
 use crate::plant::drillstring::ix;
 use crate::plant::{Mode, Modes, NY};
 
@@ -156,6 +162,54 @@ impl Trace {
         self.is_event.push(is_event);
     }
 
+    /// Capacity every column has at least (rows that fit without reallocating).
+    fn room(&self) -> usize {
+        let c = [
+            self.t.capacity(),
+            self.phi_r.capacity(),
+            self.w_r.capacity(),
+            self.phi_b.capacity(),
+            self.w_b.capacity(),
+            self.u.capacity(),
+            self.t_m.capacity(),
+            self.wob.capacity(),
+            self.string_torque.capacity(),
+            self.mode_r.capacity(),
+            self.mode_b.capacity(),
+            self.e_in.capacity(),
+            self.e_visc.capacity(),
+            self.e_fric.capacity(),
+            self.e_stored.capacity(),
+            self.is_event.capacity(),
+        ];
+        c.into_iter().min().unwrap_or(0)
+    }
+
+    /// True when every column has `len()` rows (and `w_nodes` `len()·nodes`).
+    fn is_rectangular(&self) -> bool {
+        let n = self.len();
+        [
+            self.phi_r.len(),
+            self.w_r.len(),
+            self.phi_b.len(),
+            self.w_b.len(),
+            self.u.len(),
+            self.t_m.len(),
+            self.wob.len(),
+            self.string_torque.len(),
+            self.mode_r.len(),
+            self.mode_b.len(),
+            self.e_in.len(),
+            self.e_visc.len(),
+            self.e_fric.len(),
+            self.e_stored.len(),
+            self.is_event.len(),
+        ]
+        .iter()
+        .all(|&l| l == n)
+            && self.w_nodes.len() == n * self.nodes
+    }
+
     /// Node speeds w_0..w_N of row `i`, rad/s (string runs); `None` for the two-inertia
     /// model.
     pub fn node_speeds(&self, i: usize) -> Option<&[f64]> {
@@ -169,5 +223,128 @@ impl Trace {
             1 => Mode::Forward,
             _ => Mode::Backward,
         }
+    }
+}
+
+/// What the loop holds over a row's interval, beside the plant's [`Snapshot`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Held {
+    /// Motor input u (the command after the actuator limits).
+    pub u: f64,
+    /// Motor torque T_m applied from the row on, N·m.
+    pub t_m: f64,
+    /// Weight on bit in force, N.
+    pub wob: f64,
+}
+
+/// The closed loop's writer of its [`Trace`]: rows go into capacity reserved for every
+/// column at once (the run's samples plus room for events, grown for all columns
+/// together when the events exceed it), written by index with one capacity check per
+/// row instead of one per column and push. Owning the trace privately keeps the
+/// invariant this relies on: every column has the same length and at least `room`
+/// capacity.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct TraceWriter {
+    trace: Trace,
+    /// Rows every column can hold without reallocating.
+    room: usize,
+}
+
+/// Writes `v` as element `i` of `col`. Safety: `i == col.len() < col.capacity()`.
+#[inline(always)]
+unsafe fn put<T>(col: &mut Vec<T>, i: usize, v: T) {
+    col.as_mut_ptr().add(i).write(v);
+    col.set_len(i + 1);
+}
+
+impl TraceWriter {
+    /// An empty trace with room for `n` rows in every column.
+    pub fn with_capacity(n: usize) -> Self {
+        let trace = Trace::with_capacity(n);
+        TraceWriter { room: trace.room(), trace }
+    }
+
+    /// The rows written so far.
+    pub fn trace(&self) -> &Trace {
+        &self.trace
+    }
+
+    /// The trace, leaving an empty one.
+    pub fn take(&mut self) -> Trace {
+        self.room = 0;
+        std::mem::take(&mut self.trace)
+    }
+
+    /// Appends a row: the plant at `p`, the held inputs `h`, and (string runs that record
+    /// them) the node speeds w_0..w_N, rad/s, of every row.
+    #[inline]
+    pub fn push(&mut self, p: &Snapshot, h: Held, is_event: bool, w_nodes: Option<&[f64]>) {
+        let tr = &mut self.trace;
+        let i = tr.t.len();
+        if i >= self.room {
+            self.grow();
+        }
+        let tr = &mut self.trace;
+        debug_assert!(tr.is_rectangular() && i < tr.room());
+        if let Some(w) = w_nodes {
+            if i == 0 {
+                tr.nodes = w.len();
+                tr.w_nodes.reserve(tr.t.capacity() * w.len());
+            }
+            assert!(w.len() == tr.nodes, "node speeds of a string row");
+            tr.w_nodes.extend_from_slice(w);
+        }
+        let y = &p.y;
+        // SAFETY: every column has length i (rectangular, only this writer appends) and
+        // capacity >= room > i.
+        unsafe {
+            put(&mut tr.t, i, p.t);
+            put(&mut tr.phi_r, i, y[ix::PHI_R]);
+            put(&mut tr.w_r, i, y[ix::W_R]);
+            put(&mut tr.phi_b, i, y[ix::PHI_B]);
+            put(&mut tr.w_b, i, y[ix::W_B]);
+            put(&mut tr.u, i, h.u);
+            put(&mut tr.t_m, i, h.t_m);
+            put(&mut tr.wob, i, h.wob);
+            put(&mut tr.string_torque, i, p.string_torque);
+            put(&mut tr.mode_r, i, p.modes.r.code());
+            put(&mut tr.mode_b, i, p.modes.b.code());
+            put(&mut tr.e_in, i, y[ix::E_IN]);
+            put(&mut tr.e_visc, i, y[ix::E_VISC]);
+            put(&mut tr.e_fric, i, y[ix::E_FRIC]);
+            put(&mut tr.e_stored, i, p.e_stored);
+            put(&mut tr.is_event, i, is_event);
+        }
+    }
+
+    /// Room for as many rows again (at least 64 more) in every column.
+    #[cold]
+    #[inline(never)]
+    fn grow(&mut self) {
+        let tr = &mut self.trace;
+        let more = tr.len().max(64);
+        macro_rules! reserve {
+            ($($c:ident),*) => {$(tr.$c.reserve(more);)*};
+        }
+        reserve!(
+            t,
+            phi_r,
+            w_r,
+            phi_b,
+            w_b,
+            u,
+            t_m,
+            wob,
+            string_torque,
+            mode_r,
+            mode_b,
+            e_in,
+            e_visc,
+            e_fric,
+            e_stored,
+            is_event
+        );
+        tr.w_nodes.reserve(more * tr.nodes);
+        self.room = tr.room();
     }
 }
