@@ -33,6 +33,20 @@
 //! A torque set by a row at exactly `t1` is not in effect inside the window and does
 //! not count for `torque_peak`.
 //!
+//! # Top drive (`[drive]`)
+//! With the drive's inner loop the motor torque changes at every drive sub-step (2 ms),
+//! between the rows; the row's `t_m` is the torque applied from the row on (what a drive
+//! logs at the sample instant), and the trace carries the sub-steps' cumulative ∫T_m dt,
+//! ∫T_m² dt and per-row-interval peak |T_m|. Then `torque_rms` = sqrt(Δ∫T_m² dt / (t1 -
+//! t0)) and `torque_std` = sqrt(Δ∫T_m² dt/(t1 - t0) - T̄_m²) are exact over the
+//! sub-steps (the moments' difference loses about rms²/std² ulps; the cumulative
+//! columns are interpolated linearly at a window edge that is not a row), and
+//! `torque_peak` is the largest |T_m| of the sub-steps in the row intervals that
+//! overlap the window (a drive's rating is checked against that). `energy` is e_in,
+//! exact either way; `energy_positive` takes the row's `t_m` on an interval where w_r
+//! changes sign between rows (fixed-step solvers only; the event solvers record the
+//! crossing).
+//!
 //! # Context-dependent metrics
 //! [`compute`] takes a [`MetricsContext`]: the speed set-point the run is judged
 //! against (for `tracking_error`) and the period of the lowest torsional mode, which
@@ -187,9 +201,11 @@ pub struct Metrics {
     pub bit_speed_mean: f64,
     /// Mean rotary-table speed (phi_r(t1) - phi_r(t0)) / (t1 - t0), rad/s (exact).
     pub surface_speed_mean: f64,
-    /// max |T_m| over the torque levels in effect during the window, N·m.
+    /// max |T_m| over the torque levels in effect during the window, N·m (with the drive's
+    /// inner loop: over its sub-steps, module docs "Top drive").
     pub torque_peak: f64,
-    /// sqrt(∫ T_m² dt / (t1 - t0)), N·m (exact: T_m is piecewise constant).
+    /// sqrt(∫ T_m² dt / (t1 - t0)), N·m (exact: T_m is piecewise constant; with the
+    /// drive's inner loop, over its sub-steps).
     pub torque_rms: f64,
     /// Number of rows with t0 < t <= t1 whose (mode_r, mode_b) differ from the
     /// previous row's.
@@ -433,6 +449,22 @@ fn nearest_rank(v: &[f64], q: f64) -> f64 {
     s[k - 1]
 }
 
+/// The motor torque's (∫ T_m² dt, variance, peak) over the window from the drive's
+/// sub-step log (module docs "Top drive"), or `None` without one.
+fn drive_torque(trace: &Trace, sp: &Span) -> Option<(f64, f64, f64)> {
+    if trace.t_m_integral.is_empty() {
+        return None;
+    }
+    let ts = &trace.t;
+    let dur = sp.t1 - sp.t0;
+    let over = |col: &[f64]| at(ts, col, sp.t1) - at(ts, col, sp.t0);
+    let (int, sq) = (over(&trace.t_m_integral), over(&trace.t_m_square_integral));
+    let mean = int / dur;
+    let var = (sq / dur - mean * mean).max(0.0);
+    let peak = pieces(ts, sp).map(|(i, _, _)| trace.t_m_peak[i + 1]).fold(0.0, f64::max);
+    Some((sq, var, peak))
+}
+
 /// Computes the [`Metrics`] of `trace` over `window = (t0, t1)` (s), with the set-point
 /// and torsional period of `ctx`.
 ///
@@ -474,6 +506,10 @@ pub fn compute(trace: &Trace, window: (f64, f64), ctx: &MetricsContext) -> Resul
     }
     let t_m_mean = t_m_int / dur;
     let t_m_var: f64 = pieces(ts, &sp).map(|(i, a, b)| (trace.t_m[i] - t_m_mean).powi(2) * (b - a)).sum::<f64>() / dur;
+    let (t_m_sq, t_m_var, torque_peak) = match drive_torque(trace, &sp) {
+        Some(d) => d,
+        None => (t_m_sq, t_m_var, torque_peak),
+    };
 
     // Instants: stuck at any time of [t0, t1] (incl. zero-length sticks and t1).
     let bit_sticks = sticks_in(trace, &sp);

@@ -15,7 +15,7 @@ use super::chain_fixed::ChainFixedStepSolver;
 use super::integrator::Settings;
 use super::sensors::{Readings, SensorConfig, Sensors, TrueSignals};
 use super::setup::{Envelope, SimSetup, SolverSetup};
-use super::solver::{EventSolver, PlantSolver, Snapshot, SolverStats, Stop};
+use super::solver::{EventSolver, MotorLog, PlantSolver, Snapshot, SolverStats, Stop};
 use super::string_solver::ChainSolver;
 use super::trace::{Held, Trace, TraceWriter};
 use crate::control::{Command, ControlContext, Controller, Measurement, Tick};
@@ -146,6 +146,9 @@ macro_rules! forward_solver {
             fn snapshot(&self) -> Snapshot {
                 (**self).snapshot()
             }
+            fn motor_log(&mut self) -> Option<MotorLog> {
+                (**self).motor_log()
+            }
         }
     )*};
 }
@@ -157,7 +160,12 @@ pub fn solver_for(setup: &SimSetup) -> (AnySolver, Vec<String>) {
     let (solver, warnings) = plant_solver_for(setup);
     match setup.drive {
         // The top drive's inner loop wraps the plant (issue 19: super::drive_loop).
-        Some(d) => (Box::new(super::drive_loop::DriveLoop::new(solver, d)), warnings),
+        // (The logger inside it integrates the motor torque the plant is given: the trace's
+        // T_m columns and the torque metrics are the motor's.)
+        Some(d) => {
+            let logged = super::motor_log::MotorLogger::new(solver);
+            (Box::new(super::drive_loop::DriveLoop::new(logged, d)), warnings)
+        }
         None => (solver, warnings),
     }
 }
@@ -347,6 +355,9 @@ pub struct Stepper<S> {
     trace: TraceWriter,
     /// Node speeds go into the trace (a string solver, and `LoopOptions::record_nodes`).
     record_nodes: bool,
+    /// The solver logs a motor torque of its own (the drive's inner loop): the trace's
+    /// T_m and its integrals come from [`PlantSolver::motor_log`].
+    motor_log: bool,
     done: bool,
     failed: bool,
     /// Commands held so far (controller updates).
@@ -379,6 +390,7 @@ impl<S: PlantSolver> Stepper<S> {
             torque: TorqueActuator::new(setup.torque),
             trace: TraceWriter::with_capacity(n as usize + 66),
             record_nodes: opts.record_nodes,
+            motor_log: false,
             step_times,
             next_op,
             k: 0,
@@ -410,6 +422,7 @@ impl<S: PlantSolver> Stepper<S> {
         let input = sim.held_input();
         sim.solver.reset(0.0, sim.setup.timing.duration, y0, input);
         sim.record_nodes &= sim.solver.string_node_speeds().is_some();
+        sim.motor_log = sim.solver.motor_log().is_some();
         let t0 = sim.grid_time(0);
         sim.guard(|s| s.arrive(t0, 0))?;
         sim.started = Instant::now();
@@ -693,9 +706,11 @@ impl<S: PlantSolver> Stepper<S> {
 
     #[inline]
     fn push_row(&mut self, p: &Snapshot, is_event: bool) {
-        let held = Held { u: self.u, t_m: self.setup.plant.k_m * self.u, wob: self.wob };
+        let motor = if self.motor_log { self.solver.motor_log() } else { None };
+        let t_m = motor.map_or(self.setup.plant.k_m * self.u, |m| m.t_m);
+        let held = Held { u: self.u, t_m, wob: self.wob };
         let nodes = if self.record_nodes { self.solver.string_node_speeds() } else { None };
-        self.trace.push(p, held, is_event, nodes);
+        self.trace.push(p, held, is_event, nodes, motor.as_ref());
     }
 
     fn advance_solver(&mut self, t: f64) -> Result<(), SimError> {

@@ -36,11 +36,13 @@
 //! # Energy
 //! The wrapped solver integrates the input work ∫T_m·ω_r dt with the motor torque the drive
 //! applies (it sees each sub-step's T_m as its held input), so the energy balance and the
-//! `energy` metric are the motor's true work. The trace's `u`/`t_m` columns and the
-//! measurement's `motor_torque` stay the supervisory torque reference (the closed loop
-//! records its held command), so `torque_rms`/`torque_peak` are those of the reference.
+//! `energy` metric are the motor's true work. The trace's `u` column and the
+//! measurement's `motor_torque` stay the supervisory command (the torque reference); the
+//! trace's `t_m` is the motor torque applied from each row on, and `torque_rms`,
+//! `torque_std`, `torque_peak` are the motor's over the sub-steps (the loop wraps the
+//! plant's solver in a [`super::motor_log::MotorLogger`] and records its integrals).
 
-use super::solver::{PlantSolver, SolverStats, Stop};
+use super::solver::{MotorLog, PlantSolver, SolverStats, Stop};
 use crate::error::SimError;
 use crate::plant::drillstring::ix;
 use crate::plant::{HeldInput, Modes, NY};
@@ -99,6 +101,20 @@ impl<S: PlantSolver> DriveLoop<S> {
     /// The motor torque applied now, N·m.
     pub fn motor_torque(&self) -> f64 {
         self.t_m
+    }
+
+    /// The motor torque applied from now on, N·m: the torque of the sub-step at the current
+    /// time when it is still to be taken (it is taken at the next advance, with the
+    /// reference in force then: this is its value for the reference in force now), else
+    /// the torque held since the last sub-step.
+    pub fn torque_from_now(&self) -> f64 {
+        let t = self.inner.time();
+        match self.reference {
+            Some(r) if self.grid(self.next) <= t + 1e-9 * self.d.sample_time => {
+                self.d.motor_torque(r.t_m, self.inner.state()[ix::W_R], self.inner.surface_torque())
+            }
+            _ => self.t_m,
+        }
     }
 
     fn grid(&self, j: u64) -> f64 {
@@ -183,5 +199,11 @@ impl<S: PlantSolver> PlantSolver for DriveLoop<S> {
     }
     fn string_node_speeds(&self) -> Option<&[f64]> {
         self.inner.string_node_speeds()
+    }
+    fn motor_log(&mut self) -> Option<MotorLog> {
+        // The integrals and the peak of the torques applied (logged inside), with the
+        // torque from now on.
+        let t_m = self.torque_from_now();
+        self.inner.motor_log().map(|log| MotorLog { t_m, ..log })
     }
 }

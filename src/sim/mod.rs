@@ -8,6 +8,7 @@ pub mod closed_loop;
 pub mod drive_loop;
 pub(crate) mod events;
 pub(crate) mod integrator;
+pub mod motor_log;
 pub mod noise;
 pub mod sensors;
 pub mod setup;
@@ -22,5 +23,5 @@ pub use closed_loop::{
 };
 pub use integrator::Settings;
 pub use setup::{Envelope, Schedule, ScheduleStep, SimSetup, SolverSetup, Timing};
-pub use solver::{EventSolver, PlantSolver, Snapshot, SolverStats, Stop};
+pub use solver::{EventSolver, MotorLog, PlantSolver, Snapshot, SolverStats, Stop};
 pub use trace::{Row, Trace};

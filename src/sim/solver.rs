@@ -92,6 +92,28 @@ pub trait PlantSolver {
             e_stored: self.stored_energy(),
         }
     }
+    /// The motor torque of a plant whose motor torque is not the held input's (the top
+    /// drive's inner loop, [`super::drive_loop`]), with its integrals since the reset and
+    /// its peak since the previous call (which starts the next peak); `None` (the
+    /// default) when the motor torque is the held input's T_m.
+    fn motor_log(&mut self) -> Option<MotorLog> {
+        None
+    }
+}
+
+/// The motor torque of a drive that sets it between the loop's stops
+/// ([`PlantSolver::motor_log`]): piecewise constant over the drive's sub-steps.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct MotorLog {
+    /// Motor torque applied from now on, N·m.
+    pub t_m: f64,
+    /// ∫ T_m dt since the reset, N·m·s.
+    pub integral: f64,
+    /// ∫ T_m² dt since the reset, N²·m²·s.
+    pub square_integral: f64,
+    /// max |T_m| over the torques applied for a positive time since the previous call,
+    /// N·m (0 when no time passed).
+    pub peak: f64,
 }
 
 /// The plant at a solver's current time ([`PlantSolver::snapshot`]).

@@ -11,7 +11,7 @@
 //! by index with one capacity check per row (16 `Vec::push` with their own checks cost
 //! ~160 instructions per row; the writer ~50).
 
-use super::solver::Snapshot;
+use super::solver::{MotorLog, Snapshot};
 use crate::plant::drillstring::ix;
 use crate::plant::{Mode, Modes, NY};
 
@@ -50,7 +50,9 @@ pub struct Trace {
     pub w_b: Vec<f64>,
     /// Motor input u held from this row on.
     pub u: Vec<f64>,
-    /// Motor torque T_m = k_m u held from this row on, N·m.
+    /// Motor torque T_m applied from this row on, N·m: k_m·u, or with the top drive's
+    /// inner loop (`[drive]`) the torque the drive applies (set every drive sub-step, so
+    /// between rows it changes; its exact integrals are `t_m_integral`, ...).
     pub t_m: Vec<f64>,
     /// Weight on bit, N.
     pub wob: Vec<f64>,
@@ -72,6 +74,15 @@ pub struct Trace {
     /// True for rows written between sample instants: at a mode switch, or at a local
     /// extremum of the bit speed (so that speed extrema are exact, not sampled).
     pub is_event: Vec<bool>,
+    /// With the top drive's inner loop only (else empty): ∫ T_m dt since t0 over the
+    /// drive's sub-steps at every row, N·m·s.
+    pub t_m_integral: Vec<f64>,
+    /// With the drive's inner loop only (else empty): ∫ T_m² dt since t0, N²·m²·s.
+    pub t_m_square_integral: Vec<f64>,
+    /// With the drive's inner loop only (else empty): max |T_m| over the sub-step torques
+    /// applied between the previous row and this one, N·m (0 at the first row): the peak
+    /// of the hold interval of row i is `t_m_peak[i + 1]`.
+    pub t_m_peak: Vec<f64>,
     /// Number of nodes N + 1 whose speeds are recorded in `w_nodes` (string runs); 0 for
     /// the two-inertia model.
     pub nodes: usize,
@@ -102,6 +113,9 @@ impl Trace {
             e_fric: v(),
             e_stored: v(),
             is_event: Vec::with_capacity(n),
+            t_m_integral: Vec::new(),
+            t_m_square_integral: Vec::new(),
+            t_m_peak: Vec::new(),
             nodes: 0,
             w_nodes: Vec::new(),
         }
@@ -208,6 +222,9 @@ impl Trace {
         .iter()
         .all(|&l| l == n)
             && self.w_nodes.len() == n * self.nodes
+            && [self.t_m_integral.len(), self.t_m_square_integral.len(), self.t_m_peak.len()]
+                .iter()
+                .all(|&l| l == n || l == 0)
     }
 
     /// Node speeds w_0..w_N of row `i`, rad/s (string runs); `None` for the two-inertia
@@ -275,10 +292,11 @@ impl TraceWriter {
         std::mem::take(&mut self.trace)
     }
 
-    /// Appends a row: the plant at `p`, the held inputs `h`, and (string runs that record
-    /// them) the node speeds w_0..w_N, rad/s, of every row.
+    /// Appends a row: the plant at `p`, the held inputs `h`, (string runs that record
+    /// them) the node speeds w_0..w_N, rad/s, and (runs with the drive's inner loop) the
+    /// motor torque's log, of every row.
     #[inline]
-    pub fn push(&mut self, p: &Snapshot, h: Held, is_event: bool, w_nodes: Option<&[f64]>) {
+    pub fn push(&mut self, p: &Snapshot, h: Held, is_event: bool, w_nodes: Option<&[f64]>, motor: Option<&MotorLog>) {
         let tr = &mut self.trace;
         let i = tr.t.len();
         if i >= self.room {
@@ -293,6 +311,11 @@ impl TraceWriter {
             }
             assert!(w.len() == tr.nodes, "node speeds of a string row");
             tr.w_nodes.extend_from_slice(w);
+        }
+        if let Some(m) = motor {
+            tr.t_m_integral.push(m.integral);
+            tr.t_m_square_integral.push(m.square_integral);
+            tr.t_m_peak.push(m.peak);
         }
         let y = &p.y;
         // SAFETY: every column has length i (rectangular, only this writer appends) and
