@@ -6,6 +6,20 @@ use std::path::Path;
 
 use crate::error::Error;
 
+/// CSV text of `header` and `rows` (quoted where a field needs it, `\n` line ends).
+/// Writing to memory cannot fail.
+pub fn csv_text<T: AsRef<[u8]>>(
+    header: impl IntoIterator<Item = T>,
+    rows: impl IntoIterator<Item = impl IntoIterator<Item = T>>,
+) -> String {
+    let mut w = csv::WriterBuilder::new().terminator(csv::Terminator::Any(b'\n')).from_writer(Vec::new());
+    let _ = w.write_record(header);
+    for r in rows {
+        let _ = w.write_record(r);
+    }
+    String::from_utf8_lossy(&w.into_inner().unwrap_or_default()).into_owned()
+}
+
 /// Writes `contents` to `path` atomically (temporary file in the same directory, then rename).
 pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), Error> {
     let io = |e: std::io::Error| Error::Io { path: path.display().to_string(), source: e };

@@ -362,12 +362,12 @@ pub fn envelope(points: &[(f64, f64)], columns: usize, bx: (f64, f64), by: (f64,
 }
 
 /// Draws `series` clipped to the box `xr` x `yr` (dense ones as their [`envelope`]);
-/// labelled ones enter the chart's legend when `legend` is true.
-fn draw_series(
-    chart: &mut Chart<'_, '_>,
+/// with `legend` = Some(font size, px), the labelled ones in a legend box at the upper right.
+fn draw_series<'b: 'a, 'a>(
+    chart: &mut Chart<'a, 'b>,
     series: &[Series],
     (xr, yr): ((f64, f64), (f64, f64)),
-    legend: bool,
+    legend: Option<u32>,
 ) -> DrawResult {
     let columns = chart.plotting_area().dim_in_pixel().0 as usize;
     for s in series {
@@ -381,7 +381,7 @@ fn draw_series(
             let fill = RGBAColor(r, g, b, if s.dashed { ENVELOPE_ALPHA / 2.0 } else { ENVELOPE_ALPHA }).filled();
             chart.draw_series(std::iter::once(Polygon::new(ring, fill)))?;
             let anno = chart.draw_series([upper, lower].into_iter().map(|line| PathElement::new(line, style)))?;
-            if legend && !s.label.is_empty() {
+            if legend.is_some() && !s.label.is_empty() {
                 anno.label(s.label.clone()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
             }
             continue;
@@ -389,9 +389,18 @@ fn draw_series(
         let segs = s.segments(xr, yr);
         let anno =
             chart.draw_series(segs.into_iter().filter(|s| s.len() > 1).map(|seg| PathElement::new(seg, style)))?;
-        if legend && !s.label.is_empty() {
+        if legend.is_some() && !s.label.is_empty() {
             anno.label(s.label.clone()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
         }
+    }
+    if let Some(font) = legend.filter(|_| series.iter().any(|s| !s.label.is_empty())) {
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font((FONT, font))
+            .draw()?;
     }
     Ok(())
 }
@@ -426,17 +435,7 @@ pub fn line_plot_svg(
             .label_style((FONT, 14))
             .axis_desc_style((FONT, 15))
             .draw()?;
-        draw_series(&mut chart, series, (xr, yr), true)?;
-        if series.iter().any(|s| !s.label.is_empty()) {
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font((FONT, 14))
-                .draw()?;
-        }
-        Ok(())
+        draw_series(&mut chart, series, (xr, yr), Some(14))
     })
 }
 
@@ -583,8 +582,8 @@ pub fn heat_map_svg(h: &HeatMap) -> Result<String, Error> {
             }
         }
         chart.draw_series(cells)?;
-        draw_series(&mut chart, &h.overlay, (xr, yr), true)?;
-        // The frame over the cells.
+        draw_series(&mut chart, &h.overlay, (xr, yr), None)?; // its legend is in the footer
+                                                              // The frame over the cells.
         chart.plotting_area().draw(&Rectangle::new([(xr.0, yr.0), (xr.1, yr.1)], BLACK.stroke_width(1)))?;
 
         let top = 10;
@@ -746,7 +745,7 @@ pub fn small_multiples_svg(sm: &SmallMultiples) -> Result<String, Error> {
                     )))?;
                 }
             }
-            draw_series(&mut chart, &p.series, (xr, yr), false)?;
+            draw_series(&mut chart, &p.series, (xr, yr), None)?;
             if !p.note.is_empty() {
                 let pa = chart.plotting_area();
                 let (w, h) = pa.dim_in_pixel();
@@ -802,16 +801,7 @@ pub fn stacked_plot_svg(title: &str, x_label: &str, panels: &[StackPanel], size:
                 mesh.x_desc(x_label);
             }
             mesh.draw()?;
-            draw_series(&mut chart, &p.series, (xr, yr), true)?;
-            if p.series.iter().any(|s| !s.label.is_empty()) {
-                chart
-                    .configure_series_labels()
-                    .position(SeriesLabelPosition::UpperRight)
-                    .background_style(WHITE.mix(0.85))
-                    .border_style(BLACK)
-                    .label_font((FONT, 13))
-                    .draw()?;
-            }
+            draw_series(&mut chart, &p.series, (xr, yr), Some(13))?;
         }
         Ok(())
     })

@@ -14,9 +14,10 @@ The ledger: the non-merge commits since BASE that touched the sources, each attr
 the issue it built (FEATURES below: 18 the real well, 19 the string top-drive laws, 20 the
 FMU, 21 the new user's hour) or to issue 17 itself (REFACTOR). A feature commit's net
 lines (added - removed, per file, `git show --numstat`) are the lines that feature
-brought; "equal features" is then NOW - ledger, per module. A commit in neither list is
-printed as unclassified so that the attribution is checked, not assumed; merge commits
-(conflict resolutions) are not attributed and show up as the residue.
+brought; "equal features" is then NOW - ledger, per module. A commit in neither list
+(e.g. one made after this table was written) counts as no feature and is printed as
+unclassified, so that the attribution is checked, not assumed; merge commits (conflict
+resolutions) are not attributed and show up as the residue.
 """
 import subprocess
 import sys
@@ -85,7 +86,7 @@ def ledger(base, head):
         issue = owner.get(h)
         if issue is None:
             unclassified.append(h)
-            continue
+            issue = 17
         for line in git("show", "--numstat", "--format=", h, "--", *ROOTS).splitlines():
             a, d, path = line.split("\t")
             if a == "-":
@@ -127,11 +128,11 @@ def main():
         mods = {m: n for m, n in per[issue].items() if n}
         print(f"  issue {issue}: {sum(mods.values()):>6}  " +
               ", ".join(f"{m} {n:+}" for m, n in sorted(mods.items(), key=lambda x: -abs(x[1]))))
-    print(f"  issue 17 (not a feature): {sum(per[17].values()):+}")
+    print(f"  issue 17 and unclassified (not a feature): {sum(per[17].values()):+}")
     attributed = sum(sum(d.values()) for d in per.values())
     print(f"  merge residue (conflict resolutions, unattributed): {tot[-1] - tot[0] - attributed:+}")
     if unclassified:
-        print(f"  UNCLASSIFIED commits: {' '.join(unclassified)}")
+        print(f"  unclassified commits (counted as no feature): {' '.join(unclassified)}")
 
 
 if __name__ == "__main__":

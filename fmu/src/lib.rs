@@ -263,16 +263,19 @@ pub unsafe extern "C" fn fmi2Reset(c: *mut c_void) -> Fmi2Status {
     }
 }
 
-#[no_mangle]
-pub unsafe extern "C" fn fmi2GetReal(c: *mut c_void, vr: *const c_uint, n: usize, value: *mut f64) -> Fmi2Status {
+/// An array getter: `out[j] = get(vr[j])` for the `n` value references (a null array
+/// with n > 0 is an error naming the call).
+unsafe fn get_each<T>(
+    c: *mut c_void,
+    call: &str,
+    (vr, n, out): (*const c_uint, usize, *mut T),
+    get: impl Fn(&mut Instance, c_uint) -> Result<T, FmuError>,
+) -> Fmi2Status {
     unsafe {
-        with(c, "fmi2GetReal", |i| {
-            let (vr, out) = (
-                slice(vr, n).ok_or_else(|| null("fmi2GetReal"))?,
-                slice_mut(value, n).ok_or_else(|| null("fmi2GetReal"))?,
-            );
+        with(c, call, |i| {
+            let (vr, out) = (slice(vr, n).ok_or_else(|| null(call))?, slice_mut(out, n).ok_or_else(|| null(call))?);
             for (r, o) in vr.iter().zip(out) {
-                *o = i.get_real(*r)?;
+                *o = get(i, *r)?;
             }
             Ok(())
         })
@@ -280,19 +283,13 @@ pub unsafe extern "C" fn fmi2GetReal(c: *mut c_void, vr: *const c_uint, n: usize
 }
 
 #[no_mangle]
+pub unsafe extern "C" fn fmi2GetReal(c: *mut c_void, vr: *const c_uint, n: usize, value: *mut f64) -> Fmi2Status {
+    unsafe { get_each(c, "fmi2GetReal", (vr, n, value), |i, r| i.get_real(r)) }
+}
+
+#[no_mangle]
 pub unsafe extern "C" fn fmi2GetInteger(c: *mut c_void, vr: *const c_uint, n: usize, value: *mut c_int) -> Fmi2Status {
-    unsafe {
-        with(c, "fmi2GetInteger", |i| {
-            let (vr, out) = (
-                slice(vr, n).ok_or_else(|| null("fmi2GetInteger"))?,
-                slice_mut(value, n).ok_or_else(|| null("fmi2GetInteger"))?,
-            );
-            for (r, o) in vr.iter().zip(out) {
-                *o = i.get_integer(*r)?;
-            }
-            Ok(())
-        })
-    }
+    unsafe { get_each(c, "fmi2GetInteger", (vr, n, value), |i, r| i.get_integer(r)) }
 }
 
 #[no_mangle]

@@ -811,15 +811,7 @@ fn bench_rows<'py>(
             specs.push(Arc::new(ScenarioSpec::load(&f, &[]).map_err(input_error)?));
         }
     }
-    let mut seen = std::collections::HashMap::new();
-    for s in &specs {
-        if let Some(prev) = seen.insert(s.name.clone(), s.file.clone()) {
-            return Err(PyValueError::new_err(format!(
-                "{}: key `name`: scenario name `{}` is also used by {prev}: benchmark rows need distinct names",
-                s.file, s.name
-            )));
-        }
-    }
+    bench::distinct_names(&specs).map_err(input_error)?;
     let mut ctrls: Vec<(String, Arc<dyn ControllerFactory>)> =
         vec![(bench::BASELINE.to_string(), Arc::new(ScenarioController))];
     for item in controllers.try_iter()? {
@@ -868,6 +860,10 @@ fn bench_rows<'py>(
 
 // ---------------------------------------------------------------------------------
 // Step-by-step: the engine's steppable simulation, driven from Python.
+
+/// What `gym_step` returns: (observation, speed reference rad/s, t s, true bit speed rad/s,
+/// stuck fraction of the step).
+type GymStep<'py> = (Bound<'py, PyArray1<f32>>, f64, f64, f64, f64);
 
 /// The scenario's closed loop without a controller, stepped from Python (and by
 /// `stickslip.gym.StickSlipEnv`): `step(u)` or `step((u, wob))` holds the command over
@@ -1068,7 +1064,7 @@ impl PySimulation {
         t_scale: f64,
         wob_scale: f64,
         bound: f64,
-    ) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, f64, f64, f64)> {
+    ) -> PyResult<GymStep<'py>> {
         let t0 = self.sim.t();
         self.advance(&u.into_pyobject(py)?.into_any(), None)?;
         let t = self.sim.t();

@@ -251,7 +251,7 @@ impl SweepTable {
     /// The CSV text (see the module docs for the columns).
     pub fn to_csv(&self) -> String {
         let recs: Vec<Vec<String>> = self.rows.iter().map(|r| self.record(r)).collect();
-        write_csv(&self.header(), &recs)
+        crate::io::csv_text(&self.header(), &recs)
     }
 
     /// Number of failed points.
@@ -284,17 +284,6 @@ impl SweepTable {
         }
         Ok(paths)
     }
-}
-
-fn write_csv(header: &[String], recs: &[Vec<String>]) -> String {
-    let mut w = csv::WriterBuilder::new().terminator(csv::Terminator::Any(b'\n')).from_writer(Vec::new());
-    // Writing to a Vec cannot fail.
-    let _ = w.write_record(header);
-    for r in recs {
-        let _ = w.write_record(r);
-    }
-    let bytes = w.into_inner().unwrap_or_default();
-    String::from_utf8(bytes).unwrap_or_default()
 }
 
 /// Joins shard CSVs (any order) into the unsharded CSV, byte-identical to a single run.
@@ -383,7 +372,7 @@ pub fn merge(parts: &[PathBuf]) -> Result<String, AnalysisError> {
         .into());
     }
     let rows: Vec<Vec<String>> = recs.into_iter().map(|r| r.1).collect();
-    Ok(write_csv(&header, &rows))
+    Ok(crate::io::csv_text(&header, &rows))
 }
 
 // ---------------------------------------------------------------------------------

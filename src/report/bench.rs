@@ -57,21 +57,15 @@ pub fn bench_observed(cfg: &BenchConfig, observer: &dyn Observer) -> Result<Benc
 }
 
 /// [`TIMING_NAME`]: `scenario,controller` and every timing column of the layout, one row per run.
-pub fn timing_csv(report: &BenchReport) -> Result<String, Error> {
+pub fn timing_csv(report: &BenchReport) -> String {
     let lay = layout(report);
     let header = lay.header();
     let keep: Vec<usize> = (0..header.len()).filter(|&i| i < 2 || is_timing(header[i])).collect();
-    let err = |e: &dyn std::fmt::Display| Error::Io {
-        path: TIMING_NAME.into(),
-        source: std::io::Error::other(e.to_string()),
-    };
-    let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(keep.iter().map(|&i| header[i])).map_err(|e| err(&e))?;
-    for row in &report.rows {
-        let cells = lay.cells(&row.view());
-        w.write_record(keep.iter().map(|&i| cells[i].to_csv())).map_err(|e| err(&e))?;
-    }
-    Ok(String::from_utf8_lossy(&w.into_inner().map_err(|e| err(&e))?).into_owned())
+    let rows = report.rows.iter().map(|r| {
+        let cells = lay.cells(&r.view());
+        keep.iter().map(|&i| cells[i].to_csv()).collect::<Vec<_>>()
+    });
+    crate::io::csv_text(keep.iter().map(|&i| header[i].to_string()), rows)
 }
 
 /// Writes into `out`: `benchmark.json`, `benchmark.csv`, `benchmark.md` (each only when
@@ -81,17 +75,15 @@ pub fn timing_csv(report: &BenchReport) -> Result<String, Error> {
 /// written).
 pub fn write_outputs(report: &BenchReport, out: &Path) -> Result<Vec<PathBuf>, Error> {
     let mut files = Vec::new();
-    for (name, text) in [
-        ("benchmark.json", to_json(report)),
-        ("benchmark.csv", to_csv(report)?),
-        ("benchmark.md", benchmark_md(report)),
-    ] {
+    for (name, text) in
+        [("benchmark.json", to_json(report)), ("benchmark.csv", to_csv(report)), ("benchmark.md", benchmark_md(report))]
+    {
         let p = out.join(name);
         write_unless_only_timing(&p, &text)?;
         files.push(p);
     }
     let p = out.join(TIMING_NAME);
-    write_atomic(&p, timing_csv(report)?.as_bytes())?;
+    write_atomic(&p, timing_csv(report).as_bytes())?;
     files.push(p);
     files.extend(write_plots(report, out)?);
     files.push(super::string_compare::write_string_compare(report, out)?);

@@ -199,24 +199,28 @@ impl BenchInputs {
     }
 }
 
+/// Benchmark rows are keyed by scenario name: a name used twice is an input error naming
+/// both files.
+pub fn distinct_names(scenarios: &[Arc<ScenarioSpec>]) -> Result<(), InputError> {
+    let mut seen: HashMap<&str, &str> = HashMap::new();
+    for s in scenarios {
+        if let Some(prev) = seen.insert(&s.name, &s.file) {
+            let msg = format!("scenario name `{}` is also used by {prev}: benchmark rows need distinct names", s.name);
+            return Err(InputError::key(s.file.clone(), "name", msg));
+        }
+    }
+    Ok(())
+}
+
 /// Loads the scenario and controller files of `cfg` (directories expanded). Duplicate
 /// scenario names or controller stems are input errors (rows are keyed by them).
 pub fn load_inputs(cfg: &BenchConfig) -> Result<BenchInputs, Error> {
     let sfiles = expand_paths(&cfg.scenarios, DEFAULT_SCENARIOS, "scenario")?;
     let cfiles = expand_paths(&cfg.controllers, DEFAULT_CONTROLLERS, "controller")?;
     let mut scenarios = Vec::with_capacity(sfiles.len());
-    let mut seen: HashMap<String, String> = HashMap::new();
     for f in &sfiles {
-        let s = ScenarioSpec::load(f, &[])?;
-        if let Some(prev) = seen.insert(s.name.clone(), s.file.clone()) {
-            return Err(InputError::key(
-                s.file.clone(),
-                "name",
-                format!("scenario name `{}` is also used by {prev}: benchmark rows need distinct names", s.name),
-            )
-            .into());
-        }
-        scenarios.push(Arc::new(s));
+        scenarios.push(Arc::new(ScenarioSpec::load(f, &[])?));
+        distinct_names(&scenarios)?; // a duplicate is named before a later file's own error
     }
     let mut controllers: Vec<(String, Arc<dyn ControllerFactory>)> =
         vec![(BASELINE.to_string(), Arc::new(ScenarioController))];
@@ -368,16 +372,8 @@ pub fn to_json(report: &BenchReport) -> String {
 }
 
 /// `benchmark.csv`: the rows and columns of [`to_json`]; missing -> empty field.
-pub fn to_csv(report: &BenchReport) -> Result<String, Error> {
+pub fn to_csv(report: &BenchReport) -> String {
     let lay = layout(report);
-    let err = |e: &dyn std::fmt::Display| Error::Io {
-        path: "benchmark.csv".into(),
-        source: std::io::Error::other(e.to_string()),
-    };
-    let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(lay.header()).map_err(|e| err(&e))?;
-    for row in &report.rows {
-        w.write_record(lay.cells(&row.view()).iter().map(Cell::to_csv)).map_err(|e| err(&e))?;
-    }
-    Ok(String::from_utf8_lossy(&w.into_inner().map_err(|e| err(&e))?).into_owned())
+    let rows = report.rows.iter().map(|r| lay.cells(&r.view()).iter().map(Cell::to_csv).collect::<Vec<_>>());
+    crate::io::csv_text(lay.header().into_iter().map(String::from), rows)
 }

@@ -86,28 +86,18 @@ impl PairComparison {
 
 /// The scenario pairs (`X`, `string-X`) of the report, in the report's scenario order of `X`.
 pub fn pairs(report: &BenchReport) -> Vec<(String, String)> {
-    report
-        .scenarios
-        .iter()
-        .filter(|x| !x.starts_with(STRING_PREFIX))
-        .filter_map(|x| {
-            let s = format!("{STRING_PREFIX}{x}");
-            report.scenarios.contains(&s).then(|| (x.clone(), s))
-        })
-        .collect()
+    pairs_by(report, |x| (!x.starts_with(STRING_PREFIX)).then(|| format!("{STRING_PREFIX}{x}")))
 }
 
 /// The (vertical `S`, deviated `S-deviated`) pairs of the report, in the report's scenario order of `S`.
 pub fn deviated_pairs(report: &BenchReport) -> Vec<(String, String)> {
-    report
-        .scenarios
-        .iter()
-        .filter(|x| !x.ends_with(DEVIATED_SUFFIX))
-        .filter_map(|x| {
-            let d = format!("{x}{DEVIATED_SUFFIX}");
-            report.scenarios.contains(&d).then(|| (x.clone(), d))
-        })
-        .collect()
+    pairs_by(report, |x| (!x.ends_with(DEVIATED_SUFFIX)).then(|| format!("{x}{DEVIATED_SUFFIX}")))
+}
+
+/// The pairs (`X`, `partner(X)`) whose partner is also a scenario of the report, in its order of `X`.
+fn pairs_by(report: &BenchReport, partner: impl Fn(&str) -> Option<String>) -> Vec<(String, String)> {
+    let has = |p: &String| report.scenarios.contains(p);
+    report.scenarios.iter().filter_map(|x| partner(x).filter(has).map(|p| (x.clone(), p))).collect()
 }
 
 /// Every pair of the report, compared controller by controller.
