@@ -318,7 +318,9 @@ fn closed_loop_respects_hard_constraints_and_reports_slack() {
 
 #[test]
 fn forced_solver_failure_uses_the_fallback_and_counts_it() {
-    let text = set_line(MPC_TOML, "time_limit", "time_limit = 1e-12");
+    // the Clarabel skip would answer the unconstrained samples without a solve
+    let no_skip = set_line(MPC_TOML, "max_iter", "max_iter = 50\nskip_unconstrained = false");
+    let text = set_line(&no_skip, "time_limit", "time_limit = 1e-12");
     let spec = lab_scenario(0.1, 5.0);
     let mut mpc = Mpc::new("mpc", mpc_spec(&text));
     let out = stickslip::engine::simulate(&spec, &mut mpc, &LoopOptions::default()).expect("run completes without NaN");
@@ -335,7 +337,7 @@ fn forced_solver_failure_uses_the_fallback_and_counts_it() {
 
     // A solve that fails once in a while: the previous plan's next move is used.
     // (time limit 1 s here so that a loaded machine cannot fail the first solve)
-    let mut mpc = Mpc::new("mpc", mpc_spec(&set_line(MPC_TOML, "time_limit", "time_limit = 1.0")));
+    let mut mpc = Mpc::new("mpc", mpc_spec(&set_line(&no_skip, "time_limit", "time_limit = 1.0")));
     let ctx = lab_ctx(0.1, 5.0);
     mpc.reset(&ctx).unwrap();
     let y = stickslip::control::Measurement {
@@ -719,7 +721,7 @@ fn linearised_prediction_matches_the_nonlinear_plant_over_one_horizon() {
 /// break-away input and brings the bit into slip (field-low-speed1 and the lab case).
 #[test]
 fn breakaway_from_rest_with_every_solve_failing() {
-    let text = set_line(MPC_TOML, "max_iter", "max_iter = 1");
+    let text = set_line(MPC_TOML, "max_iter", "max_iter = 1\nskip_unconstrained = false");
     for name in ["field-low-speed1", "lab-coulomb-speed12"] {
         let (mpc, out, _m, spec) =
             run_scenario(name, &text, &["sim.duration=60.0".into(), "sim.window=[30.0,60.0]".into()]);
@@ -827,4 +829,176 @@ fn horizon_is_bounded_at_every_linearisation_point() {
     }
     println!("free period {free:.3} s, longest uncapped period {longest_uncapped:.1} s, horizon cap {n_cap}");
     assert!(longest_uncapped > 10.0 * free, "the ramp passes the near-cancellation ({longest_uncapped} s)");
+}
+
+/// The exact Clarabel skip (`qp::UnconstrainedShortcut`) on a QP solved by hand:
+/// min 1/2 (2 x1^2 + x2^2) - t x1 - 2 t x2  s.t.  x1 + x2 <= b, i.e. P = diag(2, 1),
+/// q = G theta and b = b_0 + K theta with theta = (t, 1), G = [[-1, 0], [-2, 0]],
+/// b_0 = 0, K = [0, b]. Unconstrained minimiser x* = (t/2, 2 t), row margin b - 5 t/2. With the row active,
+/// 2 x1 - t + l = 0 and x2 - 2 t + l = 0 with x1 + x2 = b give l = (5 t/2 - b)/(3/2) and
+/// x = ((t - l)/2, 2 t - l): t = 1, b = 1 -> l = 1, x = (0, 1); t = 2, b = 1 -> l = 8/3,
+/// x = (-1/3, 4/3).
+#[test]
+fn unconstrained_shortcut_on_a_qp_solved_by_hand() {
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+    use stickslip::control::mpc::qp::UnconstrainedShortcut;
+    let p = DMatrix::from_row_slice(2, 2, &[2.0, 0.0, 0.0, 1.0]);
+    // theta = (t, 1): q = (-t, -2 t), b = b_0 + K theta = 0 + b·1
+    let g = DMatrix::from_row_slice(2, 2, &[-1.0, 0.0, -2.0, 0.0]);
+    let a = DMatrix::from_row_slice(1, 2, &[1.0, 1.0]);
+    let b0 = DVector::from_element(1, 0.0);
+    let clarabel = |t: f64, b: f64| -> Vec<f64> {
+        let pc = CscMatrix::new(2, 2, vec![0, 1, 2], vec![0, 1], vec![2.0, 1.0]);
+        let ac = CscMatrix::new(1, 2, vec![0, 1, 2], vec![0, 0], vec![1.0, 1.0]);
+        let st = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .tol_gap_abs(1e-12)
+            .tol_gap_rel(1e-12)
+            .tol_feas(1e-12)
+            .build()
+            .unwrap();
+        let mut s =
+            DefaultSolver::new(&pc, &[-t, -2.0 * t], &ac, &[b], &[SupportedConeT::NonnegativeConeT(1)], st).unwrap();
+        s.solve();
+        assert_eq!(s.solution.status, SolverStatus::Solved);
+        s.solution.x.clone()
+    };
+    for (t, b, skip, want) in [
+        (1.0, 3.0, true, [0.5, 2.0]),               // margin 1/2: inactive
+        (1.0, 2.5, true, [0.5, 2.0]),               // margin 0: zero multiplier, still exact
+        (-2.0, 0.0, true, [-1.0, -4.0]),            // margin 5
+        (1.0, 1.0, false, [0.0, 1.0]),              // margin -3/2: the row binds, l = 1
+        (2.0, 1.0, false, [-1.0 / 3.0, 4.0 / 3.0]), // l = (5 - 1)/1.5 = 8/3
+    ] {
+        let k = DMatrix::from_row_slice(1, 2, &[0.0, b]);
+        let mut sc = UnconstrainedShortcut::new(&p, &g, &a, &k, &b0).expect("P positive definite");
+        let mut x = [f64::NAN; 2];
+        let took = sc.solve(&[t, 1.0], &mut x);
+        assert_eq!(took, skip, "t = {t}, b = {b}: margin {}", b - 2.5 * t);
+        let xc = clarabel(t, b);
+        for i in 0..2 {
+            // (the margin-0 case is degenerate: the interior point converges as the
+            // square root of its gap there, 6e-7 at gap 1e-12)
+            assert!((xc[i] - want[i]).abs() < 1e-5, "Clarabel x{i} = {} vs {}", xc[i], want[i]);
+            if skip {
+                assert!((x[i] - want[i]).abs() < 1e-14, "shortcut x{i} = {} vs {}", x[i], want[i]);
+            } else {
+                assert!(x[i].is_nan(), "a declined shortcut leaves x untouched");
+            }
+        }
+    }
+    // non-finite data declines, a singular P has no shortcut
+    let k = DMatrix::from_row_slice(1, 2, &[0.0, 3.0]);
+    let mut sc = UnconstrainedShortcut::new(&p, &g, &a, &k, &b0).unwrap();
+    assert!(!sc.solve(&[f64::NAN, 1.0], &mut [0.0; 2]));
+    let singular = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 0.0]);
+    assert!(UnconstrainedShortcut::new(&singular, &g, &a, &k, &b0).is_none());
+}
+
+/// The unconstrained minimiser of the MPC's QP in the moves, computed here from the
+/// public Hessian and gradient map (Delta* = -H^-1 G theta), and whether it satisfies the
+/// hard rows (range, rate) and the soft bound at *every* prediction step (stricter than
+/// the QP's soft rows). Returns (Delta*, hard rows hold, all rows hold at every step).
+fn unconstrained_moves(mpc: &Mpc, x0: &[f64], u_prev: f64, r: f64) -> (Vec<f64>, bool, bool) {
+    let qp = mpc.qp().unwrap();
+    let d = qp.design();
+    let mut theta: Vec<f64> = x0.to_vec();
+    theta.extend_from_slice(&[u_prev, 1.0, r, 0.0]);
+    let theta = DVector::from_vec(theta);
+    let dl = -Cholesky::new(qp.hessian.clone()).unwrap().solve(&(&qp.g * &theta));
+    let (mut u, mut hard) = (u_prev, true);
+    for &m in dl.iter() {
+        u += m;
+        hard &= u >= d.u_min && u <= d.u_max && m.abs() <= d.du_step;
+    }
+    let pred = &qp.pred_f * &theta + &qp.pred_theta * &dl;
+    let mut all = hard;
+    for i in 0..d.horizon() {
+        // pred_f's reference column is zero: rows are the predicted speeds themselves
+        all &= pred[2 * i + 1] >= d.bit_speed_min_frac * r;
+    }
+    (dl.iter().copied().collect(), hard, all)
+}
+
+/// The exact Clarabel skip inside the MPC's QP, against Clarabel solving the same QPs
+/// (tolerances 1e-10, skip off), on states of the linear model driven from the slip
+/// equilibrium by random inputs of growing amplitude, on the two-inertia lab model and
+/// on the modal model of string-field-exp-speed3: where the unconstrained minimiser
+/// (computed independently above) meets every row at every step, the skip is taken and
+/// equals Clarabel's moves; where it breaks a hard row, Clarabel is called; both kinds
+/// of case occur.
+#[test]
+fn skip_path_equals_clarabel_on_random_states() {
+    let mut tight = MPC_TOML.to_string();
+    for key in ["tol_feas", "tol_gap_abs", "tol_gap_rel"] {
+        tight = set_line(&tight, key, &format!("{key} = 1e-10"));
+    }
+    let tight = set_line(&tight, "max_iter", "max_iter = 200\nskip_unconstrained = false");
+    let string_spec = {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/string-field-exp-speed3.toml");
+        ScenarioSpec::load(&path, &[]).unwrap()
+    };
+    let cases = [("lab", lab_ctx(0.01, 5.0), 5.0), ("string", stickslip::engine::control_context(&string_spec), 3.0)];
+    for (label, ctx, r) in cases {
+        let mut fast = Mpc::new("mpc", mpc_spec(MPC_TOML));
+        let mut slow = Mpc::new("mpc", mpc_spec(&tight));
+        fast.reset(&ctx).unwrap();
+        slow.reset(&ctx).unwrap();
+        assert!(fast.qp().unwrap().has_shortcut() && !slow.qp().unwrap().has_shortcut());
+        let lin = fast.linear_model().unwrap().clone();
+        let d = fast.qp().unwrap().design().clone();
+        let u_hold = lin.holding_input(r, (0.0, 0.0));
+        let mut g = Gaussian::new(7);
+        let (mut skipped, mut declined, mut worst) = (0, 0, 0.0_f64);
+        for case in 0..200 {
+            // amplitude from 1 % to 100 % of the torque scale
+            let amp = d.input_scale * 10f64.powf(-2.0 + 2.0 * (case % 20) as f64 / 19.0);
+            let mut x = lin.equilibrium(r, (0.0, 0.0));
+            let mut u = u_hold;
+            for _ in 0..(5 + case % 37) {
+                u = (u + g.sample(amp)).clamp(d.u_min, d.u_max);
+                x = &lin.a * &x + &lin.b * u + &lin.e;
+            }
+            let u_prev = (u_hold + g.sample(amp)).clamp(d.u_min, d.u_max);
+            let (dl, hard, all) = unconstrained_moves(&fast, x.as_slice(), u_prev, r);
+            let before = fast.qp().unwrap().skipped();
+            let mut mf = vec![0.0; d.blocks.len()];
+            let mut ms = vec![0.0; d.blocks.len()];
+            let inf = fast.qp_mut().unwrap().solve(x.as_slice(), u_prev, r, &mut mf);
+            let ins = slow.qp_mut().unwrap().solve(x.as_slice(), u_prev, r, &mut ms);
+            assert_eq!(ins.status, clarabel::solver::SolverStatus::Solved, "{label} case {case}");
+            assert_eq!(inf.status, clarabel::solver::SolverStatus::Solved, "{label} case {case}");
+            let took = fast.qp().unwrap().skipped() > before;
+            if all {
+                assert!(took, "{label} case {case}: every row holds, the skip must be taken");
+            }
+            if !hard {
+                assert!(!took, "{label} case {case}: a hard row is broken, Clarabel must solve");
+            }
+            if took {
+                skipped += 1;
+                assert_eq!(inf.iterations, 0);
+                for j in 0..mf.len() {
+                    // the skip is the exact minimiser computed above ...
+                    assert!((mf[j] - dl[j]).abs() <= 1e-9 * d.input_scale, "{label} case {case} move {j}");
+                    // ... and Clarabel's answer to the same QP (an interior point: near a
+                    // row with a vanishing margin it stays inside by ~ the square root of its
+                    // gap, 2e-6 of the torque scale here at tolerances 1e-10)
+                    let err = (mf[j] - ms[j]).abs() / d.input_scale;
+                    worst = worst.max(err);
+                    assert!(err < 1e-5, "{label} case {case} move {j}: skip {} Clarabel {} ({err:e})", mf[j], ms[j]);
+                }
+                assert!(ins.slack < 1e-6 * d.speed_scale, "Clarabel's slack {}", ins.slack);
+            } else {
+                declined += 1;
+                assert!(inf.iterations > 0);
+                // Clarabel's constrained answer is not the unconstrained minimiser
+                let dev = mf.iter().zip(&dl).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                assert!(dev > 1e-6 * d.input_scale || ins.slack > 0.0, "{label} case {case}: dev {dev:e}");
+            }
+        }
+        println!("{label}: {skipped} skipped, {declined} to Clarabel; skip vs Clarabel worst {worst:e}");
+        assert!(skipped >= 20 && declined >= 20, "{label}: both kinds of case ({skipped}, {declined})");
+    }
 }

@@ -59,7 +59,9 @@ const NO_TIME_LIMIT: &str = "time_limit = 1e9";
 /// and with the time limit off no solve can be cut short by a descheduled thread.
 #[test]
 fn reported_solve_time_is_this_solves_time() {
-    let mut mpc = Mpc::new("mpc", mpc_spec(&set_line(MPC_TOML, "time_limit", NO_TIME_LIMIT)));
+    // Clarabel on every sample: its exact skip of unconstrained samples (solver.skip_unconstrained) off
+    let text = set_line(MPC_TOML, "time_limit", &format!("{NO_TIME_LIMIT}\nskip_unconstrained = false"));
+    let mut mpc = Mpc::new("mpc", mpc_spec(&text));
     mpc.reset(&ctx()).unwrap();
     let x0 = mpc.model().unwrap().equilibrium(5.0, (0.0, 0.0));
     let u0 = mpc.model().unwrap().holding_input(5.0, (0.0, 0.0));

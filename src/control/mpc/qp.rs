@@ -95,6 +95,11 @@ pub struct SolverOptions {
     /// entries, the refinement does not change the iterates measurably and costs a
     /// third of the solve time).
     pub iterative_refinement: bool,
+    /// Skip Clarabel when no constraint binds (default true): the unconstrained optimum
+    /// (a gain precomputed at build) is checked against every row first, and when it is
+    /// feasible it *is* the QP's solution (see [`UnconstrainedShortcut`]); false: Clarabel
+    /// solves every sample.
+    pub skip_unconstrained: bool,
 }
 
 impl Default for SolverOptions {
@@ -106,6 +111,7 @@ impl Default for SolverOptions {
             max_iter: 50,
             time_limit: 1.0,
             iterative_refinement: false,
+            skip_unconstrained: true,
         }
     }
 }
@@ -279,6 +285,12 @@ pub struct Qp {
     /// Terminal weight P_f on the physical states (scaled by `terminal_weight`; zeros when off).
     pub terminal: DMatrix<f64>,
     soft_rows: usize,
+    /// The exact skip of Clarabel when no constraint binds (None: off or P singular).
+    shortcut: Option<UnconstrainedShortcut>,
+    /// The shortcut's solution (scaled cumulative moves).
+    x_short: Vec<f64>,
+    /// Solves answered by the shortcut.
+    skipped: u64,
 }
 
 impl std::fmt::Debug for Qp {
@@ -324,6 +336,93 @@ fn to_csc(m: &DMatrix<f64>, upper: bool) -> CscMatrix<f64> {
         colptr.push(rowval.len());
     }
     CscMatrix::new(nr, nc, colptr, rowval, nzval)
+}
+
+/// The exact shortcut around the interior-point solve when no constraint binds.
+///
+/// For the strictly convex QP
+/// ```text
+/// min_x  1/2 x' P x + q' x   s.t.  A x <= b,   q = G theta,  b = b_0 + K theta
+/// ```
+/// the unconstrained minimiser is x* = -P^-1 q = L theta with the gain L = -P^-1 G
+/// precomputed once. If x* satisfies every row, A x* <= b, then (x*, lambda = 0)
+/// satisfies the KKT conditions (P x* + q + A' lambda = 0, A x* <= b, lambda >= 0,
+/// lambda' (b - A x*) = 0), and because P is positive definite the KKT point is the
+/// unique minimiser: x* *is* the QP's solution, not an approximation of it. The row
+/// margins b - A x* = b_0 + (K - A L) theta are one precomputed matrix-vector product,
+/// so the check costs (rows + variables) x dim(theta) multiply-adds against the
+/// interior-point method's factorisations of the KKT matrix at every iteration. When
+/// any margin is negative (or not finite) the shortcut declines and the QP goes to
+/// Clarabel.
+///
+/// In the MPC's QP the slack s of the soft bound is fixed at s = 0 for the check: with
+/// the soft rows inactive the only row on s is -s <= 0, whose multiplier is then the
+/// slack's linear penalty q_s = rho_1/w_s >= 0 (complementary with s = 0), so the
+/// stationarity in s holds too and the statement above covers the full problem.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UnconstrainedShortcut {
+    /// L = -P^-1 G (variables x dim(theta)).
+    gain: DMatrix<f64>,
+    /// K - A L (rows x dim(theta)).
+    margin_gain: DMatrix<f64>,
+    /// b_0 (rows).
+    margin0: DVector<f64>,
+    margin: Vec<f64>,
+}
+
+impl UnconstrainedShortcut {
+    /// Precomputes the gains for P (n x n, symmetric positive definite), G (n x t),
+    /// A (rows x n), K (rows x t) and b_0 (rows). None when P is not positive definite
+    /// (Cholesky fails) or a dimension does not match.
+    pub fn new(
+        p: &DMatrix<f64>,
+        g: &DMatrix<f64>,
+        a: &DMatrix<f64>,
+        k: &DMatrix<f64>,
+        b0: &DVector<f64>,
+    ) -> Option<Self> {
+        let (n, t, rows) = (p.nrows(), g.ncols(), a.nrows());
+        if p.ncols() != n || g.nrows() != n || a.ncols() != n || k.shape() != (rows, t) || b0.len() != rows {
+            return None;
+        }
+        let gain = -p.clone().cholesky()?.solve(g);
+        if !gain.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let margin_gain = k - a * &gain;
+        Some(Self { gain, margin_gain, margin0: b0.clone(), margin: vec![0.0; rows] })
+    }
+
+    /// Number of variables.
+    pub fn variables(&self) -> usize {
+        self.gain.nrows()
+    }
+
+    /// The QP's solution for `theta` into `x` when the unconstrained minimiser satisfies
+    /// every row (true), else false (`x` untouched).
+    pub fn solve(&mut self, theta: &[f64], x: &mut [f64]) -> bool {
+        if theta.len() != self.gain.ncols() || x.len() != self.gain.nrows() {
+            return false;
+        }
+        // column-wise: contiguous in the column-major storage
+        self.margin.copy_from_slice(self.margin0.as_slice());
+        for (c, &th) in theta.iter().enumerate() {
+            for (m, &k) in self.margin.iter_mut().zip(self.margin_gain.column(c).iter()) {
+                *m += k * th;
+            }
+        }
+        // NaN compares false: a non-finite margin declines
+        if !self.margin.iter().all(|&m| m >= 0.0) {
+            return false;
+        }
+        x.fill(0.0);
+        for (c, &th) in theta.iter().enumerate() {
+            for (xi, &l) in x.iter_mut().zip(self.gain.column(c).iter()) {
+                *xi += l * th;
+            }
+        }
+        x.iter().all(|v| v.is_finite())
+    }
 }
 
 impl Qp {
@@ -596,6 +695,19 @@ impl Qp {
         q_buf[nm] = design.slack_linear / design.speed_scale * dcol[nm];
         let b_buf: Vec<f64> = b0_s.iter().copied().collect();
         let (p, a, k_b, b0) = (p_s, a_s, k_b_s, b0_s);
+        // the shortcut in the same scaled variables, slack fixed at 0 (see its docs; it
+        // needs the slack's linear penalty q_s >= 0, which validation guarantees)
+        let shortcut = if design.solver.skip_unconstrained && q_buf[nm] >= 0.0 {
+            UnconstrainedShortcut::new(
+                &p.view((0, 0), (nm, nm)).into_owned(),
+                &g_s,
+                &a.columns(0, nm).into_owned(),
+                &k_b,
+                &b0,
+            )
+        } else {
+            None
+        };
         let cones = [SupportedConeT::NonnegativeConeT(rows)];
         let p_csc = to_csc(&p, true);
         let a_csc = to_csc(&a, false);
@@ -623,6 +735,9 @@ impl Qp {
             a_csc,
             terminal,
             soft_rows: soft.len(),
+            shortcut,
+            x_short: vec![0.0; nm],
+            skipped: 0,
         })
     }
 
@@ -655,6 +770,16 @@ impl Qp {
     /// Number of prediction steps carrying the soft bit-speed bound.
     pub fn soft_rows(&self) -> usize {
         self.soft_rows
+    }
+
+    /// Solves answered by [`UnconstrainedShortcut`] without calling Clarabel (since build).
+    pub fn skipped(&self) -> u64 {
+        self.skipped
+    }
+
+    /// Whether the shortcut is in use (`solver.skip_unconstrained` and P positive definite).
+    pub fn has_shortcut(&self) -> bool {
+        self.shortcut.is_some()
     }
 
     /// Number of constraint rows of the QP.
@@ -699,6 +824,13 @@ impl Qp {
         th[nx + 2] = r;
         th[nx + 3] = if self.design.wob.is_some() { v_prev } else { 0.0 };
         let m = self.q_buf.len() - 1;
+        if let Some(sc) = self.shortcut.as_mut() {
+            if sc.solve(th.as_slice(), &mut self.x_short) {
+                self.skipped += 1;
+                cumulative_to_moves(&self.x_short, &self.dcol, self.n_moves, moves);
+                return SolveInfo { status: SolverStatus::Solved, iterations: 0, slack: 0.0, solve_time: 0.0 };
+            }
+        }
         for j in 0..m {
             let mut acc = 0.0;
             for c in 0..nth {
@@ -724,24 +856,28 @@ impl Qp {
         reset_accumulating_timers(solver);
         solver.solve();
         let sol = &solver.solution;
-        // cumulative moves -> moves: Delta_j = c_j - c_{j-1} per input, c_{-1} = 0
-        let n_in = m / self.n_moves;
-        for inp in 0..n_in {
-            let mut prev = 0.0;
-            for j in 0..self.n_moves {
-                let idx = inp * self.n_moves + j;
-                let c = sol.x[idx] * self.dcol[idx];
-                if let Some(mv) = moves.get_mut(idx) {
-                    *mv = c - prev;
-                }
-                prev = c;
-            }
-        }
+        cumulative_to_moves(&sol.x[..m], &self.dcol, self.n_moves, moves);
         SolveInfo {
             status: sol.status,
             iterations: sol.iterations,
             slack: (sol.x[m] * self.dcol[m]).max(0.0),
             solve_time: sol.solve_time,
+        }
+    }
+}
+
+/// Scaled cumulative moves -> moves: Delta_j = c_j - c_{j-1} per input (c_{-1} = 0),
+/// c = d x (`dcol` the variable scales), `n_moves` moves per input.
+fn cumulative_to_moves(x: &[f64], dcol: &[f64], n_moves: usize, moves: &mut [f64]) {
+    for inp in 0..x.len() / n_moves {
+        let mut prev = 0.0;
+        for j in 0..n_moves {
+            let idx = inp * n_moves + j;
+            let c = x[idx] * dcol[idx];
+            if let Some(mv) = moves.get_mut(idx) {
+                *mv = c - prev;
+            }
+            prev = c;
         }
     }
 }
