@@ -16,13 +16,16 @@
 //! (`clock_gettime(CLOCK_THREAD_CPUTIME_ID)`, Linux; wall time elsewhere), so that other
 //! processes on a loaded machine do not enter, and the median, p99 and max are printed
 //! with the Clarabel iterations per solve (issue 9's targets: torque-only median <= 60
-//! us and p99 <= 150 us, mpc-wob median <= 150 us). Criterion's own figures are wall
+//! us and p99 <= 150 us, mpc-wob median <= 150 us), and split by what the update did:
+//! the QP answered by the exact unconstrained shortcut (`qp::UnconstrainedShortcut`,
+//! Clarabel not called), solved by Clarabel, or no QP (start-up, break-away ramp). Criterion's own figures are wall
 //! time of the bench thread (`Instant`). `cargo bench --bench mpc -- --replay-only`
 //! prints the replay figures only.
 
 use std::path::Path;
 use std::time::Instant;
 
+use clarabel::solver::SolverStatus;
 use criterion::{black_box, Criterion};
 use stickslip::control::mpc::Mpc;
 use stickslip::control::{ControlContext, Controller, Measurement, Tick};
@@ -110,16 +113,44 @@ fn fresh(s: &Sequence) -> Box<dyn Controller> {
     c
 }
 
-/// One timed replay of the whole sequence: per-update times, µs.
-fn replay_times(s: &Sequence) -> Vec<f64> {
-    let mut c = fresh(s);
+/// What an update did.
+#[derive(Clone, Copy, PartialEq)]
+enum Kind {
+    /// No QP (start-up, break-away ramp).
+    NoQp,
+    /// The QP answered by the exact unconstrained shortcut, Clarabel not called.
+    Skipped,
+    /// Clarabel solved the QP.
+    Clarabel,
+}
+
+/// One timed replay of the whole sequence: per-update times, µs, and what each did.
+fn replay_times(s: &Sequence) -> Vec<(f64, Kind)> {
+    let mut c = Mpc::new("mpc", mpc_spec(s));
+    c.reset(&s.ctx).unwrap();
     let mut t = Vec::with_capacity(s.seq.len());
+    let mut solves = 0;
     for (tick, y) in &s.seq {
         let t0 = thread_cpu_seconds();
         black_box(c.update(*tick, y));
-        t.push((thread_cpu_seconds() - t0) * 1e6);
+        let dt = (thread_cpu_seconds() - t0) * 1e6;
+        let st = c.stats();
+        let kind = match c.last_solve() {
+            Some(i) if st.solves > solves && i.iterations == 0 && i.status == SolverStatus::Solved => Kind::Skipped,
+            Some(_) if st.solves > solves => Kind::Clarabel,
+            _ => Kind::NoQp,
+        };
+        solves = st.solves;
+        t.push((dt, kind));
     }
     t
+}
+
+fn mpc_spec(s: &Sequence) -> stickslip::control::mpc::MpcSpec {
+    match &s.controller {
+        stickslip::control::ControllerSpec::Mpc(m) => m.clone(),
+        _ => unreachable!(),
+    }
 }
 
 fn pct(v: &mut [f64], q: f64) -> f64 {
@@ -153,20 +184,14 @@ fn main() {
     }
     let seqs: Vec<Sequence> = cases.iter().map(|&(s, c, d)| record(s, c, d)).collect();
     for s in &seqs {
-        let mut mpc = Mpc::new(
-            "mpc",
-            match &s.controller {
-                stickslip::control::ControllerSpec::Mpc(m) => m.clone(),
-                _ => unreachable!(),
-            },
-        );
+        let mut mpc = Mpc::new("mpc", mpc_spec(s));
         mpc.reset(&s.ctx).unwrap();
         for (tick, y) in &s.seq {
             mpc.update(*tick, y);
         }
         let st = mpc.stats();
         println!(
-            "{}: {} solves, Clarabel iterations per solve mean {:.2} max {}, {} fallbacks, Clarabel solve time mean {:.1} us (wall)",
+            "{}: {} solves, Clarabel iterations per solve (0 when skipped) mean {:.2} max {}, {} fallbacks, Clarabel solve time per solve mean {:.1} us (wall)",
             s.label,
             st.solves,
             st.iterations as f64 / st.solves.max(1) as f64,
@@ -175,7 +200,8 @@ fn main() {
             st.solve_time_total / st.solves.max(1) as f64 * 1e6
         );
         let d = mpc.qp().unwrap().design();
-        let mut t = replay_times(s);
+        let timed = replay_times(s);
+        let mut t: Vec<f64> = timed.iter().map(|p| p.0).collect();
         let n = t.len();
         let states = mpc.linear_model().map_or(0, |m| m.n());
         let modes = mpc.modes().map_or(String::new(), |m| format!(", {} modes below {} Hz", m.flexible(), m.cutoff_hz));
@@ -191,6 +217,20 @@ fn main() {
             pct(&mut t, 0.99),
             pct(&mut t, 1.0)
         );
+        for (kind, what) in
+            [(Kind::Skipped, "skipped (unconstrained)"), (Kind::Clarabel, "Clarabel"), (Kind::NoQp, "no QP")]
+        {
+            let mut tk: Vec<f64> = timed.iter().filter(|p| p.1 == kind).map(|p| p.0).collect();
+            if !tk.is_empty() {
+                println!(
+                    "    {what}: {} updates ({:.1} %), median {:.1} us, p99 {:.1} us",
+                    tk.len(),
+                    100.0 * tk.len() as f64 / n as f64,
+                    pct(&mut tk, 0.5),
+                    pct(&mut tk, 0.99)
+                );
+            }
+        }
     }
     if replay_only {
         return;

@@ -404,23 +404,15 @@ impl UnconstrainedShortcut {
         if theta.len() != self.gain.ncols() || x.len() != self.gain.nrows() {
             return false;
         }
-        // column-wise: contiguous in the column-major storage
+        // column by column over the column-major storage (contiguous slices)
         self.margin.copy_from_slice(self.margin0.as_slice());
-        for (c, &th) in theta.iter().enumerate() {
-            for (m, &k) in self.margin.iter_mut().zip(self.margin_gain.column(c).iter()) {
-                *m += k * th;
-            }
-        }
+        axpy_columns(self.margin_gain.as_slice(), theta, &mut self.margin);
         // NaN compares false: a non-finite margin declines
         if !self.margin.iter().all(|&m| m >= 0.0) {
             return false;
         }
         x.fill(0.0);
-        for (c, &th) in theta.iter().enumerate() {
-            for (xi, &l) in x.iter_mut().zip(self.gain.column(c).iter()) {
-                *xi += l * th;
-            }
-        }
+        axpy_columns(self.gain.as_slice(), theta, x);
         x.iter().all(|v| v.is_finite())
     }
 }
@@ -831,20 +823,10 @@ impl Qp {
                 return SolveInfo { status: SolverStatus::Solved, iterations: 0, slack: 0.0, solve_time: 0.0 };
             }
         }
-        for j in 0..m {
-            let mut acc = 0.0;
-            for c in 0..nth {
-                acc += self.g_s[(j, c)] * th[c];
-            }
-            self.q_buf[j] = acc;
-        }
-        for i in 0..self.b_buf.len() {
-            let mut acc = self.b0[i];
-            for c in 0..nth {
-                acc += self.k_b[(i, c)] * th[c];
-            }
-            self.b_buf[i] = acc;
-        }
+        self.q_buf[..m].fill(0.0);
+        axpy_columns(self.g_s.as_slice(), th.as_slice(), &mut self.q_buf[..m]);
+        self.b_buf.copy_from_slice(self.b0.as_slice());
+        axpy_columns(self.k_b.as_slice(), th.as_slice(), &mut self.b_buf);
         let fail = SolveInfo::not_attempted();
         let Some(solver) = self.solver.as_mut() else { return fail };
         if !self.q_buf.iter().chain(self.b_buf.iter()).all(|v| v.is_finite()) {
@@ -878,6 +860,16 @@ fn cumulative_to_moves(x: &[f64], dcol: &[f64], n_moves: usize, moves: &mut [f64
                 *mv = c - prev;
             }
             prev = c;
+        }
+    }
+}
+
+/// y += M theta for M stored column-major in `m` (len(y) rows, len(theta) columns).
+fn axpy_columns(m: &[f64], theta: &[f64], y: &mut [f64]) {
+    let rows = y.len();
+    for (col, &th) in m.chunks_exact(rows).zip(theta) {
+        for (yi, &mi) in y.iter_mut().zip(col) {
+            *yi += mi * th;
         }
     }
 }
