@@ -1,5 +1,19 @@
 //! The condensed MPC quadratic programme, built once per run and solved by Clarabel
-//! every sample with only q and b updated.
+//! with only q and b updated per sample, except where no constraint binds.
+//!
+//! # Skipping Clarabel when no constraint binds (exact)
+//! Each sample first evaluates the unconstrained optimum (moves from a gain precomputed
+//! at build, slack 0) and its margin on every row; when every margin is >= 0 that point
+//! satisfies the KKT conditions with zero multipliers and, the Hessian being positive
+//! definite, it is the QP's unique solution, so Clarabel is not called
+//! ([`UnconstrainedShortcut`], `[solver] skip_unconstrained`, default on). Otherwise
+//! Clarabel solves the QP as before. The answer differs from Clarabel's only by Clarabel's
+//! own tolerance (an interior point stays slightly inside the rows, the slack's bound
+//! among them). Measured (`MPC_BENCH=string cargo bench --bench mpc`): on
+//! string-field-exp-speed3 93.5 % of the updates take the skip, at 2 us per update
+//! against 70-125 us with Clarabel (the p99 is that of the Clarabel samples); in the
+//! benchmark the tracking error of the suppressed two-inertia runs drops from
+//! 1e-8..7e-6 to ~1e-13 (the interior point's offset was that tracking error).
 //!
 //! # Decision variables
 //! v = (Delta_1 .. Delta_M, s): the input moves at the M block starts (move blocking:
