@@ -639,6 +639,7 @@ fn linearised_prediction_matches_the_nonlinear_plant_over_one_horizon() {
         wob_actuator: None,
         string: None,
         string_model: None,
+        drive: None,
     };
     let model = PredictionModel::from_context(&ctx, r);
     assert!((model.bit.slope - bit.slip_slope(r)).abs() < 1e-12 && model.bit.slope < -50.0);

@@ -255,3 +255,87 @@ fn mpc_starts_well_a_without_sticking() {
     assert_eq!(c.stats().fallbacks, 0);
     assert!(m.ssi < 0.3, "ssi {}", m.ssi);
 }
+
+/// The one-sample speed response of a lone inertia with a damper, γ(J, c) = (1 −
+/// e^{−c·Ts/J})/c (rad/s per N·m), against an independent integration of J·ω̇ = Δu − c·ω
+/// (classical RK4, 10,000 steps over Ts, from rest, Δu = 1 N·m), against its c → 0 limit
+/// Ts/J, and by hand at the apparent top of string-field-exp-speed3-drive: J_v = 0.015 ·
+/// 2,029.1 = 30.4365 kg·m², c = c_r + Z = 425 + 296.5 = 721.5 N·m·s/rad, Ts = 0.05 s:
+/// c·Ts/J = 1.18525, e^{−1.18525} = 0.30567, γ = 0.69433/721.5 = 9.6234e-4.
+#[test]
+fn one_sample_speed_gain_of_a_lone_inertia() {
+    use stickslip::control::mpc::one_sample_speed_gain as gain;
+    let rk4 = |j: f64, c: f64, ts: f64| {
+        let n = 10_000;
+        let h = ts / n as f64;
+        let f = |w: f64| (1.0 - c * w) / j;
+        let mut w = 0.0;
+        for _ in 0..n {
+            let k1 = f(w);
+            let k2 = f(w + 0.5 * h * k1);
+            let k3 = f(w + 0.5 * h * k2);
+            let k4 = f(w + h * k3);
+            w += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+        }
+        w
+    };
+    for (j, c, ts) in [(2029.1, 425.0, 0.05), (30.4365, 721.5, 0.05), (0.1, 0.05, 0.01), (30.0, 1e4, 0.05)] {
+        let (g, i) = (gain(j, c, ts), rk4(j, c, ts));
+        assert!((g - i).abs() <= 1e-10 * i, "J {j} c {c}: formula {g:e}, RK4 {i:e}");
+    }
+    assert_eq!(gain(30.0, 0.0, 0.05), 0.05 / 30.0);
+    assert!((gain(30.0, 1e-9, 0.05) - 0.05 / 30.0).abs() < 1e-12 * 0.05 / 30.0);
+    let g = gain(30.4365, 721.5, 0.05);
+    assert!((g - 9.6234e-4).abs() < 1e-8, "by hand 9.6234e-4, got {g:e}");
+}
+
+/// The move-weight factor of the MPC with the top drive's inner loop
+/// (`control::mpc::move_weight_factor`): (γ_v/γ_r)² with γ_v = γ(J_v, c_r + Z_d + Z) the
+/// apparent top's and γ_r = γ(J_r, c_r + Z) the mechanical top's one-sample speed
+/// response. On string-field-exp-speed3-drive by hand: γ_v = 9.6234e-4 (above), γ_r:
+/// c·Ts/J_r = 721.5·0.05/2029.1 = 0.0177788, 1 − e^{−0.0177788} = 0.0176217, γ_r =
+/// 2.44237e-5; ratio 39.402, factor 1,552.5. Exactly 1 without a `[drive]` (the same
+/// string, and a two-inertia scenario), so those runs keep today's weight bit for bit.
+#[test]
+fn move_weight_factor_carries_the_weight_to_the_apparent_top() {
+    use stickslip::control::mpc::move_weight_factor;
+    let ctx = stickslip::engine::control_context(&scenario("string-field-exp-speed3-drive"));
+    let d = ctx.drive.expect("the scenario has a [drive]");
+    assert_eq!((d.inertia, d.loss, d.damping), (2029.1, 425.0, 0.0));
+    assert!((d.apparent_inertia - 30.4365).abs() < 1e-9);
+    let f = move_weight_factor(&ctx);
+    assert!((f / 1552.5 - 1.0).abs() < 1e-4, "factor {f}, by hand 1,552.5");
+    for name in ["string-field-exp-speed3", "field-exp-speed3"] {
+        let ctx = stickslip::engine::control_context(&scenario(name));
+        assert!(ctx.drive.is_none());
+        assert_eq!(move_weight_factor(&ctx), 1.0, "{name}");
+    }
+}
+
+/// Issue 19 must-show "the MPC suppresses every string scenario where any classical law
+/// does" with the top drive's inner loop: on string-field-{exp-speed3, mismatch,
+/// surface-noise}-drive soft-speed and z-torque suppress (ssi <= 0.0067). Before the move
+/// weight was carried to the apparent top (`move_weight_factor`) the MPC's command
+/// slammed between 0 and the break-away torque: ssi 2.41, 2.33, 2.30, the bit stuck 44-49 %
+/// of the window, tracking −70 %. Measured after: ssi 0.0017, 0.0009, 0.017, no sticking,
+/// tracking within 1.5e-4. Stated: suppressed, no sticking, ssi <= 0.1, |tracking| <= 0.1 %.
+#[test]
+fn mpc_suppresses_the_strings_with_the_drive_loop() {
+    for name in ["string-field-exp-speed3-drive", "string-field-mismatch-drive", "string-field-surface-noise-drive"] {
+        let spec = scenario(name);
+        assert!(spec.drive.is_some(), "{name}: the drive's inner loop");
+        let mut c = mpc();
+        let m = metrics(&spec, &mut c);
+        println!(
+            "mpc on {name}: suppressed {} ssi {:.3e} stick {:.3} tracking {:?} {:?}",
+            m.suppressed,
+            m.ssi,
+            m.stick_fraction,
+            m.tracking_error,
+            c.stats()
+        );
+        assert!(m.suppressed && !m.bit_sticks, "{name}: suppressed {} sticks {}", m.suppressed, m.bit_sticks);
+        assert!(m.ssi <= 0.1, "{name}: ssi {}", m.ssi);
+        assert!(m.tracking_error.is_some_and(|e| e.abs() <= 1e-3), "{name}: tracking {:?}", m.tracking_error);
+    }
+}

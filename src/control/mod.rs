@@ -81,6 +81,14 @@ pub struct ControlContext {
     /// `control::mpc::modal`); None on the two-inertia model. What a rig engineer knows
     /// from the drilling programme: pipe tally, BHA and survey.
     pub string_model: Option<std::sync::Arc<crate::plant::string::StringParams>>,
+    /// The top drive's own fast inner loop when the scenario models it (`[drive]`,
+    /// [`crate::sim::drive_loop`]): the true top inertia J_r and loss c_r, the apparent
+    /// inertia J_v and damper Z_d it leaves, its sample time (SI units). `plant` (and
+    /// `string_model`'s top) is then already the apparent top (J_v, c_r + Z_d); designs
+    /// whose weights were tuned in torque units on the mechanical top use this to carry
+    /// them over (the MPC's move weight, `control::mpc::move_weight_factor`). None
+    /// without a `[drive]`.
+    pub drive: Option<crate::sim::drive_loop::DriveSettings>,
 }
 
 /// The nominal drill string as a controller sees it.

@@ -124,5 +124,6 @@ pub fn control_context(spec: &ScenarioSpec) -> ControlContext {
         du_max: spec.actuator.du_max,
         bit_speed_delay: spec.sensors.bit_speed.map(|b| b.delay),
         wob_actuator: spec.wob_actuator,
+        drive: spec.drive_settings(),
     }
 }

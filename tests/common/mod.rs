@@ -149,6 +149,7 @@ pub fn lab_context(
         wob_actuator: None,
         string: None,
         string_model: None,
+        drive: None,
     }
 }
 

@@ -228,7 +228,9 @@ pub struct MpcSpec {
     /// Weight on surface-speed tracking [0.1].
     #[serde(default = "d_q_surface")]
     pub q_surface: f64,
-    /// Weight on input moves (scaled by the torque scale) [1e-3].
+    /// Weight on input moves (scaled by the torque scale; with the top drive's inner
+    /// loop times [`move_weight_factor`], so that it means the same in top-speed terms as
+    /// on the mechanical top) [1e-3].
     #[serde(default = "d_r_move")]
     pub r_move: f64,
     /// Soft lower bound on the predicted bit speed, fraction of the reference [0.3].
@@ -570,7 +572,7 @@ impl Mpc {
             blocks,
             q_bit: spec.q_bit,
             q_surface: spec.q_surface,
-            r_move: spec.r_move,
+            r_move: spec.r_move * move_weight_factor(ctx),
             slack_linear: spec.slack_linear,
             slack_quadratic: spec.slack_quadratic,
             bit_speed_min_frac: spec.bit_speed_min,
@@ -675,6 +677,60 @@ pub fn side_break_off(ctx: &ControlContext) -> f64 {
 pub fn torque_scale(ctx: &ControlContext) -> f64 {
     let ends = (ctx.rotary_friction.0 + ctx.bit_friction.0).max(ctx.rotary_friction.1 + ctx.bit_friction.1);
     (ends + side_break_off(ctx)).max(1e-12)
+}
+
+/// One-sample speed response of a lone inertia with a viscous damper, (rad/s)/(N·m):
+/// J·ω̇ = Δu − c·ω from ω(0) = 0 under a torque step Δu held over one sample Ts gives
+/// ```text
+/// ω(Ts) = γ(J, c)·Δu,   γ(J, c) = (1 − e^{−c·Ts/J}) / c   (→ Ts/J as c → 0),
+/// ```
+/// `j` in kg·m², `c` in N·m·s/rad (>= 0), `ts` in s.
+pub fn one_sample_speed_gain(j: f64, c: f64, ts: f64) -> f64 {
+    let x = c * ts / j;
+    if x.abs() < 1e-12 {
+        ts / j
+    } else {
+        -(-x).exp_m1() / c
+    }
+}
+
+/// Factor on the QP's move weight r_move with the top drive's inner loop (1 without one):
+/// the weight stays what it was tuned as on the mechanical top drive in *speed* terms.
+///
+/// The move cost r_move·(Δu/u_s)² (`qp`, u_s the torque scale [`torque_scale`]) prices a
+/// torque step; what it is meant to price is the jolt that step gives the top, the speed
+/// change it makes within one sample. With `[drive]` the controller commands the
+/// apparent top (J_v = 0.015·J_r by default, loss c_r + Z_d: [`crate::sim::drive_loop`]),
+/// on which the same Δu moves the top speed γ_v/γ_r times further than on the mechanical
+/// top (J_r, c_r), γ = [`one_sample_speed_gain`]. In the first sample the pipe below the
+/// top is a damper of its impedance Z (a wave returns from the bit only after the round
+/// trip 2L/c, 1.25 s on the 2 km field strings, against Ts = 0.05 s), so on the string
+/// both tops carry Z as well; on the two-inertia model the spring adds no damping:
+/// ```text
+/// γ_v = γ(J_v, c_r + Z_d + Z),   γ_r = γ(J_r, c_r + Z),   factor = (γ_v/γ_r)²,
+/// ```
+/// so that a move Δu on the apparent top costs r_move·(Δu_r/u_s)², Δu_r = (γ_v/γ_r)·Δu
+/// the step that gives the mechanical top the same one-sample speed change γ_v·Δu. On string-field-exp-speed3-drive
+/// (J_r = 2,029.1, J_v = 30.4 kg·m², c_r = 425, Z_d = 0, Z = 296.5 N·m·s/rad, Ts = 0.05 s)
+/// γ_v/γ_r = 39.4, factor 1,552 (r_move = 1e-2 of `controllers/mpc.toml` acts as 15.5):
+/// without it the move weight was that much lighter in speed terms and the command
+/// slammed between 0 and the break-away torque every few samples (ssi 2.41, the bit stuck
+/// 49 % of the window; after: ssi 0.0017, no sticking). Exactly 1 (today's weight, bit
+/// for bit) without a `[drive]`: every two-inertia scenario and every string without the
+/// inner loop. Only the cost changes (and with it the DARE terminal cost, whose R is the
+/// same weight); the QP's variable scaling stays the torque scale.
+pub fn move_weight_factor(ctx: &ControlContext) -> f64 {
+    let Some(d) = ctx.drive else { return 1.0 };
+    let pipe = ctx.string.map_or(0.0, |s| s.impedance);
+    let ts = ctx.sample_time;
+    let g_v = one_sample_speed_gain(d.apparent_inertia, d.loss + d.damping + pipe, ts);
+    let g_r = one_sample_speed_gain(d.inertia, d.loss + pipe, ts);
+    let f = (g_v / g_r).powi(2);
+    if f.is_finite() && f > 0.0 {
+        f
+    } else {
+        1.0
+    }
 }
 
 /// The estimator noise model of `e` on `ctx` (levels relative to the plant's scales).
