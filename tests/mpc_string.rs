@@ -295,7 +295,8 @@ fn one_sample_speed_gain_of_a_lone_inertia() {
 /// response. On string-field-exp-speed3-drive by hand: γ_v = 9.6234e-4 (above), γ_r:
 /// c·Ts/J_r = 721.5·0.05/2029.1 = 0.0177788, 1 − e^{−0.0177788} = 0.0176217, γ_r =
 /// 2.44237e-5; ratio 39.402, factor 1,552.5. Exactly 1 without a `[drive]` (the same
-/// string, and a two-inertia scenario), so those runs keep today's weight bit for bit.
+/// string, and a two-inertia scenario), where the QP keeps `r_move` (today's weight, bit
+/// for bit); with the drive the QP's weight is `r_move_drive` times the factor.
 #[test]
 fn move_weight_factor_carries_the_weight_to_the_apparent_top() {
     use stickslip::control::mpc::move_weight_factor;
@@ -305,23 +306,42 @@ fn move_weight_factor_carries_the_weight_to_the_apparent_top() {
     assert!((d.apparent_inertia - 30.4365).abs() < 1e-9);
     let f = move_weight_factor(&ctx);
     assert!((f / 1552.5 - 1.0).abs() < 1e-4, "factor {f}, by hand 1,552.5");
+    // the QP's weight: r_move_drive times the factor with the drive, r_move without
+    let spec = match controller_from_toml_str(MPC_TOML, "mpc.toml").expect("controller parses") {
+        ControllerSpec::Mpc(s) => s,
+        other => panic!("expected mpc, got {}", other.kind()),
+    };
+    let design = |ctx: &stickslip::control::ControlContext| {
+        let model = Mpc::prediction_model(&spec, ctx, ctx.speed_ref.expect("speed reference"));
+        Mpc::design(&spec, ctx, &model).r_move
+    };
+    assert_eq!(design(&ctx), spec.r_move_drive * f);
     for name in ["string-field-exp-speed3", "field-exp-speed3"] {
         let ctx = stickslip::engine::control_context(&scenario(name));
         assert!(ctx.drive.is_none());
         assert_eq!(move_weight_factor(&ctx), 1.0, "{name}");
+        assert_eq!(design(&ctx), spec.r_move, "{name}");
     }
 }
 
 /// Issue 19 must-show "the MPC suppresses every string scenario where any classical law
 /// does" with the top drive's inner loop: on string-field-{exp-speed3, mismatch,
-/// surface-noise}-drive soft-speed and z-torque suppress (ssi <= 0.0067). Before the move
-/// weight was carried to the apparent top (`move_weight_factor`) the MPC's command
-/// slammed between 0 and the break-away torque: ssi 2.41, 2.33, 2.30, the bit stuck 44-49 %
-/// of the window, tracking −70 %. Measured after: ssi 0.0017, 0.0009, 0.017, no sticking,
-/// tracking within 1.5e-4. Stated: suppressed, no sticking, ssi <= 0.1, |tracking| <= 0.1 %.
+/// surface-noise, mud-damped}-drive soft-speed and z-torque suppress (ssi <= 0.0067).
+/// Before the move weight was carried to the apparent top (`move_weight_factor`,
+/// `r_move_drive`) the MPC's command slammed between 0 and the break-away torque: ssi 2.41,
+/// 2.33, 2.30, the bit stuck 44-49 % of the window, tracking −70 %. Measured after: ssi
+/// 4.0e-4, 2.0e-4, 0.0086, 6.6e-6, and 0.0034 on string-deep-6000m-drive (where no
+/// classical law suppresses: soft-speed and z-torque ssi 1.41); no sticking, |tracking| <=
+/// 6.3e-4. Stated: suppressed, no sticking, ssi <= 0.1, |tracking| <= 0.1 %.
 #[test]
 fn mpc_suppresses_the_strings_with_the_drive_loop() {
-    for name in ["string-field-exp-speed3-drive", "string-field-mismatch-drive", "string-field-surface-noise-drive"] {
+    for name in [
+        "string-field-exp-speed3-drive",
+        "string-field-mismatch-drive",
+        "string-field-surface-noise-drive",
+        "string-field-mud-damped-drive",
+        "string-deep-6000m-drive",
+    ] {
         let spec = scenario(name);
         assert!(spec.drive.is_some(), "{name}: the drive's inner loop");
         let mut c = mpc();

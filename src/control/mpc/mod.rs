@@ -129,6 +129,9 @@ fn d_q_surface() -> f64 {
 fn d_r_move() -> f64 {
     1e-3
 }
+fn d_r_move_drive() -> f64 {
+    1.0
+}
 fn d_slack_linear() -> f64 {
     10.0
 }
@@ -228,11 +231,21 @@ pub struct MpcSpec {
     /// Weight on surface-speed tracking [0.1].
     #[serde(default = "d_q_surface")]
     pub q_surface: f64,
-    /// Weight on input moves (scaled by the torque scale; with the top drive's inner
-    /// loop times [`move_weight_factor`], so that it means the same in top-speed terms as
-    /// on the mechanical top) [1e-3].
+    /// Weight on input moves (scaled by the torque scale; not used with the top drive's
+    /// inner loop: `r_move_drive`) [1e-3].
     #[serde(default = "d_r_move")]
     pub r_move: f64,
+    /// Weight on input moves with the top drive's inner loop (`[drive]`; replaces `r_move`
+    /// there, times [`move_weight_factor`]) [1]. Measured on the five drive scenarios
+    /// (string-field-{exp-speed3, mismatch, surface-noise, mud-damped}-drive,
+    /// string-deep-6000m-drive): `r_move` = 1e-2 carried over (the heavy-top tuning in
+    /// speed terms) suppresses the first four (ssi 0.0017, 0.0009, 0.017, 6e-12) but not
+    /// the deep string (ssi 2.35, bit stuck 29 %; 0.1: 0.77; 0.3: 2.7); from 0.5 to 3 it
+    /// suppresses there (0.0066 at 0.5, 0.0008 at 2), and 1 suppresses all five with
+    /// |tracking| <= 6.3e-4 (10: tracking up to 0.76 %, too sluggish). The light top passes
+    /// each move into the pipe unfiltered, so it wants a plan smoother than the heavy top's.
+    #[serde(default = "d_r_move_drive")]
+    pub r_move_drive: f64,
     /// Soft lower bound on the predicted bit speed, fraction of the reference [0.3].
     #[serde(default = "d_bit_speed_min")]
     pub bit_speed_min: f64,
@@ -319,6 +332,7 @@ impl MpcSpec {
         nonneg("q_bit", self.q_bit)?;
         nonneg("q_surface", self.q_surface)?;
         pos("r_move", self.r_move)?;
+        pos("r_move_drive", self.r_move_drive)?;
         ParamError::check(
             "bit_speed_min",
             self.bit_speed_min,
@@ -572,7 +586,7 @@ impl Mpc {
             blocks,
             q_bit: spec.q_bit,
             q_surface: spec.q_surface,
-            r_move: spec.r_move * move_weight_factor(ctx),
+            r_move: if ctx.drive.is_some() { spec.r_move_drive } else { spec.r_move } * move_weight_factor(ctx),
             slack_linear: spec.slack_linear,
             slack_quadratic: spec.slack_quadratic,
             bit_speed_min_frac: spec.bit_speed_min,
@@ -694,8 +708,8 @@ pub fn one_sample_speed_gain(j: f64, c: f64, ts: f64) -> f64 {
     }
 }
 
-/// Factor on the QP's move weight r_move with the top drive's inner loop (1 without one):
-/// the weight stays what it was tuned as on the mechanical top drive in *speed* terms.
+/// Factor on the QP's move weight with the top drive's inner loop (1 without one): the
+/// weight (`r_move_drive`) is stated for the mechanical top drive in *speed* terms.
 ///
 /// The move cost r_move·(Δu/u_s)² (`qp`, u_s the torque scale [`torque_scale`]) prices a
 /// torque step; what it is meant to price is the jolt that step gives the top, the speed
@@ -712,10 +726,11 @@ pub fn one_sample_speed_gain(j: f64, c: f64, ts: f64) -> f64 {
 /// so that a move Δu on the apparent top costs r_move·(Δu_r/u_s)², Δu_r = (γ_v/γ_r)·Δu
 /// the step that gives the mechanical top the same one-sample speed change γ_v·Δu. On string-field-exp-speed3-drive
 /// (J_r = 2,029.1, J_v = 30.4 kg·m², c_r = 425, Z_d = 0, Z = 296.5 N·m·s/rad, Ts = 0.05 s)
-/// γ_v/γ_r = 39.4, factor 1,552 (r_move = 1e-2 of `controllers/mpc.toml` acts as 15.5):
-/// without it the move weight was that much lighter in speed terms and the command
-/// slammed between 0 and the break-away torque every few samples (ssi 2.41, the bit stuck
-/// 49 % of the window; after: ssi 0.0017, no sticking). Exactly 1 (today's weight, bit
+/// γ_v/γ_r = 39.4, factor 1,552. Without it the move weight r_move = 1e-2 of
+/// `controllers/mpc.toml` was that much lighter in speed terms and the command slammed
+/// between 0 and the break-away torque every few samples (ssi 2.41, the bit stuck 49 % of
+/// the window; with the factor and r_move: ssi 0.0017, no sticking; with `r_move_drive` =
+/// 1, for the deep string, 0.0004). Exactly 1 (today's weight, bit
 /// for bit) without a `[drive]`: every two-inertia scenario and every string without the
 /// inner loop. Only the cost changes (and with it the DARE terminal cost, whose R is the
 /// same weight); the QP's variable scaling stays the torque scale.
