@@ -83,13 +83,27 @@ pub struct ControlContext {
     /// from the drilling programme: pipe tally, BHA and survey.
     pub string_model: Option<std::sync::Arc<crate::plant::string::StringParams>>,
     /// The top drive's own fast inner loop when the scenario models it (`[drive]`,
-    /// [`crate::sim::drive_loop`]): the true top inertia J_r and loss c_r, the apparent
-    /// inertia J_v and damper Z_d it leaves, its sample time (SI units). `plant` (and
-    /// `string_model`'s top) is then already the apparent top (J_v, c_r + Z_d); designs
-    /// whose weights were tuned in torque units on the mechanical top use this to carry
-    /// them over (the MPC's move weight, `control::mpc::move_weight_factor`). None
-    /// without a `[drive]`.
-    pub drive: Option<crate::sim::drive_loop::DriveSettings>,
+    /// `sim::drive_loop`). `plant` (and `string_model`'s top) is then already the apparent
+    /// top (J_v, c_r + Z_d); designs whose weights were tuned in torque units on the
+    /// mechanical top use this to carry them over (the MPC's move weight,
+    /// `control::mpc::move_weight_factor`). None without a `[drive]`.
+    pub drive: Option<DriveInfo>,
+}
+
+/// What a controller is told of the top drive's inner loop (`[drive]`; the loop itself is
+/// `sim::drive_loop::DriveSettings`, of which this is the mechanical part).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriveInfo {
+    /// The top drive's true inertia J_r (node 0's own, without pipe), kg·m².
+    pub inertia: f64,
+    /// The apparent inertia J_v the loop leaves, kg·m² (0 < J_v <= J_r).
+    pub apparent_inertia: f64,
+    /// The damper Z_d the loop adds, N·m·s/rad.
+    pub damping: f64,
+    /// The top drive's own viscous loss c_r, N·m·s/rad.
+    pub loss: f64,
+    /// The loop's sample time h, s.
+    pub sample_time: f64,
 }
 
 /// The nominal drill string as a controller sees it.

@@ -2,7 +2,7 @@
 //! the plain [`SimSetup`] (the simulator knows no file) and the [`ControlContext`]
 //! (what the controller is told: the `[nominal]` plant where the scenario gives one).
 
-use crate::control::{ControlContext, StringInfo};
+use crate::control::{ControlContext, DriveInfo, StringInfo};
 use crate::error::{InputError, InputErrorKind};
 use crate::input::{ScenarioSpec, SolverKind};
 use crate::sim::chain_fixed::max_stable_step;
@@ -124,6 +124,12 @@ pub fn control_context(spec: &ScenarioSpec) -> ControlContext {
         du_max: spec.actuator.du_max,
         bit_speed_delay: spec.sensors.bit_speed.map(|b| b.delay),
         wob_actuator: spec.wob_actuator,
-        drive: spec.drive_settings(),
+        drive: spec.drive_settings().map(|d| DriveInfo {
+            inertia: d.inertia,
+            apparent_inertia: d.apparent_inertia,
+            damping: d.damping,
+            loss: d.loss,
+            sample_time: d.sample_time,
+        }),
     }
 }
