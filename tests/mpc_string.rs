@@ -23,11 +23,15 @@ fn metrics(spec: &ScenarioSpec, ctrl: &mut dyn Controller) -> Metrics {
         .expect("metrics")
 }
 
-fn mpc() -> Mpc {
+fn mpc_spec() -> MpcSpec {
     match controller_from_toml_str(MPC_TOML, "mpc.toml").expect("controller parses") {
-        ControllerSpec::Mpc(s) => Mpc::new("mpc", s),
+        ControllerSpec::Mpc(s) => s,
         other => panic!("expected mpc, got {}", other.kind()),
     }
+}
+
+fn mpc() -> Mpc {
+    Mpc::new("mpc", mpc_spec())
 }
 
 /// Issue 9 must-show on the string: string-field-mud-damped (string-field-exp-speed3 with
@@ -104,10 +108,7 @@ fn mpc_suppresses_the_undamped_deep_string_with_the_modal_model() {
 /// `estimator.string_torque_noise` is used only when the context carries a string.
 #[test]
 fn string_torque_noise_applies_on_the_string_only() {
-    let spec: MpcSpec = match controller_from_toml_str(MPC_TOML, "mpc.toml").expect("parses") {
-        ControllerSpec::Mpc(s) => s,
-        _ => unreachable!(),
-    };
+    let spec = mpc_spec();
     let two = stickslip::engine::control_context(&scenario("field-exp-speed3"));
     let string = stickslip::engine::control_context(&scenario("string-field-exp-speed3"));
     let t_scale = |ctx: &stickslip::control::ControlContext| ctx.rotary_friction.0 + ctx.bit_friction.0;
@@ -307,10 +308,7 @@ fn move_weight_factor_carries_the_weight_to_the_apparent_top() {
     let f = move_weight_factor(&ctx);
     assert!((f / 1552.5 - 1.0).abs() < 1e-4, "factor {f}, by hand 1,552.5");
     // the QP's weight: r_move_drive times the factor with the drive, r_move without
-    let spec = match controller_from_toml_str(MPC_TOML, "mpc.toml").expect("controller parses") {
-        ControllerSpec::Mpc(s) => s,
-        other => panic!("expected mpc, got {}", other.kind()),
-    };
+    let spec = mpc_spec();
     let design = |ctx: &stickslip::control::ControlContext| {
         let model = Mpc::prediction_model(&spec, ctx, ctx.speed_ref.expect("speed reference"));
         Mpc::design(&spec, ctx, &model).r_move
