@@ -615,6 +615,15 @@ fn builtin_scenarios() -> Vec<&'static str> {
 // ---------------------------------------------------------------------------------
 // Results.
 
+/// A dict of `key => value` items (each `set_item`, `?` on failure).
+macro_rules! dict {
+    ($py:expr, $($k:literal => $v:expr),* $(,)?) => {{
+        let d = PyDict::new($py);
+        $(d.set_item($k, $v)?;)*
+        d
+    }};
+}
+
 fn cell_into(d: &Bound<'_, PyDict>, key: &str, c: Cell) -> PyResult<()> {
     match c {
         Cell::Null => d.set_item(key, d.py().None()),
@@ -635,24 +644,12 @@ fn row_dict<'py>(py: Python<'py>, layout: &Layout, view: &RowView) -> PyResult<B
 }
 
 fn trace_dict<'py>(py: Python<'py>, tr: &Trace) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    let f = |name: &str, v: &Vec<f64>| d.set_item(name, PyArray1::from_slice(py, v));
-    f("t", &tr.t)?;
-    f("phi_r", &tr.phi_r)?;
-    f("w_r", &tr.w_r)?;
-    f("phi_b", &tr.phi_b)?;
-    f("w_b", &tr.w_b)?;
-    f("u", &tr.u)?;
-    f("string_torque", &tr.string_torque)?;
-    d.set_item("mode_r", PyArray1::from_slice(py, &tr.mode_r))?;
-    d.set_item("mode_b", PyArray1::from_slice(py, &tr.mode_b))?;
-    f("wob", &tr.wob)?;
-    f("e_in", &tr.e_in)?;
-    f("e_visc", &tr.e_visc)?;
-    f("e_fric", &tr.e_fric)?;
-    d.set_item("event", PyArray1::from_slice(py, &tr.is_event))?;
-    f("t_m", &tr.t_m)?;
-    f("e_stored", &tr.e_stored)?;
+    let a = |v: &[f64]| PyArray1::from_slice(py, v);
+    let d = dict!(py, "t" => a(&tr.t), "phi_r" => a(&tr.phi_r), "w_r" => a(&tr.w_r), "phi_b" => a(&tr.phi_b),
+        "w_b" => a(&tr.w_b), "u" => a(&tr.u), "string_torque" => a(&tr.string_torque),
+        "mode_r" => PyArray1::from_slice(py, &tr.mode_r), "mode_b" => PyArray1::from_slice(py, &tr.mode_b),
+        "wob" => a(&tr.wob), "e_in" => a(&tr.e_in), "e_visc" => a(&tr.e_visc), "e_fric" => a(&tr.e_fric),
+        "event" => PyArray1::from_slice(py, &tr.is_event), "t_m" => a(&tr.t_m), "e_stored" => a(&tr.e_stored));
     if tr.nodes > 0 {
         // String runs: node speeds w_0..w_N, one row per trace row (the CSV's w_node_j).
         let w = PyArray1::from_slice(py, &tr.w_nodes).reshape([tr.len(), tr.nodes])?;
@@ -906,17 +903,10 @@ impl PySimulation {
     fn measurement_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let m = self.sim.measurement();
         let tick = self.sim.tick();
-        let d = PyDict::new(py);
-        d.set_item("t", tick.t)?;
-        d.set_item("k", tick.k)?;
-        d.set_item("speed_ref", tick.speed_ref)?;
-        d.set_item("surface_speed", m.surface_speed)?;
-        d.set_item("surface_angle", m.surface_angle)?;
-        d.set_item("surface_torque", m.surface_torque)?;
-        d.set_item("motor_torque", m.motor_torque)?;
-        d.set_item("wob", m.wob)?;
-        d.set_item("bit_speed", m.bit_speed)?;
-        Ok(d)
+        Ok(dict!(py, "t" => tick.t, "k" => tick.k, "speed_ref" => tick.speed_ref,
+            "surface_speed" => m.surface_speed, "surface_angle" => m.surface_angle,
+            "surface_torque" => m.surface_torque, "motor_torque" => m.motor_torque, "wob" => m.wob,
+            "bit_speed" => m.bit_speed))
     }
 
     fn gym_observation(&self, w_scale: f64, t_scale: f64, wob_scale: f64, bound: f64) -> Vec<f32> {
@@ -1025,19 +1015,9 @@ impl PySimulation {
     /// during the last step, s.
     fn truth<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let tr = self.sim.truth();
-        let d = PyDict::new(py);
-        d.set_item("t", tr.t)?;
-        d.set_item("phi_r", tr.phi_r)?;
-        d.set_item("w_r", tr.w_r)?;
-        d.set_item("phi_b", tr.phi_b)?;
-        d.set_item("w_b", tr.w_b)?;
-        d.set_item("mode_r", tr.mode_r.code())?;
-        d.set_item("mode_b", tr.mode_b.code())?;
-        d.set_item("string_torque", tr.string_torque)?;
-        d.set_item("u", tr.u)?;
-        d.set_item("wob", tr.wob)?;
-        d.set_item("stuck_time", self.stuck_time())?;
-        Ok(d)
+        Ok(dict!(py, "t" => tr.t, "phi_r" => tr.phi_r, "w_r" => tr.w_r, "phi_b" => tr.phi_b, "w_b" => tr.w_b,
+            "mode_r" => tr.mode_r.code(), "mode_b" => tr.mode_b.code(), "string_torque" => tr.string_torque,
+            "u" => tr.u, "wob" => tr.wob, "stuck_time" => self.stuck_time()))
     }
 
     /// How long the bit was stuck during the last step, s (exact: the modes of the trace

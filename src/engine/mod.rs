@@ -280,8 +280,7 @@ pub fn timed<T>(f: impl FnOnce() -> T) -> (T, f64) {
 /// thread: [`run_one`] with the status turned into a `Result` (a missing signal is an
 /// input error, exit 2; a failed run is the run's error). For scripts and tests.
 pub fn run(spec: &ScenarioSpec, choice: Option<&NamedSpec>, opts: &LoopOptions) -> Result<Finished, Error> {
-    let job = job_for(spec, choice);
-    run_one(&job, opts).into_result()
+    run_keeping(spec, choice, opts).map_err(|e| e.0)
 }
 
 /// [`run`], keeping a failed run's output up to the failure (for `run --out`).
@@ -290,17 +289,13 @@ pub fn run_keeping(
     choice: Option<&NamedSpec>,
     opts: &LoopOptions,
 ) -> Result<Finished, Box<(Error, Option<RunOutput>)>> {
-    let (status, partial) = run_one_keeping(&job_for(spec, choice), opts);
-    status.into_result().map_err(|e| Box::new((e, partial)))
-}
-
-/// The job of one scenario with its own controller (`None`) or `choice`.
-fn job_for(spec: &ScenarioSpec, choice: Option<&NamedSpec>) -> Job {
     let spec = Arc::new(spec.clone());
-    match choice {
+    let job = match choice {
         None => Job::own(spec),
         Some(c) => Job::spec(spec, c.name.clone(), c.spec.clone()),
-    }
+    };
+    let (status, partial) = run_one_keeping(&job, opts);
+    status.into_result().map_err(|e| Box::new((e, partial)))
 }
 
 /// Simulates a scenario with a controller instance (the scenario's setup, the
