@@ -8,7 +8,8 @@ mod common;
 
 use common::{opts, scenario};
 use stickslip::control::Command;
-use stickslip::engine::{self, sim_setup, ControllerChoice, Simulation};
+use stickslip::control::NamedSpec;
+use stickslip::engine::{self, sim_setup, Simulation};
 use stickslip::input::load_controller;
 use stickslip::metrics;
 use stickslip::sim::{Trace, UpdateTimer};
@@ -23,7 +24,7 @@ fn the_trace_t_m_is_the_drive_law_at_every_sample_instant() {
     let spec = scenario("string-field-exp-speed3-drive", &["sim.duration=20", "sim.window=[10,20]"]);
     let d = sim_setup(&spec).drive.expect("a [drive] table");
     let (name, cs) = load_controller("controllers/soft-speed.toml".as_ref()).unwrap();
-    let fin = engine::run(&spec, Some(&ControllerChoice { name, spec: cs }), &opts()).unwrap();
+    let fin = engine::run(&spec, Some(&NamedSpec::new(name, cs)), &opts()).unwrap();
     let tr = &fin.output.trace;
     let k_m = spec.plant.k_m;
     let (j_r, j_v, z_d, c_r) = (d.inertia, d.apparent_inertia, d.damping, d.loss);
