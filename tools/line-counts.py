@@ -31,13 +31,16 @@ FEATURES = {
     18: """9ec4735 ba1b400 0ea181a 94f6ff2 bbd52a4 8c844c3 1c50f2c 17282dd eb2fae0 3dae530
            aafbce6 f245759 6d6e821 5616171 bbfad55 04d2aa3 26b96ca ca58412""",
     19: """a59c9c6 5c348db 58b1b5b 4718b84 fa523cc 8ea26fa b4cad4b 83ae760 9a5c9e3 f9012f1
-           ba1e025 cfbdae3""",
+           ba1e025 cfbdae3
+           15747cc 4c864e1 2eaf77b 95c3a17 d29a970 6bb7120 352125e 41c26c8 b2a4e09 03ba99a
+           0ba1ace""",
     20: "d517761 328b2b0 d749f87 24afd42 8f85d80 f609517",
     21: "a49a336 b949d79 da43cc7 bef5177 07ffde1 231103f 46e0c1b c9f58d5 1c59d1a ef34929",
 }
 # Issue 17's own commits (consolidation, the steppable loop, timing, the input rename).
 REFACTOR = """316a6c5 b7c1cc1 121cb02 5bcaee2 49f4854 7105aa6 1673fe0 ec8f98f bd05737 72955cc
-              c180f29 ed5ca4e 4864714 1007faa ba3c3f2 d0b6159 b1ed722 5aba323 85d18a2 b2caa89"""
+              c180f29 ed5ca4e 4864714 1007faa ba3c3f2 d0b6159 b1ed722 5aba323 85d18a2 b2caa89
+              768e53a 56e0555 95f89ab 00ecca5 19047b8 8752dff"""
 
 
 def git(*args):
