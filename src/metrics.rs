@@ -80,6 +80,15 @@ pub const SLIDING_WINDOW_PERIODS: f64 = 3.0;
 /// Sliding windows start every T / `SLIDING_STEPS_PER_PERIOD` (T the torsional period).
 pub const SLIDING_STEPS_PER_PERIOD: f64 = 10.0;
 
+/// At most this many sliding windows per evaluation: when T / `SLIDING_STEPS_PER_PERIOD`
+/// is shorter than span / `MAX_SLIDING_WINDOWS`, the windows start every
+/// span / `MAX_SLIDING_WINDOWS` instead (still [`SLIDING_WINDOW_PERIODS`]·T long).
+/// The scenarios in scenarios/ need far fewer (every report is unchanged by the cap); it
+/// bounds a plant with an extreme torsional period (k = 10^12 N·m/rad,
+/// J_b = 10^-9 kg·m²: T = 2·10^-10 s, 2.5·10^11 windows over 5 s) that aborted with a
+/// 3-24 GB allocation (tests/regression_tiny_torsional_period.rs).
+pub const MAX_SLIDING_WINDOWS: f64 = 1e5;
+
 /// Percentile of the sliding-window ssi reported as [`Metrics::ssi_p95`].
 pub const SSI_PERCENTILE: f64 = 0.95;
 
@@ -422,7 +431,7 @@ fn ssi_in(trace: &Trace, sp: &Span) -> f64 {
 /// (within the snap tolerance), evaluated as (τ_j, sticks, ssi).
 fn sliding(trace: &Trace, start: f64, end: f64, period: f64) -> Vec<(f64, bool, f64)> {
     let len = SLIDING_WINDOW_PERIODS * period;
-    let h = period / SLIDING_STEPS_PER_PERIOD;
+    let h = (period / SLIDING_STEPS_PER_PERIOD).max((end - start) / MAX_SLIDING_WINDOWS);
     let ts = &trace.t;
     let mut out = Vec::new();
     for j in 0u64.. {

@@ -95,8 +95,9 @@ fn extreme() -> impl Strategy<Value = Option<f64>> {
 
 proptest! {
     // A fixed seed: the same 24 cases on every run (a random seed made CI depend on the
-    // draw; one unseeded run on 2026-12-21 drew a case that grew past 24 GB and was
-    // OOM-killed: not yet reproduced, see the issue note). Other seeds by hand:
+    // draw). An unseeded run drew a plant with a 2e-10 s torsional period whose metrics
+    // allocated 24 GB and was OOM-killed (seed 28 reproduces it; fixed by the window cap,
+    // tests/regression_tiny_torsional_period.rs). Other seeds by hand:
     // PROPTEST_RNG_SEED=N with `rng_seed` removed.
     #![proptest_config(ProptestConfig {
         cases: 24,
