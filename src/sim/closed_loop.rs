@@ -159,13 +159,9 @@ forward_solver!(Box<S>, &mut S);
 pub fn solver_for(setup: &SimSetup) -> (AnySolver, Vec<String>) {
     let (solver, warnings) = plant_solver_for(setup);
     match setup.drive {
-        // The top drive's inner loop wraps the plant (issue 19: super::drive_loop).
-        // (The logger inside it integrates the motor torque the plant is given: the trace's
-        // T_m columns and the torque metrics are the motor's.)
-        Some(d) => {
-            let logged = super::motor_log::MotorLogger::new(solver);
-            (Box::new(super::drive_loop::DriveLoop::new(logged, d)), warnings)
-        }
+        // The top drive's inner loop wraps the plant (issue 19: super::drive_loop); it logs
+        // the motor torque it applies (the trace's T_m columns and the torque metrics).
+        Some(d) => (Box::new(super::drive_loop::DriveLoop::new(solver, d)), warnings),
         None => (solver, warnings),
     }
 }

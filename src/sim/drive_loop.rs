@@ -39,8 +39,10 @@
 //! `energy` metric are the motor's true work. The trace's `u` column and the
 //! measurement's `motor_torque` stay the supervisory command (the torque reference); the
 //! trace's `t_m` is the motor torque applied from each row on, and `torque_rms`,
-//! `torque_std`, `torque_peak` are the motor's over the sub-steps (the loop wraps the
-//! plant's solver in a [`super::motor_log::MotorLogger`] and records its integrals).
+//! `torque_std`, `torque_peak` are the motor's over the sub-steps: the loop integrates
+//! ∫T_m dt and ∫T_m² dt over every interval the wrapped solver advanced (T_m is held over
+//! it, so the sums are exact up to rounding) and keeps the peak between rows
+//! ([`PlantSolver::motor_log`]).
 
 use super::solver::{MotorLog, PlantSolver, SolverStats, Stop};
 use crate::error::SimError;
@@ -90,12 +92,18 @@ pub struct DriveLoop<S> {
     t_m: f64,
     /// Index of the next sub-step: t_j = j·h.
     next: u64,
+    /// ∫ T_m dt since the reset, N·m·s.
+    integral: f64,
+    /// ∫ T_m² dt since the reset, N²·m²·s.
+    square_integral: f64,
+    /// max |T_m| applied for a positive time since the last [`PlantSolver::motor_log`], N·m.
+    peak: f64,
 }
 
 impl<S: PlantSolver> DriveLoop<S> {
     /// `inner` with the inner loop `d`.
     pub fn new(inner: S, d: DriveSettings) -> Self {
-        DriveLoop { inner, d, reference: None, t_m: 0.0, next: 0 }
+        DriveLoop { inner, d, reference: None, t_m: 0.0, next: 0, integral: 0.0, square_integral: 0.0, peak: 0.0 }
     }
 
     /// The motor torque applied now, N·m.
@@ -133,6 +141,7 @@ impl<S: PlantSolver> DriveLoop<S> {
 impl<S: PlantSolver> PlantSolver for DriveLoop<S> {
     fn reset(&mut self, t0: f64, t_end: f64, y0: [f64; NY], input: HeldInput) -> Modes {
         self.reference = Some(input);
+        (self.integral, self.square_integral, self.peak) = (0.0, 0.0, 0.0);
         self.inner.reset(t0, t_end, y0, input);
         self.update();
         // The sub-step at t0 (when on the grid) is taken again at the first advance, with
@@ -169,7 +178,14 @@ impl<S: PlantSolver> PlantSolver for DriveLoop<S> {
             }
             let target = self.grid(self.next);
             let target = if target >= t_stop - tol { t_stop } else { target };
-            match self.inner.advance(target)? {
+            let stop = self.inner.advance(target);
+            let dt = self.inner.time() - t;
+            if dt > 0.0 {
+                self.integral += self.t_m * dt;
+                self.square_integral += self.t_m * self.t_m * dt;
+                self.peak = self.peak.max(self.t_m.abs());
+            }
+            match stop? {
                 Stop::Reached => continue,
                 s => return Ok(s),
             }
@@ -201,9 +217,14 @@ impl<S: PlantSolver> PlantSolver for DriveLoop<S> {
         self.inner.string_node_speeds()
     }
     fn motor_log(&mut self) -> Option<MotorLog> {
-        // The integrals and the peak of the torques applied (logged inside), with the
-        // torque from now on.
-        let t_m = self.torque_from_now();
-        self.inner.motor_log().map(|log| MotorLog { t_m, ..log })
+        // The integrals and the peak of the torques applied, with the torque from now on.
+        let log = MotorLog {
+            t_m: self.torque_from_now(),
+            integral: self.integral,
+            square_integral: self.square_integral,
+            peak: self.peak,
+        };
+        self.peak = 0.0;
+        Some(log)
     }
 }

@@ -8,7 +8,6 @@ pub mod closed_loop;
 pub mod drive_loop;
 pub(crate) mod events;
 pub(crate) mod integrator;
-pub mod motor_log;
 pub mod noise;
 pub mod sensors;
 pub mod setup;
